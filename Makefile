@@ -1,0 +1,26 @@
+# bgc -- the two commands a new user needs are `make demo` and `make test`.
+# Both create the virtual environment .venv on first use (only Python 3.11 is required).
+
+PYTHON ?= $(shell command -v python3.11 2>/dev/null || command -v python3)
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.bgc-installed
+
+.PHONY: demo test lint clean
+
+$(STAMP): pyproject.toml constraints.txt
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --disable-pip-version-check -c constraints.txt -e '.[dev]'
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/bgc check models/shunt_motor.bg
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+lint: $(STAMP)
+	$(BIN)/ruff check bgc tests
+
+clean:
+	rm -rf $(VENV) build *.egg-info .pytest_cache

@@ -1,0 +1,159 @@
+"""Expressions of the bond-graph language as sympy objects, built without eval.
+
+The DSL transformer calls ``call(name, args)`` for every function application it meets; only
+the functions in ``FUNCTIONS`` exist.  bgc's own signal functions (``step``, ``ramp``,
+``pulse``, ``pwm``, ``limit``) are sympy ``Function`` subclasses so they survive
+simplification and reach the code printers by name.  Their derivatives are the ones a simulator
+wants: zero almost everywhere for the piecewise-constant ones.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import sympy
+from sympy import S
+
+__all__ = ["symbol", "step", "ramp", "pulse", "pwm", "limit", "FUNCTIONS", "Function", "TIME_SYMBOL"]
+
+
+def symbol(name: str) -> sympy.Symbol:
+    """The one way bgc makes a symbol: every name denotes a real quantity."""
+    return sympy.Symbol(name, real=True)
+
+
+TIME_SYMBOL = symbol("t")
+
+
+class step(sympy.Function):
+    """Unit step: 1 for x >= 0, else 0 (``step(t - 2.5)`` switches on at 2.5 s)."""
+
+    nargs = 1
+
+    @classmethod
+    def eval(cls, x):
+        if x.is_extended_real and x.is_number:
+            return S.One if x >= 0 else S.Zero
+        return None
+
+    def fdiff(self, argindex=1):
+        return S.Zero
+
+
+class ramp(sympy.Function):
+    """Unit ramp: x for x >= 0, else 0."""
+
+    nargs = 1
+
+    @classmethod
+    def eval(cls, x):
+        if x.is_extended_real and x.is_number:
+            return x if x >= 0 else S.Zero
+        return None
+
+    def fdiff(self, argindex=1):
+        return step(self.args[0])
+
+
+class pulse(sympy.Function):
+    """Rectangular pulse ``pulse(t, t0, t1)``: 1 for t0 <= t < t1, else 0."""
+
+    nargs = 3
+
+    def fdiff(self, argindex=1):
+        return S.Zero
+
+
+class pwm(sympy.Function):
+    """Pulse-width modulation ``pwm(t, period, duty)``: 1 while (t mod period) < duty*period."""
+
+    nargs = 3
+
+    def fdiff(self, argindex=1):
+        return S.Zero
+
+
+class limit(sympy.Function):
+    """Saturation ``limit(x, lo, hi)``: x clipped to [lo, hi]."""
+
+    nargs = 3
+
+    @classmethod
+    def eval(cls, x, lo, hi):
+        if all(a.is_number and a.is_extended_real for a in (x, lo, hi)):
+            return sympy.Min(sympy.Max(x, lo), hi)
+        return None
+
+    def fdiff(self, argindex=1):
+        x, lo, hi = self.args
+        inside = sympy.And(x > lo, x < hi)
+        if argindex == 1:
+            return sympy.Piecewise((S.One, inside), (S.Zero, True))
+        if argindex == 2:
+            return sympy.Piecewise((S.One, x <= lo), (S.Zero, True))
+        return sympy.Piecewise((S.One, x >= hi), (S.Zero, True))
+
+
+def _piecewise(args: Sequence[sympy.Basic]) -> sympy.Basic:
+    """``piecewise(c1, v1, c2, v2, ..., default)``: the first value whose condition holds."""
+    pairs = [(args[i + 1], args[i]) for i in range(0, len(args) - 1, 2)]
+    return sympy.Piecewise(*pairs, (args[-1], True))
+
+
+def _diag(args: Sequence[sympy.Basic]) -> sympy.Basic:
+    return sympy.ImmutableMatrix(sympy.diag(*args))
+
+
+@dataclass(frozen=True)
+class Function:
+    """A function callable from the language: its arity and how to build the sympy node."""
+
+    min_args: int
+    max_args: int | None
+    build: Callable[[list[sympy.Basic]], sympy.Basic]
+    odd_arity: bool = False  # piecewise takes pairs plus a default
+    implicit_time: bool = False  # pwm(T, alpha) and pulse(t0, t1) read the time themselves
+    doc: str = ""
+
+
+def _one(f):
+    return lambda a: f(a[0])
+
+
+def _timed(cls: type[sympy.Function]) -> Callable[[list[sympy.Basic]], sympy.Basic]:
+    return lambda a: cls(TIME_SYMBOL, *a) if len(a) == 2 else cls(*a)
+
+
+FUNCTIONS: dict[str, Function] = {
+    "abs": Function(1, 1, _one(sympy.Abs), doc="absolute value"),
+    "sign": Function(1, 1, _one(sympy.sign), doc="-1, 0 or 1"),
+    "sqrt": Function(1, 1, _one(sympy.sqrt), doc="square root"),
+    "exp": Function(1, 1, _one(sympy.exp), doc="exponential"),
+    "log": Function(1, 1, _one(sympy.log), doc="natural logarithm"),
+    "sin": Function(1, 1, _one(sympy.sin), doc="sine"),
+    "cos": Function(1, 1, _one(sympy.cos), doc="cosine"),
+    "tan": Function(1, 1, _one(sympy.tan), doc="tangent"),
+    "asin": Function(1, 1, _one(sympy.asin), doc="arc sine"),
+    "acos": Function(1, 1, _one(sympy.acos), doc="arc cosine"),
+    "atan": Function(1, 1, _one(sympy.atan), doc="arc tangent"),
+    "atan2": Function(2, 2, lambda a: sympy.atan2(a[0], a[1]), doc="atan2(y, x)"),
+    "sinh": Function(1, 1, _one(sympy.sinh), doc="hyperbolic sine"),
+    "cosh": Function(1, 1, _one(sympy.cosh), doc="hyperbolic cosine"),
+    "tanh": Function(1, 1, _one(sympy.tanh), doc="hyperbolic tangent"),
+    "min": Function(2, None, lambda a: sympy.Min(*a), doc="smallest argument"),
+    "max": Function(2, None, lambda a: sympy.Max(*a), doc="largest argument"),
+    "limit": Function(3, 3, lambda a: limit(*a), doc="limit(x, lo, hi): saturation"),
+    "step": Function(1, 1, _one(step), doc="step(x): 1 for x >= 0"),
+    "ramp": Function(1, 1, _one(ramp), doc="ramp(x): max(x, 0)"),
+    "pulse": Function(2, 3, _timed(pulse), implicit_time=True,
+                      doc="pulse(t0, t1) or pulse(t, t0, t1): 1 for t0 <= t < t1"),
+    "pwm": Function(2, 3, _timed(pwm), implicit_time=True,
+                    doc="pwm(period, duty): 1 for the first duty*period of each period"),
+    "piecewise": Function(3, None, _piecewise, odd_arity=True,
+                          doc="piecewise(c1, v1, ..., default)"),
+    "diag": Function(1, None, _diag, doc="diagonal matrix"),
+}
+
+#: Names with a fixed meaning in every expression.
+CONSTANTS: dict[str, sympy.Basic] = {"pi": sympy.pi}

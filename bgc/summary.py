@@ -1,0 +1,33 @@
+"""A short, human-readable summary of a flat model, as ``bgc check`` prints it."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+from . import ir
+
+
+def _format_value(value: float | None) -> str:
+    return "?" if value is None else f"{value:.6g}"
+
+
+def summarise(model: ir.Model) -> str:
+    """Elements by kind, bonds, parameters, signals, declared states, modes, events, outputs."""
+    counts = Counter(e.kind for e in model.elements)
+    kinds = ", ".join(f"{counts[k]} {k.value}" for k in ir.ElementKind if counts[k])
+    lines = [f"model {model.name}" + (f' "{model.description}"' if model.description else "") + f"  ({model.path})",
+             f"  elements:   {len(model.elements)} ({kinds})",
+             f"  bonds:      {len(model.bonds)}"
+             + (f" ({sum(b.dimension > 1 for b in model.bonds)} multibonds)" if any(b.dimension > 1 for b in model.bonds) else ""),
+             f"  parameters: {len(model.parameters)}"]
+    for p in model.parameters:
+        unit = f" [{p.unit}]" if p.unit else ""
+        lines.append(f"    {p.name} = {_format_value(p.value)}{unit}" + (f"  {p.description}" if p.description else ""))
+    sections = [("inputs", [i.name for i in model.inputs]), ("signals", [s.name for s in model.signals]),
+                ("states declared", [s.name for s in model.states]), ("modes", [m.name for m in model.modes]),
+                ("events", [f"{e.trigger.value}(...) line {e.span.line}" for e in model.events]),
+                ("outputs", [o.name for o in model.outputs])]
+    for title, names in sections:
+        if names:
+            lines.append(f"  {title + ':':<11} {len(names)} ({', '.join(names)})")
+    return "\n".join(lines)
