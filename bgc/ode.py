@@ -1,0 +1,156 @@
+"""The equation system: what the equation stage produces and the code generators print.
+
+An ``OdeSystem`` is explicit and sorted: evaluating ``constants`` once per parameter set, then
+``steps`` in order, gives every quantity that ``derivatives`` and ``outputs`` need.  A step is an
+``Assignment`` (one target, one right-hand side), a ``LinearBlock`` (a small linear system solved
+numerically, e.g. the mass matrix of a derivative-causality mechanism) or a ``NewtonBlock`` (a
+nonlinear algebraic loop solved by Newton's method).  Every symbol is named by its flat model name
+(``R_f``, ``tank1.C1.q``, ``b3.e`` for the effort of bond b3, ``der(tank1.C1.q)`` for a time
+derivative), so generated code can be made readable; ``origin`` says which bond-graph relation each
+equation implements.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+
+import sympy
+
+from .ir import Trigger
+
+__all__ = [
+    "AssignKind", "Origin", "Assignment", "LinearBlock", "NewtonBlock", "Step", "State", "Parameter",
+    "Input", "Mode", "Action", "Event", "OdeSystem", "derivative_symbol",
+]
+
+
+def derivative_symbol(state_name: str) -> sympy.Symbol:
+    """The symbol of the time derivative of a state, ``der(name)``."""
+    return sympy.Symbol(f"der({state_name})", real=True)
+
+
+class AssignKind(Enum):
+    CONSTANT = "constant"  # parameter-derived, evaluated once per parameter set
+    INPUT = "input"  # an input of the top model, by default an expression of t
+    ALGEBRAIC = "algebraic"  # a bond variable, signal or other intermediate quantity
+    DERIVATIVE = "derivative"  # the time derivative of a state
+    OUTPUT = "output"  # a quantity the user asked to see
+
+
+@dataclass(frozen=True)
+class Origin:
+    """Where an equation comes from, worded for a comment in generated code."""
+
+    text: str  # e.g. "1-junction j1: e4 = e1 - e2 - e3", "R field: f2 = e2 / R_f"
+    element: str | None = None
+    bond: str | None = None
+
+
+@dataclass(frozen=True)
+class Assignment:
+    target: sympy.Symbol
+    rhs: sympy.Expr
+    origin: Origin
+    kind: AssignKind
+
+
+@dataclass(frozen=True)
+class LinearBlock:
+    """Solve ``matrix @ targets = rhs`` numerically (matrix and rhs use earlier quantities)."""
+
+    targets: tuple[sympy.Symbol, ...]
+    matrix: tuple[tuple[sympy.Expr, ...], ...]
+    rhs: tuple[sympy.Expr, ...]
+    origin: Origin
+
+
+@dataclass(frozen=True)
+class NewtonBlock:
+    """Find ``targets`` with ``residuals == 0`` by Newton's method from ``guess``."""
+
+    targets: tuple[sympy.Symbol, ...]
+    residuals: tuple[sympy.Expr, ...]
+    jacobian: tuple[tuple[sympy.Expr, ...], ...]  # d residual_i / d target_j
+    guess: tuple[sympy.Expr, ...]
+    origin: Origin
+
+
+Step = Assignment | LinearBlock | NewtonBlock
+
+
+@dataclass(frozen=True)
+class State:
+    name: str
+    symbol: sympy.Symbol
+    unit: str | None
+    description: str  # e.g. "q of C element 'tank1'", "declared: der(phi)"
+    initial: sympy.Expr  # in parameter symbols
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """A tunable parameter with its default; derived parameters are ``constants`` instead."""
+
+    name: str
+    symbol: sympy.Symbol
+    value: float
+    unit: str | None
+    description: str
+
+
+@dataclass(frozen=True)
+class Input:
+    name: str
+    symbol: sympy.Symbol
+    default: sympy.Expr  # of t and parameters
+    unit: str | None
+    description: str
+
+
+@dataclass(frozen=True)
+class Mode:
+    name: str
+    symbol: sympy.Symbol
+    initial: float
+    description: str
+
+
+@dataclass(frozen=True)
+class Action:
+    """At an event: set a mode, or re-initialise a state (``reinit``) to ``value``."""
+
+    target: sympy.Symbol
+    value: sympy.Expr
+    reinit: bool
+
+
+@dataclass(frozen=True)
+class Event:
+    """A zero crossing of ``function`` (or, for ``Trigger.AT``, the time ``function`` = t_event)."""
+
+    trigger: Trigger
+    function: sympy.Expr
+    guard: sympy.Expr | None
+    actions: tuple[Action, ...]
+    origin: Origin
+
+
+@dataclass(frozen=True)
+class OdeSystem:
+    name: str
+    description: str
+    source_path: str
+    source_sha256: str
+    states: tuple[State, ...]
+    parameters: tuple[Parameter, ...]
+    inputs: tuple[Input, ...]
+    modes: tuple[Mode, ...]
+    constants: tuple[Assignment, ...]
+    steps: tuple[Step, ...]
+    derivatives: tuple[Assignment, ...]  # one per state, in the order of ``states``
+    outputs: tuple[Assignment, ...]
+    jacobian: tuple[tuple[int, int, sympy.Expr], ...] | None  # d der_i / d x_j, sparse, row-major
+    events: tuple[Event, ...]
+    time_events: tuple[sympy.Expr, ...]  # instants of known discontinuities (step(t - c) -> c)
+    decisions: tuple[str, ...]
