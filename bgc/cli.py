@@ -25,6 +25,17 @@ def _parser() -> argparse.ArgumentParser:
                     "parameters, signals, declared states, modes, events and outputs. Errors are "
                     "printed as file:line:col: error: ... and the exit code is 2.")
     _model_arguments(check)
+    causality = commands.add_parser(
+        "causality", help="print the causal stroke of every bond and the causality of storage elements",
+        description="Assign causality (SCAP) and print every bond with the end that carries its causal "
+                    "stroke, the causality (integral or derivative) of every storage element, and the "
+                    "decisions taken, to compare with a hand-drawn causal bond graph.")
+    _model_arguments(causality)
+    equations = commands.add_parser(
+        "equations", help="print the sorted equations of a model",
+        description="Derive the equation system and print it in evaluation order: states, derived "
+                    "constants, sorted bond-variable assignments, derivatives, outputs and decisions.")
+    _model_arguments(equations)
     return parser
 
 
@@ -41,9 +52,25 @@ def _check(args: argparse.Namespace) -> int:
     return 0
 
 
+def _causality(args: argparse.Namespace) -> int:
+    from .causality import format_causality
+    from .pipeline import causal_model
+
+    print(format_causality(causal_model(args.model, args.model_name)))
+    return 0
+
+
+def _equations(args: argparse.Namespace) -> int:
+    from .equations import format_equations
+    from .pipeline import compile_file
+
+    print(format_equations(compile_file(args.model, args.model_name)))
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    handlers = {"check": _check}
+    handlers = {"check": _check, "causality": _causality, "equations": _equations}
     try:
         return handlers[args.command](args)
     except BgcError as error:

@@ -1,0 +1,360 @@
+"""Causality assignment: the Sequential Causality Assignment Procedure (Karnopp & Rosenberg).
+
+Every bond gets a causal stroke at one end; the element at the stroke end receives the effort,
+the element at the other end receives the flow.  The procedure:
+
+1. fixed causality: sources, detectors, source-sensors and strokes the user fixed, each propagated
+   through the junction structure (0- and 1-junctions, TF, GY) as far as it forces;
+2. preferred integral causality for each C and I element in turn, propagated; a storage element
+   whose bond was already forced the other way takes derivative causality;
+3. R elements with a preferred form (a law given as ``f = ...`` or ``e = ...``), propagated;
+4. any bond still free is chosen (R elements first), revealing a zero-order causal path
+   (an algebraic loop), and propagated; repeated until every bond has a stroke.
+
+Junction rules are enforced, not assumed: at a 0-junction exactly one bond brings the effort in,
+at a 1-junction exactly one bond brings the flow in.  Conflicts are reported with the junction,
+the elements whose causality met there, and their source lines.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Mapping
+from dataclasses import dataclass
+from enum import Enum
+from types import MappingProxyType
+
+from . import ir
+from .diagnostics import BgcError, Diagnostic, Note
+from .elaborate import describe
+from .ir import ElementKind as K
+from .ir import Stroke
+
+__all__ = ["Causality", "CausalModel", "assign_causality", "receives_effort", "format_causality"]
+
+
+class Causality(Enum):
+    INTEGRAL = "integral"
+    DERIVATIVE = "derivative"
+
+
+@dataclass(frozen=True)
+class CausalModel:
+    """The model with a causal stroke on every bond and the causality of every storage element."""
+
+    model: ir.Model
+    strokes: Mapping[str, Stroke]
+    storage: Mapping[str, Causality]
+    decisions: tuple[str, ...]
+    causes: Mapping[str, str]  # bond -> the element (or bond) whose causality forced its stroke
+
+    def receives_effort(self, bond: ir.Bond, node: str) -> bool:
+        return receives_effort(bond, node, self.strokes[bond.name])
+
+
+def receives_effort(bond: ir.Bond, node: str, stroke: Stroke) -> bool:
+    """True when the causal stroke of ``bond`` is at ``node``'s end: ``node`` gets the effort."""
+    return (stroke is Stroke.HEAD and bond.head == node) or (stroke is Stroke.TAIL and bond.tail == node)
+
+
+def _stroke_at(bond: ir.Bond, node: str, at_node: bool) -> Stroke:
+    """The stroke that puts the causal stroke at ``node`` (``at_node``) or at the other end."""
+    node_end = Stroke.HEAD if bond.head == node else Stroke.TAIL
+    other_end = Stroke.TAIL if node_end is Stroke.HEAD else Stroke.HEAD
+    return node_end if at_node else other_end
+
+
+class _Conflict(Exception):
+    def __init__(self, diagnostic: Diagnostic):
+        super().__init__(diagnostic.message)
+        self.diagnostic = diagnostic
+
+
+class _Assigner:
+    """Holds the strokes assigned so far, propagates them, and records why each was set."""
+
+    def __init__(self, model: ir.Model):
+        self.model = model
+        self.elements = {e.name: e for e in model.elements}
+        self.bonds = {b.name: b for b in model.bonds}
+        self.bonds_at: dict[str, list[ir.Bond]] = {e.name: [] for e in model.elements}
+        for b in model.bonds:
+            self.bonds_at[b.tail].append(b)
+            self.bonds_at[b.head].append(b)
+        self.strokes: dict[str, Stroke] = {}
+        self.causes: dict[str, str] = {}
+        self.decisions: list[str] = []
+
+    # -- primitive operations --
+    def gets_effort(self, bond: ir.Bond, node: str) -> bool | None:
+        stroke = self.strokes.get(bond.name)
+        return None if stroke is None else receives_effort(bond, node, stroke)
+
+    def set(self, bond: ir.Bond, node: str, node_gets_effort: bool, cause: str) -> None:
+        """Set ``bond``'s stroke so that ``node`` receives effort (or flow), then propagate."""
+        stroke = _stroke_at(bond, node, node_gets_effort)
+        existing = self.strokes.get(bond.name)
+        if existing is not None:
+            if existing is not stroke:
+                raise _Conflict(self._bond_conflict(bond, node, cause))
+            return
+        self.strokes[bond.name] = stroke
+        self.causes[bond.name] = cause
+        self._propagate(bond, cause)
+
+    def _propagate(self, start: ir.Bond, cause: str) -> None:
+        queue = deque([start.tail, start.head])
+        while queue:
+            node = queue.popleft()
+            element = self.elements[node]
+            for bond, gets_effort in self._forced(element):
+                if bond.name not in self.strokes:
+                    self.strokes[bond.name] = _stroke_at(bond, node, gets_effort)
+                    self.causes[bond.name] = cause
+                    queue.extend((bond.tail, bond.head))
+
+    # -- junction structure rules --
+    def _forced(self, element: ir.Element) -> list[tuple[ir.Bond, bool]]:
+        """Bonds whose stroke the rule of ``element`` now forces, with 'element gets effort'."""
+        bonds = self.bonds_at[element.name]
+        known = [(b, self.gets_effort(b, element.name)) for b in bonds]
+        free = [b for b, g in known if g is None]
+        if not free:
+            self._check_rule(element, known)
+            return []
+        if element.kind is K.ZERO:
+            return self._junction_forced(element, known, free, strong_gets_effort=True)
+        if element.kind is K.ONE:
+            return self._junction_forced(element, known, free, strong_gets_effort=False)
+        if element.kind in (K.TF, K.MTF) and len(bonds) == 2 and len(free) == 1:
+            other = next(g for b, g in known if g is not None)
+            return [(free[0], not other)]
+        if element.kind in (K.GY, K.MGY) and len(bonds) == 2 and len(free) == 1:
+            other = next(g for b, g in known if g is not None)
+            return [(free[0], other)]
+        return []
+
+    def _junction_forced(self, element, known, free, strong_gets_effort: bool):
+        """0-junction: one bond brings effort in; 1-junction: one bond brings flow in.
+
+        ``strong_gets_effort`` is what the junction receives on its single strong bond
+        (effort at a 0-junction, flow -- i.e. not effort -- at a 1-junction)."""
+        strong = [b for b, g in known if g is strong_gets_effort]
+        if len(strong) > 1:
+            raise _Conflict(self._junction_conflict(element, strong))
+        if len(strong) == 1:
+            return [(b, not strong_gets_effort) for b in free]
+        if len(free) == 1:
+            return [(free[0], strong_gets_effort)]
+        return []
+
+    def _check_rule(self, element: ir.Element, known) -> None:
+        if element.kind in (K.ZERO, K.ONE):
+            strong_gets_effort = element.kind is K.ZERO
+            strong = [b for b, g in known if g is strong_gets_effort]
+            if len(strong) != 1:
+                raise _Conflict(self._junction_conflict(element, strong or [b for b, _ in known]))
+        elif element.kind.is_two_port and len(known) == 2:
+            a, b = known[0][1], known[1][1]
+            ok = (a != b) if element.kind in (K.TF, K.MTF) else (a == b)
+            if not ok:
+                raise _Conflict(self._two_port_conflict(element, [b for b, _ in known]))
+
+    # -- messages --
+    def _origin_notes(self, bonds: list[ir.Bond]) -> list[Note]:
+        notes = []
+        for bond in bonds:
+            cause = self.causes.get(bond.name, "")
+            element = self.elements.get(cause)
+            where = element.span if element is not None else bond.span
+            who = describe(element.kind, element.name) if element is not None else f"the stroke fixed on '{cause}'"
+            notes.append(Note(f"{who} determines bond '{bond.name}'", where))
+        return notes
+
+    def _junction_conflict(self, element: ir.Element, bonds: list[ir.Bond]) -> Diagnostic:
+        imposed = "effort" if element.kind is K.ZERO else "flow"
+        causes = sorted({self.causes.get(b.name, b.name) for b in bonds})
+        who = " and ".join(f"'{c}'" for c in causes)
+        message = (f"causal conflict at {describe(element.kind, element.name)}: {who} "
+                   f"{'both ' if len(causes) == 2 else ''}impose {imposed}")
+        if len(bonds) == 0 or len(causes) == 1 and len(bonds) > 1:
+            message = f"causal conflict at {describe(element.kind, element.name)}: {len(bonds)} bonds impose {imposed}"
+        return Diagnostic(message, element.span, tuple(self._origin_notes(bonds)))
+
+    def _two_port_conflict(self, element: ir.Element, bonds: list[ir.Bond]) -> Diagnostic:
+        rule = ("one port must receive effort and the other flow" if element.kind in (K.TF, K.MTF)
+                else "both ports must receive effort, or both flow")
+        return Diagnostic(f"causal conflict at {describe(element.kind, element.name)}: {rule}",
+                          element.span, tuple(self._origin_notes(bonds)))
+
+    def _bond_conflict(self, bond: ir.Bond, node: str, cause: str) -> Diagnostic:
+        element = self.elements.get(cause) or self.elements[node]
+        earlier = self.causes.get(bond.name, "")
+        other_end = bond.head if bond.tail == node else bond.tail
+        junction = self.elements[other_end]
+        imposed = "effort" if self.gets_effort(bond, other_end) is False else "flow"
+        earlier_element = self.elements.get(earlier)
+        via = f" through {describe(junction.kind, junction.name)}" if junction.kind.is_junction or junction.kind.is_two_port else ""
+        message = (f"causal conflict{via}: {describe(element.kind, element.name)} and "
+                   f"'{earlier}' both impose {imposed} on bond '{bond.name}'")
+        notes = [Note(f"{describe(earlier_element.kind, earlier)} is declared here", earlier_element.span)] \
+            if earlier_element is not None else [Note(f"bond '{bond.name}'", bond.span)]
+        return Diagnostic(message, element.span, tuple(notes))
+
+
+# ---- the procedure --------------------------------------------------------------------------
+
+#: one-ports of fixed causality: does the element receive effort on its bond?
+_FIXED = {K.SE: False, K.MSE: False, K.SF: True, K.MSF: True, K.DE: True, K.DF: False}
+
+
+def _ss_receives_effort(element: ir.Element) -> bool | None:
+    """A source-sensor with ``f = ...`` is an effort sink (imposes effort): it receives flow."""
+    if element.relation("f") is not None:
+        return False
+    if element.relation("e") is not None:
+        return True
+    return None
+
+
+def _integral_receives_effort(kind: K) -> bool:
+    """Integral causality: a C receives flow (computes effort), an I receives effort."""
+    return kind is K.I
+
+
+def _r_preference(element: ir.Element) -> bool | None:
+    """An R given as ``f = phi(e)`` prefers to receive effort; ``e = phi(f)`` to receive flow."""
+    if element.ports > 1:
+        families = {r.variable.rstrip("0123456789") for r in element.relations}
+        return True if families == {"f"} else False if families == {"e"} else None
+    if element.relation("f") is not None:
+        return True
+    if element.relation("e") is not None:
+        return False
+    return None
+
+
+def assign_causality(model: ir.Model) -> CausalModel:
+    """Run SCAP on ``model``; raise ``BgcError`` on a causal conflict of fixed causalities."""
+    assigner = _Assigner(model)
+    try:
+        _fixed(assigner)
+        storage = _storage(assigner)
+        _resistors(assigner)
+        _remaining(assigner)
+    except _Conflict as conflict:
+        raise BgcError([conflict.diagnostic]) from None
+    _final_check(assigner)
+    ordered = {b.name: assigner.strokes[b.name] for b in model.bonds}
+    return CausalModel(model, MappingProxyType(ordered), MappingProxyType(dict(sorted(storage.items()))),
+                       tuple(assigner.decisions), MappingProxyType(dict(sorted(assigner.causes.items()))))
+
+
+def _fixed(a: _Assigner) -> None:
+    for bond in a.model.bonds:
+        if bond.fixed_stroke is not None:
+            node = bond.head if bond.fixed_stroke is Stroke.HEAD else bond.tail
+            a.set(bond, node, True, bond.name)
+    for element in a.model.elements:
+        gets_effort = _FIXED.get(element.kind)
+        if element.kind is K.SS:
+            gets_effort = _ss_receives_effort(element)
+        if gets_effort is None:
+            continue
+        for bond in a.bonds_at[element.name]:
+            a.set(bond, element.name, gets_effort, element.name)
+
+
+def _storage(a: _Assigner) -> dict[str, Causality]:
+    result: dict[str, Causality] = {}
+    for element in a.model.elements:
+        if not element.kind.is_storage:
+            continue
+        wanted = _integral_receives_effort(element.kind)
+        bonds = a.bonds_at[element.name]
+        forced = [b for b in bonds if a.gets_effort(b, element.name) is not None]
+        if any(a.gets_effort(b, element.name) is not wanted for b in forced):
+            result[element.name] = Causality.DERIVATIVE
+            causes = sorted({a.causes[b.name] for b in forced})
+            fixed = [c for c in causes if c in a.bonds]
+            reason = (f"the causal stroke fixed on bond '{fixed[0]}'" if fixed and fixed[0] == bonds[0].name
+                      else "the causality of " + ", ".join(f"'{c}'" for c in causes))
+            a.decisions.append(f"{describe(element.kind, element.name)} has derivative causality: "
+                               f"{reason} determines its {'flow' if wanted else 'effort'}")
+            for bond in bonds:
+                if a.gets_effort(bond, element.name) is None:
+                    a.set(bond, element.name, not wanted, element.name)
+            continue
+        result[element.name] = Causality.INTEGRAL
+        for bond in bonds:
+            a.set(bond, element.name, wanted, element.name)
+    return result
+
+
+def _resistors(a: _Assigner) -> None:
+    for element in a.model.elements:
+        if element.kind is not K.R:
+            continue
+        preference = _r_preference(element)
+        for bond in a.bonds_at[element.name]:
+            current = a.gets_effort(bond, element.name)
+            if preference is not None and current is None:
+                a.set(bond, element.name, preference, element.name)
+            elif preference is not None and current is not preference:
+                form = "f = phi(e)" if preference else "e = phi(f)"
+                a.decisions.append(f"{describe(element.kind, element.name)} is given as {form} but the "
+                                   f"junction structure makes it receive {'flow' if preference else 'effort'}: "
+                                   f"its law is inverted")
+
+
+def _remaining(a: _Assigner) -> None:
+    """Bonds still free after storage and R preferences: choose, preferring R elements."""
+    while len(a.strokes) < len(a.model.bonds):
+        free = [b for b in a.model.bonds if b.name not in a.strokes]
+        r_bond = next((b for b in free if a.elements[b.head].kind is K.R or a.elements[b.tail].kind is K.R), None)
+        bond = r_bond or free[0]
+        node = bond.head if a.elements[bond.head].kind is K.R else bond.tail if r_bond else bond.head
+        element = a.elements[node]
+        a.decisions.append(
+            f"bond '{bond.name}' had no causality forced after the storage elements: a zero-order causal "
+            f"path (algebraic loop) runs through it; {describe(element.kind, element.name)} chosen to receive flow")
+        a.set(bond, node, False, node)
+
+
+def _final_check(a: _Assigner) -> None:
+    errors = []
+    for element in a.model.elements:
+        known = [(b, a.gets_effort(b, element.name)) for b in a.bonds_at[element.name]]
+        try:
+            a._check_rule(element, known)
+        except _Conflict as conflict:
+            errors.append(conflict.diagnostic)
+    if errors:
+        raise BgcError(errors)
+
+
+# ---- report ---------------------------------------------------------------------------------
+
+
+def format_causality(causal: CausalModel) -> str:
+    """Every bond with its causal stroke side, and the causality of every storage element."""
+    model = causal.model
+    width = max((len(b.name) for b in model.bonds), default=4)
+    lines = [f"causality of model {model.name}", "bonds (stroke at the end that receives effort):"]
+    for bond in model.bonds:
+        stroke = causal.strokes[bond.name]
+        arrow = "->|" if stroke is Stroke.HEAD else "|->"
+        tail = bond.tail + (f".{bond.tail_port}" if bond.tail_port else "")
+        head = bond.head + (f".{bond.head_port}" if bond.head_port else "")
+        effort_to = bond.head if stroke is Stroke.HEAD else bond.tail
+        lines.append(f"  {bond.name:<{width}}  {tail} {arrow} {head}    effort into {effort_to}")
+    lines.append("storage elements:")
+    for name, causality in causal.storage.items():
+        element = model.element(name)
+        lines.append(f"  {element.kind.value} {name}: {causality.value} causality")
+    if causal.decisions:
+        lines.append("decisions:")
+        lines += [f"  - {d}" for d in causal.decisions]
+    return "\n".join(lines)
+
+

@@ -1,0 +1,34 @@
+"""The compiler's stages run in order; one function per stage boundary a user may want."""
+
+from __future__ import annotations
+
+from . import ode
+from .causality import CausalModel, assign_causality
+from .diagnostics import BgcError
+from .elaborate import BgcSourceError, load
+
+__all__ = ["causal_model", "compile_file"]
+
+
+def _with_sources(error: BgcError, sources) -> BgcSourceError:
+    return BgcSourceError(error.diagnostics, dict(sources))
+
+
+def causal_model(path: str, model: str | None = None) -> CausalModel:
+    """Parse, elaborate and assign causality."""
+    flat = load(path, model)
+    try:
+        return assign_causality(flat)
+    except BgcError as error:
+        raise _with_sources(error, flat.sources) from None
+
+
+def compile_file(path: str, model: str | None = None) -> ode.OdeSystem:
+    """Parse, elaborate, assign causality and derive the sorted equation system."""
+    from .equations import derive
+
+    causal = causal_model(path, model)
+    try:
+        return derive(causal)
+    except BgcError as error:
+        raise _with_sources(error, causal.model.sources) from None
