@@ -27,7 +27,7 @@ from . import ir, ode
 from .causality import CausalModel, Causality
 from .diagnostics import BgcError, Diagnostic, Note
 from .elaborate import describe
-from .expr import TIME_SYMBOL, pulse, ramp, step, symbol
+from .expr import TIME_SYMBOL, limit, pulse, pwm, ramp, step, symbol
 from .ir import ElementKind as K
 from .sorting import strongly_connected_components
 
@@ -188,8 +188,12 @@ class _Writer:
         bond = self.port(element, 1)
         imposes_effort = element.relation("f") is not None
         law = self.law(element, "f" if imposes_effort else "e")
-        unknown = effort(bond)[0] if imposes_effort else flow(bond)[0]
+        variable = effort(bond)[0] if imposes_effort else flow(bond)[0]
         measured = flow(bond)[0] if imposes_effort else effort(bond)[0]
+        unknown = symbol(f"{element.name}.{'e' if imposes_effort else 'f'}")
+        what = describe(element.kind, element.name)
+        self.b.add(variable, unknown, f"{what}: {variable} = {unknown}, the {'effort' if imposes_effort else 'flow'} "
+                   f"that keeps {measured} = {_short(law)}", element.name, bond.name)
         self.b.constraints.append(_Constraint(element, measured - law, unknown))
 
     # -- storage --
@@ -224,7 +228,7 @@ class _Writer:
             self.b.add(energy, value, f"{what} (derivative causality): {energy} = {_short(value)}",
                        element.name, bond.name)
         for energy, inp in zip(energies, in_vars, strict=True):
-            placeholder = symbol(f"der({energy})")
+            placeholder = symbol(f"rate({energy})")
             self.b.dependent[placeholder] = energy
             self.b.add(inp, sign * placeholder,
                        f"{what} (derivative causality): {inp} = {'-' if sign < 0 else ''}d{energy}/dt",
@@ -548,7 +552,8 @@ class _Reducer:
                 raise BgcError([Diagnostic(
                     "a nonlinear algebraic loop together with derivative causality or a constraint "
                     "is not supported", None)])
-            self.full[step.target] = step.rhs.xreplace(self.full)
+            if step.kind is not ode.AssignKind.INPUT:  # inputs stay symbols: analyses drive them
+                self.full[step.target] = step.rhs.xreplace(self.full)
         self.state_derivatives = {s: eq.rhs.xreplace(self.full) for s, eq in build.derivatives.items()}
 
     def time_derivative(self, expr: sympy.Expr, velocity: dict[sympy.Symbol, sympy.Symbol]) -> sympy.Expr:
@@ -565,13 +570,61 @@ class _Reducer:
         lambdas = [c.unknown for c in b.constraints]
         dependent = {p: self.full[q] for p, q in b.dependent.items()}
         promoted = sorted({lam for lam in lambdas for q in dependent.values() if q.has(lam)}, key=str)
-        velocity = {lam: symbol(f"der({lam})") for lam in promoted}
+        velocity = {lam: symbol(f"rate({lam})") for lam in promoted}
         new_states = [self._velocity_state(lam) for lam in promoted]
         unknowns = list(b.dependent) + [velocity[lam] for lam in promoted] + [u for u in lambdas if u not in velocity]
         equations = [sympy.Eq(p, self.time_derivative(q, velocity)) for p, q in dependent.items()]
+        switched: list[tuple[sympy.Symbol, dict]] = []
         for constraint in b.constraints:
-            equations.append(sympy.Eq(self._reduced(constraint, unknowns, velocity), 0))
-        return self._solve(equations, unknowns, promoted, velocity), new_states
+            residual, active = self._active_mode(constraint)
+            equations.append(sympy.Eq(self._reduced(constraint, residual, unknowns, velocity), 0))
+            if active:
+                switched.append((constraint.unknown, active))
+        if not switched:
+            return self._solve(equations, unknowns, promoted, velocity), new_states
+        return self._solve_switched(equations, unknowns, promoted, velocity, switched), new_states
+
+    def _active_mode(self, constraint: _Constraint) -> tuple[sympy.Expr, dict]:
+        """Split a mode factor off a constraint: ``(1 - b) * (w1 - w2) = 0`` holds in the mode
+        b = 0 only, so its force is derived in that mode (a switch modulus takes the values 0, 1)."""
+        residual = constraint.residual.xreplace(self.full)
+        modes = {symbol(m.name) for m in self.model.modes}
+        if not residual.free_symbols & modes:
+            return residual, {}
+        factors = sympy.factor(residual).as_ordered_factors()
+        switch = [f for f in factors if f.free_symbols and f.free_symbols <= modes]
+        if not switch:
+            return residual, {}
+        active: dict[sympy.Symbol, sympy.Expr] = {}
+        for factor in switch:
+            mode = sorted(factor.free_symbols, key=str)[0]
+            holds = [v for v in (sympy.Integer(0), sympy.Integer(1)) if factor.xreplace({mode: v}) != 0]
+            if len(holds) == 1:
+                active[mode] = holds[0]
+        what = describe(constraint.element.kind, constraint.element.name)
+        where = ", ".join(f"{m} = {v}" for m, v in sorted(active.items(), key=lambda kv: str(kv[0])))
+        self.build.decisions.append(f"the constraint of {what} is switched by a mode: its force "
+                                    f"{constraint.unknown} is derived in the mode where it holds ({where})")
+        return sympy.Mul(*[f for f in factors if f not in switch]), active
+
+    def _solve_switched(self, equations, unknowns, promoted, velocity, switched) -> list[_Eq]:
+        """Forces of mode-switched constraints from their active mode, then the rest with them known."""
+        forces = [u for u, _ in switched]
+        result: list[_Eq] = []
+        for force, active in switched:
+            active_equations = [sympy.Eq(e.lhs.xreplace(active), e.rhs.xreplace(active)) for e in equations]
+            matrix, rhs = sympy.linear_eq_to_matrix([e.lhs - e.rhs for e in active_equations], unknowns)
+            solution = _solve_linear(matrix, rhs)
+            value = solution[unknowns.index(force)]
+            result.append(_Eq(force, value, ode.Origin(f"constraint force {force}, derived in its active mode")))
+        rows = [e for e, u in zip(equations, unknowns, strict=False)]
+        remaining = [u for u in unknowns if u not in forces]
+        rest_equations = rows[: len(remaining)] if remaining else []
+        if remaining:
+            result += self._solve(rest_equations, remaining, promoted, velocity)
+        else:
+            self._solve([], [], promoted, velocity)
+        return result
 
     def _velocity_state(self, lam: sympy.Symbol) -> ode.State:
         sink = next(c.element for c in self.build.constraints if c.unknown == lam)
@@ -581,9 +634,8 @@ class _Reducer:
         return ode.State(str(lam), lam, None, f"generalised velocity imposed by {describe(sink.kind, sink.name)}",
                          sympy.Integer(0))
 
-    def _reduced(self, constraint: _Constraint, unknowns, velocity) -> sympy.Expr:
+    def _reduced(self, constraint: _Constraint, g: sympy.Expr, unknowns, velocity) -> sympy.Expr:
         """Differentiate the constraint until one of the unknowns appears (index reduction)."""
-        g = constraint.residual.xreplace(self.full)
         what = describe(constraint.element.kind, constraint.element.name)
         for order in range(_MAX_INDEX):
             if g.has(*unknowns):
@@ -597,6 +649,9 @@ class _Reducer:
                                    f"it stays free after {_MAX_INDEX} differentiations", constraint.element.span)])
 
     def _solve(self, equations, unknowns, promoted, velocity) -> list[_Eq]:
+        if not unknowns:
+            self._promote(promoted, velocity)
+            return []
         matrix, rhs = sympy.linear_eq_to_matrix([e.lhs - e.rhs for e in equations], unknowns)
         if any(m.has(*unknowns) for m in matrix):
             raise BgcError([Diagnostic("the derivative-causality equations are not linear in the unknown "
@@ -614,10 +669,13 @@ class _Reducer:
             eqs = [_Eq(u, sympy.Integer(0), origin) for u in unknowns]
             self.linear_block = ode.LinearBlock(tuple(unknowns), tuple(tuple(r) for r in matrix.tolist()),
                                                 tuple(rhs), origin)
+        self._promote(promoted, velocity)
+        return eqs
+
+    def _promote(self, promoted, velocity) -> None:
         for lam in promoted:
             self.build.derivatives[lam] = _Eq(ode.derivative_symbol(str(lam)), velocity[lam], ode.Origin(
                 f"generalised velocity {lam}"), ode.AssignKind.DERIVATIVE)
-        return eqs
 
 
 def _solve_linear(matrix: sympy.Matrix, rhs: sympy.Matrix) -> list[sympy.Expr]:
@@ -625,7 +683,15 @@ def _solve_linear(matrix: sympy.Matrix, rhs: sympy.Matrix) -> list[sympy.Expr]:
     return [_tidy(v) for v in solution]
 
 
+_NONSMOOTH = (sympy.sign, sympy.Abs, sympy.Piecewise, sympy.Min, sympy.Max, sympy.Heaviside,
+              step, ramp, pulse, pwm, limit)
+
+
 def _tidy(value: sympy.Expr) -> sympy.Expr:
+    """Simplify a solved unknown when that is safe and cheap; sympy would turn sign and abs
+    into case distinctions, so expressions with non-smooth functions are only cancelled."""
+    if value.has(*_NONSMOOTH):
+        return value
     value = sympy.cancel(sympy.together(value))
     if sympy.count_ops(value) < 300:
         value = sympy.simplify(value)
@@ -726,7 +792,8 @@ def _full_substitution(steps: list[ode.Step]) -> dict[sympy.Symbol, sympy.Expr] 
     for step in steps:
         if not isinstance(step, ode.Assignment):
             return None
-        full[step.target] = step.rhs.xreplace(full)
+        if step.kind is not ode.AssignKind.INPUT:
+            full[step.target] = step.rhs.xreplace(full)
     return full
 
 
