@@ -96,7 +96,7 @@ class _Assigner:
         existing = self.strokes.get(bond.name)
         if existing is not None:
             if existing is not stroke:
-                raise _Conflict(self._bond_conflict(bond, node, cause))
+                raise _Conflict(self._bond_conflict(bond, node, cause, node_gets_effort))
             return
         self.strokes[bond.name] = stroke
         self.causes[bond.name] = cause
@@ -187,18 +187,19 @@ class _Assigner:
         return Diagnostic(f"causal conflict at {describe(element.kind, element.name)}: {rule}",
                           element.span, tuple(self._origin_notes(bonds)))
 
-    def _bond_conflict(self, bond: ir.Bond, node: str, cause: str) -> Diagnostic:
+    def _bond_conflict(self, bond: ir.Bond, node: str, cause: str, node_gets_effort: bool) -> Diagnostic:
+        """A fixed causality meets a bond already forced the other way by ``earlier``."""
         element = self.elements.get(cause) or self.elements[node]
-        earlier = self.causes.get(bond.name, "")
-        other_end = bond.head if bond.tail == node else bond.tail
-        junction = self.elements[other_end]
-        imposed = "effort" if self.gets_effort(bond, other_end) is False else "flow"
-        earlier_element = self.elements.get(earlier)
-        via = f" through {describe(junction.kind, junction.name)}" if junction.kind.is_junction or junction.kind.is_two_port else ""
-        message = (f"causal conflict{via}: {describe(element.kind, element.name)} and "
-                   f"'{earlier}' both impose {imposed} on bond '{bond.name}'")
-        notes = [Note(f"{describe(earlier_element.kind, earlier)} is declared here", earlier_element.span)] \
-            if earlier_element is not None else [Note(f"bond '{bond.name}'", bond.span)]
+        earlier = self.elements.get(self.causes.get(bond.name, ""))
+        other = self.elements[bond.head if bond.tail == node else bond.tail]
+        imposed = "flow" if node_gets_effort else "effort"
+        place = (f"at {describe(other.kind, other.name)}" if other.kind.is_junction or other.kind.is_two_port
+                 else f"on bond '{bond.name}'")
+        first = describe(earlier.kind, earlier.name) if earlier else f"the stroke fixed on '{self.causes[bond.name]}'"
+        message = (f"causal conflict {place}: {first} and {describe(element.kind, element.name)} "
+                   f"both impose {imposed}")
+        notes = [Note(f"{first} is declared here", earlier.span)] if earlier else []
+        notes.append(Note(f"they meet on bond '{bond.name}'", bond.span))
         return Diagnostic(message, element.span, tuple(notes))
 
 

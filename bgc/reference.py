@@ -1,0 +1,58 @@
+"""A slow, obviously-correct evaluator of an ``OdeSystem`` by sympy substitution.
+
+It is the reference the tests hold derived equations and generated code against: no printing,
+no code generation, just the sorted steps evaluated in order with exact sympy arithmetic
+(floating point at the end).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import sympy
+
+from . import ode
+from .expr import TIME_SYMBOL
+
+__all__ = ["environment", "evaluate"]
+
+
+def environment(system: ode.OdeSystem, t: float, x: Sequence[float],
+                parameters: Mapping[str, float] | None = None,
+                modes: Mapping[str, float] | None = None) -> dict[sympy.Symbol, sympy.Expr]:
+    """Every quantity of ``system`` at (t, x), for the given parameter and mode values."""
+    env: dict[sympy.Symbol, sympy.Expr] = {TIME_SYMBOL: sympy.Float(t, 30)}
+    values = {p.name: p.value for p in system.parameters} | dict(parameters or {})
+    env.update({p.symbol: sympy.Float(values[p.name], 30) for p in system.parameters})
+    mode_values = {m.name: m.initial for m in system.modes} | dict(modes or {})
+    env.update({m.symbol: sympy.Float(mode_values[m.name], 30) for m in system.modes})
+    for c in system.constants:
+        env[c.target] = c.rhs.xreplace(env).evalf(30)
+    env.update({s.symbol: sympy.Float(v, 30) for s, v in zip(system.states, x, strict=True)})
+    for step in system.steps:
+        _step(step, env)
+    return env
+
+
+def _step(step: ode.Step, env: dict) -> None:
+    if isinstance(step, ode.Assignment):
+        env[step.target] = sympy.sympify(step.rhs).xreplace(env).evalf(30)
+    elif isinstance(step, ode.LinearBlock):
+        matrix = sympy.Matrix(step.matrix).xreplace(env).evalf(30)
+        rhs = sympy.Matrix(step.rhs).xreplace(env).evalf(30)
+        env.update(dict(zip(step.targets, matrix.LUsolve(rhs), strict=True)))
+    else:
+        residuals = sympy.Matrix(step.residuals).xreplace(env)
+        guess = [float(g.xreplace(env)) for g in step.guess]
+        solution = sympy.nsolve(residuals, list(step.targets), guess)
+        env.update(dict(zip(step.targets, solution, strict=True)))
+
+
+def evaluate(system: ode.OdeSystem, t: float, x: Sequence[float],
+             parameters: Mapping[str, float] | None = None,
+             modes: Mapping[str, float] | None = None) -> tuple[list[float], dict[str, float]]:
+    """The state derivatives and the outputs of ``system`` at (t, x)."""
+    env = environment(system, t, x, parameters, modes)
+    derivatives = [float(sympy.sympify(d.rhs).xreplace(env)) for d in system.derivatives]
+    outputs = {str(o.target): float(sympy.sympify(o.rhs).xreplace(env)) for o in system.outputs}
+    return derivatives, outputs
