@@ -229,13 +229,16 @@ class _Declared:
     element: ir.ElementDecl | None = None
 
 
-def own_variables(kind: K, ports: int) -> tuple[str, ...]:
-    """Names of the port variables an element exposes (``C1.q``; ``crystal.e2`` of a 2-port field)."""
+def own_variables(kind: K, ports: int, dimension: int = 1) -> tuple[str, ...]:
+    """Names of the port variables an element exposes (``C1.q``; ``crystal.e2`` of a 2-port field;
+    ``body.f_2``, the second component of a multibond element's flow)."""
     base = ir.PORT_VARIABLES.get(kind)
     if kind.is_two_port:
         return ("e1", "f1", "e2", "f2")
     if ports > 1 and base is not None:
         return tuple(f"{v}{i}" for i in range(1, ports + 1) for v in base)
+    if dimension > 1 and base is not None:
+        return tuple(f"{v}_{k}" for v in base for k in range(1, dimension + 1))
     return base or ()
 
 
@@ -346,7 +349,7 @@ class _DefinitionChecker:
         relations = self._element_relations(e, kind, allowed)
         if relations is None:
             return
-        own = set(own_variables(kind, e.ports))
+        own = set(own_variables(kind, e.ports, e.dimension))
         for relation in relations:
             self._check_expr(relation.expr, own=own, element_name=e.name)
             if kind in _UNMODULATED:
@@ -407,6 +410,10 @@ class _DefinitionChecker:
         if not isinstance(value, sympy.MatrixBase):
             return
         size = e.dimension if e.ports == 1 else e.ports
+        if kind in (K.SE, K.SF, K.MSE, K.MSF) and value.shape in ((size, 1), (1, size)):
+            return  # a multibond source: one value per component
+        if kind in (K.TF, K.MTF) and relation.variable == "m":
+            return  # an r x c modulus joins a c-dimensional port 1 to an r-dimensional port 2
         if kind not in (K.C, K.I, K.R, K.TF, K.MTF, K.GY, K.MGY) or relation.variable not in RELATIONS[kind][:1]:
             self.reporter.error(f"'{relation.variable}' of {describe(kind, e.name)} cannot be a matrix",
                                 relation.expr.span)
@@ -479,7 +486,7 @@ class _DefinitionChecker:
             return None
         if not rest:
             if declared.category in ("element", "instance"):
-                variables = own_variables(declared.kind, declared.element.ports) if declared.kind else ()
+                variables = own_variables(declared.kind, declared.element.ports, declared.element.dimension) if declared.kind else ()
                 hint = f"; use a port variable such as '{head}.{variables[0]}'" if variables else ""
                 self.reporter.error(f"'{head}' is {_article(declared.category)}, not a value{hint}", ref.span)
             return declared
@@ -489,7 +496,7 @@ class _DefinitionChecker:
             if declared.category != "element":
                 self.reporter.error(f"{declared.category} '{head}' has no part '{rest}'", ref.span)
             return declared
-        variables = own_variables(declared.kind, declared.element.ports)
+        variables = own_variables(declared.kind, declared.element.ports, declared.element.dimension)
         if rest not in variables:
             message = f"{describe(declared.kind, head)} has no port variable '{rest}'"
             note = Note("it has: " + ", ".join(variables)) if variables else Note("it has no port variables")
@@ -680,7 +687,7 @@ class _Flattener:
         if e.principal is not None:
             variable = _field_relations(kind, e.ports)[0] if e.ports > 1 else RELATIONS[kind][0]
             relations.insert(0, ir.Relation(variable, e.principal, e.principal.span))
-        own = set(own_variables(kind, e.ports))
+        own = set(own_variables(kind, e.ports, e.dimension))
         flat = tuple(replace(r, expr=scope.expr(r.expr, own=own, element=e.name)) for r in relations)
         return ir.Element(scope.prefix + e.name, kind, e.dimension, e.ports, flat, e.span)
 
@@ -804,11 +811,20 @@ def _check_bond_counts(bonds: list[ir.Bond], elements: dict[str, ir.Element], re
                 reporter.error(f"port {port} of {what} is bonded twice", bond.span,
                                Note("first bonded here", seen[port].span))
             seen[port] = bond
-        for bond, _ in attached:
-            if bond.dimension != element.dimension:
+        for bond, port in attached:
+            if bond.dimension != _port_dimension(element, port):
                 reporter.error(f"bond '{bond.name}' has dimension {bond.dimension} but {what} has dimension "
-                               f"{element.dimension}", bond.span,
+                               f"{_port_dimension(element, port)}" + (f" at port {port}" if port else ""), bond.span,
                                Note("write 'bond[n] ...' and 'KIND[n] name' with the same n"))
+
+
+def _port_dimension(element: ir.Element, port: str) -> int:
+    """The dimension a bond at ``port`` must have: a transformer's matrix modulus decides."""
+    modulus = element.relation("m") if element.kind in (K.TF, K.MTF) else None
+    if modulus is not None and isinstance(modulus.expr.value, sympy.MatrixBase):
+        rows, cols = modulus.expr.value.shape
+        return cols if port == "1" else rows
+    return element.dimension
 
 
 def _evaluate_parameters(parameters: list[ir.Parameter], reporter: Reporter) -> list[ir.Parameter]:

@@ -147,10 +147,12 @@ class _Writer:
             return
         alias = self.b.aliases
         if element.kind.is_junction:
-            bond = bonds[0]
+            common = effort(bonds[0]) if element.kind is K.ZERO else flow(bonds[0])
+            variable = "e" if element.kind is K.ZERO else "f"
             if element.dimension == 1:
-                alias[symbol(f"{name}.e" if element.kind is K.ZERO else f"{name}.f")] = (
-                    effort(bond)[0] if element.kind is K.ZERO else flow(bond)[0])
+                alias[symbol(f"{name}.{variable}")] = common[0]
+            for k, value in enumerate(common if element.dimension > 1 else [], start=1):
+                alias[symbol(f"{name}.{variable}_{k}")] = value
             return
         if element.kind.is_two_port or element.ports > 1:
             count = 2 if element.kind.is_two_port else element.ports
@@ -164,6 +166,10 @@ class _Writer:
         if bond.dimension == 1:
             alias[symbol(f"{name}.e")] = effort(bond)[0]
             alias[symbol(f"{name}.f")] = flow(bond)[0]
+            return
+        for k, (e, f) in enumerate(zip(effort(bond), flow(bond), strict=True), start=1):
+            alias[symbol(f"{name}.e_{k}")] = e
+            alias[symbol(f"{name}.f_{k}")] = f
 
     # -- sources, detectors, source-sensors --
     def _eq_source(self, element: ir.Element) -> None:
@@ -208,8 +214,8 @@ class _Writer:
         dim = bond.dimension
         energies = ([symbol(f"{element.name}.{energy_name}")] if dim == 1 else
                     [symbol(f"{element.name}.{energy_name}_{k}") for k in range(1, dim + 1)])
-        if dim == 1:
-            self.b.aliases[symbol(f"{element.name}.{energy_name}")] = energies[0]
+        for energy in energies:
+            self.b.aliases[energy] = energy
         out_vars = effort(bond) if is_c else flow(bond)  # what integral causality computes
         in_vars = flow(bond) if is_c else effort(bond)
         law = self._storage_law(element, energies, [sign * v for v in in_vars] if False else out_vars, sign)
@@ -352,8 +358,13 @@ class _Writer:
         b1, b2 = self.port(element, 1), self.port(element, 2)
         s1, s2 = _into(b1, element.name), -_into(b2, element.name)  # port 1 in, port 2 out
         modulus = self.law(element, "m" if element.kind in (K.TF, K.MTF) else "r")
-        n = b1.dimension
+        n = max(b1.dimension, b2.dimension)
         m = sympy.Matrix(modulus) if isinstance(modulus, sympy.MatrixBase) else sympy.eye(n) * modulus
+        if m.shape[0] != m.shape[1] and self.gets_effort(b1, element.name) is not (element.kind in (K.GY, K.MGY)):
+            raise BgcError([Diagnostic(
+                f"{describe(element.kind, element.name)} has a {m.shape[0]}x{m.shape[1]} modulus, which cannot be "
+                f"inverted, but the causality needs its inverse", element.span,
+                (Note("a non-square transformer must receive flow at port 1 and effort at port 2"),))])
         e1, f1 = sympy.Matrix(effort(b1)), sympy.Matrix(flow(b1)) * s1
         e2, f2 = sympy.Matrix(effort(b2)), sympy.Matrix(flow(b2)) * s2
         what = describe(element.kind, element.name)
