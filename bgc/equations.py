@@ -781,7 +781,7 @@ def _assemble(model: ir.Model, causal: CausalModel, build: _Build, steps: list[o
         constants=constants, steps=tuple(steps), derivatives=derivatives, outputs=outputs,
         jacobian=_jacobian(derivatives, state_symbols, full),
         events=_events(model, build, full), time_events=_time_events(model, steps),
-        decisions=tuple(build.decisions))
+        decisions=tuple(build.decisions), periodic_events=_periodic_events(steps))
 
 
 def _parameters(model: ir.Model) -> tuple[tuple[ode.Parameter, ...], tuple[ode.Assignment, ...]]:
@@ -851,6 +851,18 @@ def _time_events(model: ir.Model, steps: Iterable[ode.Step]) -> tuple[sympy.Expr
         for f in expr.atoms(pulse):
             if f.args[0] == TIME_SYMBOL:
                 found.update(f.args[1:])
+    return tuple(sorted(found, key=sympy.default_sort_key))
+
+
+def _periodic_events(steps: Iterable[ode.Step]) -> tuple[tuple[sympy.Expr, sympy.Expr], ...]:
+    """The two edges per period of every ``pwm(t, T, duty)``: (T, 0) and (T, duty*T)."""
+    found: set[tuple[sympy.Expr, sympy.Expr]] = set()
+    for s in steps:
+        if isinstance(s, ode.Assignment):
+            for f in s.rhs.atoms(pwm):
+                if f.args[0] == TIME_SYMBOL:
+                    period, duty = f.args[1], f.args[2]
+                    found.update({(period, sympy.Integer(0)), (period, duty * period)})
     return tuple(sorted(found, key=sympy.default_sort_key))
 
 

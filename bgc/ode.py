@@ -53,6 +53,8 @@ class Assignment:
     rhs: sympy.Expr
     origin: Origin
     kind: AssignKind
+    unit: str | None = None  # outputs (and constants): the unit the user declared, for generated tables
+    description: str = ""  # outputs: the user's description string
 
 
 @dataclass(frozen=True)
@@ -154,3 +156,6 @@ class OdeSystem:
     events: tuple[Event, ...]
     time_events: tuple[sympy.Expr, ...]  # instants of known discontinuities (step(t - c) -> c)
     decisions: tuple[str, ...]
+    #: periodic discontinuities (period, offset within the period), e.g. the edges of pwm(T, a):
+    #: (T, 0) and (T, a*T); a simulator stops at offset + k*period for every k
+    periodic_events: tuple[tuple[sympy.Expr, sympy.Expr], ...] = ()
