@@ -277,9 +277,9 @@ def _storage(a: _Assigner) -> dict[str, Causality]:
         if any(a.gets_effort(b, element.name) is not wanted for b in forced):
             result[element.name] = Causality.DERIVATIVE
             causes = sorted({a.causes[b.name] for b in forced})
-            fixed = [c for c in causes if c in a.bonds]
-            reason = (f"the causal stroke fixed on bond '{fixed[0]}'" if fixed and fixed[0] == bonds[0].name
-                      else "the causality of " + ", ".join(f"'{c}'" for c in causes))
+            reason = " and ".join(
+                f"the causal stroke fixed on bond '{c}'" if c in a.bonds
+                else f"the causality of {describe(a.elements[c].kind, c)}" for c in causes)
             a.decisions.append(f"{describe(element.kind, element.name)} has derivative causality: "
                                f"{reason} determines its {'flow' if wanted else 'effort'}")
             for bond in bonds:

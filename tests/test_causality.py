@@ -59,7 +59,7 @@ def test_two_capacitors_on_one_zero_junction_give_one_derivative_causality(tmp_p
   bond j -> c2
 end""", tmp_path)
     assert dict(c.storage) == {"c1": Causality.INTEGRAL, "c2": Causality.DERIVATIVE}
-    assert c.decisions == ("C element 'c2' has derivative causality: the causality of 'c1' determines its effort",)
+    assert c.decisions == ("C element 'c2' has derivative causality: the causality of C element 'c1' determines its effort",)
 
 
 def test_user_fixed_stroke_asks_for_derivative_causality(tmp_path):
