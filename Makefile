@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.bgc-installed
 
-.PHONY: demo test lint clean
+.PHONY: demo test generate lint clean
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -18,6 +18,9 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
+
+generate: $(STAMP)
+	$(BIN)/python -m bgc.regen
 
 lint: $(STAMP)
 	$(BIN)/ruff check bgc tests

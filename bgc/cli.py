@@ -36,6 +36,15 @@ def _parser() -> argparse.ArgumentParser:
         description="Derive the equation system and print it in evaluation order: states, derived "
                     "constants, sorted bond-variable assignments, derivatives, outputs and decisions.")
     _model_arguments(equations)
+    compile_ = commands.add_parser(
+        "compile", help="generate standalone Python and C code for a model",
+        description="Compile a .bg model to a standalone Python module (standard library and numpy "
+                    "only) and C99 source and header (only <math.h>), written into generated/<model>/ "
+                    "unless -o is given. Files are rewritten only when their content changes.")
+    _model_arguments(compile_)
+    compile_.add_argument("-o", "--output", metavar="DIR", help="output directory (default: generated/<model>)")
+    compile_.add_argument("--target", choices=("python", "c", "all"), default="all",
+                          help="which code to generate (default: all)")
     return parser
 
 
@@ -68,9 +77,25 @@ def _equations(args: argparse.Namespace) -> int:
     return 0
 
 
+def _compile(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .codegen import compile_system, write_files
+    from .pipeline import compile_file
+
+    system = compile_file(args.model, args.model_name)
+    files = compile_system(system, args.target)
+    directory = Path(args.output) if args.output else Path("generated") / Path(next(iter(files))).stem
+    written = write_files(directory, files)
+    for name in sorted(files):
+        state = "wrote" if name in written else "unchanged"
+        print(f"{state} {(directory / name).as_posix()}")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    handlers = {"check": _check, "causality": _causality, "equations": _equations}
+    handlers = {"check": _check, "causality": _causality, "equations": _equations, "compile": _compile}
     try:
         return handlers[args.command](args)
     except BgcError as error:

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import sympy
 
 from . import ir, ode
-from .causality import CausalModel, Causality
+from .causality import Causality, CausalModel
 from .diagnostics import BgcError, Diagnostic, Note
 from .elaborate import describe
 from .expr import TIME_SYMBOL, limit, pulse, pwm, ramp, step, symbol
@@ -218,7 +218,7 @@ class _Writer:
             self.b.aliases[energy] = energy
         out_vars = effort(bond) if is_c else flow(bond)  # what integral causality computes
         in_vars = flow(bond) if is_c else effort(bond)
-        law = self._storage_law(element, energies, [sign * v for v in in_vars] if False else out_vars, sign)
+        law = self._storage_law(element, energies, out_vars, sign)
         what = describe(element.kind, element.name)
         if self.causal.storage[element.name] is Causality.INTEGRAL:
             for energy, out, value, inp in zip(energies, out_vars, law.output(), in_vars, strict=True):
@@ -308,7 +308,8 @@ class _Writer:
             for target, value in zip(targets, values, strict=True):
                 self.b.add(target, value, f"{what}: {target} = {_short(value)}", element.name, bond.name)
             return
-        given, law = ("f", self.law(element, "f")) if element.relation("f") is not None else ("e", self.law(element, "e"))
+        given = "f" if element.relation("f") is not None else "e"
+        law = self.law(element, given)
         known, wanted = (e[0], f[0]) if gets_effort else (f[0], e[0])
         if (given == "f") == gets_effort:
             self.b.add(wanted, law, f"{what}: {wanted} = {_short(law)}", element.name, bond.name)
@@ -318,7 +319,7 @@ class _Writer:
     def _inverted(self, element: ir.Element, wanted, known, law, bond: ir.Bond) -> None:
         """The junction structure needs the inverse of the given law: solve it, or iterate."""
         what = describe(element.kind, element.name)
-        solutions = _solve_unique(sympy.Eq(known, law.xreplace({known: wanted}) if False else law), wanted)
+        solutions = _solve_unique(sympy.Eq(known, law), wanted)
         if solutions is not None:
             self.b.add(wanted, solutions, f"{what} (law inverted): {wanted} = {_short(solutions)}",
                        element.name, bond.name)
@@ -558,13 +559,13 @@ class _Reducer:
         self.build = build
         self.model = model
         self.full: dict[sympy.Symbol, sympy.Expr] = {}
-        for step in steps:
-            if not isinstance(step, ode.Assignment):
+        for item in steps:
+            if not isinstance(item, ode.Assignment):
                 raise BgcError([Diagnostic(
                     "a nonlinear algebraic loop together with derivative causality or a constraint "
                     "is not supported", None)])
-            if step.kind is not ode.AssignKind.INPUT:  # inputs stay symbols: analyses drive them
-                self.full[step.target] = step.rhs.xreplace(self.full)
+            if item.kind is not ode.AssignKind.INPUT:  # inputs stay symbols: analyses drive them
+                self.full[item.target] = item.rhs.xreplace(self.full)
         self.state_derivatives = {s: eq.rhs.xreplace(self.full) for s, eq in build.derivatives.items()}
 
     def time_derivative(self, expr: sympy.Expr, velocity: dict[sympy.Symbol, sympy.Symbol]) -> sympy.Expr:
@@ -709,8 +710,18 @@ def _tidy(value: sympy.Expr) -> sympy.Expr:
     return value
 
 
+def _is_switching(f: sympy.Basic) -> bool:
+    return isinstance(f, (sympy.sign, sympy.Heaviside, step, pulse, pwm))
+
+
 def _drop_deltas(expr: sympy.Expr) -> sympy.Expr:
-    return expr.replace(sympy.DiracDelta, lambda *args: sympy.Integer(0)) if expr.has(sympy.DiracDelta) else expr
+    """Derivatives of the piecewise-constant functions are zero almost everywhere: drop them."""
+    if expr.has(sympy.DiracDelta):
+        expr = expr.replace(sympy.DiracDelta, lambda *args: sympy.Integer(0))
+    if expr.has(sympy.Derivative):
+        expr = expr.replace(lambda d: isinstance(d, sympy.Derivative) and _is_switching(d.expr),
+                            lambda d: sympy.Integer(0))
+    return expr
 
 
 # ---- assembly -------------------------------------------------------------------------------
@@ -743,8 +754,10 @@ def _algebraic(equations: list[_Eq]) -> list[_Eq]:
 
 
 def _inputs(model: ir.Model, build: _Build) -> list[_Eq]:
-    return [_Eq(symbol(i.name), (i.default.value if i.default is not None else sympy.Integer(0)).xreplace(build.aliases),
-                ode.Origin(f"input {i.name}"), ode.AssignKind.INPUT) for i in model.inputs]
+    def default(i: ir.Input) -> sympy.Expr:
+        return (i.default.value if i.default is not None else sympy.Integer(0)).xreplace(build.aliases)
+
+    return [_Eq(symbol(i.name), default(i), ode.Origin(f"input {i.name}"), ode.AssignKind.INPUT) for i in model.inputs]
 
 
 def _place_block(steps: list[ode.Step], block: ode.LinearBlock) -> list[ode.Step]:
@@ -765,7 +778,8 @@ def _assemble(model: ir.Model, causal: CausalModel, build: _Build, steps: list[o
     derivatives = tuple(ode.Assignment(build.derivatives[s.symbol].target, build.derivatives[s.symbol].rhs,
                                        build.derivatives[s.symbol].origin, ode.AssignKind.DERIVATIVE) for s in states)
     outputs = tuple(ode.Assignment(symbol(o.name), o.expr.value.xreplace(build.aliases),
-                                   ode.Origin(f"output {o.name} = {_short(o.expr.value)}"), ode.AssignKind.OUTPUT)
+                                   ode.Origin(f"output {o.name} = {_short(o.expr.value)}"), ode.AssignKind.OUTPUT,
+                                   o.unit, o.description)
                     for o in model.outputs)
     full = _full_substitution(steps)
     state_symbols = [s.symbol for s in states]
@@ -800,11 +814,11 @@ def _parameters(model: ir.Model) -> tuple[tuple[ode.Parameter, ...], tuple[ode.A
 
 def _full_substitution(steps: list[ode.Step]) -> dict[sympy.Symbol, sympy.Expr] | None:
     full: dict[sympy.Symbol, sympy.Expr] = {}
-    for step in steps:
-        if not isinstance(step, ode.Assignment):
+    for item in steps:
+        if not isinstance(item, ode.Assignment):
             return None
-        if step.kind is not ode.AssignKind.INPUT:
-            full[step.target] = step.rhs.xreplace(full)
+        if item.kind is not ode.AssignKind.INPUT:
+            full[item.target] = item.rhs.xreplace(full)
     return full
 
 
@@ -877,13 +891,14 @@ def format_equations(system: ode.OdeSystem) -> str:
         lines.append("constants:")
         lines += [f"  {c.target} = {sympy.sstr(c.rhs)}" for c in system.constants]
     lines.append("sorted equations:")
-    for step in system.steps:
-        if isinstance(step, ode.Assignment):
-            lines.append(f"  {step.target} = {sympy.sstr(step.rhs)}    # {step.origin.text}")
-        elif isinstance(step, ode.LinearBlock):
-            lines.append(f"  solve M * [{', '.join(map(str, step.targets))}] = g    # {step.origin.text}")
+    for item in system.steps:
+        targets = ", ".join(map(str, getattr(item, "targets", ())))
+        if isinstance(item, ode.Assignment):
+            lines.append(f"  {item.target} = {sympy.sstr(item.rhs)}    # {item.origin.text}")
+        elif isinstance(item, ode.LinearBlock):
+            lines.append(f"  solve M * [{targets}] = g    # {item.origin.text}")
         else:
-            lines.append(f"  solve 0 = F({', '.join(map(str, step.targets))}) by Newton    # {step.origin.text}")
+            lines.append(f"  solve 0 = F({targets}) by Newton    # {item.origin.text}")
     lines.append("derivatives:")
     lines += [f"  {d.target} = {sympy.sstr(d.rhs)}" for d in system.derivatives]
     if system.outputs:

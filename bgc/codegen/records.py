@@ -1,0 +1,212 @@
+"""The records of a RenderContext: only strings, ints, bools, tuples and other records.
+
+They are what templates see: every expression already printed, every name already an
+identifier, every comment already worded.  Field names are the templates' vocabulary; each
+template lists the ones it uses in its opening comment.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = [
+    "Quantity", "Read", "Line", "Result", "Entry", "AssignStep", "LinearSolve", "NewtonSolve", "Step",
+    "Body", "EventInfo", "ActionCode", "EventCode", "Helpers", "RenderContext",
+]
+
+
+@dataclass(frozen=True)
+class Quantity:
+    """A named entry of the model's tables: a state, parameter, mode, constant or output."""
+
+    name: str  # the flat model name, e.g. "tank1.C1.q"
+    ident: str  # its identifier in generated code, e.g. "tank1__C1__q"
+    index: int
+    macro: str  # the C index macro, e.g. "SHUNT_MOTOR_X_tank1__C1__q"
+    name_literal: str  # string literals in the target language
+    unit_literal: str
+    description_literal: str
+    value: str  # printed default value (parameters) or initial value (modes); "" otherwise
+    comment: str
+
+
+@dataclass(frozen=True)
+class Read:
+    """``ident = source`` at the top of a function (a state, parameter, constant or mode)."""
+
+    ident: str
+    source: str
+    comment: str
+
+
+@dataclass(frozen=True)
+class Line:
+    """One assignment: a sorted step or a CSE temporary."""
+
+    target: str
+    code: str
+    comment: str
+
+
+@dataclass(frozen=True)
+class Result:
+    """``out[index] = code``."""
+
+    index: str
+    code: str
+    comment: str
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One element of a flattened (row-major) matrix or vector of a C block."""
+
+    index: int
+    code: str
+
+
+@dataclass(frozen=True)
+class AssignStep:
+    target: str
+    code: str
+    comment: str
+    kind: str = "assign"
+
+
+@dataclass(frozen=True)
+class LinearSolve:
+    """Solve ``matrix @ targets = vector`` (LU with partial pivoting)."""
+
+    comment: str
+    size: int
+    targets: tuple[str, ...]
+    unpack: str  # Python: "z1, z2" or "z1,"
+    temporaries: tuple[Line, ...]
+    rows: tuple[tuple[str, ...], ...]  # Python layout
+    vector_list: tuple[str, ...]  # Python layout
+    matrix: tuple[Entry, ...]  # C layout, row-major
+    vector: tuple[Entry, ...]
+    kind: str = "linear"
+
+
+@dataclass(frozen=True)
+class NewtonSolve:
+    """Find ``targets`` with ``residuals == 0`` by Newton's method with the analytic Jacobian."""
+
+    comment: str
+    size: int
+    targets: tuple[Line, ...]  # target = initial guess
+    unpack: str  # Python: "z1, z2" or "z1,"
+    temporaries: tuple[Line, ...]  # evaluated in every iteration
+    rows: tuple[tuple[str, ...], ...]  # the Jacobian, Python layout
+    residual_list: tuple[str, ...]
+    matrix: tuple[Entry, ...]  # C layout
+    residuals: tuple[Entry, ...]
+    origin_literal: str
+    kind: str = "newton"
+
+
+Step = AssignStep | LinearSolve | NewtonSolve
+
+
+@dataclass(frozen=True)
+class Body:
+    """Everything one generated function computes, in order."""
+
+    void: tuple[str, ...]  # C: arguments the function does not use, cast to void
+    needs_constants: bool
+    states: tuple[Read, ...]
+    parameters: tuple[Read, ...]
+    constants: tuple[Read, ...]
+    modes: tuple[Read, ...]
+    steps: tuple[Step, ...]
+    unused: tuple[str, ...]  # C: block results this function does not read, cast to void
+    temporaries: tuple[Line, ...]
+    results: tuple[Result, ...]
+
+
+@dataclass(frozen=True)
+class EventInfo:
+    index: int
+    direction: int
+    trigger_literal: str
+    description_literal: str
+    comment: str
+
+
+@dataclass(frozen=True)
+class ActionCode:
+    array: str  # "x" (reinit) or "modes"
+    index: str
+    code: str
+    comment: str
+
+
+@dataclass(frozen=True)
+class EventCode:
+    index: int
+    comment: str
+    guard: str  # printed condition; "" if the event has no guard
+    actions: tuple[ActionCode, ...]
+
+
+@dataclass(frozen=True)
+class Helpers:
+    """Which generated helper functions a file needs."""
+
+    step: bool
+    ramp: bool
+    pulse: bool
+    pwm: bool
+    limit: bool
+    sign: bool
+    heaviside: bool
+    mod: bool
+    solve: bool
+
+
+@dataclass(frozen=True)
+class RenderContext:
+    target: str
+    prefix: str
+    macro_prefix: str
+    header_lines: tuple[str, ...]
+    n_states: int
+    n_parameters: int
+    n_modes: int
+    n_constants: int
+    n_outputs: int
+    n_events: int
+    model_literal: str
+    description_literal: str
+    source_path_literal: str
+    sha256_literal: str
+    version_literal: str
+    states: tuple[Quantity, ...]
+    parameters: tuple[Quantity, ...]
+    modes: tuple[Quantity, ...]
+    constants: tuple[Quantity, ...]
+    outputs: tuple[Quantity, ...]
+    events: tuple[EventInfo, ...]
+    n_time_events: int
+    jacobian_analytic: bool
+    jacobian_sparsity: tuple[str, ...]
+    fd_size: int  # C: size of the finite-difference work arrays (>= 1)
+    newton_tolerance: str
+    newton_iterations: int
+    helpers: Helpers
+    vector_helpers: Helpers  # Python: helpers of the vectorised functions
+    constants_body: Body
+    x0: Body
+    rhs: Body
+    outputs_body: Body
+    jacobian: Body
+    events_body: Body
+    guards: Body
+    apply_event: Body
+    event_codes: tuple[EventCode, ...]
+    time_events: Body
+    n_periodic_events: int
+    periodic_events: Body  # results: period, offset, period, offset, ...
+    rhs_vectorized: Body | None
+    outputs_vectorized: Body | None

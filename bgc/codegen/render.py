@@ -1,0 +1,35 @@
+"""RenderContext -> generated files: the one jinja2 Environment of bgc.
+
+The environment is fixed here once (templates from the installed package, strict undefined
+variables, block-tag whitespace trimmed, no HTML escaping), so every generated file is laid out by
+the same rules.  Which templates a target renders, and the file each becomes, is ``TEMPLATES``.
+"""
+
+from __future__ import annotations
+
+import jinja2
+
+from .context import RenderContext
+
+__all__ = ["ENVIRONMENT", "TEMPLATES", "render"]
+
+ENVIRONMENT = jinja2.Environment(
+    loader=jinja2.PackageLoader("bgc", "templates"),
+    undefined=jinja2.StrictUndefined,
+    trim_blocks=True,
+    lstrip_blocks=True,
+    keep_trailing_newline=True,
+    autoescape=False,
+)
+
+#: target -> (template, file-name suffix) pairs; the file is ``<prefix><suffix>``.
+TEMPLATES = {
+    "python": (("python/model.py.j2", ".py"),),
+    "c": (("c/model.h.j2", ".h"), ("c/model.c.j2", ".c")),
+}
+
+
+def render(ctx: RenderContext) -> dict[str, str]:
+    """Render every template of ``ctx.target``: relative file name -> text."""
+    return {f"{ctx.prefix}{suffix}": ENVIRONMENT.get_template(name).render(ctx=ctx)
+            for name, suffix in TEMPLATES[ctx.target]}
