@@ -154,3 +154,31 @@ def frequency_response(model: LinearModel, input: str, output: str, omega: np.nd
     values = np.array([
         (model.C[j] @ np.linalg.solve(1j * w * np.eye(n) - model.A, model.B[:, i]) + model.D[j, i]) for w in omega])
     return 20 * np.log10(np.abs(values)), np.degrees(np.unwrap(np.angle(values)))
+
+
+@dataclass(frozen=True)
+class CycleSummary:
+    """Mean, extremes and ripple of one variable over one period of a periodically switched run."""
+
+    mean: float
+    minimum: float
+    maximum: float
+    start: float  # value at the start of the period
+
+    @property
+    def ripple(self) -> float:
+        """Peak-to-peak ripple."""
+        return self.maximum - self.minimum
+
+
+def cycle_summary(result, name: str, period: float, end: float | None = None) -> CycleSummary:
+    """Statistics of ``name`` over the last full period before ``end`` (default: the end of the run).
+
+    The mean is the trapezoidal average of the reported instants, so report densely (hundreds of
+    points per period) for means accurate to better than 0.1 %."""
+    end = float(result.t[-1]) if end is None else end
+    t, values = result.t, result[name]
+    inside = (t >= end - period - 1e-12 * period) & (t <= end + 1e-12 * period)
+    t, values = t[inside], values[inside]
+    mean = float(np.trapezoid(values, t) / (t[-1] - t[0]))
+    return CycleSummary(mean, float(values.min()), float(values.max()), float(values[0]))

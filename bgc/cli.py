@@ -45,7 +45,32 @@ def _parser() -> argparse.ArgumentParser:
     compile_.add_argument("-o", "--output", metavar="DIR", help="output directory (default: generated/<model>)")
     compile_.add_argument("--target", choices=("python", "c", "all"), default="all",
                           help="which code to generate (default: all)")
+    _simulate_arguments(commands)
     return parser
+
+
+def _simulate_arguments(commands) -> None:
+    simulate = commands.add_parser(
+        "simulate", help="compile and simulate a model, print final values and events",
+        description="Compile a model (into the cache), simulate it with its events and time events, "
+                    "and print the final value of every state and output and the event log. --out writes "
+                    "every reported instant as CSV; --plot draws the chosen variables (needs the 'plot' "
+                    "extra: pip install 'bgc[plot]').")
+    _model_arguments(simulate)
+    simulate.add_argument("--t-end", type=float, required=True, metavar="T", help="end time in seconds")
+    simulate.add_argument("--t-start", type=float, default=0.0, metavar="T", help="start time (default 0)")
+    simulate.add_argument("--backend", choices=("python", "c"), default="python",
+                          help="generated Python module or compiled C (default: python)")
+    simulate.add_argument("--method", default="LSODA", choices=("LSODA", "BDF", "Radau", "RK45", "DOP853"),
+                          help="scipy integrator (default: LSODA)")
+    simulate.add_argument("--rtol", type=float, default=1e-8, help="relative tolerance (default 1e-8)")
+    simulate.add_argument("--atol", type=float, default=1e-10, help="absolute tolerance (default 1e-10)")
+    simulate.add_argument("--points", type=int, default=1001, help="reported instants (default 1001)")
+    simulate.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                          help="override a parameter (repeatable)")
+    simulate.add_argument("--vars", nargs="+", metavar="NAME", help="variables to print, write and plot")
+    simulate.add_argument("--out", metavar="FILE.csv", help="write the run as CSV")
+    simulate.add_argument("--plot", metavar="FILE.png", help="plot the chosen variables against time")
 
 
 def _model_arguments(parser: argparse.ArgumentParser) -> None:
@@ -93,9 +118,51 @@ def _compile(args: argparse.Namespace) -> int:
     return 0
 
 
+def _assignments(items: Sequence[str]) -> dict[str, float]:
+    from .simulate import SimulationError
+
+    values = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        try:
+            values[name.strip()] = float(value)
+        except ValueError:
+            sep = ""
+        if not sep:
+            raise SimulationError(f"--set expects NAME=VALUE with a number, got '{item}'")
+    return values
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from .api import simulate_file
+    from .report import print_run
+
+    progress = None
+    if sys.stderr.isatty():
+        def progress(t: float) -> None:
+            sys.stderr.write(f"\r  t = {t:.6g} / {args.t_end:g} s")
+            sys.stderr.flush()
+    result = simulate_file(args.model, args.t_end, model=args.model_name, backend=args.backend,
+                           parameters=_assignments(args.set), t_start=args.t_start, method=args.method,
+                           rtol=args.rtol, atol=args.atol, points=args.points, progress=progress)
+    if progress is not None:
+        sys.stderr.write("\n")
+    print_run(result, args.vars)
+    if args.out:
+        result.to_csv(args.out, args.vars)
+        print(f"wrote {args.out}")
+    if args.plot:
+        from .plot import plot_run
+
+        plot_run(result, args.plot, args.vars)
+        print(f"wrote {args.plot}")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    handlers = {"check": _check, "causality": _causality, "equations": _equations, "compile": _compile}
+    handlers = {"check": _check, "causality": _causality, "equations": _equations, "compile": _compile,
+                "simulate": _simulate}
     try:
         return handlers[args.command](args)
     except BgcError as error:

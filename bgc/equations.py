@@ -849,7 +849,8 @@ def _events(model: ir.Model, build: _Build, full) -> tuple[ode.Event, ...]:
         if ev.trigger is ir.Trigger.AT:
             function = TIME_SYMBOL - function
         events.append(ode.Event(ev.trigger, function, resolve(ev.guard.value) if ev.guard is not None else None,
-                                actions, ode.Origin(f"when {ev.trigger.value}(...) at {ev.span.path}:{ev.span.line}")))
+                                actions, ode.Origin(f"when {ev.trigger.value}({_short(ev.expr.value, 50)}) "
+                                                    f"(line {ev.span.line})")))
     return tuple(events)
 
 

@@ -22,7 +22,7 @@ from scipy.integrate import solve_ivp
 
 from .diagnostics import BgcError, Diagnostic
 
-__all__ = ["Simulatable", "SimResult", "EventRecord", "simulate", "SimulationError"]
+__all__ = ["Simulatable", "SimResult", "EventRecord", "simulate", "SimulationError", "from_backend", "instants"]
 
 
 class SimulationError(BgcError):
@@ -107,6 +107,35 @@ class SimResult:
                 writer.writerow([repr(float(v)) for v in row])
 
 
+def instants(static: np.ndarray, periodic: np.ndarray, t0: float, t1: float) -> list[float]:
+    """Time events in (t0, t1]: the static instants and every offset + k * period."""
+    found = {float(v) for v in np.atleast_1d(static) if t0 < v <= t1}
+    for period, offset in np.asarray(periodic, dtype=float).reshape(-1, 2):
+        if period <= 0:
+            continue
+        first, last = math.ceil((t0 - offset) / period), math.floor((t1 - offset) / period)
+        found.update(offset + k * period for k in range(first, last + 1) if t0 < offset + k * period <= t1)
+    return sorted(found)
+
+
+def from_backend(model) -> Simulatable:
+    """The simulator's view of a generated Python module or a ``bgc.build.CModel``."""
+
+    def apply(k, t, x, p, modes):
+        fired = bool(model.guards(t, x, p, modes)[k]) if len(model.EVENT_DIRECTIONS) else False
+        new_x, new_modes = model.apply_event(k, t, x, p, modes)
+        return new_x, new_modes, fired
+
+    return Simulatable(
+        state_names=tuple(model.STATE_NAMES), output_names=tuple(model.OUTPUT_NAMES),
+        mode_names=tuple(model.MODE_NAMES), parameter_names=tuple(model.PARAMETER_NAMES),
+        default_parameters=model.default_parameters, initial_modes=model.initial_modes, x0=model.x0,
+        rhs=model.rhs, outputs=model.outputs, jacobian=model.jacobian if model.JACOBIAN_IS_ANALYTIC else None,
+        events=model.events, event_directions=tuple(int(d) for d in model.EVENT_DIRECTIONS), apply_event=apply,
+        time_events=lambda p, t0, t1: instants(model.time_events(p), model.periodic_events(p), t0, t1),
+        event_names=tuple(model.EVENT_DESCRIPTIONS))
+
+
 # ---- the simulation loop --------------------------------------------------------------------
 
 CHATTER_EVENTS = 50
@@ -185,7 +214,7 @@ def _event_functions(run: _Run, masked: dict[int, float]) -> list:
     model = run.model
     functions = []
     for k, direction in enumerate(model.event_directions):
-        def g(t, x, k=k):
+        def g(t, x, _p=None, _modes=None, k=k):  # solve_ivp passes its args on to events
             if k in masked and t - masked[k] <= 1e-10 * max(1.0, abs(t)):
                 return 1.0 if model.event_directions[k] >= 0 else -1.0
             return float(model.events(t, x, run.p, run.modes)[k])
@@ -199,11 +228,20 @@ def _segment(run: _Run, t0: float, t1: float, x: np.ndarray, masked: dict[int, f
     """Integrate from t0 towards t1; stop early at the first state event."""
     model = run.model
     grid = run.grid[(run.grid > t0) & (run.grid < t1)]
+    # Inside a segment no time event happens: evaluate just inside it, so that a switching
+    # function of t (a PWM edge at t0) takes the value it has on the segment, not at its edge.
+    margin = 1e-13 * max(1.0, abs(t0), abs(t1))
+    low, high = t0 + margin, max(t0 + margin, t1 - margin)
+
+    def rhs(t, y, p, modes):
+        return model.rhs(min(max(t, low), high), y, p, modes)
+
+    options = dict(run.options)
+    if options["method"] in ("BDF", "Radau", "LSODA") and model.jacobian is not None:
+        options["jac"] = model.jacobian
     solution = solve_ivp(
-        model.rhs, (t0, t1), x, args=(run.p, run.modes), t_eval=np.append(grid, t1), dense_output=True,
-        events=_event_functions(run, masked) or None,
-        jac=model.jacobian if run.options["method"] in ("BDF", "Radau", "LSODA") and model.jacobian else None,
-        **run.options)
+        rhs, (t0, t1), x, args=(run.p, run.modes), t_eval=np.append(grid, t1), dense_output=True,
+        events=_event_functions(run, masked) or None, **options)
     if solution.status == -1:
         raise SimulationError(f"the integrator failed at t = {solution.t[-1] if solution.t.size else t0:.9g} s: "
                               f"{solution.message}")
