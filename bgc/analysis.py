@@ -182,3 +182,41 @@ def cycle_summary(result, name: str, period: float, end: float | None = None) ->
     t, values = t[inside], values[inside]
     mean = float(np.trapezoid(values, t) / (t[-1] - t[0]))
     return CycleSummary(mean, float(values.min()), float(values.max()), float(values[0]))
+
+
+@dataclass(frozen=True)
+class SteadyState:
+    """A steady state: states and outputs by name, and how well the right-hand side vanishes."""
+
+    states: dict[str, float]
+    outputs: dict[str, float]
+    residual: float  # max |x'| at the solution
+
+
+def steady_state(compiled, parameters: np.ndarray, modes: np.ndarray, seed: np.ndarray, t: float = 0.0) -> SteadyState:
+    """Root of the right-hand side near ``seed`` (a short simulation's end state), by scipy's hybr."""
+    from scipy.optimize import root
+
+    jac = compiled.jacobian if compiled.JACOBIAN_IS_ANALYTIC else None
+    solution = root(lambda x: compiled.rhs(t, x, parameters, modes), seed,
+                    jac=(lambda x: jac(t, x, parameters, modes)) if jac else None, method="hybr", tol=1e-13)
+    x = solution.x
+    residual = float(np.max(np.abs(compiled.rhs(t, x, parameters, modes)), initial=0.0))
+    if not solution.success and residual > 1e-6:
+        raise SimulationError(f"no steady state found near the simulated state: {solution.message}")
+    outputs = compiled.outputs(t, x, parameters, modes)
+    return SteadyState(dict(zip(compiled.STATE_NAMES, map(float, x), strict=True)),
+                       dict(zip(compiled.OUTPUT_NAMES, map(float, outputs), strict=True)), residual)
+
+
+def power_spectrum(t: np.ndarray, values: np.ndarray, start: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Power spectral density of a uniformly resampled signal from ``start`` on: (omega [rad/s], PSD)."""
+    inside = t >= start
+    t, values = t[inside], values[inside]
+    grid = np.linspace(t[0], t[-1], len(t))
+    samples = np.interp(grid, t, values)
+    samples = samples - samples.mean()
+    dt = grid[1] - grid[0]
+    spectrum = np.fft.rfft(samples * np.hanning(len(samples)))
+    omega = 2 * np.pi * np.fft.rfftfreq(len(samples), dt)
+    return omega, (np.abs(spectrum) ** 2) * dt / len(samples)

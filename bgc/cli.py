@@ -45,8 +45,33 @@ def _parser() -> argparse.ArgumentParser:
     compile_.add_argument("-o", "--output", metavar="DIR", help="output directory (default: generated/<model>)")
     compile_.add_argument("--target", choices=("python", "c", "all"), default="all",
                           help="which code to generate (default: all)")
+    compile_.add_argument("--main", action="store_true",
+                          help="also write <model>_main.c, a standalone C simulation driver (adaptive "
+                               "Dormand-Prince 5(4) with events, CSV output; build: cc <model>.c "
+                               "<model>_main.c -lm); needs --target c or all")
     _simulate_arguments(commands)
+    from .cli_analysis import add_analysis_commands
+
+    add_analysis_commands(commands, _model_arguments, _run_arguments)
     return parser
+
+
+def _run_arguments(parser: argparse.ArgumentParser, default_t_end: float | None = None) -> None:
+    """Options shared by every command that simulates."""
+    if default_t_end is None:
+        parser.add_argument("--t-end", type=float, required=True, metavar="T", help="end time in seconds")
+    else:
+        parser.add_argument("--t-end", type=float, default=default_t_end, metavar="T",
+                            help=f"simulated time in seconds (default {default_t_end:g})")
+    parser.add_argument("--backend", choices=("python", "c"), default="python",
+                        help="generated Python module or compiled C (default: python)")
+    parser.add_argument("--method", default="LSODA", choices=("LSODA", "BDF", "Radau", "RK45", "DOP853"),
+                        help="scipy integrator (default: LSODA)")
+    parser.add_argument("--rtol", type=float, default=1e-8, help="relative tolerance (default 1e-8)")
+    parser.add_argument("--atol", type=float, default=1e-10, help="absolute tolerance (default 1e-10)")
+    parser.add_argument("--points", type=int, default=1001, help="reported instants (default 1001)")
+    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                        help="override a parameter (repeatable)")
 
 
 def _simulate_arguments(commands) -> None:
@@ -57,17 +82,8 @@ def _simulate_arguments(commands) -> None:
                     "every reported instant as CSV; --plot draws the chosen variables (needs the 'plot' "
                     "extra: pip install 'bgc[plot]').")
     _model_arguments(simulate)
-    simulate.add_argument("--t-end", type=float, required=True, metavar="T", help="end time in seconds")
+    _run_arguments(simulate)
     simulate.add_argument("--t-start", type=float, default=0.0, metavar="T", help="start time (default 0)")
-    simulate.add_argument("--backend", choices=("python", "c"), default="python",
-                          help="generated Python module or compiled C (default: python)")
-    simulate.add_argument("--method", default="LSODA", choices=("LSODA", "BDF", "Radau", "RK45", "DOP853"),
-                          help="scipy integrator (default: LSODA)")
-    simulate.add_argument("--rtol", type=float, default=1e-8, help="relative tolerance (default 1e-8)")
-    simulate.add_argument("--atol", type=float, default=1e-10, help="absolute tolerance (default 1e-10)")
-    simulate.add_argument("--points", type=int, default=1001, help="reported instants (default 1001)")
-    simulate.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                          help="override a parameter (repeatable)")
     simulate.add_argument("--vars", nargs="+", metavar="NAME", help="variables to print, write and plot")
     simulate.add_argument("--out", metavar="FILE.csv", help="write the run as CSV")
     simulate.add_argument("--plot", metavar="FILE.png", help="plot the chosen variables against time")
@@ -108,8 +124,12 @@ def _compile(args: argparse.Namespace) -> int:
     from .codegen import compile_system, write_files
     from .pipeline import compile_file
 
+    if args.main and args.target == "python":
+        from .diagnostics import Diagnostic
+
+        raise BgcError([Diagnostic("--main writes the C simulation driver: use it with --target c or all", None)])
     system = compile_file(args.model, args.model_name)
-    files = compile_system(system, args.target)
+    files = compile_system(system, args.target, main=args.main)
     directory = Path(args.output) if args.output else Path("generated") / Path(next(iter(files))).stem
     written = write_files(directory, files)
     for name in sorted(files):
@@ -161,8 +181,10 @@ def _simulate(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    from .cli_analysis import ANALYSIS_HANDLERS
+
     handlers = {"check": _check, "causality": _causality, "equations": _equations, "compile": _compile,
-                "simulate": _simulate}
+                "simulate": _simulate, **ANALYSIS_HANDLERS}
     try:
         return handlers[args.command](args)
     except BgcError as error:

@@ -138,7 +138,8 @@ def from_backend(model) -> Simulatable:
 
 # ---- the simulation loop --------------------------------------------------------------------
 
-CHATTER_EVENTS = 50
+CHATTER_EVENTS = 10  # more events than this within CHATTER_WINDOW * (t_end - t_start) is chattering
+CHATTER_WINDOW = 1e-6
 
 
 @dataclass
@@ -188,7 +189,7 @@ def simulate(model: Simulatable, t_end: float, *, t_start: float = 0.0,
             continue
         x = _apply(run, event, t, x)
         masked = {event: t}
-        recent = [r for r in recent if t - r <= 1e-9 * max(1.0, abs(t_end - t_start))] + [t]
+        recent = [r for r in recent if t - r <= CHATTER_WINDOW * abs(t_end - t_start)] + [t]
         if len(recent) > CHATTER_EVENTS:
             name = _event_name(model, event)
             raise SimulationError(f"chattering: {len(recent)} events (last: {name}) within "
@@ -245,16 +246,18 @@ def _segment(run: _Run, t0: float, t1: float, x: np.ndarray, masked: dict[int, f
     if solution.status == -1:
         raise SimulationError(f"the integrator failed at t = {solution.t[-1] if solution.t.size else t0:.9g} s: "
                               f"{solution.message}")
+    times = np.asarray(solution.t, dtype=float)  # a plain list when no t_eval point was reached
+    values = np.asarray(solution.y, dtype=float).reshape(len(x), len(times))
     if solution.status == 1:
         k, t_event = min(((k, float(te[0])) for k, te in enumerate(solution.t_events) if len(te)),
                          key=lambda kt: kt[1])
-        keep = solution.t < t_event
-        run.record(solution.t[keep], solution.y[:, keep])
-        x_event = solution.sol(t_event)
+        keep = times < t_event
+        run.record(times[keep], values[:, keep])
+        x_event = solution.sol(t_event) if solution.sol is not None else solution.y_events[k][0]
         run.record(np.array([t_event]), x_event)
         return t_event, x_event, k
-    run.record(solution.t, solution.y)
-    return t1, solution.y[:, -1], None
+    run.record(times, values)
+    return t1, values[:, -1], None
 
 
 def _apply(run: _Run, k: int, t: float, x: np.ndarray) -> np.ndarray:

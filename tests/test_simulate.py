@@ -129,3 +129,57 @@ def test_simulate_command_writes_csv_and_a_png_of_the_requested_size(tmp_path):
     assert data[:8] == b"\x89PNG\r\n\x1a\n"
     width, height = struct.unpack(">II", data[16:24])
     assert (width, height) == (960, 640)
+
+
+def test_zeno_bouncing_ball_is_reported_as_chattering():
+    system = compile_file(str(ROOT / "tests" / "models" / "zeno.bg"))
+    ball = from_backend(load_backend(system, "python"))
+    with pytest.raises(SimulationError, match=r"chattering: 11 events .* at t = 1\.3545"):
+        simulate(ball, 3.0, method="RK45")
+
+
+def _bgc(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "bgc", *args], cwd=ROOT, capture_output=True, text=True)
+
+
+def test_steady_command_finds_the_loaded_shunt_motor_state():
+    result = _bgc("steady", "models/shunt_motor.bg", "--t-end", "30")
+    assert result.returncode == 0, result.stderr
+    values = {line.split()[0]: float(line.split()[1]) for line in result.stdout.splitlines()[1:]}
+    assert values["omega"] == pytest.approx(116.613, rel=1e-5)  # CASES: loaded steady state
+    assert values["i_a"] == pytest.approx(87.621, rel=1e-5)
+
+
+def test_steady_command_gives_cycle_mean_and_ripple_of_the_buck_converter():
+    result = _bgc("steady", "models/buck_converter.bg", "--t-end", "0.1", "--method", "RK45", "--points", "20001",
+                  "--rtol", "1e-10", "--atol", "1e-12")
+    assert result.returncode == 0, result.stderr
+    rows = {line.split()[0]: line.split()[1:] for line in result.stdout.splitlines()[2:]}
+    assert float(rows["u_C"][0]) == pytest.approx(69.8603, rel=1e-3)  # mean, R_on = 0.1
+    assert float(rows["i_L"][1]) == pytest.approx(0.422957, rel=1e-2)  # peak-to-peak ripple
+
+
+def test_linearize_command_reports_poles_and_the_cancellation():
+    result = _bgc("linearize", "models/inverted_pendulum.bg", "--input", "F", "--output", "phi_dev")
+    assert result.returncode == 0, result.stderr
+    assert "poles: -9.70152, -4.42149, 5.08353" in result.stdout
+    assert "cancelled pole-zero pairs: 0" in result.stdout
+
+
+def test_bode_command_prints_the_seismometer_corner():
+    result = _bgc("bode", "models/piezo_seismometer.bg", "--input", "a_g", "--output", "u_a",
+                  "--from", "0.2", "--to", "20", "--count", "3")
+    assert result.returncode == 0, result.stderr
+    rows = [line.split() for line in result.stdout.splitlines()[1:]]
+    corner, mid = float(rows[0][1]), float(rows[2][1])
+    assert corner - mid == pytest.approx(-3.0103, abs=0.05)  # -3 dB at omega_c = 0.2 1/s
+    assert float(rows[0][2]) == pytest.approx(45.0, abs=1.0)  # phase +45 deg at the corner (CASES)
+
+
+def test_spectrum_command_finds_the_rotor_excitation_and_resonance():
+    result = _bgc("spectrum", "models/unbalanced_rotor.bg", "--var", "y1", "--t-end", "100", "--peaks", "2",
+                  "--points", "8001", "--backend", "c")
+    assert result.returncode == 0, result.stderr
+    peaks = sorted(float(line.split()[2]) for line in result.stdout.splitlines()[1:])
+    assert peaks[0] == pytest.approx(1.992, rel=0.03)  # excitation near omega_m (CASES: 0.03 rel)
+    assert peaks[1] == pytest.approx(4.0, rel=0.03)  # resonance near omega_0 = sqrt(k/(m1+m2))
