@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml constraints.txt
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/bgc check models/shunt_motor.bg
+	$(BIN)/python -m bgc.demo
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
