@@ -91,22 +91,31 @@ class Reporter:
             raise BgcError(self.diagnostics)
 
 
-def _excerpt(span: Span, sources: Mapping[str, str]) -> list[str]:
-    """The source line of ``span`` and a caret line underneath the spanned columns."""
-    text = sources.get(span.path)
-    if text is None:
-        return []
-    lines = text.splitlines()
-    if not 1 <= span.line <= len(lines):
+def _excerpt(span: Span, sources: Mapping[str, str], width: int) -> list[str]:
+    """The source line of ``span`` and a caret line underneath the spanned columns.
+
+    ``width`` is the width of the line-number gutter, the same for every excerpt of a diagnostic.
+    """
+    lines = _source_lines(span, sources)
+    if lines is None:
         return []
     source_line = lines[span.line - 1].rstrip("\r\n").expandtabs(1)
+    column = min(max(span.column, 1), len(source_line) + 1)
     end = span.end_column if span.end_line == span.line else len(source_line) + 1
-    width = max(1, min(end, len(source_line) + 1) - span.column)
-    gutter = " " * (len(str(span.line)) + 1)
+    carets = max(1, min(end, len(source_line) + 1) - column)
     return [
-        f" {span.line} | {source_line}",
-        f"{gutter} | {' ' * (span.column - 1)}{'^' * width}",
+        f" {span.line:>{width}} | {source_line}",
+        f" {'':>{width}} | {' ' * (column - 1)}{'^' * carets}",
     ]
+
+
+def _source_lines(span: Span, sources: Mapping[str, str]) -> list[str] | None:
+    """The lines of the file ``span`` points into, if that file and line are known."""
+    text = sources.get(span.path)
+    if text is None:
+        return None
+    lines = text.split("\n")  # as the parser counts lines (splitlines would also split at \f)
+    return lines if 1 <= span.line <= len(lines) else None
 
 
 def _location(span: Span | None) -> str:
@@ -115,14 +124,16 @@ def _location(span: Span | None) -> str:
 
 def render(diagnostic: Diagnostic, sources: Mapping[str, str]) -> str:
     """Format one diagnostic: ``file:line:col: error: message``, excerpt, then notes."""
-    head = f"{_location(diagnostic.span)}{diagnostic.severity.value}: {diagnostic.message}"
-    out = [head]
+    spans = [s for s in [diagnostic.span, *(n.span for n in diagnostic.notes)]
+             if s is not None and _source_lines(s, sources) is not None]
+    width = max((len(str(s.line)) for s in spans), default=1)
+    out = [f"{_location(diagnostic.span)}{diagnostic.severity.value}: {diagnostic.message}"]
     if diagnostic.span:
-        out += _excerpt(diagnostic.span, sources)
+        out += _excerpt(diagnostic.span, sources, width)
     for note in diagnostic.notes:
         if note.span:
             out.append(f"{_location(note.span)}note: {note.message}")
-            out += _excerpt(note.span, sources)
+            out += _excerpt(note.span, sources, width)
         else:
             out.append(f"note: {note.message}")
     return "\n".join(out)

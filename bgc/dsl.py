@@ -8,26 +8,35 @@ Syntax errors are recovered from line by line so that one run reports all of the
 
 from __future__ import annotations
 
+import difflib
 from collections.abc import Iterator
+from dataclasses import dataclass
+from decimal import Decimal
 from fractions import Fraction
 from functools import lru_cache
 
 import sympy
-from lark import Lark, Token, Transformer, Tree, v_args
+from lark import Lark, Token, Tree, v_args
 from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken, VisitError
 from lark.lexer import PatternStr
+from lark.visitors import Transformer_NonRecursive
 
 from . import ir
 from ._grammar import grammar_path
 from .diagnostics import Diagnostic, Note, Reporter, Span
 from .expr import CONSTANTS, FUNCTIONS, TIME_SYMBOL, symbol
-from .units import UNIT_FUNCTIONS, is_known_unit
+from .units import UNIT_FUNCTIONS, is_known_unit, suggest_unit
 
-__all__ = ["parse", "parser", "RESERVED_NAMES"]
+__all__ = ["parse", "parse_into", "parser", "RESERVED_NAMES"]
 
 #: Names a user may not declare: the time, constants, and the prefix of generated temporaries.
 RESERVED_NAMES = frozenset({"t", "pi", "der", "self"})
 MAX_SYNTAX_ERRORS = 20
+#: Largest multibond dimension or number of ports of a field.
+_MAX_SIZE = 1000
+#: What each reserved name is, for the message that forbids declaring it.
+_RESERVED_WHY = {"t": "the time", "pi": "the constant 3.14159...", "der": "the derivative in 'der(x) = ...'",
+                 "self": "kept for future use"}
 
 
 class _LineContinuation:
@@ -70,14 +79,26 @@ def parser() -> Lark:
 def parse(text: str, path: str) -> ir.SourceFile:
     """Parse one file into its ``SourceFile``; raises ``BgcError`` with every problem found."""
     reporter = Reporter()
-    tree = _parse_recovering(text, path, reporter)
-    reporter.check()
-    try:
-        source = _ToIR(path, reporter).transform(tree)
-    except VisitError as error:  # a bug in the transformer must not pass as a user error
-        raise error.orig_exc from error
+    source = parse_into(text, path, reporter)
     reporter.check()
     return source
+
+
+def parse_into(text: str, path: str, reporter: Reporter) -> ir.SourceFile | None:
+    """Parse one file, reporting problems to ``reporter``; None if the file has syntax errors.
+
+    Errors found after the syntax (an unknown function, a bad unit, a reserved name) leave a
+    complete ``SourceFile`` with a neutral placeholder where the problem was, so that later
+    checks can still run and report their own, independent errors.
+    """
+    before = len(reporter.diagnostics)
+    tree = _parse_recovering(text, path, reporter)
+    if tree is None or len(reporter.diagnostics) > before:
+        return None
+    try:
+        return _ToIR(path, reporter).transform(tree)
+    except VisitError as error:  # a bug in the transformer must not pass as a user error
+        raise error.orig_exc from error
 
 
 # ---- syntax errors --------------------------------------------------------------------------
@@ -85,11 +106,20 @@ def parse(text: str, path: str) -> ir.SourceFile:
 _TERMINAL_WORDS = {
     "NAME": "a name", "INT": "a whole number", "NUMBER": "a number",
     "STRING": 'a description in "double quotes"', "UNIT": "a unit in [ ]",
-    "_NL": "end of line", "$END": "end of file", "ARROW": "'->'", "COMPARE": "a comparison",
-    "POW": "'^'", "TRIGGER": "'rising', 'falling', 'crossing' or 'at'", "UNIT_OP": "'*' or '/'",
-    "SIGNED_EXPONENT": "an exponent",
+    "_NL": "end of line", "SEMICOLON": "end of line", "$END": "end of file", "ARROW": "'->'",
+    "COMPARE": "a comparison", "POW": "'^'", "TRIGGER": "'rising', 'falling', 'crossing' or 'at'",
+    "UNIT_OP": "'*' or '/'", "SIGNED_EXPONENT": "an exponent",
 }
-_EXPRESSION_START = {"NUMBER", "NAME", "LPAR"}
+#: Groups of terminals named by one phrase: (phrase, terminals that must all be expected, terminals it covers).
+_GROUPS = (
+    ("a statement", {"PARAM", "INPUT", "SIGNAL", "DER", "INIT", "MODE", "PORT", "OUTPUT", "BOND", "WHEN",
+                     "NAME", "INT"}, set()),
+    ("an expression", {"NUMBER", "NAME", "LPAR"}, {"MINUS", "PLUS", "NOT", "LSQB"}),
+    ("an operator", {"PLUS", "MINUS", "STAR", "SLASH"}, {"POW", "COMPARE", "AND", "OR", "DOT", "LPAR"}),
+)
+_LINE_END = {"_NL", "SEMICOLON"}
+_STATEMENT_KEYWORDS = {"PARAM", "INPUT", "SIGNAL", "DER", "INIT", "MODE", "PORT", "OUTPUT", "BOND", "WHEN"}
+_BOUNDARIES = {"_end", "model", "import_stmt"}  # parse-tree nodes that end a statement
 
 
 def _describe_terminal(name: str) -> str:
@@ -101,83 +131,221 @@ def _describe_terminal(name: str) -> str:
     return name.lower()
 
 
-def _describe_expected(expected: set[str]) -> str:
+def _describe_expected(expected: set[str], end_word: str = "end of file") -> str:
+    """What the parser would have accepted, in words: groups first, single tokens, then line ends."""
     names = set(expected)
+    if "UNIT_OP" in names:
+        names = (names - {"UNIT_OP"}) | {"STAR", "SLASH"}
     words: list[str] = []
-    if _EXPRESSION_START <= names:
-        names -= _EXPRESSION_START | {"MINUS", "PLUS", "NOT", "LSQB"}
-        words.append("an expression")
-    words += sorted({_describe_terminal(n) for n in names})
-    if len(words) == 1:
-        return words[0]
-    return ", ".join(words[:-1]) + " or " + words[-1]
+    for phrase, required, covered in _GROUPS:
+        if required <= names:
+            names -= required | covered
+            words.append(phrase)
+    ends = []
+    if "$END" in names:
+        ends.append(end_word)
+    elif names & _LINE_END and "a statement" not in words:
+        ends.append("end of line")
+    names -= _LINE_END | {"$END"}
+    words += sorted({_describe_terminal(n) for n in names}) + ends
+    if not words:
+        return "nothing more"
+    return words[0] if len(words) == 1 else ", ".join(words[:-1]) + " or " + words[-1]
+
+
+def _show_character(char: str) -> str:
+    return f"'{char}'" if char.isprintable() else f"U+{ord(char):04X}"
 
 
 def _end_of_text(text: str, path: str) -> Span:
-    lines = text.split("\n")
-    return Span.point(path, len(lines), len(lines[-1]) + 1)
+    """The place just after the last character that is not white space."""
+    content = text.rstrip()
+    line = content.count("\n") + 1
+    return Span.point(path, line, len(content) - (content.rfind("\n") + 1) + 1)
 
 
-def _syntax_diagnostic(error: UnexpectedInput, text: str, path: str) -> Diagnostic:
-    notes: list[Note] = []
-    if isinstance(error, UnexpectedCharacters):
-        char = text[error.pos_in_stream]
-        span = Span.point(path, error.line, error.column)
-        expected = set(error.allowed or ())
-        what = f"character '{char}'"
-        if char == "\t":
-            what = "tab character"
-    else:
-        token = error.token if isinstance(error, UnexpectedToken) else None
-        expected = set(getattr(error, "expected", ()) or ())
-        if token is None or token.type == "$END":
-            span, what = _end_of_text(text, path), "end of file"
-        elif token.type == "_NL":
-            span, what = Span.point(path, token.line, token.column), "end of line"
+def _start_of(value) -> int | None:
+    if isinstance(value, Token):
+        return value.start_pos
+    if isinstance(value, Tree) and not value.meta.empty:
+        return value.meta.start_pos
+    return None
+
+
+def _end_line_of(value) -> int | None:
+    if isinstance(value, Token):
+        return value.end_line
+    if isinstance(value, Tree) and not value.meta.empty:
+        return value.meta.end_line
+    return None
+
+
+@dataclass(frozen=True)
+class _SyntaxProblem:
+    """One syntax error: its diagnostic and the text range to blank before parsing again."""
+
+    diagnostic: Diagnostic
+    skip: tuple[int, int] | None  # None: nothing sensible follows (end of file)
+
+
+class _SyntaxAnalysis:
+    """Reads a lark error and the parser state at it: what was found, expected, and why."""
+
+    def __init__(self, error: UnexpectedInput, text: str, path: str, start: str = "start"):
+        self.error, self.text, self.path = error, text, path
+        self.token = error.token if isinstance(error, UnexpectedToken) else None
+        self.at_end = isinstance(error, UnexpectedEOF) or (self.token is not None and self.token.type == "$END")
+        if isinstance(error, UnexpectedCharacters):
+            self.position = error.pos_in_stream
+        elif self.token is not None and not self.at_end:
+            self.position = self.token.start_pos
         else:
-            width = max(1, (token.end_column or token.column + 1) - token.column)
-            span, what = Span.point(path, token.line, token.column, width), f"'{token.value}'"
-        notes += _hints(token, expected)
-    return Diagnostic(f"unexpected {what}, expected {_describe_expected(expected)}", span, tuple(notes))
+            self.position = len(text)
+        interactive = self._state_before(start) if isinstance(error, UnexpectedToken) else None
+        interactive = interactive or getattr(error, "interactive_parser", None)
+        self.stack = list(interactive.parser_state.value_stack) if interactive is not None else []
+        self.expected = (set(interactive.accepts()) if interactive is not None
+                         else set(getattr(error, "expected", None) or getattr(error, "allowed", None) or ()))
+        self.statement = self._statement()
+
+    def _state_before(self, start: str):
+        """The parser just before it read the offending token.
+
+        When lark reports an unexpected token, it has already reduced what it read as far as that
+        token allowed, and the tokens it still accepts then are fewer than the ones it accepted
+        before (after '= 5', an operator as well as the end of line).  Parsing again up to the token
+        gives the state whose accepted tokens are the ones to list.
+        """
+        interactive = parser().parse_interactive(self.text, start=start)
+        try:
+            for token in interactive.iter_parse():
+                if token.start_pos >= self.position:
+                    return interactive
+        except UnexpectedInput:
+            return None
+        return interactive if self.at_end else None
+
+    def _statement(self) -> list:
+        """The values parsed so far of the statement the error is in."""
+        part: list = []
+        for value in reversed(self.stack):
+            if isinstance(value, Tree) and str(value.data) in _BOUNDARIES:
+                break
+            part.append(value)
+        return part[::-1]
+
+    def problem(self) -> _SyntaxProblem:
+        span, what = self._found()
+        message = f"unexpected {what}, expected {_describe_expected(self.expected)}"
+        return _SyntaxProblem(Diagnostic(message, span, tuple(self._notes())), self._skip())
+
+    def found_text(self) -> str:
+        """What the parser found, in words."""
+        return self._found()[1]
+
+    def _found(self) -> tuple[Span, str]:
+        if isinstance(self.error, UnexpectedCharacters):
+            char = self.text[self.error.pos_in_stream]
+            return Span.point(self.path, self.error.line, self.error.column), f"character {_show_character(char)}"
+        if self.at_end or self.token is None:
+            return _end_of_text(self.text, self.path), "end of file"
+        token = self.token
+        if token.type == "_NL":
+            return Span.point(self.path, token.line, token.column), "end of line"
+        width = (token.end_column - token.column) if token.end_line == token.line else 1
+        return Span.point(self.path, token.line, token.column, width), f"'{token.value}'"
+
+    # -- hints for the mistakes people actually make --
+    def _notes(self) -> list[Note]:
+        notes = self._continuation_notes() + self._model_end_notes()
+        kind = "$END" if self.at_end else (self.token.type if self.token is not None else "")
+        expected = self.expected
+        if "ARROW" in expected and kind in ("COMPARE", "MINUS", "EQUAL", "NAME"):
+            notes.append(Note("a bond is written 'bond tail -> head' ('->|' or '|->' to fix the causal stroke)"))
+        elif kind == "EQUAL" and "NAME" in expected:
+            notes.append(Note("declare a value with 'param x = ...', a signal with 'signal x = ...'; "
+                              "an element is written 'KIND name = value' or 'KIND name: relation'"))
+        elif kind == "UNIT":
+            notes.append(Note("a unit may follow the value of a param, input, signal, der or output; "
+                              "give an element's value a unit through a parameter"))
+        elif kind == "IMPORT" and "END" in expected:
+            notes.append(Note("imports go at the top level of a file, outside any model"))
+        elif kind in _STATEMENT_KEYWORDS and "_NL" in expected:
+            notes.append(Note("write one statement per line, or separate statements with ';'"))
+        if isinstance(self.error, UnexpectedCharacters) and self.text[self.position] == '"':
+            notes.append(Note('a description in "double quotes" must end on the same line'))
+        return notes
+
+    def _continuation_notes(self) -> list[Note]:
+        """Why a statement ran on into the next line: an open bracket or a trailing operator."""
+        line = self.text.count("\n", 0, self.position) + 1
+        opened = [v for v in self.statement if isinstance(v, Token) and v.type in ("LPAR", "LSQB")]
+        if opened and opened[-1].line < line:
+            bracket = opened[-1]
+            return [Note(f"the '{bracket}' opened here is never closed",
+                         Span.point(self.path, bracket.line, bracket.column))]
+        before = [v for v in self.statement if _end_line_of(v) is not None and _end_line_of(v) < line]
+        last = before[-1] if before else None
+        if isinstance(last, Token) and last.type in _LineContinuation._CONTINUES and not self.at_end:
+            return [Note(f"a line that ends with '{last}' continues on the next line",
+                         Span.point(self.path, last.line, last.column, len(last)))]
+        return []
+
+    def _model_end_notes(self) -> list[Note]:
+        if "END" not in self.expected or not (self.at_end or (self.token is not None and self.token.type == "MODEL")):
+            return []
+        names = [b for a, b in zip(self.stack, self.stack[1:])
+                 if isinstance(a, Token) and a.type == "MODEL" and isinstance(b, Token)]
+        if not names:
+            return [Note("every 'model' needs a closing 'end'")]
+        name = names[-1]
+        span = Span.point(self.path, name.line, name.column, len(name))
+        if self.at_end:
+            return [Note(f"model '{name}' has no closing 'end'", span)]
+        return [Note(f"model '{name}' is not closed by 'end' before the next 'model' (models cannot be nested)",
+                     span)]
+
+    # -- recovery --
+    def _skip(self) -> tuple[int, int] | None:
+        """The text to blank: the broken statement (its lines up to the error's), not a model header."""
+        if self.at_end:
+            return None
+        text, position = self.text, self.position
+        line_start = text.rfind("\n", 0, position) + 1
+        line_end = text.find("\n", position)
+        line_end = len(text) if line_end < 0 else line_end
+        starts = [s for s in map(_start_of, self.statement) if s is not None]
+        in_header = any(isinstance(v, Token) and v.type in ("MODEL", "END") for v in self.statement)
+        start = position if in_header or not starts else starts[0]
+        if start < line_start and not text[line_start:position].strip():
+            return start, line_start  # the error begins a new line: the statement ended before it
+        return start, line_end
 
 
-def _hints(token: Token | None, expected: set[str]) -> list[Note]:
-    """Notes for the mistakes people actually make."""
-    kind = token.type if token is not None else "$END"
-    if "ARROW" in expected and kind in ("COMPARE", "MINUS", "EQUAL"):
-        return [Note("a bond is written 'bond tail -> head' ('->|' or '|->' to fix the causal stroke)")]
-    if kind == "$END" and "END" in expected:
-        return [Note("every 'model' needs a closing 'end'")]
-    if kind == "EQUAL" and "NAME" in expected:
-        return [Note("declare a value with 'param x = ...', a signal with 'signal x = ...'; "
-                     "an element is written 'KIND name = value' or 'KIND name: relation'")]
-    return []
-
-
-def _blank_line(text: str, line: int) -> str:
-    lines = text.split("\n")
-    if 1 <= line <= len(lines):
-        lines[line - 1] = " " * len(lines[line - 1])
-    return "\n".join(lines)
+def _blank(text: str, start: int, stop: int) -> str:
+    """``text`` with the characters in [start, stop) turned into spaces, keeping every position."""
+    middle = "".join(c if c == "\n" else " " for c in text[start:stop])
+    return text[:start] + middle + text[stop:]
 
 
 def _parse_recovering(text: str, path: str, reporter: Reporter) -> Tree | None:
-    """Parse; on a syntax error, report it, blank that line and try again, so all are found."""
+    """Parse; on a syntax error, report it, blank the broken statement and go on, so all are found."""
     attempt = text
-    seen: set[int] = set()
+    reported: set[Span] = set()
     for _ in range(MAX_SYNTAX_ERRORS):
         try:
             return parser().parse(attempt, start="start")
         except UnexpectedInput as error:
-            line = getattr(error, "line", -1)
-            token = getattr(error, "token", None)
-            at_end = isinstance(error, UnexpectedEOF) or (token is not None and token.type == "$END")
-            if line not in seen:
-                reporter.diagnostics.append(_syntax_diagnostic(error, text, path))
-            if at_end or line in seen or line < 1:
+            problem = _SyntaxAnalysis(error, attempt, path).problem()
+            if problem.diagnostic.span not in reported:
+                reported.add(problem.diagnostic.span)
+                reporter.diagnostics.append(problem.diagnostic)
+            if problem.skip is None:
                 return None
-            seen.add(line)
-            attempt = _blank_line(attempt, line)
+            blanked = _blank(attempt, *problem.skip)
+            if blanked == attempt:
+                return None
+            attempt = blanked
     return None
 
 
@@ -185,14 +353,28 @@ def _parse_recovering(text: str, path: str, reporter: Reporter) -> Tree | None:
 
 
 class _E:
-    """An expression under construction: its sympy value and the names it mentions."""
+    """An expression under construction: its sympy value and the names it mentions.
 
-    __slots__ = ("value", "refs", "span")
+    ``failed`` marks a part already reported as wrong; its value is a placeholder, and the
+    expressions around it are not checked again, so one mistake gives one message.
+    """
 
-    def __init__(self, value: sympy.Basic, refs: tuple[ir.Ref, ...] = ()):
+    __slots__ = ("value", "refs", "span", "failed")
+
+    def __init__(self, value: sympy.Basic, refs: tuple[ir.Ref, ...] = (), failed: bool = False):
         self.value = value
         self.refs = refs
         self.span: Span | None = None
+        self.failed = failed
+
+
+def _failed(refs: tuple[ir.Ref, ...] = ()) -> _E:
+    """The placeholder for a reported error; it keeps the names, so they are still checked."""
+    return _E(sympy.Integer(0), refs, failed=True)
+
+
+def _refs(parts) -> tuple[ir.Ref, ...]:
+    return tuple(r for part in parts for r in part.refs)
 
 
 def _spanned(method):
@@ -210,6 +392,14 @@ def _spanned(method):
 
 _COMPARISONS = {"<": sympy.Lt, "<=": sympy.Le, ">": sympy.Gt, ">=": sympy.Ge,
                 "==": sympy.Eq, "!=": sympy.Ne}
+_UNDEFINED = (sympy.zoo, sympy.nan, sympy.oo, -sympy.oo)
+#: Largest exponent of a power of two numbers that is computed exactly (10^10^10 would not finish).
+_MAX_EXACT_EXPONENT = 1024
+#: Decimal exponents of the numbers a double can hold.
+_DOUBLE_EXPONENTS = range(-324, 309)
+#: Errors sympy raises for operands it cannot combine; reported as a user error, never passed on.
+_SYMPY_ERRORS = (TypeError, ValueError, ArithmeticError, NotImplementedError,
+                 sympy.ShapeError, sympy.NonSquareMatrixError)
 
 
 def _is_condition(value: sympy.Basic) -> bool:
@@ -218,8 +408,54 @@ def _is_condition(value: sympy.Basic) -> bool:
     return isinstance(value, (boolalg.BooleanFunction, boolalg.BooleanAtom, sympy.core.relational.Relational))
 
 
+def _is_matrix(value: sympy.Basic) -> bool:
+    return isinstance(value, sympy.MatrixBase)
+
+
+def _what_is(value: sympy.Basic) -> str | None:
+    """'a condition' or 'a matrix' for a value that is not a plain number, else None."""
+    if _is_condition(value):
+        return "a condition"
+    if _is_matrix(value):
+        return "a matrix"
+    return None
+
+
+def _shape(value: sympy.MatrixBase) -> str:
+    return f"{value.shape[0]}x{value.shape[1]}"
+
+
+def _matrix_problem(op: str, left: sympy.Basic, right: sympy.Basic) -> str | None:
+    """Why ``left op right`` is not defined for matrix operands, or None if it is."""
+    lm, rm = _is_matrix(left), _is_matrix(right)
+    if not (lm or rm):
+        return None
+    if op in "+-":
+        verb = "add" if op == "+" else "subtract"
+        if lm != rm:
+            return f"cannot {verb} a matrix and a number"
+        if left.shape != right.shape:
+            return f"cannot {verb} a {_shape(left)} matrix and a {_shape(right)} matrix"
+    if op == "*" and lm and rm and left.shape[1] != right.shape[0]:
+        return f"cannot multiply a {_shape(left)} matrix by a {_shape(right)} matrix"
+    if op == "/" and rm:
+        return "cannot divide by a matrix"
+    if op == "^":
+        return "a matrix cannot be raised to a power" if lm else "the exponent of a power cannot be a matrix"
+    return None
+
+
+def _too_large_power(base: sympy.Basic, exponent: sympy.Basic) -> bool:
+    return (base.is_number and exponent.is_Rational and abs(exponent) > _MAX_EXACT_EXPONENT
+            and base not in (sympy.S.Zero, sympy.S.One, sympy.S.NegativeOne))
+
+
+def _undefined(value: sympy.Basic) -> bool:
+    return any(value.has(u) for u in _UNDEFINED)
+
+
 @v_args(meta=True)
-class _ToIR(Transformer):
+class _ToIR(Transformer_NonRecursive):
     """Builds ``ir`` records from the parse tree; problems go to the reporter, never raised."""
 
     def __init__(self, path: str, reporter: Reporter):
@@ -237,25 +473,48 @@ class _ToIR(Transformer):
     def _expr(self, e: _E, meta) -> ir.Expr:
         return ir.Expr(e.value, e.refs, e.span or self._span(meta))
 
+    def _value(self, e: _E, meta, what: str, matrix: bool = False) -> ir.Expr:
+        """The ``ir.Expr`` of a statement's value, which must be a number (or a matrix if allowed)."""
+        kind = None if e.failed else _what_is(e.value)
+        if kind is not None and not (matrix and kind == "a matrix"):
+            self.reporter.error(f"{what} must be a number, not {kind}", e.span or self._span(meta))
+            return ir.Expr(sympy.Integer(0), e.refs, e.span or self._span(meta))
+        return self._expr(e, meta)
+
     def _arith(self, meta, children, op, symbol_text: str) -> _E:
         left, right = children[0], children[-1]
         refs = left.refs + right.refs
+        if left.failed or right.failed:
+            return _failed(refs)
         if _is_condition(left.value) or _is_condition(right.value):
             self.reporter.error(f"a condition cannot be used as a number in '{symbol_text}'", self._span(meta))
-            return _E(sympy.Integer(0), refs)
-        try:
-            value = op(left.value, right.value)
-        except (TypeError, ValueError, sympy.ShapeError, sympy.NonSquareMatrixError) as error:
-            self.reporter.error(f"invalid operands for '{symbol_text}': {error}", self._span(meta))
-            return _E(sympy.Integer(0), refs)
-        if value.has(sympy.zoo, sympy.nan, sympy.oo):
+            return _failed(refs)
+        problem = _matrix_problem(symbol_text, left.value, right.value)
+        if problem is None and symbol_text == "^" and _too_large_power(left.value, right.value):
+            problem = f"the exponent is too large (more than {_MAX_EXACT_EXPONENT})"
+        if problem is None:
+            try:
+                value = op(left.value, right.value)
+            except _SYMPY_ERRORS:
+                problem = f"cannot compute '{symbol_text}' of these operands"
+        if problem is not None:
+            self.reporter.error(problem, self._span(meta))
+            return _failed(refs)
+        if _undefined(value):
             self.reporter.error("division by zero", self._span(meta))
+            return _failed(refs)
         return _E(value, refs)
 
     # -- expressions --
     @_spanned
     def number(self, meta, children) -> _E:
-        fraction = Fraction(str(children[0]))
+        text = str(children[0])
+        number = Decimal(text)
+        if number and number.adjusted() not in _DOUBLE_EXPONENTS:
+            self.reporter.error(f"the number {text} is out of the range of double precision "
+                                f"(about 1e-308 to 1e308)", self._span(meta))
+            return _failed()
+        fraction = Fraction(number)
         return _E(sympy.Rational(fraction.numerator, fraction.denominator))
 
     def ref(self, meta, children) -> ir.Ref:
@@ -284,19 +543,21 @@ class _ToIR(Transformer):
 
     @_spanned
     def div(self, meta, c):
-        def divide(a, b):
-            if isinstance(b, sympy.MatrixBase):
-                raise TypeError("cannot divide by a matrix")
-            return a / b
-        return self._arith(meta, c, divide, "/")
+        return self._arith(meta, c, lambda a, b: a / b, "/")
 
     @_spanned
     def pow(self, meta, c):
-        return self._arith(meta, c, lambda a, b: a**b, "^")
+        return self._arith(meta, [c[0], c[-1]], lambda a, b: a**b, "^")
 
     @_spanned
     def neg(self, meta, c):
-        return self._arith(meta, [_E(sympy.Integer(0)), c[0]], lambda a, b: -b, "-")
+        operand = c[0]
+        if operand.failed:
+            return _failed(operand.refs)
+        if _is_condition(operand.value):
+            self.reporter.error("a condition cannot be used as a number in '-'", self._span(meta))
+            return _failed(operand.refs)
+        return _E(-operand.value, operand.refs)
 
     def pos(self, meta, c):
         return c[0]
@@ -304,16 +565,32 @@ class _ToIR(Transformer):
     @_spanned
     def compare(self, meta, children) -> _E:
         left, op, right = children
-        if isinstance(left.value, sympy.MatrixBase) or isinstance(right.value, sympy.MatrixBase):
-            self.reporter.error("matrices cannot be compared", self._span(meta))
-            return _E(sympy.true, left.refs + right.refs)
-        return _E(_COMPARISONS[str(op)](left.value, right.value), left.refs + right.refs)
+        refs = left.refs + right.refs
+        if left.failed or right.failed:
+            return _failed(refs)
+        for side in (left, right):
+            kind = _what_is(side.value)
+            if kind is not None:
+                self.reporter.error(f"{kind} cannot be compared with '{op}'", side.span or self._span(meta))
+                return _failed(refs)
+        try:
+            return _E(_COMPARISONS[str(op)](left.value, right.value), refs)
+        except _SYMPY_ERRORS:
+            self.reporter.error(f"cannot compare these values with '{op}': they are not real numbers",
+                                self._span(meta))
+            return _failed(refs)
 
     def _logic(self, meta, children, op, word: str) -> _E:
-        refs = tuple(r for c in children for r in c.refs)
-        if not all(_is_condition(c.value) for c in children):
-            self.reporter.error(f"'{word}' needs conditions (comparisons) on both sides", self._span(meta))
-            return _E(sympy.true, refs)
+        refs = _refs(children)
+        if any(c.failed for c in children):
+            return _failed(refs)
+        wrong = next((c for c in children if not _is_condition(c.value)), None)
+        if wrong is not None:
+            needs = ("conditions (comparisons such as 'x > 0') on both sides" if len(children) == 2 else
+                     "a condition (a comparison such as 'x > 0') after it")
+            self.reporter.error(f"'{word}' needs {needs}, not {_what_is(wrong.value) or 'a number'}",
+                                wrong.span or self._span(meta))
+            return _failed(refs)
         return _E(op(*(c.value for c in children)), refs)
 
     @_spanned
@@ -332,37 +609,45 @@ class _ToIR(Transformer):
     def call(self, meta, children) -> _E:
         name_token, *args = children
         args = [a for a in args if a is not None]
-        refs = tuple(r for a in args for r in a.refs)
+        refs = _refs(args)
         name = str(name_token)
         function = FUNCTIONS.get(name)
         if function is None:
             self.reporter.error(
                 f"unknown function '{name}'", self._tspan(name_token),
-                Note("known functions: " + ", ".join(sorted(FUNCTIONS))))
-            return _E(sympy.Integer(0), refs)
-        problem = self._arity_problem(function, len(args))
+                *_did_you_mean(name, FUNCTIONS), Note("known functions: " + ", ".join(sorted(FUNCTIONS))))
+            return _failed(refs)
+        if any(a.failed for a in args):
+            return _failed(refs)
+        problem = _arity_problem(function, len(args))
         if problem:
             self.reporter.error(f"'{name}' {problem}, got {len(args)}", self._span(meta))
-            return _E(sympy.Integer(0), refs)
+            return _failed(refs)
+        if not self._arguments_ok(name, function, args):
+            return _failed(refs)
         try:
-            return _E(function.build([a.value for a in args]), refs)
-        except (TypeError, ValueError) as error:
-            self.reporter.error(f"invalid arguments to '{name}': {error}", self._span(meta))
-            return _E(sympy.Integer(0), refs)
+            value = function.build([a.value for a in args])
+        except _SYMPY_ERRORS:
+            value = sympy.nan
+        if _undefined(value):
+            self.reporter.error(f"'{name}' is not defined for these arguments", self._span(meta))
+            return _failed(refs)
+        return _E(value, refs)
 
-    @staticmethod
-    def _arity_problem(function, n: int) -> str:
-        if function.max_args == function.min_args and n != n - 0 or (
-                function.max_args == function.min_args and n != function.min_args):
-            plural = "s" if function.min_args != 1 else ""
-            return f"takes {function.min_args} argument{plural}"
-        if n < function.min_args:
-            return f"takes at least {function.min_args} arguments"
-        if function.max_args is not None and n > function.max_args:
-            return f"takes at most {function.max_args} arguments"
-        if function.odd_arity and n % 2 == 0:
-            return "takes condition/value pairs and a final default (an odd number of arguments)"
-        return ""
+    def _arguments_ok(self, name: str, function, args: list[_E]) -> bool:
+        """Numbers everywhere, except the conditions of ``piecewise``; reports the first misfit."""
+        for index, arg in enumerate(args):
+            wants_condition = function.odd_arity and index % 2 == 0 and index < len(args) - 1
+            kind = _what_is(arg.value)
+            if wants_condition and not _is_condition(arg.value):
+                problem = "must be a condition, such as 'x > 0'"
+            elif not wants_condition and kind is not None:
+                problem = f"must be a number, not {kind}"
+            else:
+                continue
+            self.reporter.error(f"argument {index + 1} of '{name}' {problem}", arg.span)
+            return False
+        return True
 
     def row(self, meta, children):
         return children
@@ -370,10 +655,18 @@ class _ToIR(Transformer):
     @_spanned
     def matrix(self, meta, rows) -> _E:
         refs = tuple(r for row in rows for e in row for r in e.refs)
+        if any(e.failed for row in rows for e in row):
+            return _failed(refs)
         if len({len(row) for row in rows}) != 1:
             self.reporter.error("matrix rows have different lengths", self._span(meta))
-            return _E(sympy.Integer(0), refs)
+            return _failed(refs)
+        for entry in (e for row in rows for e in row):
+            kind = _what_is(entry.value)
+            if kind is not None:
+                self.reporter.error(f"a matrix entry must be a number, not {kind}", entry.span)
+                return _failed(refs)
         return _E(sympy.ImmutableMatrix([[e.value for e in row] for row in rows]), refs)
+
 
     # -- small pieces --
     def _text(self, token: Token | None) -> str:
@@ -384,27 +677,39 @@ class _ToIR(Transformer):
         if token is None:
             return None
         inner = str(token)[1:-1].strip()
-        offset = str(token).index(inner[:1] or "]")
+        if not inner:
+            self.reporter.error("empty unit '[]'", self._tspan(token), Note("write [-] for a dimensionless value"))
+            return None
+        offset = token.column + str(token).index(inner[0])  # the column of the unit text
         try:
             tree = parser().parse(inner, start="unit")
         except UnexpectedInput as error:
-            column = token.column + offset + max(getattr(error, "column", 1), 1) - 1
-            self.reporter.error(f"cannot parse unit '[{inner}]'", Span.point(self.path, token.line, column),
+            analysis = _SyntaxAnalysis(error, inner, self.path, start="unit")
+            where, what = analysis.position, "end of the unit" if analysis.at_end else analysis.found_text()
+            expected = _describe_expected(analysis.expected, end_word="']'")
+            self.reporter.error(f"cannot parse unit '[{inner}]': unexpected {what}, expected {expected}",
+                                Span.point(self.path, token.line, offset + where),
                                 Note("write units like [V], [N*m/s], [kg/m^3], [1/s], [-]"))
             return inner
-        for name_token in tree.scan_values(lambda v: isinstance(v, Token) and v.type == "NAME"):
+        for name_token, is_function in _unit_names(tree):
             name = str(name_token)
-            if not is_known_unit(name) and name not in UNIT_FUNCTIONS:
-                column = token.column + offset + name_token.column - 1
-                self.reporter.error(f"unknown unit '{name}' in '[{inner}]'",
-                                    Span.point(self.path, token.line, column, len(name)),
-                                    Note("units are SI names with prefixes (mH, kg, uF), combined with * / ^"))
+            known = name in UNIT_FUNCTIONS if is_function else is_known_unit(name)
+            if not known:
+                what = "function" if is_function else "unit"
+                hint = ("the only function in units is sqrt" if is_function else
+                        "units are SI names with prefixes (mH, kg, uF), combined with * / ^")
+                guess = _did_you_mean(name, UNIT_FUNCTIONS) if is_function else (
+                    (Note(f"did you mean '{suggest_unit(name)}'?"),) if suggest_unit(name) else ())
+                self.reporter.error(f"unknown {what} '{name}' in unit '[{inner}]'",
+                                    Span.point(self.path, token.line, offset + name_token.column - 1, len(name)),
+                                    *guess, Note(hint))
         return inner
 
     def _name(self, token: Token) -> str:
         name = str(token)
         if name in RESERVED_NAMES:
-            self.reporter.error(f"'{name}' is reserved and cannot be declared", self._tspan(token))
+            self.reporter.error(f"'{name}' is reserved and cannot be declared", self._tspan(token),
+                                Note(f"'{name}' is {_RESERVED_WHY[name]}"))
         elif name.startswith("cse_") or name.startswith("_"):
             self.reporter.error(f"names starting with '{name.split('_')[0]}_' are reserved for generated code",
                                 self._tspan(token))
@@ -425,32 +730,33 @@ class _ToIR(Transformer):
     # -- statements --
     def param(self, meta, children) -> ir.Parameter:
         (name, value), opt = self._split(children, "UNIT", "STRING")
-        return ir.Parameter(self._name(name), self._expr(value, meta), self._unit(opt["UNIT"]),
-                            self._text(opt["STRING"]), self._tspan(name))
+        return ir.Parameter(self._name(name), self._value(value, meta, f"the value of parameter '{name}'"),
+                            self._unit(opt["UNIT"]), self._text(opt["STRING"]), self._tspan(name))
 
     def input_decl(self, meta, children) -> ir.Input:
-        (name, default), opt = self._split(children, "UNIT", "STRING")
-        expr = self._expr(default, meta) if default is not None else None
+        (name, *default), opt = self._split(children, "UNIT", "STRING")
+        expr = self._value(default[0], meta, f"the default of input '{name}'") if default else None
         return ir.Input(self._name(name), expr, self._unit(opt["UNIT"]), self._text(opt["STRING"]),
                         self._tspan(name))
 
     def signal(self, meta, children) -> ir.Signal:
         (name, value), opt = self._split(children, "UNIT", "STRING")
-        return ir.Signal(self._name(name), self._expr(value, meta), self._unit(opt["UNIT"]),
+        return ir.Signal(self._name(name), self._value(value, meta, f"signal '{name}'"), self._unit(opt["UNIT"]),
                          self._text(opt["STRING"]), self._tspan(name))
 
     def der(self, meta, children) -> ir.StateDecl:
         (name, value), opt = self._split(children, "UNIT", "STRING")
-        return ir.StateDecl(self._name(name), self._expr(value, meta), self._unit(opt["UNIT"]),
+        return ir.StateDecl(self._name(name), self._value(value, meta, f"der({name})"), self._unit(opt["UNIT"]),
                             self._text(opt["STRING"]), self._tspan(name))
 
     def init(self, meta, children) -> ir.Init:
         target, value = children
-        return ir.Init(target, self._expr(value, meta), self._span(meta))
+        return ir.Init(target, self._value(value, meta, f"the initial value of '{target.name}'"), self._span(meta))
 
     def mode(self, meta, children) -> ir.Mode:
         name, value, description = children
-        return ir.Mode(self._name(name), self._expr(value, meta), self._text(description), self._tspan(name))
+        return ir.Mode(self._name(name), self._value(value, meta, f"the initial value of mode '{name}'"),
+                       self._text(description), self._tspan(name))
 
     def port(self, meta, children) -> ir.PortDecl:
         name, target = children
@@ -458,11 +764,24 @@ class _ToIR(Transformer):
 
     def output_item(self, meta, children) -> ir.Output:
         (name, value), opt = self._split(children, "UNIT", "STRING")
-        return ir.Output(self._name(name), self._expr(value, meta), self._unit(opt["UNIT"]),
+        return ir.Output(self._name(name), self._value(value, meta, f"output '{name}'"), self._unit(opt["UNIT"]),
                          self._text(opt["STRING"]), self._tspan(name))
 
     def output(self, meta, children) -> list[ir.Output]:
         return children
+
+    def _size(self, size: tuple[str, int, Span] | None) -> int:
+        """A multibond dimension or a number of ports; below 1 is reported and read as 1."""
+        if size is None:
+            return 1
+        what, value, span = size
+        if value < 1:
+            self.reporter.error(f"the {what} must be at least 1", span)
+            return 1
+        if value > _MAX_SIZE:
+            self.reporter.error(f"the {what} {value} is too large (at most {_MAX_SIZE})", span)
+            return 1
+        return value
 
     def kind(self, meta, children) -> Token:
         return children[0]
@@ -471,26 +790,23 @@ class _ToIR(Transformer):
         return ("dimension", int(children[0]), self._span(meta))
 
     def ports(self, meta, children) -> tuple[str, int, Span]:
-        return ("ports", int(children[0]), self._span(meta))
+        return ("number of ports", int(children[0]), self._span(meta))
 
     def principal(self, meta, children) -> ir.Expr:
-        return self._expr(children[0], meta)
+        return self._value(children[0], meta, "the value of an element", matrix=True)
 
     def relation(self, meta, children) -> ir.Relation:
         name, value = children
-        return ir.Relation(str(name), self._expr(value, meta), self._tspan(name))
+        return ir.Relation(str(name), self._value(value, meta, f"'{name}'", matrix=True), self._tspan(name))
 
     def relations(self, meta, children) -> tuple[ir.Relation, ...]:
         return tuple(children)
 
     def element(self, meta, children) -> ir.ElementDecl:
         kind, dimension, ports, name, body = children
-        for size in (dimension, ports):
-            if size is not None and size[1] < 1:
-                self.reporter.error(f"a {size[0]} must be at least 1", size[2])
         return ir.ElementDecl(
             kind=str(kind), kind_span=self._tspan(kind), name=self._name(name),
-            dimension=dimension[1] if dimension else 1, ports=ports[1] if ports else 1,
+            dimension=self._size(dimension), ports=self._size(ports),
             principal=body if isinstance(body, ir.Expr) else None,
             relations=body if isinstance(body, tuple) else (),
             span=self._span(meta), name_span=self._tspan(name))
@@ -502,32 +818,35 @@ class _ToIR(Transformer):
     def bond(self, meta, children) -> ir.BondDecl:
         dimension, name, tail, arrow, head = children
         stroke = {"->": None, "->|": ir.Stroke.HEAD, "|->": ir.Stroke.TAIL}[str(arrow)]
-        if dimension is not None and dimension[1] < 1:
-            self.reporter.error("a dimension must be at least 1", dimension[2])
         return ir.BondDecl(self._name(name) if name is not None else None, tail, head, stroke,
-                           dimension[1] if dimension else 1, self._span(meta))
+                           self._size(dimension), self._span(meta))
 
     def set_mode(self, meta, children) -> ir.Action:
         target, value = children
-        return ir.Action(target, self._expr(value, meta), False, self._span(meta))
+        return ir.Action(target, self._value(value, meta, f"the new value of '{target.name}'"), False,
+                         self._span(meta))
 
     def reinit(self, meta, children) -> ir.Action:
         target, value = children
-        return ir.Action(target, self._expr(value, meta), True, self._span(meta))
+        return ir.Action(target, self._value(value, meta, f"the new value of '{target.name}'"), True,
+                         self._span(meta))
 
     def when(self, meta, children) -> ir.Event:
         trigger, condition, guard, *actions = children
-        if _is_condition(condition.value):
+        if _is_condition(condition.value) and not condition.failed:
             self.reporter.error(f"'{trigger}' takes an expression that crosses zero, not a condition",
-                                self._span(meta))
-        if guard is not None and not _is_condition(guard.value):
-            self.reporter.error("the 'if' of a 'when' needs a condition", self._span(meta))
-        return ir.Event(ir.Trigger(str(trigger)), self._expr(condition, meta),
+                                condition.span or self._span(meta),
+                                Note(f"write the difference: 'when {trigger}(x - 1)' for the moment x passes 1"))
+            condition = _failed(condition.refs)
+        expr = self._value(condition, meta, f"the expression of '{trigger}'")
+        if guard is not None and not guard.failed and not _is_condition(guard.value):
+            self.reporter.error("the 'if' of a 'when' needs a condition, such as 'b == 0'", guard.span or self._span(meta))
+        return ir.Event(ir.Trigger(str(trigger)), expr,
                         self._expr(guard, meta) if guard is not None else None, tuple(actions),
                         self._span(meta))
 
     def import_stmt(self, meta, children) -> ir.Import:
-        return ir.Import(self._text(children[0]), self._span(meta))
+        return ir.Import(self._text(children[0]), self._tspan(children[0]))
 
     def model(self, meta, children) -> ir.ModelDef:
         name, description, *statements = children
@@ -552,3 +871,28 @@ class _ToIR(Transformer):
             tuple(c for c in children if isinstance(c, ir.ModelDef)))
 
 
+def _unit_names(tree: Tree) -> Iterator[tuple[Token, bool]]:
+    """Every name in a parsed unit, and whether it is applied as a function (``sqrt(Hz)``)."""
+    for factor in tree.iter_subtrees_topdown():
+        children = factor.children
+        if factor.data == "unit_factor" and isinstance(children[0], Token) and children[0].type == "NAME":
+            yield children[0], len(children) > 1 and isinstance(children[1], Tree)
+
+
+def _arity_problem(function, n: int) -> str:
+    """Why ``n`` arguments do not fit ``function``, or '' if they do."""
+    if function.max_args == function.min_args and n != function.min_args:
+        plural = "s" if function.min_args != 1 else ""
+        return f"takes {function.min_args} argument{plural}"
+    if n < function.min_args:
+        return f"takes at least {function.min_args} arguments"
+    if function.max_args is not None and n > function.max_args:
+        return f"takes at most {function.max_args} arguments"
+    if function.odd_arity and n % 2 == 0:
+        return "takes condition/value pairs and a final default (an odd number of arguments)"
+    return ""
+
+
+def _did_you_mean(name: str, candidates) -> tuple[Note, ...]:
+    close = difflib.get_close_matches(name, sorted(candidates), n=1, cutoff=0.6)
+    return (Note(f"did you mean '{close[0]}'?"),) if close else ()

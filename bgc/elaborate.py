@@ -12,6 +12,7 @@ from __future__ import annotations
 import difflib
 import math
 import os
+import re
 from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
 
@@ -32,6 +33,11 @@ RELATIONS: dict[K, tuple[str, ...]] = {
     K.TF: ("m",), K.MTF: ("m",), K.GY: ("r",), K.MGY: ("r",),
     K.SS: ("f", "e"), K.ZERO: (), K.ONE: (), K.DE: (), K.DF: (),
 }
+#: The words that begin a statement: a misspelt one reads as an element kind ('paramm a = 1').
+_STATEMENT_WORDS = ("param", "input", "signal", "der", "init", "mode", "port", "output", "bond", "when")
+#: What the principal value of each kind is, for messages.
+_PRINCIPAL_WORDS = {"C": "capacitance", "I": "inertance", "R": "resistance", "m": "modulus", "r": "modulus",
+                    "e": "effort", "f": "flow"}
 #: Kinds whose value must not depend on signals or states: their modulated twin says so.
 _UNMODULATED = {K.SE: "MSe", K.SF: "MSf", K.TF: "MTF", K.GY: "MGY"}
 _ONE_PORTS = {K.SE, K.SF, K.MSE, K.MSF, K.C, K.I, K.R, K.DE, K.DF, K.SS}
@@ -69,18 +75,17 @@ def load_text(text: str, path: str, model: str | None = None) -> ir.Model:
     files = _Files()
     files.add(path, text)
     reporter = Reporter()
-    try:
-        root = dsl.parse(text, path)
-    except BgcError as error:
-        raise _with_sources(error, files) from None
+    root = dsl.parse_into(text, path, reporter)
+    if root is None or not _read_imports(root, files, reporter):
+        raise _with_sources(BgcError(reporter.diagnostics), files)  # syntax errors or missing files
     files.parsed[path] = root
-    _read_imports(root, files, reporter)
+    try:
+        flat = elaborate(root, files.models(reporter), files.sources(), model)
+    except BgcError as error:
+        raise _with_sources(BgcError([*reporter.diagnostics, *error.diagnostics]), files) from None
     if reporter.failed:
         raise _with_sources(BgcError(reporter.diagnostics), files)
-    try:
-        return elaborate(root, files.models(reporter), files.sources(), model)
-    except BgcError as error:
-        raise _with_sources(error, files) from None
+    return flat
 
 
 class BgcSourceError(BgcError):
@@ -106,6 +111,10 @@ class _Files:
     def add(self, path: str, text: str) -> None:
         self.texts[path] = text
 
+    def known(self, path: str) -> bool:
+        """Whether ``path`` names a file already read (``./a.bg`` and ``a.bg`` are the same file)."""
+        return any(os.path.normpath(p) == os.path.normpath(path) for p in self.texts)
+
     def sources(self) -> tuple[tuple[str, str], ...]:
         return tuple(sorted(self.texts.items()))
 
@@ -119,38 +128,53 @@ class _Files:
                                    Note("first defined here", first.name_span))
                     continue
                 table[definition.name] = definition
-        reporter.check()
         return table
 
 
-def _read(path: str, span: Span | None, reporter: Reporter) -> str:
+def _read(path: str, span: Span | None, reporter: Reporter, *notes: Note) -> str:
+    """The text of ``path``; a missing or unreadable file is reported at ``span`` (the import)."""
     try:
-        with open(path, encoding="utf-8") as handle:
-            return handle.read()
+        with open(path, "rb") as handle:
+            data = handle.read()
     except FileNotFoundError:
-        reporter.error(f"cannot find file '{path}'", span)
-    except (OSError, UnicodeDecodeError) as error:
-        reason = error.strerror if isinstance(error, OSError) and error.strerror else "not UTF-8 text"
-        reporter.error(f"cannot read file '{path}': {reason.lower()}", span)
-    return ""
+        reporter.error(f"cannot find file '{path}'", span, *notes)
+        return ""
+    except OSError as error:
+        reason = (error.strerror or "unreadable").lower()
+        reporter.error(f"cannot read file '{path}': {reason}", span)
+        return ""
+    try:
+        return data.decode("utf-8").replace("\r\n", "\n").replace("\r", "\n")  # as text mode reads it
+    except UnicodeDecodeError as error:
+        line = data.count(b"\n", 0, error.start) + 1
+        column = error.start - (data.rfind(b"\n", 0, error.start) + 1) + 1
+        imported = (Note("imported here", span),) if span is not None else ()
+        reporter.error(f"the file is not UTF-8 text: byte 0x{data[error.start]:02x} cannot be read",
+                       Span.point(path, line, column), *imported)
+        return ""
 
 
-def _read_imports(source: ir.SourceFile, files: _Files, reporter: Reporter) -> None:
+def _read_imports(source: ir.SourceFile, files: _Files, reporter: Reporter) -> bool:
+    """Read and parse every file ``source`` imports, recursively; False if one is missing or broken."""
+    complete = True
     for imported in source.imports:
         path = os.path.normpath(os.path.join(os.path.dirname(source.path), imported.path))
-        if path in files.texts:
+        if files.known(path):
             continue
-        text = _read(path, imported.span, reporter)
-        if reporter.failed:
+        before = len(reporter.diagnostics)
+        text = _read(path, imported.span, reporter,
+                     Note("an import is read relative to the folder of the file that imports it"))
+        if len(reporter.diagnostics) > before:
+            complete = False
             continue
         files.add(path, text)
-        try:
-            parsed = dsl.parse(text, path)
-        except BgcError as error:
-            reporter.extend(error.diagnostics)
+        parsed = dsl.parse_into(text, path, reporter)
+        if parsed is None:
+            complete = False
             continue
         files.parsed[path] = parsed
-        _read_imports(parsed, files, reporter)
+        complete = _read_imports(parsed, files, reporter) and complete
+    return complete
 
 
 # ---- elaboration ----------------------------------------------------------------------------
@@ -166,11 +190,12 @@ def elaborate(root: ir.SourceFile, definitions: dict[str, ir.ModelDef],
     reporter.check()
     for definition in reachable:
         _DefinitionChecker(definition, definitions, reporter).run()
-    reporter.check()
     flat = _Flattener(definitions)
     flat.instantiate(chosen, "", {}, chosen.span)
-    reporter.extend(flat.diagnostics)
-    reporter.check()
+    if reporter.failed:
+        # Name errors found: still report the bond-structure errors that cannot follow from them.
+        _check_structure(flat, reporter, complete=False)
+        reporter.check()
     return _finish(chosen, root.path, flat, sources)
 
 
@@ -198,22 +223,33 @@ def _reachable(chosen: ir.ModelDef, definitions: dict[str, ir.ModelDef], reporte
     order: list[ir.ModelDef] = []
     done: set[str] = set()
 
-    def visit(definition: ir.ModelDef, stack: list[str]) -> None:
+    def visit(definition: ir.ModelDef, stack: list[str], via: list[ir.ElementDecl]) -> None:
         if definition.name in done:
             return
         stack.append(definition.name)
         for instance in _instances(definition, definitions):
             if instance.kind in stack:
-                cycle = " -> ".join(stack[stack.index(instance.kind):] + [instance.kind])
-                reporter.error(f"recursive submodel: {cycle}", instance.kind_span)
+                _report_recursion(stack[stack.index(instance.kind):], via[stack.index(instance.kind):],
+                                  instance, reporter)
                 continue
-            visit(definitions[instance.kind], stack)
+            visit(definitions[instance.kind], stack, via + [instance])
         stack.pop()
         done.add(definition.name)
         order.append(definition)
 
-    visit(chosen, [])
+    visit(chosen, [], [])
     return order[::-1]
+
+
+def _report_recursion(models: list[str], via: list[ir.ElementDecl], instance: ir.ElementDecl,
+                      reporter: Reporter) -> None:
+    """``models[0]`` contains ``models[1]`` (through ``via[0]``) ... and the last contains the first."""
+    current = models[-1]
+    cycle = [current, *models[:-1], current] if len(models) > 1 else [current, current]
+    notes = [Note(f"model '{outer}' contains an instance of '{inner}' here", step.kind_span)
+             for outer, inner, step in zip(models, models[1:], via)]
+    reporter.error(f"recursive submodel: model '{current}' contains itself ({' -> '.join(cycle)})",
+                   instance.kind_span, *notes)
 
 
 # ---- checks of one definition ---------------------------------------------------------------
@@ -249,7 +285,10 @@ def _field_relations(kind: K, ports: int) -> tuple[str, ...]:
 
 
 def _suggest(name: str, candidates: Iterable[str]) -> tuple[Note, ...]:
-    close = difflib.get_close_matches(name, sorted(set(candidates)), n=1, cutoff=0.6)
+    """'did you mean ...?' for the closest candidate: the same name in other case, else a near miss."""
+    names = sorted(set(candidates))
+    same = [c for c in names if c.lower() == name.lower()]
+    close = same or difflib.get_close_matches(name, names, n=1, cutoff=0.6)
     return (Note(f"did you mean '{close[0]}'?"),) if close else ()
 
 
@@ -261,6 +300,7 @@ class _DefinitionChecker:
         self.definitions = definitions
         self.reporter = reporter
         self.names: dict[str, _Declared] = {}
+        self.shadowed: dict[str, list[_Declared]] = {}  # later declarations of a duplicate name
 
     def run(self) -> None:
         self._declare_all()
@@ -295,6 +335,7 @@ class _DefinitionChecker:
         if first is not None:
             self.reporter.error(f"duplicate name '{name}'", declared.span,
                                 Note(f"'{name}' was first declared here as {_article(first.category)}", first.span))
+            self.shadowed.setdefault(name, []).append(declared)
             return
         self.names[name] = declared
 
@@ -326,11 +367,12 @@ class _DefinitionChecker:
             return
         kind = _kind(e.kind)
         if kind is None:
+            others = sorted(n for n in self.definitions if n != self.d.name)
             self.reporter.error(
                 f"unknown element kind '{e.kind}'", e.kind_span,
-                *_suggest(e.kind, [k.value for k in K] + list(self.definitions)),
+                *_suggest(e.kind, [k.value for k in K] + others + list(_STATEMENT_WORDS)),
                 Note("kinds: " + ", ".join(k.value for k in K) + (
-                    "; or a model name: " + ", ".join(sorted(self.definitions)) if self.definitions else "")))
+                    "; or a model name: " + ", ".join(others) if others else "")))
         self._declare(e.name, _Declared("element", e.name_span, kind=kind, element=e))
 
     # -- elements --
@@ -339,10 +381,12 @@ class _DefinitionChecker:
             self._check_instance(e)
             return
         kind = _kind(e.kind)
-        if kind is None:
+        if kind is None:  # reported; still check the names its value uses, but not its own port variables
+            for expr in [e.principal] * (e.principal is not None) + [r.expr for r in e.relations]:
+                self._check_expr(expr, own=_ANY_PORT_VARIABLE)
             return
         if e.ports > 1 and not kind.is_field_capable:
-            self.reporter.error(f"a {_KIND_WORDS[kind]} cannot have {e.ports} ports; only C, I and R "
+            self.reporter.error(f"{_article(_KIND_WORDS[kind])} cannot have {e.ports} ports; only C, I and R "
                                 f"elements can be multiport fields", e.kind_span)
             return
         allowed = _field_relations(kind, e.ports) if e.ports > 1 else RELATIONS[kind]
@@ -360,7 +404,9 @@ class _DefinitionChecker:
     def _element_relations(self, e: ir.ElementDecl, kind: K, allowed: tuple[str, ...]) -> list[ir.Relation] | None:
         if not allowed:
             if e.principal is not None or e.relations:
-                self.reporter.error(f"a {_KIND_WORDS[kind]} takes no value or relation", e.kind_span)
+                given = e.principal.span if e.principal is not None else e.relations[0].span
+                self.reporter.error(f"{_article(_KIND_WORDS[kind])} takes no value or relation", given,
+                                    Note(f"write just '{e.kind} {e.name}'"))
             return None
         relations = list(e.relations)
         if e.principal is not None:
@@ -379,9 +425,10 @@ class _DefinitionChecker:
     def _check_relation_set(self, kind: K, e: ir.ElementDecl, relations: list[ir.Relation]) -> None:
         given = [r.variable for r in relations]
         if not given and kind is not K.SS:
-            principal = RELATIONS[kind][0]
+            principal, *laws = RELATIONS[kind]
+            example = f" or a relation such as '{e.kind} {e.name}: {laws[0]} = ...'" if laws else ""
             self.reporter.error(f"{describe(kind, e.name)} needs a value: write '{e.kind} {e.name} = ...' "
-                                f"(its {principal}) or a relation", e.name_span)
+                                f"(its {_PRINCIPAL_WORDS[principal]}){example}", e.name_span)
         elif e.ports == 1 and len(set(given)) > 1:
             self.reporter.error(f"{describe(kind, e.name)} has more than one constitutive relation "
                                 f"({', '.join(given)}); give exactly one", e.name_span)
@@ -419,8 +466,10 @@ class _DefinitionChecker:
                                 relation.expr.span)
         elif value.shape != (size, size):
             rows, cols = value.shape
+            has = f"{size} ports" if e.ports > 1 else f"dimension {size}"
             self.reporter.error(f"'{relation.variable}' of {describe(kind, e.name)} is a {rows}x{cols} matrix, "
-                                f"but the element has dimension {size}", relation.expr.span)
+                                f"but the element has {has}, so it needs a {size}x{size} matrix",
+                                relation.expr.span)
 
     def _check_instance(self, e: ir.ElementDecl) -> None:
         child = self.definitions[e.kind]
@@ -454,7 +503,10 @@ class _DefinitionChecker:
             graph[p.name] = [r for r in p.expr.refs if r.name in {q.name for q in self.d.parameters}]
         for cycle in _cycles(graph):
             first = next(p for p in self.d.parameters if p.name == cycle[0])
-            self.reporter.error("circular parameter definition: " + " -> ".join(cycle + [cycle[0]]), first.span)
+            links = list(zip(cycle, cycle[1:] + cycle[:1]))[1:]
+            notes = [Note(f"'{a}' uses '{b}'", next(r.span for r in graph[a] if r.name == b)) for a, b in links]
+            self.reporter.error("circular parameter definition: " + " -> ".join(cycle + [cycle[0]]), first.span,
+                                *notes)
 
     def _check_constant(self, expr: ir.Expr, what: str) -> None:
         self._check_expr(expr)
@@ -462,15 +514,17 @@ class _DefinitionChecker:
             declared = self.names.get(ref.name)
             if declared is not None and declared.category != "parameter":
                 self.reporter.error(f"{what} must be constant, but depends on {declared.category} '{ref.name}'",
-                                    ref.span, Note("a parameter may only use other parameters"))
+                                    ref.span, Note("a constant may only use parameters"))
             elif "." in ref.name:
-                self.reporter.error(f"{what} must be constant, but depends on '{ref.name}'", ref.span,
-                                    Note("a parameter may only use other parameters"))
+                head = self.names.get(ref.name.split(".")[0])
+                kind = "port variable " if head is not None and head.category == "element" else ""
+                self.reporter.error(f"{what} must be constant, but depends on {kind}'{ref.name}'", ref.span,
+                                    Note("a constant may only use parameters"))
         if expr.value.has(TIME_SYMBOL):
             self.reporter.error(f"{what} must be constant, but depends on the time 't'", expr.span)
 
     # -- references --
-    def _check_expr(self, expr: ir.Expr, own: set[str] | None = None, element_name: str = "") -> None:
+    def _check_expr(self, expr: ir.Expr, own=None, element_name: str = "") -> None:
         for ref in expr.refs:
             if own and ref.name in own:
                 continue
@@ -506,7 +560,13 @@ class _DefinitionChecker:
     def _resolve_in_instance(self, ref: ir.Ref, declared: _Declared, rest: str) -> _Declared | None:
         child = self.definitions[declared.element.kind]
         checker = _DefinitionChecker(child, self.definitions, Reporter())
-        checker._declare_all()
+        checker._declare_all()  # its own errors are reported where the child is checked
+        checker.reporter = Reporter()
+        part = rest.split(".")[0]
+        if part not in checker.names:
+            self.reporter.error(f"instance '{declared.element.name}' of model '{child.name}' has nothing named "
+                                f"'{part}'", ref.span, *_suggest(part, checker.names))
+            return None
         sub = ir.Ref(rest, ref.span)
         found = checker._resolve(sub)
         for diagnostic in checker.reporter.diagnostics:
@@ -525,8 +585,9 @@ class _DefinitionChecker:
             return
         if declared.category == "instance":
             return
-        self.reporter.error(f"'{what}' sets a state: a 'der' state, or the q of a C or p of an I "
-                            f"element, not '{target.name}'", target.span)
+        found = f"{declared.category} '{target.name}'" if not rest else f"'{target.name}'"
+        self.reporter.error(f"'{what}' can only set a state (a 'der' state, the q of a C element or the p of an "
+                            f"I element), not {found}", target.span)
 
     def _check_event(self, event: ir.Event) -> None:
         self._check_expr(event.expr)
@@ -545,6 +606,9 @@ class _DefinitionChecker:
 
     def _check_endpoint(self, end: ir.Endpoint, allow_instance_port: bool = False) -> None:
         declared = self.names.get(end.node)
+        if declared is not None and declared.category not in ("element", "instance"):
+            nodes_of_name = [d for d in self.shadowed.get(end.node, []) if d.category in ("element", "instance")]
+            declared = nodes_of_name[0] if nodes_of_name else declared  # the duplicate is reported already
         nodes = sorted(n for n, d in self.names.items() if d.category in ("element", "instance"))
         if declared is None or declared.category not in ("element", "instance"):
             what = "bond to undefined node" if not allow_instance_port else "port bound to undefined node"
@@ -554,7 +618,7 @@ class _DefinitionChecker:
             return
         if declared.category == "instance":
             child = self.definitions[declared.element.kind]
-            names = [p.name for p in child.ports]
+            names = list(dict.fromkeys(p.name for p in child.ports))
             if end.port is None or end.port not in names:
                 listed = ", ".join(f"{end.node}.{n}" for n in names) or "it has none"
                 problem = "must name one of its ports" if end.port is None else f"has no port '{end.port}'"
@@ -569,6 +633,19 @@ class _DefinitionChecker:
             self.reporter.error(f"{describe(kind, end.node)} has no port '{end.port}'", end.span,
                                 Note(f"its ports are {', '.join(str(i) for i in range(1, ports + 1))}"
                                      if ports > 1 else "it is a one-port: bond it by name alone"))
+
+
+class _AnyPortVariable:
+    """The own port variables of an element of unknown kind: any e, f, q, p, e1, f_2, ..."""
+
+    def __contains__(self, name: str) -> bool:
+        return re.fullmatch(r"[efqp]\d*(_\d+)?", name) is not None
+
+    def __bool__(self) -> bool:
+        return True
+
+
+_ANY_PORT_VARIABLE = _AnyPortVariable()
 
 
 def _article(word: str) -> str:
@@ -627,6 +704,7 @@ class _RawBond:
     stroke: ir.Stroke | None
     dimension: int
     span: Span
+    end_spans: tuple[Span, Span]  # where the tail and the head are written
 
 
 class _Flattener:
@@ -645,7 +723,7 @@ class _Flattener:
         self.events: list[ir.Event] = []
         self.outputs: list[ir.Output] = []
         self.ports: dict[str, tuple[str, str | None]] = {}  # "inst.port" -> flat endpoint
-        self.diagnostics: list[Diagnostic] = []
+        self.name_spans: dict[str, Span] = {}  # flat element name -> where its name is declared
 
     def instantiate(self, d: ir.ModelDef, prefix: str, overrides: dict[str, ir.Expr], span: Span) -> None:
         scope = _Scope(d, prefix, self.definitions)
@@ -663,14 +741,15 @@ class _Flattener:
             if e.kind in self.definitions:
                 child_overrides = {r.variable: scope.expr(r.expr) for r in e.relations}
                 self.instantiate(self.definitions[e.kind], f"{prefix}{e.name}.", child_overrides, e.span)
-            else:
+            elif _kind(e.kind) is not None:  # unknown kinds are reported by the checker
                 self.elements.append(self._element(e, scope))
+                self.name_spans.setdefault(scope.prefix + e.name, e.name_span)
         for k, b in enumerate(d.bonds, start=1):
             name = prefix + (b.name or f"b{k}")
             self.bonds.append(_RawBond(name, scope.endpoint(b.tail, self.ports), scope.endpoint(b.head, self.ports),
-                                       b.fixed_stroke, b.dimension, b.span))
-        for port in d.ports:
-            self.ports[prefix + port.name] = scope.endpoint(port.target, self.ports)
+                                       b.fixed_stroke, b.dimension, b.span, (b.tail.span, b.head.span)))
+        for port in d.ports:  # the first of duplicate ports counts (the duplicate is reported)
+            self.ports.setdefault(prefix + port.name, scope.endpoint(port.target, self.ports))
         self.signals += [replace(s, name=prefix + s.name, expr=scope.expr(s.expr)) for s in d.signals]
         self.states += [replace(s, name=prefix + s.name, derivative=scope.expr(s.derivative)) for s in d.states]
         self.inits += [replace(i, target=scope.ref(i.target), expr=scope.expr(i.expr)) for i in d.inits]
@@ -684,7 +763,7 @@ class _Flattener:
     def _element(self, e: ir.ElementDecl, scope: _Scope) -> ir.Element:
         kind = K(e.kind)
         relations = list(e.relations)
-        if e.principal is not None:
+        if e.principal is not None and RELATIONS[kind]:
             variable = _field_relations(kind, e.ports)[0] if e.ports > 1 else RELATIONS[kind][0]
             relations.insert(0, ir.Relation(variable, e.principal, e.principal.span))
         own = set(own_variables(kind, e.ports, e.dimension))
@@ -731,9 +810,7 @@ class _Scope:
 
 def _finish(chosen: ir.ModelDef, path: str, flat: _Flattener, sources) -> ir.Model:
     reporter = Reporter()
-    elements = {e.name: e for e in flat.elements}
-    bonds = _assign_ports(flat.bonds, elements, reporter)
-    _check_bond_counts(bonds, elements, reporter)
+    bonds = _check_structure(flat, reporter, complete=True)
     parameters = _evaluate_parameters(flat.parameters, reporter)
     reporter.check()
     return ir.Model(
@@ -743,9 +820,27 @@ def _finish(chosen: ir.ModelDef, path: str, flat: _Flattener, sources) -> ir.Mod
         modes=tuple(flat.modes), events=tuple(flat.events), outputs=tuple(flat.outputs), sources=sources)
 
 
+def _check_structure(flat: _Flattener, reporter: Reporter, complete: bool) -> list[ir.Bond]:
+    """Ports of every bond end, then the bonds of every element.
+
+    With ``complete`` false (the model has name errors) only the errors that a misspelt name cannot
+    cause are reported: too many bonds, a port bonded twice, mismatched dimensions.
+    """
+    elements = {e.name: e for e in flat.elements}
+    bonds = _assign_ports(flat.bonds, elements, reporter)
+    counts: dict[str, int] = {}
+    for e in flat.elements:
+        counts[e.name] = counts.get(e.name, 0) + 1
+    for element in elements.values():
+        if counts[element.name] == 1:
+            span = flat.name_spans.get(element.name, element.span)
+            _check_bonds_of(element, span, bonds, flat.bonds, reporter, complete)
+    return bonds
+
+
 def _assign_ports(raw: list[_RawBond], elements: dict[str, ir.Element], reporter: Reporter) -> list[ir.Bond]:
     """Give every bond end a port: explicit, else by power direction for two-ports, else in order."""
-    chosen: dict[tuple[str, int], str] = {}  # (bond index, 0 tail / 1 head) -> port
+    chosen: dict[tuple[int, int], str] = {}  # (bond index, 0 tail / 1 head) -> port
     by_node: dict[str, list[tuple[int, int]]] = {}
     for index, bond in enumerate(raw):
         for side, (node, port) in enumerate((bond.tail, bond.head)):
@@ -779,43 +874,53 @@ def _two_port_ports(element: ir.Element, ends: list[tuple[int, int]], raw: list[
     if len(free) == 1 and len(taken) == 1:
         chosen[free[0]] = "2" if taken == {"1"} else "1"
         return
+    if len(free) == 2 and not taken and free[0][1] == free[1][1]:
+        direction = "into" if free[0][1] == 1 else "out of"
+        (first, first_side), (second, second_side) = free
+        reporter.error(f"cannot tell port 1 from port 2 of {describe(element.kind, element.name)}: "
+                       f"both bonds point {direction} it", raw[second].end_spans[second_side],
+                       Note("the other bond", raw[first].end_spans[first_side]),
+                       Note(f"name the ports in the bonds: {element.name}.1 and {element.name}.2"))
+        chosen[free[0]], chosen[free[1]] = "1", "2"  # reported once; no second error about the ports
+        return
     for end in free:
         chosen[end] = "1" if end[1] == 1 else "2"
-    if len(free) == 2 and free[0][1] == free[1][1]:
-        direction = "into" if free[0][1] == 1 else "out of"
-        reporter.error(f"cannot tell port 1 from port 2 of {describe(element.kind, element.name)}: "
-                       f"both bonds point {direction} it", raw[free[1][0]].span,
-                       Note(f"name the ports in the bonds: {element.name}.1 and {element.name}.2"),
-                       Note("the other bond", raw[free[0][0]].span))
 
 
-def _check_bond_counts(bonds: list[ir.Bond], elements: dict[str, ir.Element], reporter: Reporter) -> None:
-    for element in elements.values():
-        attached = [(b, port) for b in bonds for node, port in ((b.tail, b.tail_port), (b.head, b.head_port))
-                    if node == element.name]
-        expected = 2 if element.kind.is_two_port else (element.ports if element.kind in _ONE_PORTS else None)
-        what = describe(element.kind, element.name)
-        notes = [Note(f"bond '{b.name}'", b.span) for b, _ in attached]
-        if not attached:
-            reporter.error(f"{what} is not bonded to anything", element.span)
-            continue
-        if expected is not None and len(attached) != expected:
-            needed = ("exactly one bond" if expected == 1 else f"exactly {expected} bonds")
-            holder = ("a two-port" if element.kind.is_two_port else
-                      f"a {element.ports}-port field" if element.ports > 1 else "a one-port")
-            reporter.error(f"{what} has {len(attached)} bonds; {holder} has {needed}", element.span, *notes)
-            continue
-        seen: dict[str, ir.Bond] = {}
-        for bond, port in attached:
-            if port in seen and port:
-                reporter.error(f"port {port} of {what} is bonded twice", bond.span,
-                               Note("first bonded here", seen[port].span))
-            seen[port] = bond
-        for bond, port in attached:
-            if bond.dimension != _port_dimension(element, port):
-                reporter.error(f"bond '{bond.name}' has dimension {bond.dimension} but {what} has dimension "
-                               f"{_port_dimension(element, port)}" + (f" at port {port}" if port else ""), bond.span,
-                               Note("write 'bond[n] ...' and 'KIND[n] name' with the same n"))
+def _check_bonds_of(element: ir.Element, span: Span, bonds: list[ir.Bond], raw: list[_RawBond],
+                    reporter: Reporter, complete: bool) -> None:
+    """One bond per one-port, two per two-port, n per n-port field; each port once; same dimension."""
+    attached = [(bond, side, port) for bond in bonds
+                for side, (node, port) in enumerate(((bond.tail, bond.tail_port), (bond.head, bond.head_port)))
+                if node == element.name]
+    where = {id(bond): r for bond, r in zip(bonds, raw)}
+    what = describe(element.kind, element.name)
+    if not attached:
+        if complete:
+            reporter.error(f"{what} is not bonded to anything", span)
+        return
+    expected = 2 if element.kind.is_two_port else (element.ports if element.kind in _ONE_PORTS else None)
+    if expected is not None and (len(attached) > expected or (complete and len(attached) < expected)):
+        needed = "exactly one bond" if expected == 1 else f"exactly {expected} bonds"
+        holder = ("a two-port" if element.kind.is_two_port else
+                  f"a {element.ports}-port field" if element.ports > 1 else "a one-port")
+        notes = [Note(f"bond '{bond.name}'", where[id(bond)].end_spans[side]) for bond, side, _ in attached]
+        count = "1 bond" if len(attached) == 1 else f"{len(attached)} bonds"
+        reporter.error(f"{what} has {count}; {holder} has {needed}", span, *notes)
+        return
+    seen: dict[str, tuple[ir.Bond, int]] = {}
+    for bond, side, port in attached:
+        if port and port in seen:
+            first, first_side = seen[port]
+            reporter.error(f"port {port} of {what} is bonded twice", where[id(bond)].end_spans[side],
+                           Note("first bonded here", where[id(first)].end_spans[first_side]))
+        seen.setdefault(port, (bond, side))
+    for bond, side, port in attached:
+        if bond.dimension != _port_dimension(element, port):
+            reporter.error(f"bond '{bond.name}' has dimension {bond.dimension} but {what} has dimension "
+                           f"{_port_dimension(element, port)}" + (f" at port {port}" if port else ""),
+                           where[id(bond)].end_spans[side],
+                           Note("write 'bond[n] ...' and 'KIND[n] name' with the same n"))
 
 
 def _port_dimension(element: ir.Element, port: str) -> int:
@@ -841,7 +946,7 @@ def _evaluate_parameters(parameters: list[ir.Parameter], reporter: Reporter) -> 
         env = {symbol(r.name): value(r.name, depth + 1) for r in p.expr.refs if r.name in by_name}
         try:
             number = complex(sympy.N(p.expr.value.xreplace(env), 17))
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, ArithmeticError):
             number = complex(math.nan)
         values[name] = number.real if number.imag == 0 else math.nan
         return values[name]

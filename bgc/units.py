@@ -6,7 +6,9 @@ for documentation and generated code; it does not convert or check dimensions.
 
 from __future__ import annotations
 
-__all__ = ["is_known_unit", "KNOWN_UNITS"]
+import difflib
+
+__all__ = ["is_known_unit", "suggest_unit", "KNOWN_UNITS", "UNIT_FUNCTIONS"]
 
 _BASE = {
     "m", "s", "g", "A", "K", "mol", "cd", "rad", "sr",
@@ -26,3 +28,22 @@ KNOWN_UNITS: frozenset[str] = frozenset(
 
 def is_known_unit(name: str) -> bool:
     return name in KNOWN_UNITS
+
+
+#: Units written out in words, as people type them, and their symbols.
+_SPELLED_OUT = {
+    "meter": "m", "metre": "m", "second": "s", "sec": "s", "gram": "g", "kilogram": "kg", "ampere": "A",
+    "amp": "A", "kelvin": "K", "radian": "rad", "newton": "N", "joule": "J", "watt": "W", "volt": "V",
+    "ohm": "Ohm", "farad": "F", "henry": "H", "coulomb": "C", "pascal": "Pa", "hertz": "Hz",
+    "siemens": "S", "weber": "Wb", "tesla": "T", "liter": "L", "litre": "L", "degree": "deg",
+}
+
+
+def suggest_unit(name: str) -> str | None:
+    """The known unit ``name`` was probably meant to be, if any: 'farad' -> 'F', 'kgg' -> 'kg'."""
+    lower = name.lower()
+    for word in (lower, lower.removesuffix("s")):
+        if word in _SPELLED_OUT:
+            return _SPELLED_OUT[word]
+    close = difflib.get_close_matches(name, sorted(KNOWN_UNITS), n=1, cutoff=0.6)
+    return close[0] if close else None

@@ -2,7 +2,8 @@
 
 ``compile_system`` runs the stage: names (``names.py``) -> printed context (``context.py``, with
 the records of ``records.py``, expressions printed by ``printers.py``) -> files (``render.py`` and
-``bgc/templates``).  ``write_files`` puts them in a directory, touching
+``bgc/templates``); with ``main=True`` also the C simulation driver ``<model>_main.c``
+(``driver.py``, ``templates/c/main.c.j2``).  ``write_files`` puts them in a directory, touching
 only files whose content changed, so ``make`` and ``bgc.build`` see no needless changes.
 """
 
@@ -13,21 +14,29 @@ from pathlib import Path
 
 from ..ode import OdeSystem
 from .context import TARGETS, build_context
+from .driver import build_driver_context
 from .names import NameTable, build_names
-from .render import render
+from .render import render, render_driver
 
 __all__ = ["compile_system", "write_files", "build_names", "NameTable", "TARGETS"]
 
 
-def compile_system(system: OdeSystem, target: str = "all") -> dict[str, str]:
-    """Generate the files of ``target`` ("python", "c" or "all"): relative file name -> text."""
+def compile_system(system: OdeSystem, target: str = "all", main: bool = False) -> dict[str, str]:
+    """Generate the files of ``target`` ("python", "c" or "all"): relative file name -> text.
+
+    ``main`` adds the standalone C simulation driver ``<model>_main.c``; it needs the C target."""
     targets = TARGETS if target == "all" else (target,)
     if any(t not in TARGETS for t in targets):
         raise ValueError(f"unknown target {target!r}; expected 'python', 'c' or 'all'")
+    if main and "c" not in targets:
+        raise ValueError("the simulation driver (main=True) is C: use target 'c' or 'all'")
     names = build_names(system)
     files: dict[str, str] = {}
     for t in targets:
-        files.update(render(build_context(system, names, t)))
+        ctx = build_context(system, names, t)
+        files.update(render(ctx))
+        if main and t == "c":
+            files.update(render_driver(ctx, build_driver_context(ctx)))
     return dict(sorted(files.items()))
 
 

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 __all__ = [
     "Quantity", "Read", "Line", "Result", "Entry", "AssignStep", "LinearSolve", "NewtonSolve", "Step",
-    "Body", "EventInfo", "ActionCode", "EventCode", "Helpers", "RenderContext",
+    "Body", "EventInfo", "ActionCode", "EventCode", "Helpers", "RenderContext", "DriverContext",
 ]
 
 
@@ -210,3 +210,22 @@ class RenderContext:
     periodic_events: Body  # results: period, offset, period, offset, ...
     rhs_vectorized: Body | None
     outputs_vectorized: Body | None
+
+
+@dataclass(frozen=True)
+class DriverContext:
+    """What ``c/main.c.j2`` needs besides the model's C context: the driver's own settings, printed."""
+
+    program_literal: str  # C string literal: the program name in messages, e.g. "clutch_main"
+    header_lines: tuple[str, ...]  # comment lines at the top of the file
+    usage_lines: tuple[str, ...]  # C string literals, one per line of --help (each ends with \n)
+    t_end: str  # default end time (C double literal)
+    output_intervals: str  # default output interval is (t_end - t_start) / this
+    rtol: str
+    atol: str
+    max_output_rows: str  # a larger --t-end / --dt ratio is refused
+    chatter_events: int  # more events than this ...
+    chatter_window: str  # ... within this fraction of t_end - t_start is chattering
+    exit_failure: int  # the model or the integrator failed
+    exit_usage: int  # bad command line (also an unknown parameter)
+    exit_chatter: int

@@ -10,8 +10,9 @@ from __future__ import annotations
 import jinja2
 
 from .context import RenderContext
+from .records import DriverContext
 
-__all__ = ["ENVIRONMENT", "TEMPLATES", "render"]
+__all__ = ["ENVIRONMENT", "TEMPLATES", "DRIVER_TEMPLATE", "render", "render_driver"]
 
 ENVIRONMENT = jinja2.Environment(
     loader=jinja2.PackageLoader("bgc", "templates"),
@@ -28,8 +29,17 @@ TEMPLATES = {
     "c": (("c/model.h.j2", ".h"), ("c/model.c.j2", ".c")),
 }
 
+#: the standalone simulation driver of the C target (``bgc compile --main``): template, suffix
+DRIVER_TEMPLATE = ("c/main.c.j2", "_main.c")
+
 
 def render(ctx: RenderContext) -> dict[str, str]:
     """Render every template of ``ctx.target``: relative file name -> text."""
     return {f"{ctx.prefix}{suffix}": ENVIRONMENT.get_template(name).render(ctx=ctx)
             for name, suffix in TEMPLATES[ctx.target]}
+
+
+def render_driver(ctx: RenderContext, driver: DriverContext) -> dict[str, str]:
+    """Render the C simulation driver of the model of ``ctx``: ``{"<prefix>_main.c": text}``."""
+    name, suffix = DRIVER_TEMPLATE
+    return {f"{ctx.prefix}{suffix}": ENVIRONMENT.get_template(name).render(ctx=ctx, driver=driver)}
