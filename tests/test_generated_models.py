@@ -125,3 +125,16 @@ def test_python_and_c_agree_and_jacobian_matches_differences(name, cache_dir):
                 down[j] -= h
                 numeric.append((py.rhs(t, up, p, modes) - py.rhs(t, down, p, modes)) / (2 * h))
             _close(py.jacobian(t, x, p, modes), np.stack(numeric, axis=1), 1e-5, f"{name} jacobian")
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_generated_python_imports_without_bgc(name):
+    """The checked-in module runs in a fresh interpreter in which bgc cannot be imported."""
+    code = ("import sys; sys.modules['bgc'] = None; sys.path.insert(0, sys.argv[1]); "
+            f"import {name} as m; p = m.default_parameters(); "
+            "print(len(m.rhs(0.0, m.x0(p), p, m.initial_modes())), len(m.STATE_NAMES))")
+    result = subprocess.run([sys.executable, "-I", "-c", code, str(ROOT / "generated" / name)],
+                            capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    derivatives, states = map(int, result.stdout.split())
+    assert derivatives == states > 0

@@ -183,3 +183,24 @@ def test_spectrum_command_finds_the_rotor_excitation_and_resonance():
     peaks = sorted(float(line.split()[2]) for line in result.stdout.splitlines()[1:])
     assert peaks[0] == pytest.approx(1.992, rel=0.03)  # excitation near omega_m (CASES: 0.03 rel)
     assert peaks[1] == pytest.approx(4.0, rel=0.03)  # resonance near omega_0 = sqrt(k/(m1+m2))
+
+
+def test_seismometer_upper_corner_near_the_crystal_resonance():
+    system = compile_file(str(ROOT / "models" / "piezo_seismometer.bg"))
+    lin = linearize(system, ["a_g"], ["u_a"], at={})
+    omega = np.logspace(3, 6, 3001)
+    magnitude, _ = frequency_response(lin, "a_g", "u_a", omega)
+    mid = frequency_response(lin, "a_g", "u_a", np.array([20.0]))[0][0]
+    upper = omega[np.argmax((magnitude < mid - 3.0103) & (omega > 2 * np.pi * 1e4))]
+    assert upper == pytest.approx(79923.4, rel=2e-3)  # CASES: 1.272 omega0 for zeta = 0.5
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_seismometer_amplifier_pole_in_the_compiled_jacobian(backend):
+    """The lower corner 0.2 1/s is the charge amplifier's pole -1/tau, seen by both backends."""
+    compiled = load_backend(ROOT / "generated" / "piezo_seismometer", backend)
+    p, modes = compiled.default_parameters(), compiled.initial_modes()
+    eigenvalues = np.linalg.eigvals(compiled.jacobian(0.0, compiled.x0(p), p, modes))
+    pole = eigenvalues[np.argmin(np.abs(eigenvalues + 0.2))]
+    # 1e-4: the finite op-amp gain shifts the ideal pole -1/tau by about 5e-6 relative
+    assert pole.real == pytest.approx(-0.2, rel=1e-4) and abs(pole.imag) < 1e-9
