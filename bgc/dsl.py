@@ -24,7 +24,22 @@ from lark.visitors import Transformer_NonRecursive
 from . import ir
 from ._grammar import grammar_path
 from .diagnostics import Diagnostic, Note, Reporter, Span
-from .expr import CONSTANTS, FUNCTIONS, TIME_SYMBOL, symbol
+from .expr import (
+    COMPARISONS,
+    CONSTANTS,
+    DOUBLE_EXPONENTS,
+    FUNCTIONS,
+    MAX_EXACT_EXPONENT,
+    SYMPY_ERRORS,
+    TIME_SYMBOL,
+    arity_problem,
+    is_condition,
+    is_undefined,
+    matrix_problem,
+    symbol,
+    too_large_power,
+    what_is,
+)
 from .units import UNIT_FUNCTIONS, is_known_unit, suggest_unit
 
 __all__ = ["parse", "parse_into", "parser", "RESERVED_NAMES"]
@@ -108,7 +123,7 @@ _TERMINAL_WORDS = {
     "STRING": 'a description in "double quotes"', "UNIT": "a unit in [ ]",
     "_NL": "end of line", "SEMICOLON": "end of line", "$END": "end of file", "ARROW": "'->'",
     "COMPARE": "a comparison", "POW": "'^'", "TRIGGER": "'rising', 'falling', 'crossing' or 'at'",
-    "UNIT_OP": "'*' or '/'", "SIGNED_EXPONENT": "an exponent",
+    "SIGNED_EXPONENT": "an exponent",
 }
 #: Groups of terminals named by one phrase: (phrase, terminals that must all be expected, terminals it covers).
 _GROUPS = (
@@ -294,7 +309,7 @@ class _SyntaxAnalysis:
     def _model_end_notes(self) -> list[Note]:
         if "END" not in self.expected or not (self.at_end or (self.token is not None and self.token.type == "MODEL")):
             return []
-        names = [b for a, b in zip(self.stack, self.stack[1:])
+        names = [b for a, b in zip(self.stack, self.stack[1:], strict=False)
                  if isinstance(a, Token) and a.type == "MODEL" and isinstance(b, Token)]
         if not names:
             return [Note("every 'model' needs a closing 'end'")]
@@ -390,70 +405,6 @@ def _spanned(method):
     return wrapper
 
 
-_COMPARISONS = {"<": sympy.Lt, "<=": sympy.Le, ">": sympy.Gt, ">=": sympy.Ge,
-                "==": sympy.Eq, "!=": sympy.Ne}
-_UNDEFINED = (sympy.zoo, sympy.nan, sympy.oo, -sympy.oo)
-#: Largest exponent of a power of two numbers that is computed exactly (10^10^10 would not finish).
-_MAX_EXACT_EXPONENT = 1024
-#: Decimal exponents of the numbers a double can hold.
-_DOUBLE_EXPONENTS = range(-324, 309)
-#: Errors sympy raises for operands it cannot combine; reported as a user error, never passed on.
-_SYMPY_ERRORS = (TypeError, ValueError, ArithmeticError, NotImplementedError,
-                 sympy.ShapeError, sympy.NonSquareMatrixError)
-
-
-def _is_condition(value: sympy.Basic) -> bool:
-    # sympy's Symbol is also a Boolean, so test for the condition-making classes themselves
-    boolalg = sympy.logic.boolalg
-    return isinstance(value, (boolalg.BooleanFunction, boolalg.BooleanAtom, sympy.core.relational.Relational))
-
-
-def _is_matrix(value: sympy.Basic) -> bool:
-    return isinstance(value, sympy.MatrixBase)
-
-
-def _what_is(value: sympy.Basic) -> str | None:
-    """'a condition' or 'a matrix' for a value that is not a plain number, else None."""
-    if _is_condition(value):
-        return "a condition"
-    if _is_matrix(value):
-        return "a matrix"
-    return None
-
-
-def _shape(value: sympy.MatrixBase) -> str:
-    return f"{value.shape[0]}x{value.shape[1]}"
-
-
-def _matrix_problem(op: str, left: sympy.Basic, right: sympy.Basic) -> str | None:
-    """Why ``left op right`` is not defined for matrix operands, or None if it is."""
-    lm, rm = _is_matrix(left), _is_matrix(right)
-    if not (lm or rm):
-        return None
-    if op in "+-":
-        verb = "add" if op == "+" else "subtract"
-        if lm != rm:
-            return f"cannot {verb} a matrix and a number"
-        if left.shape != right.shape:
-            return f"cannot {verb} a {_shape(left)} matrix and a {_shape(right)} matrix"
-    if op == "*" and lm and rm and left.shape[1] != right.shape[0]:
-        return f"cannot multiply a {_shape(left)} matrix by a {_shape(right)} matrix"
-    if op == "/" and rm:
-        return "cannot divide by a matrix"
-    if op == "^":
-        return "a matrix cannot be raised to a power" if lm else "the exponent of a power cannot be a matrix"
-    return None
-
-
-def _too_large_power(base: sympy.Basic, exponent: sympy.Basic) -> bool:
-    return (base.is_number and exponent.is_Rational and abs(exponent) > _MAX_EXACT_EXPONENT
-            and base not in (sympy.S.Zero, sympy.S.One, sympy.S.NegativeOne))
-
-
-def _undefined(value: sympy.Basic) -> bool:
-    return any(value.has(u) for u in _UNDEFINED)
-
-
 @v_args(meta=True)
 class _ToIR(Transformer_NonRecursive):
     """Builds ``ir`` records from the parse tree; problems go to the reporter, never raised."""
@@ -475,7 +426,7 @@ class _ToIR(Transformer_NonRecursive):
 
     def _value(self, e: _E, meta, what: str, matrix: bool = False) -> ir.Expr:
         """The ``ir.Expr`` of a statement's value, which must be a number (or a matrix if allowed)."""
-        kind = None if e.failed else _what_is(e.value)
+        kind = None if e.failed else what_is(e.value)
         if kind is not None and not (matrix and kind == "a matrix"):
             self.reporter.error(f"{what} must be a number, not {kind}", e.span or self._span(meta))
             return ir.Expr(sympy.Integer(0), e.refs, e.span or self._span(meta))
@@ -486,21 +437,21 @@ class _ToIR(Transformer_NonRecursive):
         refs = left.refs + right.refs
         if left.failed or right.failed:
             return _failed(refs)
-        if _is_condition(left.value) or _is_condition(right.value):
+        if is_condition(left.value) or is_condition(right.value):
             self.reporter.error(f"a condition cannot be used as a number in '{symbol_text}'", self._span(meta))
             return _failed(refs)
-        problem = _matrix_problem(symbol_text, left.value, right.value)
-        if problem is None and symbol_text == "^" and _too_large_power(left.value, right.value):
-            problem = f"the exponent is too large (more than {_MAX_EXACT_EXPONENT})"
+        problem = matrix_problem(symbol_text, left.value, right.value)
+        if problem is None and symbol_text == "^" and too_large_power(left.value, right.value):
+            problem = f"the exponent is too large (more than {MAX_EXACT_EXPONENT})"
         if problem is None:
             try:
                 value = op(left.value, right.value)
-            except _SYMPY_ERRORS:
+            except SYMPY_ERRORS:
                 problem = f"cannot compute '{symbol_text}' of these operands"
         if problem is not None:
             self.reporter.error(problem, self._span(meta))
             return _failed(refs)
-        if _undefined(value):
+        if is_undefined(value):
             self.reporter.error("division by zero", self._span(meta))
             return _failed(refs)
         return _E(value, refs)
@@ -510,7 +461,7 @@ class _ToIR(Transformer_NonRecursive):
     def number(self, meta, children) -> _E:
         text = str(children[0])
         number = Decimal(text)
-        if number and number.adjusted() not in _DOUBLE_EXPONENTS:
+        if number and number.adjusted() not in DOUBLE_EXPONENTS:
             self.reporter.error(f"the number {text} is out of the range of double precision "
                                 f"(about 1e-308 to 1e308)", self._span(meta))
             return _failed()
@@ -554,7 +505,7 @@ class _ToIR(Transformer_NonRecursive):
         operand = c[0]
         if operand.failed:
             return _failed(operand.refs)
-        if _is_condition(operand.value):
+        if is_condition(operand.value):
             self.reporter.error("a condition cannot be used as a number in '-'", self._span(meta))
             return _failed(operand.refs)
         return _E(-operand.value, operand.refs)
@@ -569,13 +520,13 @@ class _ToIR(Transformer_NonRecursive):
         if left.failed or right.failed:
             return _failed(refs)
         for side in (left, right):
-            kind = _what_is(side.value)
+            kind = what_is(side.value)
             if kind is not None:
                 self.reporter.error(f"{kind} cannot be compared with '{op}'", side.span or self._span(meta))
                 return _failed(refs)
         try:
-            return _E(_COMPARISONS[str(op)](left.value, right.value), refs)
-        except _SYMPY_ERRORS:
+            return _E(COMPARISONS[str(op)](left.value, right.value), refs)
+        except SYMPY_ERRORS:
             self.reporter.error(f"cannot compare these values with '{op}': they are not real numbers",
                                 self._span(meta))
             return _failed(refs)
@@ -584,11 +535,11 @@ class _ToIR(Transformer_NonRecursive):
         refs = _refs(children)
         if any(c.failed for c in children):
             return _failed(refs)
-        wrong = next((c for c in children if not _is_condition(c.value)), None)
+        wrong = next((c for c in children if not is_condition(c.value)), None)
         if wrong is not None:
             needs = ("conditions (comparisons such as 'x > 0') on both sides" if len(children) == 2 else
                      "a condition (a comparison such as 'x > 0') after it")
-            self.reporter.error(f"'{word}' needs {needs}, not {_what_is(wrong.value) or 'a number'}",
+            self.reporter.error(f"'{word}' needs {needs}, not {what_is(wrong.value) or 'a number'}",
                                 wrong.span or self._span(meta))
             return _failed(refs)
         return _E(op(*(c.value for c in children)), refs)
@@ -619,7 +570,7 @@ class _ToIR(Transformer_NonRecursive):
             return _failed(refs)
         if any(a.failed for a in args):
             return _failed(refs)
-        problem = _arity_problem(function, len(args))
+        problem = arity_problem(function, len(args))
         if problem:
             self.reporter.error(f"'{name}' {problem}, got {len(args)}", self._span(meta))
             return _failed(refs)
@@ -627,9 +578,9 @@ class _ToIR(Transformer_NonRecursive):
             return _failed(refs)
         try:
             value = function.build([a.value for a in args])
-        except _SYMPY_ERRORS:
+        except SYMPY_ERRORS:
             value = sympy.nan
-        if _undefined(value):
+        if is_undefined(value):
             self.reporter.error(f"'{name}' is not defined for these arguments", self._span(meta))
             return _failed(refs)
         return _E(value, refs)
@@ -638,8 +589,8 @@ class _ToIR(Transformer_NonRecursive):
         """Numbers everywhere, except the conditions of ``piecewise``; reports the first misfit."""
         for index, arg in enumerate(args):
             wants_condition = function.odd_arity and index % 2 == 0 and index < len(args) - 1
-            kind = _what_is(arg.value)
-            if wants_condition and not _is_condition(arg.value):
+            kind = what_is(arg.value)
+            if wants_condition and not is_condition(arg.value):
                 problem = "must be a condition, such as 'x > 0'"
             elif not wants_condition and kind is not None:
                 problem = f"must be a number, not {kind}"
@@ -661,7 +612,7 @@ class _ToIR(Transformer_NonRecursive):
             self.reporter.error("matrix rows have different lengths", self._span(meta))
             return _failed(refs)
         for entry in (e for row in rows for e in row):
-            kind = _what_is(entry.value)
+            kind = what_is(entry.value)
             if kind is not None:
                 self.reporter.error(f"a matrix entry must be a number, not {kind}", entry.span)
                 return _failed(refs)
@@ -833,14 +784,15 @@ class _ToIR(Transformer_NonRecursive):
 
     def when(self, meta, children) -> ir.Event:
         trigger, condition, guard, *actions = children
-        if _is_condition(condition.value) and not condition.failed:
+        if is_condition(condition.value) and not condition.failed:
             self.reporter.error(f"'{trigger}' takes an expression that crosses zero, not a condition",
                                 condition.span or self._span(meta),
                                 Note(f"write the difference: 'when {trigger}(x - 1)' for the moment x passes 1"))
             condition = _failed(condition.refs)
         expr = self._value(condition, meta, f"the expression of '{trigger}'")
-        if guard is not None and not guard.failed and not _is_condition(guard.value):
-            self.reporter.error("the 'if' of a 'when' needs a condition, such as 'b == 0'", guard.span or self._span(meta))
+        if guard is not None and not guard.failed and not is_condition(guard.value):
+            self.reporter.error("the 'if' of a 'when' needs a condition, such as 'b == 0'",
+                                guard.span or self._span(meta))
         return ir.Event(ir.Trigger(str(trigger)), expr,
                         self._expr(guard, meta) if guard is not None else None, tuple(actions),
                         self._span(meta))
@@ -877,20 +829,6 @@ def _unit_names(tree: Tree) -> Iterator[tuple[Token, bool]]:
         children = factor.children
         if factor.data == "unit_factor" and isinstance(children[0], Token) and children[0].type == "NAME":
             yield children[0], len(children) > 1 and isinstance(children[1], Tree)
-
-
-def _arity_problem(function, n: int) -> str:
-    """Why ``n`` arguments do not fit ``function``, or '' if they do."""
-    if function.max_args == function.min_args and n != function.min_args:
-        plural = "s" if function.min_args != 1 else ""
-        return f"takes {function.min_args} argument{plural}"
-    if n < function.min_args:
-        return f"takes at least {function.min_args} arguments"
-    if function.max_args is not None and n > function.max_args:
-        return f"takes at most {function.max_args} arguments"
-    if function.odd_arity and n % 2 == 0:
-        return "takes condition/value pairs and a final default (an odd number of arguments)"
-    return ""
 
 
 def _did_you_mean(name: str, candidates) -> tuple[Note, ...]:

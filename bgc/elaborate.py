@@ -247,7 +247,7 @@ def _report_recursion(models: list[str], via: list[ir.ElementDecl], instance: ir
     current = models[-1]
     cycle = [current, *models[:-1], current] if len(models) > 1 else [current, current]
     notes = [Note(f"model '{outer}' contains an instance of '{inner}' here", step.kind_span)
-             for outer, inner, step in zip(models, models[1:], via)]
+             for outer, inner, step in zip(models, models[1:], via, strict=False)]
     reporter.error(f"recursive submodel: model '{current}' contains itself ({' -> '.join(cycle)})",
                    instance.kind_span, *notes)
 
@@ -447,8 +447,10 @@ class _DefinitionChecker:
         for ref in relation.expr.refs:
             declared = self.names.get(ref.name.split(".")[0])
             if declared is not None and declared.category not in ("parameter", "input"):
+                what = {"element": "port variable", "instance": "a value of instance"}.get(declared.category,
+                                                                                          declared.category)
                 self.reporter.error(
-                    f"{describe(kind, e.name)} depends on {declared.category} '{ref.name}'", ref.span,
+                    f"{describe(kind, e.name)} depends on {what} '{ref.name}'", ref.span,
                     Note(f"use {_UNMODULATED[kind]} for a modulated {_KIND_WORDS[kind]}"))
                 return
 
@@ -503,7 +505,7 @@ class _DefinitionChecker:
             graph[p.name] = [r for r in p.expr.refs if r.name in {q.name for q in self.d.parameters}]
         for cycle in _cycles(graph):
             first = next(p for p in self.d.parameters if p.name == cycle[0])
-            links = list(zip(cycle, cycle[1:] + cycle[:1]))[1:]
+            links = list(zip(cycle, cycle[1:] + cycle[:1], strict=True))[1:]
             notes = [Note(f"'{a}' uses '{b}'", next(r.span for r in graph[a] if r.name == b)) for a, b in links]
             self.reporter.error("circular parameter definition: " + " -> ".join(cycle + [cycle[0]]), first.span,
                                 *notes)
@@ -540,7 +542,8 @@ class _DefinitionChecker:
             return None
         if not rest:
             if declared.category in ("element", "instance"):
-                variables = own_variables(declared.kind, declared.element.ports, declared.element.dimension) if declared.kind else ()
+                element = declared.element
+                variables = own_variables(declared.kind, element.ports, element.dimension) if declared.kind else ()
                 hint = f"; use a port variable such as '{head}.{variables[0]}'" if variables else ""
                 self.reporter.error(f"'{head}' is {_article(declared.category)}, not a value{hint}", ref.span)
             return declared
@@ -670,27 +673,38 @@ def _kind(text: str) -> K | None:
 
 
 def _cycles(graph: dict[str, list[ir.Ref]]) -> list[list[str]]:
-    """Each elementary cycle found by depth-first search, once, starting at its first name."""
+    """Each cycle met by a depth-first search, once, starting at the name where it was entered."""
+    return _dependency_order({name: [r.name for r in refs] for name, refs in graph.items()})[1]
+
+
+def _dependency_order(graph: dict[str, list[str]]) -> tuple[list[str], list[list[str]]]:
+    """The names of ``graph``, each after the names it uses; and the cycles that prevent that.
+
+    An iterative depth-first search, so that a chain of thousands of parameters is no problem.
+    """
+    order: list[str] = []
     cycles: list[list[str]] = []
-    state: dict[str, int] = {}
-    stack: list[str] = []
-
-    def visit(node: str) -> None:
-        state[node] = 1
-        stack.append(node)
-        for ref in graph.get(node, []):
-            nxt = ref.name
-            if state.get(nxt) == 1:
-                cycles.append(stack[stack.index(nxt):])
-            elif nxt not in state:
-                visit(nxt)
-        stack.pop()
-        state[node] = 2
-
-    for node in graph:
-        if node not in state:
-            visit(node)
-    return cycles
+    state: dict[str, int] = {}  # 1: on the current path, 2: done
+    uses = {name: list(dict.fromkeys(used)) for name, used in graph.items()}
+    for root in graph:
+        if root in state:
+            continue
+        path, pending = [root], [iter(uses[root])]
+        state[root] = 1
+        while pending:
+            used = next(pending[-1], None)
+            if used is None:
+                done = path.pop()
+                pending.pop()
+                state[done] = 2
+                order.append(done)
+            elif state.get(used) == 1:
+                cycles.append(path[path.index(used):])
+            elif used not in state and used in uses:
+                state[used] = 1
+                path.append(used)
+                pending.append(iter(uses[used]))
+    return order, cycles
 
 
 # ---- flattening -----------------------------------------------------------------------------
@@ -893,7 +907,7 @@ def _check_bonds_of(element: ir.Element, span: Span, bonds: list[ir.Bond], raw: 
     attached = [(bond, side, port) for bond in bonds
                 for side, (node, port) in enumerate(((bond.tail, bond.tail_port), (bond.head, bond.head_port)))
                 if node == element.name]
-    where = {id(bond): r for bond, r in zip(bonds, raw)}
+    where = {id(bond): r for bond, r in zip(bonds, raw, strict=True)}
     what = describe(element.kind, element.name)
     if not attached:
         if complete:
@@ -933,28 +947,27 @@ def _port_dimension(element: ir.Element, port: str) -> int:
 
 
 def _evaluate_parameters(parameters: list[ir.Parameter], reporter: Reporter) -> list[ir.Parameter]:
-    """Numeric default of every parameter, in dependency order (cycles are reported earlier)."""
+    """The numeric value of every parameter, computed in dependency order (cycles are reported earlier)."""
     by_name = {p.name: p for p in parameters}
+    order, _ = _dependency_order({p.name: [r.name for r in p.expr.refs if r.name in by_name] for p in parameters})
     values: dict[str, float] = {}
-
-    def value(name: str, depth: int = 0) -> float:
-        if name in values:
-            return values[name]
-        p = by_name[name]
-        if depth > len(by_name):
-            return math.nan
-        env = {symbol(r.name): value(r.name, depth + 1) for r in p.expr.refs if r.name in by_name}
-        try:
-            number = complex(sympy.N(p.expr.value.xreplace(env), 17))
-        except (TypeError, ValueError, ArithmeticError):
-            number = complex(math.nan)
-        values[name] = number.real if number.imag == 0 else math.nan
-        return values[name]
-
+    for name in order:
+        expr = by_name[name].expr
+        env = {symbol(r.name): values.get(r.name, math.nan) for r in expr.refs if r.name in by_name}
+        values[name] = _number(expr.value.xreplace(env))
     result = []
     for p in parameters:
-        number = value(p.name)
+        number = values[p.name]
         if not math.isfinite(number):
             reporter.error(f"parameter '{p.name}' does not evaluate to a finite real number", p.expr.span)
         result.append(replace(p, value=number))
     return result
+
+
+def _number(value: sympy.Basic) -> float:
+    """A real float for a constant expression; NaN if it is complex, infinite or not a number."""
+    try:
+        number = complex(sympy.N(value, 17))
+    except (TypeError, ValueError, ArithmeticError):
+        return math.nan
+    return number.real if number.imag == 0 else math.nan

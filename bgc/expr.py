@@ -15,7 +15,9 @@ from dataclasses import dataclass
 import sympy
 from sympy import S
 
-__all__ = ["symbol", "step", "ramp", "pulse", "pwm", "limit", "FUNCTIONS", "Function", "TIME_SYMBOL"]
+__all__ = ["symbol", "step", "ramp", "pulse", "pwm", "limit", "FUNCTIONS", "Function", "TIME_SYMBOL",
+           "COMPARISONS", "SYMPY_ERRORS", "is_condition", "is_matrix", "what_is", "matrix_problem",
+           "too_large_power", "is_undefined", "arity_problem"]
 
 
 def symbol(name: str) -> sympy.Symbol:
@@ -157,3 +159,87 @@ FUNCTIONS: dict[str, Function] = {
 
 #: Names with a fixed meaning in every expression.
 CONSTANTS: dict[str, sympy.Basic] = {"pi": sympy.pi}
+
+
+# ---- what the transformer checks of the values it combines ------------------------------
+
+COMPARISONS = {"<": sympy.Lt, "<=": sympy.Le, ">": sympy.Gt, ">=": sympy.Ge,
+                "==": sympy.Eq, "!=": sympy.Ne}
+_UNDEFINED = (sympy.zoo, sympy.nan, sympy.oo, -sympy.oo)
+#: Largest exponent of a power of two numbers that is computed exactly (10^10^10 would not finish).
+MAX_EXACT_EXPONENT = 1024
+#: Decimal exponents of the numbers a double can hold.
+DOUBLE_EXPONENTS = range(-324, 309)
+#: Errors sympy raises for operands it cannot combine; reported as a user error, never passed on.
+SYMPY_ERRORS = (TypeError, ValueError, ArithmeticError, NotImplementedError,
+                 sympy.ShapeError, sympy.NonSquareMatrixError)
+
+
+def is_condition(value: sympy.Basic) -> bool:
+    """Whether ``value`` is true or false (a comparison, and/or/not) rather than a number."""
+    # sympy's Symbol is also a Boolean, so test for the condition-making classes themselves
+    boolalg = sympy.logic.boolalg
+    return isinstance(value, (boolalg.BooleanFunction, boolalg.BooleanAtom, sympy.core.relational.Relational))
+
+
+def is_matrix(value: sympy.Basic) -> bool:
+    """Whether ``value`` is a matrix (a multibond modulus, a field's parameters)."""
+    return isinstance(value, sympy.MatrixBase)
+
+
+def what_is(value: sympy.Basic) -> str | None:
+    """'a condition' or 'a matrix' for a value that is not a plain number, else None."""
+    if is_condition(value):
+        return "a condition"
+    if is_matrix(value):
+        return "a matrix"
+    return None
+
+
+def _shape(value: sympy.MatrixBase) -> str:
+    return f"{value.shape[0]}x{value.shape[1]}"
+
+
+def matrix_problem(op: str, left: sympy.Basic, right: sympy.Basic) -> str | None:
+    """Why ``left op right`` is not defined for matrix operands, or None if it is."""
+    lm, rm = is_matrix(left), is_matrix(right)
+    if not (lm or rm):
+        return None
+    if op in "+-":
+        verb = "add" if op == "+" else "subtract"
+        if lm != rm:
+            return f"cannot {verb} a matrix and a number"
+        if left.shape != right.shape:
+            return f"cannot {verb} a {_shape(left)} matrix and a {_shape(right)} matrix"
+    if op == "*" and lm and rm and left.shape[1] != right.shape[0]:
+        return f"cannot multiply a {_shape(left)} matrix by a {_shape(right)} matrix"
+    if op == "/" and rm:
+        return "cannot divide by a matrix"
+    if op == "^":
+        return "a matrix cannot be raised to a power" if lm else "the exponent of a power cannot be a matrix"
+    return None
+
+
+def too_large_power(base: sympy.Basic, exponent: sympy.Basic) -> bool:
+    """Whether ``base ^ exponent`` of two numbers is too large to compute exactly."""
+    return (base.is_number and exponent.is_Rational and abs(exponent) > MAX_EXACT_EXPONENT
+            and base not in (sympy.S.Zero, sympy.S.One, sympy.S.NegativeOne))
+
+
+def is_undefined(value: sympy.Basic) -> bool:
+    """Whether a division by zero or a log of zero left an infinity or NaN in ``value``."""
+    return any(value.has(u) for u in _UNDEFINED)
+
+
+def arity_problem(function: Function, n: int) -> str:
+    """Why ``n`` arguments do not fit ``function``, or '' if they do."""
+    if function.max_args == function.min_args and n != function.min_args:
+        plural = "s" if function.min_args != 1 else ""
+        return f"takes {function.min_args} argument{plural}"
+    if n < function.min_args:
+        return f"takes at least {function.min_args} arguments"
+    if function.max_args is not None and n > function.max_args:
+        return f"takes at most {function.max_args} arguments"
+    if function.odd_arity and n % 2 == 0:
+        return "takes condition/value pairs and a final default (an odd number of arguments)"
+    return ""
