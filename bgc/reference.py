@@ -36,7 +36,7 @@ def environment(system: ode.OdeSystem, t: float, x: Sequence[float],
 
 def _step(step: ode.Step, env: dict) -> None:
     if isinstance(step, ode.Assignment):
-        env[step.target] = sympy.sympify(step.rhs).xreplace(env).evalf(30)
+        env[step.target] = step.rhs.xreplace(env).evalf(30)
     elif isinstance(step, ode.LinearBlock):
         matrix = sympy.Matrix(step.matrix).xreplace(env).evalf(30)
         rhs = sympy.Matrix(step.rhs).xreplace(env).evalf(30)
@@ -53,6 +53,6 @@ def evaluate(system: ode.OdeSystem, t: float, x: Sequence[float],
              modes: Mapping[str, float] | None = None) -> tuple[list[float], dict[str, float]]:
     """The state derivatives and the outputs of ``system`` at (t, x)."""
     env = environment(system, t, x, parameters, modes)
-    derivatives = [float(sympy.sympify(d.rhs).xreplace(env)) for d in system.derivatives]
-    outputs = {str(o.target): float(sympy.sympify(o.rhs).xreplace(env)) for o in system.outputs}
+    derivatives = [float(d.rhs.xreplace(env)) for d in system.derivatives]
+    outputs = {str(o.target): float(o.rhs.xreplace(env)) for o in system.outputs}
     return derivatives, outputs

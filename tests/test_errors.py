@@ -1,0 +1,71 @@
+"""Every error message of the front end, tested as text.
+
+Each ``tests/errors/<case>.bg`` holds a model with mistakes, and ``<case>.stderr`` the exact
+output of ``bgc check tests/errors/<case>.bg`` run from the repository root: the
+``file:line:col: error: message`` lines, the source lines with their carets, the notes, the
+count.  A missing golden fails; regenerate them deliberately with ``python tests/errors/bless.py``
+and review the diff.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from concurrent.futures import Future, ThreadPoolExecutor
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+ERRORS = ROOT / "tests" / "errors"
+CASES = sorted(ERRORS.glob("*.bg"))
+
+_pool = ThreadPoolExecutor(max_workers=os.cpu_count() or 2)
+_runs: dict[Path, Future] = {}
+
+
+def _check(case: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "bgc", "check", str(case.relative_to(ROOT))],
+                          cwd=ROOT, capture_output=True, text=True, timeout=120)
+
+
+def _result(case: Path) -> subprocess.CompletedProcess[str]:
+    """The run of ``bgc check`` on ``case``; all cases start together, as subprocesses in parallel."""
+    if not _runs:
+        _runs.update({c: _pool.submit(_check, c) for c in CASES})
+    return _runs[case].result()
+
+
+def test_there_are_cases():
+    assert len(CASES) >= 60, "tests/errors lost its cases"
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c.stem for c in CASES])
+def test_error_message(case: Path):
+    golden = case.with_suffix(".stderr")
+    assert golden.exists(), (f"no golden {golden.relative_to(ROOT)}: run 'python tests/errors/bless.py "
+                             f"{case.stem}' and review what it writes")
+    result = _result(case)
+    assert "Traceback" not in result.stderr, result.stderr
+    assert result.returncode == 2, f"exit code {result.returncode}\n{result.stderr}"
+    assert result.stdout == ""
+    assert result.stderr == golden.read_text(encoding="utf-8"), (
+        f"stderr of 'bgc check {case.relative_to(ROOT)}' differs from {golden.name}; if the change is "
+        f"intended, run 'python tests/errors/bless.py {case.stem}' and review the diff")
+
+
+def test_every_golden_has_its_case():
+    orphans = [g.name for g in ERRORS.glob("*.stderr") if not g.with_suffix(".bg").exists()]
+    assert orphans == []
+
+
+def test_every_message_has_the_compiler_shape():
+    """The first line of each diagnostic is exactly 'file:line:col: error: message'."""
+    for golden in ERRORS.glob("*.stderr"):
+        lines = golden.read_text(encoding="utf-8").splitlines()
+        assert lines[0].startswith("tests/errors/"), golden.name
+        head, line, column, rest = lines[0].split(":", 3)
+        assert head.endswith(".bg") and int(line) >= 1 and int(column) >= 1, lines[0]
+        assert rest.startswith(" error: "), lines[0]
+        assert lines[-1].endswith("generated."), golden.name
