@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 
@@ -194,7 +195,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stderr.write("bgc: interrupted\n")
         return 130
     except BrokenPipeError:  # `bgc ... | head`: the reader left; say nothing more
-        sys.stderr.close()
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
 
 
