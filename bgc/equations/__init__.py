@@ -1,0 +1,195 @@
+"""Causal bond graph to a sorted, explicit equation system (``bgc.ode.OdeSystem``).
+
+One effort and one flow variable per bond (``b3.e``, ``b3.f``; ``b3.e_1`` ... for multibonds).
+Each junction, two-port and constitutive relation is written in its causal (assignment) form as
+the strokes dictate (``writer``); the assignments are sorted with Tarjan's strongly connected
+components, and components of more than one equation -- algebraic loops -- are solved
+symbolically when linear, else become a Newton block (``loops``).
+
+Storage elements in derivative causality and source-sensor constraints (residual sinks, the
+sinks of fixed causality of variable-structure models) make the time derivatives appear on both
+sides.  They are handled by structural index reduction (``index``): the dependent energy variable
+of a derivative storage element is expressed through the states and differentiated (chain rule);
+a constraint that does not contain its own unknown is differentiated until it does; the result is
+linear in the unknown derivatives and constraint forces, and is solved symbolically when small,
+or kept as a mass-matrix ``LinearBlock`` solved numerically.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Iterable
+
+import sympy
+
+from .. import ir, ode
+from ..causality import CausalModel
+from ..expr import TIME_SYMBOL, pulse, pwm, ramp, step, symbol
+from .index import Reducer, drop_deltas
+from .loops import sort_equations
+from .model import SYMBOLIC_SOLVE_LIMIT, Build, Equation, short
+from .report import format_equations
+from .writer import Writer, signal_equations
+
+__all__ = ["derive", "format_equations", "SYMBOLIC_SOLVE_LIMIT"]
+
+
+# ---- assembly -------------------------------------------------------------------------------
+
+
+def derive(causal: CausalModel) -> ode.OdeSystem:
+    """The sorted equation system of a causal bond graph."""
+    model = causal.model
+    build = Writer(causal).run()
+    build.decisions[:0] = list(causal.decisions)
+    equations = build.equations + signal_equations(model, build)
+    equations += _inputs(model, build)
+    linear_block = None
+    if build.dependent or build.constraints:
+        reducer = Reducer(build, sort_equations(_algebraic(equations), []), model)
+        extra, new_states = reducer.run()
+        build.states += new_states
+        linear_block = getattr(reducer, "linear_block", None)
+        equations += extra
+    for eq in build.derivatives.values():
+        eq.rhs = eq.rhs.xreplace(build.aliases)
+    steps = sort_equations(_algebraic(equations), build.decisions)
+    if linear_block is not None:
+        steps = _place_block(steps, linear_block)
+    return _assemble(model, causal, build, steps)
+
+
+def _algebraic(equations: list[Equation]) -> list[Equation]:
+    return [eq for eq in equations if eq.kind is not ode.AssignKind.DERIVATIVE]
+
+
+def _inputs(model: ir.Model, build: Build) -> list[Equation]:
+    def default(i: ir.Input) -> sympy.Expr:
+        return (i.default.value if i.default is not None else sympy.Integer(0)).xreplace(build.aliases)
+
+    return [Equation(symbol(i.name), default(i), ode.Origin(f"input {i.name}"), ode.AssignKind.INPUT)
+            for i in model.inputs]
+
+
+def _place_block(steps: list[ode.Step], block: ode.LinearBlock) -> list[ode.Step]:
+    """Replace the placeholder assignments of a mass-matrix block's unknowns by the block."""
+    targets = set(block.targets)
+    first = next(i for i, s in enumerate(steps) if isinstance(s, ode.Assignment) and s.target in targets)
+    rest = [s for s in steps if not (isinstance(s, ode.Assignment) and s.target in targets)]
+    rest.insert(first, block)
+    return rest
+
+
+def _assemble(model: ir.Model, causal: CausalModel, build: Build, steps: list[ode.Step]) -> ode.OdeSystem:
+    values = {symbol(p.name): p.value for p in model.parameters}
+    parameters, constants = _parameters(model)
+    inits = {i.target.name: i.expr.value for i in model.inits}
+    states = tuple(ode.State(s.name, s.symbol, s.unit, s.description, inits.get(s.name, s.initial))
+                   for s in build.states)
+    derivatives = tuple(ode.Assignment(build.derivatives[s.symbol].target, build.derivatives[s.symbol].rhs,
+                                       build.derivatives[s.symbol].origin, ode.AssignKind.DERIVATIVE) for s in states)
+    outputs = tuple(ode.Assignment(symbol(o.name), o.expr.value.xreplace(build.aliases),
+                                   ode.Origin(f"output {o.name} = {short(o.expr.value)}"), ode.AssignKind.OUTPUT,
+                                   o.unit, o.description)
+                    for o in model.outputs)
+    full = _full_substitution(steps)
+    state_symbols = [s.symbol for s in states]
+    main_text = dict(model.sources).get(model.path, "")
+    return ode.OdeSystem(
+        name=model.name, description=model.description, source_path=model.path,
+        source_sha256=hashlib.sha256(main_text.encode("utf-8")).hexdigest(),
+        states=states, parameters=parameters,
+        inputs=tuple(ode.Input(i.name, symbol(i.name), i.default.value if i.default is not None else sympy.Integer(0),
+                               i.unit, i.description) for i in model.inputs),
+        modes=tuple(ode.Mode(m.name, symbol(m.name), float(m.initial.value.xreplace(values)), m.description)
+                    for m in model.modes),
+        constants=constants, steps=tuple(steps), derivatives=derivatives, outputs=outputs,
+        jacobian=_jacobian(derivatives, state_symbols, full),
+        events=_events(model, build, full), time_events=_time_events(model, steps),
+        decisions=tuple(build.decisions), periodic_events=_periodic_events(steps))
+
+
+def _parameters(model: ir.Model) -> tuple[tuple[ode.Parameter, ...], tuple[ode.Assignment, ...]]:
+    """Literal parameters are tunable; parameters defined by expressions are derived constants."""
+    tunable, derived = [], []
+    for p in model.parameters:
+        if p.expr.value.is_number:
+            tunable.append(ode.Parameter(p.name, symbol(p.name), float(p.value), p.unit, p.description))
+        else:
+            origin = ode.Origin(f"parameter {p.name} = {short(p.expr.value)}")
+            derived.append(Equation(symbol(p.name), p.expr.value, origin,
+                               ode.AssignKind.CONSTANT))
+    constants = [s for s in sort_equations(derived, []) if isinstance(s, ode.Assignment)]
+    constants = [ode.Assignment(s.target, s.rhs, s.origin, ode.AssignKind.CONSTANT) for s in constants]
+    return tuple(tunable), tuple(constants)
+
+
+def _full_substitution(steps: list[ode.Step]) -> dict[sympy.Symbol, sympy.Expr] | None:
+    full: dict[sympy.Symbol, sympy.Expr] = {}
+    for item in steps:
+        if not isinstance(item, ode.Assignment):
+            return None
+        if item.kind is not ode.AssignKind.INPUT:
+            full[item.target] = item.rhs.xreplace(full)
+    return full
+
+
+def _jacobian(derivatives, states, full) -> tuple[tuple[int, int, sympy.Expr], ...] | None:
+    """Sparse d(der_i)/d(x_j) in states, parameters, modes and t; None with implicit blocks."""
+    if full is None:
+        return None
+    position = {s: j for j, s in enumerate(states)}
+    entries = []
+    for i, der in enumerate(derivatives):
+        expr = der.rhs.xreplace(full)
+        for s in sorted(expr.free_symbols & position.keys(), key=lambda x: position[x]):
+            entry = drop_deltas(sympy.diff(expr, s))
+            if entry != 0:
+                entries.append((i, position[s], entry))
+    return tuple(entries)
+
+
+def _events(model: ir.Model, build: Build, full) -> tuple[ode.Event, ...]:
+    def resolve(value):
+        value = value.xreplace(build.aliases)
+        return value.xreplace(full) if full is not None else value
+
+    events = []
+    for ev in model.events:
+        actions = tuple(ode.Action(symbol(a.target.name), resolve(a.expr.value), a.reinit) for a in ev.actions)
+        function = resolve(ev.expr.value)
+        if ev.trigger is ir.Trigger.AT:
+            function = TIME_SYMBOL - function
+        events.append(ode.Event(ev.trigger, function, resolve(ev.guard.value) if ev.guard is not None else None,
+                                actions, ode.Origin(f"when {ev.trigger.value}({short(ev.expr.value, 50)}) "
+                                                    f"(line {ev.span.line})")))
+    return tuple(events)
+
+
+def _time_events(model: ir.Model, steps: Iterable[ode.Step]) -> tuple[sympy.Expr, ...]:
+    """Instants where a step, ramp or pulse of the time switches, in parameters."""
+    found: set[sympy.Expr] = set()
+    exprs = [s.rhs for s in steps if isinstance(s, ode.Assignment)]
+    for expr in exprs:
+        for f in expr.atoms(step, ramp):
+            argument = f.args[0]
+            if argument.has(TIME_SYMBOL) and sympy.diff(argument, TIME_SYMBOL) == 1:
+                found.add(sympy.solve(argument, TIME_SYMBOL)[0])
+        for f in expr.atoms(pulse):
+            if f.args[0] == TIME_SYMBOL:
+                found.update(f.args[1:])
+    return tuple(sorted(found, key=sympy.default_sort_key))
+
+
+def _periodic_events(steps: Iterable[ode.Step]) -> tuple[tuple[sympy.Expr, sympy.Expr], ...]:
+    """The two edges per period of every ``pwm(t, T, duty)``: (T, 0) and (T, duty*T)."""
+    found: set[tuple[sympy.Expr, sympy.Expr]] = set()
+    for s in steps:
+        if isinstance(s, ode.Assignment):
+            for f in s.rhs.atoms(pwm):
+                if f.args[0] == TIME_SYMBOL:
+                    period, duty = f.args[1], f.args[2]
+                    found.update({(period, sympy.Integer(0)), (period, duty * period)})
+    return tuple(sorted(found, key=sympy.default_sort_key))
+
+

@@ -1,0 +1,187 @@
+"""Index reduction: derivative causality and constraint sinks made explicit."""
+
+from __future__ import annotations
+
+import sympy
+
+from .. import ir, ode
+from ..diagnostics import BgcError, Diagnostic
+from ..elaborate import describe
+from ..expr import TIME_SYMBOL, limit, pulse, pwm, ramp, step, symbol
+from .model import MAX_INDEX, SYMBOLIC_SOLVE_LIMIT, Build, Constraint, Equation, short
+
+# ---- derivative causality and constraints ---------------------------------------------------
+
+
+class Reducer:
+    """Index reduction: makes derivative-causality storage and constraints explicit."""
+
+    def __init__(self, build: Build, steps: list[ode.Step], model: ir.Model):
+        self.build = build
+        self.model = model
+        self.full: dict[sympy.Symbol, sympy.Expr] = {}
+        for item in steps:
+            if not isinstance(item, ode.Assignment):
+                raise BgcError([Diagnostic(
+                    "a nonlinear algebraic loop together with derivative causality or a constraint "
+                    "is not supported", None)])
+            if item.kind is not ode.AssignKind.INPUT:  # inputs stay symbols: analyses drive them
+                self.full[item.target] = item.rhs.xreplace(self.full)
+        self.state_derivatives = {s: eq.rhs.xreplace(self.full) for s, eq in build.derivatives.items()}
+
+    def time_derivative(self, expr: sympy.Expr, velocity: dict[sympy.Symbol, sympy.Symbol]) -> sympy.Expr:
+        """d/dt of ``expr`` by the chain rule through the states, the velocities and t."""
+        result = sympy.diff(expr, TIME_SYMBOL)
+        for state in sorted(expr.free_symbols & self.state_derivatives.keys(), key=str):
+            result += sympy.diff(expr, state) * self.state_derivatives[state]
+        for v in sorted(expr.free_symbols & velocity.keys(), key=str):
+            result += sympy.diff(expr, v) * velocity[v]
+        return drop_deltas(result)
+
+    def run(self) -> tuple[list[Equation], list[ode.State]]:
+        b = self.build
+        lambdas = [c.unknown for c in b.constraints]
+        dependent = {p: self.full[q] for p, q in b.dependent.items()}
+        promoted = sorted({lam for lam in lambdas for q in dependent.values() if q.has(lam)}, key=str)
+        velocity = {lam: symbol(f"rate({lam})") for lam in promoted}
+        new_states = [self._velocity_state(lam) for lam in promoted]
+        unknowns = list(b.dependent) + [velocity[lam] for lam in promoted] + [u for u in lambdas if u not in velocity]
+        equations = [sympy.Eq(p, self.time_derivative(q, velocity)) for p, q in dependent.items()]
+        switched: list[tuple[sympy.Symbol, dict]] = []
+        for constraint in b.constraints:
+            residual, active = self._active_mode(constraint)
+            equations.append(sympy.Eq(self._reduced(constraint, residual, unknowns, velocity), 0))
+            if active:
+                switched.append((constraint.unknown, active))
+        if not switched:
+            return self._solve(equations, unknowns, promoted, velocity), new_states
+        return self._solve_switched(equations, unknowns, promoted, velocity, switched), new_states
+
+    def _active_mode(self, constraint: Constraint) -> tuple[sympy.Expr, dict]:
+        """Split a mode factor off a constraint: ``(1 - b) * (w1 - w2) = 0`` holds in the mode
+        b = 0 only, so its force is derived in that mode (a switch modulus takes the values 0, 1)."""
+        residual = constraint.residual.xreplace(self.full)
+        modes = {symbol(m.name) for m in self.model.modes}
+        if not residual.free_symbols & modes:
+            return residual, {}
+        factors = sympy.factor(residual).as_ordered_factors()
+        switch = [f for f in factors if f.free_symbols and f.free_symbols <= modes]
+        if not switch:
+            return residual, {}
+        active: dict[sympy.Symbol, sympy.Expr] = {}
+        for factor in switch:
+            mode = sorted(factor.free_symbols, key=str)[0]
+            holds = [v for v in (sympy.Integer(0), sympy.Integer(1)) if factor.xreplace({mode: v}) != 0]
+            if len(holds) == 1:
+                active[mode] = holds[0]
+        what = describe(constraint.element.kind, constraint.element.name)
+        where = ", ".join(f"{m} = {v}" for m, v in sorted(active.items(), key=lambda kv: str(kv[0])))
+        self.build.decisions.append(f"the constraint of {what} is switched by a mode: its force "
+                                    f"{constraint.unknown} is derived in the mode where it holds ({where})")
+        return sympy.Mul(*[f for f in factors if f not in switch]), active
+
+    def _solve_switched(self, equations, unknowns, promoted, velocity, switched) -> list[Equation]:
+        """Forces of mode-switched constraints from their active mode, then the rest with them known."""
+        forces = [u for u, _ in switched]
+        result: list[Equation] = []
+        for force, active in switched:
+            active_equations = [sympy.Eq(e.lhs.xreplace(active), e.rhs.xreplace(active)) for e in equations]
+            matrix, rhs = sympy.linear_eq_to_matrix([e.lhs - e.rhs for e in active_equations], unknowns)
+            solution = _solve_linear(matrix, rhs)
+            value = solution[unknowns.index(force)]
+            result.append(Equation(force, value, ode.Origin(f"constraint force {force}, derived in its active mode")))
+        rows = [e for e, u in zip(equations, unknowns, strict=False)]
+        remaining = [u for u in unknowns if u not in forces]
+        rest_equations = rows[: len(remaining)] if remaining else []
+        if remaining:
+            result += self._solve(rest_equations, remaining, promoted, velocity)
+        else:
+            self._solve([], [], promoted, velocity)
+        return result
+
+    def _velocity_state(self, lam: sympy.Symbol) -> ode.State:
+        sink = next(c.element for c in self.build.constraints if c.unknown == lam)
+        self.build.decisions.append(
+            f"the flow {lam} imposed by {describe(sink.kind, sink.name)} drives storage elements in derivative "
+            f"causality: it is a generalised velocity and becomes a state")
+        return ode.State(str(lam), lam, None, f"generalised velocity imposed by {describe(sink.kind, sink.name)}",
+                         sympy.Integer(0))
+
+    def _reduced(self, constraint: Constraint, g: sympy.Expr, unknowns, velocity) -> sympy.Expr:
+        """Differentiate the constraint until one of the unknowns appears (index reduction)."""
+        what = describe(constraint.element.kind, constraint.element.name)
+        for order in range(MAX_INDEX):
+            if g.has(*unknowns):
+                if order:
+                    self.build.decisions.append(
+                        f"constraint of {what} ({short(constraint.residual)} = 0) differentiated {order} "
+                        f"time{'s' if order > 1 else ''} (index reduction) to determine {constraint.unknown}")
+                return g
+            g = self.time_derivative(g, velocity)
+        raise BgcError([Diagnostic(f"the constraint of {what} does not determine {constraint.unknown}: "
+                                   f"it stays free after {MAX_INDEX} differentiations", constraint.element.span)])
+
+    def _solve(self, equations, unknowns, promoted, velocity) -> list[Equation]:
+        if not unknowns:
+            self._promote(promoted, velocity)
+            return []
+        matrix, rhs = sympy.linear_eq_to_matrix([e.lhs - e.rhs for e in equations], unknowns)
+        if any(m.has(*unknowns) for m in matrix):
+            raise BgcError([Diagnostic("the derivative-causality equations are not linear in the unknown "
+                                       "derivatives", None)])
+        origin = ode.Origin("derivative causality / constraints: linear system in " +
+                            ", ".join(str(u) for u in unknowns))
+        if len(unknowns) <= SYMBOLIC_SOLVE_LIMIT:
+            solution = _solve_linear(matrix, rhs)
+            self.build.decisions.append(f"derivative causality and constraints: the {len(unknowns)} unknowns "
+                                        f"({', '.join(map(str, unknowns))}) solved symbolically")
+            eqs = [Equation(u, v, origin) for u, v in zip(unknowns, solution, strict=True)]
+        else:
+            self.build.decisions.append(f"derivative causality: {len(unknowns)} unknowns kept as a mass-matrix "
+                                        f"system M(x) x' = g(x) solved numerically")
+            eqs = [Equation(u, sympy.Integer(0), origin) for u in unknowns]
+            self.linear_block = ode.LinearBlock(tuple(unknowns), tuple(tuple(r) for r in matrix.tolist()),
+                                                tuple(rhs), origin)
+        self._promote(promoted, velocity)
+        return eqs
+
+    def _promote(self, promoted, velocity) -> None:
+        for lam in promoted:
+            self.build.derivatives[lam] = Equation(ode.derivative_symbol(str(lam)), velocity[lam], ode.Origin(
+                f"generalised velocity {lam}"), ode.AssignKind.DERIVATIVE)
+
+
+def _solve_linear(matrix: sympy.Matrix, rhs: sympy.Matrix) -> list[sympy.Expr]:
+    solution = matrix.LUsolve(rhs)
+    return [_tidy(v) for v in solution]
+
+
+_NONSMOOTH = (sympy.sign, sympy.Abs, sympy.Piecewise, sympy.Min, sympy.Max, sympy.Heaviside,
+              step, ramp, pulse, pwm, limit)
+
+
+def _tidy(value: sympy.Expr) -> sympy.Expr:
+    """Simplify a solved unknown when that is safe and cheap; sympy would turn sign and abs
+    into case distinctions, so expressions with non-smooth functions are only cancelled."""
+    if value.has(*_NONSMOOTH):
+        return value
+    value = sympy.cancel(sympy.together(value))
+    if sympy.count_ops(value) < 300:
+        value = sympy.simplify(value)
+    return value
+
+
+def _is_switching(f: sympy.Basic) -> bool:
+    return isinstance(f, (sympy.sign, sympy.Heaviside, step, pulse, pwm))
+
+
+def drop_deltas(expr: sympy.Expr) -> sympy.Expr:
+    """Derivatives of the piecewise-constant functions are zero almost everywhere: drop them."""
+    if expr.has(sympy.DiracDelta):
+        expr = expr.replace(sympy.DiracDelta, lambda *args: sympy.Integer(0))
+    if expr.has(sympy.Derivative):
+        expr = expr.replace(lambda d: isinstance(d, sympy.Derivative) and _is_switching(d.expr),
+                            lambda d: sympy.Integer(0))
+    return expr
+
+
