@@ -56,7 +56,8 @@ def main() -> int:
     _section("idle steady state vs the chapter (eq. 12.16)")
     for name, chapter in (("omega", 172.4), ("i_a", 9.257)):
         value = idle[name][-1]
-        print(f"  {name:<6} chapter {chapter:>8g}   bgc {value:>10.4f}   relative difference {abs(value / chapter - 1):.1e}")
+        difference = abs(value / chapter - 1)
+        print(f"  {name:<6} chapter {chapter:>8g}   bgc {value:>10.4f}   relative difference {difference:.1e}")
     print("\nNext: bgc --help, README.md, docs/chapter-results.md")
     return 0
 

@@ -11,14 +11,18 @@ def _format_value(value: float | None) -> str:
     return "?" if value is None else f"{value:.6g}"
 
 
+def _multibonds(model: ir.Model) -> str:
+    count = sum(b.dimension > 1 for b in model.bonds)
+    return f" ({count} multibonds)" if count else ""
+
+
 def summarise(model: ir.Model) -> str:
     """Elements by kind, bonds, parameters, signals, declared states, modes, events, outputs."""
     counts = Counter(e.kind for e in model.elements)
     kinds = ", ".join(f"{counts[k]} {k.value}" for k in ir.ElementKind if counts[k])
     lines = [f"model {model.name}" + (f' "{model.description}"' if model.description else "") + f"  ({model.path})",
              f"  elements:   {len(model.elements)} ({kinds})",
-             f"  bonds:      {len(model.bonds)}"
-             + (f" ({sum(b.dimension > 1 for b in model.bonds)} multibonds)" if any(b.dimension > 1 for b in model.bonds) else ""),
+             f"  bonds:      {len(model.bonds)}" + _multibonds(model),
              f"  parameters: {len(model.parameters)}"]
     for p in model.parameters:
         unit = f" [{p.unit}]" if p.unit else ""
