@@ -59,7 +59,8 @@ def test_two_capacitors_on_one_zero_junction_give_one_derivative_causality(tmp_p
   bond j -> c2
 end""", tmp_path)
     assert dict(c.storage) == {"c1": Causality.INTEGRAL, "c2": Causality.DERIVATIVE}
-    assert c.decisions == ("C element 'c2' has derivative causality: the causality of C element 'c1' determines its effort",)
+    assert c.decisions == (
+        "C element 'c2' has derivative causality: the causality of C element 'c1' determines its effort",)
 
 
 def test_user_fixed_stroke_asks_for_derivative_causality(tmp_path):
@@ -90,7 +91,8 @@ end
 """
     message = conflict(text, tmp_path)
     first = message.splitlines()[0]
-    assert first.endswith("error: causal conflict at 1-junction 'j': flow source 'a' and flow source 'b' both impose flow")
+    assert first.endswith(
+        "error: causal conflict at 1-junction 'j': flow source 'a' and flow source 'b' both impose flow")
     assert first.startswith(f"{tmp_path / 'm.bg'}:3:3:")
     assert "note: flow source 'a' is declared here" in message
 
