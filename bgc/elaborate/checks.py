@@ -361,8 +361,8 @@ class _DefinitionChecker:
         if declared is not None and declared.category not in ("element", "instance"):
             nodes_of_name = [d for d in self.shadowed.get(end.node, []) if d.category in ("element", "instance")]
             declared = nodes_of_name[0] if nodes_of_name else declared  # the duplicate is reported already
-        nodes = sorted(n for n, d in self.names.items() if d.category in ("element", "instance"))
         if declared is None or declared.category not in ("element", "instance"):
+            nodes = sorted(n for n, d in self.names.items() if d.category in ("element", "instance"))
             what = "bond to undefined node" if not allow_instance_port else "port bound to undefined node"
             self.reporter.error(f"{what} '{end.node}'", _node_span(end),
                                 *_suggest(end.node, nodes),

@@ -95,6 +95,7 @@ class _Scope:
         self.d = d
         self.prefix = prefix
         self.definitions = definitions
+        self.instances = {e.name for e in d.elements if e.kind in definitions}
 
     def name(self, local: str, own: set[str] | None = None, element: str = "") -> str:
         if own and local in own:
@@ -116,8 +117,7 @@ class _Scope:
 
     def endpoint(self, end: ir.Endpoint, ports: dict[str, tuple[str, str | None]]) -> tuple[str, str | None]:
         node = self.prefix + end.node
-        instance = next((e for e in self.d.elements if e.name == end.node and e.kind in self.definitions), None)
-        if instance is not None:
+        if end.node in self.instances:
             return ports.get(f"{node}.{end.port}", (node, end.port))
         return node, end.port
 

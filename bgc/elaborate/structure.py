@@ -40,10 +40,15 @@ def _check_structure(flat: _Flattener, reporter: Reporter, complete: bool) -> li
     counts: dict[str, int] = {}
     for e in flat.elements:
         counts[e.name] = counts.get(e.name, 0) + 1
+    where = {id(bond): r for bond, r in zip(bonds, flat.bonds, strict=True)}
+    attached: dict[str, list[tuple[ir.Bond, int, str]]] = {}
+    for bond in bonds:
+        for side, (node, port) in enumerate(((bond.tail, bond.tail_port), (bond.head, bond.head_port))):
+            attached.setdefault(node, []).append((bond, side, port))
     for element in elements.values():
         if counts[element.name] == 1:
             span = flat.name_spans.get(element.name, element.span)
-            _check_bonds_of(element, span, bonds, flat.bonds, reporter, complete)
+            _check_bonds_of(element, span, attached.get(element.name, []), where, reporter, complete)
     return bonds
 
 
@@ -96,13 +101,11 @@ def _two_port_ports(element: ir.Element, ends: list[tuple[int, int]], raw: list[
         chosen[end] = "1" if end[1] == 1 else "2"
 
 
-def _check_bonds_of(element: ir.Element, span: Span, bonds: list[ir.Bond], raw: list[_RawBond],
-                    reporter: Reporter, complete: bool) -> None:
-    """One bond per one-port, two per two-port, n per n-port field; each port once; same dimension."""
-    attached = [(bond, side, port) for bond in bonds
-                for side, (node, port) in enumerate(((bond.tail, bond.tail_port), (bond.head, bond.head_port)))
-                if node == element.name]
-    where = {id(bond): r for bond, r in zip(bonds, raw, strict=True)}
+def _check_bonds_of(element: ir.Element, span: Span, attached: list[tuple[ir.Bond, int, str]],
+                    where: dict[int, _RawBond], reporter: Reporter, complete: bool) -> None:
+    """One bond per one-port, two per two-port, n per n-port field; each port once; same dimension.
+
+    ``attached`` holds the (bond, side, port) ends at this element, in declaration order."""
     what = describe(element.kind, element.name)
     if not attached:
         if complete:
