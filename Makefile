@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.bgc-installed
 
-.PHONY: demo test generate lint clean
+.PHONY: demo test generate figures lint clean
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -21,6 +21,12 @@ test: $(STAMP)
 
 generate: $(STAMP)
 	$(BIN)/python -m bgc.regen
+
+figures: $(STAMP)
+	$(BIN)/python -m bgc.figures --out docs/figures
+
+chapter: $(STAMP)
+	$(BIN)/python -m bgc.chapter --out docs/chapter-results.md
 
 lint: $(STAMP)
 	$(BIN)/ruff check bgc tests

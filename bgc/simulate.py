@@ -18,7 +18,8 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.integrate import solve_ivp
+from scipy.integrate import BDF, DOP853, LSODA, RK23, RK45, Radau
+from scipy.optimize import brentq
 
 from .diagnostics import BgcError, Diagnostic
 
@@ -49,6 +50,7 @@ class Simulatable:
     events: Callable[[float, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
     event_directions: tuple[int, ...]
     apply_event: Callable  # (k, t, x, p, modes) -> (x, modes, fired)
+    guards: Callable  # (t, x, p, modes) -> whether each event's condition holds
     time_events: Callable[[np.ndarray, float, float], list[float]]  # (p, t0, t_end) -> instants
     event_names: tuple[str, ...] = ()
 
@@ -132,6 +134,7 @@ def from_backend(model) -> Simulatable:
         default_parameters=model.default_parameters, initial_modes=model.initial_modes, x0=model.x0,
         rhs=model.rhs, outputs=model.outputs, jacobian=model.jacobian if model.JACOBIAN_IS_ANALYTIC else None,
         events=model.events, event_directions=tuple(int(d) for d in model.EVENT_DIRECTIONS), apply_event=apply,
+        guards=model.guards,
         time_events=lambda p, t0, t1: instants(model.time_events(p), model.periodic_events(p), t0, t1),
         event_names=tuple(model.EVENT_DESCRIPTIONS))
 
@@ -179,16 +182,17 @@ def simulate(model: Simulatable, t_end: float, *, t_start: float = 0.0,
     t = t_start
     run.record(np.array([t]), x)
     recent: list[float] = []
-    masked: dict[int, float] = {}
+    armed: dict[int, float] = {}
     while t < t_end:
         stop = next(b for b in breaks if b > t)
-        t, x, event = _segment(run, t, stop, x, masked)
+        t, x, event = _segment(run, t, stop, x, armed)
+        armed = {}
         if progress is not None:
             progress(t)
         if event is None:
             continue
         x = _apply(run, event, t, x)
-        masked = {event: t}
+        armed = _heading(run, event, t, x)
         recent = [r for r in recent if t - r <= CHATTER_WINDOW * abs(t_end - t_start)] + [t]
         if len(recent) > CHATTER_EVENTS:
             name = _event_name(model, event)
@@ -207,57 +211,136 @@ def _parameters(model: Simulatable, overrides: Mapping[str, float] | None) -> np
     return p
 
 
-def _event_functions(run: _Run, masked: dict[int, float]) -> list:
-    """One solve_ivp event function per model event, terminal, with the model's direction.
+#: |g| below this counts as zero: a crossing needs a definite sign on both sides, so the noise of
+#: a constraint held at zero (v1 - v2 while the strut sticks) is not taken for events.
+ZERO_BAND = 1e-12
+#: A step-size collapse (this many steps shorter than STALL_STEP * t) means the integrator is stuck
+#: at a discontinuity: a friction force flipping sign with v1 - v2 at zero (a sliding mode).
+STALL_STEPS = 50
+STALL_STEP = 1e-9
+#: ... and an event function this close to zero there counts as having reached zero.
+STALL_BAND = 1e-6
+_SOLVERS = {"RK45": RK45, "RK23": RK23, "DOP853": DOP853, "Radau": Radau, "BDF": BDF, "LSODA": LSODA}
 
-    An event that has just fired is masked for a moment after its instant: its function sits
-    at zero there and would be found again at once."""
+
+def _signs(values: np.ndarray) -> np.ndarray:
+    return np.where(np.abs(values) <= ZERO_BAND, 0.0, np.sign(values))
+
+
+def _crossed(direction: int, before: float, after: float) -> bool:
+    if before * after >= 0:
+        return False
+    return direction == 0 or (direction > 0) == (after > 0)
+
+
+def _segment(run: _Run, t0: float, t1: float, x: np.ndarray, armed: dict[int, float]):
+    """Integrate from t0 towards t1 step by step; stop at the first state event whose guard holds.
+
+    Event functions are watched at every accepted step; a sign change is located by Brent's
+    method on the step's dense output."""
     model = run.model
-    functions = []
-    for k, direction in enumerate(model.event_directions):
-        def g(t, x, _p=None, _modes=None, k=k):  # solve_ivp passes its args on to events
-            if k in masked and t - masked[k] <= 1e-10 * max(1.0, abs(t)):
-                return 1.0 if model.event_directions[k] >= 0 else -1.0
-            return float(model.events(t, x, run.p, run.modes)[k])
-        g.terminal = True
-        g.direction = float(direction)
-        functions.append(g)
-    return functions
-
-
-def _segment(run: _Run, t0: float, t1: float, x: np.ndarray, masked: dict[int, float]):
-    """Integrate from t0 towards t1; stop early at the first state event."""
-    model = run.model
-    grid = run.grid[(run.grid > t0) & (run.grid < t1)]
     # Inside a segment no time event happens: evaluate just inside it, so that a switching
     # function of t (a PWM edge at t0) takes the value it has on the segment, not at its edge.
     margin = 1e-13 * max(1.0, abs(t0), abs(t1))
     low, high = t0 + margin, max(t0 + margin, t1 - margin)
 
-    def rhs(t, y, p, modes):
-        return model.rhs(min(max(t, low), high), y, p, modes)
+    def rhs(t, y):
+        return model.rhs(min(max(t, low), high), y, run.p, run.modes)
 
+    def events(t, y):
+        return np.asarray(model.events(min(max(t, low), high), y, run.p, run.modes), dtype=float)
+
+    solver = _solver(run, rhs, t0, x, t1)
+    collapsed = 0
+    signs = _signs(events(t0, x)) if model.event_directions else np.zeros(0)
+    for k, sign in armed.items():  # an event that just fired sits at zero: give it the side it
+        signs[k] = sign  # must leave from to fire again, so a bounce at once is seen (Zeno)
+    while solver.status == "running":
+        message = solver.step()
+        if solver.status == "failed":
+            raise SimulationError(f"the integrator failed at t = {solver.t:.9g} s: {message}")
+        dense = solver.dense_output()
+        found = _first_event(run, events, dense, solver.t_old, solver.t, signs)
+        collapsed = collapsed + 1 if solver.t - solver.t_old < STALL_STEP * max(1.0, abs(solver.t)) else 0
+        if found is None and collapsed >= STALL_STEPS:
+            found = _stalled_at(run, events, solver, signs)
+        if found is not None:
+            k, t_event = found
+            _record_grid(run, dense, solver.t_old, t_event, include_end=False)
+            x_event = dense(t_event)
+            run.record(np.array([t_event]), x_event)
+            return t_event, x_event, k
+        _record_grid(run, dense, solver.t_old, solver.t, include_end=solver.status == "finished")
+        if len(signs):
+            new = _signs(events(solver.t, solver.y))
+            signs = np.where(new != 0, new, signs)
+    return t1, np.array(solver.y, dtype=float), None
+
+
+def _solver(run: _Run, rhs, t0: float, x: np.ndarray, t1: float):
     options = dict(run.options)
-    if options["method"] in ("BDF", "Radau", "LSODA") and model.jacobian is not None:
-        options["jac"] = model.jacobian
-    solution = solve_ivp(
-        rhs, (t0, t1), x, args=(run.p, run.modes), t_eval=np.append(grid, t1), dense_output=True,
-        events=_event_functions(run, masked) or None, **options)
-    if solution.status == -1:
-        raise SimulationError(f"the integrator failed at t = {solution.t[-1] if solution.t.size else t0:.9g} s: "
-                              f"{solution.message}")
-    times = np.asarray(solution.t, dtype=float)  # a plain list when no t_eval point was reached
-    values = np.asarray(solution.y, dtype=float).reshape(len(x), len(times))
-    if solution.status == 1:
-        k, t_event = min(((k, float(te[0])) for k, te in enumerate(solution.t_events) if len(te)),
-                         key=lambda kt: kt[1])
-        keep = times < t_event
-        run.record(times[keep], values[:, keep])
-        x_event = solution.sol(t_event) if solution.sol is not None else solution.y_events[k][0]
-        run.record(np.array([t_event]), x_event)
-        return t_event, x_event, k
-    run.record(times, values)
-    return t1, values[:, -1], None
+    method = options.pop("method")
+    if method not in _SOLVERS:
+        raise SimulationError(f"unknown integration method '{method}'; methods: {', '.join(_SOLVERS)}")
+    if method in ("BDF", "Radau", "LSODA") and run.model.jacobian is not None:
+        jacobian = run.model.jacobian
+        options["jac"] = lambda t, y: jacobian(t, y, run.p, run.modes)
+    return _SOLVERS[method](rhs, t0, np.array(x, dtype=float), t1, **options)
+
+
+def _first_event(run: _Run, events, dense, t_old: float, t_new: float, signs: np.ndarray):
+    """The earliest crossing in (t_old, t_new], as (event, time).
+
+    Every crossing stops the step, guard or not: the right-hand side may switch there (a friction
+    force changing sign), and restarting at the instant keeps the integrator from stepping over it."""
+    if not len(signs):
+        return None
+    after = _signs(events(t_new, dense(t_new)))
+    hits = []
+    for k, direction in enumerate(run.model.event_directions):
+        if not _crossed(direction, signs[k], after[k]):
+            continue
+        hits.append((_root(lambda t, k=k: events(t, dense(t))[k], t_old, t_new), k))
+    if not hits:
+        return None
+    t_root, k = min(hits)
+    return k, t_root
+
+
+def _stalled_at(run: _Run, events, solver, signs: np.ndarray):
+    """At a stall, the event whose function sits at zero (within STALL_BAND) happens now."""
+    values = np.abs(events(solver.t, solver.y))
+    if not len(values) or values.min() > STALL_BAND:
+        raise SimulationError(f"the integrator stalled at t = {solver.t:.9g} s: the right-hand side switches "
+                              f"there, but no event function of the model is at zero")
+    return int(np.argmin(values)), float(solver.t)
+
+
+def _root(g, t_old: float, t_new: float) -> float:
+    """Where g crosses zero in [t_old, t_new]; the step's ends when the dense output disagrees."""
+    before, after = g(t_old), g(t_new)
+    if before * after < 0:
+        return brentq(g, t_old, t_new, xtol=1e-15 * max(1.0, abs(t_new)), rtol=4 * np.finfo(float).eps)
+    return t_old if abs(before) <= ZERO_BAND else t_new
+
+
+def _record_grid(run: _Run, dense, t_old: float, t_new: float, include_end: bool) -> None:
+    grid = run.grid[(run.grid > t_old) & (run.grid < t_new)]
+    if len(grid):
+        run.record(grid, dense(grid))
+    if include_end:
+        run.record(np.array([t_new]), dense(t_new))
+
+
+def _heading(run: _Run, k: int, t: float, x: np.ndarray) -> dict[int, float]:
+    """The side event k's function heads to after its event: where it sits at zero, that side is
+    its sign from now on -- a ball that bounces heads up and is armed to fall again at once."""
+    model = run.model
+    delta = 1e-9 * max(1.0, abs(t))
+    g0 = float(model.events(t, x, run.p, run.modes)[k])
+    ahead = x + delta * np.asarray(model.rhs(t, x, run.p, run.modes), dtype=float)
+    trend = float(model.events(t + delta, ahead, run.p, run.modes)[k]) - g0
+    return {k: float(np.sign(trend))} if trend != 0 else {}
 
 
 def _apply(run: _Run, k: int, t: float, x: np.ndarray) -> np.ndarray:

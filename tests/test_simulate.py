@@ -204,3 +204,16 @@ def test_seismometer_amplifier_pole_in_the_compiled_jacobian(backend):
     pole = eigenvalues[np.argmin(np.abs(eigenvalues + 0.2))]
     # 1e-4: the finite op-amp gain shifts the ideal pole -1/tau by about 5e-6 relative
     assert pole.real == pytest.approx(-0.2, rel=1e-4) and abs(pole.imag) < 1e-9
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_quarter_vehicle_stick_slip_mode_log(backend):
+    """CASES.md 12.7: breakaway at once, two short stick intervals, stuck for good from 1.43 s."""
+    run = simulate(model("quarter_vehicle", backend), 5.0, method="RK45", rtol=1e-9, atol=1e-12, points=5001)
+    log = [(e.t, e.modes[0]) for e in run.events if e.fired]
+    expected = [(0.00107, 0), (0.51474, 1), (0.55914, 0), (1.02353, 1), (1.09492, 0), (1.43191, 1)]
+    assert [b for _, b in log] == [b for _, b in expected]
+    for (t, _), (t_chapter, _) in zip(log, expected, strict=True):
+        assert t == pytest.approx(t_chapter, abs=1e-5)  # CASES.md lists the log to 5 decimals
+    guard_false = [e for e in run.events if not e.fired]
+    assert any(abs(e.t - 0.11541) < 1e-5 for e in guard_false)  # v1 = v2 but |lambda| > F_s: keeps slipping
