@@ -143,6 +143,7 @@ def from_backend(model) -> Simulatable:
 
 CHATTER_EVENTS = 10  # more events than this within CHATTER_WINDOW * (t_end - t_start) is chattering
 CHATTER_WINDOW = 1e-6
+ZENO_EVENTS = 15  # this many shrinking intervals in a row between firings of one event is Zeno
 
 
 @dataclass
@@ -194,12 +195,25 @@ def simulate(model: Simulatable, t_end: float, *, t_start: float = 0.0,
         x = _apply(run, event, t, x)
         armed = _heading(run, event, t, x)
         recent = [r for r in recent if t - r <= CHATTER_WINDOW * abs(t_end - t_start)] + [t]
-        if len(recent) > CHATTER_EVENTS:
-            name = _event_name(model, event)
-            raise SimulationError(f"chattering: {len(recent)} events (last: {name}) within "
-                                  f"{recent[-1] - recent[0]:.3g} s at t = {t:.9g} s; the model switches "
-                                  f"modes without time passing")
+        _check_chattering(model, event, recent, run.log, t)
     return _result(run)
+
+
+def _check_chattering(model: Simulatable, event: int, recent: list[float], log: list, t: float) -> None:
+    """Many events in a vanishing interval, or the same event at geometrically shrinking intervals
+    (a Zeno accumulation, like a ball bouncing ever lower), stop the run with an error."""
+    name = _event_name(model, event)
+    if len(recent) > CHATTER_EVENTS:
+        raise SimulationError(f"chattering: {len(recent)} events (last: {name}) within "
+                              f"{recent[-1] - recent[0]:.3g} s at t = {t:.9g} s; the model switches "
+                              f"modes without time passing")
+    same = [e.t for e in log if e.index == event and e.fired][-ZENO_EVENTS - 1:]
+    gaps = np.diff(same)
+    if len(gaps) == ZENO_EVENTS and np.all(gaps[1:] < 0.75 * gaps[:-1]):
+        limit = same[-1] + gaps[-1] * 3  # the geometric series of the remaining gaps, about
+        raise SimulationError(f"chattering: {name} happened {len(same)} times at ever shorter intervals "
+                              f"(last {gaps[-1]:.3g} s); its times accumulate near t = {limit:.9g} s "
+                              f"(Zeno behaviour)")
 
 
 def _parameters(model: Simulatable, overrides: Mapping[str, float] | None) -> np.ndarray:

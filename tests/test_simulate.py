@@ -134,7 +134,7 @@ def test_simulate_command_writes_csv_and_a_png_of_the_requested_size(tmp_path):
 def test_zeno_bouncing_ball_is_reported_as_chattering():
     system = compile_file(str(ROOT / "tests" / "models" / "zeno.bg"))
     ball = from_backend(load_backend(system, "python"))
-    with pytest.raises(SimulationError, match=r"chattering: 11 events .* at t = 1\.3545"):
+    with pytest.raises(SimulationError, match=r"chattering: when falling\(h\) .*happened 16 times.* near t = 1\.354"):
         simulate(ball, 3.0, method="RK45")
 
 
