@@ -26,7 +26,7 @@ figures: $(STAMP)
 	$(BIN)/python -m bgc.figures --out docs/figures
 
 chapter: $(STAMP)
-	$(BIN)/python -m bgc.chapter --out docs/chapter-results.md
+	$(BIN)/python -m bgc.chapter --out docs/chapter-results.md --readme README.md
 
 lint: $(STAMP)
 	$(BIN)/ruff check bgc tests

@@ -1,0 +1,22 @@
+"""The README stays true: its chapter summary is the generated one, and it starts with the two commands."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from bgc.chapter import update_readme
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_chapter_summary_in_readme_is_generated_from_the_results_table():
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    results = (ROOT / "docs" / "chapter-results.md").read_text(encoding="utf-8")
+    assert update_readme(readme, results) == readme, 'run "make chapter" to refresh the README summary'
+    assert readme.count("| 12.") >= 26  # the case list and the summary both name all 13 cases
+
+
+def test_readme_shows_the_two_commands_first():
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    first_block = readme.split("```sh", 1)[1].split("```", 1)[0]
+    assert [line.split()[1] for line in first_block.strip().splitlines()] == ["demo", "test"]
