@@ -228,10 +228,11 @@ def _parameters(model: Simulatable, overrides: Mapping[str, float] | None) -> np
 #: |g| below this counts as zero: a crossing needs a definite sign on both sides, so the noise of
 #: a constraint held at zero (v1 - v2 while the strut sticks) is not taken for events.
 ZERO_BAND = 1e-12
-#: A step-size collapse (this many steps shorter than STALL_STEP * t) means the integrator is stuck
-#: at a discontinuity: a friction force flipping sign with v1 - v2 at zero (a sliding mode).
-STALL_STEPS = 50
-STALL_STEP = 1e-9
+#: A step-size collapse (this many steps in a row shorter than STALL_STEP times the simulated span)
+#: means the integrator is stuck at a discontinuity: a friction force flipping sign with v1 - v2 at
+#: zero (a sliding mode).
+STALL_STEPS = 100
+STALL_STEP = 1e-8
 #: ... and an event function this close to zero there counts as having reached zero.
 STALL_BAND = 1e-6
 _SOLVERS = {"RK45": RK45, "RK23": RK23, "DOP853": DOP853, "Radau": Radau, "BDF": BDF, "LSODA": LSODA}
@@ -275,9 +276,10 @@ def _segment(run: _Run, t0: float, t1: float, x: np.ndarray, armed: dict[int, fl
             raise SimulationError(f"the integrator failed at t = {solver.t:.9g} s: {message}")
         dense = solver.dense_output()
         found = _first_event(run, events, dense, solver.t_old, solver.t, signs)
-        collapsed = collapsed + 1 if solver.t - solver.t_old < STALL_STEP * max(1.0, abs(solver.t)) else 0
+        span = run.grid[-1] - run.grid[0]
+        collapsed = collapsed + 1 if solver.t - solver.t_old < STALL_STEP * span else 0
         if found is None and collapsed >= STALL_STEPS:
-            found = _stalled_at(run, events, solver, signs)
+            found, collapsed = _stalled_at(events, solver), 0
         if found is not None:
             k, t_event = found
             _record_grid(run, dense, solver.t_old, t_event, include_end=False)
@@ -321,12 +323,12 @@ def _first_event(run: _Run, events, dense, t_old: float, t_new: float, signs: np
     return k, t_root
 
 
-def _stalled_at(run: _Run, events, solver, signs: np.ndarray):
-    """At a stall, the event whose function sits at zero (within STALL_BAND) happens now."""
+def _stalled_at(events, solver):
+    """At a stall, the event whose function sits at zero (within STALL_BAND) happens now; if none
+    does, the integrator is only slow (a fast transient), and goes on."""
     values = np.abs(events(solver.t, solver.y))
     if not len(values) or values.min() > STALL_BAND:
-        raise SimulationError(f"the integrator stalled at t = {solver.t:.9g} s: the right-hand side switches "
-                              f"there, but no event function of the model is at zero")
+        return None
     return int(np.argmin(values)), float(solver.t)
 
 
