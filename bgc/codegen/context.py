@@ -404,7 +404,7 @@ class _Builder:
 
     # -- target-specific text --
     def _print(self, expr, printer, where: str) -> str:
-        return print_expression(printer, sympy.sympify(expr), where)
+        return print_expression(printer, expr, where)
 
     def _index(self, letter: str, i: int, name: str | None) -> str:
         if not self.c or name is None:
@@ -515,7 +515,7 @@ def _resolved_outputs(system: OdeSystem, derivatives: Sequence[Assignment]) -> l
     table = {d.target: d.rhs for d in derivatives if d.target.name not in computed}
     roots = []
     for a in system.outputs:
-        roots.append(sympy.sympify(a.rhs).xreplace(table))
+        roots.append(a.rhs.xreplace(table))
         table[a.target] = roots[-1]
     return roots
 
@@ -538,7 +538,7 @@ def _step_names(step) -> set[str]:
 
 
 def _names_in(exprs: Iterable) -> set[str]:
-    return {s.name for e in exprs for s in sympy.sympify(e).free_symbols}
+    return {s.name for e in exprs for s in e.free_symbols}
 
 
 def _origin_text(a: Assignment) -> str:

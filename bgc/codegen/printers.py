@@ -42,7 +42,7 @@ _PIECEWISE_CONSTANT = (sympy.sign, sympy.Heaviside, sympy.DiracDelta, sympy.floo
 
 def without_singular_derivatives(expr: sympy.Basic) -> sympy.Basic:
     """``expr`` with every derivative of a piecewise-constant function replaced by 0."""
-    return sympy.sympify(expr).replace(_is_singular_derivative, lambda d: sympy.S.Zero)
+    return expr.replace(_is_singular_derivative, lambda d: sympy.S.Zero)
 
 
 def _is_singular_derivative(expr) -> bool:

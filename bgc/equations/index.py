@@ -47,12 +47,12 @@ class Reducer:
         new_states = [self._velocity_state(lam) for lam in promoted]
         unknowns = list(b.dependent) + [velocity[lam] for lam in promoted] + [u for u in lambdas if u not in velocity]
         equations = [sympy.Eq(p, self.time_derivative(q, velocity)) for p, q in dependent.items()]
-        switched: list[tuple[sympy.Symbol, dict]] = []
+        switched: list[tuple[sympy.Symbol, dict, int]] = []  # force, active mode, its equation's row
         for constraint in b.constraints:
             residual, active = self._active_mode(constraint)
             equations.append(sympy.Eq(self._reduced(constraint, residual, unknowns, velocity), 0))
             if active:
-                switched.append((constraint.unknown, active))
+                switched.append((constraint.unknown, active, len(equations) - 1))
         if not switched:
             return self._solve(equations, unknowns, promoted, velocity), new_states
         return self._solve_switched(equations, unknowns, promoted, velocity, switched), new_states
@@ -82,21 +82,16 @@ class Reducer:
 
     def _solve_switched(self, equations, unknowns, promoted, velocity, switched) -> list[Equation]:
         """Forces of mode-switched constraints from their active mode, then the rest with them known."""
-        forces = [u for u, _ in switched]
         result: list[Equation] = []
-        for force, active in switched:
+        for force, active, _ in switched:
             active_equations = [sympy.Eq(e.lhs.xreplace(active), e.rhs.xreplace(active)) for e in equations]
             matrix, rhs = sympy.linear_eq_to_matrix([e.lhs - e.rhs for e in active_equations], unknowns)
             solution = _solve_linear(matrix, rhs)
             value = solution[unknowns.index(force)]
             result.append(Equation(force, value, ode.Origin(f"constraint force {force}, derived in its active mode")))
-        rows = [e for e, u in zip(equations, unknowns, strict=False)]
-        remaining = [u for u in unknowns if u not in forces]
-        rest_equations = rows[: len(remaining)] if remaining else []
-        if remaining:
-            result += self._solve(rest_equations, remaining, promoted, velocity)
-        else:
-            self._solve([], [], promoted, velocity)
+        forces, rows = {force for force, _, _ in switched}, {row for _, _, row in switched}
+        rest = [e for i, e in enumerate(equations) if i not in rows]
+        result += self._solve(rest, [u for u in unknowns if u not in forces], promoted, velocity)
         return result
 
     def _velocity_state(self, lam: sympy.Symbol) -> ode.State:
