@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.bgc-installed
 
-.PHONY: demo test generate figures lint clean
+.PHONY: demo test generate figures chapter bench lint clean
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -27,6 +27,11 @@ figures: $(STAMP)
 
 chapter: $(STAMP)
 	$(BIN)/python -m bgc.chapter --out docs/chapter-results.md --readme README.md
+
+# benchmarks/results.md and results.json (about 15 minutes; installs the BondGraphTools peer
+# into build/peer-venv on first use).
+bench: $(STAMP)
+	$(BIN)/python -m benchmarks.run
 
 lint: $(STAMP)
 	$(BIN)/ruff check bgc tests

@@ -118,7 +118,8 @@ def linearize(system: ode.OdeSystem, inputs: Sequence[str], outputs: Sequence[st
 
     n, m, p = len(x), len(u), len(outputs)
     return LinearModel(numeric(a_sym, n, n), numeric(f.jacobian(u), n, m) if u else np.zeros((n, 0)),
-                       numeric(g.jacobian(x), p, n), numeric(g.jacobian(u), p, m) if u else np.zeros((p, 0)),
+                       numeric(g.jacobian(x), p, n) if p else np.zeros((0, n)),
+                       numeric(g.jacobian(u), p, m) if u and p else np.zeros((p, m)),
                        tuple(s.name for s in system.states), tuple(inputs), tuple(outputs), a_sym)
 
 

@@ -90,6 +90,13 @@ def test_pendulum_positive_pole_from_the_linearised_bond_graph():
     assert 0.0 not in np.round(tf.poles.real, 8)
 
 
+def test_linearize_without_inputs_or_outputs_gives_the_state_matrix_alone():
+    system = compile_file(str(ROOT / "models" / "inverted_pendulum.bg"))
+    lin = linearize(system, [], [], at={"phi": np.pi / 2})
+    assert lin.B.shape == (4, 0) and lin.C.shape == (0, 4) and lin.D.shape == (0, 0)
+    np.testing.assert_allclose(sorted(lin.eigenvalues.real), [-9.70152, -4.42149, 0.0, 5.08353], atol=1e-4)
+
+
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_pendulum_pole_from_the_jacobian_of_the_compiled_model(backend):
     compiled = load_backend(ROOT / "generated" / "inverted_pendulum", backend)

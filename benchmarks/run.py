@@ -1,0 +1,59 @@
+"""`make bench`: run the benchmark sections and write benchmarks/results.md and results.json.
+
+    python -m benchmarks.run [--quick] [--only SECTION ...] [--out DIR] [--repeats N]
+
+``--quick`` is the smoke run used by the tests: tiny sizes, one repeat, numbers not meaningful.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import time
+from pathlib import Path
+
+from .harness import ROOT, Config, Section, write_results
+
+#: section name -> module in this package; run in this order.
+SECTIONS = {
+    "compile": "benchmarks.compile_scaling",
+    "peer": "benchmarks.peer",
+    "rhs": "benchmarks.rhs_speed",
+    "simulation": "benchmarks.end_to_end",
+}
+
+
+def run_sections(names, config: Config) -> list[Section]:
+    sections = []
+    for name in names:
+        module = importlib.import_module(SECTIONS[name])
+        start = time.perf_counter()
+        print(f"bench: {name} ...", flush=True)
+        section = module.run(config)
+        section.seconds = time.perf_counter() - start
+        print(f"bench: {name} done in {section.seconds:.1f} s", flush=True)
+        for key, value in section.headlines.items():
+            print(f"  {key}: {value}", flush=True)
+        sections.append(section)
+    return sections
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.run", description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="tiny sizes, one repeat (the tests' smoke run)")
+    parser.add_argument("--only", nargs="+", choices=sorted(SECTIONS), help="run only these sections")
+    parser.add_argument("--out", type=Path, default=ROOT / "benchmarks", help="where results.md/json go")
+    parser.add_argument("--repeats", type=int, default=5, help="runs per median (default 5)")
+    args = parser.parse_args(argv)
+    work = ROOT / "build" / ("bench-quick" if args.quick else "bench")
+    config = Config(quick=args.quick, repeats=args.repeats, work=work)
+    start = time.perf_counter()
+    sections = run_sections(args.only or list(SECTIONS), config)
+    md, js = write_results(sections, args.out, config)
+    print(f"bench: wrote {md} and {js} in {time.perf_counter() - start:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
