@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import json
 import sys
 import time
 from pathlib import Path
 
-from .harness import ROOT, Config, Section, write_results
+from .harness import ROOT, Config, Section, update_readme, write_results
 
 #: section name -> module in this package; run in this order.
 SECTIONS = {
@@ -51,6 +52,11 @@ def main(argv=None) -> int:
     start = time.perf_counter()
     sections = run_sections(args.only or list(SECTIONS), config)
     md, js = write_results(sections, args.out, config)
+    if not args.quick and not args.only and args.out == ROOT / "benchmarks":
+        readme = ROOT / "README.md"
+        results = json.loads(js.read_text(encoding="utf-8"))
+        readme.write_text(update_readme(readme.read_text(encoding="utf-8"), results), encoding="utf-8")
+        print(f"bench: refreshed the headlines in {readme}")
     print(f"bench: wrote {md} and {js} in {time.perf_counter() - start:.0f} s")
     return 0
 
