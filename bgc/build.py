@@ -70,21 +70,24 @@ def find_compiler() -> list[str]:
     return [resolved, *command[1:]]
 
 
-def build_shared_library(sources: dict[str, str], cache_dir: str | Path | None = None) -> BuildResult:
-    """Compile the one ``.c`` file of ``sources`` (file name -> text, with its ``.h``) to a library."""
-    c_files = sorted(name for name in sources if name.endswith(".c"))
-    if len(c_files) != 1:
-        raise ValueError(f"expected exactly one .c file, got {c_files}")
+def build_shared_library(sources: dict[str, str], cache_dir: str | Path | None = None,
+                         name: str | None = None) -> BuildResult:
+    """Compile the ``.c`` files of ``sources`` (file name -> text, with the headers they include) to a library.
+
+    ``name`` is the library's stem; by default that of the one ``.c`` file."""
+    c_files = sorted(n for n in sources if n.endswith(".c"))
+    if not c_files or (name is None and len(c_files) != 1):
+        raise ValueError(f"expected exactly one .c file, or a library name, got {c_files}")
     compiler = find_compiler()
-    key = _build_key(sources, compiler)
+    key = _build_key(sources, compiler, name)
     target_dir = Path(cache_dir or cache_directory()) / "c" / key
-    library = target_dir / (Path(c_files[0]).stem + _LIBRARY_SUFFIX)
+    library = target_dir / ((name or Path(c_files[0]).stem) + _LIBRARY_SUFFIX)
     if library.is_file():
         return BuildResult(library, True)
     target_dir.parent.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(dir=target_dir.parent, prefix=f".{key}-"))
     try:
-        _compile(compiler, sources, c_files[0], work, library.name)
+        _compile(compiler, sources, c_files, work, library.name)
         try:
             os.replace(work, target_dir)  # atomic; fails if a concurrent build of the same key won
         except OSError:
@@ -272,21 +275,21 @@ class CModel:
 # ---- helpers --------------------------------------------------------------------------------
 
 
-def _build_key(sources: dict[str, str], compiler: list[str]) -> str:
+def _build_key(sources: dict[str, str], compiler: list[str], library_name: str | None = None) -> str:
     digest = hashlib.sha256()
-    for part in [*compiler, *BUILD_FLAGS, *LINK_FLAGS]:
+    for part in [*compiler, *BUILD_FLAGS, *LINK_FLAGS, *([f"name={library_name}"] if library_name else [])]:
         digest.update(part.encode() + b"\0")
     for name in sorted(sources):
         digest.update(name.encode() + b"\0" + sources[name].encode("utf-8") + b"\0")
     return digest.hexdigest()[:32]
 
 
-def _compile(compiler: list[str], sources: dict[str, str], c_file: str, work: Path, library: str) -> None:
+def _compile(compiler: list[str], sources: dict[str, str], c_files: list[str], work: Path, library: str) -> None:
     write_files(work, sources)
-    command = [*compiler, *BUILD_FLAGS, "-o", library, c_file, *LINK_FLAGS]
+    command = [*compiler, *BUILD_FLAGS, "-o", library, *c_files, *LINK_FLAGS]
     result = subprocess.run(command, cwd=work, capture_output=True, text=True)
     if result.returncode != 0:
-        raise BgcError([Diagnostic(f"the C compiler failed on {c_file} ({shlex.join(command)}):\n"
+        raise BgcError([Diagnostic(f"the C compiler failed on {', '.join(c_files)} ({shlex.join(command)}):\n"
                                    f"{result.stderr.strip()}", None)])
 
 

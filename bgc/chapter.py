@@ -105,10 +105,18 @@ def backend(model: str, kind: str):
     return load_backend(ROOT / "generated" / model, kind)
 
 
+#: Simulators of a scenario besides bgc.simulate on a backend, by kind: (model, t_end, parameters,
+#: points) -> SimResult.  tests/test_fmi.py adds FMPy running the model's FMU ("fmu-me", "fmu-cs"),
+#: so that the rows computed from a run are checked through the FMU with the same tolerances.
+SIMULATORS: dict[str, Callable[[str, float, dict, int], SimResult]] = {}
+
+
 @functools.cache
 def _run(model: str, kind: str, t_end: float, params: tuple, method: str, rtol: float, atol: float,
          points: int) -> SimResult | SimulationError:
     try:
+        if kind in SIMULATORS:
+            return SIMULATORS[kind](model, t_end, dict(params), points)
         return simulate(from_backend(backend(model, kind)), t_end, parameters=dict(params), method=method,
                         rtol=rtol, atol=atol, points=points)
     except SimulationError as error:  # kept, so that a failing scenario is tried once per backend

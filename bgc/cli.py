@@ -41,11 +41,16 @@ def _parser() -> argparse.ArgumentParser:
         "compile", help="generate standalone Python and C code for a model",
         description="Compile a .bg model to a standalone Python module (standard library and numpy "
                     "only) and C99 source and header (only <math.h>), written into generated/<model>/ "
-                    "unless -o is given. Files are rewritten only when their content changes.")
+                    "unless -o is given; or, with --target fmu, to an FMI 2.0 FMU (model exchange and "
+                    "co-simulation). Files are rewritten only when their content changes.")
     _model_arguments(compile_)
     compile_.add_argument("-o", "--output", metavar="DIR", help="output directory (default: generated/<model>)")
-    compile_.add_argument("--target", choices=("python", "c", "all"), default="all",
-                          help="which code to generate (default: all)")
+    compile_.add_argument("--target", choices=("python", "c", "all", "fmu"), default="all",
+                          help="which code to generate (default: all); fmu: an FMI 2.0 FMU, <model>.fmu, written "
+                               "into the current directory unless -o is given (needs the 'fmi' extra: "
+                               "pip install 'bgc[fmi]')")
+    compile_.add_argument("--fmi-type", choices=("me", "cs", "both"), default=None,
+                          help="with --target fmu: model exchange, co-simulation or both (default: both)")
     compile_.add_argument("--main", action="store_true",
                           help="also write <model>_main.c, a standalone C simulation driver (adaptive "
                                "Dormand-Prince 5(4) with events, CSV output; build: cc <model>.c "
@@ -123,12 +128,15 @@ def _compile(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from .codegen import compile_system, write_files
+    from .diagnostics import Diagnostic
     from .pipeline import compile_file
 
-    if args.main and args.target == "python":
-        from .diagnostics import Diagnostic
-
+    if args.main and args.target in ("python", "fmu"):
         raise BgcError([Diagnostic("--main writes the C simulation driver: use it with --target c or all", None)])
+    if args.fmi_type and args.target != "fmu":
+        raise BgcError([Diagnostic("--fmi-type chooses the interfaces of an FMU: use it with --target fmu", None)])
+    if args.target == "fmu":
+        return _compile_fmu(args)
     system = compile_file(args.model, args.model_name)
     files = compile_system(system, args.target, main=args.main)
     directory = Path(args.output) if args.output else Path("generated") / Path(next(iter(files))).stem
@@ -136,6 +144,19 @@ def _compile(args: argparse.Namespace) -> int:
     for name in sorted(files):
         state = "wrote" if name in written else "unchanged"
         print(f"{state} {(directory / name).as_posix()}")
+    return 0
+
+
+def _compile_fmu(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .fmi import export_fmu, fmi2_headers
+    from .pipeline import compile_file
+
+    fmi2_headers()  # fails at once, before the model is compiled, if fmpy is missing
+    path, written = export_fmu(compile_file(args.model, args.model_name), Path(args.output or "."),
+                               args.fmi_type or "both")
+    print(f"{'wrote' if written else 'unchanged'} {path.as_posix()}")
     return 0
 
 

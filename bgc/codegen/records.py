@@ -12,6 +12,7 @@ from dataclasses import dataclass
 __all__ = [
     "Quantity", "Read", "Line", "Result", "Entry", "AssignStep", "LinearSolve", "NewtonSolve", "Step",
     "Body", "EventInfo", "ActionCode", "EventCode", "Helpers", "RenderContext", "DriverContext",
+    "FmiVariable", "FmiUnknown", "FmiCategory", "FmiContext",
 ]
 
 
@@ -229,3 +230,72 @@ class DriverContext:
     exit_failure: int  # the model or the integrator failed
     exit_usage: int  # bad command line (also an unknown parameter)
     exit_chatter: int
+
+
+@dataclass(frozen=True)
+class FmiVariable:
+    """One ScalarVariable of modelDescription.xml; text already escaped for an XML attribute, "" for absent."""
+
+    index: int  # 1-based position in ModelVariables (what ModelStructure refers to)
+    name: str
+    value_reference: int
+    causality: str
+    variability: str
+    initial: str
+    description: str
+    start: str  # printed float
+    unit: str
+    derivative: int  # the index of the state this is the derivative of (0: none)
+    reinit: bool  # a state an event may re-initialise (model exchange)
+
+
+@dataclass(frozen=True)
+class FmiUnknown:
+    """An Unknown of ModelStructure: a variable's index and, if known, what it depends on."""
+
+    index: int
+    has_dependencies: bool
+    dependencies: str  # space-separated indices ("" with has_dependencies: depends on none)
+
+
+@dataclass(frozen=True)
+class FmiCategory:
+    name: str
+    description: str
+
+
+@dataclass(frozen=True)
+class FmiContext:
+    """What ``fmi/fmi2.c.j2`` and ``fmi/modelDescription.xml.j2`` need besides the model's C context."""
+
+    header_lines: tuple[str, ...]  # comment lines at the top of the C file
+    model_name: str  # XML attribute text from here to ``variables``
+    model_identifier: str  # the C prefix: file names and the library
+    description: str
+    guid: str
+    generation_tool: str
+    model_exchange: bool
+    co_simulation: bool
+    n_event_indicators: int
+    source_files: tuple[str, ...]
+    units: tuple[str, ...]
+    log_categories: tuple[FmiCategory, ...]
+    start_time: str
+    tolerance: str
+    variables: tuple[FmiVariable, ...]
+    outputs: tuple[FmiUnknown, ...]
+    derivatives: tuple[FmiUnknown, ...]
+    initial_unknowns: tuple[FmiUnknown, ...]
+    guid_literal: str  # C from here on
+    vr_states: int  # the first value reference of each kind of variable; vr_end: one past the last
+    vr_derivatives: int
+    vr_parameters: int
+    vr_constants: int
+    vr_outputs: int
+    vr_modes: int
+    vr_end: int
+    zero_band: str  # |g| below this is zero for a model-exchange event indicator (as in bgc.simulate)
+    rtol: str  # co-simulation: the relative tolerance if the importer gives none
+    atol_per_rtol: str  # co-simulation: atol = rtol * this
+    chatter_events: int  # more events than this ...
+    chatter_window: str  # ... within this fraction of the simulated span is chattering

@@ -10,9 +10,9 @@ from __future__ import annotations
 import jinja2
 
 from .context import RenderContext
-from .records import DriverContext
+from .records import DriverContext, FmiContext
 
-__all__ = ["ENVIRONMENT", "TEMPLATES", "DRIVER_TEMPLATE", "render", "render_driver"]
+__all__ = ["ENVIRONMENT", "TEMPLATES", "DRIVER_TEMPLATE", "FMU_TEMPLATES", "render", "render_driver", "render_fmu"]
 
 ENVIRONMENT = jinja2.Environment(
     loader=jinja2.PackageLoader("bgc", "templates"),
@@ -32,6 +32,9 @@ TEMPLATES = {
 #: the standalone simulation driver of the C target (``bgc compile --main``): template, suffix
 DRIVER_TEMPLATE = ("c/main.c.j2", "_main.c")
 
+#: the FMI 2.0 export (``bgc compile --target fmu``): template -> path in the FMU, ``{prefix}`` the model's
+FMU_TEMPLATES = (("fmi/fmi2.c.j2", "sources/{prefix}_fmi2.c"), ("fmi/modelDescription.xml.j2", "modelDescription.xml"))
+
 
 def render(ctx: RenderContext) -> dict[str, str]:
     """Render every template of ``ctx.target``: relative file name -> text."""
@@ -43,3 +46,9 @@ def render_driver(ctx: RenderContext, driver: DriverContext) -> dict[str, str]:
     """Render the C simulation driver of the model of ``ctx``: ``{"<prefix>_main.c": text}``."""
     name, suffix = DRIVER_TEMPLATE
     return {f"{ctx.prefix}{suffix}": ENVIRONMENT.get_template(name).render(ctx=ctx, driver=driver)}
+
+
+def render_fmu(ctx: RenderContext, fmi: FmiContext) -> dict[str, str]:
+    """Render the FMI C API and the model description of the model of ``ctx``: path in the FMU -> text."""
+    return {path.format(prefix=ctx.prefix): ENVIRONMENT.get_template(name).render(ctx=ctx, fmi=fmi)
+            for name, path in FMU_TEMPLATES}
