@@ -19,6 +19,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
@@ -131,7 +132,12 @@ class CModel:
 
     Arrays are checked for size before they reach C; an error code from C becomes the exception
     the Python module raises (``numpy.linalg.LinAlgError``, ``ArithmeticError``, ``IndexError``).
-    ``rhs_vectorized`` and ``outputs_vectorized`` loop over the columns."""
+    ``rhs_vectorized`` and ``outputs_vectorized`` loop over the columns.
+
+    The functions of (t, x, p, modes) are what an integrator calls thousands of times, so their
+    arguments are copied into buffers owned by this object whose addresses are taken once: numpy's
+    ctypes conversion of four arrays per call would cost several times the model's own work.  A
+    lock keeps the buffers consistent when threads share one model (ctypes releases the GIL)."""
 
     BACKEND = "c"
 
@@ -144,6 +150,10 @@ class CModel:
         self._n = (len(self.STATE_NAMES), len(self.PARAMETER_NAMES), len(self.MODE_NAMES))
         self._declare()
         self._check_names()
+        self._lock = threading.Lock()
+        self._arguments = [numpy.zeros(n) for n in self._n]
+        self._addresses = [ctypes.c_void_p(a.ctypes.data) for a in self._arguments]
+        self._results: dict[str, tuple] = {}
         self.TIME_EVENTS = self.time_events
         self.PERIODIC_EVENTS = self.periodic_events
         self._n_time = len(module.time_events(module.default_parameters()))
@@ -215,7 +225,7 @@ class CModel:
     def _declare(self) -> None:
         """The ctypes signatures of the library's functions (see the generated header)."""
         vec = numpy.ctypeslib.ndpointer(dtype=numpy.float64, ndim=1, flags="C_CONTIGUOUS")
-        state_fn = (ctypes.c_double, vec, vec, vec, vec)
+        state_fn = (ctypes.c_double, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p)
         signatures = {
             "default_parameters": (None, (vec,)), "initial_modes": (None, (vec,)),
             "constants": (None, (vec, vec)), "x0": (None, (vec, vec)),
@@ -249,10 +259,24 @@ class CModel:
         return array
 
     def _call(self, name: str, size: int, t, x, p, modes) -> numpy.ndarray:
-        out = numpy.empty(size)
-        status = self._fn(name)(float(t), self._vector(x, 0), self._vector(p, 1), self._vector(modes, 2), out)
+        """Call the state function ``name`` through the argument buffers; a fresh result array."""
+        if name not in self._results:
+            out = numpy.zeros(size)
+            self._results[name] = (self._fn(name), out, ctypes.c_void_p(out.ctypes.data))
+        function, out, out_address = self._results[name]
+        with self._lock:
+            for which, values in enumerate((x, p, modes)):
+                self._load(values, which)
+            status = function(float(t), *self._addresses, out_address)
+            result = out.copy()
         self._raise_for(status, name)
-        return out
+        return result
+
+    def _load(self, values, which: int) -> None:
+        buffer = self._arguments[which]
+        if type(values) is not numpy.ndarray or values.shape != buffer.shape:
+            values = self._vector(values, which)  # converts a sequence, or raises for a wrong shape
+        buffer[...] = values
 
     def _raise_for(self, status: int, what: str) -> None:
         if status == 1:

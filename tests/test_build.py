@@ -90,6 +90,22 @@ def test_c_backend_checks_array_sizes(tmp_path):
         c.apply_event(0, 0.0, np.zeros(2), p, [])
 
 
+def test_c_backend_results_are_fresh_arrays_and_safe_across_threads(tmp_path):
+    from concurrent.futures import ThreadPoolExecutor
+
+    c = build.load_backend(systems.rlc(), "c", cache_dir=tmp_path)
+    py = build.load_backend(systems.rlc(), "python", cache_dir=tmp_path)
+    p = c.default_parameters()
+    first = c.rhs(0.0, np.array([1.0, 0.0]), p, [])
+    second = c.rhs(0.0, np.array([0.0, 1.0]), p, [])
+    assert not np.array_equal(first, second)  # the first result is not overwritten by the second call
+    states = [np.array([np.sin(k), np.cos(3 * k)]) for k in range(400)]
+    with ThreadPoolExecutor(4) as pool:
+        results = list(pool.map(lambda x: c.rhs(0.0, x, p, []), states))
+    for x, got in zip(states, results, strict=True):  # 1e-12: C and Python differ only by rounding
+        np.testing.assert_allclose(got, py.rhs(0.0, x, p, []), rtol=1e-12, atol=1e-12)
+
+
 @pytest.mark.parametrize("backend", ["python", "c"])
 def test_singular_linear_block_raises(backend, tmp_path):
     model = build.load_backend(systems.cart_pendulum(), backend, cache_dir=tmp_path)
