@@ -25,6 +25,7 @@ from enum import Enum
 from types import MappingProxyType
 
 from . import ir
+from .collection import fewer_collections
 from .diagnostics import BgcError, Diagnostic, Note
 from .elaborate import describe
 from .ir import ElementKind as K
@@ -235,6 +236,7 @@ def _r_preference(element: ir.Element) -> bool | None:
     return None
 
 
+@fewer_collections
 def assign_causality(model: ir.Model) -> CausalModel:
     """Run SCAP on ``model``; raise ``BgcError`` on a causal conflict of fixed causalities."""
     assigner = _Assigner(model)

@@ -12,8 +12,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 from pathlib import Path
 
+from ..collection import fewer_collections
 from ..ode import OdeSystem
-from .context import TARGETS, build_context
+from .context import TARGETS, build_context, common_subexpressions
 from .driver import build_driver_context
 from .names import NameTable, build_names
 from .render import render, render_driver
@@ -21,6 +22,7 @@ from .render import render, render_driver
 __all__ = ["compile_system", "write_files", "build_names", "NameTable", "TARGETS"]
 
 
+@fewer_collections
 def compile_system(system: OdeSystem, target: str = "all", main: bool = False) -> dict[str, str]:
     """Generate the files of ``target`` ("python", "c" or "all"): relative file name -> text.
 
@@ -31,9 +33,10 @@ def compile_system(system: OdeSystem, target: str = "all", main: bool = False) -
     if main and "c" not in targets:
         raise ValueError("the simulation driver (main=True) is C: use target 'c' or 'all'")
     names = build_names(system)
+    common = common_subexpressions(system, names)  # the same for every target
     files: dict[str, str] = {}
     for t in targets:
-        ctx = build_context(system, names, t)
+        ctx = build_context(system, names, t, common)
         files.update(render(ctx))
         if main and t == "c":
             files.update(render_driver(ctx, build_driver_context(ctx)))

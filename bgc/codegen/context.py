@@ -11,6 +11,9 @@ Parameter-derived constants are computed by ``constants(p)`` at the top of each 
 needs them (both targets): a handful of flops per call, never recomputed inside an expression.
 ``sympy.cse`` runs only on Jacobian entries and on the matrices/residuals of linear and Newton
 blocks, where substitution repeats subexpressions; its temporaries are ``cse_0``, ``cse_1``, ...
+It runs once for all targets (``common_subexpressions``).  Each step is printed once per
+printer, however many bodies need it, and once for both Python printers when it is plain
+arithmetic.  For a large model the C bodies are split into static parts (``parts.py``).
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from __future__ import annotations
 import itertools
 import posixpath
 from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, replace
 
 import sympy
 
@@ -26,11 +30,13 @@ from ..diagnostics import BgcError, Diagnostic
 from ..ir import Trigger
 from ..ode import AssignKind, Assignment, Event, LinearBlock, NewtonBlock, OdeSystem, Origin
 from .names import TIME_NAME, NameTable
+from .parts import Statement, split_body, splittable, tabulated
 from .printers import (
     HELPERS,
     BgcCPrinter,
     BgcNumPyPrinter,
     BgcPythonPrinter,
+    plain_arithmetic,
     print_expression,
     without_singular_derivatives,
 )
@@ -55,7 +61,7 @@ from .records import (
 __all__ = [
     "RenderContext", "Quantity", "Read", "Line", "Result", "Entry", "LinearSolve", "NewtonSolve",
     "Body", "EventInfo", "EventCode", "ActionCode", "Helpers", "build_context", "TARGETS",
-    "NEWTON_TOLERANCE", "NEWTON_ITERATIONS",
+    "NEWTON_TOLERANCE", "NEWTON_ITERATIONS", "CommonSubexpressions", "common_subexpressions",
 ]
 
 TARGETS = ("python", "c")
@@ -66,11 +72,33 @@ _PARAMETER_ARGS = ("p", "out")  # arguments of constants, x0, time_events
 _DIRECTIONS = {Trigger.RISING: 1, Trigger.FALLING: -1, Trigger.CROSSING: 0, Trigger.AT: 1}
 
 
-def build_context(system: OdeSystem, names: NameTable, target: str) -> RenderContext:
-    """Print every expression of ``system`` for ``target`` ("python" or "c")."""
+def build_context(system: OdeSystem, names: NameTable, target: str,
+                  common: CommonSubexpressions | None = None) -> RenderContext:
+    """Print every expression of ``system`` for ``target`` ("python" or "c").
+
+    ``common`` is ``common_subexpressions(system, names)``, computed once when several targets
+    are built (it is the same for all, and the slowest part for large models)."""
     if target not in TARGETS:
         raise ValueError(f"unknown target {target!r}; expected one of {TARGETS}")
-    return _Builder(system, names, target).context()
+    return _Builder(system, names, target, common or common_subexpressions(system, names)).context()
+
+
+@dataclass(frozen=True)
+class CommonSubexpressions:
+    """``sympy.cse`` of the Jacobian and of every linear or Newton block: what all targets print."""
+
+    names: _CseNames  # the temporaries drawn, cse_0, cse_1, ...
+    blocks: dict[int, tuple[list, list]]  # index in context steps -> (replacements, reduced)
+    jacobian: tuple[list, list]  # (replacements, reduced entries in row-major order)
+
+
+def common_subexpressions(system: OdeSystem, names: NameTable) -> CommonSubexpressions:
+    """Run ``sympy.cse`` where the context needs it, in the order that numbers the temporaries."""
+    cse_names = _CseNames(names)
+    steps = _input_steps(system) + tuple(system.steps)
+    blocks = {i: _cse(_block_expressions(s), cse_names) for i, s in enumerate(steps) if not isinstance(s, Assignment)}
+    jacobian = _cse([e for _, _, e in _jacobian_entries(system)], cse_names)
+    return CommonSubexpressions(cse_names, blocks, jacobian)
 
 
 # ---- the builder ----------------------------------------------------------------------------
@@ -79,17 +107,25 @@ def build_context(system: OdeSystem, names: NameTable, target: str) -> RenderCon
 class _Builder:
     """Holds the system, its names and the printers while one context is built."""
 
-    def __init__(self, system: OdeSystem, names: NameTable, target: str):
+    def __init__(self, system: OdeSystem, names: NameTable, target: str, common: CommonSubexpressions):
         self.system, self.names, self.target = system, names, target
         self.c = target == "c"
         self.steps = _input_steps(system) + tuple(system.steps)
-        self.cse = _CseNames(names)
-        self.blocks = {i: self._cse_block(s) for i, s in enumerate(self.steps) if not isinstance(s, Assignment)}
-        self.jacobian_cse = self._cse_jacobian()
+        self.cse = common.names
+        self.blocks = common.blocks
+        self.jacobian_cse = common.jacobian
         self.derivatives = _resolved_derivatives(system)
         self.identifiers = dict(names.identifiers) | self.cse.identifiers()  # after every cse call
         self.printer = BgcCPrinter(self.identifiers) if self.c else BgcPythonPrinter(self.identifiers)
         self.vector_printer = None if self.c else BgcNumPyPrinter(self.identifiers)
+        self._printed_steps: dict[tuple[int, int], Step] = {}
+        self._sorted_jacobian: list | None = None
+        self.positions = {"states": {st.name: i for i, st in enumerate(system.states)},
+                          "parameters": {p.name: i for i, p in enumerate(system.parameters)},
+                          "constants": {a.target.name: i for i, a in enumerate(system.constants)},
+                          "modes": {m.name: i for i, m in enumerate(system.modes)}}
+        self.step_names = [_step_names(step) for step in self.steps]
+        self.step_targets = [{t.name for t in _targets(step)} for step in self.steps]
 
     # -- the whole context --
     def context(self) -> RenderContext:
@@ -112,6 +148,8 @@ class _Builder:
             newton_iterations=NEWTON_ITERATIONS,
             helpers=_helpers(self.printer.used_helpers, self._uses_solve()),
             vector_helpers=_helpers(self.vector_printer.used_helpers if vector else (), self._uses_solve()),
+            split=any(isinstance(b, Body) and b.parts for b in bodies.values()),
+            name_tables=self.c and tabulated(max(len(s.states), len(s.parameters), len(s.modes), len(s.outputs))),
             **bodies, **(vector or {"rhs_vectorized": None, "outputs_vectorized": None}))
 
     def _bodies(self) -> dict:
@@ -171,43 +209,77 @@ class _Builder:
 
     # -- bodies --
     def _body(self, roots: Sequence[sympy.Basic], results: Sequence[Result], temporaries: Sequence[Line] = (),
-              printer=None, args: Sequence[str] = _STATE_ARGS, also_used: Sequence[str] = ()) -> Body:
-        """A function body computing ``results`` (printed from ``roots``) with what they need."""
+              printer=None, args: Sequence[str] = _STATE_ARGS, also_used: Sequence[str] = (),
+              result_roots: Sequence[sympy.Basic | None] | None = None,
+              temporary_roots: Sequence[tuple[sympy.Symbol, sympy.Basic]] = ()) -> Body:
+        """A function body computing ``results`` (printed from ``roots``) with what they need.
+
+        ``result_roots`` (default ``roots``) and ``temporary_roots`` (the CSE replacements behind
+        ``temporaries``) say what each result and temporary uses, for splitting a large C body."""
         printer = printer or self.printer
         needed = _names_in(roots)
         kept = []
         for index in reversed(range(len(self.steps))):
-            targets = {t.name for t in _targets(self.steps[index])}
-            if targets & needed:
+            targets = self.step_targets[index]
+            if not targets.isdisjoint(needed):
                 kept.append(index)
-                needed |= _step_names(self.steps[index]) - targets
+                needed |= self.step_names[index] - targets
         kept.reverse()
         available = self._available(kept)
         self._check_known(needed, available)
         steps = tuple(self._print_step(i, printer) for i in kept)
-        referenced = _names_in(roots) | set().union(*(_step_names(self.steps[i]) for i in kept))
+        referenced = _names_in(roots) | set().union(*(self.step_names[i] for i in kept))
         unused = self._unused_block_targets(kept, referenced)
-        return self._assemble(needed, steps, unused, temporaries, results, args, also_used)
+        body = self._assemble(needed, steps, unused, temporaries, results, args, also_used)
+        if not self.c or not splittable(args, len(kept) + len(temporaries) + len(results)):
+            return body
+        statements = [Statement(step, frozenset(self.step_targets[i]), frozenset(self.step_names[i]))
+                      for i, step in zip(kept, steps, strict=True)]
+        statements += [Statement(line, frozenset({symbol.name}), frozenset(_names_in([expr])))
+                       for line, (symbol, expr) in zip(temporaries, temporary_roots, strict=True)]
+        statements += [Statement(result, frozenset(), frozenset(_names_in([root]) if root is not None else ()))
+                       for result, root in zip(results, roots if result_roots is None else result_roots,
+                                               strict=True)]
+        return self._split(body, statements, args, unused)
+
+    def _split(self, body: Body, statements: Sequence[Statement], args: Sequence[str], unused) -> Body:
+        """C, large models: ``body`` with its statements split into parts."""
+        parts, n_work, parameters, arguments = split_body(statements, args, self._reads, self.identifiers.__getitem__,
+                                                          unused, body.needs_constants)
+        return replace(body, parts=parts, n_work=n_work, part_parameters=parameters, call_arguments=arguments)
 
     def _assemble(self, needed: set[str], steps, unused, temporaries, results,
                   args: Sequence[str] = _PARAMETER_ARGS, also_used: Sequence[str] = ()) -> Body:
         """The reads a body needs, and (for C) which of its ``args`` it never uses."""
-        s = self.system
-        states = tuple(self._read(st.name, f"x[{self._x(i, st.name)}]",
-                                  _with_unit(st.description or "state", st.unit))
-                       for i, st in enumerate(s.states) if st.name in needed)
-        params = tuple(self._read(p.name, f"p[{self._index('P', i, p.name)}]",
-                                  _with_unit(p.description or "parameter", p.unit))
-                       for i, p in enumerate(s.parameters) if p.name in needed)
-        consts = tuple(self._read(a.target.name, f"bgc_c[{self._index('C', i, a.target.name)}]", _origin_text(a))
-                       for i, a in enumerate(s.constants) if a.target.name in needed)
-        modes = tuple(self._read(m.name, f"modes[{self._index('M', i, m.name)}]", m.description or "mode")
-                      for i, m in enumerate(s.modes) if m.name in needed)
+        states, params, consts, modes = self._reads(needed)
         used = {"t": TIME_NAME in needed, "x": bool(states) or "x" in also_used, "p": bool(params or consts),
                 "modes": bool(modes) or "modes" in also_used, "out": bool(results), "event": "event" in also_used}
         void = tuple(a for a in args if not used[a])
         return Body(void, bool(consts), states, params, consts, modes, tuple(steps), tuple(unused),
                     tuple(temporaries), tuple(results))
+
+    def _reads(self, needed: set[str]) -> tuple[tuple[Read, ...], ...]:
+        """The states, parameters, constants and modes among ``needed``, read at a function's top
+        in table order (each found through ``self.positions``: a part of a large model needs few)."""
+        s, positions = self.system, self.positions
+
+        def among(table: str) -> list[int]:
+            return sorted(positions[table][name] for name in needed if name in positions[table])
+
+        states = tuple(self._read(s.states[i].name, f"x[{self._x(i, s.states[i].name)}]",
+                                  _with_unit(s.states[i].description or "state", s.states[i].unit))
+                       for i in among("states"))
+        params = tuple(self._read(s.parameters[i].name, f"p[{self._index('P', i, s.parameters[i].name)}]",
+                                  _with_unit(s.parameters[i].description or "parameter", s.parameters[i].unit))
+                       for i in among("parameters"))
+        consts = tuple(self._read(s.constants[i].target.name,
+                                  f"bgc_c[{self._index('C', i, s.constants[i].target.name)}]",
+                                  _origin_text(s.constants[i]))
+                       for i in among("constants"))
+        modes = tuple(self._read(s.modes[i].name, f"modes[{self._index('M', i, s.modes[i].name)}]",
+                                 s.modes[i].description or "mode")
+                      for i in among("modes"))
+        return states, params, consts, modes
 
     def _read(self, name: str, source: str, comment: str) -> Read:
         return Read(self.names[name], source, _comment(comment or name, self.c))
@@ -237,7 +309,13 @@ class _Builder:
             raise BgcError([Diagnostic(
                 f"model '{self.system.name}': a {what} depends on {', '.join(sorted(needed - allowed))}, "
                 "which are not parameters", None)])
-        return self._assemble(needed, (), (), (), make_results(roots))
+        results = make_results(roots)
+        body = self._assemble(needed, (), (), (), results)
+        if not self.c or not splittable(_PARAMETER_ARGS, len(results)):
+            return body
+        statements = [Statement(r, frozenset(), frozenset(_names_in([root])))
+                      for r, root in zip(results, roots, strict=True)]
+        return self._split(body, statements, _PARAMETER_ARGS, ())
 
     def _constants_body(self) -> Body:
         """``constants(p)``: the parameter-derived constants in order, each from earlier ones."""
@@ -275,7 +353,7 @@ class _Builder:
                           _comment(f"d der({states[i].name}) / d {states[j].name}", self.c))
                    for (i, j, _), e in zip(self._jacobian_entries(), reduced, strict=True)]
         roots = [expr for _, expr in replacements] + list(reduced)
-        return self._body(roots, results, temporaries)
+        return self._body(roots, results, temporaries, result_roots=list(reduced), temporary_roots=replacements)
 
     def _events_body(self) -> Body:
         roots = [_indicator(e) for e in self.system.events]
@@ -288,7 +366,7 @@ class _Builder:
         results = [Result(self._index("E", k, None), self._guard_value(e.guard),
                           _comment(f"guard of: {e.origin.text}", self.c))
                    for k, e in enumerate(self.system.events)]
-        return self._body(roots, results)
+        return self._body(roots, results, result_roots=[e.guard for e in self.system.events])
 
     def _apply_event(self) -> tuple[Body, tuple[EventCode, ...]]:
         roots, codes = [], []
@@ -340,6 +418,17 @@ class _Builder:
 
     # -- steps --
     def _print_step(self, index: int, printer) -> Step:
+        """The printed step ``index``; printed once per printer, as several bodies share steps."""
+        step = self.steps[index]
+        if printer is self.vector_printer and isinstance(step, Assignment) and plain_arithmetic(step.rhs):
+            printer = self.printer  # the same text: print it once for both
+        key = (index, id(printer))
+        printed = self._printed_steps.get(key)
+        if printed is None:
+            printed = self._printed_steps[key] = self._print_step_once(index, printer)
+        return printed
+
+    def _print_step_once(self, index: int, printer) -> Step:
         step = self.steps[index]
         if isinstance(step, Assignment):
             return self._assign_step(step, printer)
@@ -378,32 +467,18 @@ class _Builder:
                            _rows(matrix, n), tuple(residuals),
                            _entries(matrix), _entries(residuals), self._literal(block.origin.text))
 
-    def _cse_block(self, block) -> tuple[list, list]:
-        if isinstance(block, LinearBlock):
-            exprs = [e for row in block.matrix for e in row] + list(block.rhs)
-        else:
-            exprs = list(block.residuals) + [e for row in block.jacobian for e in row]
-        return _cse(exprs, self.cse)
-
-    def _cse_jacobian(self) -> tuple[list, list]:
-        return _cse([e for _, _, e in self._jacobian_entries()], self.cse)
-
     def _jacobian_entries(self) -> list[tuple[int, int, sympy.Expr]]:
-        entries = list(self.system.jacobian or ())
-        n = len(self.system.states)
-        seen = set()
-        for i, j, _ in entries:
-            if not (0 <= i < n and 0 <= j < n) or (i, j) in seen:
-                raise BgcError([Diagnostic(f"model '{self.system.name}': Jacobian entry ({i}, {j}) is "
-                                           "out of range or repeated", None)])
-            seen.add((i, j))
-        return sorted(entries, key=lambda e: (e[0], e[1]))
+        if self._sorted_jacobian is None:
+            self._sorted_jacobian = _jacobian_entries(self.system)
+        return self._sorted_jacobian
 
     def _uses_solve(self) -> bool:
         return any(not isinstance(s, Assignment) for s in self.steps)
 
     # -- target-specific text --
     def _print(self, expr, printer, where: str) -> str:
+        if printer is self.vector_printer and plain_arithmetic(expr):
+            printer = self.printer  # the scalar and the NumPy printer print arithmetic alike
         return print_expression(printer, expr, where)
 
     def _index(self, letter: str, i: int, name: str | None) -> str:
@@ -481,6 +556,25 @@ def _cse(exprs: list, names: _CseNames) -> tuple[list, list]:
     exprs = [without_singular_derivatives(e) for e in exprs]
     replacements, reduced = sympy.cse(exprs, symbols=names, order="canonical")
     return replacements, reduced
+
+
+def _block_expressions(block) -> list:
+    if isinstance(block, LinearBlock):
+        return [e for row in block.matrix for e in row] + list(block.rhs)
+    return list(block.residuals) + [e for row in block.jacobian for e in row]
+
+
+def _jacobian_entries(system: OdeSystem) -> list[tuple[int, int, sympy.Expr]]:
+    """The sparse Jacobian, checked and sorted row-major."""
+    entries = list(system.jacobian or ())
+    n = len(system.states)
+    seen = set()
+    for i, j, _ in entries:
+        if not (0 <= i < n and 0 <= j < n) or (i, j) in seen:
+            raise BgcError([Diagnostic(f"model '{system.name}': Jacobian entry ({i}, {j}) is "
+                                       "out of range or repeated", None)])
+        seen.add((i, j))
+    return sorted(entries, key=lambda e: (e[0], e[1]))
 
 
 def _input_steps(system: OdeSystem) -> tuple[Assignment, ...]:

@@ -22,9 +22,10 @@ from sympy.printing.pycode import PythonCodePrinter
 
 from ..diagnostics import BgcError, Diagnostic
 from ..expr import pulse, pwm, step
+from ..printing import OrderedTermsMixin, linear_text
 
 __all__ = ["BgcPythonPrinter", "BgcNumPyPrinter", "BgcCPrinter", "HELPERS", "print_expression",
-           "without_singular_derivatives"]
+           "without_singular_derivatives", "plain_arithmetic"]
 
 #: bgc's helper functions, in the order the generated files define them.
 HELPERS = ("step", "ramp", "pulse", "pwm", "limit", "sign", "heaviside", "mod")
@@ -42,6 +43,8 @@ _PIECEWISE_CONSTANT = (sympy.sign, sympy.Heaviside, sympy.DiracDelta, sympy.floo
 
 def without_singular_derivatives(expr: sympy.Basic) -> sympy.Basic:
     """``expr`` with every derivative of a piecewise-constant function replaced by 0."""
+    if not expr.has(sympy.Derivative):  # the common case; has() walks without rebuilding
+        return expr
     return expr.replace(_is_singular_derivative, lambda d: sympy.S.Zero)
 
 
@@ -49,10 +52,17 @@ def _is_singular_derivative(expr) -> bool:
     return isinstance(expr, sympy.Derivative) and isinstance(expr.expr, _PIECEWISE_CONSTANT)
 
 
-class _BgcPrinting:
-    """What the three printers share: symbols by name, bgc helpers, exact floats."""
+class _BgcPrinting(OrderedTermsMixin):
+    """What the three printers share: symbols by name, bgc helpers, exact floats, fast term order."""
 
     helper_prefix = ""
+
+    def _handle_UnevaluatedExpr(self, expr):
+        # sympy rewrites re(UnevaluatedExpr(...)) here by rebuilding the whole tree; most
+        # expressions have no re() at all, and then the walk is a quarter of the printing time
+        if not expr.has(sympy.re):
+            return expr
+        return super()._handle_UnevaluatedExpr(expr)
 
     def _setup(self, identifiers: Mapping[str, str]) -> None:
         self._identifiers = identifiers
@@ -216,11 +226,36 @@ class BgcCPrinter(_BgcPrinting, C99CodePrinter):
 
 def print_expression(printer, expr: sympy.Basic, where: str) -> str:
     """Print ``expr``; an untranslatable construct becomes a BgcError naming ``where``."""
+    text = linear_text(expr, printer._print_Symbol)  # most steps of a bond graph: no doprint needed
+    if text is not None:
+        return text
     try:
         return printer.doprint(expr)
     except PrintMethodNotImplementedError as error:
         first = str(error).splitlines()[0]
         raise BgcError([Diagnostic(f"cannot generate code for {where}: {first}", None)]) from None
+
+
+def plain_arithmetic(expr: sympy.Basic) -> bool:
+    """Whether ``expr`` is numbers and symbols under + * and integer powers only.
+
+    The scalar Python and the NumPy printer print such an expression to the same text, so the
+    Python target prints it once for ``rhs`` and ``rhs_vectorized``."""
+    stack = [expr]
+    while stack:
+        node = stack.pop()
+        kind = type(node)
+        if kind is sympy.Symbol or node.is_Integer or node.is_Rational or kind is sympy.Float:
+            continue
+        if kind is sympy.Pow:
+            if not node.exp.is_Integer:
+                return False
+            stack.append(node.base)
+        elif kind is sympy.Add or kind is sympy.Mul:
+            stack.extend(node.args)
+        else:
+            return False
+    return True
 
 
 def _unknown_symbol(name: str) -> BgcError:

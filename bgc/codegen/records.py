@@ -124,6 +124,14 @@ class Body:
     unused: tuple[str, ...]  # C: block results this function does not read, cast to void
     temporaries: tuple[Line, ...]
     results: tuple[Result, ...]
+    # C, large models only: the body split into static helper functions (each a Body of its own,
+    # with loads and stores), so that no C function grows past a size cc -O2 handles quickly
+    parts: tuple[Body, ...] = ()
+    n_work: int = 0  # the work array bgc_w[] through which a part passes values to later parts
+    part_parameters: str = ""  # the parameter list of each part
+    call_arguments: str = ""  # the arguments the function passes to each of its parts
+    loads: tuple[Read, ...] = ()  # a part: values of earlier parts, read from bgc_w[]
+    stores: tuple[Line, ...] = ()  # a part: bgc_w[k] = value, for later parts
 
 
 @dataclass(frozen=True)
@@ -211,6 +219,8 @@ class RenderContext:
     periodic_events: Body  # results: period, offset, period, offset, ...
     rhs_vectorized: Body | None
     outputs_vectorized: Body | None
+    split: bool = False  # C: some function bodies are split into parts (large models)
+    name_tables: bool = False  # C: the name functions index arrays (a switch of 10^4 cases is slow to compile)
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 from .. import dsl, ir
+from ..collection import fewer_collections
 from ..diagnostics import BgcError, Diagnostic, Note, Reporter, Span
 from .checks import _DefinitionChecker
 from .flatten import _Flattener
@@ -26,6 +27,7 @@ __all__ = ["load", "load_text", "elaborate", "RELATIONS", "principal_variable", 
 # ---- public entry points --------------------------------------------------------------------
 
 
+@fewer_collections
 def load(path: str, model: str | None = None) -> ir.Model:
     """Read ``path`` (and its imports) and return the flat model ``model`` (default: the last)."""
     reporter = Reporter()
@@ -34,6 +36,7 @@ def load(path: str, model: str | None = None) -> ir.Model:
     return load_text(text, path, model)
 
 
+@fewer_collections
 def load_text(text: str, path: str, model: str | None = None) -> ir.Model:
     """Like ``load`` for a text already in memory; imports are read relative to ``path``."""
     files = _Files()

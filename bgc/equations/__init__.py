@@ -24,11 +24,14 @@ import sympy
 
 from .. import ir, ode
 from ..causality import CausalModel
+from ..collection import fewer_collections
 from ..expr import TIME_SYMBOL, pulse, pwm, ramp, step, symbol
+from .derivative import derivative
 from .index import Reducer, drop_deltas
 from .loops import sort_equations
 from .model import SYMBOLIC_SOLVE_LIMIT, Build, Equation, short
 from .report import format_equations
+from .shapes import by_shape, substitute
 from .writer import Writer, signal_equations
 
 __all__ = ["derive", "format_equations", "SYMBOLIC_SOLVE_LIMIT"]
@@ -37,6 +40,7 @@ __all__ = ["derive", "format_equations", "SYMBOLIC_SOLVE_LIMIT"]
 # ---- assembly -------------------------------------------------------------------------------
 
 
+@fewer_collections
 def derive(causal: CausalModel) -> ode.OdeSystem:
     """The sorted equation system of a causal bond graph."""
     model = causal.model
@@ -93,6 +97,7 @@ def _assemble(model: ir.Model, causal: CausalModel, build: Build, steps: list[od
                                    o.unit, o.description)
                     for o in model.outputs)
     full = _full_substitution(steps)
+    signals = _signal_functions(steps)
     state_symbols = [s.symbol for s in states]
     main_text = dict(model.sources).get(model.path, "")
     return ode.OdeSystem(
@@ -105,8 +110,8 @@ def _assemble(model: ir.Model, causal: CausalModel, build: Build, steps: list[od
                     for m in model.modes),
         constants=constants, steps=tuple(steps), derivatives=derivatives, outputs=outputs,
         jacobian=_jacobian(derivatives, state_symbols, full),
-        events=_events(model, build, full), time_events=_time_events(model, steps),
-        decisions=tuple(build.decisions), periodic_events=_periodic_events(steps))
+        events=_events(model, build, full), time_events=_time_events(signals),
+        decisions=tuple(build.decisions), periodic_events=_periodic_events(signals))
 
 
 def _parameters(model: ir.Model) -> tuple[tuple[ode.Parameter, ...], tuple[ode.Assignment, ...]]:
@@ -125,12 +130,14 @@ def _parameters(model: ir.Model) -> tuple[tuple[ode.Parameter, ...], tuple[ode.A
 
 
 def _full_substitution(steps: list[ode.Step]) -> dict[sympy.Symbol, sympy.Expr] | None:
+    """Every assigned quantity in states, parameters, modes, inputs and t; None with blocks."""
     full: dict[sympy.Symbol, sympy.Expr] = {}
+    memo: dict = {}
     for item in steps:
         if not isinstance(item, ode.Assignment):
             return None
         if item.kind is not ode.AssignKind.INPUT:
-            full[item.target] = item.rhs.xreplace(full)
+            full[item.target] = substitute(item.rhs, full, memo)  # repeated cells: once per shape
     return full
 
 
@@ -139,11 +146,15 @@ def _jacobian(derivatives, states, full) -> tuple[tuple[int, int, sympy.Expr], .
     if full is None:
         return None
     position = {s: j for j, s in enumerate(states)}
-    entries = []
+    entries, memo = [], {}
+
+    def entry_of(expr: sympy.Expr, s: sympy.Symbol) -> sympy.Expr:
+        return drop_deltas(derivative(expr, s, memo))
+
     for i, der in enumerate(derivatives):
         expr = der.rhs.xreplace(full)
         for s in sorted(expr.free_symbols & position.keys(), key=lambda x: position[x]):
-            entry = drop_deltas(sympy.diff(expr, s))
+            entry = by_shape(entry_of, expr, s, memo, "jacobian")  # rows of repeated cells: once
             if entry != 0:
                 entries.append((i, position[s], entry))
     return tuple(entries)
@@ -166,30 +177,31 @@ def _events(model: ir.Model, build: Build, full) -> tuple[ode.Event, ...]:
     return tuple(events)
 
 
-def _time_events(model: ir.Model, steps: Iterable[ode.Step]) -> tuple[sympy.Expr, ...]:
+def _signal_functions(steps: Iterable[ode.Step]) -> set[sympy.Expr]:
+    """Every step, ramp, pulse and pwm in the assignments (one walk over all the steps)."""
+    return set().union(*(s.rhs.atoms(step, ramp, pulse, pwm) for s in steps if isinstance(s, ode.Assignment)))
+
+
+def _time_events(signals: set[sympy.Expr]) -> tuple[sympy.Expr, ...]:
     """Instants where a step, ramp or pulse of the time switches, in parameters."""
     found: set[sympy.Expr] = set()
-    exprs = [s.rhs for s in steps if isinstance(s, ode.Assignment)]
-    for expr in exprs:
-        for f in expr.atoms(step, ramp):
+    for f in signals:
+        if isinstance(f, (step, ramp)):
             argument = f.args[0]
             if argument.has(TIME_SYMBOL) and sympy.diff(argument, TIME_SYMBOL) == 1:
                 found.add(sympy.solve(argument, TIME_SYMBOL)[0])
-        for f in expr.atoms(pulse):
-            if f.args[0] == TIME_SYMBOL:
-                found.update(f.args[1:])
+        elif isinstance(f, pulse) and f.args[0] == TIME_SYMBOL:
+            found.update(f.args[1:])
     return tuple(sorted(found, key=sympy.default_sort_key))
 
 
-def _periodic_events(steps: Iterable[ode.Step]) -> tuple[tuple[sympy.Expr, sympy.Expr], ...]:
+def _periodic_events(signals: set[sympy.Expr]) -> tuple[tuple[sympy.Expr, sympy.Expr], ...]:
     """The two edges per period of every ``pwm(t, T, duty)``: (T, 0) and (T, duty*T)."""
     found: set[tuple[sympy.Expr, sympy.Expr]] = set()
-    for s in steps:
-        if isinstance(s, ode.Assignment):
-            for f in s.rhs.atoms(pwm):
-                if f.args[0] == TIME_SYMBOL:
-                    period, duty = f.args[1], f.args[2]
-                    found.update({(period, sympy.Integer(0)), (period, duty * period)})
+    for f in signals:
+        if isinstance(f, pwm) and f.args[0] == TIME_SYMBOL:
+            period, duty = f.args[1], f.args[2]
+            found.update({(period, sympy.Integer(0)), (period, duty * period)})
     return tuple(sorted(found, key=sympy.default_sort_key))
 
 

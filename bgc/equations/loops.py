@@ -26,7 +26,12 @@ def sort_equations(equations: list[Equation], decisions: list[str]) -> list[ode.
 
 
 def _sorted_symbols(expr: sympy.Basic) -> list[sympy.Symbol]:
-    return sorted(expr.free_symbols, key=str)
+    return sorted(expr.free_symbols, key=_text)
+
+
+def _text(symbol: sympy.Basic) -> str:
+    """``str(symbol)``; for a plain symbol its name, without a printer (large models sort many)."""
+    return symbol.name if type(symbol) is sympy.Symbol else str(symbol)
 
 
 def _loop(equations: list[Equation], decisions: list[str]) -> list[ode.Step]:

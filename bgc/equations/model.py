@@ -8,6 +8,7 @@ import sympy
 
 from .. import ir, ode
 from ..expr import symbol
+from ..printing import sstr
 
 __all__ = ["SYMBOLIC_SOLVE_LIMIT", "effort", "flow"]
 
@@ -68,7 +69,7 @@ def flow(bond: ir.Bond) -> list[sympy.Symbol]:
 
 
 def short(expr: sympy.Basic, limit: int = 90) -> str:
-    text = sympy.sstr(expr)
+    text = sstr(expr)
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 

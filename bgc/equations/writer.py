@@ -24,6 +24,7 @@ class Writer:
         self.causal = causal
         self.model = causal.model
         self.b = Build()
+        self._bond_variables: dict[tuple[str, object], list[sympy.Symbol]] = {}
         self.bonds_at: dict[str, list[ir.Bond]] = {e.name: [] for e in self.model.elements}
         for bond in self.model.bonds:
             self.bonds_at[bond.tail].append(bond)
@@ -35,6 +36,21 @@ class Writer:
         for element in self.model.elements:
             getattr(self, f"_eq_{_METHOD[element.kind]}")(element)
         return self.b
+
+    def effort(self, bond: ir.Bond) -> list[sympy.Symbol]:
+        """The effort variables of ``bond`` (made once per bond: large models ask many times)."""
+        return self._variables(bond, effort)
+
+    def flow(self, bond: ir.Bond) -> list[sympy.Symbol]:
+        """The flow variables of ``bond``."""
+        return self._variables(bond, flow)
+
+    def _variables(self, bond: ir.Bond, make) -> list[sympy.Symbol]:
+        key = (bond.name, make)
+        known = self._bond_variables.get(key)
+        if known is None:
+            known = self._bond_variables[key] = make(bond)
+        return list(known)
 
     def gets_effort(self, bond: ir.Bond, node: str) -> bool:
         return self.causal.receives_effort(bond, node)
@@ -62,7 +78,7 @@ class Writer:
             return
         alias = self.b.aliases
         if element.kind.is_junction:
-            common = effort(bonds[0]) if element.kind is K.ZERO else flow(bonds[0])
+            common = self.effort(bonds[0]) if element.kind is K.ZERO else self.flow(bonds[0])
             variable = "e" if element.kind is K.ZERO else "f"
             if element.dimension == 1:
                 alias[symbol(f"{name}.{variable}")] = common[0]
@@ -74,15 +90,15 @@ class Writer:
             for i in range(1, count + 1):
                 bond = self.port(element, i)
                 if bond.dimension == 1:
-                    alias[symbol(f"{name}.e{i}")] = effort(bond)[0]
-                    alias[symbol(f"{name}.f{i}")] = flow(bond)[0]
+                    alias[symbol(f"{name}.e{i}")] = self.effort(bond)[0]
+                    alias[symbol(f"{name}.f{i}")] = self.flow(bond)[0]
             return
         bond = bonds[0]
         if bond.dimension == 1:
-            alias[symbol(f"{name}.e")] = effort(bond)[0]
-            alias[symbol(f"{name}.f")] = flow(bond)[0]
+            alias[symbol(f"{name}.e")] = self.effort(bond)[0]
+            alias[symbol(f"{name}.f")] = self.flow(bond)[0]
             return
-        for k, (e, f) in enumerate(zip(effort(bond), flow(bond), strict=True), start=1):
+        for k, (e, f) in enumerate(zip(self.effort(bond), self.flow(bond), strict=True), start=1):
             alias[symbol(f"{name}.e_{k}")] = e
             alias[symbol(f"{name}.f_{k}")] = f
 
@@ -91,14 +107,14 @@ class Writer:
         bond = self.port(element, 1)
         variable = "e" if element.kind in (K.SE, K.MSE) else "f"
         value = self.law(element, variable)
-        targets = effort(bond) if variable == "e" else flow(bond)
+        targets = self.effort(bond) if variable == "e" else self.flow(bond)
         for target, v in zip(targets, _components(value, len(targets)), strict=True):
-            self.b.add(target, v, f"{describe(element.kind, element.name)}: {target} = {short(v)}",
+            self.b.add(target, v, f"{describe(element.kind, element.name)}: {target.name} = {short(v)}",
                        element.name, bond.name)
 
     def _eq_detector(self, element: ir.Element) -> None:
         bond = self.port(element, 1)
-        targets = flow(bond) if element.kind is K.DE else effort(bond)
+        targets = self.flow(bond) if element.kind is K.DE else self.effort(bond)
         for target in targets:
             self.b.add(target, sympy.Integer(0),
                        f"{describe(element.kind, element.name)}: {target} = 0 (an ideal sensor draws no power)",
@@ -109,8 +125,8 @@ class Writer:
         bond = self.port(element, 1)
         imposes_effort = element.relation("f") is not None
         law = self.law(element, "f" if imposes_effort else "e")
-        variable = effort(bond)[0] if imposes_effort else flow(bond)[0]
-        measured = flow(bond)[0] if imposes_effort else effort(bond)[0]
+        variable = self.effort(bond)[0] if imposes_effort else self.flow(bond)[0]
+        measured = self.flow(bond)[0] if imposes_effort else self.effort(bond)[0]
         unknown = symbol(f"{element.name}.{'e' if imposes_effort else 'f'}")
         what = describe(element.kind, element.name)
         self.b.add(variable, unknown, f"{what}: {variable} = {unknown}, the {'effort' if imposes_effort else 'flow'} "
@@ -131,17 +147,17 @@ class Writer:
                     [symbol(f"{element.name}.{energy_name}_{k}") for k in range(1, dim + 1)])
         for energy in energies:
             self.b.aliases[energy] = energy
-        out_vars = effort(bond) if is_c else flow(bond)  # what integral causality computes
-        in_vars = flow(bond) if is_c else effort(bond)
+        out_vars = self.effort(bond) if is_c else self.flow(bond)  # what integral causality computes
+        in_vars = self.flow(bond) if is_c else self.effort(bond)
         law = self._storage_law(element, energies, out_vars, sign)
         what = describe(element.kind, element.name)
         if self.causal.storage[element.name] is Causality.INTEGRAL:
             for energy, out, value, inp in zip(energies, out_vars, law.output(), in_vars, strict=True):
-                self.b.add(out, value, f"{what}: {out} = {short(value)}", element.name, bond.name)
+                self.b.add(out, value, f"{what}: {out.name} = {short(value)}", element.name, bond.name)
                 self._add_state(element, energy, energy_name)
-                der = ode.derivative_symbol(str(energy))
+                der = ode.derivative_symbol(energy.name)
                 self.b.derivatives[energy] = Equation(der, sign * inp, ode.Origin(
-                    f"{what}: d{energy}/dt = {'-' if sign < 0 else ''}{inp}", element.name, bond.name),
+                    f"{what}: d{energy.name}/dt = {'-' if sign < 0 else ''}{inp.name}", element.name, bond.name),
                     ode.AssignKind.DERIVATIVE)
             return
         # derivative causality: the energy variable follows from the input, its rate is the output
@@ -193,8 +209,8 @@ class Writer:
                 outputs.append(law)
         for bond, energy, value in zip(bonds, energies, outputs, strict=True):
             sign = into(bond, element.name)
-            out = (effort(bond) if is_c else flow(bond))[0]
-            inp = (flow(bond) if is_c else effort(bond))[0]
+            out = (self.effort(bond) if is_c else self.flow(bond))[0]
+            inp = (self.flow(bond) if is_c else self.effort(bond))[0]
             self.b.add(out, sign * value if not is_c else value, f"{what}: {out} = {short(value)}",
                        element.name, bond.name)
             self._add_state(element, energy, energy_name)
@@ -210,7 +226,7 @@ class Writer:
         bond = self.port(element, 1)
         what = describe(element.kind, element.name)
         gets_effort = self.gets_effort(bond, element.name)
-        e, f = effort(bond), flow(bond)
+        e, f = self.effort(bond), self.flow(bond)
         resistance = self.law(element, "R")
         if resistance is not None:
             matrix = sympy.Matrix(resistance) if isinstance(resistance, sympy.MatrixBase) else None
@@ -221,7 +237,7 @@ class Writer:
                 values = list(matrix * sympy.Matrix(f)) if matrix is not None else [resistance * f[0]]
                 targets = e
             for target, value in zip(targets, values, strict=True):
-                self.b.add(target, value, f"{what}: {target} = {short(value)}", element.name, bond.name)
+                self.b.add(target, value, f"{what}: {target.name} = {short(value)}", element.name, bond.name)
             return
         given = "f" if element.relation("f") is not None else "e"
         law = self.law(element, given)
@@ -255,12 +271,12 @@ class Writer:
                                        element.span)])
         if matrix is not None:
             m = sympy.Matrix(matrix)
-            es = sympy.Matrix([effort(b)[0] for b in bonds])
-            fs = sympy.Matrix([flow(b)[0] for b in bonds])
+            es = sympy.Matrix([self.effort(b)[0] for b in bonds])
+            fs = sympy.Matrix([self.flow(b)[0] for b in bonds])
             values, targets = (list(m.inv() * es), list(fs)) if gets[0] else (list(m * fs), list(es))
         else:
             family = "f" if gets[0] else "e"
-            targets = [(flow(b) if gets[0] else effort(b))[0] for b in bonds]
+            targets = [(self.flow(b) if gets[0] else self.effort(b))[0] for b in bonds]
             values = [self.law(element, f"{family}{i}") for i in range(1, n + 1)]
             if any(v is None for v in values):
                 raise BgcError([Diagnostic(
@@ -281,25 +297,25 @@ class Writer:
                 f"{describe(element.kind, element.name)} has a {m.shape[0]}x{m.shape[1]} modulus, which cannot be "
                 f"inverted, but the causality needs its inverse", element.span,
                 (Note("a non-square transformer must receive flow at port 1 and effort at port 2"),))])
-        e1, f1 = sympy.Matrix(effort(b1)), sympy.Matrix(flow(b1)) * s1
-        e2, f2 = sympy.Matrix(effort(b2)), sympy.Matrix(flow(b2)) * s2
+        e1, f1 = sympy.Matrix(self.effort(b1)), sympy.Matrix(self.flow(b1)) * s1
+        e2, f2 = sympy.Matrix(self.effort(b2)), sympy.Matrix(self.flow(b2)) * s2
         what = describe(element.kind, element.name)
         if element.kind in (K.TF, K.MTF):
             if self.gets_effort(b1, element.name):  # e2 = m^-T e1, f1 = m^-1 f2
                 inverse = _inverse(m)
-                pairs = [(effort(b2), inverse.T * e1, 1), (flow(b1), inverse * f2, s1)]
+                pairs = [(self.effort(b2), inverse.T * e1, 1), (self.flow(b1), inverse * f2, s1)]
             else:  # e1 = m^T e2, f2 = m f1
-                pairs = [(effort(b1), m.T * e2, 1), (flow(b2), m * f1, s2)]
+                pairs = [(self.effort(b1), m.T * e2, 1), (self.flow(b2), m * f1, s2)]
         else:
             if self.gets_effort(b1, element.name):  # f2 = r^-T e1, f1 = r^-1 e2
                 inverse = _inverse(m)
-                pairs = [(flow(b2), inverse.T * e1, s2), (flow(b1), inverse * e2, s1)]
+                pairs = [(self.flow(b2), inverse.T * e1, s2), (self.flow(b1), inverse * e2, s1)]
             else:  # e1 = r^T f2, e2 = r f1
-                pairs = [(effort(b1), m.T * f2, 1), (effort(b2), m * f1, 1)]
+                pairs = [(self.effort(b1), m.T * f2, 1), (self.effort(b2), m * f1, 1)]
         for targets, values, sign in pairs:
             for target, value in zip(targets, values, strict=True):
                 value = sympy.expand(sign * value) if n > 1 else sign * value
-                bond = b1 if target in effort(b1) + flow(b1) else b2
+                bond = b1 if target in self.effort(b1) + self.flow(b1) else b2
                 self.b.add(target, value, f"{what}: {target} = {short(value)}", element.name, bond.name)
 
     # -- junctions --
@@ -307,19 +323,19 @@ class Writer:
         bonds = self.bonds_at[element.name]
         is_zero = element.kind is K.ZERO
         strong = next(b for b in bonds if self.gets_effort(b, element.name) is is_zero)
-        common, summed = (effort, flow) if is_zero else (flow, effort)
+        common, summed = (self.effort, self.flow) if is_zero else (self.flow, self.effort)
         what = describe(element.kind, element.name)
         for bond in bonds:
             if bond is strong:
                 continue
             for target, source in zip(common(bond), common(strong), strict=True):
-                self.b.add(target, source, f"{what}: {target} = {source}", element.name, bond.name)
+                self.b.add(target, source, f"{what}: {target.name} = {source.name}", element.name, bond.name)
         sign = into(strong, element.name)
         for k, target in enumerate(summed(strong)):
             terms = [(-sign * into(b, element.name), summed(b)[k]) for b in bonds if b is not strong]
-            value = sympy.Add(*[s * v for s, v in terms])
+            value = sympy.Add(*[v if s > 0 else -v for s, v in terms])
             law = "flows" if is_zero else "efforts"
-            self.b.add(target, value, f"{what} ({law} sum to zero): {target} = {short(value)}",
+            self.b.add(target, value, f"{what} ({law} sum to zero): {target.name} = {short(value)}",
                        element.name, strong.name)
 
 
