@@ -43,6 +43,10 @@ FIT_FROM = 100  # the exponent is fitted over N >= FIT_FROM (N = 10 is dominated
 TARGET_SECONDS = 60.0  # the 10000-cell chain, total compile
 TARGET_EXPONENT = 1.15
 TARGET_FAMILY, TARGET_N = "chain", 10000
+#: what the numbers of one family need said
+FAMILY_NOTES = {"tanks": ["cc -O2 on the tanks is dominated by the three sqrt() of each valve law, which C99's errno "
+                          "semantics keep as calls with a domain check (-fno-math-errno halves cc's time); the CSE of "
+                          "the Jacobian (in the Python source column) is the largest part of the compile"]}
 PROFILE_N = 1000  # the size of the chain profiled for the note on where the time goes
 TIMEOUT = 3600
 
@@ -139,8 +143,10 @@ def _family_table(family: str, rows: list[dict], config: Config) -> Table:
                        "the names and the CSE, which both targets share, are counted in the Python source")
     table.notes.append(f"peak RSS: ru_maxrss of the run, interpreter and libraries included (about "
                        f"{statistics.median(r['baseline_rss_mib'] for r in rows):.0f} MiB after the imports)")
-    table.notes.append("cc -O2: `cc -std=c99 -O2 -c` on the generated .c; Python import: a fresh interpreter "
-                       "compiling and importing the generated module")
+    table.notes.append("cc -O2: `cc -std=c99 -O2 -c` on the generated .c, whose function bodies of more than "
+                       "1000 statements are split into static parts of at most 100 (bgc/codegen/parts.py); Python "
+                       "import: a fresh interpreter compiling and importing the generated module")
+    table.notes += FAMILY_NOTES.get(family, [])
     return table
 
 
@@ -208,10 +214,12 @@ def _profile_table(profile: dict, n: int) -> Table:
                        "profiler (which slows small functions most)")
     table.notes.append("the functions with the most own time: " + "; ".join(
         f"`{e['function']}` {100 * e['tottime'] / total:.0f}% ({e['calls']} calls)" for e in profile["top"][:8]))
-    table.notes.append("what remains is building and printing sympy expressions, one per bond variable, "
-                       "(sympy's `flatten`, `AssocOp.__new__`, the code printers), lark's LALR parser with the "
-                       "parse tree and its positions, and Python's own work on the objects of both: no single "
-                       "function stands out any more")
+    table.notes.append("what remains is spread thin: building and printing one sympy expression per bond variable "
+                       "(`flatten`, `AssocOp.__new__`, the code printers), lark's LALR parser building the parse "
+                       "tree with positions, and Python's own work on those objects (about a tenth is the garbage "
+                       "collector scanning them); no single function takes more than a few percent. Closing more "
+                       "would mean fewer objects: bond variables kept out of sympy where they only copy or sum, "
+                       "or a hand-written parser")
     return table
 
 

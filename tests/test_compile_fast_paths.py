@@ -5,7 +5,8 @@ computation on every expression of every chapter model, of the test models and o
 families (at a size where the names of cells sort differently from their numbers):
 
 - the substitution of every step into the next, done once per shape of expression
-  (``bgc/equations/shapes.py``), with plain ``xreplace``;
+  (``bgc/equations/shapes.py``), with plain ``xreplace``; and the generated files of the
+  benchmark families with the shapes switched off, byte for byte;
 - ``derivative`` (``bgc/equations/derivative.py``) with ``sympy.diff``, and the Jacobian of
   ``derive`` (fast derivatives, computed once per shape of row) with the one of full
   substitution, ``sympy.diff`` and ``drop_deltas``, entry by entry, as expressions (``srepr``);
@@ -24,10 +25,11 @@ import sympy
 
 from benchmarks import families
 from bgc.causality import assign_causality
+from bgc.codegen import compile_system
 from bgc.codegen.names import build_names
 from bgc.codegen.printers import BgcCPrinter, BgcNumPyPrinter, BgcPythonPrinter, plain_arithmetic, print_expression
 from bgc.elaborate import load_text
-from bgc.equations import _full_substitution, derive
+from bgc.equations import _full_substitution, derive, shapes
 from bgc.equations.derivative import derivative
 from bgc.equations.index import drop_deltas
 from bgc.ode import AssignKind, Assignment, LinearBlock
@@ -147,3 +149,13 @@ def test_printer_shortcuts_print_what_doprint_prints(name):
             assert print_expression(printer, expr, "test") == printer.doprint(expr)
         if plain_arithmetic(expr):
             assert numpy_printer.doprint(expr) == python.doprint(expr)
+
+
+@pytest.mark.parametrize("family", ["chain", "rc_ladder", "tanks"])
+def test_generated_code_is_the_same_without_shapes(family, monkeypatch):
+    """Renaming by shape (and sharing assumptions between renamed copies) changes nothing."""
+    text = getattr(families, family)(3 * FAMILY_SIZE)
+    with_shapes = compile_system(derive(assign_causality(load_text(text, f"{family}.bg"))), "all")
+    monkeypatch.setattr(shapes, "ENABLED", False)
+    without = compile_system(derive(assign_causality(load_text(text, f"{family}.bg"))), "all")
+    assert with_shapes == without

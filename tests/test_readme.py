@@ -20,3 +20,15 @@ def test_readme_shows_the_two_commands_first():
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
     first_block = readme.split("```sh", 1)[1].split("```", 1)[0]
     assert [line.split()[1] for line in first_block.strip().splitlines()] == ["demo", "test"]
+
+
+def test_speed_headlines_in_readme_are_the_committed_benchmark_results():
+    import json
+
+    from benchmarks.harness import update_readme as update_headlines
+
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    results = json.loads((ROOT / "benchmarks" / "results.json").read_text(encoding="utf-8"))
+    assert not results["quick"], "benchmarks/results.json must come from a full `make bench`"
+    assert {s["name"] for s in results["sections"]} == {"compile", "peer", "rhs", "simulation"}
+    assert update_headlines(readme, results) == readme, 'run "make bench" to refresh the README headlines'

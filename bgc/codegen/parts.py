@@ -14,6 +14,7 @@ cross parts.  Models below the threshold -- all the chapter's -- are generated e
 
 from __future__ import annotations
 
+import heapq
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -72,18 +73,34 @@ def split_body(statements: Sequence[Statement], args: Sequence[str], reads: Read
             for name in s.uses:
                 if name in defined_in and defined_in[name] < c:
                     last_use[name] = c
-    slots: dict[str, int] = {}
-    for chunk in chunks:  # slots in order of definition, for readable code
-        for s in chunk:
-            for name in sorted(s.targets):
-                if name in last_use:
-                    slots[name] = len(slots)
+    slots, size = _slots(chunks, last_use)
     part_args = [a for a in _DECLARATIONS if a in args or a == "bgc_c" or (a == "bgc_w" and slots)]
     parts = tuple(_part(chunk, c, part_args, defined_in, last_use, slots, reads, identifier, set(unused))
                   for c, chunk in enumerate(chunks))
     parameters = ", ".join(_DECLARATIONS[a] for a in part_args)
     arguments = ", ".join("0" if a == "bgc_c" and not needs_constants else a for a in part_args)
-    return parts, len(slots), parameters, arguments
+    return parts, size, parameters, arguments
+
+
+def _slots(chunks: Sequence[Sequence[Statement]], last_use: dict[str, int]) -> tuple[dict[str, int], int]:
+    """A place in bgc_w for each value a later part reads, reused once its last reader is done
+    (so the array, on the stack, holds only what crosses a part boundary at one time)."""
+    slots: dict[str, int] = {}
+    free: list[int] = []
+    expiring: dict[int, list[str]] = {}
+    size = 0
+    for c, chunk in enumerate(chunks):
+        for name in expiring.pop(c - 1, ()):
+            heapq.heappush(free, slots[name])
+        for s in chunk:
+            for name in sorted(s.targets):
+                if name in last_use:
+                    if free:
+                        slots[name] = heapq.heappop(free)
+                    else:
+                        slots[name], size = size, size + 1
+                    expiring.setdefault(last_use[name], []).append(name)
+    return slots, size
 
 
 def _results_early(statements: Sequence[Statement]) -> list[Statement]:
@@ -113,8 +130,9 @@ def _results_early(statements: Sequence[Statement]) -> list[Statement]:
 def _part(chunk: Sequence[Statement], c: int, args: Sequence[str], defined_in: dict[str, int],
           last_use: dict[str, int], slots: dict[str, int], reads: Reads, identifier: Callable[[str], str],
           unused: set[str]) -> Body:
+    """Part ``c``: its reads, its loads from earlier parts, its statements, its stores for later ones."""
     uses = set().union(*(s.uses for s in chunk))
-    earlier = sorted((n for n in uses if n in defined_in and defined_in[n] < c), key=lambda n: slots[n])
+    earlier = sorted((n for n in uses if n in defined_in and defined_in[n] < c), key=lambda n: (defined_in[n], n))
     loads = tuple(Read(identifier(n), f"bgc_w[{slots[n]}]", "") for n in earlier)
     defined = [n for s in chunk for n in sorted(s.targets)]
     stores = tuple(Line(f"bgc_w[{slots[n]}]", identifier(n), "") for n in defined if last_use.get(n, -1) > c)

@@ -27,7 +27,10 @@ from collections.abc import Callable
 
 import sympy
 
-__all__ = ["by_shape", "substitute"]
+__all__ = ["by_shape", "substitute", "ENABLED"]
+
+#: False: compute every expression directly (the tests compare the generated code both ways)
+ENABLED = True
 
 _UNEVALUATED = (sympy.Pow, sympy.Function)  # rebuilt with evaluate=False (Add and Mul: from their args)
 
@@ -38,6 +41,8 @@ def by_shape(compute: Callable[[sympy.Expr, sympy.Symbol], sympy.Expr], expr: sy
 
     ``compute`` must commute with renaming symbols (a derivative does) and give a result in the
     symbols of ``expr``; ``tag`` keeps the shapes of different computations apart in ``memo``."""
+    if not ENABLED:
+        return compute(expr, x)
     numbering: dict[sympy.Symbol, int] = {}
     key = (tag, _shape(expr, numbering, memo), numbering.get(x), _ranks(numbering, memo))
     known = memo.get(key)
@@ -61,6 +66,8 @@ def substitute(expr: sympy.Expr, values: dict[sympy.Symbol, sympy.Expr], memo: d
     the tree of its value), found without building it."""
     if isinstance(expr, sympy.Symbol):  # a junction's copy of a bond variable
         return values.get(expr, expr)
+    if not ENABLED:
+        return expr.xreplace(values)
     numbering: dict[sympy.Symbol, int] = {}
     key = ("substitute", _shape(expr, numbering, memo, values), _ranks(numbering, memo))
     known = memo.get(key)
