@@ -51,12 +51,7 @@ def by_shape(compute: Callable[[sympy.Expr, sympy.Symbol], sympy.Expr], expr: sy
         if result.free_symbols <= numbering.keys():
             memo[key] = (expr, result)
         return result
-    model, result = known
-    if model == expr:
-        return result
-    correspondence: dict[sympy.Basic, sympy.Basic] = {}
-    _correspond(model, expr, correspondence)
-    return _renamed(result, correspondence)
+    return _reused(known, expr, _correspond)
 
 
 def substitute(expr: sympy.Expr, values: dict[sympy.Symbol, sympy.Expr], memo: dict) -> sympy.Expr:
@@ -75,15 +70,20 @@ def substitute(expr: sympy.Expr, values: dict[sympy.Symbol, sympy.Expr], memo: d
         result = expr.xreplace(values)
         memo[key] = (expr, result)
         return result
+    return _reused(known, expr, lambda model, e, found: _correspond_through(model, e, found, values))
+
+
+# ---- helpers --------------------------------------------------------------------------------
+
+
+def _reused(known: tuple, expr: sympy.Basic, correspond) -> sympy.Basic:
+    """The remembered result of ``known`` (model expression, result) renamed for ``expr``."""
     model, result = known
     if model == expr:
         return result
     correspondence: dict[sympy.Basic, sympy.Basic] = {}
-    _correspond_through(model, expr, correspondence, values)
+    correspond(model, expr, correspondence)
     return _renamed(result, correspondence)
-
-
-# ---- helpers --------------------------------------------------------------------------------
 
 
 def _shape(expr: sympy.Basic, numbering: dict, memo: dict, values: dict | None = None):
