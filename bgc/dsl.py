@@ -288,6 +288,10 @@ class _ToIR(Transformer_NonRecursive):
             return _failed(refs)
         if not self._arguments_ok(name, function, args):
             return _failed(refs)
+        problem = function.problem([a.value for a in args])
+        if problem:
+            self.reporter.error(f"'{name}' {problem}", self._span(meta))
+            return _failed(refs)
         try:
             value = function.build([a.value for a in args])
         except SYMPY_ERRORS:

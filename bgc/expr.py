@@ -77,13 +77,13 @@ class pwm(sympy.Function):
 
 
 class limit(sympy.Function):
-    """Saturation ``limit(x, lo, hi)``: x clipped to [lo, hi]."""
+    """Saturation ``limit(x, lo, hi)``: x clipped to [lo, hi] (NaN for lo > hi: bgc.functions)."""
 
     nargs = 3
 
     @classmethod
     def eval(cls, x, lo, hi):
-        if all(a.is_number and a.is_extended_real for a in (x, lo, hi)):
+        if all(a.is_number and a.is_extended_real for a in (x, lo, hi)) and _holds(lambda: lo <= hi):
             return sympy.Min(sympy.Max(x, lo), hi)
         return None
 
@@ -117,6 +117,9 @@ class Function:
     odd_arity: bool = False  # piecewise takes pairs plus a default
     implicit_time: bool = False  # pwm(T, alpha) and pulse(t0, t1) read the time themselves
     doc: str = ""
+    #: why constant arguments are outside the function's domain (bgc.functions: an error, NaN at
+    #: run time), or ""; decided at compile time
+    problem: Callable[[list[sympy.Basic]], str] = lambda args: ""
 
 
 def _one(f):
@@ -125,6 +128,46 @@ def _one(f):
 
 def _timed(cls: type[sympy.Function]) -> Callable[[list[sympy.Basic]], sympy.Basic]:
     return lambda a: cls(TIME_SYMBOL, *a) if len(a) == 2 else cls(*a)
+
+
+def _atan2(args: list[sympy.Basic]) -> sympy.Basic:
+    """``atan2(y, x)``; ``atan2(0, 0)`` is 0, as C99 and every target compute it (sympy: NaN)."""
+    if args[0].is_zero and args[1].is_zero:
+        return S.Zero
+    return sympy.atan2(args[0], args[1])
+
+
+def _holds(relation: Callable[[], sympy.Basic]) -> bool:
+    """Whether a comparison of numbers holds; False if it cannot be decided (complex, symbolic)."""
+    try:
+        return bool(relation())
+    except (TypeError, ValueError):
+        return False
+
+
+def _both_numbers(*values: sympy.Basic) -> bool:
+    return all(v.is_number and v.is_extended_real for v in values)
+
+
+def _limit_problem(args: list[sympy.Basic]) -> str:
+    lo, hi = args[1], args[2]
+    if _both_numbers(lo, hi) and _holds(lambda: lo > hi):
+        return f"has its lower limit above its upper limit ({lo} > {hi})"
+    return ""
+
+
+def _pulse_problem(args: list[sympy.Basic]) -> str:
+    t0, t1 = args[-2], args[-1]
+    if _both_numbers(t0, t1) and _holds(lambda: t1 < t0):
+        return f"ends before it starts ({t1} < {t0})"
+    return ""
+
+
+def _pwm_problem(args: list[sympy.Basic]) -> str:
+    period = args[-2]
+    if _both_numbers(period) and _holds(lambda: period <= 0):
+        return f"needs a positive period, got {period}"
+    return ""
 
 
 FUNCTIONS: dict[str, Function] = {
@@ -139,19 +182,19 @@ FUNCTIONS: dict[str, Function] = {
     "asin": Function(1, 1, _one(sympy.asin), doc="arc sine"),
     "acos": Function(1, 1, _one(sympy.acos), doc="arc cosine"),
     "atan": Function(1, 1, _one(sympy.atan), doc="arc tangent"),
-    "atan2": Function(2, 2, lambda a: sympy.atan2(a[0], a[1]), doc="atan2(y, x)"),
+    "atan2": Function(2, 2, _atan2, doc="atan2(y, x)"),
     "sinh": Function(1, 1, _one(sympy.sinh), doc="hyperbolic sine"),
     "cosh": Function(1, 1, _one(sympy.cosh), doc="hyperbolic cosine"),
     "tanh": Function(1, 1, _one(sympy.tanh), doc="hyperbolic tangent"),
     "min": Function(2, None, lambda a: sympy.Min(*a), doc="smallest argument"),
     "max": Function(2, None, lambda a: sympy.Max(*a), doc="largest argument"),
-    "limit": Function(3, 3, lambda a: limit(*a), doc="limit(x, lo, hi): saturation"),
+    "limit": Function(3, 3, lambda a: limit(*a), doc="limit(x, lo, hi): saturation", problem=_limit_problem),
     "step": Function(1, 1, _one(step), doc="step(x): 1 for x >= 0"),
     "ramp": Function(1, 1, _one(ramp), doc="ramp(x): max(x, 0)"),
     "pulse": Function(2, 3, _timed(pulse), implicit_time=True,
-                      doc="pulse(t0, t1) or pulse(t, t0, t1): 1 for t0 <= t < t1"),
+                      doc="pulse(t0, t1) or pulse(t, t0, t1): 1 for t0 <= t < t1", problem=_pulse_problem),
     "pwm": Function(2, 3, _timed(pwm), implicit_time=True,
-                    doc="pwm(period, duty): 1 for the first duty*period of each period"),
+                    doc="pwm(period, duty): 1 for the first duty*period of each period", problem=_pwm_problem),
     "piecewise": Function(3, None, _piecewise, odd_arity=True,
                           doc="piecewise(c1, v1, ..., default)"),
     "diag": Function(1, None, _diag, doc="diagonal matrix"),

@@ -96,14 +96,20 @@ X, Y, B, T = S("a.x"), S("y"), S("b"), S("t")
     (sympy.Abs(X), "abs(a__x)", "fabs(a__x)"),
     (sympy.Heaviside(X), "_bgc_heaviside(a__x, 1/2)", "bgc_heaviside(a__x, 1.0/2.0)"),
     (sympy.DiracDelta(X) * Y, "y*0.0", "y*0.0"),
-    (sympy.Min(X, Y, 2), "min(2, a__x, y)", "fmin(2, fmin(a__x, y))"),
-    (sympy.Max(X, 0), "max(0, a__x)", "fmax(0, a__x)"),
+    (sympy.Min(X, Y, 2), "_bgc_min(2, _bgc_min(a__x, y))", "bgc_min(2, bgc_min(a__x, y))"),
+    (sympy.Max(X, 0), "_bgc_max(0, a__x)", "bgc_max(0, a__x)"),
     (sympy.Float(0.1) * X, "0.1*a__x", "0.10000000000000001*a__x"),
     (sympy.Float(2.5e-20), "2.5e-20", "2.4999999999999999e-20"),
     (sympy.pi * X, "math.pi*a__x", "3.1415926535897931*a__x"),
-    (sympy.sqrt(X) / Y, "math.sqrt(a__x)/y", "sqrt(a__x)/y"),
+    (sympy.sqrt(X) / Y, "_bgc_div(_bgc_sqrt(a__x), y)", "sqrt(a__x)/y"),
+    # one meaning of a power for every target: pow, not C's cbrt (NaN for a negative base)
+    (X ** sympy.Rational(1, 3), "_bgc_pow(a__x, 1/3)", "pow(a__x, 1.0/3.0)"),
+    (1 / sympy.sqrt(X), "_bgc_div(1, _bgc_sqrt(a__x))", "1.0/sqrt(a__x)"),
+    (X**2 / Y, "_bgc_div(_bgc_pow(a__x, 2), y)", "pow(a__x, 2)/y"),
+    # whole numbers beyond 2^53 print as the nearest double, not as integer literals C cannot hold
+    (sympy.Integer(10)**30 * X, "1e+30*a__x", "1e+30*a__x"),
     # C99 has no M_PI_2 / M_SQRT2 (POSIX extensions): they must not appear
-    (sympy.pi / 2 + sympy.sqrt(2) * X, "math.sqrt(2)*a__x + (1/2)*math.pi",
+    (sympy.pi / 2 + sympy.sqrt(2) * X, "_bgc_sqrt(2)*a__x + (1/2)*math.pi",
      "sqrt(2)*a__x + (1.0/2.0)*3.1415926535897931"),
     (sympy.Piecewise((X, X > 0), (Y, True)), "((a__x) if ((a__x > 0)) else (y))", "((a__x > 0) ? (a__x) : (y))"),
     (sympy.Piecewise((1, sympy.And(X > 0, sympy.Eq(B, 0))), (2, True)),
@@ -120,6 +126,7 @@ def test_numpy_printer_is_element_wise():
     assert printer.doprint(sympy.Piecewise((X, X > 0), (Y, True))) == "numpy.where(numpy.greater(a__x, 0), a__x, y)"
     assert printer.doprint(sympy.Min(X, Y, 2)) == "numpy.minimum(2, numpy.minimum(a__x, y))"
     assert printer.doprint(1 / X) == "1/a__x"
+    assert printer.doprint(X**2) == "a__x**2"
     assert printer.doprint(step(X)) == "_bgc_vstep(a__x)"
     assert printer.used_helpers == {"step"}
 

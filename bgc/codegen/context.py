@@ -27,12 +27,12 @@ import sympy
 
 from .. import __version__
 from ..diagnostics import BgcError, Diagnostic
+from ..functions import helper_definitions
 from ..ir import Trigger
 from ..ode import AssignKind, Assignment, Event, LinearBlock, NewtonBlock, OdeSystem, Origin
 from .names import TIME_NAME, NameTable
 from .parts import Statement, split_body, splittable, tabulated
 from .printers import (
-    HELPERS,
     BgcCPrinter,
     BgcNumPyPrinter,
     BgcPythonPrinter,
@@ -146,8 +146,8 @@ class _Builder:
             jacobian_sparsity=tuple(self._pair(i, j) for i, j, _ in self._jacobian_entries()),
             fd_size=max(1, len(s.states)), newton_tolerance=repr(NEWTON_TOLERANCE),
             newton_iterations=NEWTON_ITERATIONS,
-            helpers=_helpers(self.printer.used_helpers, self._uses_solve()),
-            vector_helpers=_helpers(self.vector_printer.used_helpers if vector else (), self._uses_solve()),
+            helpers=_helpers(self.printer.used_helpers, self.target, self._uses_solve()),
+            vector_helpers=_helpers(self.vector_printer.used_helpers if vector else (), "numpy", self._uses_solve()),
             split=any(isinstance(b, Body) and b.parts for b in bodies.values()),
             name_tables=self.c and tabulated(max(len(s.states), len(s.parameters), len(s.modes), len(s.outputs))),
             **bodies, **(vector or {"rhs_vectorized": None, "outputs_vectorized": None}))
@@ -685,7 +685,6 @@ def _entries(codes: Sequence[str]) -> tuple[Entry, ...]:
     return tuple(Entry(i, c) for i, c in enumerate(codes))
 
 
-def _helpers(used: Iterable[str], solve: bool) -> Helpers:
-    used = set(used)
-    return Helpers(**{name: name in used for name in HELPERS}, solve=solve)
+def _helpers(used: Iterable[str], target: str, solve: bool) -> Helpers:
+    return Helpers(helper_definitions(set(used), target), solve)
 

@@ -161,16 +161,9 @@ class EventCode:
 
 @dataclass(frozen=True)
 class Helpers:
-    """Which generated helper functions a file needs."""
+    """The generated helper functions a file needs (``bgc.functions``), and whether it solves linear systems."""
 
-    step: bool
-    ramp: bool
-    pulse: bool
-    pwm: bool
-    limit: bool
-    sign: bool
-    heaviside: bool
-    mod: bool
+    definitions: tuple[str, ...]  # the text of each helper function, in the order of the table
     solve: bool
 
 

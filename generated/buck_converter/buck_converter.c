@@ -8,10 +8,15 @@
 
 #include "buck_converter.h"
 
-static inline double bgc_pwm(double t, double period, double duty)  /* 1 for the first duty * period of each period */
+/* pulse-width modulation: 1 for the first duty * period of every period (t >= 0 or not): duty
+   <= 0 is always off, duty >= 1 always on; NaN if the period is not positive and finite (an
+   error), t is infinite or an argument is NaN. */
+static inline double bgc_pwm(double t, double period, double duty)
 {
-    const double phase = t - period * floor(t / period);
-    return phase < duty * period ? 1.0 : 0.0;
+    if (!(period > 0.0) || !isfinite(period) || !isfinite(t) || isnan(duty)) {
+        return NAN;
+    }
+    return t - period * floor(t / period) < duty * period ? 1.0 : 0.0;
 }
 
 void buck_converter_default_parameters(double *out)

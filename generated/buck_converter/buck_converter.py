@@ -13,13 +13,14 @@ order; start from ``initial_modes()``), so it fits scipy directly::
 
 ``rhs_vectorized`` and ``outputs_vectorized`` accept x of shape (n, k) (and t of shape (k,)).
 Parameter-derived constants are computed by ``constants(p)`` at the top of each function that needs
-them: a few operations per call, no cache and no module state.  Scalar functions use the ``math``
-module for speed, so a domain error (sqrt of a negative number, 0/0) raises ValueError or
-ZeroDivisionError here where the C target returns NaN or inf.  Events: ``events`` gives the
-indicator functions (event k happens when component k crosses zero in direction
-EVENT_DIRECTIONS[k]: +1 rising, -1 falling, 0 either), ``guards`` whether each event's condition
-holds, ``apply_event`` the state and modes after an event; ``TIME_EVENTS(p)`` and
-``PERIODIC_EVENTS(p)`` are the instants of known discontinuities (in declaration order).
+them: a few operations per call, no cache and no module state.  Every function computes what
+bgc defines for it on every target (``bgc.functions``): IEEE 754 doubles, NaN for an error (the
+square root of a negative number, 0/0, a PWM period that is not positive), never a Python
+exception.  Events: ``events`` gives the indicator functions (event k happens when component k
+crosses zero in direction EVENT_DIRECTIONS[k]: +1 rising, -1 falling, 0 either), ``guards``
+whether each event's condition holds, ``apply_event`` the state and modes after an event;
+``TIME_EVENTS(p)`` and ``PERIODIC_EVENTS(p)`` are the instants of known discontinuities (in
+declaration order).
 """
 
 import math
@@ -135,15 +136,42 @@ NEWTON_TOLERANCE = 1e-12  # algebraic loops: stop when every |dz| <= tol * (1 + 
 NEWTON_MAX_ITERATIONS = 50
 
 
+def _bgc_div(a, b):
+    """a / b in IEEE 754 arithmetic.
+
+    a / +-0 is +-inf for a nonzero a (a pole), 0 / 0 and inf / inf are NaN.
+    """
+    if b:
+        return a / b
+    if a != a or a == 0:  # NaN / 0 and 0 / 0
+        return math.nan
+    return math.copysign(math.inf, a) * math.copysign(1.0, b)
+
+
 def _bgc_pwm(t, period, duty):
-    """Pulse-width modulation: 1 for the first duty * period of every period (t >= 0 or not)."""
-    phase = t - period * math.floor(t / period)
-    return 1.0 if phase < duty * period else 0.0
+    """pulse-width modulation: 1 for the first duty * period of every period (t >= 0 or not).
+
+    duty <= 0 is always off, duty >= 1 always on; NaN if the period is not positive and
+    finite (an error), t is infinite or an argument is NaN.
+    """
+    if not (0 < period < math.inf and -math.inf < t < math.inf) or duty != duty:
+        return math.nan
+    ratio = t / period  # floor(ratio) as C computes it, -0 included:
+    whole = math.copysign(math.floor(ratio), ratio) if abs(ratio) < 2.0**52 else ratio
+    return 1.0 if t - period * whole < duty * period else 0.0
 
 
 def _bgc_vpwm(t, period, duty):
-    phase = t - period * numpy.floor(t / period)
-    return numpy.where(phase < duty * period, 1.0, 0.0)
+    """pulse-width modulation: 1 for the first duty * period of every period (t >= 0 or not).
+
+    duty <= 0 is always off, duty >= 1 always on; NaN if the period is not positive and
+    finite (an error), t is infinite or an argument is NaN.
+    """
+    with numpy.errstate(all="ignore"):  # where the period is 0 or infinite, the result is NaN anyway
+        phase = t - period * numpy.floor(t / period)
+        on = numpy.where(phase < duty * period, 1.0, 0.0)
+    valid = (period > 0) & numpy.isfinite(period) & numpy.isfinite(t) & (duty == duty)
+    return numpy.where(valid, on, numpy.nan)
 
 
 # ---- the model ------------------------------------------------------------------------------
@@ -186,15 +214,15 @@ def rhs(t, x, p, modes):
     alpha = p[6]  # duty cycle: the transistor is on for alpha T [-]
     b1__e = E  # effort source 'supply': b1.e = E
     b2__e = b1__e*_bgc_pwm(t, T, alpha)  # modulated transformer 'switch': b2.e = b1.e*pwm(t, T, alpha)
-    b3__f = inductor__p/L  # I element 'inductor': b3.f = inductor.p/L
+    b3__f = _bgc_div(inductor__p, L)  # I element 'inductor': b3.f = inductor.p/L
     b4__f = b3__f  # 1-junction 'j_L': b4.f = b3.f
     b5__f = b3__f  # 1-junction 'j_L': b5.f = b3.f
     b4__e = R_on*b4__f  # R element 'on_resistance': b4.e = R_on*b4.f
-    b6__e = capacitor__q/C  # C element 'capacitor': b6.e = capacitor.q/C
+    b6__e = _bgc_div(capacitor__q, C)  # C element 'capacitor': b6.e = capacitor.q/C
     b5__e = b6__e  # 0-junction 'j_C': b5.e = b6.e
     b3__e = b2__e - b4__e - b5__e  # 1-junction 'j_L' (efforts sum to zero): b3.e = b2.e - b4.e - b5.e
     b7__e = b6__e  # 0-junction 'j_C': b7.e = b6.e
-    b7__f = b7__e/R  # R element 'load': b7.f = b7.e/R
+    b7__f = _bgc_div(b7__e, R)  # R element 'load': b7.f = b7.e/R
     b6__f = b5__f - b7__f  # 0-junction 'j_C' (flows sum to zero): b6.f = b5.f - b7.f
     out = numpy.empty(2)
     out[0] = b3__e  # I element 'inductor': dinductor.p/dt = b3.e
@@ -205,6 +233,7 @@ def rhs(t, x, p, modes):
 def rhs_vectorized(t, x, p, modes):
     """rhs for x of shape (n,) or (n, k) (t a scalar or of shape (k,)), with numpy arithmetic."""
     x = numpy.asarray(x, dtype=float)
+    t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     inductor__p = x[0]  # momentum p of I element 'inductor'
     capacitor__q = x[1]  # displacement q of C element 'capacitor'
     E = p[0]  # input voltage [V]
@@ -240,10 +269,10 @@ def outputs(t, x, p, modes):
     C = p[3]  # capacitance (50 uF) [F]
     T = p[5]  # period of the switching signal [s]
     alpha = p[6]  # duty cycle: the transistor is on for alpha T [-]
-    b3__f = inductor__p/L  # I element 'inductor': b3.f = inductor.p/L
+    b3__f = _bgc_div(inductor__p, L)  # I element 'inductor': b3.f = inductor.p/L
     b2__f = b3__f  # 1-junction 'j_L': b2.f = b3.f
     b1__f = b2__f*_bgc_pwm(t, T, alpha)  # modulated transformer 'switch': b1.f = b2.f*pwm(t, T, alpha)
-    b6__e = capacitor__q/C  # C element 'capacitor': b6.e = capacitor.q/C
+    b6__e = _bgc_div(capacitor__q, C)  # C element 'capacitor': b6.e = capacitor.q/C
     out = numpy.empty(4)
     out[0] = b3__f  # output i_L = inductor.f
     out[1] = b6__e  # output u_C = capacitor.e
@@ -255,6 +284,7 @@ def outputs(t, x, p, modes):
 def outputs_vectorized(t, x, p, modes):
     """outputs for a trajectory: x of shape (n, k) and t of shape (k,) give shape (m, k)."""
     x = numpy.asarray(x, dtype=float)
+    t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     inductor__p = x[0]  # momentum p of I element 'inductor'
     capacitor__q = x[1]  # displacement q of C element 'capacitor'
     L = p[2]  # inductance (50 mH) [H]
@@ -279,13 +309,13 @@ def jacobian(t, x, p, modes):
     L = p[2]  # inductance (50 mH) [H]
     C = p[3]  # capacitance (50 uF) [F]
     R = p[4]  # load resistance [Ohm]
-    cse_0 = 1/L
-    cse_1 = 1/C
+    cse_0 = _bgc_div(1, L)
+    cse_1 = _bgc_div(1, C)
     out = numpy.zeros((2, 2))
     out[0, 0] = -R_on*cse_0  # d der(inductor.p) / d inductor.p
     out[0, 1] = -cse_1  # d der(inductor.p) / d capacitor.q
     out[1, 0] = cse_0  # d der(capacitor.q) / d inductor.p
-    out[1, 1] = -cse_1/R  # d der(capacitor.q) / d capacitor.q
+    out[1, 1] = -_bgc_div(cse_1, R)  # d der(capacitor.q) / d capacitor.q
     return out
 
 

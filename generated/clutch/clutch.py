@@ -13,13 +13,14 @@ order; start from ``initial_modes()``), so it fits scipy directly::
 
 ``rhs_vectorized`` and ``outputs_vectorized`` accept x of shape (n, k) (and t of shape (k,)).
 Parameter-derived constants are computed by ``constants(p)`` at the top of each function that needs
-them: a few operations per call, no cache and no module state.  Scalar functions use the ``math``
-module for speed, so a domain error (sqrt of a negative number, 0/0) raises ValueError or
-ZeroDivisionError here where the C target returns NaN or inf.  Events: ``events`` gives the
-indicator functions (event k happens when component k crosses zero in direction
-EVENT_DIRECTIONS[k]: +1 rising, -1 falling, 0 either), ``guards`` whether each event's condition
-holds, ``apply_event`` the state and modes after an event; ``TIME_EVENTS(p)`` and
-``PERIODIC_EVENTS(p)`` are the instants of known discontinuities (in declaration order).
+them: a few operations per call, no cache and no module state.  Every function computes what
+bgc defines for it on every target (``bgc.functions``): IEEE 754 doubles, NaN for an error (the
+square root of a negative number, 0/0, a PWM period that is not positive), never a Python
+exception.  Events: ``events`` gives the indicator functions (event k happens when component k
+crosses zero in direction EVENT_DIRECTIONS[k]: +1 rising, -1 falling, 0 either), ``guards``
+whether each event's condition holds, ``apply_event`` the state and modes after an event;
+``TIME_EVENTS(p)`` and ``PERIODIC_EVENTS(p)`` are the instants of known discontinuities (in
+declaration order).
 """
 
 import math
@@ -152,6 +153,18 @@ NEWTON_TOLERANCE = 1e-12  # algebraic loops: stop when every |dz| <= tol * (1 + 
 NEWTON_MAX_ITERATIONS = 50
 
 
+def _bgc_div(a, b):
+    """a / b in IEEE 754 arithmetic.
+
+    a / +-0 is +-inf for a nonzero a (a pole), 0 / 0 and inf / inf are NaN.
+    """
+    if b:
+        return a / b
+    if a != a or a == 0:  # NaN / 0 and 0 / 0
+        return math.nan
+    return math.copysign(math.inf, a) * math.copysign(1.0, b)
+
+
 # ---- the model ------------------------------------------------------------------------------
 
 
@@ -199,7 +212,7 @@ def rhs(t, x, p, modes):
     b1__e = M1  # effort source 'drive': b1.e = M1
     b7__e = M_R  # effort source 'friction': b7.e = M_R
     b6__e = b*b7__e  # modulated transformer 'sw_slip': b6.e = b*b7.e
-    stick__e = (J1*M2 + J2*M1)/(J1 + J2)  # constraint force stick.e, derived in its active mode
+    stick__e = _bgc_div((J1*M2 + J2*M1), J1 + J2)  # constraint force stick.e, derived in its active mode
     b9__e = stick__e  # source-sensor 'stick': b9.e = stick.e, the effort that keeps b9.f = 0
     b8__e = b9__e*(1 - b)  # modulated transformer 'sw_stick': b8.e = b9.e*(1 - b)
     b5__e = b6__e + b8__e  # 1-junction 'j_slip' (efforts sum to zero): b5.e = b6.e + b8.e
@@ -217,6 +230,7 @@ def rhs(t, x, p, modes):
 def rhs_vectorized(t, x, p, modes):
     """rhs for x of shape (n,) or (n, k) (t a scalar or of shape (k,)), with numpy arithmetic."""
     x = numpy.asarray(x, dtype=float)
+    t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     bgc_c = constants(p)
     M1 = p[0]  # driving torque [N*m]
     M2 = p[1]  # load moment (inferred, see CASES.md: lost in Table 12.7) [N*m]
@@ -253,15 +267,15 @@ def outputs(t, x, p, modes):
     J2 = p[3]  # moment of inertia on the power-takeoff side (inferred, see CASES.md: lost in Table 12.7) [kg*m^2]
     M_R = bgc_c[0]  # parameter M_R = F_c*k
     b = modes[0]  # 1: disks slip (friction moment M_R); 0: disks stick (constraint moment M)
-    b2__f = J1_disk__p/J1  # I element 'J1_disk': b2.f = J1_disk.p/J1
+    b2__f = _bgc_div(J1_disk__p, J1)  # I element 'J1_disk': b2.f = J1_disk.p/J1
     b7__e = M_R  # effort source 'friction': b7.e = M_R
     b6__e = b*b7__e  # modulated transformer 'sw_slip': b6.e = b*b7.e
-    stick__e = (J1*M2 + J2*M1)/(J1 + J2)  # constraint force stick.e, derived in its active mode
+    stick__e = _bgc_div((J1*M2 + J2*M1), J1 + J2)  # constraint force stick.e, derived in its active mode
     b9__e = stick__e  # source-sensor 'stick': b9.e = stick.e, the effort that keeps b9.f = 0
     b8__e = b9__e*(1 - b)  # modulated transformer 'sw_stick': b8.e = b9.e*(1 - b)
     b5__e = b6__e + b8__e  # 1-junction 'j_slip' (efforts sum to zero): b5.e = b6.e + b8.e
     b3__e = b5__e  # 0-junction 'j_clutch': b3.e = b5.e
-    b10__f = J2_disk__p/J2  # I element 'J2_disk': b10.f = J2_disk.p/J2
+    b10__f = _bgc_div(J2_disk__p, J2)  # I element 'J2_disk': b10.f = J2_disk.p/J2
     out = numpy.empty(5)
     out[0] = b2__f  # output omega1 = J1_disk.f
     out[1] = b10__f  # output omega2 = J2_disk.f
@@ -274,6 +288,7 @@ def outputs(t, x, p, modes):
 def outputs_vectorized(t, x, p, modes):
     """outputs for a trajectory: x of shape (n, k) and t of shape (k,) give shape (m, k)."""
     x = numpy.asarray(x, dtype=float)
+    t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     bgc_c = constants(p)
     J1_disk__p = x[0]  # momentum p of I element 'J1_disk'
     J2_disk__p = x[1]  # momentum p of I element 'J2_disk'
@@ -314,7 +329,7 @@ def events(t, x, p, modes):
     J1 = p[2]  # moment of inertia on the drive side (inferred, see CASES.md: lost in Table 12.7) [kg*m^2]
     J2 = p[3]  # moment of inertia on the power-takeoff side (inferred, see CASES.md: lost in Table 12.7) [kg*m^2]
     out = numpy.empty(1)
-    out[0] = J2_disk__p/J2 - J1_disk__p/J1  # when rising(-J1_disk.f + J2_disk.f) (line 64)
+    out[0] = _bgc_div(J2_disk__p, J2) - _bgc_div(J1_disk__p, J1)  # when rising(-J1_disk.f + J2_disk.f) (line 64)
     return out
 
 
@@ -342,8 +357,8 @@ def apply_event(event, t, x, p, modes):
     if event == 0:  # when rising(-J1_disk.f + J2_disk.f) (line 64)
         if (b == 1):
             modes[0] = 0  # b = 0
-            x[0] = J1*(J1_disk__p + J2_disk__p)/(J1 + J2)  # reinit J1_disk.p = J1*(J1_disk.p + J2_disk.p)/(J1 + J2)
-            x[1] = J2*(J1_disk__p + J2_disk__p)/(J1 + J2)  # reinit J2_disk.p = J2*(J1_disk.p + J2_disk.p)/(J1 + J2)
+            x[0] = _bgc_div(J1*(J1_disk__p + J2_disk__p), J1 + J2)  # reinit J1_disk.p = J1*(J1_disk.p + J2_disk.p)/(J1 + J2)
+            x[1] = _bgc_div(J2*(J1_disk__p + J2_disk__p), J1 + J2)  # reinit J2_disk.p = J2*(J1_disk.p + J2_disk.p)/(J1 + J2)
     else:
         raise IndexError(f"event {event} out of range: the model has 1 events")
     return x, modes

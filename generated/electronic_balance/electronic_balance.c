@@ -8,14 +8,21 @@
 
 #include "electronic_balance.h"
 
-static inline double bgc_step(double x)  /* unit step: 1 for x >= 0 */
+/* x clipped to [lo, hi]: min(max(x, lo), hi): NaN if lo > hi (an error) or an argument is NaN. */
+static inline double bgc_limit(double x, double lo, double hi)
 {
-    return x >= 0.0 ? 1.0 : 0.0;
+    double low;
+    if (!(lo <= hi) || isnan(x)) {
+        return NAN;
+    }
+    low = x > lo ? x : lo;
+    return low < hi ? low : hi;
 }
 
-static inline double bgc_limit(double x, double lo, double hi)  /* x clipped to [lo, hi] */
+/* unit step: 1 for x >= 0, else 0: step(0) = step(-0) = 1. */
+static inline double bgc_step(double x)
 {
-    return fmin(fmax(x, lo), hi);
+    return x < 0.0 ? 0.0 : (x >= 0.0 ? 1.0 : x);
 }
 
 void electronic_balance_default_parameters(double *out)

@@ -13,13 +13,14 @@ order; start from ``initial_modes()``), so it fits scipy directly::
 
 ``rhs_vectorized`` and ``outputs_vectorized`` accept x of shape (n, k) (and t of shape (k,)).
 Parameter-derived constants are computed by ``constants(p)`` at the top of each function that needs
-them: a few operations per call, no cache and no module state.  Scalar functions use the ``math``
-module for speed, so a domain error (sqrt of a negative number, 0/0) raises ValueError or
-ZeroDivisionError here where the C target returns NaN or inf.  Events: ``events`` gives the
-indicator functions (event k happens when component k crosses zero in direction
-EVENT_DIRECTIONS[k]: +1 rising, -1 falling, 0 either), ``guards`` whether each event's condition
-holds, ``apply_event`` the state and modes after an event; ``TIME_EVENTS(p)`` and
-``PERIODIC_EVENTS(p)`` are the instants of known discontinuities (in declaration order).
+them: a few operations per call, no cache and no module state.  Every function computes what
+bgc defines for it on every target (``bgc.functions``): IEEE 754 doubles, NaN for an error (the
+square root of a negative number, 0/0, a PWM period that is not positive), never a Python
+exception.  Events: ``events`` gives the indicator functions (event k happens when component k
+crosses zero in direction EVENT_DIRECTIONS[k]: +1 rising, -1 falling, 0 either), ``guards``
+whether each event's condition holds, ``apply_event`` the state and modes after an event;
+``TIME_EVENTS(p)`` and ``PERIODIC_EVENTS(p)`` are the instants of known discontinuities (in
+declaration order).
 """
 
 import math
@@ -210,22 +211,51 @@ NEWTON_TOLERANCE = 1e-12  # algebraic loops: stop when every |dz| <= tol * (1 + 
 NEWTON_MAX_ITERATIONS = 50
 
 
-def _bgc_step(x):
-    """Unit step: 1 for x >= 0, else 0."""
-    return 1.0 if x >= 0 else 0.0
+def _bgc_div(a, b):
+    """a / b in IEEE 754 arithmetic.
+
+    a / +-0 is +-inf for a nonzero a (a pole), 0 / 0 and inf / inf are NaN.
+    """
+    if b:
+        return a / b
+    if a != a or a == 0:  # NaN / 0 and 0 / 0
+        return math.nan
+    return math.copysign(math.inf, a) * math.copysign(1.0, b)
 
 
 def _bgc_limit(x, lo, hi):
-    """Saturation: x clipped to [lo, hi]."""
-    return min(max(x, lo), hi)
+    """x clipped to [lo, hi]: min(max(x, lo), hi).
+
+    NaN if lo > hi (an error) or an argument is NaN.
+    """
+    if not lo <= hi or x != x:
+        return math.nan
+    low = x if x > lo else lo
+    return low if low < hi else hi
 
 
-def _bgc_vstep(x):
-    return numpy.where(x >= 0, 1.0, 0.0)
+def _bgc_step(x):
+    """unit step: 1 for x >= 0, else 0.
+
+    step(0) = step(-0) = 1.
+    """
+    return 0.0 if x < 0 else (1.0 if x >= 0 else x)
 
 
 def _bgc_vlimit(x, lo, hi):
-    return numpy.minimum(numpy.maximum(x, lo), hi)
+    """x clipped to [lo, hi]: min(max(x, lo), hi).
+
+    NaN if lo > hi (an error) or an argument is NaN.
+    """
+    return numpy.where(lo <= hi, numpy.minimum(numpy.maximum(x, lo), hi), numpy.nan)
+
+
+def _bgc_vstep(x):
+    """unit step: 1 for x >= 0, else 0.
+
+    step(0) = step(-0) = 1.
+    """
+    return numpy.where(x < 0, 0.0, numpy.where(x >= 0, 1.0, x))
 
 
 # ---- the model ------------------------------------------------------------------------------
@@ -275,7 +305,7 @@ def x0(p):
     out[1] = 0  # initial pan.p = 0
     out[2] = 0  # initial spring.q = 0
     out[3] = position__y0  # initial position.y = position.y0
-    out[4] = controller__yI0/controller__K  # initial controller.xi = controller.yI0/controller.K
+    out[4] = _bgc_div(controller__yI0, controller__K)  # initial controller.xi = controller.yI0/controller.K
     out[5] = 0  # initial controller.z = 0
     return out
 
@@ -311,11 +341,11 @@ def rhs(t, x, p, modes):
     amp_limit__u = A_amp*controller__y  # signal amp_limit.u = A_amp*controller.y
     amp_limit__y = _bgc_limit(amp_limit__u, amp_limit__lo, amp_limit__hi)  # signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
     b1__e = amp_limit__y  # modulated effort source 'amplifier': b1.e = amp_limit.y
-    b3__f = coil_L__p/L  # I element 'coil_L': b3.f = coil_L.p/L
+    b3__f = _bgc_div(coil_L__p, L)  # I element 'coil_L': b3.f = coil_L.p/L
     b2__f = b3__f  # 1-junction 'j_coil': b2.f = b3.f
     b4__f = b3__f  # 1-junction 'j_coil': b4.f = b3.f
     b2__e = R*b2__f  # R element 'coil_R': b2.e = R*b2.f
-    b6__f = pan__p/(m*_bgc_step(t - t_load) + m_b)  # I element 'pan': b6.f = pan.p/(m*step(t - t_load) + m_b)
+    b6__f = _bgc_div(pan__p, m*_bgc_step(t - t_load) + m_b)  # I element 'pan': b6.f = pan.p/(m*step(t - t_load) + m_b)
     b5__f = b6__f  # 1-junction 'j_pan': b5.f = b6.f
     b4__e = T*b5__f  # gyrator 'coil': b4.e = T*b5.f
     b3__e = b1__e - b2__e - b4__e  # 1-junction 'j_coil' (efforts sum to zero): b3.e = b1.e - b2.e - b4.e
@@ -334,14 +364,15 @@ def rhs(t, x, p, modes):
     out[1] = b6__e  # I element 'pan': dpan.p/dt = b6.e
     out[2] = b7__f  # C element 'spring': dspring.q/dt = b7.f
     out[3] = position__k*position__u  # der(position.y) = position.k*position.u
-    out[4] = controller__u/controller__Ti  # der(controller.xi) = controller.u/controller.Ti
-    out[5] = controller__N*(controller__u - controller__z)/controller__Td  # der(controller.z) = controller.N*(controller.u - controller.z)/controller.Td
+    out[4] = _bgc_div(controller__u, controller__Ti)  # der(controller.xi) = controller.u/controller.Ti
+    out[5] = _bgc_div(controller__N*(controller__u - controller__z), controller__Td)  # der(controller.z) = controller.N*(controller.u - controller.z)/controller.Td
     return out
 
 
 def rhs_vectorized(t, x, p, modes):
     """rhs for x of shape (n,) or (n, k) (t a scalar or of shape (k,)), with numpy arithmetic."""
     x = numpy.asarray(x, dtype=float)
+    t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     bgc_c = constants(p)
     coil_L__p = x[0]  # momentum p of I element 'coil_L'
     pan__p = x[1]  # momentum p of I element 'pan'
@@ -422,9 +453,9 @@ def outputs(t, x, p, modes):
     amp_limit__u = A_amp*controller__y  # signal amp_limit.u = A_amp*controller.y
     amp_limit__y = _bgc_limit(amp_limit__u, amp_limit__lo, amp_limit__hi)  # signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
     b1__e = amp_limit__y  # modulated effort source 'amplifier': b1.e = amp_limit.y
-    b3__f = coil_L__p/L  # I element 'coil_L': b3.f = coil_L.p/L
+    b3__f = _bgc_div(coil_L__p, L)  # I element 'coil_L': b3.f = coil_L.p/L
     b4__f = b3__f  # 1-junction 'j_coil': b4.f = b3.f
-    b6__f = pan__p/(m*_bgc_step(t - t_load) + m_b)  # I element 'pan': b6.f = pan.p/(m*step(t - t_load) + m_b)
+    b6__f = _bgc_div(pan__p, m*_bgc_step(t - t_load) + m_b)  # I element 'pan': b6.f = pan.p/(m*step(t - t_load) + m_b)
     b5__e = T*b4__f  # gyrator 'coil': b5.e = T*b4.f
     b10__f = b6__f  # 1-junction 'j_pan': b10.f = b6.f
     out = numpy.empty(5)
@@ -439,6 +470,7 @@ def outputs(t, x, p, modes):
 def outputs_vectorized(t, x, p, modes):
     """outputs for a trajectory: x of shape (n, k) and t of shape (k,) give shape (m, k)."""
     x = numpy.asarray(x, dtype=float)
+    t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     bgc_c = constants(p)
     coil_L__p = x[0]  # momentum p of I element 'coil_L'
     pan__p = x[1]  # momentum p of I element 'pan'
@@ -496,12 +528,12 @@ def jacobian(t, x, p, modes):
     controller__N = bgc_c[3]  # parameter controller.N = N_d
     amp_limit__lo = bgc_c[4]  # parameter amp_limit.lo = -E_max
     amp_limit__hi = bgc_c[5]  # parameter amp_limit.hi = E_max
-    cse_0 = 1/L
-    cse_1 = 1/(m*_bgc_step(t - t_load) + m_b)
+    cse_0 = _bgc_div(1, L)
+    cse_1 = _bgc_div(1, m*_bgc_step(t - t_load) + m_b)
     cse_2 = A_amp*controller__K
     cse_3 = cse_2*(controller__N*(-controller__z - position__y) + controller__xi - position__y)
     cse_4 = cse_2*((1) if ((amp_limit__hi > cse_3) and (amp_limit__lo < cse_3)) else (0))
-    cse_5 = -controller__N/controller__Td
+    cse_5 = -_bgc_div(controller__N, controller__Td)
     out = numpy.zeros((6, 6))
     out[0, 0] = -R*cse_0  # d der(coil_L.p) / d coil_L.p
     out[0, 1] = -T*cse_1  # d der(coil_L.p) / d pan.p
@@ -513,7 +545,7 @@ def jacobian(t, x, p, modes):
     out[1, 2] = -k  # d der(pan.p) / d spring.q
     out[2, 1] = cse_1  # d der(spring.q) / d pan.p
     out[3, 1] = cse_1*position__k  # d der(position.y) / d pan.p
-    out[4, 3] = -1/controller__Ti  # d der(controller.xi) / d position.y
+    out[4, 3] = -_bgc_div(1, controller__Ti)  # d der(controller.xi) / d position.y
     out[5, 3] = cse_5  # d der(controller.z) / d position.y
     out[5, 5] = cse_5  # d der(controller.z) / d controller.z
     return out

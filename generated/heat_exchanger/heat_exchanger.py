@@ -13,13 +13,14 @@ order; start from ``initial_modes()``), so it fits scipy directly::
 
 ``rhs_vectorized`` and ``outputs_vectorized`` accept x of shape (n, k) (and t of shape (k,)).
 Parameter-derived constants are computed by ``constants(p)`` at the top of each function that needs
-them: a few operations per call, no cache and no module state.  Scalar functions use the ``math``
-module for speed, so a domain error (sqrt of a negative number, 0/0) raises ValueError or
-ZeroDivisionError here where the C target returns NaN or inf.  Events: ``events`` gives the
-indicator functions (event k happens when component k crosses zero in direction
-EVENT_DIRECTIONS[k]: +1 rising, -1 falling, 0 either), ``guards`` whether each event's condition
-holds, ``apply_event`` the state and modes after an event; ``TIME_EVENTS(p)`` and
-``PERIODIC_EVENTS(p)`` are the instants of known discontinuities (in declaration order).
+them: a few operations per call, no cache and no module state.  Every function computes what
+bgc defines for it on every target (``bgc.functions``): IEEE 754 doubles, NaN for an error (the
+square root of a negative number, 0/0, a PWM period that is not positive), never a Python
+exception.  Events: ``events`` gives the indicator functions (event k happens when component k
+crosses zero in direction EVENT_DIRECTIONS[k]: +1 rising, -1 falling, 0 either), ``guards``
+whether each event's condition holds, ``apply_event`` the state and modes after an event;
+``TIME_EVENTS(p)`` and ``PERIODIC_EVENTS(p)`` are the instants of known discontinuities (in
+declaration order).
 """
 
 import math
@@ -255,22 +256,79 @@ NEWTON_TOLERANCE = 1e-12  # algebraic loops: stop when every |dz| <= tol * (1 + 
 NEWTON_MAX_ITERATIONS = 50
 
 
-def _bgc_step(x):
-    """Unit step: 1 for x >= 0, else 0."""
-    return 1.0 if x >= 0 else 0.0
+def _bgc_div(a, b):
+    """a / b in IEEE 754 arithmetic.
+
+    a / +-0 is +-inf for a nonzero a (a pole), 0 / 0 and inf / inf are NaN.
+    """
+    if b:
+        return a / b
+    if a != a or a == 0:  # NaN / 0 and 0 / 0
+        return math.nan
+    return math.copysign(math.inf, a) * math.copysign(1.0, b)
+
+
+def _bgc_pow(x, y):
+    """x to the power y, as C's pow.
+
+    NaN for a negative x and a y that is not whole (also y = 1/3); 0 ^ y for y < 0 is inf (a
+    pole), -inf for -0 and an odd y; an overflow is +-inf; x ^ 0 = 1 and 1 ^ y = 1 even for
+    NaN.
+    """
+    try:
+        return math.pow(x, y)
+    except ValueError:  # a negative x and a y that is not whole, or a pole at x = 0
+        if x != 0:
+            return math.nan
+        return -math.inf if y % 2 == 1 and math.copysign(1.0, x) < 0 else math.inf
+    except OverflowError:
+        return -math.inf if x < 0 and y % 2 == 1 else math.inf
+
+
+def _bgc_log(x):
+    """natural logarithm.
+
+    NaN for x < 0; log(0) = -inf (a pole).
+    """
+    try:
+        return math.log(x)
+    except ValueError:  # x <= 0
+        return -math.inf if x == 0 else math.nan
 
 
 def _bgc_limit(x, lo, hi):
-    """Saturation: x clipped to [lo, hi]."""
-    return min(max(x, lo), hi)
+    """x clipped to [lo, hi]: min(max(x, lo), hi).
+
+    NaN if lo > hi (an error) or an argument is NaN.
+    """
+    if not lo <= hi or x != x:
+        return math.nan
+    low = x if x > lo else lo
+    return low if low < hi else hi
 
 
-def _bgc_vstep(x):
-    return numpy.where(x >= 0, 1.0, 0.0)
+def _bgc_step(x):
+    """unit step: 1 for x >= 0, else 0.
+
+    step(0) = step(-0) = 1.
+    """
+    return 0.0 if x < 0 else (1.0 if x >= 0 else x)
 
 
 def _bgc_vlimit(x, lo, hi):
-    return numpy.minimum(numpy.maximum(x, lo), hi)
+    """x clipped to [lo, hi]: min(max(x, lo), hi).
+
+    NaN if lo > hi (an error) or an argument is NaN.
+    """
+    return numpy.where(lo <= hi, numpy.minimum(numpy.maximum(x, lo), hi), numpy.nan)
+
+
+def _bgc_vstep(x):
+    """unit step: 1 for x >= 0, else 0.
+
+    step(0) = step(-0) = 1.
+    """
+    return numpy.where(x < 0, 0.0, numpy.where(x >= 0, 1.0, x))
 
 
 # ---- the model ------------------------------------------------------------------------------
@@ -365,7 +423,7 @@ def x0(p):
     out = numpy.empty(5)
     out[0] = water__T0*water__c*water__m  # initial water.store.q = water.T0*water.c*water.m
     out[1] = oil__T0*oil__c*oil__m  # initial oil.store.q = oil.T0*oil.c*oil.m
-    out[2] = controller__yI0/controller__K  # initial controller.xi = controller.yI0/controller.K
+    out[2] = _bgc_div(controller__yI0, controller__K)  # initial controller.xi = controller.yI0/controller.K
     out[3] = 0  # initial controller.z = 0
     out[4] = valve_lag__y0  # initial valve_lag.y = valve_lag.y0
     return out
@@ -409,15 +467,15 @@ def rhs(t, x, p, modes):
     water__b2__e = water__T_in  # modulated effort source 'water.inlet_T': water.b2.e = water.T_in
     water__b3__f = water__b1__f*water__b2__e*water__c  # R element 'water.H_in': water.b3.f = water.b1.f*water.b2.e*water.c
     water__b4__f = water__b3__f  # 1-junction 'water.inlet': water.b4.f = water.b3.f
-    water__b5__e = water__store__q/(water__c*water__m)  # C element 'water.store': water.b5.e = water.store.q/(water.c*water.m)
+    water__b5__e = _bgc_div(water__store__q, water__c*water__m)  # C element 'water.store': water.b5.e = water.store.q/(water.c*water.m)
     water__b6__e = water__b5__e  # 0-junction 'water.volume': water.b6.e = water.b5.e
-    oil__b5__e = oil__store__q/(oil__c*oil__m)  # C element 'oil.store': oil.b5.e = oil.store.q/(oil.c*oil.m)
+    oil__b5__e = _bgc_div(oil__store__q, oil__c*oil__m)  # C element 'oil.store': oil.b5.e = oil.store.q/(oil.c*oil.m)
     oil__T = oil__b5__e  # signal oil.T = oil.store.e
     dT_cold = -T_i_w + oil__T  # signal dT_cold = -T_i_w + oil.T
     T_i_oil = T_i_oil0 + 5*_bgc_step(t - t_inlet)  # signal T_i_oil = T_i_oil0 + 5*step(t - t_inlet)
     water__T = water__b5__e  # signal water.T = water.store.e
     dT_hot = T_i_oil - water__T  # signal dT_hot = T_i_oil - water.T
-    dT_lm = (((1/2)*dT_cold + (1/2)*dT_hot) if ((abs(dT_cold - dT_hot) < 1/1000000000)) else ((-dT_cold + dT_hot)/(-math.log(dT_cold) + math.log(dT_hot))))  # signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
+    dT_lm = (((1/2)*dT_cold + (1/2)*dT_hot) if ((abs(dT_cold - dT_hot) < 1/1000000000)) else (_bgc_div((-dT_cold + dT_hot), -_bgc_log(dT_cold) + _bgc_log(dT_hot))))  # signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
     b4__f = A*dT_lm*k  # R element 'conduction': b4.f = A*dT_lm*k
     b5__f = b4__f  # 1-junction 'wall': b5.f = b4.f
     water__b6__f = water__b1__f*water__b6__e*water__c  # R element 'water.H_out': water.b6.f = water.b1.f*water.b6.e*water.c
@@ -442,15 +500,16 @@ def rhs(t, x, p, modes):
     out = numpy.empty(5)
     out[0] = water__b5__f  # C element 'water.store': dwater.store.q/dt = water.b5.f
     out[1] = oil__b5__f  # C element 'oil.store': doil.store.q/dt = oil.b5.f
-    out[2] = controller__u/controller__Ti  # der(controller.xi) = controller.u/controller.Ti
-    out[3] = controller__N*(controller__u - controller__z)/controller__Td  # der(controller.z) = controller.N*(controller.u - controller.z)/controller.Td
-    out[4] = (valve_lag__k*valve_lag__u - valve_lag__y)/valve_lag__tau  # der(valve_lag.y) = (valve_lag.k*valve_lag.u - valve_lag.y)/valve_lag.tau
+    out[2] = _bgc_div(controller__u, controller__Ti)  # der(controller.xi) = controller.u/controller.Ti
+    out[3] = _bgc_div(controller__N*(controller__u - controller__z), controller__Td)  # der(controller.z) = controller.N*(controller.u - controller.z)/controller.Td
+    out[4] = _bgc_div((valve_lag__k*valve_lag__u - valve_lag__y), valve_lag__tau)  # der(valve_lag.y) = (valve_lag.k*valve_lag.u - valve_lag.y)/valve_lag.tau
     return out
 
 
 def rhs_vectorized(t, x, p, modes):
     """rhs for x of shape (n,) or (n, k) (t a scalar or of shape (k,)), with numpy arithmetic."""
     x = numpy.asarray(x, dtype=float)
+    t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     bgc_c = constants(p)
     water__store__q = x[0]  # displacement q of C element 'water.store'
     oil__store__q = x[1]  # displacement q of C element 'oil.store'
@@ -556,14 +615,14 @@ def outputs(t, x, p, modes):
     valve_limit__hi = bgc_c[17]  # parameter valve_limit.hi = u_max
     b1__f = ((valve_lag__y) if ((controlled == 1)) else (mdot_w0))  # modulated flow source 'water_valve': b1.f = Piecewise((valve_lag.y, Eq(controlled, 1)), (mdot_w0, True))
     water__b1__f = b1__f  # 1-junction 'water.hydraulic': water.b1.f = b1.f
-    water__b5__e = water__store__q/(water__c*water__m)  # C element 'water.store': water.b5.e = water.store.q/(water.c*water.m)
-    oil__b5__e = oil__store__q/(oil__c*oil__m)  # C element 'oil.store': oil.b5.e = oil.store.q/(oil.c*oil.m)
+    water__b5__e = _bgc_div(water__store__q, water__c*water__m)  # C element 'water.store': water.b5.e = water.store.q/(water.c*water.m)
+    oil__b5__e = _bgc_div(oil__store__q, oil__c*oil__m)  # C element 'oil.store': oil.b5.e = oil.store.q/(oil.c*oil.m)
     oil__T = oil__b5__e  # signal oil.T = oil.store.e
     dT_cold = -T_i_w + oil__T  # signal dT_cold = -T_i_w + oil.T
     T_i_oil = T_i_oil0 + 5*_bgc_step(t - t_inlet)  # signal T_i_oil = T_i_oil0 + 5*step(t - t_inlet)
     water__T = water__b5__e  # signal water.T = water.store.e
     dT_hot = T_i_oil - water__T  # signal dT_hot = T_i_oil - water.T
-    dT_lm = (((1/2)*dT_cold + (1/2)*dT_hot) if ((abs(dT_cold - dT_hot) < 1/1000000000)) else ((-dT_cold + dT_hot)/(-math.log(dT_cold) + math.log(dT_hot))))  # signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
+    dT_lm = (((1/2)*dT_cold + (1/2)*dT_hot) if ((abs(dT_cold - dT_hot) < 1/1000000000)) else (_bgc_div((-dT_cold + dT_hot), -_bgc_log(dT_cold) + _bgc_log(dT_hot))))  # signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
     b4__f = A*dT_lm*k  # R element 'conduction': b4.f = A*dT_lm*k
     mdot_oil = mdot_oil0*((1/10)*_bgc_step(t - t_flow) + 1)  # signal mdot_oil = mdot_oil0*(step(t - t_flow)/10 + 1)
     b2__f = mdot_oil  # modulated flow source 'oil_pump': b2.f = mdot_oil
@@ -589,6 +648,7 @@ def outputs(t, x, p, modes):
 def outputs_vectorized(t, x, p, modes):
     """outputs for a trajectory: x of shape (n, k) and t of shape (k,) give shape (m, k)."""
     x = numpy.asarray(x, dtype=float)
+    t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     bgc_c = constants(p)
     water__store__q = x[0]  # displacement q of C element 'water.store'
     oil__store__q = x[1]  # displacement q of C element 'oil.store'
@@ -679,12 +739,12 @@ def jacobian(t, x, p, modes):
     valve_limit__hi = bgc_c[17]  # parameter valve_limit.hi = u_max
     valve_lag__k = bgc_c[18]  # parameter valve_lag.k = k_valve
     valve_lag__tau = bgc_c[19]  # parameter valve_lag.tau = tau_valve
-    cse_0 = 1/water__m
+    cse_0 = _bgc_div(1, water__m)
     cse_1 = (controlled == 1)
-    cse_2 = 1/water__c
+    cse_2 = _bgc_div(1, water__c)
     cse_3 = cse_0*cse_2
-    cse_4 = 1/oil__c
-    cse_5 = 1/oil__m
+    cse_4 = _bgc_div(1, oil__c)
+    cse_5 = _bgc_div(1, oil__m)
     cse_6 = cse_4*cse_5
     cse_7 = -cse_6*oil__store__q
     cse_8 = T_i_w + cse_7
@@ -692,15 +752,15 @@ def jacobian(t, x, p, modes):
     cse_10 = cse_8 + cse_9
     cse_11 = (abs(cse_10) < 1/1000000000)
     cse_12 = -cse_8
-    cse_13 = -math.log(cse_12) + math.log(cse_9)
-    cse_14 = 1/cse_13
-    cse_15 = cse_13**(-2)
+    cse_13 = -_bgc_log(cse_12) + _bgc_log(cse_9)
+    cse_14 = _bgc_div(1, cse_13)
+    cse_15 = _bgc_pow(cse_13, -2)
     cse_16 = A*k
-    cse_17 = cse_16*((-1/2*cse_3) if (cse_11) else (cse_0*cse_10*cse_15*cse_2/cse_9 - cse_14*cse_3))
-    cse_18 = cse_16*(((1/2)*cse_6) if (cse_11) else (cse_10*cse_15*cse_4*cse_5/cse_12 - cse_14*cse_6))
+    cse_17 = cse_16*((-1/2*cse_3) if (cse_11) else (_bgc_div(cse_0*cse_10*cse_15*cse_2, cse_9) - cse_14*cse_3))
+    cse_18 = cse_16*(((1/2)*cse_6) if (cse_11) else (_bgc_div(cse_10*cse_15*cse_4*cse_5, cse_12) - cse_14*cse_6))
     cse_19 = ((1) if (cse_1) else (0))
-    cse_20 = controller__N/controller__Td
-    cse_21 = 1/valve_lag__tau
+    cse_20 = _bgc_div(controller__N, controller__Td)
+    cse_21 = _bgc_div(1, valve_lag__tau)
     cse_22 = T_set0 + cse_7 + (-T_set0 + T_set1)*_bgc_step(t - t_set)
     cse_23 = controller__K*(controller__N*(-controller__z + cse_22) + controller__xi + cse_22)
     cse_24 = controller__K*cse_21*valve_lag__k*((1) if ((cse_23 > valve_limit__lo) and (cse_23 < valve_limit__hi)) else (0))
@@ -710,7 +770,7 @@ def jacobian(t, x, p, modes):
     out[0, 4] = T_i_w*cse_19*water__c - cse_0*cse_19*water__store__q  # d der(water.store.q) / d valve_lag.y
     out[1, 0] = -cse_17  # d der(oil.store.q) / d water.store.q
     out[1, 1] = -cse_18 - cse_5*mdot_oil0*((1/10)*_bgc_step(t - t_flow) + 1)  # d der(oil.store.q) / d oil.store.q
-    out[2, 1] = -cse_6/controller__Ti  # d der(controller.xi) / d oil.store.q
+    out[2, 1] = -_bgc_div(cse_6, controller__Ti)  # d der(controller.xi) / d oil.store.q
     out[3, 1] = -cse_20*cse_6  # d der(controller.z) / d oil.store.q
     out[3, 3] = -cse_20  # d der(controller.z) / d controller.z
     out[4, 1] = cse_24*(-controller__N*cse_6 - cse_6)  # d der(valve_lag.y) / d oil.store.q

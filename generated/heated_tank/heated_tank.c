@@ -8,9 +8,10 @@
 
 #include "heated_tank.h"
 
-static inline double bgc_step(double x)  /* unit step: 1 for x >= 0 */
+/* unit step: 1 for x >= 0, else 0: step(0) = step(-0) = 1. */
+static inline double bgc_step(double x)
 {
-    return x >= 0.0 ? 1.0 : 0.0;
+    return x < 0.0 ? 0.0 : (x >= 0.0 ? 1.0 : x);
 }
 
 void heated_tank_default_parameters(double *out)

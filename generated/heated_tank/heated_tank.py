@@ -13,13 +13,14 @@ order; start from ``initial_modes()``), so it fits scipy directly::
 
 ``rhs_vectorized`` and ``outputs_vectorized`` accept x of shape (n, k) (and t of shape (k,)).
 Parameter-derived constants are computed by ``constants(p)`` at the top of each function that needs
-them: a few operations per call, no cache and no module state.  Scalar functions use the ``math``
-module for speed, so a domain error (sqrt of a negative number, 0/0) raises ValueError or
-ZeroDivisionError here where the C target returns NaN or inf.  Events: ``events`` gives the
-indicator functions (event k happens when component k crosses zero in direction
-EVENT_DIRECTIONS[k]: +1 rising, -1 falling, 0 either), ``guards`` whether each event's condition
-holds, ``apply_event`` the state and modes after an event; ``TIME_EVENTS(p)`` and
-``PERIODIC_EVENTS(p)`` are the instants of known discontinuities (in declaration order).
+them: a few operations per call, no cache and no module state.  Every function computes what
+bgc defines for it on every target (``bgc.functions``): IEEE 754 doubles, NaN for an error (the
+square root of a negative number, 0/0, a PWM period that is not positive), never a Python
+exception.  Events: ``events`` gives the indicator functions (event k happens when component k
+crosses zero in direction EVENT_DIRECTIONS[k]: +1 rising, -1 falling, 0 either), ``guards``
+whether each event's condition holds, ``apply_event`` the state and modes after an event;
+``TIME_EVENTS(p)`` and ``PERIODIC_EVENTS(p)`` are the instants of known discontinuities (in
+declaration order).
 """
 
 import math
@@ -159,13 +160,60 @@ NEWTON_TOLERANCE = 1e-12  # algebraic loops: stop when every |dz| <= tol * (1 + 
 NEWTON_MAX_ITERATIONS = 50
 
 
+def _bgc_div(a, b):
+    """a / b in IEEE 754 arithmetic.
+
+    a / +-0 is +-inf for a nonzero a (a pole), 0 / 0 and inf / inf are NaN.
+    """
+    if b:
+        return a / b
+    if a != a or a == 0:  # NaN / 0 and 0 / 0
+        return math.nan
+    return math.copysign(math.inf, a) * math.copysign(1.0, b)
+
+
+def _bgc_pow(x, y):
+    """x to the power y, as C's pow.
+
+    NaN for a negative x and a y that is not whole (also y = 1/3); 0 ^ y for y < 0 is inf (a
+    pole), -inf for -0 and an odd y; an overflow is +-inf; x ^ 0 = 1 and 1 ^ y = 1 even for
+    NaN.
+    """
+    try:
+        return math.pow(x, y)
+    except ValueError:  # a negative x and a y that is not whole, or a pole at x = 0
+        if x != 0:
+            return math.nan
+        return -math.inf if y % 2 == 1 and math.copysign(1.0, x) < 0 else math.inf
+    except OverflowError:
+        return -math.inf if x < 0 and y % 2 == 1 else math.inf
+
+
+def _bgc_sqrt(x):
+    """square root.
+
+    NaN for x < 0; sqrt(-0) = -0.
+    """
+    try:
+        return math.sqrt(x)
+    except ValueError:  # x < 0
+        return math.nan
+
+
 def _bgc_step(x):
-    """Unit step: 1 for x >= 0, else 0."""
-    return 1.0 if x >= 0 else 0.0
+    """unit step: 1 for x >= 0, else 0.
+
+    step(0) = step(-0) = 1.
+    """
+    return 0.0 if x < 0 else (1.0 if x >= 0 else x)
 
 
 def _bgc_vstep(x):
-    return numpy.where(x >= 0, 1.0, 0.0)
+    """unit step: 1 for x >= 0, else 0.
+
+    step(0) = step(-0) = 1.
+    """
+    return numpy.where(x < 0, 0.0, numpy.where(x >= 0, 1.0, x))
 
 
 # ---- the model ------------------------------------------------------------------------------
@@ -185,7 +233,7 @@ def constants(p):
     """The parameter-derived constants (CONSTANT_NAMES order), as a tuple."""
     g = p[0]  # gravitational acceleration [m/s^2]
     A = p[3]  # cross section area of the tank [m^2]
-    C_h = A/g  # parameter C_h = A/g
+    C_h = _bgc_div(A, g)  # parameter C_h = A/g
     return (
         C_h,
     )
@@ -218,14 +266,14 @@ def rhs(t, x, p, modes):
     t_step = p[11]  # time of the inlet mass flow step (eq. 12.85) [s]
     C_h = bgc_c[0]  # parameter C_h = A/g
     b1__f = mdot_i0 + (-mdot_i0 + mdot_i1)*_bgc_step(t - t_step)  # modulated flow source 'inlet': b1.f = mdot_i0 + (-mdot_i0 + mdot_i1)*step(t - t_step)
-    b2__e = fluid__q/C_h  # C element 'fluid': b2.e = fluid.q/C_h
+    b2__e = _bgc_div(fluid__q, C_h)  # C element 'fluid': b2.e = fluid.q/C_h
     b3__e = b2__e  # 0-junction 'j_hydraulic': b3.e = b2.e
-    b3__f = math.sqrt(b3__e)*k2  # R element 'outlet': b3.f = sqrt(b3.e)*k2
+    b3__f = _bgc_sqrt(b3__e)*k2  # R element 'outlet': b3.f = sqrt(b3.e)*k2
     b2__f = b1__f - b3__f  # 0-junction 'j_hydraulic' (flows sum to zero): b2.f = b1.f - b3.f
     b4__e = T_i  # effort source 'inlet_T': b4.e = T_i
     b5__f = b1__f*b4__e*c_p  # R element 'H_in': b5.f = b1.f*b4.e*c_p
     b6__f = b5__f  # 1-junction 'j_inflow': b6.f = b5.f
-    b8__e = heat__q/(c_p*fluid__q)  # C element 'heat': b8.e = heat.q/(c_p*fluid.q)
+    b8__e = _bgc_div(heat__q, c_p*fluid__q)  # C element 'heat': b8.e = heat.q/(c_p*fluid.q)
     b9__e = b8__e  # 0-junction 'j_thermal': b9.e = b8.e
     b7__f = Q_dot  # flow source 'heater': b7.f = Q_dot
     b9__f = b3__f*b9__e*c_p  # R element 'H_out': b9.f = b3.f*b9.e*c_p
@@ -239,6 +287,7 @@ def rhs(t, x, p, modes):
 def rhs_vectorized(t, x, p, modes):
     """rhs for x of shape (n,) or (n, k) (t a scalar or of shape (k,)), with numpy arithmetic."""
     x = numpy.asarray(x, dtype=float)
+    t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     bgc_c = constants(p)
     fluid__q = x[0]  # displacement q of C element 'fluid'
     heat__q = x[1]  # displacement q of C element 'heat'
@@ -279,12 +328,12 @@ def outputs(t, x, p, modes):
     A = p[3]  # cross section area of the tank [m^2]
     k2 = p[4]  # coefficient of the hydraulic outlet resistor [sqrt(kg*m)]
     C_h = bgc_c[0]  # parameter C_h = A/g
-    b2__e = fluid__q/C_h  # C element 'fluid': b2.e = fluid.q/C_h
+    b2__e = _bgc_div(fluid__q, C_h)  # C element 'fluid': b2.e = fluid.q/C_h
     b3__e = b2__e  # 0-junction 'j_hydraulic': b3.e = b2.e
-    b3__f = math.sqrt(b3__e)*k2  # R element 'outlet': b3.f = sqrt(b3.e)*k2
-    b8__e = heat__q/(c_p*fluid__q)  # C element 'heat': b8.e = heat.q/(c_p*fluid.q)
+    b3__f = _bgc_sqrt(b3__e)*k2  # R element 'outlet': b3.f = sqrt(b3.e)*k2
+    b8__e = _bgc_div(heat__q, c_p*fluid__q)  # C element 'heat': b8.e = heat.q/(c_p*fluid.q)
     out = numpy.empty(5)
-    out[0] = fluid__q/(A*rho)  # output h = fluid.q/(A*rho)
+    out[0] = _bgc_div(fluid__q, A*rho)  # output h = fluid.q/(A*rho)
     out[1] = b8__e  # output T = heat.e
     out[2] = b2__e  # output p = fluid.e
     out[3] = b3__f  # output mdot_o = outlet.f
@@ -295,6 +344,7 @@ def outputs(t, x, p, modes):
 def outputs_vectorized(t, x, p, modes):
     """outputs for a trajectory: x of shape (n, k) and t of shape (k,) give shape (m, k)."""
     x = numpy.asarray(x, dtype=float)
+    t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     bgc_c = constants(p)
     fluid__q = x[0]  # displacement q of C element 'fluid'
     heat__q = x[1]  # displacement q of C element 'heat'
@@ -323,11 +373,11 @@ def jacobian(t, x, p, modes):
     heat__q = x[1]  # displacement q of C element 'heat'
     k2 = p[4]  # coefficient of the hydraulic outlet resistor [sqrt(kg*m)]
     C_h = bgc_c[0]  # parameter C_h = A/g
-    cse_0 = k2*math.sqrt(fluid__q/C_h)
-    cse_1 = cse_0/fluid__q
+    cse_0 = k2*_bgc_sqrt(_bgc_div(fluid__q, C_h))
+    cse_1 = _bgc_div(cse_0, fluid__q)
     out = numpy.zeros((2, 2))
     out[0, 0] = -1/2*cse_1  # d der(fluid.q) / d fluid.q
-    out[1, 0] = (1/2)*cse_0*heat__q/fluid__q**2  # d der(heat.q) / d fluid.q
+    out[1, 0] = _bgc_div((1/2)*cse_0*heat__q, _bgc_pow(fluid__q, 2))  # d der(heat.q) / d fluid.q
     out[1, 1] = -cse_1  # d der(heat.q) / d heat.q
     return out
 

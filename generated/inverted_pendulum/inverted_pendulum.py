@@ -13,13 +13,14 @@ order; start from ``initial_modes()``), so it fits scipy directly::
 
 ``rhs_vectorized`` and ``outputs_vectorized`` accept x of shape (n, k) (and t of shape (k,)).
 Parameter-derived constants are computed by ``constants(p)`` at the top of each function that needs
-them: a few operations per call, no cache and no module state.  Scalar functions use the ``math``
-module for speed, so a domain error (sqrt of a negative number, 0/0) raises ValueError or
-ZeroDivisionError here where the C target returns NaN or inf.  Events: ``events`` gives the
-indicator functions (event k happens when component k crosses zero in direction
-EVENT_DIRECTIONS[k]: +1 rising, -1 falling, 0 either), ``guards`` whether each event's condition
-holds, ``apply_event`` the state and modes after an event; ``TIME_EVENTS(p)`` and
-``PERIODIC_EVENTS(p)`` are the instants of known discontinuities (in declaration order).
+them: a few operations per call, no cache and no module state.  Every function computes what
+bgc defines for it on every target (``bgc.functions``): IEEE 754 doubles, NaN for an error (the
+square root of a negative number, 0/0, a PWM period that is not positive), never a Python
+exception.  Events: ``events`` gives the indicator functions (event k happens when component k
+crosses zero in direction EVENT_DIRECTIONS[k]: +1 rising, -1 falling, 0 either), ``guards``
+whether each event's condition holds, ``apply_event`` the state and modes after an event;
+``TIME_EVENTS(p)`` and ``PERIODIC_EVENTS(p)`` are the instants of known discontinuities (in
+declaration order).
 """
 
 import math
@@ -142,6 +143,57 @@ NEWTON_TOLERANCE = 1e-12  # algebraic loops: stop when every |dz| <= tol * (1 + 
 NEWTON_MAX_ITERATIONS = 50
 
 
+def _bgc_div(a, b):
+    """a / b in IEEE 754 arithmetic.
+
+    a / +-0 is +-inf for a nonzero a (a pole), 0 / 0 and inf / inf are NaN.
+    """
+    if b:
+        return a / b
+    if a != a or a == 0:  # NaN / 0 and 0 / 0
+        return math.nan
+    return math.copysign(math.inf, a) * math.copysign(1.0, b)
+
+
+def _bgc_pow(x, y):
+    """x to the power y, as C's pow.
+
+    NaN for a negative x and a y that is not whole (also y = 1/3); 0 ^ y for y < 0 is inf (a
+    pole), -inf for -0 and an odd y; an overflow is +-inf; x ^ 0 = 1 and 1 ^ y = 1 even for
+    NaN.
+    """
+    try:
+        return math.pow(x, y)
+    except ValueError:  # a negative x and a y that is not whole, or a pole at x = 0
+        if x != 0:
+            return math.nan
+        return -math.inf if y % 2 == 1 and math.copysign(1.0, x) < 0 else math.inf
+    except OverflowError:
+        return -math.inf if x < 0 and y % 2 == 1 else math.inf
+
+
+def _bgc_sin(x):
+    """sine.
+
+    NaN at +-inf.
+    """
+    try:
+        return math.sin(x)
+    except ValueError:  # x is +-inf
+        return math.nan
+
+
+def _bgc_cos(x):
+    """cosine.
+
+    NaN at +-inf.
+    """
+    try:
+        return math.cos(x)
+    except ValueError:  # x is +-inf
+        return math.nan
+
+
 # ---- the model ------------------------------------------------------------------------------
 
 
@@ -159,7 +211,7 @@ def constants(p):
     """The parameter-derived constants (CONSTANT_NAMES order), as a tuple."""
     m = p[1]  # mass of the rigid rod [kg]
     l = p[2]  # half the pendulum length (2l = 0.61 m) [m]
-    J = (1/3)*l**2*m  # parameter J = l**2*m/3
+    J = (1/3)*_bgc_pow(l, 2)*m  # parameter J = l**2*m/3
     return (
         J,
     )
@@ -190,8 +242,8 @@ def rhs(t, x, p, modes):
     b1__f = af_phi__f  # source-sensor 'af_phi': b1.f = af_phi.f, the flow that keeps b1.e = 0
     F = 0  # input F
     b2__f = af_x1__f  # source-sensor 'af_x1': b2.f = af_x1.f, the flow that keeps b2.e = 0
-    rate_af_phi__f_ = l*m*(F*math.sin(phi) - M*g*math.cos(phi) + (1/2)*af_phi__f**2*l*m*math.sin(2*phi) - af_x1__f*b*math.sin(phi) - g*m*math.cos(phi))/(J*M + J*m + M*l**2*m + l**2*m**2*math.cos(phi)**2)  # derivative causality / constraints: linear system in rate(rod_J.p), rate(cart.p), rate(rod_x.p), rate(rod_y.p), rate(af_phi.f), rate(af_x1.f)
-    rate_af_x1__f_ = (F*J + F*l**2*m + J*af_phi__f**2*l*m*math.cos(phi) - J*af_x1__f*b + af_phi__f**2*l**3*m**2*math.cos(phi) - af_x1__f*b*l**2*m - 1/2*g*l**2*m**2*math.sin(2*phi))/(J*M + J*m + M*l**2*m + l**2*m**2*math.cos(phi)**2)  # derivative causality / constraints: linear system in rate(rod_J.p), rate(cart.p), rate(rod_x.p), rate(rod_y.p), rate(af_phi.f), rate(af_x1.f)
+    rate_af_phi__f_ = _bgc_div(l*m*(F*_bgc_sin(phi) - M*g*_bgc_cos(phi) + (1/2)*_bgc_pow(af_phi__f, 2)*l*m*_bgc_sin(2*phi) - af_x1__f*b*_bgc_sin(phi) - g*m*_bgc_cos(phi)), J*M + J*m + M*_bgc_pow(l, 2)*m + _bgc_pow(l, 2)*_bgc_pow(m, 2)*_bgc_pow(_bgc_cos(phi), 2))  # derivative causality / constraints: linear system in rate(rod_J.p), rate(cart.p), rate(rod_x.p), rate(rod_y.p), rate(af_phi.f), rate(af_x1.f)
+    rate_af_x1__f_ = _bgc_div((F*J + F*_bgc_pow(l, 2)*m + J*_bgc_pow(af_phi__f, 2)*l*m*_bgc_cos(phi) - J*af_x1__f*b + _bgc_pow(af_phi__f, 2)*_bgc_pow(l, 3)*_bgc_pow(m, 2)*_bgc_cos(phi) - af_x1__f*b*_bgc_pow(l, 2)*m - 1/2*g*_bgc_pow(l, 2)*_bgc_pow(m, 2)*_bgc_sin(2*phi)), J*M + J*m + M*_bgc_pow(l, 2)*m + _bgc_pow(l, 2)*_bgc_pow(m, 2)*_bgc_pow(_bgc_cos(phi), 2))  # derivative causality / constraints: linear system in rate(rod_J.p), rate(cart.p), rate(rod_x.p), rate(rod_y.p), rate(af_phi.f), rate(af_x1.f)
     out = numpy.empty(4)
     out[0] = b1__f  # der(phi) = j_phi.f
     out[1] = b2__f  # der(x1) = j_x1.f
@@ -203,6 +255,7 @@ def rhs(t, x, p, modes):
 def rhs_vectorized(t, x, p, modes):
     """rhs for x of shape (n,) or (n, k) (t a scalar or of shape (k,)), with numpy arithmetic."""
     x = numpy.asarray(x, dtype=float)
+    t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     bgc_c = constants(p)
     phi = x[0]  # angle of the rod against the horizontal [rad]
     af_phi__f = x[2]  # generalised velocity imposed by source-sensor 'af_phi'
@@ -246,6 +299,7 @@ def outputs(t, x, p, modes):
 def outputs_vectorized(t, x, p, modes):
     """outputs for a trajectory: x of shape (n, k) and t of shape (k,) give shape (m, k)."""
     x = numpy.asarray(x, dtype=float)
+    t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     phi = x[0]  # angle of the rod against the horizontal [rad]
     x1 = x[1]  # position of the cart [m]
     af_phi__f = x[2]  # generalised velocity imposed by source-sensor 'af_phi'
@@ -274,27 +328,27 @@ def jacobian(t, x, p, modes):
     g = p[4]  # gravitational acceleration (inferred, see CASES.md: not in Table 12.1) [m/s^2]
     J = bgc_c[0]  # parameter J = l**2*m/3
     F = 0  # input F
-    cse_0 = math.cos(phi)
-    cse_1 = math.sin(phi)
+    cse_0 = _bgc_cos(phi)
+    cse_1 = _bgc_sin(phi)
     cse_2 = cse_1*g
     cse_3 = af_x1__f*b
     cse_4 = 2*phi
-    cse_5 = math.cos(cse_4)
-    cse_6 = af_phi__f**2
+    cse_5 = _bgc_cos(cse_4)
+    cse_6 = _bgc_pow(af_phi__f, 2)
     cse_7 = l*m
     cse_8 = J*m
-    cse_9 = l**2
+    cse_9 = _bgc_pow(l, 2)
     cse_10 = cse_9*m
-    cse_11 = m**2
+    cse_11 = _bgc_pow(m, 2)
     cse_12 = cse_11*cse_9
-    cse_13 = J*M + M*cse_10 + cse_0**2*cse_12 + cse_8
-    cse_14 = 1/cse_13
+    cse_13 = J*M + M*cse_10 + _bgc_pow(cse_0, 2)*cse_12 + cse_8
+    cse_14 = _bgc_div(1, cse_13)
     cse_15 = cse_14*cse_7
-    cse_16 = l**3
+    cse_16 = _bgc_pow(l, 3)
     cse_17 = cse_0*g
-    cse_18 = math.sin(cse_4)
+    cse_18 = _bgc_sin(cse_4)
     cse_19 = 2*cse_0
-    cse_20 = cse_1*cse_19/cse_13**2
+    cse_20 = _bgc_div(cse_1*cse_19, _bgc_pow(cse_13, 2))
     cse_21 = cse_1*cse_6
     cse_22 = cse_8*l
     cse_23 = cse_11*cse_16
@@ -305,7 +359,7 @@ def jacobian(t, x, p, modes):
     out = numpy.zeros((4, 4))
     out[0, 2] = 1  # d der(phi) / d af_phi.f
     out[1, 3] = 1  # d der(x1) / d af_x1.f
-    out[2, 0] = cse_15*(F*cse_0 + M*cse_2 - cse_0*cse_3 + cse_2*m + cse_5*cse_6*cse_7) + cse_16*cse_20*m**3*(F*cse_1 - M*cse_17 - cse_1*cse_3 - cse_17*m + (1/2)*cse_18*cse_6*l*m)  # d der(af_phi.f) / d phi
+    out[2, 0] = cse_15*(F*cse_0 + M*cse_2 - cse_0*cse_3 + cse_2*m + cse_5*cse_6*cse_7) + cse_16*cse_20*_bgc_pow(m, 3)*(F*cse_1 - M*cse_17 - cse_1*cse_3 - cse_17*m + (1/2)*cse_18*cse_6*l*m)  # d der(af_phi.f) / d phi
     out[2, 2] = af_phi__f*cse_12*cse_14*cse_18  # d der(af_phi.f) / d af_phi.f
     out[2, 3] = -b*cse_1*cse_15  # d der(af_phi.f) / d af_x1.f
     out[3, 0] = cse_12*cse_20*(F*J + F*cse_10 - af_x1__f*cse_25 - cse_10*cse_3 - 1/2*cse_18*cse_24 + cse_22*cse_26 + cse_23*cse_26) + cse_14*(-cse_21*cse_22 - cse_21*cse_23 - cse_24*cse_5)  # d der(af_x1.f) / d phi

@@ -13,13 +13,14 @@ order; start from ``initial_modes()``), so it fits scipy directly::
 
 ``rhs_vectorized`` and ``outputs_vectorized`` accept x of shape (n, k) (and t of shape (k,)).
 Parameter-derived constants are computed by ``constants(p)`` at the top of each function that needs
-them: a few operations per call, no cache and no module state.  Scalar functions use the ``math``
-module for speed, so a domain error (sqrt of a negative number, 0/0) raises ValueError or
-ZeroDivisionError here where the C target returns NaN or inf.  Events: ``events`` gives the
-indicator functions (event k happens when component k crosses zero in direction
-EVENT_DIRECTIONS[k]: +1 rising, -1 falling, 0 either), ``guards`` whether each event's condition
-holds, ``apply_event`` the state and modes after an event; ``TIME_EVENTS(p)`` and
-``PERIODIC_EVENTS(p)`` are the instants of known discontinuities (in declaration order).
+them: a few operations per call, no cache and no module state.  Every function computes what
+bgc defines for it on every target (``bgc.functions``): IEEE 754 doubles, NaN for an error (the
+square root of a negative number, 0/0, a PWM period that is not positive), never a Python
+exception.  Events: ``events`` gives the indicator functions (event k happens when component k
+crosses zero in direction EVENT_DIRECTIONS[k]: +1 rising, -1 falling, 0 either), ``guards``
+whether each event's condition holds, ``apply_event`` the state and modes after an event;
+``TIME_EVENTS(p)`` and ``PERIODIC_EVENTS(p)`` are the instants of known discontinuities (in
+declaration order).
 """
 
 import math
@@ -167,6 +168,57 @@ NEWTON_TOLERANCE = 1e-12  # algebraic loops: stop when every |dz| <= tol * (1 + 
 NEWTON_MAX_ITERATIONS = 50
 
 
+def _bgc_div(a, b):
+    """a / b in IEEE 754 arithmetic.
+
+    a / +-0 is +-inf for a nonzero a (a pole), 0 / 0 and inf / inf are NaN.
+    """
+    if b:
+        return a / b
+    if a != a or a == 0:  # NaN / 0 and 0 / 0
+        return math.nan
+    return math.copysign(math.inf, a) * math.copysign(1.0, b)
+
+
+def _bgc_pow(x, y):
+    """x to the power y, as C's pow.
+
+    NaN for a negative x and a y that is not whole (also y = 1/3); 0 ^ y for y < 0 is inf (a
+    pole), -inf for -0 and an odd y; an overflow is +-inf; x ^ 0 = 1 and 1 ^ y = 1 even for
+    NaN.
+    """
+    try:
+        return math.pow(x, y)
+    except ValueError:  # a negative x and a y that is not whole, or a pole at x = 0
+        if x != 0:
+            return math.nan
+        return -math.inf if y % 2 == 1 and math.copysign(1.0, x) < 0 else math.inf
+    except OverflowError:
+        return -math.inf if x < 0 and y % 2 == 1 else math.inf
+
+
+def _bgc_sin(x):
+    """sine.
+
+    NaN at +-inf.
+    """
+    try:
+        return math.sin(x)
+    except ValueError:  # x is +-inf
+        return math.nan
+
+
+def _bgc_cos(x):
+    """cosine.
+
+    NaN at +-inf.
+    """
+    try:
+        return math.cos(x)
+    except ValueError:  # x is +-inf
+        return math.nan
+
+
 # ---- the model ------------------------------------------------------------------------------
 
 
@@ -214,8 +266,8 @@ def rhs(t, x, p, modes):
     g = p[10]  # gravitational acceleration (inferred, see CASES.md: not in Table 12.11) [m/s^2]
     b1__f = af_theta1__f  # source-sensor 'af_theta1': b1.f = af_theta1.f, the flow that keeps b1.e = 0
     b6__f = af_theta2__f  # source-sensor 'af_theta2': b6.f = af_theta2.f, the flow that keeps b6.e = 0
-    rate_af_theta1__f_ = (-J_x2*af_theta1__f*af_theta2__f*math.sin(2*theta2) + J_y2*af_theta1__f*af_theta2__f*math.sin(2*theta2) - R1*af_theta1__f + tau1)/(J_x2*math.sin(theta2)**2 + J_y1 + J_y2*math.cos(theta2)**2)  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
-    rate_af_theta2__f_ = ((1/2)*J_x2*af_theta1__f**2*math.sin(2*theta2) - 1/2*J_y2*af_theta1__f**2*math.sin(2*theta2) - R2*af_theta2__f - g*l2*m2*math.cos(theta2) + tau2)/J_z2  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
+    rate_af_theta1__f_ = _bgc_div((-J_x2*af_theta1__f*af_theta2__f*_bgc_sin(2*theta2) + J_y2*af_theta1__f*af_theta2__f*_bgc_sin(2*theta2) - R1*af_theta1__f + tau1), J_x2*_bgc_pow(_bgc_sin(theta2), 2) + J_y1 + J_y2*_bgc_pow(_bgc_cos(theta2), 2))  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
+    rate_af_theta2__f_ = _bgc_div(((1/2)*J_x2*_bgc_pow(af_theta1__f, 2)*_bgc_sin(2*theta2) - 1/2*J_y2*_bgc_pow(af_theta1__f, 2)*_bgc_sin(2*theta2) - R2*af_theta2__f - g*l2*m2*_bgc_cos(theta2) + tau2), J_z2)  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
     out = numpy.empty(4)
     out[0] = b1__f  # der(theta1) = j_theta1.f
     out[1] = b6__f  # der(theta2) = j_theta2.f
@@ -227,6 +279,7 @@ def rhs(t, x, p, modes):
 def rhs_vectorized(t, x, p, modes):
     """rhs for x of shape (n,) or (n, k) (t a scalar or of shape (k,)), with numpy arithmetic."""
     x = numpy.asarray(x, dtype=float)
+    t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     theta2 = x[1]  # joint angle Theta2 [rad]
     af_theta1__f = x[2]  # generalised velocity imposed by source-sensor 'af_theta1'
     af_theta2__f = x[3]  # generalised velocity imposed by source-sensor 'af_theta2'
@@ -270,7 +323,7 @@ def outputs(t, x, p, modes):
     tau2 = p[9]  # torque acting on body 2 [N*m]
     b1__f = af_theta1__f  # source-sensor 'af_theta1': b1.f = af_theta1.f, the flow that keeps b1.e = 0
     b5__f = b1__f  # 1-junction 'j_theta1': b5.f = b1.f
-    rate_body2__p_1_ = J_x2*(J_x2*af_theta1__f*af_theta2__f*math.cos(theta2)**3 - J_x2*af_theta1__f*af_theta2__f*math.cos(theta2) + J_y1*af_theta1__f*af_theta2__f*math.cos(theta2) - J_y2*af_theta1__f*af_theta2__f*math.cos(theta2)**3 + 2*J_y2*af_theta1__f*af_theta2__f*math.cos(theta2) - R1*af_theta1__f*math.sin(theta2) + tau1*math.sin(theta2))/(J_x2*math.sin(theta2)**2 + J_y1 + J_y2*math.cos(theta2)**2)  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
+    rate_body2__p_1_ = _bgc_div(J_x2*(J_x2*af_theta1__f*af_theta2__f*_bgc_pow(_bgc_cos(theta2), 3) - J_x2*af_theta1__f*af_theta2__f*_bgc_cos(theta2) + J_y1*af_theta1__f*af_theta2__f*_bgc_cos(theta2) - J_y2*af_theta1__f*af_theta2__f*_bgc_pow(_bgc_cos(theta2), 3) + 2*J_y2*af_theta1__f*af_theta2__f*_bgc_cos(theta2) - R1*af_theta1__f*_bgc_sin(theta2) + tau1*_bgc_sin(theta2)), J_x2*_bgc_pow(_bgc_sin(theta2), 2) + J_y1 + J_y2*_bgc_pow(_bgc_cos(theta2), 2))  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
     b14__e_1 = rate_body2__p_1_  # I element 'body2' (derivative causality): b14.e_1 = dbody2.p_1/dt
     b10__f_1 = 0  # transformer 'axis1': b10.f_1 = 0
     b11__f_1 = 0  # transformer 'axis2': b11.f_1 = 0
@@ -278,7 +331,7 @@ def outputs(t, x, p, modes):
     b10__f_2 = b5__f  # transformer 'axis1': b10.f_2 = b5.f
     b11__f_2 = 0  # transformer 'axis2': b11.f_2 = 0
     b12__f_2 = b10__f_2 + b11__f_2  # 0-junction 'joints' (flows sum to zero): b12.f_2 = b10.f_2 + b11.f_2
-    b13__f_2 = -b12__f_1*math.sin(theta2) + b12__f_2*math.cos(theta2)  # modulated transformer 'A21': b13.f_2 = -b12.f_1*sin(theta2) + b12.f_2*cos(theta2)
+    b13__f_2 = -b12__f_1*_bgc_sin(theta2) + b12__f_2*_bgc_cos(theta2)  # modulated transformer 'A21': b13.f_2 = -b12.f_1*sin(theta2) + b12.f_2*cos(theta2)
     b10__f_3 = 0  # transformer 'axis1': b10.f_3 = 0
     b6__f = af_theta2__f  # source-sensor 'af_theta2': b6.f = af_theta2.f, the flow that keeps b6.e = 0
     b9__f = b6__f  # 1-junction 'j_theta2': b9.f = b6.f
@@ -288,16 +341,16 @@ def outputs(t, x, p, modes):
     b15__e_1 = b13__f_2*b13__f_3*(-J_y2 + J_z2)  # modulated effort source 'ejs': b15.e_1 = b13.f_2*b13.f_3*(-J_y2 + J_z2)
     b16__e_1 = 0  # transformer 'lever': b16.e_1 = 0
     b13__e_1 = b14__e_1 + b15__e_1 + b16__e_1  # 1-junction 'body2_w' (efforts sum to zero): b13.e_1 = b14.e_1 + b15.e_1 + b16.e_1
-    rate_body2__p_2_ = J_y2*(J_x2*af_theta1__f*af_theta2__f*math.sin(theta2)**3 - 2*J_x2*af_theta1__f*af_theta2__f*math.sin(theta2) - J_y1*af_theta1__f*af_theta2__f*math.sin(theta2) - J_y2*af_theta1__f*af_theta2__f*math.sin(theta2)**3 + J_y2*af_theta1__f*af_theta2__f*math.sin(theta2) - R1*af_theta1__f*math.cos(theta2) + tau1*math.cos(theta2))/(J_x2*math.sin(theta2)**2 + J_y1 + J_y2*math.cos(theta2)**2)  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
+    rate_body2__p_2_ = _bgc_div(J_y2*(J_x2*af_theta1__f*af_theta2__f*_bgc_pow(_bgc_sin(theta2), 3) - 2*J_x2*af_theta1__f*af_theta2__f*_bgc_sin(theta2) - J_y1*af_theta1__f*af_theta2__f*_bgc_sin(theta2) - J_y2*af_theta1__f*af_theta2__f*_bgc_pow(_bgc_sin(theta2), 3) + J_y2*af_theta1__f*af_theta2__f*_bgc_sin(theta2) - R1*af_theta1__f*_bgc_cos(theta2) + tau1*_bgc_cos(theta2)), J_x2*_bgc_pow(_bgc_sin(theta2), 2) + J_y1 + J_y2*_bgc_pow(_bgc_cos(theta2), 2))  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
     b14__e_2 = rate_body2__p_2_  # I element 'body2' (derivative causality): b14.e_2 = dbody2.p_2/dt
-    b13__f_1 = b12__f_1*math.cos(theta2) + b12__f_2*math.sin(theta2)  # modulated transformer 'A21': b13.f_1 = b12.f_1*cos(theta2) + b12.f_2*sin(theta2)
+    b13__f_1 = b12__f_1*_bgc_cos(theta2) + b12__f_2*_bgc_sin(theta2)  # modulated transformer 'A21': b13.f_1 = b12.f_1*cos(theta2) + b12.f_2*sin(theta2)
     b15__e_2 = b13__f_1*b13__f_3*(J_x2 - J_z2)  # modulated effort source 'ejs': b15.e_2 = b13.f_1*b13.f_3*(J_x2 - J_z2)
     b18__e_1 = 0  # effort source 'weight': b18.e_1 = 0
     b18__e_3 = 0  # effort source 'weight': b18.e_3 = 0
-    b17__e_3 = b18__e_1*math.sin(theta1) + b18__e_3*math.cos(theta1)  # modulated transformer 'A02': b17.e_3 = b18.e_1*sin(theta1) + b18.e_3*cos(theta1)
+    b17__e_3 = b18__e_1*_bgc_sin(theta1) + b18__e_3*_bgc_cos(theta1)  # modulated transformer 'A02': b17.e_3 = b18.e_1*sin(theta1) + b18.e_3*cos(theta1)
     b16__e_2 = -b17__e_3*l2  # transformer 'lever': b16.e_2 = -b17.e_3*l2
     b13__e_2 = b14__e_2 + b15__e_2 + b16__e_2  # 1-junction 'body2_w' (efforts sum to zero): b13.e_2 = b14.e_2 + b15.e_2 + b16.e_2
-    b12__e_2 = b13__e_1*math.sin(theta2) + b13__e_2*math.cos(theta2)  # modulated transformer 'A21': b12.e_2 = b13.e_1*sin(theta2) + b13.e_2*cos(theta2)
+    b12__e_2 = b13__e_1*_bgc_sin(theta2) + b13__e_2*_bgc_cos(theta2)  # modulated transformer 'A21': b12.e_2 = b13.e_1*sin(theta2) + b13.e_2*cos(theta2)
     b10__e_2 = b12__e_2  # 0-junction 'joints': b10.e_2 = b12.e_2
     b5__e = b10__e_2  # transformer 'axis1': b5.e = b10.e_2
     b8__f = b6__f  # 1-junction 'j_theta2': b8.f = b6.f
@@ -316,6 +369,7 @@ def outputs(t, x, p, modes):
 def outputs_vectorized(t, x, p, modes):
     """outputs for a trajectory: x of shape (n, k) and t of shape (k,) give shape (m, k)."""
     x = numpy.asarray(x, dtype=float)
+    t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     theta1 = x[0]  # joint angle Theta1 [rad]
     theta2 = x[1]  # joint angle Theta2 [rad]
     af_theta1__f = x[2]  # generalised velocity imposed by source-sensor 'af_theta1'
@@ -389,22 +443,22 @@ def jacobian(t, x, p, modes):
     R2 = p[7]  # friction in pivot point A [N*m*s/rad]
     tau1 = p[8]  # torque acting on body 1 [N*m]
     g = p[10]  # gravitational acceleration (inferred, see CASES.md: not in Table 12.11) [m/s^2]
-    cse_0 = math.sin(theta2)
-    cse_1 = math.cos(theta2)
-    cse_2 = J_x2*cse_0**2 + J_y1 + J_y2*cse_1**2
-    cse_3 = 1/cse_2
+    cse_0 = _bgc_sin(theta2)
+    cse_1 = _bgc_cos(theta2)
+    cse_2 = J_x2*_bgc_pow(cse_0, 2) + J_y1 + J_y2*_bgc_pow(cse_1, 2)
+    cse_3 = _bgc_div(1, cse_2)
     cse_4 = 2*J_x2
     cse_5 = 2*theta2
-    cse_6 = math.cos(cse_5)
-    cse_7 = math.sin(cse_5)
+    cse_6 = _bgc_cos(cse_5)
+    cse_7 = _bgc_sin(cse_5)
     cse_8 = J_x2*af_theta2__f*cse_7
     cse_9 = J_x2*af_theta1__f*cse_7 - J_y2*af_theta1__f*cse_7
-    cse_10 = 1/J_z2
-    cse_11 = af_theta1__f**2*cse_6
+    cse_10 = _bgc_div(1, J_z2)
+    cse_11 = _bgc_pow(af_theta1__f, 2)*cse_6
     out = numpy.zeros((4, 4))
     out[0, 2] = 1  # d der(theta1) / d af_theta1.f
     out[1, 3] = 1  # d der(theta2) / d af_theta2.f
-    out[2, 1] = cse_3*(2*J_y2*af_theta1__f*af_theta2__f*cse_6 - af_theta1__f*af_theta2__f*cse_4*cse_6) + (2*J_y2*cse_0*cse_1 - cse_0*cse_1*cse_4)*(J_y2*af_theta1__f*af_theta2__f*cse_7 - R1*af_theta1__f - af_theta1__f*cse_8 + tau1)/cse_2**2  # d der(af_theta1.f) / d theta2
+    out[2, 1] = cse_3*(2*J_y2*af_theta1__f*af_theta2__f*cse_6 - af_theta1__f*af_theta2__f*cse_4*cse_6) + _bgc_div((2*J_y2*cse_0*cse_1 - cse_0*cse_1*cse_4)*(J_y2*af_theta1__f*af_theta2__f*cse_7 - R1*af_theta1__f - af_theta1__f*cse_8 + tau1), _bgc_pow(cse_2, 2))  # d der(af_theta1.f) / d theta2
     out[2, 2] = cse_3*(J_y2*af_theta2__f*cse_7 - R1 - cse_8)  # d der(af_theta1.f) / d af_theta1.f
     out[2, 3] = -cse_3*cse_9  # d der(af_theta1.f) / d af_theta2.f
     out[3, 1] = cse_10*(J_x2*cse_11 - J_y2*cse_11 + cse_0*g*l2*m2)  # d der(af_theta2.f) / d theta2

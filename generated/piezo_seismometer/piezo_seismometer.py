@@ -13,13 +13,14 @@ order; start from ``initial_modes()``), so it fits scipy directly::
 
 ``rhs_vectorized`` and ``outputs_vectorized`` accept x of shape (n, k) (and t of shape (k,)).
 Parameter-derived constants are computed by ``constants(p)`` at the top of each function that needs
-them: a few operations per call, no cache and no module state.  Scalar functions use the ``math``
-module for speed, so a domain error (sqrt of a negative number, 0/0) raises ValueError or
-ZeroDivisionError here where the C target returns NaN or inf.  Events: ``events`` gives the
-indicator functions (event k happens when component k crosses zero in direction
-EVENT_DIRECTIONS[k]: +1 rising, -1 falling, 0 either), ``guards`` whether each event's condition
-holds, ``apply_event`` the state and modes after an event; ``TIME_EVENTS(p)`` and
-``PERIODIC_EVENTS(p)`` are the instants of known discontinuities (in declaration order).
+them: a few operations per call, no cache and no module state.  Every function computes what
+bgc defines for it on every target (``bgc.functions``): IEEE 754 doubles, NaN for an error (the
+square root of a negative number, 0/0, a PWM period that is not positive), never a Python
+exception.  Events: ``events`` gives the indicator functions (event k happens when component k
+crosses zero in direction EVENT_DIRECTIONS[k]: +1 rising, -1 falling, 0 either), ``guards``
+whether each event's condition holds, ``apply_event`` the state and modes after an event;
+``TIME_EVENTS(p)`` and ``PERIODIC_EVENTS(p)`` are the instants of known discontinuities (in
+declaration order).
 """
 
 import math
@@ -168,6 +169,35 @@ NEWTON_TOLERANCE = 1e-12  # algebraic loops: stop when every |dz| <= tol * (1 + 
 NEWTON_MAX_ITERATIONS = 50
 
 
+def _bgc_div(a, b):
+    """a / b in IEEE 754 arithmetic.
+
+    a / +-0 is +-inf for a nonzero a (a pole), 0 / 0 and inf / inf are NaN.
+    """
+    if b:
+        return a / b
+    if a != a or a == 0:  # NaN / 0 and 0 / 0
+        return math.nan
+    return math.copysign(math.inf, a) * math.copysign(1.0, b)
+
+
+def _bgc_pow(x, y):
+    """x to the power y, as C's pow.
+
+    NaN for a negative x and a y that is not whole (also y = 1/3); 0 ^ y for y < 0 is inf (a
+    pole), -inf for -0 and an odd y; an overflow is +-inf; x ^ 0 = 1 and 1 ^ y = 1 even for
+    NaN.
+    """
+    try:
+        return math.pow(x, y)
+    except ValueError:  # a negative x and a y that is not whole, or a pole at x = 0
+        if x != 0:
+            return math.nan
+        return -math.inf if y % 2 == 1 and math.copysign(1.0, x) < 0 else math.inf
+    except OverflowError:
+        return -math.inf if x < 0 and y % 2 == 1 else math.inf
+
+
 # ---- the model ------------------------------------------------------------------------------
 
 
@@ -191,13 +221,13 @@ def constants(p):
     m = p[5]  # seismic mass (inferred: free choice, Table 12.6 fixes only omega_0) [kg]
     C_e = p[6]  # electrical capacitance of the clamped crystal k_p Delta = C_p - d^2 k_p (inferred: free choice) [F]
     omega0 = 2*math.pi*f0  # parameter omega0 = 2*pi*f0
-    k_p = (1/2)*m*omega0**2  # parameter k_p = m*omega0**2/2
-    k = -k_p + m*omega0**2  # parameter k = -k_p + m*omega0**2
+    k_p = (1/2)*m*_bgc_pow(omega0, 2)  # parameter k_p = m*omega0**2/2
+    k = -k_p + m*_bgc_pow(omega0, 2)  # parameter k = -k_p + m*omega0**2
     r = 2*m*omega0*zeta  # parameter r = 2*m*omega0*zeta
-    d = T/k_p  # parameter d = T/k_p
-    Delta = C_e/k_p  # parameter Delta = C_e/k_p
-    C_p = k_p*(Delta + d**2)  # parameter C_p = k_p*(Delta + d**2)
-    C = tau/R  # parameter C = tau/R
+    d = _bgc_div(T, k_p)  # parameter d = T/k_p
+    Delta = _bgc_div(C_e, k_p)  # parameter Delta = C_e/k_p
+    C_p = k_p*(Delta + _bgc_pow(d, 2))  # parameter C_p = k_p*(Delta + d**2)
+    C = _bgc_div(tau, R)  # parameter C = tau/R
     return (
         omega0,
         k_p,
@@ -240,14 +270,14 @@ def rhs(t, x, p, modes):
     C = bgc_c[7]  # parameter C = tau/R
     b1__f = u_dot  # modulated flow source 'ground': b1.f = u_dot
     b4__e = k*spring__q  # C element 'spring': b4.e = k*spring.q
-    b3__f = mass__p/m  # I element 'mass': b3.f = mass.p/m
+    b3__f = _bgc_div(mass__p, m)  # I element 'mass': b3.f = mass.p/m
     b2__f = -b1__f + b3__f  # 0-junction 'j_abs' (flows sum to zero): b2.f = -b1.f + b3.f
     b5__f = b2__f  # 1-junction 'j_rel': b5.f = b2.f
     b5__e = b5__f*r  # R element 'damper': b5.e = b5.f*r
     b6__e = crystal_k__q*k_p  # C element 'crystal_k': b6.e = crystal_k.q*k_p
-    b13__e = feedback_C__q/C  # C element 'feedback_C': b13.e = feedback_C.q/C
+    b13__e = _bgc_div(feedback_C__q, C)  # C element 'feedback_C': b13.e = feedback_C.q/C
     b12__e = b13__e  # 0-junction 'j_uC': b12.e = b13.e
-    b11__e = b12__e/(A + 1)  # algebraic loop through j_feedback, j_up, opamp, solved symbolically
+    b11__e = _bgc_div(b12__e, A + 1)  # algebraic loop through j_feedback, j_up, opamp, solved symbolically
     b8__e = b11__e  # 0-junction 'j_up': b8.e = b11.e
     b7__e = T*b8__e  # transformer 'crystal_T': b7.e = T*b8.e
     b2__e = -b4__e - b5__e - b6__e - b7__e  # 1-junction 'j_rel' (efforts sum to zero): b2.e = -b4.e - b5.e - b6.e - b7.e
@@ -257,12 +287,12 @@ def rhs(t, x, p, modes):
     b7__f = b2__f  # 1-junction 'j_rel': b7.f = b2.f
     b8__f = T*b7__f  # transformer 'crystal_T': b8.f = T*b7.f
     b10__f = 0  # effort detector 'up_sensor': b10.f = 0 (an ideal sensor draws no power)
-    rate_crystal_C__q_ = C_e*(-C*R*T*m*u_dot + C*R*T*mass__p - feedback_C__q*m)/(C*R*m*(A*C + C + C_e))  # derivative causality / constraints: linear system in rate(crystal_C.q)
+    rate_crystal_C__q_ = _bgc_div(C_e*(-C*R*T*m*u_dot + C*R*T*mass__p - feedback_C__q*m), C*R*m*(A*C + C + C_e))  # derivative causality / constraints: linear system in rate(crystal_C.q)
     b9__f = rate_crystal_C__q_  # C element 'crystal_C' (derivative causality): b9.f = dcrystal_C.q/dt
     b11__f = -b10__f + b8__f - b9__f  # 0-junction 'j_up' (flows sum to zero): b11.f = -b10.f + b8.f - b9.f
     b12__f = b11__f  # 1-junction 'j_feedback': b12.f = b11.f
     b14__e = b13__e  # 0-junction 'j_uC': b14.e = b13.e
-    b14__f = b14__e/R  # R element 'feedback_R': b14.f = b14.e/R
+    b14__f = _bgc_div(b14__e, R)  # R element 'feedback_R': b14.f = b14.e/R
     b13__f = b12__f - b14__f  # 0-junction 'j_uC' (flows sum to zero): b13.f = b12.f - b14.f
     a_g = 0  # input a_g
     out = numpy.empty(5)
@@ -277,6 +307,7 @@ def rhs(t, x, p, modes):
 def rhs_vectorized(t, x, p, modes):
     """rhs for x of shape (n,) or (n, k) (t a scalar or of shape (k,)), with numpy arithmetic."""
     x = numpy.asarray(x, dtype=float)
+    t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     bgc_c = constants(p)
     mass__p = x[0]  # momentum p of I element 'mass'
     spring__q = x[1]  # displacement q of C element 'spring'
@@ -342,16 +373,16 @@ def outputs(t, x, p, modes):
     A = p[7]  # open-loop gain of the operational amplifier (inferred: A >> R T^2/(m omega_0^2 tau), see header) [-]
     C = bgc_c[7]  # parameter C = tau/R
     b1__f = u_dot  # modulated flow source 'ground': b1.f = u_dot
-    b3__f = mass__p/m  # I element 'mass': b3.f = mass.p/m
+    b3__f = _bgc_div(mass__p, m)  # I element 'mass': b3.f = mass.p/m
     b2__f = -b1__f + b3__f  # 0-junction 'j_abs' (flows sum to zero): b2.f = -b1.f + b3.f
-    b13__e = feedback_C__q/C  # C element 'feedback_C': b13.e = feedback_C.q/C
+    b13__e = _bgc_div(feedback_C__q, C)  # C element 'feedback_C': b13.e = feedback_C.q/C
     b12__e = b13__e  # 0-junction 'j_uC': b12.e = b13.e
-    b10__e = b12__e/(A + 1)  # algebraic loop through j_feedback, j_up, opamp, solved symbolically
-    b15__e = -A*b12__e/(A + 1)  # algebraic loop through j_feedback, j_up, opamp, solved symbolically
+    b10__e = _bgc_div(b12__e, A + 1)  # algebraic loop through j_feedback, j_up, opamp, solved symbolically
+    b15__e = -_bgc_div(A*b12__e, A + 1)  # algebraic loop through j_feedback, j_up, opamp, solved symbolically
     b7__f = b2__f  # 1-junction 'j_rel': b7.f = b2.f
     b8__f = T*b7__f  # transformer 'crystal_T': b8.f = T*b7.f
     b10__f = 0  # effort detector 'up_sensor': b10.f = 0 (an ideal sensor draws no power)
-    rate_crystal_C__q_ = C_e*(-C*R*T*m*u_dot + C*R*T*mass__p - feedback_C__q*m)/(C*R*m*(A*C + C + C_e))  # derivative causality / constraints: linear system in rate(crystal_C.q)
+    rate_crystal_C__q_ = _bgc_div(C_e*(-C*R*T*m*u_dot + C*R*T*mass__p - feedback_C__q*m), C*R*m*(A*C + C + C_e))  # derivative causality / constraints: linear system in rate(crystal_C.q)
     b9__f = rate_crystal_C__q_  # C element 'crystal_C' (derivative causality): b9.f = dcrystal_C.q/dt
     b11__f = -b10__f + b8__f - b9__f  # 0-junction 'j_up' (flows sum to zero): b11.f = -b10.f + b8.f - b9.f
     out = numpy.empty(5)
@@ -366,6 +397,7 @@ def outputs(t, x, p, modes):
 def outputs_vectorized(t, x, p, modes):
     """outputs for a trajectory: x of shape (n, k) and t of shape (k,) give shape (m, k)."""
     x = numpy.asarray(x, dtype=float)
+    t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     bgc_c = constants(p)
     mass__p = x[0]  # momentum p of I element 'mass'
     spring__q = x[1]  # displacement q of C element 'spring'
@@ -411,15 +443,15 @@ def jacobian(t, x, p, modes):
     k = bgc_c[2]  # parameter k = -k_p + m*omega0**2
     r = bgc_c[3]  # parameter r = 2*m*omega0*zeta
     C = bgc_c[7]  # parameter C = tau/R
-    cse_0 = 1/m
-    cse_1 = 1/C
-    cse_2 = C_e/(A*C + C + C_e)
-    cse_3 = cse_1/R
+    cse_0 = _bgc_div(1, m)
+    cse_1 = _bgc_div(1, C)
+    cse_2 = _bgc_div(C_e, A*C + C + C_e)
+    cse_3 = _bgc_div(cse_1, R)
     out = numpy.zeros((5, 5))
     out[0, 0] = -cse_0*r  # d der(mass.p) / d mass.p
     out[0, 1] = -k  # d der(mass.p) / d spring.q
     out[0, 2] = -k_p  # d der(mass.p) / d crystal_k.q
-    out[0, 3] = -T*cse_1/(A + 1)  # d der(mass.p) / d feedback_C.q
+    out[0, 3] = -_bgc_div(T*cse_1, A + 1)  # d der(mass.p) / d feedback_C.q
     out[0, 4] = r  # d der(mass.p) / d u_dot
     out[1, 0] = cse_0  # d der(spring.q) / d mass.p
     out[1, 4] = -1  # d der(spring.q) / d u_dot

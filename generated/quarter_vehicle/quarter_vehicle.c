@@ -8,19 +8,26 @@
 
 #include "quarter_vehicle.h"
 
-static inline double bgc_ramp(double x)  /* unit ramp: x for x >= 0, else 0 */
+/* -1, 0 or 1: sign(+-0) = 0. */
+static inline double bgc_sign(double x)
 {
-    return x >= 0.0 ? x : 0.0;
+    return x > 0.0 ? 1.0 : (x < 0.0 ? -1.0 : (x == 0.0 ? 0.0 : x));
 }
 
-static inline double bgc_pulse(double t, double t0, double t1)  /* 1 for t0 <= t < t1 */
+/* unit ramp: x for x >= 0, else 0: ramp(-0) = -0. */
+static inline double bgc_ramp(double x)
 {
+    return x < 0.0 ? 0.0 : x;
+}
+
+/* rectangular pulse: 1 for t0 <= t < t1, else 0: 0 everywhere for t0 = t1; NaN if t1 < t0 (an
+   error) or an argument is NaN. */
+static inline double bgc_pulse(double t, double t0, double t1)
+{
+    if (!(t0 <= t1) || isnan(t)) {
+        return NAN;
+    }
     return (t0 <= t && t < t1) ? 1.0 : 0.0;
-}
-
-static inline double bgc_sign(double x)  /* -1, 0 or 1 */
-{
-    return x > 0.0 ? 1.0 : (x < 0.0 ? -1.0 : 0.0);
 }
 
 void quarter_vehicle_default_parameters(double *out)

@@ -13,13 +13,14 @@ order; start from ``initial_modes()``), so it fits scipy directly::
 
 ``rhs_vectorized`` and ``outputs_vectorized`` accept x of shape (n, k) (and t of shape (k,)).
 Parameter-derived constants are computed by ``constants(p)`` at the top of each function that needs
-them: a few operations per call, no cache and no module state.  Scalar functions use the ``math``
-module for speed, so a domain error (sqrt of a negative number, 0/0) raises ValueError or
-ZeroDivisionError here where the C target returns NaN or inf.  Events: ``events`` gives the
-indicator functions (event k happens when component k crosses zero in direction
-EVENT_DIRECTIONS[k]: +1 rising, -1 falling, 0 either), ``guards`` whether each event's condition
-holds, ``apply_event`` the state and modes after an event; ``TIME_EVENTS(p)`` and
-``PERIODIC_EVENTS(p)`` are the instants of known discontinuities (in declaration order).
+them: a few operations per call, no cache and no module state.  Every function computes what
+bgc defines for it on every target (``bgc.functions``): IEEE 754 doubles, NaN for an error (the
+square root of a negative number, 0/0, a PWM period that is not positive), never a Python
+exception.  Events: ``events`` gives the indicator functions (event k happens when component k
+crosses zero in direction EVENT_DIRECTIONS[k]: +1 rising, -1 falling, 0 either), ``guards``
+whether each event's condition holds, ``apply_event`` the state and modes after an event;
+``TIME_EVENTS(p)`` and ``PERIODIC_EVENTS(p)`` are the instants of known discontinuities (in
+declaration order).
 """
 
 import math
@@ -207,31 +208,76 @@ NEWTON_TOLERANCE = 1e-12  # algebraic loops: stop when every |dz| <= tol * (1 + 
 NEWTON_MAX_ITERATIONS = 50
 
 
-def _bgc_ramp(x):
-    """Unit ramp: x for x >= 0, else 0."""
-    return x if x >= 0 else 0.0
+def _bgc_div(a, b):
+    """a / b in IEEE 754 arithmetic.
+
+    a / +-0 is +-inf for a nonzero a (a pole), 0 / 0 and inf / inf are NaN.
+    """
+    if b:
+        return a / b
+    if a != a or a == 0:  # NaN / 0 and 0 / 0
+        return math.nan
+    return math.copysign(math.inf, a) * math.copysign(1.0, b)
 
 
-def _bgc_pulse(t, t0, t1):
-    """Rectangular pulse: 1 for t0 <= t < t1, else 0."""
-    return 1.0 if t0 <= t < t1 else 0.0
+def _bgc_pow(x, y):
+    """x to the power y, as C's pow.
+
+    NaN for a negative x and a y that is not whole (also y = 1/3); 0 ^ y for y < 0 is inf (a
+    pole), -inf for -0 and an odd y; an overflow is +-inf; x ^ 0 = 1 and 1 ^ y = 1 even for
+    NaN.
+    """
+    try:
+        return math.pow(x, y)
+    except ValueError:  # a negative x and a y that is not whole, or a pole at x = 0
+        if x != 0:
+            return math.nan
+        return -math.inf if y % 2 == 1 and math.copysign(1.0, x) < 0 else math.inf
+    except OverflowError:
+        return -math.inf if x < 0 and y % 2 == 1 else math.inf
 
 
 def _bgc_sign(x):
-    """-1, 0 or 1."""
-    return 1.0 if x > 0 else (-1.0 if x < 0 else 0.0)
+    """-1, 0 or 1.
+
+    sign(+-0) = 0.
+    """
+    return 1.0 if x > 0 else (-1.0 if x < 0 else (0.0 if x == 0 else x))
+
+
+def _bgc_ramp(x):
+    """unit ramp: x for x >= 0, else 0.
+
+    ramp(-0) = -0.
+    """
+    return 0.0 if x < 0 else x
+
+
+def _bgc_pulse(t, t0, t1):
+    """rectangular pulse: 1 for t0 <= t < t1, else 0.
+
+    0 everywhere for t0 = t1; NaN if t1 < t0 (an error) or an argument is NaN.
+    """
+    if not t0 <= t1 or t != t:
+        return math.nan
+    return 1.0 if t0 <= t < t1 else 0.0
 
 
 def _bgc_vramp(x):
-    return numpy.where(x >= 0, x, 0.0)
+    """unit ramp: x for x >= 0, else 0.
+
+    ramp(-0) = -0.
+    """
+    return numpy.where(x < 0, 0.0, x)
 
 
 def _bgc_vpulse(t, t0, t1):
-    return numpy.where(numpy.logical_and(t0 <= t, t < t1), 1.0, 0.0)
+    """rectangular pulse: 1 for t0 <= t < t1, else 0.
 
-
-def _bgc_vsign(x):
-    return numpy.sign(x)
+    0 everywhere for t0 = t1; NaN if t1 < t0 (an error) or an argument is NaN.
+    """
+    on = numpy.where(numpy.logical_and(t0 <= t, t < t1), 1.0, 0.0)
+    return numpy.where(numpy.logical_and(t0 <= t1, t == t), on, numpy.nan)
 
 
 # ---- the model ------------------------------------------------------------------------------
@@ -251,7 +297,7 @@ def constants(p):
     """The parameter-derived constants (CONSTANT_NAMES order), as a tuple."""
     m_w = p[0]  # mass of the wheel [kg]
     m_c = p[7]  # mass of the chassis [kg]
-    mu = m_c/(m_c + m_w)  # parameter mu = m_c/(m_c + m_w)
+    mu = _bgc_div(m_c, m_c + m_w)  # parameter mu = m_c/(m_c + m_w)
     return (
         mu,
     )
@@ -286,9 +332,9 @@ def rhs(t, x, p, modes):
     t1 = p[9]  # end of the road ramp (inferred, see CASES.md) [s]
     u1 = p[10]  # height of the road ramp (inferred, see CASES.md) [m]
     b = modes[0]  # 1: strut sticks (constraint force lambda); 0: strut slips (friction F_slip)
-    b1__f = u1*_bgc_pulse(t, t0, t1)/(-t0 + t1)  # modulated flow source 'road': b1.f = u1*pulse(t, t0, t1)/(-t0 + t1)
+    b1__f = _bgc_div(u1*_bgc_pulse(t, t0, t1), -t0 + t1)  # modulated flow source 'road': b1.f = u1*pulse(t, t0, t1)/(-t0 + t1)
     b4__e = k_w*tyre_k__q  # C element 'tyre_k': b4.e = k_w*tyre_k.q
-    b6__f = wheel__p/m_w  # I element 'wheel': b6.f = wheel.p/m_w
+    b6__f = _bgc_div(wheel__p, m_w)  # I element 'wheel': b6.f = wheel.p/m_w
     b3__f = b6__f  # 1-junction 'j_wheel': b3.f = b6.f
     b2__f = b1__f - b3__f  # 0-junction 'j_road' (flows sum to zero): b2.f = b1.f - b3.f
     b5__f = b2__f  # 1-junction 'j_tyre': b5.f = b2.f
@@ -298,7 +344,7 @@ def rhs(t, x, p, modes):
     b4__f = b2__f  # 1-junction 'j_tyre': b4.f = b2.f
     b7__f = b6__f  # 1-junction 'j_wheel': b7.f = b6.f
     b10__e = k_c*strut_k__q  # C element 'strut_k': b10.e = k_c*strut_k.q
-    b16__f = chassis__p/m_c  # I element 'chassis': b16.f = chassis.p/m_c
+    b16__f = _bgc_div(chassis__p, m_c)  # I element 'chassis': b16.f = chassis.p/m_c
     b8__f = b16__f  # 1-junction 'j_chassis': b8.f = b16.f
     b9__f = b7__f - b8__f  # 0-junction 'j_strut' (flows sum to zero): b9.f = b7.f - b8.f
     b11__f = b9__f  # 1-junction 'j_rel': b11.f = b9.f
@@ -307,7 +353,7 @@ def rhs(t, x, p, modes):
     b13__f = b12__f*(1 - b)  # modulated transformer 'sw_slip': b13.f = b12.f*(1 - b)
     b13__e = F_s*_bgc_sign(b13__f)  # R element 'slip': b13.e = F_s*sign(b13.f)
     b12__e = b13__e*(1 - b)  # modulated transformer 'sw_slip': b12.e = b13.e*(1 - b)
-    stick__e = (-(-k_c*strut_k__q + k_w*tyre_k__q - r_c*(-chassis__p/m_c + wheel__p/m_w) + r_w*(u1*_bgc_pulse(t, t0, t1)/(-t0 + t1) - wheel__p/m_w))/m_w + (k_c*strut_k__q + r_c*(-chassis__p/m_c + wheel__p/m_w))/m_c)/(-1/m_w - 1/m_c)  # constraint force stick.e, derived in its active mode
+    stick__e = _bgc_div((-_bgc_div((-k_c*strut_k__q + k_w*tyre_k__q - r_c*(-_bgc_div(chassis__p, m_c) + _bgc_div(wheel__p, m_w)) + r_w*(_bgc_div(u1*_bgc_pulse(t, t0, t1), -t0 + t1) - _bgc_div(wheel__p, m_w))), m_w) + _bgc_div((k_c*strut_k__q + r_c*(-_bgc_div(chassis__p, m_c) + _bgc_div(wheel__p, m_w))), m_c)), -_bgc_div(1, m_w) - _bgc_div(1, m_c))  # constraint force stick.e, derived in its active mode
     b15__e = stick__e  # source-sensor 'stick': b15.e = stick.e, the effort that keeps b15.f = 0
     b14__e = b*b15__e  # modulated transformer 'sw_stick': b14.e = b*b15.e
     b9__e = b10__e + b11__e + b12__e + b14__e  # 1-junction 'j_rel' (efforts sum to zero): b9.e = b10.e + b11.e + b12.e + b14.e
@@ -329,6 +375,7 @@ def rhs(t, x, p, modes):
 def rhs_vectorized(t, x, p, modes):
     """rhs for x of shape (n,) or (n, k) (t a scalar or of shape (k,)), with numpy arithmetic."""
     x = numpy.asarray(x, dtype=float)
+    t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     tyre_k__q = x[0]  # displacement q of C element 'tyre_k'
     wheel__p = x[1]  # momentum p of I element 'wheel'
     strut_k__q = x[2]  # displacement q of C element 'strut_k'
@@ -363,7 +410,7 @@ def rhs_vectorized(t, x, p, modes):
     b11__e = b11__f*r_c  # R element 'strut_r': b11.e = b11.f*r_c
     b12__f = b9__f  # 1-junction 'j_rel': b12.f = b9.f
     b13__f = b12__f*(1 - b)  # modulated transformer 'sw_slip': b13.f = b12.f*(1 - b)
-    b13__e = F_s*_bgc_vsign(b13__f)  # R element 'slip': b13.e = F_s*sign(b13.f)
+    b13__e = F_s*numpy.sign(b13__f)  # R element 'slip': b13.e = F_s*sign(b13.f)
     b12__e = b13__e*(1 - b)  # modulated transformer 'sw_slip': b12.e = b13.e*(1 - b)
     stick__e = (-(-k_c*strut_k__q + k_w*tyre_k__q - r_c*(-chassis__p/m_c + wheel__p/m_w) + r_w*(u1*_bgc_vpulse(t, t0, t1)/(-t0 + t1) - wheel__p/m_w))/m_w + (k_c*strut_k__q + r_c*(-chassis__p/m_c + wheel__p/m_w))/m_c)/(-1/m_w - 1/m_c)  # constraint force stick.e, derived in its active mode
     b15__e = stick__e  # source-sensor 'stick': b15.e = stick.e, the effort that keeps b15.f = 0
@@ -405,10 +452,10 @@ def outputs(t, x, p, modes):
     u1 = p[10]  # height of the road ramp (inferred, see CASES.md) [m]
     mu = bgc_c[0]  # parameter mu = m_c/(m_c + m_w)
     b = modes[0]  # 1: strut sticks (constraint force lambda); 0: strut slips (friction F_slip)
-    b1__f = u1*_bgc_pulse(t, t0, t1)/(-t0 + t1)  # modulated flow source 'road': b1.f = u1*pulse(t, t0, t1)/(-t0 + t1)
-    b6__f = wheel__p/m_w  # I element 'wheel': b6.f = wheel.p/m_w
-    b16__f = chassis__p/m_c  # I element 'chassis': b16.f = chassis.p/m_c
-    stick__e = (-(-k_c*strut_k__q + k_w*tyre_k__q - r_c*(-chassis__p/m_c + wheel__p/m_w) + r_w*(u1*_bgc_pulse(t, t0, t1)/(-t0 + t1) - wheel__p/m_w))/m_w + (k_c*strut_k__q + r_c*(-chassis__p/m_c + wheel__p/m_w))/m_c)/(-1/m_w - 1/m_c)  # constraint force stick.e, derived in its active mode
+    b1__f = _bgc_div(u1*_bgc_pulse(t, t0, t1), -t0 + t1)  # modulated flow source 'road': b1.f = u1*pulse(t, t0, t1)/(-t0 + t1)
+    b6__f = _bgc_div(wheel__p, m_w)  # I element 'wheel': b6.f = wheel.p/m_w
+    b16__f = _bgc_div(chassis__p, m_c)  # I element 'chassis': b16.f = chassis.p/m_c
+    stick__e = _bgc_div((-_bgc_div((-k_c*strut_k__q + k_w*tyre_k__q - r_c*(-_bgc_div(chassis__p, m_c) + _bgc_div(wheel__p, m_w)) + r_w*(_bgc_div(u1*_bgc_pulse(t, t0, t1), -t0 + t1) - _bgc_div(wheel__p, m_w))), m_w) + _bgc_div((k_c*strut_k__q + r_c*(-_bgc_div(chassis__p, m_c) + _bgc_div(wheel__p, m_w))), m_c)), -_bgc_div(1, m_w) - _bgc_div(1, m_c))  # constraint force stick.e, derived in its active mode
     b15__e = stick__e  # source-sensor 'stick': b15.e = stick.e, the effort that keeps b15.f = 0
     lambda_stick = -k_c*strut_k__q + k_w*mu*tyre_k__q - mu*r_w*(-b1__f + b6__f) + r_c*(b16__f - b6__f)  # signal lambda_stick = -k_c*strut_k.q + k_w*mu*tyre_k.q - mu*r_w*(-road.f + wheel.f) + r_c*(chassis.f - wheel.f)
     out = numpy.empty(10)
@@ -417,7 +464,7 @@ def outputs(t, x, p, modes):
     out[2] = b6__f  # output v1 = wheel.f
     out[3] = b16__f  # output v2 = chassis.f
     out[4] = -b16__f + b6__f  # output v_rel = -chassis.f + wheel.f
-    out[5] = u1*_bgc_ramp(t - t0)/(-t0 + t1) - u1*_bgc_ramp(t - t1)/(-t0 + t1)  # output u_road = u1*ramp(t - t0)/(-t0 + t1) - u1*ramp(t - t1)/(-t0 + t1)
+    out[5] = _bgc_div(u1*_bgc_ramp(t - t0), -t0 + t1) - _bgc_div(u1*_bgc_ramp(t - t1), -t0 + t1)  # output u_road = u1*ramp(t - t0)/(-t0 + t1) - u1*ramp(t - t1)/(-t0 + t1)
     out[6] = b15__e  # output lambda = stick.e
     out[7] = lambda_stick  # output lambda_12_43 = lambda_stick
     out[8] = F_s*_bgc_sign(-b16__f + b6__f)  # output F_slip = F_s*sign(-chassis.f + wheel.f)
@@ -428,6 +475,7 @@ def outputs(t, x, p, modes):
 def outputs_vectorized(t, x, p, modes):
     """outputs for a trajectory: x of shape (n, k) and t of shape (k,) give shape (m, k)."""
     x = numpy.asarray(x, dtype=float)
+    t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     bgc_c = constants(p)
     tyre_k__q = x[0]  # displacement q of C element 'tyre_k'
     wheel__p = x[1]  # momentum p of I element 'wheel'
@@ -462,7 +510,7 @@ def outputs_vectorized(t, x, p, modes):
     out[5] = u1*_bgc_vramp(t - t0)/(-t0 + t1) - u1*_bgc_vramp(t - t1)/(-t0 + t1)  # output u_road = u1*ramp(t - t0)/(-t0 + t1) - u1*ramp(t - t1)/(-t0 + t1)
     out[6] = b15__e  # output lambda = stick.e
     out[7] = lambda_stick  # output lambda_12_43 = lambda_stick
-    out[8] = F_s*_bgc_vsign(-b16__f + b6__f)  # output F_slip = F_s*sign(-chassis.f + wheel.f)
+    out[8] = F_s*numpy.sign(-b16__f + b6__f)  # output F_slip = F_s*sign(-chassis.f + wheel.f)
     out[9] = b  # output mode_b = b
     return out
 
@@ -476,16 +524,16 @@ def jacobian(t, x, p, modes):
     k_c = p[4]  # stiffness of the suspension [N/m]
     m_c = p[7]  # mass of the chassis [kg]
     b = modes[0]  # 1: strut sticks (constraint force lambda); 0: strut slips (friction F_slip)
-    cse_0 = 1/m_w
-    cse_1 = 1/m_c
-    cse_2 = b/(-cse_0 - cse_1)
+    cse_0 = _bgc_div(1, m_w)
+    cse_1 = _bgc_div(1, m_c)
+    cse_2 = _bgc_div(b, -cse_0 - cse_1)
     cse_3 = cse_0*cse_2*k_w
     cse_4 = cse_0*r_c
     cse_5 = cse_1*cse_4
     cse_6 = cse_0*r_w + cse_4
     cse_7 = cse_2*(cse_0*cse_6 + cse_5)
     cse_8 = cse_2*(cse_0*k_c + cse_1*k_c) + k_c
-    cse_9 = -cse_1*r_c + cse_2*(-cse_5 - r_c/m_c**2)
+    cse_9 = -cse_1*r_c + cse_2*(-cse_5 - _bgc_div(r_c, _bgc_pow(m_c, 2)))
     out = numpy.zeros((6, 6))
     out[0, 1] = -cse_0  # d der(tyre_k.q) / d wheel.p
     out[1, 0] = cse_3 + k_w  # d der(wheel.p) / d tyre_k.q
@@ -522,8 +570,8 @@ def events(t, x, p, modes):
     u1 = p[10]  # height of the road ramp (inferred, see CASES.md) [m]
     mu = bgc_c[0]  # parameter mu = m_c/(m_c + m_w)
     out = numpy.empty(2)
-    out[0] = -F_H + abs(k_c*strut_k__q - k_w*mu*tyre_k__q + mu*r_w*(u1*_bgc_pulse(t, t0, t1)/(t0 - t1) + wheel__p/m_w) - r_c*(chassis__p/m_c - wheel__p/m_w))  # when rising(-F_H + Abs(lambda_stick)) (line 94)
-    out[1] = -chassis__p/m_c + wheel__p/m_w  # when crossing(-chassis.f + wheel.f) (line 95)
+    out[0] = -F_H + abs(k_c*strut_k__q - k_w*mu*tyre_k__q + mu*r_w*(_bgc_div(u1*_bgc_pulse(t, t0, t1), t0 - t1) + _bgc_div(wheel__p, m_w)) - r_c*(_bgc_div(chassis__p, m_c) - _bgc_div(wheel__p, m_w)))  # when rising(-F_H + Abs(lambda_stick)) (line 94)
+    out[1] = -_bgc_div(chassis__p, m_c) + _bgc_div(wheel__p, m_w)  # when crossing(-chassis.f + wheel.f) (line 95)
     return out
 
 
@@ -548,7 +596,7 @@ def guards(t, x, p, modes):
     b = modes[0]  # 1: strut sticks (constraint force lambda); 0: strut slips (friction F_slip)
     out = numpy.empty(2)
     out[0] = (1.0 if ((b == 1)) else 0.0)  # guard of: when rising(-F_H + Abs(lambda_stick)) (line 94)
-    out[1] = (1.0 if ((b == 0) and (abs(k_c*strut_k__q - k_w*mu*tyre_k__q + mu*r_w*(u1*_bgc_pulse(t, t0, t1)/(t0 - t1) + wheel__p/m_w) - r_c*(chassis__p/m_c - wheel__p/m_w)) <= F_s)) else 0.0)  # guard of: when crossing(-chassis.f + wheel.f) (line 95)
+    out[1] = (1.0 if ((b == 0) and (abs(k_c*strut_k__q - k_w*mu*tyre_k__q + mu*r_w*(_bgc_div(u1*_bgc_pulse(t, t0, t1), t0 - t1) + _bgc_div(wheel__p, m_w)) - r_c*(_bgc_div(chassis__p, m_c) - _bgc_div(wheel__p, m_w))) <= F_s)) else 0.0)  # guard of: when crossing(-chassis.f + wheel.f) (line 95)
     return out
 
 
@@ -581,10 +629,10 @@ def apply_event(event, t, x, p, modes):
         if (b == 1):
             modes[0] = 0  # b = 0
     elif event == 1:  # when crossing(-chassis.f + wheel.f) (line 95)
-        if (b == 0) and (abs(k_c*strut_k__q - k_w*mu*tyre_k__q + mu*r_w*(u1*_bgc_pulse(t, t0, t1)/(t0 - t1) + wheel__p/m_w) - r_c*(chassis__p/m_c - wheel__p/m_w)) <= F_s):
+        if (b == 0) and (abs(k_c*strut_k__q - k_w*mu*tyre_k__q + mu*r_w*(_bgc_div(u1*_bgc_pulse(t, t0, t1), t0 - t1) + _bgc_div(wheel__p, m_w)) - r_c*(_bgc_div(chassis__p, m_c) - _bgc_div(wheel__p, m_w))) <= F_s):
             modes[0] = 1  # b = 1
-            x[1] = m_w*(chassis__p + wheel__p)/(m_c + m_w)  # reinit wheel.p = m_w*(chassis.p + wheel.p)/(m_c + m_w)
-            x[3] = m_c*(chassis__p + wheel__p)/(m_c + m_w)  # reinit chassis.p = m_c*(chassis.p + wheel.p)/(m_c + m_w)
+            x[1] = _bgc_div(m_w*(chassis__p + wheel__p), m_c + m_w)  # reinit wheel.p = m_w*(chassis.p + wheel.p)/(m_c + m_w)
+            x[3] = _bgc_div(m_c*(chassis__p + wheel__p), m_c + m_w)  # reinit chassis.p = m_c*(chassis.p + wheel.p)/(m_c + m_w)
     else:
         raise IndexError(f"event {event} out of range: the model has 2 events")
     return x, modes

@@ -13,13 +13,14 @@ order; start from ``initial_modes()``), so it fits scipy directly::
 
 ``rhs_vectorized`` and ``outputs_vectorized`` accept x of shape (n, k) (and t of shape (k,)).
 Parameter-derived constants are computed by ``constants(p)`` at the top of each function that needs
-them: a few operations per call, no cache and no module state.  Scalar functions use the ``math``
-module for speed, so a domain error (sqrt of a negative number, 0/0) raises ValueError or
-ZeroDivisionError here where the C target returns NaN or inf.  Events: ``events`` gives the
-indicator functions (event k happens when component k crosses zero in direction
-EVENT_DIRECTIONS[k]: +1 rising, -1 falling, 0 either), ``guards`` whether each event's condition
-holds, ``apply_event`` the state and modes after an event; ``TIME_EVENTS(p)`` and
-``PERIODIC_EVENTS(p)`` are the instants of known discontinuities (in declaration order).
+them: a few operations per call, no cache and no module state.  Every function computes what
+bgc defines for it on every target (``bgc.functions``): IEEE 754 doubles, NaN for an error (the
+square root of a negative number, 0/0, a PWM period that is not positive), never a Python
+exception.  Events: ``events`` gives the indicator functions (event k happens when component k
+crosses zero in direction EVENT_DIRECTIONS[k]: +1 rising, -1 falling, 0 either), ``guards``
+whether each event's condition holds, ``apply_event`` the state and modes after an event;
+``TIME_EVENTS(p)`` and ``PERIODIC_EVENTS(p)`` are the instants of known discontinuities (in
+declaration order).
 """
 
 import math
@@ -146,13 +147,32 @@ NEWTON_TOLERANCE = 1e-12  # algebraic loops: stop when every |dz| <= tol * (1 + 
 NEWTON_MAX_ITERATIONS = 50
 
 
+def _bgc_div(a, b):
+    """a / b in IEEE 754 arithmetic.
+
+    a / +-0 is +-inf for a nonzero a (a pole), 0 / 0 and inf / inf are NaN.
+    """
+    if b:
+        return a / b
+    if a != a or a == 0:  # NaN / 0 and 0 / 0
+        return math.nan
+    return math.copysign(math.inf, a) * math.copysign(1.0, b)
+
+
 def _bgc_step(x):
-    """Unit step: 1 for x >= 0, else 0."""
-    return 1.0 if x >= 0 else 0.0
+    """unit step: 1 for x >= 0, else 0.
+
+    step(0) = step(-0) = 1.
+    """
+    return 0.0 if x < 0 else (1.0 if x >= 0 else x)
 
 
 def _bgc_vstep(x):
-    return numpy.where(x >= 0, 1.0, 0.0)
+    """unit step: 1 for x >= 0, else 0.
+
+    step(0) = step(-0) = 1.
+    """
+    return numpy.where(x < 0, 0.0, numpy.where(x >= 0, 1.0, x))
 
 
 # ---- the model ------------------------------------------------------------------------------
@@ -198,12 +218,12 @@ def rhs(t, x, p, modes):
     b1__e = E  # effort source 'supply': b1.e = E
     b2__e = b1__e  # 0-junction 'j_supply': b2.e = b1.e
     b3__e = b1__e  # 0-junction 'j_supply': b3.e = b1.e
-    b2__f = b2__e/R_f  # R element 'field': b2.f = b2.e/R_f
-    b5__f = armature_L__p/L_a  # I element 'armature_L': b5.f = armature_L.p/L_a
+    b2__f = _bgc_div(b2__e, R_f)  # R element 'field': b2.f = b2.e/R_f
+    b5__f = _bgc_div(armature_L__p, L_a)  # I element 'armature_L': b5.f = armature_L.p/L_a
     b4__f = b5__f  # 1-junction 'j_armature': b4.f = b5.f
     b6__f = b5__f  # 1-junction 'j_armature': b6.f = b5.f
     b4__e = R_a*b4__f  # R element 'armature_R': b4.e = R_a*b4.f
-    b8__f = flywheel__p/J_m  # I element 'flywheel': b8.f = flywheel.p/J_m
+    b8__f = _bgc_div(flywheel__p, J_m)  # I element 'flywheel': b8.f = flywheel.p/J_m
     b7__f = b8__f  # 1-junction 'j_shaft': b7.f = b8.f
     b6__e = K*b2__f*b7__f  # modulated gyrator 'motor': b6.e = K*b2.f*b7.f
     b5__e = b3__e - b4__e - b6__e  # 1-junction 'j_armature' (efforts sum to zero): b5.e = b3.e - b4.e - b6.e
@@ -221,6 +241,7 @@ def rhs(t, x, p, modes):
 def rhs_vectorized(t, x, p, modes):
     """rhs for x of shape (n,) or (n, k) (t a scalar or of shape (k,)), with numpy arithmetic."""
     x = numpy.asarray(x, dtype=float)
+    t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     armature_L__p = x[0]  # momentum p of I element 'armature_L'
     flywheel__p = x[1]  # momentum p of I element 'flywheel'
     E = p[0]  # supply voltage [V]
@@ -266,10 +287,10 @@ def outputs(t, x, p, modes):
     J_m = p[6]  # moment of inertia of the flywheel [N*m*s^2]
     b1__e = E  # effort source 'supply': b1.e = E
     b2__e = b1__e  # 0-junction 'j_supply': b2.e = b1.e
-    b2__f = b2__e/R_f  # R element 'field': b2.f = b2.e/R_f
-    b5__f = armature_L__p/L_a  # I element 'armature_L': b5.f = armature_L.p/L_a
+    b2__f = _bgc_div(b2__e, R_f)  # R element 'field': b2.f = b2.e/R_f
+    b5__f = _bgc_div(armature_L__p, L_a)  # I element 'armature_L': b5.f = armature_L.p/L_a
     b6__f = b5__f  # 1-junction 'j_armature': b6.f = b5.f
-    b8__f = flywheel__p/J_m  # I element 'flywheel': b8.f = flywheel.p/J_m
+    b8__f = _bgc_div(flywheel__p, J_m)  # I element 'flywheel': b8.f = flywheel.p/J_m
     b7__f = b8__f  # 1-junction 'j_shaft': b7.f = b8.f
     b6__e = K*b2__f*b7__f  # modulated gyrator 'motor': b6.e = K*b2.f*b7.f
     b7__e = K*b2__f*b6__f  # modulated gyrator 'motor': b7.e = K*b2.f*b6.f
@@ -285,6 +306,7 @@ def outputs(t, x, p, modes):
 def outputs_vectorized(t, x, p, modes):
     """outputs for a trajectory: x of shape (n, k) and t of shape (k,) give shape (m, k)."""
     x = numpy.asarray(x, dtype=float)
+    t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     armature_L__p = x[0]  # momentum p of I element 'armature_L'
     flywheel__p = x[1]  # momentum p of I element 'flywheel'
     E = p[0]  # supply voltage [V]
@@ -319,9 +341,9 @@ def jacobian(t, x, p, modes):
     K = p[4]  # flux constant, Psi = K i_f [V*s/A]
     L_a = p[5]  # self-inductance of the armature winding [H]
     J_m = p[6]  # moment of inertia of the flywheel [N*m*s^2]
-    cse_0 = 1/L_a
-    cse_1 = 1/J_m
-    cse_2 = E*K/R_f
+    cse_0 = _bgc_div(1, L_a)
+    cse_1 = _bgc_div(1, J_m)
+    cse_2 = _bgc_div(E*K, R_f)
     out = numpy.zeros((2, 2))
     out[0, 0] = -R_a*cse_0  # d der(armature_L.p) / d armature_L.p
     out[0, 1] = -cse_1*cse_2  # d der(armature_L.p) / d flywheel.p

@@ -8,19 +8,34 @@
 
 #include "three_tank.h"
 
-static inline double bgc_step(double x)  /* unit step: 1 for x >= 0 */
+/* -1, 0 or 1: sign(+-0) = 0. */
+static inline double bgc_sign(double x)
 {
-    return x >= 0.0 ? 1.0 : 0.0;
+    return x > 0.0 ? 1.0 : (x < 0.0 ? -1.0 : (x == 0.0 ? 0.0 : x));
 }
 
-static inline double bgc_limit(double x, double lo, double hi)  /* x clipped to [lo, hi] */
+/* the smaller argument (more than two: pairwise): NaN if an argument is NaN; the second on a
+   tie (min(0, -0) = -0, min(-0, 0) = 0). */
+static inline double bgc_min(double a, double b)
 {
-    return fmin(fmax(x, lo), hi);
+    return a < b ? a : (a == a ? b : a);
 }
 
-static inline double bgc_sign(double x)  /* -1, 0 or 1 */
+/* x clipped to [lo, hi]: min(max(x, lo), hi): NaN if lo > hi (an error) or an argument is NaN. */
+static inline double bgc_limit(double x, double lo, double hi)
 {
-    return x > 0.0 ? 1.0 : (x < 0.0 ? -1.0 : 0.0);
+    double low;
+    if (!(lo <= hi) || isnan(x)) {
+        return NAN;
+    }
+    low = x > lo ? x : lo;
+    return low < hi ? low : hi;
+}
+
+/* unit step: 1 for x >= 0, else 0: step(0) = step(-0) = 1. */
+static inline double bgc_step(double x)
+{
+    return x < 0.0 ? 0.0 : (x >= 0.0 ? 1.0 : x);
 }
 
 void three_tank_default_parameters(double *out)
@@ -205,7 +220,7 @@ int three_tank_rhs(double t, const double *x, const double *p, const double *mod
     const double b8__f = 0;  /* effort detector 'level_sensor': b8.f = 0 (an ideal sensor draws no power) */
     const double T3__b1__f = b5__f - b6__f - b8__f;  /* 0-junction 'T3.pressure' (flows sum to zero): T3.b1.f = b5.f - b6.f - b8.f */
     const double h3_measured = b8__e/(g*rho);  /* signal h3_measured = level_sensor.e/(g*rho) */
-    const double h_ref = h_set*((scenario == 2) ? (fmin(1, t/t_ramp)) : (1));  /* signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True)) */
+    const double h_ref = h_set*((scenario == 2) ? (bgc_min(1, t/t_ramp)) : (1));  /* signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True)) */
     const double controller__u = -h3_measured + h_ref;  /* signal controller.u = -h3_measured + h_ref */
     const double controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi);  /* signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi) */
     const double pump_limit__u = controller__y;  /* signal pump_limit.u = controller.y */
@@ -277,7 +292,7 @@ int three_tank_outputs(double t, const double *x, const double *p, const double 
     const double V23__Q = V23__b1__f;  /* signal V23.Q = V23.valve.f */
     const double T3__h = T3__b1__e/(T3__g*T3__rho);  /* signal T3.h = T3.store.e/(T3.g*T3.rho) */
     const double V30__Q = V30__b1__f;  /* signal V30.Q = V30.valve.f */
-    const double h_ref = h_set*((scenario == 2) ? (fmin(1, t/t_ramp)) : (1));  /* signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True)) */
+    const double h_ref = h_set*((scenario == 2) ? (bgc_min(1, t/t_ramp)) : (1));  /* signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True)) */
     out[THREE_TANK_Y_h1] = T1__h;  /* output h1 = T1.h */
     out[THREE_TANK_Y_h2] = T2__h;  /* output h2 = T2.h */
     out[THREE_TANK_Y_h3] = T3__h;  /* output h3 = T3.h */
@@ -351,7 +366,7 @@ int three_tank_jacobian(double t, const double *x, const double *p, const double
     const double cse_16 = cse_15*cse_8;
     const double cse_17 = controller__N/controller__Td;
     const double cse_18 = 1.0/pump_lag__tau;
-    const double cse_19 = fmin(1, t/t_ramp);
+    const double cse_19 = bgc_min(1, t/t_ramp);
     const double cse_20 = cse_15*cse_9;
     const double cse_21 = controller__z + cse_20;
     const double cse_22 = controller__xi - cse_20;

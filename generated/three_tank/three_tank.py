@@ -13,13 +13,14 @@ order; start from ``initial_modes()``), so it fits scipy directly::
 
 ``rhs_vectorized`` and ``outputs_vectorized`` accept x of shape (n, k) (and t of shape (k,)).
 Parameter-derived constants are computed by ``constants(p)`` at the top of each function that needs
-them: a few operations per call, no cache and no module state.  Scalar functions use the ``math``
-module for speed, so a domain error (sqrt of a negative number, 0/0) raises ValueError or
-ZeroDivisionError here where the C target returns NaN or inf.  Events: ``events`` gives the
-indicator functions (event k happens when component k crosses zero in direction
-EVENT_DIRECTIONS[k]: +1 rising, -1 falling, 0 either), ``guards`` whether each event's condition
-holds, ``apply_event`` the state and modes after an event; ``TIME_EVENTS(p)`` and
-``PERIODIC_EVENTS(p)`` are the instants of known discontinuities (in declaration order).
+them: a few operations per call, no cache and no module state.  Every function computes what
+bgc defines for it on every target (``bgc.functions``): IEEE 754 doubles, NaN for an error (the
+square root of a negative number, 0/0, a PWM period that is not positive), never a Python
+exception.  Events: ``events`` gives the indicator functions (event k happens when component k
+crosses zero in direction EVENT_DIRECTIONS[k]: +1 rising, -1 falling, 0 either), ``guards``
+whether each event's condition holds, ``apply_event`` the state and modes after an event;
+``TIME_EVENTS(p)`` and ``PERIODIC_EVENTS(p)`` are the instants of known discontinuities (in
+declaration order).
 """
 
 import math
@@ -254,31 +255,95 @@ NEWTON_TOLERANCE = 1e-12  # algebraic loops: stop when every |dz| <= tol * (1 + 
 NEWTON_MAX_ITERATIONS = 50
 
 
-def _bgc_step(x):
-    """Unit step: 1 for x >= 0, else 0."""
-    return 1.0 if x >= 0 else 0.0
+def _bgc_div(a, b):
+    """a / b in IEEE 754 arithmetic.
+
+    a / +-0 is +-inf for a nonzero a (a pole), 0 / 0 and inf / inf are NaN.
+    """
+    if b:
+        return a / b
+    if a != a or a == 0:  # NaN / 0 and 0 / 0
+        return math.nan
+    return math.copysign(math.inf, a) * math.copysign(1.0, b)
 
 
-def _bgc_limit(x, lo, hi):
-    """Saturation: x clipped to [lo, hi]."""
-    return min(max(x, lo), hi)
+def _bgc_pow(x, y):
+    """x to the power y, as C's pow.
+
+    NaN for a negative x and a y that is not whole (also y = 1/3); 0 ^ y for y < 0 is inf (a
+    pole), -inf for -0 and an odd y; an overflow is +-inf; x ^ 0 = 1 and 1 ^ y = 1 even for
+    NaN.
+    """
+    try:
+        return math.pow(x, y)
+    except ValueError:  # a negative x and a y that is not whole, or a pole at x = 0
+        if x != 0:
+            return math.nan
+        return -math.inf if y % 2 == 1 and math.copysign(1.0, x) < 0 else math.inf
+    except OverflowError:
+        return -math.inf if x < 0 and y % 2 == 1 else math.inf
+
+
+def _bgc_sqrt(x):
+    """square root.
+
+    NaN for x < 0; sqrt(-0) = -0.
+    """
+    try:
+        return math.sqrt(x)
+    except ValueError:  # x < 0
+        return math.nan
 
 
 def _bgc_sign(x):
-    """-1, 0 or 1."""
-    return 1.0 if x > 0 else (-1.0 if x < 0 else 0.0)
+    """-1, 0 or 1.
+
+    sign(+-0) = 0.
+    """
+    return 1.0 if x > 0 else (-1.0 if x < 0 else (0.0 if x == 0 else x))
 
 
-def _bgc_vstep(x):
-    return numpy.where(x >= 0, 1.0, 0.0)
+def _bgc_min(a, b):
+    """the smaller argument (more than two: pairwise).
+
+    NaN if an argument is NaN; the second on a tie (min(0, -0) = -0, min(-0, 0) = 0).
+    """
+    return a if a < b else (b if a == a else a)
+
+
+def _bgc_limit(x, lo, hi):
+    """x clipped to [lo, hi]: min(max(x, lo), hi).
+
+    NaN if lo > hi (an error) or an argument is NaN.
+    """
+    if not lo <= hi or x != x:
+        return math.nan
+    low = x if x > lo else lo
+    return low if low < hi else hi
+
+
+def _bgc_step(x):
+    """unit step: 1 for x >= 0, else 0.
+
+    step(0) = step(-0) = 1.
+    """
+    return 0.0 if x < 0 else (1.0 if x >= 0 else x)
 
 
 def _bgc_vlimit(x, lo, hi):
-    return numpy.minimum(numpy.maximum(x, lo), hi)
+    """x clipped to [lo, hi]: min(max(x, lo), hi).
+
+    NaN if lo > hi (an error) or an argument is NaN.
+    """
+    return numpy.where(lo <= hi, numpy.minimum(numpy.maximum(x, lo), hi), numpy.nan)
 
 
-def _bgc_vsign(x):
-    return numpy.sign(x)
+def _bgc_vstep(x):
+    """unit step: 1 for x >= 0, else 0.
+
+    step(0) = step(-0) = 1.
+    """
+    return numpy.where(x < 0, 0.0, numpy.where(x >= 0, 1.0, x))
 
 
 # ---- the model ------------------------------------------------------------------------------
@@ -368,7 +433,7 @@ def x0(p):
     out[0] = 0  # initial T1.store.q = 0
     out[1] = 0  # initial T2.store.q = 0
     out[2] = 0  # initial T3.store.q = 0
-    out[3] = controller__yI0/controller__K  # initial controller.xi = controller.yI0/controller.K
+    out[3] = _bgc_div(controller__yI0, controller__K)  # initial controller.xi = controller.yI0/controller.K
     out[4] = 0  # initial controller.z = 0
     out[5] = pump_lag__y0  # initial pump_lag.y = pump_lag.y0
     return out
@@ -417,22 +482,22 @@ def rhs(t, x, p, modes):
     pump_lag__k = bgc_c[21]  # parameter pump_lag.k = k_p
     pump_lag__tau = bgc_c[22]  # parameter pump_lag.tau = tau_p
     b1__f = ((Q_s0*_bgc_step(t)) if ((scenario == 0)) else (pump_lag__y))  # modulated flow source 'pump': b1.f = Piecewise((Q_s0*step(t), Eq(scenario, 0)), (pump_lag.y, True))
-    T1__b1__e = T1__g*T1__rho*T1__store__q/T1__A  # C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A
+    T1__b1__e = _bgc_div(T1__g*T1__rho*T1__store__q, T1__A)  # C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A
     b2__e = T1__b1__e  # 0-junction 'T1.pressure': b2.e = T1.b1.e
-    T2__b1__e = T2__g*T2__rho*T2__store__q/T2__A  # C element 'T2.store': T2.b1.e = T2.g*T2.rho*T2.store.q/T2.A
+    T2__b1__e = _bgc_div(T2__g*T2__rho*T2__store__q, T2__A)  # C element 'T2.store': T2.b1.e = T2.g*T2.rho*T2.store.q/T2.A
     b3__e = T2__b1__e  # 0-junction 'T2.pressure': b3.e = T2.b1.e
     V12__b1__e = b2__e - b3__e  # 1-junction 'V12.through' (efforts sum to zero): V12.b1.e = b2.e - b3.e
     V12__open = 1  # signal V12.open = 1
-    V12__b1__f = math.sqrt(2)*V12__A*V12__c_d*V12__open*math.sqrt(1/V12__rho)*math.sqrt(abs(V12__b1__e))*_bgc_sign(V12__b1__e)  # R element 'V12.valve': V12.b1.f = sqrt(2)*V12.A*V12.c_d*V12.open*sqrt(1/V12.rho)*sqrt(Abs(V12.b1.e))*sign(V12.b1.e)
+    V12__b1__f = _bgc_sqrt(2)*V12__A*V12__c_d*V12__open*_bgc_sqrt(_bgc_div(1, V12__rho))*_bgc_sqrt(abs(V12__b1__e))*_bgc_sign(V12__b1__e)  # R element 'V12.valve': V12.b1.f = sqrt(2)*V12.A*V12.c_d*V12.open*sqrt(1/V12.rho)*sqrt(Abs(V12.b1.e))*sign(V12.b1.e)
     b2__f = V12__b1__f  # 1-junction 'V12.through': b2.f = V12.b1.f
     T1__b1__f = b1__f - b2__f  # 0-junction 'T1.pressure' (flows sum to zero): T1.b1.f = b1.f - b2.f
     b3__f = V12__b1__f  # 1-junction 'V12.through': b3.f = V12.b1.f
     b4__e = T2__b1__e  # 0-junction 'T2.pressure': b4.e = T2.b1.e
-    T3__b1__e = T3__g*T3__rho*T3__store__q/T3__A  # C element 'T3.store': T3.b1.e = T3.g*T3.rho*T3.store.q/T3.A
+    T3__b1__e = _bgc_div(T3__g*T3__rho*T3__store__q, T3__A)  # C element 'T3.store': T3.b1.e = T3.g*T3.rho*T3.store.q/T3.A
     b5__e = T3__b1__e  # 0-junction 'T3.pressure': b5.e = T3.b1.e
     V23__b1__e = b4__e - b5__e  # 1-junction 'V23.through' (efforts sum to zero): V23.b1.e = b4.e - b5.e
     V23__open = 1  # signal V23.open = 1
-    V23__b1__f = math.sqrt(2)*V23__A*V23__c_d*V23__open*math.sqrt(1/V23__rho)*math.sqrt(abs(V23__b1__e))*_bgc_sign(V23__b1__e)  # R element 'V23.valve': V23.b1.f = sqrt(2)*V23.A*V23.c_d*V23.open*sqrt(1/V23.rho)*sqrt(Abs(V23.b1.e))*sign(V23.b1.e)
+    V23__b1__f = _bgc_sqrt(2)*V23__A*V23__c_d*V23__open*_bgc_sqrt(_bgc_div(1, V23__rho))*_bgc_sqrt(abs(V23__b1__e))*_bgc_sign(V23__b1__e)  # R element 'V23.valve': V23.b1.f = sqrt(2)*V23.A*V23.c_d*V23.open*sqrt(1/V23.rho)*sqrt(Abs(V23.b1.e))*sign(V23.b1.e)
     b4__f = V23__b1__f  # 1-junction 'V23.through': b4.f = V23.b1.f
     T2__b1__f = b3__f - b4__f  # 0-junction 'T2.pressure' (flows sum to zero): T2.b1.f = b3.f - b4.f
     b5__f = V23__b1__f  # 1-junction 'V23.through': b5.f = V23.b1.f
@@ -441,12 +506,12 @@ def rhs(t, x, p, modes):
     b7__e = p0  # effort source 'environment': b7.e = p0
     V30__b1__e = b6__e - b7__e  # 1-junction 'V30.through' (efforts sum to zero): V30.b1.e = b6.e - b7.e
     V30__open = 1  # signal V30.open = 1
-    V30__b1__f = math.sqrt(2)*V30__A*V30__c_d*V30__open*math.sqrt(1/V30__rho)*math.sqrt(abs(V30__b1__e))*_bgc_sign(V30__b1__e)  # R element 'V30.valve': V30.b1.f = sqrt(2)*V30.A*V30.c_d*V30.open*sqrt(1/V30.rho)*sqrt(Abs(V30.b1.e))*sign(V30.b1.e)
+    V30__b1__f = _bgc_sqrt(2)*V30__A*V30__c_d*V30__open*_bgc_sqrt(_bgc_div(1, V30__rho))*_bgc_sqrt(abs(V30__b1__e))*_bgc_sign(V30__b1__e)  # R element 'V30.valve': V30.b1.f = sqrt(2)*V30.A*V30.c_d*V30.open*sqrt(1/V30.rho)*sqrt(Abs(V30.b1.e))*sign(V30.b1.e)
     b6__f = V30__b1__f  # 1-junction 'V30.through': b6.f = V30.b1.f
     b8__f = 0  # effort detector 'level_sensor': b8.f = 0 (an ideal sensor draws no power)
     T3__b1__f = b5__f - b6__f - b8__f  # 0-junction 'T3.pressure' (flows sum to zero): T3.b1.f = b5.f - b6.f - b8.f
-    h3_measured = b8__e/(g*rho)  # signal h3_measured = level_sensor.e/(g*rho)
-    h_ref = h_set*((min(1, t/t_ramp)) if ((scenario == 2)) else (1))  # signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
+    h3_measured = _bgc_div(b8__e, g*rho)  # signal h3_measured = level_sensor.e/(g*rho)
+    h_ref = h_set*((_bgc_min(1, _bgc_div(t, t_ramp))) if ((scenario == 2)) else (1))  # signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
     controller__u = -h3_measured + h_ref  # signal controller.u = -h3_measured + h_ref
     controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi)  # signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi)
     pump_limit__u = controller__y  # signal pump_limit.u = controller.y
@@ -456,15 +521,16 @@ def rhs(t, x, p, modes):
     out[0] = T1__b1__f  # C element 'T1.store': dT1.store.q/dt = T1.b1.f
     out[1] = T2__b1__f  # C element 'T2.store': dT2.store.q/dt = T2.b1.f
     out[2] = T3__b1__f  # C element 'T3.store': dT3.store.q/dt = T3.b1.f
-    out[3] = controller__u/controller__Ti  # der(controller.xi) = controller.u/controller.Ti
-    out[4] = controller__N*(controller__u - controller__z)/controller__Td  # der(controller.z) = controller.N*(controller.u - controller.z)/controller.Td
-    out[5] = (pump_lag__k*pump_lag__u - pump_lag__y)/pump_lag__tau  # der(pump_lag.y) = (pump_lag.k*pump_lag.u - pump_lag.y)/pump_lag.tau
+    out[3] = _bgc_div(controller__u, controller__Ti)  # der(controller.xi) = controller.u/controller.Ti
+    out[4] = _bgc_div(controller__N*(controller__u - controller__z), controller__Td)  # der(controller.z) = controller.N*(controller.u - controller.z)/controller.Td
+    out[5] = _bgc_div((pump_lag__k*pump_lag__u - pump_lag__y), pump_lag__tau)  # der(pump_lag.y) = (pump_lag.k*pump_lag.u - pump_lag.y)/pump_lag.tau
     return out
 
 
 def rhs_vectorized(t, x, p, modes):
     """rhs for x of shape (n,) or (n, k) (t a scalar or of shape (k,)), with numpy arithmetic."""
     x = numpy.asarray(x, dtype=float)
+    t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     bgc_c = constants(p)
     T1__store__q = x[0]  # displacement q of C element 'T1.store'
     T2__store__q = x[1]  # displacement q of C element 'T2.store'
@@ -512,7 +578,7 @@ def rhs_vectorized(t, x, p, modes):
     b3__e = T2__b1__e  # 0-junction 'T2.pressure': b3.e = T2.b1.e
     V12__b1__e = b2__e - b3__e  # 1-junction 'V12.through' (efforts sum to zero): V12.b1.e = b2.e - b3.e
     V12__open = 1  # signal V12.open = 1
-    V12__b1__f = numpy.sqrt(2)*V12__A*V12__c_d*V12__open*numpy.sqrt(1/V12__rho)*numpy.sqrt(abs(V12__b1__e))*_bgc_vsign(V12__b1__e)  # R element 'V12.valve': V12.b1.f = sqrt(2)*V12.A*V12.c_d*V12.open*sqrt(1/V12.rho)*sqrt(Abs(V12.b1.e))*sign(V12.b1.e)
+    V12__b1__f = numpy.sqrt(2)*V12__A*V12__c_d*V12__open*numpy.sqrt(1/V12__rho)*numpy.sqrt(abs(V12__b1__e))*numpy.sign(V12__b1__e)  # R element 'V12.valve': V12.b1.f = sqrt(2)*V12.A*V12.c_d*V12.open*sqrt(1/V12.rho)*sqrt(Abs(V12.b1.e))*sign(V12.b1.e)
     b2__f = V12__b1__f  # 1-junction 'V12.through': b2.f = V12.b1.f
     T1__b1__f = b1__f - b2__f  # 0-junction 'T1.pressure' (flows sum to zero): T1.b1.f = b1.f - b2.f
     b3__f = V12__b1__f  # 1-junction 'V12.through': b3.f = V12.b1.f
@@ -521,7 +587,7 @@ def rhs_vectorized(t, x, p, modes):
     b5__e = T3__b1__e  # 0-junction 'T3.pressure': b5.e = T3.b1.e
     V23__b1__e = b4__e - b5__e  # 1-junction 'V23.through' (efforts sum to zero): V23.b1.e = b4.e - b5.e
     V23__open = 1  # signal V23.open = 1
-    V23__b1__f = numpy.sqrt(2)*V23__A*V23__c_d*V23__open*numpy.sqrt(1/V23__rho)*numpy.sqrt(abs(V23__b1__e))*_bgc_vsign(V23__b1__e)  # R element 'V23.valve': V23.b1.f = sqrt(2)*V23.A*V23.c_d*V23.open*sqrt(1/V23.rho)*sqrt(Abs(V23.b1.e))*sign(V23.b1.e)
+    V23__b1__f = numpy.sqrt(2)*V23__A*V23__c_d*V23__open*numpy.sqrt(1/V23__rho)*numpy.sqrt(abs(V23__b1__e))*numpy.sign(V23__b1__e)  # R element 'V23.valve': V23.b1.f = sqrt(2)*V23.A*V23.c_d*V23.open*sqrt(1/V23.rho)*sqrt(Abs(V23.b1.e))*sign(V23.b1.e)
     b4__f = V23__b1__f  # 1-junction 'V23.through': b4.f = V23.b1.f
     T2__b1__f = b3__f - b4__f  # 0-junction 'T2.pressure' (flows sum to zero): T2.b1.f = b3.f - b4.f
     b5__f = V23__b1__f  # 1-junction 'V23.through': b5.f = V23.b1.f
@@ -530,7 +596,7 @@ def rhs_vectorized(t, x, p, modes):
     b7__e = p0  # effort source 'environment': b7.e = p0
     V30__b1__e = b6__e - b7__e  # 1-junction 'V30.through' (efforts sum to zero): V30.b1.e = b6.e - b7.e
     V30__open = 1  # signal V30.open = 1
-    V30__b1__f = numpy.sqrt(2)*V30__A*V30__c_d*V30__open*numpy.sqrt(1/V30__rho)*numpy.sqrt(abs(V30__b1__e))*_bgc_vsign(V30__b1__e)  # R element 'V30.valve': V30.b1.f = sqrt(2)*V30.A*V30.c_d*V30.open*sqrt(1/V30.rho)*sqrt(Abs(V30.b1.e))*sign(V30.b1.e)
+    V30__b1__f = numpy.sqrt(2)*V30__A*V30__c_d*V30__open*numpy.sqrt(1/V30__rho)*numpy.sqrt(abs(V30__b1__e))*numpy.sign(V30__b1__e)  # R element 'V30.valve': V30.b1.f = sqrt(2)*V30.A*V30.c_d*V30.open*sqrt(1/V30.rho)*sqrt(Abs(V30.b1.e))*sign(V30.b1.e)
     b6__f = V30__b1__f  # 1-junction 'V30.through': b6.f = V30.b1.f
     b8__f = 0  # effort detector 'level_sensor': b8.f = 0 (an ideal sensor draws no power)
     T3__b1__f = b5__f - b6__f - b8__f  # 0-junction 'T3.pressure' (flows sum to zero): T3.b1.f = b5.f - b6.f - b8.f
@@ -582,31 +648,31 @@ def outputs(t, x, p, modes):
     V30__A = bgc_c[13]  # parameter V30.A = A_V
     V30__rho = bgc_c[14]  # parameter V30.rho = rho
     b1__f = ((Q_s0*_bgc_step(t)) if ((scenario == 0)) else (pump_lag__y))  # modulated flow source 'pump': b1.f = Piecewise((Q_s0*step(t), Eq(scenario, 0)), (pump_lag.y, True))
-    T1__b1__e = T1__g*T1__rho*T1__store__q/T1__A  # C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A
+    T1__b1__e = _bgc_div(T1__g*T1__rho*T1__store__q, T1__A)  # C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A
     b2__e = T1__b1__e  # 0-junction 'T1.pressure': b2.e = T1.b1.e
-    T2__b1__e = T2__g*T2__rho*T2__store__q/T2__A  # C element 'T2.store': T2.b1.e = T2.g*T2.rho*T2.store.q/T2.A
+    T2__b1__e = _bgc_div(T2__g*T2__rho*T2__store__q, T2__A)  # C element 'T2.store': T2.b1.e = T2.g*T2.rho*T2.store.q/T2.A
     b3__e = T2__b1__e  # 0-junction 'T2.pressure': b3.e = T2.b1.e
     V12__b1__e = b2__e - b3__e  # 1-junction 'V12.through' (efforts sum to zero): V12.b1.e = b2.e - b3.e
     V12__open = 1  # signal V12.open = 1
-    V12__b1__f = math.sqrt(2)*V12__A*V12__c_d*V12__open*math.sqrt(1/V12__rho)*math.sqrt(abs(V12__b1__e))*_bgc_sign(V12__b1__e)  # R element 'V12.valve': V12.b1.f = sqrt(2)*V12.A*V12.c_d*V12.open*sqrt(1/V12.rho)*sqrt(Abs(V12.b1.e))*sign(V12.b1.e)
+    V12__b1__f = _bgc_sqrt(2)*V12__A*V12__c_d*V12__open*_bgc_sqrt(_bgc_div(1, V12__rho))*_bgc_sqrt(abs(V12__b1__e))*_bgc_sign(V12__b1__e)  # R element 'V12.valve': V12.b1.f = sqrt(2)*V12.A*V12.c_d*V12.open*sqrt(1/V12.rho)*sqrt(Abs(V12.b1.e))*sign(V12.b1.e)
     b4__e = T2__b1__e  # 0-junction 'T2.pressure': b4.e = T2.b1.e
-    T3__b1__e = T3__g*T3__rho*T3__store__q/T3__A  # C element 'T3.store': T3.b1.e = T3.g*T3.rho*T3.store.q/T3.A
+    T3__b1__e = _bgc_div(T3__g*T3__rho*T3__store__q, T3__A)  # C element 'T3.store': T3.b1.e = T3.g*T3.rho*T3.store.q/T3.A
     b5__e = T3__b1__e  # 0-junction 'T3.pressure': b5.e = T3.b1.e
     V23__b1__e = b4__e - b5__e  # 1-junction 'V23.through' (efforts sum to zero): V23.b1.e = b4.e - b5.e
     V23__open = 1  # signal V23.open = 1
-    V23__b1__f = math.sqrt(2)*V23__A*V23__c_d*V23__open*math.sqrt(1/V23__rho)*math.sqrt(abs(V23__b1__e))*_bgc_sign(V23__b1__e)  # R element 'V23.valve': V23.b1.f = sqrt(2)*V23.A*V23.c_d*V23.open*sqrt(1/V23.rho)*sqrt(Abs(V23.b1.e))*sign(V23.b1.e)
+    V23__b1__f = _bgc_sqrt(2)*V23__A*V23__c_d*V23__open*_bgc_sqrt(_bgc_div(1, V23__rho))*_bgc_sqrt(abs(V23__b1__e))*_bgc_sign(V23__b1__e)  # R element 'V23.valve': V23.b1.f = sqrt(2)*V23.A*V23.c_d*V23.open*sqrt(1/V23.rho)*sqrt(Abs(V23.b1.e))*sign(V23.b1.e)
     b6__e = T3__b1__e  # 0-junction 'T3.pressure': b6.e = T3.b1.e
     b7__e = p0  # effort source 'environment': b7.e = p0
     V30__b1__e = b6__e - b7__e  # 1-junction 'V30.through' (efforts sum to zero): V30.b1.e = b6.e - b7.e
     V30__open = 1  # signal V30.open = 1
-    V30__b1__f = math.sqrt(2)*V30__A*V30__c_d*V30__open*math.sqrt(1/V30__rho)*math.sqrt(abs(V30__b1__e))*_bgc_sign(V30__b1__e)  # R element 'V30.valve': V30.b1.f = sqrt(2)*V30.A*V30.c_d*V30.open*sqrt(1/V30.rho)*sqrt(Abs(V30.b1.e))*sign(V30.b1.e)
-    T1__h = T1__b1__e/(T1__g*T1__rho)  # signal T1.h = T1.store.e/(T1.g*T1.rho)
+    V30__b1__f = _bgc_sqrt(2)*V30__A*V30__c_d*V30__open*_bgc_sqrt(_bgc_div(1, V30__rho))*_bgc_sqrt(abs(V30__b1__e))*_bgc_sign(V30__b1__e)  # R element 'V30.valve': V30.b1.f = sqrt(2)*V30.A*V30.c_d*V30.open*sqrt(1/V30.rho)*sqrt(Abs(V30.b1.e))*sign(V30.b1.e)
+    T1__h = _bgc_div(T1__b1__e, T1__g*T1__rho)  # signal T1.h = T1.store.e/(T1.g*T1.rho)
     V12__Q = V12__b1__f  # signal V12.Q = V12.valve.f
-    T2__h = T2__b1__e/(T2__g*T2__rho)  # signal T2.h = T2.store.e/(T2.g*T2.rho)
+    T2__h = _bgc_div(T2__b1__e, T2__g*T2__rho)  # signal T2.h = T2.store.e/(T2.g*T2.rho)
     V23__Q = V23__b1__f  # signal V23.Q = V23.valve.f
-    T3__h = T3__b1__e/(T3__g*T3__rho)  # signal T3.h = T3.store.e/(T3.g*T3.rho)
+    T3__h = _bgc_div(T3__b1__e, T3__g*T3__rho)  # signal T3.h = T3.store.e/(T3.g*T3.rho)
     V30__Q = V30__b1__f  # signal V30.Q = V30.valve.f
-    h_ref = h_set*((min(1, t/t_ramp)) if ((scenario == 2)) else (1))  # signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
+    h_ref = h_set*((_bgc_min(1, _bgc_div(t, t_ramp))) if ((scenario == 2)) else (1))  # signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
     out = numpy.empty(8)
     out[0] = T1__h  # output h1 = T1.h
     out[1] = T2__h  # output h2 = T2.h
@@ -622,6 +688,7 @@ def outputs(t, x, p, modes):
 def outputs_vectorized(t, x, p, modes):
     """outputs for a trajectory: x of shape (n, k) and t of shape (k,) give shape (m, k)."""
     x = numpy.asarray(x, dtype=float)
+    t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     bgc_c = constants(p)
     T1__store__q = x[0]  # displacement q of C element 'T1.store'
     T2__store__q = x[1]  # displacement q of C element 'T2.store'
@@ -657,18 +724,18 @@ def outputs_vectorized(t, x, p, modes):
     b3__e = T2__b1__e  # 0-junction 'T2.pressure': b3.e = T2.b1.e
     V12__b1__e = b2__e - b3__e  # 1-junction 'V12.through' (efforts sum to zero): V12.b1.e = b2.e - b3.e
     V12__open = 1  # signal V12.open = 1
-    V12__b1__f = numpy.sqrt(2)*V12__A*V12__c_d*V12__open*numpy.sqrt(1/V12__rho)*numpy.sqrt(abs(V12__b1__e))*_bgc_vsign(V12__b1__e)  # R element 'V12.valve': V12.b1.f = sqrt(2)*V12.A*V12.c_d*V12.open*sqrt(1/V12.rho)*sqrt(Abs(V12.b1.e))*sign(V12.b1.e)
+    V12__b1__f = numpy.sqrt(2)*V12__A*V12__c_d*V12__open*numpy.sqrt(1/V12__rho)*numpy.sqrt(abs(V12__b1__e))*numpy.sign(V12__b1__e)  # R element 'V12.valve': V12.b1.f = sqrt(2)*V12.A*V12.c_d*V12.open*sqrt(1/V12.rho)*sqrt(Abs(V12.b1.e))*sign(V12.b1.e)
     b4__e = T2__b1__e  # 0-junction 'T2.pressure': b4.e = T2.b1.e
     T3__b1__e = T3__g*T3__rho*T3__store__q/T3__A  # C element 'T3.store': T3.b1.e = T3.g*T3.rho*T3.store.q/T3.A
     b5__e = T3__b1__e  # 0-junction 'T3.pressure': b5.e = T3.b1.e
     V23__b1__e = b4__e - b5__e  # 1-junction 'V23.through' (efforts sum to zero): V23.b1.e = b4.e - b5.e
     V23__open = 1  # signal V23.open = 1
-    V23__b1__f = numpy.sqrt(2)*V23__A*V23__c_d*V23__open*numpy.sqrt(1/V23__rho)*numpy.sqrt(abs(V23__b1__e))*_bgc_vsign(V23__b1__e)  # R element 'V23.valve': V23.b1.f = sqrt(2)*V23.A*V23.c_d*V23.open*sqrt(1/V23.rho)*sqrt(Abs(V23.b1.e))*sign(V23.b1.e)
+    V23__b1__f = numpy.sqrt(2)*V23__A*V23__c_d*V23__open*numpy.sqrt(1/V23__rho)*numpy.sqrt(abs(V23__b1__e))*numpy.sign(V23__b1__e)  # R element 'V23.valve': V23.b1.f = sqrt(2)*V23.A*V23.c_d*V23.open*sqrt(1/V23.rho)*sqrt(Abs(V23.b1.e))*sign(V23.b1.e)
     b6__e = T3__b1__e  # 0-junction 'T3.pressure': b6.e = T3.b1.e
     b7__e = p0  # effort source 'environment': b7.e = p0
     V30__b1__e = b6__e - b7__e  # 1-junction 'V30.through' (efforts sum to zero): V30.b1.e = b6.e - b7.e
     V30__open = 1  # signal V30.open = 1
-    V30__b1__f = numpy.sqrt(2)*V30__A*V30__c_d*V30__open*numpy.sqrt(1/V30__rho)*numpy.sqrt(abs(V30__b1__e))*_bgc_vsign(V30__b1__e)  # R element 'V30.valve': V30.b1.f = sqrt(2)*V30.A*V30.c_d*V30.open*sqrt(1/V30.rho)*sqrt(Abs(V30.b1.e))*sign(V30.b1.e)
+    V30__b1__f = numpy.sqrt(2)*V30__A*V30__c_d*V30__open*numpy.sqrt(1/V30__rho)*numpy.sqrt(abs(V30__b1__e))*numpy.sign(V30__b1__e)  # R element 'V30.valve': V30.b1.f = sqrt(2)*V30.A*V30.c_d*V30.open*sqrt(1/V30.rho)*sqrt(Abs(V30.b1.e))*sign(V30.b1.e)
     T1__h = T1__b1__e/(T1__g*T1__rho)  # signal T1.h = T1.store.e/(T1.g*T1.rho)
     V12__Q = V12__b1__f  # signal V12.Q = V12.valve.f
     T2__h = T2__b1__e/(T2__g*T2__rho)  # signal T2.h = T2.store.e/(T2.g*T2.rho)
@@ -728,26 +795,26 @@ def jacobian(t, x, p, modes):
     pump_limit__hi = bgc_c[20]  # parameter pump_limit.hi = Q_max
     pump_lag__k = bgc_c[21]  # parameter pump_lag.k = k_p
     pump_lag__tau = bgc_c[22]  # parameter pump_lag.tau = tau_p
-    cse_0 = T1__g*T1__rho/T1__A
-    cse_1 = T2__g*T2__rho/T2__A
+    cse_0 = _bgc_div(T1__g*T1__rho, T1__A)
+    cse_1 = _bgc_div(T2__g*T2__rho, T2__A)
     cse_2 = T2__store__q*cse_1
     cse_3 = -T1__store__q*cse_0 + cse_2
-    cse_4 = (1/2)*math.sqrt(2)
-    cse_5 = -V12__A*V12__c_d*cse_4*math.sqrt(1/V12__rho)*_bgc_sign(cse_3)**2/math.sqrt(abs(cse_3))
+    cse_4 = (1/2)*_bgc_sqrt(2)
+    cse_5 = -_bgc_div(V12__A*V12__c_d*cse_4*_bgc_sqrt(_bgc_div(1, V12__rho))*_bgc_pow(_bgc_sign(cse_3), 2), _bgc_sqrt(abs(cse_3)))
     cse_6 = cse_0*cse_5
     cse_7 = cse_1*cse_5
-    cse_8 = T3__g*T3__rho/T3__A
+    cse_8 = _bgc_div(T3__g*T3__rho, T3__A)
     cse_9 = T3__store__q*cse_8
     cse_10 = -cse_2 + cse_9
-    cse_11 = -V23__A*V23__c_d*cse_4*math.sqrt(1/V23__rho)*_bgc_sign(cse_10)**2/math.sqrt(abs(cse_10))
+    cse_11 = -_bgc_div(V23__A*V23__c_d*cse_4*_bgc_sqrt(_bgc_div(1, V23__rho))*_bgc_pow(_bgc_sign(cse_10), 2), _bgc_sqrt(abs(cse_10)))
     cse_12 = cse_1*cse_11
     cse_13 = cse_11*cse_8
     cse_14 = -cse_9 + p0
-    cse_15 = 1/(g*rho)
+    cse_15 = _bgc_div(1, g*rho)
     cse_16 = cse_15*cse_8
-    cse_17 = controller__N/controller__Td
-    cse_18 = 1/pump_lag__tau
-    cse_19 = min(1, t/t_ramp)
+    cse_17 = _bgc_div(controller__N, controller__Td)
+    cse_18 = _bgc_div(1, pump_lag__tau)
+    cse_19 = _bgc_min(1, _bgc_div(t, t_ramp))
     cse_20 = cse_15*cse_9
     cse_21 = controller__z + cse_20
     cse_22 = controller__xi - cse_20
@@ -762,8 +829,8 @@ def jacobian(t, x, p, modes):
     out[1, 1] = cse_12 + cse_7  # d der(T2.store.q) / d T2.store.q
     out[1, 2] = -cse_13  # d der(T2.store.q) / d T3.store.q
     out[2, 1] = -cse_12  # d der(T3.store.q) / d T2.store.q
-    out[2, 2] = -V30__A*V30__c_d*cse_4*cse_8*math.sqrt(1/V30__rho)*_bgc_sign(cse_14)**2/math.sqrt(abs(cse_14)) + cse_13  # d der(T3.store.q) / d T3.store.q
-    out[3, 2] = -cse_16/controller__Ti  # d der(controller.xi) / d T3.store.q
+    out[2, 2] = -_bgc_div(V30__A*V30__c_d*cse_4*cse_8*_bgc_sqrt(_bgc_div(1, V30__rho))*_bgc_pow(_bgc_sign(cse_14), 2), _bgc_sqrt(abs(cse_14))) + cse_13  # d der(T3.store.q) / d T3.store.q
+    out[3, 2] = -_bgc_div(cse_16, controller__Ti)  # d der(controller.xi) / d T3.store.q
     out[4, 2] = -cse_16*cse_17  # d der(controller.z) / d T3.store.q
     out[4, 4] = -cse_17  # d der(controller.z) / d controller.z
     out[5, 2] = cse_25*(-controller__N*cse_16 - cse_16)  # d der(pump_lag.y) / d T3.store.q

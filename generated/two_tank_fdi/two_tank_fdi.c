@@ -8,14 +8,20 @@
 
 #include "two_tank_fdi.h"
 
-static inline double bgc_pulse(double t, double t0, double t1)  /* 1 for t0 <= t < t1 */
+/* -1, 0 or 1: sign(+-0) = 0. */
+static inline double bgc_sign(double x)
 {
-    return (t0 <= t && t < t1) ? 1.0 : 0.0;
+    return x > 0.0 ? 1.0 : (x < 0.0 ? -1.0 : (x == 0.0 ? 0.0 : x));
 }
 
-static inline double bgc_sign(double x)  /* -1, 0 or 1 */
+/* rectangular pulse: 1 for t0 <= t < t1, else 0: 0 everywhere for t0 = t1; NaN if t1 < t0 (an
+   error) or an argument is NaN. */
+static inline double bgc_pulse(double t, double t0, double t1)
 {
-    return x > 0.0 ? 1.0 : (x < 0.0 ? -1.0 : 0.0);
+    if (!(t0 <= t1) || isnan(t)) {
+        return NAN;
+    }
+    return (t0 <= t && t < t1) ? 1.0 : 0.0;
 }
 
 void two_tank_fdi_default_parameters(double *out)

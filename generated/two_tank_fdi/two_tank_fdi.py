@@ -13,13 +13,14 @@ order; start from ``initial_modes()``), so it fits scipy directly::
 
 ``rhs_vectorized`` and ``outputs_vectorized`` accept x of shape (n, k) (and t of shape (k,)).
 Parameter-derived constants are computed by ``constants(p)`` at the top of each function that needs
-them: a few operations per call, no cache and no module state.  Scalar functions use the ``math``
-module for speed, so a domain error (sqrt of a negative number, 0/0) raises ValueError or
-ZeroDivisionError here where the C target returns NaN or inf.  Events: ``events`` gives the
-indicator functions (event k happens when component k crosses zero in direction
-EVENT_DIRECTIONS[k]: +1 rising, -1 falling, 0 either), ``guards`` whether each event's condition
-holds, ``apply_event`` the state and modes after an event; ``TIME_EVENTS(p)`` and
-``PERIODIC_EVENTS(p)`` are the instants of known discontinuities (in declaration order).
+them: a few operations per call, no cache and no module state.  Every function computes what
+bgc defines for it on every target (``bgc.functions``): IEEE 754 doubles, NaN for an error (the
+square root of a negative number, 0/0, a PWM period that is not positive), never a Python
+exception.  Events: ``events`` gives the indicator functions (event k happens when component k
+crosses zero in direction EVENT_DIRECTIONS[k]: +1 rising, -1 falling, 0 either), ``guards``
+whether each event's condition holds, ``apply_event`` the state and modes after an event;
+``TIME_EVENTS(p)`` and ``PERIODIC_EVENTS(p)`` are the instants of known discontinuities (in
+declaration order).
 """
 
 import math
@@ -218,22 +219,71 @@ NEWTON_TOLERANCE = 1e-12  # algebraic loops: stop when every |dz| <= tol * (1 + 
 NEWTON_MAX_ITERATIONS = 50
 
 
-def _bgc_pulse(t, t0, t1):
-    """Rectangular pulse: 1 for t0 <= t < t1, else 0."""
-    return 1.0 if t0 <= t < t1 else 0.0
+def _bgc_div(a, b):
+    """a / b in IEEE 754 arithmetic.
+
+    a / +-0 is +-inf for a nonzero a (a pole), 0 / 0 and inf / inf are NaN.
+    """
+    if b:
+        return a / b
+    if a != a or a == 0:  # NaN / 0 and 0 / 0
+        return math.nan
+    return math.copysign(math.inf, a) * math.copysign(1.0, b)
+
+
+def _bgc_pow(x, y):
+    """x to the power y, as C's pow.
+
+    NaN for a negative x and a y that is not whole (also y = 1/3); 0 ^ y for y < 0 is inf (a
+    pole), -inf for -0 and an odd y; an overflow is +-inf; x ^ 0 = 1 and 1 ^ y = 1 even for
+    NaN.
+    """
+    try:
+        return math.pow(x, y)
+    except ValueError:  # a negative x and a y that is not whole, or a pole at x = 0
+        if x != 0:
+            return math.nan
+        return -math.inf if y % 2 == 1 and math.copysign(1.0, x) < 0 else math.inf
+    except OverflowError:
+        return -math.inf if x < 0 and y % 2 == 1 else math.inf
+
+
+def _bgc_sqrt(x):
+    """square root.
+
+    NaN for x < 0; sqrt(-0) = -0.
+    """
+    try:
+        return math.sqrt(x)
+    except ValueError:  # x < 0
+        return math.nan
 
 
 def _bgc_sign(x):
-    """-1, 0 or 1."""
-    return 1.0 if x > 0 else (-1.0 if x < 0 else 0.0)
+    """-1, 0 or 1.
+
+    sign(+-0) = 0.
+    """
+    return 1.0 if x > 0 else (-1.0 if x < 0 else (0.0 if x == 0 else x))
+
+
+def _bgc_pulse(t, t0, t1):
+    """rectangular pulse: 1 for t0 <= t < t1, else 0.
+
+    0 everywhere for t0 = t1; NaN if t1 < t0 (an error) or an argument is NaN.
+    """
+    if not t0 <= t1 or t != t:
+        return math.nan
+    return 1.0 if t0 <= t < t1 else 0.0
 
 
 def _bgc_vpulse(t, t0, t1):
-    return numpy.where(numpy.logical_and(t0 <= t, t < t1), 1.0, 0.0)
+    """rectangular pulse: 1 for t0 <= t < t1, else 0.
 
-
-def _bgc_vsign(x):
-    return numpy.sign(x)
+    0 everywhere for t0 = t1; NaN if t1 < t0 (an error) or an argument is NaN.
+    """
+    on = numpy.where(numpy.logical_and(t0 <= t, t < t1), 1.0, 0.0)
+    return numpy.where(numpy.logical_and(t0 <= t1, t == t), on, numpy.nan)
 
 
 # ---- the model ------------------------------------------------------------------------------
@@ -257,7 +307,7 @@ def constants(p):
     A_T = p[4]  # cross sectional area of the tanks A_T1 = A_T2 [m^2]
     A_V1 = p[5]  # cross sectional area of valve 1 (unit lost in the OCR, taken as m^2, see CASES.md) [m^2]
     A_V2 = p[6]  # cross sectional area of valve 2 [m^2]
-    C_T = A_T/(g*rho)  # parameter C_T = A_T/(g*rho)
+    C_T = _bgc_div(A_T, g*rho)  # parameter C_T = A_T/(g*rho)
     T1__A = A_T  # parameter T1.A = A_T
     T1__rho = rho  # parameter T1.rho = rho
     T1__g = g  # parameter T1.g = g
@@ -362,39 +412,39 @@ def rhs(t, x, p, modes):
     V2r__c_d = bgc_c[23]  # parameter V2r.c_d = c_d
     V2r__rho = bgc_c[24]  # parameter V2r.rho = rho
     b1__f = Flow*_bgc_pulse(t, t_start, t_stop)  # modulated flow source 'pump': b1.f = Flow*pulse(t, t_start, t_stop)
-    T1__b1__e = T1__g*T1__rho*T1__store__q/T1__A  # C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A
+    T1__b1__e = _bgc_div(T1__g*T1__rho*T1__store__q, T1__A)  # C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A
     b2__e = T1__b1__e  # 0-junction 'T1.pressure': b2.e = T1.b1.e
-    res1__f = -T1__A*(T1r__g*T1r__rho*(Flow*_bgc_pulse(t, t_start, t_stop) - Q_l*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 1)) else (0)) - math.sqrt(2)*V1r__A*V1r__c_d*(-blockage*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 2)) else (0)) + 1)*math.sqrt(1/V1r__rho)*math.sqrt(abs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A))*_bgc_sign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A))/T1r__A - T1__g*T1__rho*(Flow*_bgc_pulse(t, t_start, t_stop) - math.sqrt(2)*V1__A*V1__c_d*math.sqrt(1/V1__rho)*math.sqrt(abs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A))*_bgc_sign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A))/T1__A)/(T1__g*T1__rho)  # derivative causality / constraints: linear system in res1.f, res2.f
+    res1__f = -_bgc_div(T1__A*(_bgc_div(T1r__g*T1r__rho*(Flow*_bgc_pulse(t, t_start, t_stop) - Q_l*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 1)) else (0)) - _bgc_sqrt(2)*V1r__A*V1r__c_d*(-blockage*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 2)) else (0)) + 1)*_bgc_sqrt(_bgc_div(1, V1r__rho))*_bgc_sqrt(abs(_bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A) - _bgc_div(T1r__g*T1r__rho*T1r__store__q, T1r__A)))*_bgc_sign(-_bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A) + _bgc_div(T1r__g*T1r__rho*T1r__store__q, T1r__A))), T1r__A) - _bgc_div(T1__g*T1__rho*(Flow*_bgc_pulse(t, t_start, t_stop) - _bgc_sqrt(2)*V1__A*V1__c_d*_bgc_sqrt(_bgc_div(1, V1__rho))*_bgc_sqrt(abs(_bgc_div(T2__g*T2__rho*T2__store__q, T2__A) - _bgc_div(T1__g*T1__rho*T1__store__q, T1__A)))*_bgc_sign(-_bgc_div(T2__g*T2__rho*T2__store__q, T2__A) + _bgc_div(T1__g*T1__rho*T1__store__q, T1__A))), T1__A)), T1__g*T1__rho)  # derivative causality / constraints: linear system in res1.f, res2.f
     b17__f = res1__f  # source-sensor 'res1': b17.f = res1.f, the flow that keeps b17.e = 0
     b15__f = b17__f  # 1-junction 'j_r1': b15.f = b17.f
-    T2__b1__e = T2__g*T2__rho*T2__store__q/T2__A  # C element 'T2.store': T2.b1.e = T2.g*T2.rho*T2.store.q/T2.A
+    T2__b1__e = _bgc_div(T2__g*T2__rho*T2__store__q, T2__A)  # C element 'T2.store': T2.b1.e = T2.g*T2.rho*T2.store.q/T2.A
     b3__e = T2__b1__e  # 0-junction 'T2.pressure': b3.e = T2.b1.e
     V1__b1__e = b2__e - b3__e  # 1-junction 'V1.through' (efforts sum to zero): V1.b1.e = b2.e - b3.e
     V1__open = 1  # signal V1.open = 1
-    V1__b1__f = math.sqrt(2)*V1__A*V1__c_d*V1__open*math.sqrt(1/V1__rho)*math.sqrt(abs(V1__b1__e))*_bgc_sign(V1__b1__e)  # R element 'V1.valve': V1.b1.f = sqrt(2)*V1.A*V1.c_d*V1.open*sqrt(1/V1.rho)*sqrt(Abs(V1.b1.e))*sign(V1.b1.e)
+    V1__b1__f = _bgc_sqrt(2)*V1__A*V1__c_d*V1__open*_bgc_sqrt(_bgc_div(1, V1__rho))*_bgc_sqrt(abs(V1__b1__e))*_bgc_sign(V1__b1__e)  # R element 'V1.valve': V1.b1.f = sqrt(2)*V1.A*V1.c_d*V1.open*sqrt(1/V1.rho)*sqrt(Abs(V1.b1.e))*sign(V1.b1.e)
     b2__f = V1__b1__f  # 1-junction 'V1.through': b2.f = V1.b1.f
     T1__b1__f = b1__f - b15__f - b2__f  # 0-junction 'T1.pressure' (flows sum to zero): T1.b1.f = b1.f - b15.f - b2.f
     b3__f = V1__b1__f  # 1-junction 'V1.through': b3.f = V1.b1.f
     b4__e = T2__b1__e  # 0-junction 'T2.pressure': b4.e = T2.b1.e
-    res2__f = -T2__A*(T2r__g*T2r__rho*(-Q_l*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 3)) else (0)) + math.sqrt(2)*V1r__A*V1r__c_d*(-blockage*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 2)) else (0)) + 1)*math.sqrt(1/V1r__rho)*math.sqrt(abs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A))*_bgc_sign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A) - math.sqrt(2)*V2r__A*V2r__c_d*math.sqrt(1/V2r__rho)*math.sqrt(abs(p0 - T2r__g*T2r__rho*T2r__store__q/T2r__A))*_bgc_sign(-p0 + T2r__g*T2r__rho*T2r__store__q/T2r__A))/T2r__A - T2__g*T2__rho*(math.sqrt(2)*V1__A*V1__c_d*math.sqrt(1/V1__rho)*math.sqrt(abs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A))*_bgc_sign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A) - math.sqrt(2)*V2__A*V2__c_d*math.sqrt(1/V2__rho)*math.sqrt(abs(p0 - T2__g*T2__rho*T2__store__q/T2__A))*_bgc_sign(-p0 + T2__g*T2__rho*T2__store__q/T2__A))/T2__A)/(T2__g*T2__rho)  # derivative causality / constraints: linear system in res1.f, res2.f
+    res2__f = -_bgc_div(T2__A*(_bgc_div(T2r__g*T2r__rho*(-Q_l*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 3)) else (0)) + _bgc_sqrt(2)*V1r__A*V1r__c_d*(-blockage*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 2)) else (0)) + 1)*_bgc_sqrt(_bgc_div(1, V1r__rho))*_bgc_sqrt(abs(_bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A) - _bgc_div(T1r__g*T1r__rho*T1r__store__q, T1r__A)))*_bgc_sign(-_bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A) + _bgc_div(T1r__g*T1r__rho*T1r__store__q, T1r__A)) - _bgc_sqrt(2)*V2r__A*V2r__c_d*_bgc_sqrt(_bgc_div(1, V2r__rho))*_bgc_sqrt(abs(p0 - _bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A)))*_bgc_sign(-p0 + _bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A))), T2r__A) - _bgc_div(T2__g*T2__rho*(_bgc_sqrt(2)*V1__A*V1__c_d*_bgc_sqrt(_bgc_div(1, V1__rho))*_bgc_sqrt(abs(_bgc_div(T2__g*T2__rho*T2__store__q, T2__A) - _bgc_div(T1__g*T1__rho*T1__store__q, T1__A)))*_bgc_sign(-_bgc_div(T2__g*T2__rho*T2__store__q, T2__A) + _bgc_div(T1__g*T1__rho*T1__store__q, T1__A)) - _bgc_sqrt(2)*V2__A*V2__c_d*_bgc_sqrt(_bgc_div(1, V2__rho))*_bgc_sqrt(abs(p0 - _bgc_div(T2__g*T2__rho*T2__store__q, T2__A)))*_bgc_sign(-p0 + _bgc_div(T2__g*T2__rho*T2__store__q, T2__A))), T2__A)), T2__g*T2__rho)  # derivative causality / constraints: linear system in res1.f, res2.f
     b20__f = res2__f  # source-sensor 'res2': b20.f = res2.f, the flow that keeps b20.e = 0
     b18__f = b20__f  # 1-junction 'j_r2': b18.f = b20.f
     b5__e = p0  # effort source 'environment': b5.e = p0
     V2__b1__e = b4__e - b5__e  # 1-junction 'V2.through' (efforts sum to zero): V2.b1.e = b4.e - b5.e
     V2__open = 1  # signal V2.open = 1
-    V2__b1__f = math.sqrt(2)*V2__A*V2__c_d*V2__open*math.sqrt(1/V2__rho)*math.sqrt(abs(V2__b1__e))*_bgc_sign(V2__b1__e)  # R element 'V2.valve': V2.b1.f = sqrt(2)*V2.A*V2.c_d*V2.open*sqrt(1/V2.rho)*sqrt(Abs(V2.b1.e))*sign(V2.b1.e)
+    V2__b1__f = _bgc_sqrt(2)*V2__A*V2__c_d*V2__open*_bgc_sqrt(_bgc_div(1, V2__rho))*_bgc_sqrt(abs(V2__b1__e))*_bgc_sign(V2__b1__e)  # R element 'V2.valve': V2.b1.f = sqrt(2)*V2.A*V2.c_d*V2.open*sqrt(1/V2.rho)*sqrt(Abs(V2.b1.e))*sign(V2.b1.e)
     b4__f = V2__b1__f  # 1-junction 'V2.through': b4.f = V2.b1.f
     T2__b1__f = -b18__f + b3__f - b4__f  # 0-junction 'T2.pressure' (flows sum to zero): T2.b1.f = -b18.f + b3.f - b4.f
     b6__f = Flow*_bgc_pulse(t, t_start, t_stop)  # modulated flow source 'pump_real': b6.f = Flow*pulse(t, t_start, t_stop)
-    T1r__b1__e = T1r__g*T1r__rho*T1r__store__q/T1r__A  # C element 'T1r.store': T1r.b1.e = T1r.g*T1r.rho*T1r.store.q/T1r.A
+    T1r__b1__e = _bgc_div(T1r__g*T1r__rho*T1r__store__q, T1r__A)  # C element 'T1r.store': T1r.b1.e = T1r.g*T1r.rho*T1r.store.q/T1r.A
     b7__e = T1r__b1__e  # 0-junction 'T1r.pressure': b7.e = T1r.b1.e
     b11__f = Q_l*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 1)) else (0))  # modulated flow source 'leak1': b11.f = Q_l*Piecewise((pulse(t, t_fault0, t_fault1), Eq(scenario, 1)), (0, True))
     b13__f = 0  # effort detector 'sensor1': b13.f = 0 (an ideal sensor draws no power)
-    T2r__b1__e = T2r__g*T2r__rho*T2r__store__q/T2r__A  # C element 'T2r.store': T2r.b1.e = T2r.g*T2r.rho*T2r.store.q/T2r.A
+    T2r__b1__e = _bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A)  # C element 'T2r.store': T2r.b1.e = T2r.g*T2r.rho*T2r.store.q/T2r.A
     b8__e = T2r__b1__e  # 0-junction 'T2r.pressure': b8.e = T2r.b1.e
     V1r__b1__e = b7__e - b8__e  # 1-junction 'V1r.through' (efforts sum to zero): V1r.b1.e = b7.e - b8.e
     V1r__open = -blockage*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 2)) else (0)) + 1  # signal V1r.open = -blockage*Piecewise((pulse(t, t_fault0, t_fault1), Eq(scenario, 2)), (0, True)) + 1
-    V1r__b1__f = math.sqrt(2)*V1r__A*V1r__c_d*V1r__open*math.sqrt(1/V1r__rho)*math.sqrt(abs(V1r__b1__e))*_bgc_sign(V1r__b1__e)  # R element 'V1r.valve': V1r.b1.f = sqrt(2)*V1r.A*V1r.c_d*V1r.open*sqrt(1/V1r.rho)*sqrt(Abs(V1r.b1.e))*sign(V1r.b1.e)
+    V1r__b1__f = _bgc_sqrt(2)*V1r__A*V1r__c_d*V1r__open*_bgc_sqrt(_bgc_div(1, V1r__rho))*_bgc_sqrt(abs(V1r__b1__e))*_bgc_sign(V1r__b1__e)  # R element 'V1r.valve': V1r.b1.f = sqrt(2)*V1r.A*V1r.c_d*V1r.open*sqrt(1/V1r.rho)*sqrt(Abs(V1r.b1.e))*sign(V1r.b1.e)
     b7__f = V1r__b1__f  # 1-junction 'V1r.through': b7.f = V1r.b1.f
     T1r__b1__f = -b11__f - b13__f + b6__f - b7__f  # 0-junction 'T1r.pressure' (flows sum to zero): T1r.b1.f = -b11.f - b13.f + b6.f - b7.f
     b8__f = V1r__b1__f  # 1-junction 'V1r.through': b8.f = V1r.b1.f
@@ -404,7 +454,7 @@ def rhs(t, x, p, modes):
     b10__e = p0  # effort source 'environment_real': b10.e = p0
     V2r__b1__e = -b10__e + b9__e  # 1-junction 'V2r.through' (efforts sum to zero): V2r.b1.e = -b10.e + b9.e
     V2r__open = 1  # signal V2r.open = 1
-    V2r__b1__f = math.sqrt(2)*V2r__A*V2r__c_d*V2r__open*math.sqrt(1/V2r__rho)*math.sqrt(abs(V2r__b1__e))*_bgc_sign(V2r__b1__e)  # R element 'V2r.valve': V2r.b1.f = sqrt(2)*V2r.A*V2r.c_d*V2r.open*sqrt(1/V2r.rho)*sqrt(Abs(V2r.b1.e))*sign(V2r.b1.e)
+    V2r__b1__f = _bgc_sqrt(2)*V2r__A*V2r__c_d*V2r__open*_bgc_sqrt(_bgc_div(1, V2r__rho))*_bgc_sqrt(abs(V2r__b1__e))*_bgc_sign(V2r__b1__e)  # R element 'V2r.valve': V2r.b1.f = sqrt(2)*V2r.A*V2r.c_d*V2r.open*sqrt(1/V2r.rho)*sqrt(Abs(V2r.b1.e))*sign(V2r.b1.e)
     b9__f = V2r__b1__f  # 1-junction 'V2r.through': b9.f = V2r.b1.f
     T2r__b1__f = -b12__f - b14__f + b8__f - b9__f  # 0-junction 'T2r.pressure' (flows sum to zero): T2r.b1.f = -b12.f - b14.f + b8.f - b9.f
     out = numpy.empty(4)
@@ -418,6 +468,7 @@ def rhs(t, x, p, modes):
 def rhs_vectorized(t, x, p, modes):
     """rhs for x of shape (n,) or (n, k) (t a scalar or of shape (k,)), with numpy arithmetic."""
     x = numpy.asarray(x, dtype=float)
+    t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     bgc_c = constants(p)
     T1__store__q = x[0]  # displacement q of C element 'T1.store'
     T2__store__q = x[1]  # displacement q of C element 'T2.store'
@@ -459,25 +510,25 @@ def rhs_vectorized(t, x, p, modes):
     b1__f = Flow*_bgc_vpulse(t, t_start, t_stop)  # modulated flow source 'pump': b1.f = Flow*pulse(t, t_start, t_stop)
     T1__b1__e = T1__g*T1__rho*T1__store__q/T1__A  # C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A
     b2__e = T1__b1__e  # 0-junction 'T1.pressure': b2.e = T1.b1.e
-    res1__f = -T1__A*(T1r__g*T1r__rho*(Flow*_bgc_vpulse(t, t_start, t_stop) - Q_l*numpy.where(numpy.equal(scenario, 1), _bgc_vpulse(t, t_fault0, t_fault1), 0) - numpy.sqrt(2)*V1r__A*V1r__c_d*(-blockage*numpy.where(numpy.equal(scenario, 2), _bgc_vpulse(t, t_fault0, t_fault1), 0) + 1)*numpy.sqrt(1/V1r__rho)*numpy.sqrt(abs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A))*_bgc_vsign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A))/T1r__A - T1__g*T1__rho*(Flow*_bgc_vpulse(t, t_start, t_stop) - numpy.sqrt(2)*V1__A*V1__c_d*numpy.sqrt(1/V1__rho)*numpy.sqrt(abs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A))*_bgc_vsign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A))/T1__A)/(T1__g*T1__rho)  # derivative causality / constraints: linear system in res1.f, res2.f
+    res1__f = -T1__A*(T1r__g*T1r__rho*(Flow*_bgc_vpulse(t, t_start, t_stop) - Q_l*numpy.where(numpy.equal(scenario, 1), _bgc_vpulse(t, t_fault0, t_fault1), 0) - numpy.sqrt(2)*V1r__A*V1r__c_d*(-blockage*numpy.where(numpy.equal(scenario, 2), _bgc_vpulse(t, t_fault0, t_fault1), 0) + 1)*numpy.sqrt(1/V1r__rho)*numpy.sqrt(abs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A))*numpy.sign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A))/T1r__A - T1__g*T1__rho*(Flow*_bgc_vpulse(t, t_start, t_stop) - numpy.sqrt(2)*V1__A*V1__c_d*numpy.sqrt(1/V1__rho)*numpy.sqrt(abs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A))*numpy.sign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A))/T1__A)/(T1__g*T1__rho)  # derivative causality / constraints: linear system in res1.f, res2.f
     b17__f = res1__f  # source-sensor 'res1': b17.f = res1.f, the flow that keeps b17.e = 0
     b15__f = b17__f  # 1-junction 'j_r1': b15.f = b17.f
     T2__b1__e = T2__g*T2__rho*T2__store__q/T2__A  # C element 'T2.store': T2.b1.e = T2.g*T2.rho*T2.store.q/T2.A
     b3__e = T2__b1__e  # 0-junction 'T2.pressure': b3.e = T2.b1.e
     V1__b1__e = b2__e - b3__e  # 1-junction 'V1.through' (efforts sum to zero): V1.b1.e = b2.e - b3.e
     V1__open = 1  # signal V1.open = 1
-    V1__b1__f = numpy.sqrt(2)*V1__A*V1__c_d*V1__open*numpy.sqrt(1/V1__rho)*numpy.sqrt(abs(V1__b1__e))*_bgc_vsign(V1__b1__e)  # R element 'V1.valve': V1.b1.f = sqrt(2)*V1.A*V1.c_d*V1.open*sqrt(1/V1.rho)*sqrt(Abs(V1.b1.e))*sign(V1.b1.e)
+    V1__b1__f = numpy.sqrt(2)*V1__A*V1__c_d*V1__open*numpy.sqrt(1/V1__rho)*numpy.sqrt(abs(V1__b1__e))*numpy.sign(V1__b1__e)  # R element 'V1.valve': V1.b1.f = sqrt(2)*V1.A*V1.c_d*V1.open*sqrt(1/V1.rho)*sqrt(Abs(V1.b1.e))*sign(V1.b1.e)
     b2__f = V1__b1__f  # 1-junction 'V1.through': b2.f = V1.b1.f
     T1__b1__f = b1__f - b15__f - b2__f  # 0-junction 'T1.pressure' (flows sum to zero): T1.b1.f = b1.f - b15.f - b2.f
     b3__f = V1__b1__f  # 1-junction 'V1.through': b3.f = V1.b1.f
     b4__e = T2__b1__e  # 0-junction 'T2.pressure': b4.e = T2.b1.e
-    res2__f = -T2__A*(T2r__g*T2r__rho*(-Q_l*numpy.where(numpy.equal(scenario, 3), _bgc_vpulse(t, t_fault0, t_fault1), 0) + numpy.sqrt(2)*V1r__A*V1r__c_d*(-blockage*numpy.where(numpy.equal(scenario, 2), _bgc_vpulse(t, t_fault0, t_fault1), 0) + 1)*numpy.sqrt(1/V1r__rho)*numpy.sqrt(abs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A))*_bgc_vsign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A) - numpy.sqrt(2)*V2r__A*V2r__c_d*numpy.sqrt(1/V2r__rho)*numpy.sqrt(abs(p0 - T2r__g*T2r__rho*T2r__store__q/T2r__A))*_bgc_vsign(-p0 + T2r__g*T2r__rho*T2r__store__q/T2r__A))/T2r__A - T2__g*T2__rho*(numpy.sqrt(2)*V1__A*V1__c_d*numpy.sqrt(1/V1__rho)*numpy.sqrt(abs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A))*_bgc_vsign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A) - numpy.sqrt(2)*V2__A*V2__c_d*numpy.sqrt(1/V2__rho)*numpy.sqrt(abs(p0 - T2__g*T2__rho*T2__store__q/T2__A))*_bgc_vsign(-p0 + T2__g*T2__rho*T2__store__q/T2__A))/T2__A)/(T2__g*T2__rho)  # derivative causality / constraints: linear system in res1.f, res2.f
+    res2__f = -T2__A*(T2r__g*T2r__rho*(-Q_l*numpy.where(numpy.equal(scenario, 3), _bgc_vpulse(t, t_fault0, t_fault1), 0) + numpy.sqrt(2)*V1r__A*V1r__c_d*(-blockage*numpy.where(numpy.equal(scenario, 2), _bgc_vpulse(t, t_fault0, t_fault1), 0) + 1)*numpy.sqrt(1/V1r__rho)*numpy.sqrt(abs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A))*numpy.sign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A) - numpy.sqrt(2)*V2r__A*V2r__c_d*numpy.sqrt(1/V2r__rho)*numpy.sqrt(abs(p0 - T2r__g*T2r__rho*T2r__store__q/T2r__A))*numpy.sign(-p0 + T2r__g*T2r__rho*T2r__store__q/T2r__A))/T2r__A - T2__g*T2__rho*(numpy.sqrt(2)*V1__A*V1__c_d*numpy.sqrt(1/V1__rho)*numpy.sqrt(abs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A))*numpy.sign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A) - numpy.sqrt(2)*V2__A*V2__c_d*numpy.sqrt(1/V2__rho)*numpy.sqrt(abs(p0 - T2__g*T2__rho*T2__store__q/T2__A))*numpy.sign(-p0 + T2__g*T2__rho*T2__store__q/T2__A))/T2__A)/(T2__g*T2__rho)  # derivative causality / constraints: linear system in res1.f, res2.f
     b20__f = res2__f  # source-sensor 'res2': b20.f = res2.f, the flow that keeps b20.e = 0
     b18__f = b20__f  # 1-junction 'j_r2': b18.f = b20.f
     b5__e = p0  # effort source 'environment': b5.e = p0
     V2__b1__e = b4__e - b5__e  # 1-junction 'V2.through' (efforts sum to zero): V2.b1.e = b4.e - b5.e
     V2__open = 1  # signal V2.open = 1
-    V2__b1__f = numpy.sqrt(2)*V2__A*V2__c_d*V2__open*numpy.sqrt(1/V2__rho)*numpy.sqrt(abs(V2__b1__e))*_bgc_vsign(V2__b1__e)  # R element 'V2.valve': V2.b1.f = sqrt(2)*V2.A*V2.c_d*V2.open*sqrt(1/V2.rho)*sqrt(Abs(V2.b1.e))*sign(V2.b1.e)
+    V2__b1__f = numpy.sqrt(2)*V2__A*V2__c_d*V2__open*numpy.sqrt(1/V2__rho)*numpy.sqrt(abs(V2__b1__e))*numpy.sign(V2__b1__e)  # R element 'V2.valve': V2.b1.f = sqrt(2)*V2.A*V2.c_d*V2.open*sqrt(1/V2.rho)*sqrt(Abs(V2.b1.e))*sign(V2.b1.e)
     b4__f = V2__b1__f  # 1-junction 'V2.through': b4.f = V2.b1.f
     T2__b1__f = -b18__f + b3__f - b4__f  # 0-junction 'T2.pressure' (flows sum to zero): T2.b1.f = -b18.f + b3.f - b4.f
     b6__f = Flow*_bgc_vpulse(t, t_start, t_stop)  # modulated flow source 'pump_real': b6.f = Flow*pulse(t, t_start, t_stop)
@@ -489,7 +540,7 @@ def rhs_vectorized(t, x, p, modes):
     b8__e = T2r__b1__e  # 0-junction 'T2r.pressure': b8.e = T2r.b1.e
     V1r__b1__e = b7__e - b8__e  # 1-junction 'V1r.through' (efforts sum to zero): V1r.b1.e = b7.e - b8.e
     V1r__open = -blockage*numpy.where(numpy.equal(scenario, 2), _bgc_vpulse(t, t_fault0, t_fault1), 0) + 1  # signal V1r.open = -blockage*Piecewise((pulse(t, t_fault0, t_fault1), Eq(scenario, 2)), (0, True)) + 1
-    V1r__b1__f = numpy.sqrt(2)*V1r__A*V1r__c_d*V1r__open*numpy.sqrt(1/V1r__rho)*numpy.sqrt(abs(V1r__b1__e))*_bgc_vsign(V1r__b1__e)  # R element 'V1r.valve': V1r.b1.f = sqrt(2)*V1r.A*V1r.c_d*V1r.open*sqrt(1/V1r.rho)*sqrt(Abs(V1r.b1.e))*sign(V1r.b1.e)
+    V1r__b1__f = numpy.sqrt(2)*V1r__A*V1r__c_d*V1r__open*numpy.sqrt(1/V1r__rho)*numpy.sqrt(abs(V1r__b1__e))*numpy.sign(V1r__b1__e)  # R element 'V1r.valve': V1r.b1.f = sqrt(2)*V1r.A*V1r.c_d*V1r.open*sqrt(1/V1r.rho)*sqrt(Abs(V1r.b1.e))*sign(V1r.b1.e)
     b7__f = V1r__b1__f  # 1-junction 'V1r.through': b7.f = V1r.b1.f
     T1r__b1__f = -b11__f - b13__f + b6__f - b7__f  # 0-junction 'T1r.pressure' (flows sum to zero): T1r.b1.f = -b11.f - b13.f + b6.f - b7.f
     b8__f = V1r__b1__f  # 1-junction 'V1r.through': b8.f = V1r.b1.f
@@ -499,7 +550,7 @@ def rhs_vectorized(t, x, p, modes):
     b10__e = p0  # effort source 'environment_real': b10.e = p0
     V2r__b1__e = -b10__e + b9__e  # 1-junction 'V2r.through' (efforts sum to zero): V2r.b1.e = -b10.e + b9.e
     V2r__open = 1  # signal V2r.open = 1
-    V2r__b1__f = numpy.sqrt(2)*V2r__A*V2r__c_d*V2r__open*numpy.sqrt(1/V2r__rho)*numpy.sqrt(abs(V2r__b1__e))*_bgc_vsign(V2r__b1__e)  # R element 'V2r.valve': V2r.b1.f = sqrt(2)*V2r.A*V2r.c_d*V2r.open*sqrt(1/V2r.rho)*sqrt(Abs(V2r.b1.e))*sign(V2r.b1.e)
+    V2r__b1__f = numpy.sqrt(2)*V2r__A*V2r__c_d*V2r__open*numpy.sqrt(1/V2r__rho)*numpy.sqrt(abs(V2r__b1__e))*numpy.sign(V2r__b1__e)  # R element 'V2r.valve': V2r.b1.f = sqrt(2)*V2r.A*V2r.c_d*V2r.open*sqrt(1/V2r.rho)*sqrt(Abs(V2r.b1.e))*sign(V2r.b1.e)
     b9__f = V2r__b1__f  # 1-junction 'V2r.through': b9.f = V2r.b1.f
     T2r__b1__f = -b12__f - b14__f + b8__f - b9__f  # 0-junction 'T2r.pressure' (flows sum to zero): T2r.b1.f = -b12.f - b14.f + b8.f - b9.f
     out = numpy.empty((4,) + numpy.broadcast_shapes(numpy.shape(t), x.shape[1:]))
@@ -551,25 +602,25 @@ def outputs(t, x, p, modes):
     V2r__c_d = bgc_c[23]  # parameter V2r.c_d = c_d
     V2r__rho = bgc_c[24]  # parameter V2r.rho = rho
     b1__f = Flow*_bgc_pulse(t, t_start, t_stop)  # modulated flow source 'pump': b1.f = Flow*pulse(t, t_start, t_stop)
-    T1__b1__e = T1__g*T1__rho*T1__store__q/T1__A  # C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A
+    T1__b1__e = _bgc_div(T1__g*T1__rho*T1__store__q, T1__A)  # C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A
     b2__e = T1__b1__e  # 0-junction 'T1.pressure': b2.e = T1.b1.e
-    res1__f = -T1__A*(T1r__g*T1r__rho*(Flow*_bgc_pulse(t, t_start, t_stop) - Q_l*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 1)) else (0)) - math.sqrt(2)*V1r__A*V1r__c_d*(-blockage*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 2)) else (0)) + 1)*math.sqrt(1/V1r__rho)*math.sqrt(abs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A))*_bgc_sign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A))/T1r__A - T1__g*T1__rho*(Flow*_bgc_pulse(t, t_start, t_stop) - math.sqrt(2)*V1__A*V1__c_d*math.sqrt(1/V1__rho)*math.sqrt(abs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A))*_bgc_sign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A))/T1__A)/(T1__g*T1__rho)  # derivative causality / constraints: linear system in res1.f, res2.f
+    res1__f = -_bgc_div(T1__A*(_bgc_div(T1r__g*T1r__rho*(Flow*_bgc_pulse(t, t_start, t_stop) - Q_l*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 1)) else (0)) - _bgc_sqrt(2)*V1r__A*V1r__c_d*(-blockage*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 2)) else (0)) + 1)*_bgc_sqrt(_bgc_div(1, V1r__rho))*_bgc_sqrt(abs(_bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A) - _bgc_div(T1r__g*T1r__rho*T1r__store__q, T1r__A)))*_bgc_sign(-_bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A) + _bgc_div(T1r__g*T1r__rho*T1r__store__q, T1r__A))), T1r__A) - _bgc_div(T1__g*T1__rho*(Flow*_bgc_pulse(t, t_start, t_stop) - _bgc_sqrt(2)*V1__A*V1__c_d*_bgc_sqrt(_bgc_div(1, V1__rho))*_bgc_sqrt(abs(_bgc_div(T2__g*T2__rho*T2__store__q, T2__A) - _bgc_div(T1__g*T1__rho*T1__store__q, T1__A)))*_bgc_sign(-_bgc_div(T2__g*T2__rho*T2__store__q, T2__A) + _bgc_div(T1__g*T1__rho*T1__store__q, T1__A))), T1__A)), T1__g*T1__rho)  # derivative causality / constraints: linear system in res1.f, res2.f
     b17__f = res1__f  # source-sensor 'res1': b17.f = res1.f, the flow that keeps b17.e = 0
-    T2__b1__e = T2__g*T2__rho*T2__store__q/T2__A  # C element 'T2.store': T2.b1.e = T2.g*T2.rho*T2.store.q/T2.A
+    T2__b1__e = _bgc_div(T2__g*T2__rho*T2__store__q, T2__A)  # C element 'T2.store': T2.b1.e = T2.g*T2.rho*T2.store.q/T2.A
     b3__e = T2__b1__e  # 0-junction 'T2.pressure': b3.e = T2.b1.e
     V1__b1__e = b2__e - b3__e  # 1-junction 'V1.through' (efforts sum to zero): V1.b1.e = b2.e - b3.e
     V1__open = 1  # signal V1.open = 1
-    V1__b1__f = math.sqrt(2)*V1__A*V1__c_d*V1__open*math.sqrt(1/V1__rho)*math.sqrt(abs(V1__b1__e))*_bgc_sign(V1__b1__e)  # R element 'V1.valve': V1.b1.f = sqrt(2)*V1.A*V1.c_d*V1.open*sqrt(1/V1.rho)*sqrt(Abs(V1.b1.e))*sign(V1.b1.e)
-    res2__f = -T2__A*(T2r__g*T2r__rho*(-Q_l*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 3)) else (0)) + math.sqrt(2)*V1r__A*V1r__c_d*(-blockage*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 2)) else (0)) + 1)*math.sqrt(1/V1r__rho)*math.sqrt(abs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A))*_bgc_sign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A) - math.sqrt(2)*V2r__A*V2r__c_d*math.sqrt(1/V2r__rho)*math.sqrt(abs(p0 - T2r__g*T2r__rho*T2r__store__q/T2r__A))*_bgc_sign(-p0 + T2r__g*T2r__rho*T2r__store__q/T2r__A))/T2r__A - T2__g*T2__rho*(math.sqrt(2)*V1__A*V1__c_d*math.sqrt(1/V1__rho)*math.sqrt(abs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A))*_bgc_sign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A) - math.sqrt(2)*V2__A*V2__c_d*math.sqrt(1/V2__rho)*math.sqrt(abs(p0 - T2__g*T2__rho*T2__store__q/T2__A))*_bgc_sign(-p0 + T2__g*T2__rho*T2__store__q/T2__A))/T2__A)/(T2__g*T2__rho)  # derivative causality / constraints: linear system in res1.f, res2.f
+    V1__b1__f = _bgc_sqrt(2)*V1__A*V1__c_d*V1__open*_bgc_sqrt(_bgc_div(1, V1__rho))*_bgc_sqrt(abs(V1__b1__e))*_bgc_sign(V1__b1__e)  # R element 'V1.valve': V1.b1.f = sqrt(2)*V1.A*V1.c_d*V1.open*sqrt(1/V1.rho)*sqrt(Abs(V1.b1.e))*sign(V1.b1.e)
+    res2__f = -_bgc_div(T2__A*(_bgc_div(T2r__g*T2r__rho*(-Q_l*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 3)) else (0)) + _bgc_sqrt(2)*V1r__A*V1r__c_d*(-blockage*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 2)) else (0)) + 1)*_bgc_sqrt(_bgc_div(1, V1r__rho))*_bgc_sqrt(abs(_bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A) - _bgc_div(T1r__g*T1r__rho*T1r__store__q, T1r__A)))*_bgc_sign(-_bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A) + _bgc_div(T1r__g*T1r__rho*T1r__store__q, T1r__A)) - _bgc_sqrt(2)*V2r__A*V2r__c_d*_bgc_sqrt(_bgc_div(1, V2r__rho))*_bgc_sqrt(abs(p0 - _bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A)))*_bgc_sign(-p0 + _bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A))), T2r__A) - _bgc_div(T2__g*T2__rho*(_bgc_sqrt(2)*V1__A*V1__c_d*_bgc_sqrt(_bgc_div(1, V1__rho))*_bgc_sqrt(abs(_bgc_div(T2__g*T2__rho*T2__store__q, T2__A) - _bgc_div(T1__g*T1__rho*T1__store__q, T1__A)))*_bgc_sign(-_bgc_div(T2__g*T2__rho*T2__store__q, T2__A) + _bgc_div(T1__g*T1__rho*T1__store__q, T1__A)) - _bgc_sqrt(2)*V2__A*V2__c_d*_bgc_sqrt(_bgc_div(1, V2__rho))*_bgc_sqrt(abs(p0 - _bgc_div(T2__g*T2__rho*T2__store__q, T2__A)))*_bgc_sign(-p0 + _bgc_div(T2__g*T2__rho*T2__store__q, T2__A))), T2__A)), T2__g*T2__rho)  # derivative causality / constraints: linear system in res1.f, res2.f
     b20__f = res2__f  # source-sensor 'res2': b20.f = res2.f, the flow that keeps b20.e = 0
-    T1r__b1__e = T1r__g*T1r__rho*T1r__store__q/T1r__A  # C element 'T1r.store': T1r.b1.e = T1r.g*T1r.rho*T1r.store.q/T1r.A
+    T1r__b1__e = _bgc_div(T1r__g*T1r__rho*T1r__store__q, T1r__A)  # C element 'T1r.store': T1r.b1.e = T1r.g*T1r.rho*T1r.store.q/T1r.A
     b7__e = T1r__b1__e  # 0-junction 'T1r.pressure': b7.e = T1r.b1.e
     b13__e = T1r__b1__e  # 0-junction 'T1r.pressure': b13.e = T1r.b1.e
-    T2r__b1__e = T2r__g*T2r__rho*T2r__store__q/T2r__A  # C element 'T2r.store': T2r.b1.e = T2r.g*T2r.rho*T2r.store.q/T2r.A
+    T2r__b1__e = _bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A)  # C element 'T2r.store': T2r.b1.e = T2r.g*T2r.rho*T2r.store.q/T2r.A
     b8__e = T2r__b1__e  # 0-junction 'T2r.pressure': b8.e = T2r.b1.e
     V1r__b1__e = b7__e - b8__e  # 1-junction 'V1r.through' (efforts sum to zero): V1r.b1.e = b7.e - b8.e
     V1r__open = -blockage*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 2)) else (0)) + 1  # signal V1r.open = -blockage*Piecewise((pulse(t, t_fault0, t_fault1), Eq(scenario, 2)), (0, True)) + 1
-    V1r__b1__f = math.sqrt(2)*V1r__A*V1r__c_d*V1r__open*math.sqrt(1/V1r__rho)*math.sqrt(abs(V1r__b1__e))*_bgc_sign(V1r__b1__e)  # R element 'V1r.valve': V1r.b1.f = sqrt(2)*V1r.A*V1r.c_d*V1r.open*sqrt(1/V1r.rho)*sqrt(Abs(V1r.b1.e))*sign(V1r.b1.e)
+    V1r__b1__f = _bgc_sqrt(2)*V1r__A*V1r__c_d*V1r__open*_bgc_sqrt(_bgc_div(1, V1r__rho))*_bgc_sqrt(abs(V1r__b1__e))*_bgc_sign(V1r__b1__e)  # R element 'V1r.valve': V1r.b1.f = sqrt(2)*V1r.A*V1r.c_d*V1r.open*sqrt(1/V1r.rho)*sqrt(Abs(V1r.b1.e))*sign(V1r.b1.e)
     b14__e = T2r__b1__e  # 0-junction 'T2r.pressure': b14.e = T2r.b1.e
     T1__p = T1__b1__e  # signal T1.p = T1.store.e
     V1__Q = V1__b1__f  # signal V1.Q = V1.valve.f
@@ -591,6 +642,7 @@ def outputs(t, x, p, modes):
 def outputs_vectorized(t, x, p, modes):
     """outputs for a trajectory: x of shape (n, k) and t of shape (k,) give shape (m, k)."""
     x = numpy.asarray(x, dtype=float)
+    t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     bgc_c = constants(p)
     T1__store__q = x[0]  # displacement q of C element 'T1.store'
     T2__store__q = x[1]  # displacement q of C element 'T2.store'
@@ -632,14 +684,14 @@ def outputs_vectorized(t, x, p, modes):
     b1__f = Flow*_bgc_vpulse(t, t_start, t_stop)  # modulated flow source 'pump': b1.f = Flow*pulse(t, t_start, t_stop)
     T1__b1__e = T1__g*T1__rho*T1__store__q/T1__A  # C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A
     b2__e = T1__b1__e  # 0-junction 'T1.pressure': b2.e = T1.b1.e
-    res1__f = -T1__A*(T1r__g*T1r__rho*(Flow*_bgc_vpulse(t, t_start, t_stop) - Q_l*numpy.where(numpy.equal(scenario, 1), _bgc_vpulse(t, t_fault0, t_fault1), 0) - numpy.sqrt(2)*V1r__A*V1r__c_d*(-blockage*numpy.where(numpy.equal(scenario, 2), _bgc_vpulse(t, t_fault0, t_fault1), 0) + 1)*numpy.sqrt(1/V1r__rho)*numpy.sqrt(abs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A))*_bgc_vsign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A))/T1r__A - T1__g*T1__rho*(Flow*_bgc_vpulse(t, t_start, t_stop) - numpy.sqrt(2)*V1__A*V1__c_d*numpy.sqrt(1/V1__rho)*numpy.sqrt(abs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A))*_bgc_vsign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A))/T1__A)/(T1__g*T1__rho)  # derivative causality / constraints: linear system in res1.f, res2.f
+    res1__f = -T1__A*(T1r__g*T1r__rho*(Flow*_bgc_vpulse(t, t_start, t_stop) - Q_l*numpy.where(numpy.equal(scenario, 1), _bgc_vpulse(t, t_fault0, t_fault1), 0) - numpy.sqrt(2)*V1r__A*V1r__c_d*(-blockage*numpy.where(numpy.equal(scenario, 2), _bgc_vpulse(t, t_fault0, t_fault1), 0) + 1)*numpy.sqrt(1/V1r__rho)*numpy.sqrt(abs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A))*numpy.sign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A))/T1r__A - T1__g*T1__rho*(Flow*_bgc_vpulse(t, t_start, t_stop) - numpy.sqrt(2)*V1__A*V1__c_d*numpy.sqrt(1/V1__rho)*numpy.sqrt(abs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A))*numpy.sign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A))/T1__A)/(T1__g*T1__rho)  # derivative causality / constraints: linear system in res1.f, res2.f
     b17__f = res1__f  # source-sensor 'res1': b17.f = res1.f, the flow that keeps b17.e = 0
     T2__b1__e = T2__g*T2__rho*T2__store__q/T2__A  # C element 'T2.store': T2.b1.e = T2.g*T2.rho*T2.store.q/T2.A
     b3__e = T2__b1__e  # 0-junction 'T2.pressure': b3.e = T2.b1.e
     V1__b1__e = b2__e - b3__e  # 1-junction 'V1.through' (efforts sum to zero): V1.b1.e = b2.e - b3.e
     V1__open = 1  # signal V1.open = 1
-    V1__b1__f = numpy.sqrt(2)*V1__A*V1__c_d*V1__open*numpy.sqrt(1/V1__rho)*numpy.sqrt(abs(V1__b1__e))*_bgc_vsign(V1__b1__e)  # R element 'V1.valve': V1.b1.f = sqrt(2)*V1.A*V1.c_d*V1.open*sqrt(1/V1.rho)*sqrt(Abs(V1.b1.e))*sign(V1.b1.e)
-    res2__f = -T2__A*(T2r__g*T2r__rho*(-Q_l*numpy.where(numpy.equal(scenario, 3), _bgc_vpulse(t, t_fault0, t_fault1), 0) + numpy.sqrt(2)*V1r__A*V1r__c_d*(-blockage*numpy.where(numpy.equal(scenario, 2), _bgc_vpulse(t, t_fault0, t_fault1), 0) + 1)*numpy.sqrt(1/V1r__rho)*numpy.sqrt(abs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A))*_bgc_vsign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A) - numpy.sqrt(2)*V2r__A*V2r__c_d*numpy.sqrt(1/V2r__rho)*numpy.sqrt(abs(p0 - T2r__g*T2r__rho*T2r__store__q/T2r__A))*_bgc_vsign(-p0 + T2r__g*T2r__rho*T2r__store__q/T2r__A))/T2r__A - T2__g*T2__rho*(numpy.sqrt(2)*V1__A*V1__c_d*numpy.sqrt(1/V1__rho)*numpy.sqrt(abs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A))*_bgc_vsign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A) - numpy.sqrt(2)*V2__A*V2__c_d*numpy.sqrt(1/V2__rho)*numpy.sqrt(abs(p0 - T2__g*T2__rho*T2__store__q/T2__A))*_bgc_vsign(-p0 + T2__g*T2__rho*T2__store__q/T2__A))/T2__A)/(T2__g*T2__rho)  # derivative causality / constraints: linear system in res1.f, res2.f
+    V1__b1__f = numpy.sqrt(2)*V1__A*V1__c_d*V1__open*numpy.sqrt(1/V1__rho)*numpy.sqrt(abs(V1__b1__e))*numpy.sign(V1__b1__e)  # R element 'V1.valve': V1.b1.f = sqrt(2)*V1.A*V1.c_d*V1.open*sqrt(1/V1.rho)*sqrt(Abs(V1.b1.e))*sign(V1.b1.e)
+    res2__f = -T2__A*(T2r__g*T2r__rho*(-Q_l*numpy.where(numpy.equal(scenario, 3), _bgc_vpulse(t, t_fault0, t_fault1), 0) + numpy.sqrt(2)*V1r__A*V1r__c_d*(-blockage*numpy.where(numpy.equal(scenario, 2), _bgc_vpulse(t, t_fault0, t_fault1), 0) + 1)*numpy.sqrt(1/V1r__rho)*numpy.sqrt(abs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A))*numpy.sign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A) - numpy.sqrt(2)*V2r__A*V2r__c_d*numpy.sqrt(1/V2r__rho)*numpy.sqrt(abs(p0 - T2r__g*T2r__rho*T2r__store__q/T2r__A))*numpy.sign(-p0 + T2r__g*T2r__rho*T2r__store__q/T2r__A))/T2r__A - T2__g*T2__rho*(numpy.sqrt(2)*V1__A*V1__c_d*numpy.sqrt(1/V1__rho)*numpy.sqrt(abs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A))*numpy.sign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A) - numpy.sqrt(2)*V2__A*V2__c_d*numpy.sqrt(1/V2__rho)*numpy.sqrt(abs(p0 - T2__g*T2__rho*T2__store__q/T2__A))*numpy.sign(-p0 + T2__g*T2__rho*T2__store__q/T2__A))/T2__A)/(T2__g*T2__rho)  # derivative causality / constraints: linear system in res1.f, res2.f
     b20__f = res2__f  # source-sensor 'res2': b20.f = res2.f, the flow that keeps b20.e = 0
     T1r__b1__e = T1r__g*T1r__rho*T1r__store__q/T1r__A  # C element 'T1r.store': T1r.b1.e = T1r.g*T1r.rho*T1r.store.q/T1r.A
     b7__e = T1r__b1__e  # 0-junction 'T1r.pressure': b7.e = T1r.b1.e
@@ -648,7 +700,7 @@ def outputs_vectorized(t, x, p, modes):
     b8__e = T2r__b1__e  # 0-junction 'T2r.pressure': b8.e = T2r.b1.e
     V1r__b1__e = b7__e - b8__e  # 1-junction 'V1r.through' (efforts sum to zero): V1r.b1.e = b7.e - b8.e
     V1r__open = -blockage*numpy.where(numpy.equal(scenario, 2), _bgc_vpulse(t, t_fault0, t_fault1), 0) + 1  # signal V1r.open = -blockage*Piecewise((pulse(t, t_fault0, t_fault1), Eq(scenario, 2)), (0, True)) + 1
-    V1r__b1__f = numpy.sqrt(2)*V1r__A*V1r__c_d*V1r__open*numpy.sqrt(1/V1r__rho)*numpy.sqrt(abs(V1r__b1__e))*_bgc_vsign(V1r__b1__e)  # R element 'V1r.valve': V1r.b1.f = sqrt(2)*V1r.A*V1r.c_d*V1r.open*sqrt(1/V1r.rho)*sqrt(Abs(V1r.b1.e))*sign(V1r.b1.e)
+    V1r__b1__f = numpy.sqrt(2)*V1r__A*V1r__c_d*V1r__open*numpy.sqrt(1/V1r__rho)*numpy.sqrt(abs(V1r__b1__e))*numpy.sign(V1r__b1__e)  # R element 'V1r.valve': V1r.b1.f = sqrt(2)*V1r.A*V1r.c_d*V1r.open*sqrt(1/V1r.rho)*sqrt(Abs(V1r.b1.e))*sign(V1r.b1.e)
     b14__e = T2r__b1__e  # 0-junction 'T2r.pressure': b14.e = T2r.b1.e
     T1__p = T1__b1__e  # signal T1.p = T1.store.e
     V1__Q = V1__b1__f  # signal V1.Q = V1.valve.f
@@ -695,22 +747,22 @@ def jacobian(t, x, p, modes):
     V2r__A = bgc_c[22]  # parameter V2r.A = A_V2
     V2r__c_d = bgc_c[23]  # parameter V2r.c_d = c_d
     V2r__rho = bgc_c[24]  # parameter V2r.rho = rho
-    cse_0 = (1/2)*math.sqrt(2)
-    cse_1 = T2r__g*T2r__rho/T2r__A
+    cse_0 = (1/2)*_bgc_sqrt(2)
+    cse_1 = _bgc_div(T2r__g*T2r__rho, T2r__A)
     cse_2 = T2r__store__q*cse_1
-    cse_3 = T1r__g*T1r__rho/T1r__A
+    cse_3 = _bgc_div(T1r__g*T1r__rho, T1r__A)
     cse_4 = -T1r__store__q*cse_3 + cse_2
-    cse_5 = -V1r__A*V1r__c_d*(-blockage*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 2)) else (0)) + 1)*math.sqrt(1/V1r__rho)*_bgc_sign(cse_4)**2/math.sqrt(abs(cse_4))
+    cse_5 = -_bgc_div(V1r__A*V1r__c_d*(-blockage*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 2)) else (0)) + 1)*_bgc_sqrt(_bgc_div(1, V1r__rho))*_bgc_pow(_bgc_sign(cse_4), 2), _bgc_sqrt(abs(cse_4)))
     cse_6 = cse_0*cse_5
-    cse_7 = T1__A/(T1__g*T1__rho)
+    cse_7 = _bgc_div(T1__A, T1__g*T1__rho)
     cse_8 = cse_0*cse_1
     cse_9 = cse_5*cse_8
-    cse_10 = T2__A*cse_1/(T2__g*T2__rho)
+    cse_10 = _bgc_div(T2__A*cse_1, T2__g*T2__rho)
     cse_11 = cse_3*cse_6
     cse_12 = -cse_2 + p0
-    cse_13 = -V2r__A*V2r__c_d*cse_8*math.sqrt(1/V2r__rho)*_bgc_sign(cse_12)**2/math.sqrt(abs(cse_12)) + cse_9
+    cse_13 = -_bgc_div(V2r__A*V2r__c_d*cse_8*_bgc_sqrt(_bgc_div(1, V2r__rho))*_bgc_pow(_bgc_sign(cse_12), 2), _bgc_sqrt(abs(cse_12))) + cse_9
     out = numpy.zeros((4, 4))
-    out[0, 2] = T1r__g**2*T1r__rho**2*cse_6*cse_7/T1r__A**2  # d der(T1.store.q) / d T1r.store.q
+    out[0, 2] = _bgc_div(_bgc_pow(T1r__g, 2)*_bgc_pow(T1r__rho, 2)*cse_6*cse_7, _bgc_pow(T1r__A, 2))  # d der(T1.store.q) / d T1r.store.q
     out[0, 3] = -cse_3*cse_7*cse_9  # d der(T1.store.q) / d T2r.store.q
     out[1, 2] = -cse_10*cse_11  # d der(T2.store.q) / d T1r.store.q
     out[1, 3] = cse_10*cse_13  # d der(T2.store.q) / d T2r.store.q

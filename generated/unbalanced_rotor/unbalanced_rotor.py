@@ -13,13 +13,14 @@ order; start from ``initial_modes()``), so it fits scipy directly::
 
 ``rhs_vectorized`` and ``outputs_vectorized`` accept x of shape (n, k) (and t of shape (k,)).
 Parameter-derived constants are computed by ``constants(p)`` at the top of each function that needs
-them: a few operations per call, no cache and no module state.  Scalar functions use the ``math``
-module for speed, so a domain error (sqrt of a negative number, 0/0) raises ValueError or
-ZeroDivisionError here where the C target returns NaN or inf.  Events: ``events`` gives the
-indicator functions (event k happens when component k crosses zero in direction
-EVENT_DIRECTIONS[k]: +1 rising, -1 falling, 0 either), ``guards`` whether each event's condition
-holds, ``apply_event`` the state and modes after an event; ``TIME_EVENTS(p)`` and
-``PERIODIC_EVENTS(p)`` are the instants of known discontinuities (in declaration order).
+them: a few operations per call, no cache and no module state.  Every function computes what
+bgc defines for it on every target (``bgc.functions``): IEEE 754 doubles, NaN for an error (the
+square root of a negative number, 0/0, a PWM period that is not positive), never a Python
+exception.  Events: ``events`` gives the indicator functions (event k happens when component k
+crosses zero in direction EVENT_DIRECTIONS[k]: +1 rising, -1 falling, 0 either), ``guards``
+whether each event's condition holds, ``apply_event`` the state and modes after an event;
+``TIME_EVENTS(p)`` and ``PERIODIC_EVENTS(p)`` are the instants of known discontinuities (in
+declaration order).
 """
 
 import math
@@ -185,6 +186,57 @@ NEWTON_TOLERANCE = 1e-12  # algebraic loops: stop when every |dz| <= tol * (1 + 
 NEWTON_MAX_ITERATIONS = 50
 
 
+def _bgc_div(a, b):
+    """a / b in IEEE 754 arithmetic.
+
+    a / +-0 is +-inf for a nonzero a (a pole), 0 / 0 and inf / inf are NaN.
+    """
+    if b:
+        return a / b
+    if a != a or a == 0:  # NaN / 0 and 0 / 0
+        return math.nan
+    return math.copysign(math.inf, a) * math.copysign(1.0, b)
+
+
+def _bgc_pow(x, y):
+    """x to the power y, as C's pow.
+
+    NaN for a negative x and a y that is not whole (also y = 1/3); 0 ^ y for y < 0 is inf (a
+    pole), -inf for -0 and an odd y; an overflow is +-inf; x ^ 0 = 1 and 1 ^ y = 1 even for
+    NaN.
+    """
+    try:
+        return math.pow(x, y)
+    except ValueError:  # a negative x and a y that is not whole, or a pole at x = 0
+        if x != 0:
+            return math.nan
+        return -math.inf if y % 2 == 1 and math.copysign(1.0, x) < 0 else math.inf
+    except OverflowError:
+        return -math.inf if x < 0 and y % 2 == 1 else math.inf
+
+
+def _bgc_sin(x):
+    """sine.
+
+    NaN at +-inf.
+    """
+    try:
+        return math.sin(x)
+    except ValueError:  # x is +-inf
+        return math.nan
+
+
+def _bgc_cos(x):
+    """cosine.
+
+    NaN at +-inf.
+    """
+    try:
+        return math.cos(x)
+    except ValueError:  # x is +-inf
+        return math.nan
+
+
 # ---- the model ------------------------------------------------------------------------------
 
 
@@ -204,7 +256,7 @@ def constants(p):
     m2 = p[1]  # unbalanced mass [kg]
     k = p[2]  # spring stiffness (160 N/m for Figs. 12.18/12.19) [N/m]
     g = p[11]  # gravitational acceleration (inferred, see CASES.md: not in Table 12.3) [m/s^2]
-    y10 = g*(-m1 - m2)/k  # parameter y10 = g*(-m1 - m2)/k
+    y10 = _bgc_div(g*(-m1 - m2), k)  # parameter y10 = g*(-m1 - m2)/k
     return (
         y10,
     )
@@ -243,30 +295,30 @@ def rhs(t, x, p, modes):
     E = p[10]  # voltage applied to the motor [V]
     g = p[11]  # gravitational acceleration (inferred, see CASES.md: not in Table 12.3) [m/s^2]
     b1__e = E  # effort source 'supply': b1.e = E
-    b2__f = armature_L__p/L_a  # I element 'armature_L': b2.f = armature_L.p/L_a
+    b2__f = _bgc_div(armature_L__p, L_a)  # I element 'armature_L': b2.f = armature_L.p/L_a
     b3__f = b2__f  # 1-junction 'j_ia': b3.f = b2.f
     b4__f = b2__f  # 1-junction 'j_ia': b4.f = b2.f
     b3__e = R_a*b3__f  # R element 'armature_R': b3.e = R_a*b3.f
-    b6__f = rotor__p/J  # I element 'rotor': b6.f = rotor.p/J
+    b6__f = _bgc_div(rotor__p, J)  # I element 'rotor': b6.f = rotor.p/J
     b5__f = b6__f  # 1-junction 'j_phi': b5.f = b6.f
     b4__e = b5__f*k_T  # gyrator 'motor': b4.e = b5.f*k_T
     b2__e = b1__e - b3__e - b4__e  # 1-junction 'j_ia' (efforts sum to zero): b2.e = b1.e - b3.e - b4.e
     b5__e = b4__f*k_T  # gyrator 'motor': b5.e = b4.f*k_T
     b7__f = b6__f  # 1-junction 'j_phi': b7.f = b6.f
     b7__e = b7__f*r  # R element 'rotor_friction': b7.e = b7.f*r
-    rate_m2_x__p_ = e*m2*(-1/2*J**2*L_a*b*bed__p*e*m2*math.sin(2*phi) - 1/2*J**2*L_a*e*k*m1*m2*spring__q*math.sin(2*phi) + J**2*armature_L__p*k_T*m1**2*math.cos(phi) + J**2*armature_L__p*k_T*m1*m2*math.cos(phi) - J*L_a*m1**2*r*rotor__p*math.cos(phi) - J*L_a*m1**2*rotor__p**2*math.sin(phi) - J*L_a*m1*m2*r*rotor__p*math.cos(phi) - J*L_a*m1*m2*rotor__p**2*math.sin(phi) - L_a*e**2*m1**2*m2*rotor__p**2*math.sin(phi))/(J**2*L_a*m1*(J*m1 + J*m2 + e**2*m1*m2 + e**2*m2**2*math.cos(phi)**2))  # derivative causality / constraints: linear system in rate(m2_x.p), rate(m2_y.p)
+    rate_m2_x__p_ = _bgc_div(e*m2*(-1/2*_bgc_pow(J, 2)*L_a*b*bed__p*e*m2*_bgc_sin(2*phi) - 1/2*_bgc_pow(J, 2)*L_a*e*k*m1*m2*spring__q*_bgc_sin(2*phi) + _bgc_pow(J, 2)*armature_L__p*k_T*_bgc_pow(m1, 2)*_bgc_cos(phi) + _bgc_pow(J, 2)*armature_L__p*k_T*m1*m2*_bgc_cos(phi) - J*L_a*_bgc_pow(m1, 2)*r*rotor__p*_bgc_cos(phi) - J*L_a*_bgc_pow(m1, 2)*_bgc_pow(rotor__p, 2)*_bgc_sin(phi) - J*L_a*m1*m2*r*rotor__p*_bgc_cos(phi) - J*L_a*m1*m2*_bgc_pow(rotor__p, 2)*_bgc_sin(phi) - L_a*_bgc_pow(e, 2)*_bgc_pow(m1, 2)*m2*_bgc_pow(rotor__p, 2)*_bgc_sin(phi)), _bgc_pow(J, 2)*L_a*m1*(J*m1 + J*m2 + _bgc_pow(e, 2)*m1*m2 + _bgc_pow(e, 2)*_bgc_pow(m2, 2)*_bgc_pow(_bgc_cos(phi), 2)))  # derivative causality / constraints: linear system in rate(m2_x.p), rate(m2_y.p)
     b11__e = rate_m2_x__p_  # I element 'm2_x' (derivative causality): b11.e = dm2_x.p/dt
     b10__e = b11__e  # 1-junction 'j_x2' (efforts sum to zero): b10.e = b11.e
-    b8__e = b10__e*e*math.cos(phi)  # modulated transformer 'kx': b8.e = b10.e*e*cos(phi)
-    rate_m2_y__p_ = m2*(-J**3*L_a*b*bed__p - J**3*L_a*g*m1**2 - J**3*L_a*g*m1*m2 - J**3*L_a*k*m1*spring__q - J**2*L_a*b*bed__p*e**2*m2*math.cos(phi)**2 - J**2*L_a*e**2*g*m1**2*m2 - J**2*L_a*e**2*g*m1*m2**2*math.cos(phi)**2 - J**2*L_a*e**2*k*m1*m2*spring__q*math.cos(phi)**2 - J**2*armature_L__p*e*k_T*m1**2*math.sin(phi) + J*L_a*e*m1**2*r*rotor__p*math.sin(phi) - J*L_a*e*m1**2*rotor__p**2*math.cos(phi) - L_a*e**3*m1**2*m2*rotor__p**2*math.cos(phi))/(J**2*L_a*m1*(J*m1 + J*m2 + e**2*m1*m2 + e**2*m2**2*math.cos(phi)**2))  # derivative causality / constraints: linear system in rate(m2_x.p), rate(m2_y.p)
+    b8__e = b10__e*e*_bgc_cos(phi)  # modulated transformer 'kx': b8.e = b10.e*e*cos(phi)
+    rate_m2_y__p_ = _bgc_div(m2*(-_bgc_pow(J, 3)*L_a*b*bed__p - _bgc_pow(J, 3)*L_a*g*_bgc_pow(m1, 2) - _bgc_pow(J, 3)*L_a*g*m1*m2 - _bgc_pow(J, 3)*L_a*k*m1*spring__q - _bgc_pow(J, 2)*L_a*b*bed__p*_bgc_pow(e, 2)*m2*_bgc_pow(_bgc_cos(phi), 2) - _bgc_pow(J, 2)*L_a*_bgc_pow(e, 2)*g*_bgc_pow(m1, 2)*m2 - _bgc_pow(J, 2)*L_a*_bgc_pow(e, 2)*g*m1*_bgc_pow(m2, 2)*_bgc_pow(_bgc_cos(phi), 2) - _bgc_pow(J, 2)*L_a*_bgc_pow(e, 2)*k*m1*m2*spring__q*_bgc_pow(_bgc_cos(phi), 2) - _bgc_pow(J, 2)*armature_L__p*e*k_T*_bgc_pow(m1, 2)*_bgc_sin(phi) + J*L_a*e*_bgc_pow(m1, 2)*r*rotor__p*_bgc_sin(phi) - J*L_a*e*_bgc_pow(m1, 2)*_bgc_pow(rotor__p, 2)*_bgc_cos(phi) - L_a*_bgc_pow(e, 3)*_bgc_pow(m1, 2)*m2*_bgc_pow(rotor__p, 2)*_bgc_cos(phi)), _bgc_pow(J, 2)*L_a*m1*(J*m1 + J*m2 + _bgc_pow(e, 2)*m1*m2 + _bgc_pow(e, 2)*_bgc_pow(m2, 2)*_bgc_pow(_bgc_cos(phi), 2)))  # derivative causality / constraints: linear system in rate(m2_x.p), rate(m2_y.p)
     b15__e = rate_m2_y__p_  # I element 'm2_y' (derivative causality): b15.e = dm2_y.p/dt
     b16__e = -g*m2  # effort source 'weight_m2': b16.e = -g*m2
     b14__e = b15__e - b16__e  # 1-junction 'j_y2' (efforts sum to zero): b14.e = b15.e - b16.e
     b12__e = b14__e  # 0-junction 'j_y2sum': b12.e = b14.e
-    b9__e = -b12__e*e*math.sin(phi)  # modulated transformer 'ky': b9.e = -b12.e*e*sin(phi)
+    b9__e = -b12__e*e*_bgc_sin(phi)  # modulated transformer 'ky': b9.e = -b12.e*e*sin(phi)
     b6__e = b5__e - b7__e - b8__e - b9__e  # 1-junction 'j_phi' (efforts sum to zero): b6.e = b5.e - b7.e - b8.e - b9.e
     b13__e = b14__e  # 0-junction 'j_y2sum': b13.e = b14.e
-    b18__f = bed__p/m1  # I element 'bed': b18.f = bed.p/m1
+    b18__f = _bgc_div(bed__p, m1)  # I element 'bed': b18.f = bed.p/m1
     b19__f = b18__f  # 1-junction 'j_y1': b19.f = b18.f
     b20__f = b18__f  # 1-junction 'j_y1': b20.f = b18.f
     b17__e = -g*m1  # effort source 'weight_m1': b17.e = -g*m1
@@ -285,6 +337,7 @@ def rhs(t, x, p, modes):
 def rhs_vectorized(t, x, p, modes):
     """rhs for x of shape (n,) or (n, k) (t a scalar or of shape (k,)), with numpy arithmetic."""
     x = numpy.asarray(x, dtype=float)
+    t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     armature_L__p = x[0]  # momentum p of I element 'armature_L'
     rotor__p = x[1]  # momentum p of I element 'rotor'
     bed__p = x[2]  # momentum p of I element 'bed'
@@ -355,11 +408,11 @@ def outputs(t, x, p, modes):
     L_a = p[7]  # inductance of the armature winding [H]
     k_T = p[9]  # torque constant of the motor [N*m/A]
     y10 = bgc_c[0]  # parameter y10 = g*(-m1 - m2)/k
-    b2__f = armature_L__p/L_a  # I element 'armature_L': b2.f = armature_L.p/L_a
+    b2__f = _bgc_div(armature_L__p, L_a)  # I element 'armature_L': b2.f = armature_L.p/L_a
     b4__f = b2__f  # 1-junction 'j_ia': b4.f = b2.f
-    b6__f = rotor__p/J  # I element 'rotor': b6.f = rotor.p/J
+    b6__f = _bgc_div(rotor__p, J)  # I element 'rotor': b6.f = rotor.p/J
     b5__e = b4__f*k_T  # gyrator 'motor': b5.e = b4.f*k_T
-    b18__f = bed__p/m1  # I element 'bed': b18.f = bed.p/m1
+    b18__f = _bgc_div(bed__p, m1)  # I element 'bed': b18.f = bed.p/m1
     out = numpy.empty(7)
     out[0] = b6__f  # output omega = rotor.f
     out[1] = b5__e  # output M_m = motor.e2
@@ -374,6 +427,7 @@ def outputs(t, x, p, modes):
 def outputs_vectorized(t, x, p, modes):
     """outputs for a trajectory: x of shape (n, k) and t of shape (k,) give shape (m, k)."""
     x = numpy.asarray(x, dtype=float)
+    t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     bgc_c = constants(p)
     armature_L__p = x[0]  # momentum p of I element 'armature_L'
     rotor__p = x[1]  # momentum p of I element 'rotor'
@@ -419,28 +473,28 @@ def jacobian(t, x, p, modes):
     R_a = p[8]  # resistance of the armature winding [Ohm]
     k_T = p[9]  # torque constant of the motor [N*m/A]
     g = p[11]  # gravitational acceleration (inferred, see CASES.md: not in Table 12.3) [m/s^2]
-    cse_0 = 1/L_a
-    cse_1 = 1/J
-    cse_2 = math.sin(phi)
-    cse_3 = e**2
+    cse_0 = _bgc_div(1, L_a)
+    cse_1 = _bgc_div(1, J)
+    cse_2 = _bgc_sin(phi)
+    cse_3 = _bgc_pow(e, 2)
     cse_4 = m1*m2
     cse_5 = cse_3*cse_4
     cse_6 = J*m1
-    cse_7 = m2**2
-    cse_8 = math.cos(phi)
-    cse_9 = cse_8**2
+    cse_7 = _bgc_pow(m2, 2)
+    cse_8 = _bgc_cos(phi)
+    cse_9 = _bgc_pow(cse_8, 2)
     cse_10 = cse_3*cse_9
     cse_11 = cse_10*cse_7
     cse_12 = J*m2 + cse_11 + cse_5 + cse_6
-    cse_13 = 1/cse_12
+    cse_13 = _bgc_div(1, cse_12)
     cse_14 = cse_0*cse_13*k_T
-    cse_15 = J**2
+    cse_15 = _bgc_pow(J, 2)
     cse_16 = cse_15*k_T
     cse_17 = cse_16*cse_4
-    cse_18 = m1**2
+    cse_18 = _bgc_pow(m1, 2)
     cse_19 = cse_18*cse_8
-    cse_20 = 1/m1
-    cse_21 = 1/cse_15
+    cse_20 = _bgc_div(1, m1)
+    cse_21 = _bgc_div(1, cse_15)
     cse_22 = cse_0*cse_20*cse_21
     cse_23 = cse_13*m2
     cse_24 = cse_22*cse_23
@@ -451,7 +505,7 @@ def jacobian(t, x, p, modes):
     cse_29 = cse_18*cse_28
     cse_30 = cse_27*cse_29
     cse_31 = 2*rotor__p
-    cse_32 = e**3
+    cse_32 = _bgc_pow(e, 3)
     cse_33 = L_a*m2
     cse_34 = cse_31*cse_33
     cse_35 = J*L_a*cse_18*cse_2*e*r - cse_19*cse_32*cse_34 - cse_30*cse_31
@@ -465,11 +519,11 @@ def jacobian(t, x, p, modes):
     cse_43 = cse_28*cse_42
     cse_44 = b*cse_20
     cse_45 = 2*phi
-    cse_46 = (1/2)*math.sin(cse_45)
+    cse_46 = (1/2)*_bgc_sin(cse_45)
     cse_47 = cse_7*cse_8
     cse_48 = cse_13*cse_32*cse_47
     cse_49 = cse_2*e
-    cse_50 = J**3*L_a
+    cse_50 = _bgc_pow(J, 3)*L_a
     cse_51 = b*cse_50
     cse_52 = b*cse_15*cse_33
     cse_53 = cse_10*cse_52
@@ -482,15 +536,15 @@ def jacobian(t, x, p, modes):
     cse_60 = cse_5*cse_59
     cse_61 = cse_60*cse_9
     cse_62 = cse_24*(-cse_57 - cse_61)
-    cse_63 = rotor__p**2
+    cse_63 = _bgc_pow(rotor__p, 2)
     cse_64 = cse_33*cse_63
     cse_65 = cse_3*cse_64
     cse_66 = bed__p*cse_52
     cse_67 = cse_4*spring__q
     cse_68 = cse_2*(armature_L__p*cse_15*cse_18*cse_8*k_T + armature_L__p*cse_15*cse_8*k_T*m1*m2 - cse_38*rotor__p - cse_40*rotor__p - cse_41*cse_63 - cse_42*cse_65 - cse_43*cse_63 - cse_46*cse_66*e - cse_55*cse_58*cse_67*e)
     cse_69 = armature_L__p*cse_16
-    cse_70 = e*math.cos(cse_45)
-    cse_71 = m2**3/cse_12**2
+    cse_70 = e*_bgc_cos(cse_45)
+    cse_71 = _bgc_div(_bgc_pow(m2, 3), _bgc_pow(cse_12, 2))
     cse_72 = g*m2
     cse_73 = cse_18*cse_69
     cse_74 = cse_3*cse_58
@@ -504,11 +558,11 @@ def jacobian(t, x, p, modes):
     out = numpy.zeros((5, 5))
     out[0, 0] = -R_a*cse_0  # d der(armature_L.p) / d armature_L.p
     out[0, 1] = -cse_1*k_T  # d der(armature_L.p) / d rotor.p
-    out[1, 0] = cse_0*k_T - cse_14*cse_2**2*cse_5 - cse_26*(cse_16*cse_19 + cse_17*cse_8)  # d der(rotor.p) / d armature_L.p
+    out[1, 0] = cse_0*k_T - cse_14*_bgc_pow(cse_2, 2)*cse_5 - cse_26*(cse_16*cse_19 + cse_17*cse_8)  # d der(rotor.p) / d armature_L.p
     out[1, 1] = cse_0*cse_13*cse_2*cse_20*cse_21*cse_35*e*m2 - cse_1*r - cse_26*(-cse_3*cse_34*cse_42 - cse_31*cse_41 - cse_38 - cse_40 - 2*cse_43*rotor__p)  # d der(rotor.p) / d rotor.p
     out[1, 2] = cse_44*cse_46*cse_48 + cse_49*cse_54  # d der(rotor.p) / d bed.p
     out[1, 3] = cse_48*cse_55 + cse_49*cse_62  # d der(rotor.p) / d spring.q
-    out[1, 4] = -2*cse_22*cse_68*cse_71*cse_9*e**4 + cse_25*cse_68 - cse_26*(J*L_a*cse_18*cse_2*r*rotor__p + J*L_a*cse_2*m1*m2*r*rotor__p - armature_L__p*cse_17*cse_2 - cse_19*cse_65 - cse_37*cse_63 - cse_39*cse_63 - cse_42*cse_69 - cse_59*cse_67*cse_70 - cse_66*cse_70) + cse_27*(cse_23*cse_77 + cse_72) + cse_49*cse_81  # d der(rotor.p) / d phi
+    out[1, 4] = -2*cse_22*cse_68*cse_71*cse_9*_bgc_pow(e, 4) + cse_25*cse_68 - cse_26*(J*L_a*cse_18*cse_2*r*rotor__p + J*L_a*cse_2*m1*m2*r*rotor__p - armature_L__p*cse_17*cse_2 - cse_19*cse_65 - cse_37*cse_63 - cse_39*cse_63 - cse_42*cse_69 - cse_59*cse_67*cse_70 - cse_66*cse_70) + cse_27*(cse_23*cse_77 + cse_72) + cse_49*cse_81  # d der(rotor.p) / d phi
     out[2, 0] = cse_14*cse_4*cse_49  # d der(bed.p) / d armature_L.p
     out[2, 1] = -cse_24*cse_35  # d der(bed.p) / d rotor.p
     out[2, 2] = -cse_44 - cse_54  # d der(bed.p) / d bed.p
