@@ -23,6 +23,7 @@ from pathlib import Path
 
 from .build import build_shared_library
 from .codegen.fmi import fmu_sources
+from .codegen.names import build_names
 from .diagnostics import BgcError, Diagnostic
 from .ode import OdeSystem
 
@@ -83,8 +84,7 @@ def _build(system: OdeSystem, fmi_type: str, cache_dir) -> tuple[str, bytes]:
     headers = fmi2_headers()
     files = {name: text.encode("utf-8") for name, text in fmu_sources(system, fmi_type).items()}
     sources = {Path(name).name: text.decode("utf-8") for name, text in files.items() if name.startswith("sources/")}
-    (fmi_source,) = [name for name in sources if name.endswith("_fmi2.c")]
-    identifier = fmi_source.removesuffix("_fmi2.c")
+    identifier = build_names(system).prefix  # the model's own name, even if it ends like a file bgc adds
     library = build_shared_library({**sources, **headers}, cache_dir, name=identifier).path
     files[f"binaries/{platform_folder()}/{identifier}{library.suffix}"] = library.read_bytes()
     data = _zip(files)

@@ -14,12 +14,18 @@ from pathlib import Path
 
 from ..collection import fewer_collections
 from ..ode import OdeSystem
-from .context import TARGETS, build_context, common_subexpressions
-from .driver import build_driver_context
 from .names import NameTable, build_names
-from .render import render, render_driver
 
 __all__ = ["compile_system", "write_files", "build_names", "NameTable", "TARGETS"]
+
+
+def __getattr__(name: str):
+    # the printers and templates load on first use, so that the front end reads names.py cheaply
+    if name == "TARGETS":
+        from .context import TARGETS
+
+        return TARGETS
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 @fewer_collections
@@ -27,6 +33,10 @@ def compile_system(system: OdeSystem, target: str = "all", main: bool = False) -
     """Generate the files of ``target`` ("python", "c" or "all"): relative file name -> text.
 
     ``main`` adds the standalone C simulation driver ``<model>_main.c``; it needs the C target."""
+    from .context import TARGETS, build_context, common_subexpressions
+    from .driver import build_driver_context
+    from .render import render, render_driver
+
     targets = TARGETS if target == "all" else (target,)
     if any(t not in TARGETS for t in targets):
         raise ValueError(f"unknown target {target!r}; expected 'python', 'c' or 'all'")

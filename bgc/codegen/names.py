@@ -6,6 +6,15 @@ keywords of both languages, the ``<math.h>`` names, the builtins and the interna
 generated code, and resolves collisions by suffixing ``_2``, ``_3`` in a fixed order (states,
 parameters, modes, inputs, constants, steps, derivatives, outputs), so the same system always
 gets the same names.  One table serves both targets, so the Python and C code read alike.
+
+Two kinds of names are kept from the user.  The names of the languages and their libraries
+(``lambda``, ``int``, ``sqrt``, ``x``: what the generated code *uses*) are renamed silently: a
+quantity called ``x`` is ``x_`` inside the generated functions, and ``x`` everywhere a user looks.
+The names the generated code and the FMU glue *define* -- ``RESERVED_NAMES`` (the Python module's
+constants and functions, the FMI headers) and, per model, ``model_symbols`` (the C functions
+``<model>_rhs``, ...) -- cannot be declared: the front end reports a located error naming the clash
+(``reserved_reason`` says what the name is), and ``build_names`` still renames them in a system
+built by hand, so that the generated code is valid whatever it is given.
 """
 
 from __future__ import annotations
@@ -18,13 +27,15 @@ from types import MappingProxyType
 
 from ..ode import Assignment, LinearBlock, NewtonBlock, OdeSystem
 
-__all__ = ["NameTable", "build_names", "identifier_candidate", "RESERVED", "INTERNAL_NAMES", "TIME_NAME"]
+__all__ = ["NameTable", "build_names", "identifier_candidate", "RESERVED", "RESERVED_NAMES", "INTERNAL_NAMES",
+           "TIME_NAME", "PYTHON_MODULE_NAMES", "FMI_HEADER_NAMES", "C_FUNCTIONS", "model_prefix", "model_symbols",
+           "reserved_reason"]
 
 #: The flat name of the time; it is printed as the ``t`` argument of every generated function.
 TIME_NAME = "t"
 
 #: Names the generated functions use for their own arguments and arrays.
-INTERNAL_NAMES = frozenset({"t", "x", "p", "modes", "event", "out"})
+INTERNAL_NAMES = frozenset({"t", "x", "p", "modes", "event", "out", "index", "names"})
 
 _C_KEYWORDS = frozenset("""
     auto break case char const continue default do double else enum extern float for goto if inline
@@ -51,21 +62,41 @@ _PYTHON_NAMES = frozenset("""
     self cls print
 """.split())
 
-# The functions of the generated Python module (locals must not hide them).
-_MODULE_FUNCTIONS = frozenset("""
+#: What the generated Python module defines for its users: its ``__all__``, constants and functions.
+PYTHON_MODULE_NAMES = frozenset("""
+    MODEL_NAME MODEL_DESCRIPTION SOURCE_PATH SOURCE_SHA256 BGC_VERSION
+    STATE_NAMES STATE_UNITS STATE_DESCRIPTIONS PARAMETER_NAMES PARAMETER_DEFAULTS PARAMETER_UNITS
+    PARAMETER_DESCRIPTIONS MODE_NAMES MODE_INITIAL MODE_DESCRIPTIONS CONSTANT_NAMES
+    OUTPUT_NAMES OUTPUT_UNITS OUTPUT_DESCRIPTIONS EVENT_DIRECTIONS EVENT_TRIGGERS EVENT_DESCRIPTIONS
+    JACOBIAN_IS_ANALYTIC JACOBIAN_SPARSITY NEWTON_TOLERANCE NEWTON_MAX_ITERATIONS
     default_parameters initial_modes constants x0 rhs rhs_vectorized outputs outputs_vectorized
     jacobian events guards apply_event time_events TIME_EVENTS periodic_events PERIODIC_EVENTS
 """.split())
 
-# The functions only the C target has (as <prefix>_<name>).
-_C_ONLY_FUNCTIONS = frozenset({"event_direction", "state_name", "parameter_name", "mode_name", "output_name"})
+#: The FMI 2.0 headers an FMU's C is built with (from FMPy): a model (the file stem of its C) of one
+#: of these names would replace the header.
+FMI_HEADER_NAMES = frozenset({"fmi2Functions", "fmi2FunctionTypes", "fmi2TypesPlatform"})
 
+#: The functions of the C target, each ``<model>_<name>`` (large models add ``<model>_<name>_part<k>``).
+C_FUNCTIONS = frozenset("""
+    default_parameters initial_modes constants x0 rhs outputs jacobian events guards apply_event
+    event_direction time_events periodic_events state_name parameter_name mode_name output_name
+""".split())
+
+#: Names the generated code and the FMU glue define for themselves, which no model may declare.
+RESERVED_NAMES = frozenset().union(
+    PYTHON_MODULE_NAMES,
+    FMI_HEADER_NAMES,
+)
+
+#: Every name a user quantity's identifier must avoid: the languages' (renamed silently) and bgc's own.
 RESERVED = (frozenset(keyword.kwlist) | frozenset(keyword.softkwlist) | _C_KEYWORDS | _C_MATH
-            | _PYTHON_NAMES | _MODULE_FUNCTIONS | INTERNAL_NAMES)
+            | _PYTHON_NAMES | INTERNAL_NAMES | RESERVED_NAMES)
 
 # Prefixes of generated helpers (bgc_step, _bgc_solve), CSE temporaries (cse_0) and the C
 # implementation's reserved names (_X, __x).
 _RESERVED_PREFIX = re.compile(r"^(bgc_|_|cse_|BGC_)", re.IGNORECASE)
+_PART_FUNCTION = re.compile(r"_part[0-9]+$")  # <prefix>_<function>_part<k>: a part of a large model's function
 _NOT_IDENTIFIER_CHAR = re.compile(r"[^A-Za-z0-9_]")
 _DERIVATIVE = re.compile(r"^der\((.*)\)$")
 
@@ -87,16 +118,17 @@ class NameTable:
 
 def build_names(system: OdeSystem) -> NameTable:
     """Name every quantity of ``system`` (and its model prefix) deterministically."""
-    prefix = _model_prefix(system.name)
-    reserved = RESERVED | {f"{prefix}_{f}" for f in _MODULE_FUNCTIONS | _C_ONLY_FUNCTIONS}
+    prefix = model_prefix(system.name)
+    reserved = RESERVED | model_symbols(system.name)
     table: dict[str, str] = {TIME_NAME: TIME_NAME}
     taken = set(table.values())
     for name in _flat_names(system):
         if name in table:
             continue
         candidate = identifier_candidate(name, reserved)
-        if candidate.startswith(prefix.upper() + "_"):  # would collide with the header's macros
-            candidate = "u_" + candidate
+        if candidate.startswith(prefix.upper() + "_") or (candidate.startswith(prefix + "_")
+                                                          and _PART_FUNCTION.search(candidate)):
+            candidate = "u_" + candidate  # would collide with the header's macros or a part of a function
         table[name] = _unique(candidate, taken, reserved)
         taken.add(table[name])
     return NameTable(prefix, prefix.upper(), MappingProxyType(table))
@@ -133,7 +165,7 @@ def _unique(candidate: str, taken: set[str], reserved: Iterable[str]) -> str:
     return f"{candidate}_{number}"
 
 
-def _model_prefix(model_name: str) -> str:
+def model_prefix(model_name: str) -> str:
     """The C prefix and file stem of a model: its name as an identifier, never reserved."""
     text = _sanitise(model_name or "model")
     if text.startswith("_"):
@@ -141,6 +173,26 @@ def _model_prefix(model_name: str) -> str:
     if text in RESERVED or keyword.iskeyword(text) or text.startswith("bgc"):
         text += "_model"
     return text
+
+
+def model_symbols(model_name: str) -> frozenset[str]:
+    """The C functions the model of this name defines (``<prefix>_rhs``, ...): reserved in that model."""
+    prefix = model_prefix(model_name)
+    return frozenset(f"{prefix}_{function}" for function in C_FUNCTIONS)
+
+
+def reserved_reason(name: str, model_name: str | None = None) -> str:
+    """Why ``name`` cannot be declared (in the model ``model_name``), or '' if it can."""
+    if name in FMI_HEADER_NAMES:
+        return f"the C of an FMU is built with the FMI 2.0 header {name}.h"
+    if name in PYTHON_MODULE_NAMES:
+        kind = "constant" if name.isupper() else "function"
+        return f"the generated Python module defines the {kind} {name}"
+    if name in RESERVED_NAMES:
+        return "the generated code defines it"
+    if model_name is not None and name in model_symbols(model_name):
+        return f"the generated C of model '{model_name}' defines the function {name}()"
+    return ""
 
 
 def _flat_names(system: OdeSystem) -> list[str]:
