@@ -9,7 +9,6 @@ from collections.abc import Sequence
 
 from . import __version__
 from .diagnostics import BgcError, render_all
-from .elaborate import load
 
 EXIT_USER_ERROR = 2
 
@@ -21,10 +20,12 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"bgc {__version__}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     check = commands.add_parser(
-        "check", help="parse and validate a model, print a summary",
-        description="Parse and validate a .bg model and print a summary: elements by kind, bonds, "
-                    "parameters, signals, declared states, modes, events and outputs. Errors are "
-                    "printed as file:line:col: error: ... and the exit code is 2.")
+        "check", help="parse and validate a model, assign causality, print a summary",
+        description="Parse and validate a .bg model, assign causality (SCAP, so that a causal conflict is an "
+                    "error here), and print a summary: elements by kind, bonds, parameters, signals, declared "
+                    "states, modes, events, outputs and the causality of the storage elements. The equations are "
+                    "not derived: algebraic loops and singular constraints are found by 'bgc equations' and "
+                    "'bgc compile'. Errors are printed as file:line:col: error: ... and the exit code is 2.")
     _model_arguments(check)
     causality = commands.add_parser(
         "causality", help="print the causal stroke of every bond and the causality of storage elements",
@@ -102,9 +103,11 @@ def _model_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _check(args: argparse.Namespace) -> int:
+    from .pipeline import causal_model
     from .summary import summarise
 
-    print(summarise(load(args.model, args.model_name)))
+    causal = causal_model(args.model, args.model_name)
+    print(summarise(causal.model, causal))
     return 0
 
 

@@ -209,3 +209,30 @@ def test_conflict_from_the_command_line_exits_2_without_traceback(tmp_path):
     assert result.returncode == 2
     assert "Traceback" not in result.stderr
     assert ": error: causal conflict at 1-junction 'j'" in result.stderr
+
+
+# ---- bgc check assigns causality ------------------------------------------------------------
+
+
+def test_check_assigns_causality_and_says_so(capsys, monkeypatch):
+    from bgc import cli
+
+    monkeypatch.chdir(ROOT)
+    assert cli.main(["check", "models/unbalanced_rotor.bg"]) == 0
+    last = capsys.readouterr().out.splitlines()[-1]
+    assert last == ("  causality:  assigned (no conflict): 4 storage elements in integral causality, "
+                    "2 in derivative causality (m2_x, m2_y)")
+    with pytest.raises(SystemExit):
+        cli.main(["check", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "assign causality (SCAP, so that a causal conflict is an error here)" in text
+    assert "algebraic loops and singular constraints are found by 'bgc equations' and 'bgc compile'" in text
+
+
+def test_check_reports_a_causal_conflict_with_its_place(capsys, monkeypatch):
+    from bgc import cli
+
+    monkeypatch.chdir(ROOT)
+    assert cli.main(["check", "tests/errors/causal_conflict.bg"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("tests/errors/causal_conflict.bg:4:3: error: causal conflict at 0-junction 'rail'")
