@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import functools
 import math
+import re
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -797,13 +798,14 @@ README_END = "<!-- end of chapter-summary -->"
 
 
 def summary(results: str) -> str:
-    """The README's per-case summary of a rendered results table: checks and how many pass."""
-    lines = ["| case | checks | pass (Python and C) |", "|---|---|---|"]
+    """The README's per-case summary of a rendered results table: checks, how many pass, and the
+    link to the model's causal bond graph drawn by ``make figures``."""
+    lines = ["| case | checks | pass (Python and C) | bond graph |", "|---|---|---|---|"]
     title, counts = None, [0, 0]
 
     def flush():
         if title is not None:
-            lines.append(f"| {title} | {counts[0]} | {counts[1]} |")
+            lines.append(f"| {title} | {counts[0]} | {counts[1]} | {_bond_graph_link(title)} |")
 
     for line in results.splitlines():
         if line.startswith("## "):
@@ -814,6 +816,17 @@ def summary(results: str) -> str:
             counts[1] += line.rstrip().split(" | ")[-2] == "pass"
     flush()
     return "\n".join(lines)
+
+
+def _bond_graph_link(title: str) -> str:
+    """A link to the drawing of the model a case title names ('... (models/clutch.bg)')."""
+    from .figures import BOND_GRAPHS, bond_graph_path
+
+    found = re.search(r"\(models/(\w+)\.bg\)", title)
+    if found is None or found.group(1) not in BOND_GRAPHS:
+        return ""
+    model = found.group(1)
+    return f"[{model}]({bond_graph_path(model).as_posix()})"
 
 
 def update_readme(readme: str, results: str) -> str:

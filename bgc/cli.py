@@ -56,6 +56,7 @@ def _parser() -> argparse.ArgumentParser:
                                "Dormand-Prince 5(4) with events, CSV output; build: cc <model>.c "
                                "<model>_main.c -lm); needs --target c or all")
     _simulate_arguments(commands)
+    _draw_arguments(commands)
     from .cli_analysis import add_analysis_commands
 
     add_analysis_commands(commands, _model_arguments, _run_arguments)
@@ -93,6 +94,51 @@ def _simulate_arguments(commands) -> None:
     simulate.add_argument("--vars", nargs="+", metavar="NAME", help="variables to print, write and plot")
     simulate.add_argument("--out", metavar="FILE.csv", help="write the run as CSV")
     simulate.add_argument("--plot", metavar="FILE.png", help="plot the chosen variables against time")
+
+
+# ---- bgc draw --------------------------------------------------------------------------------
+
+
+def _draw_arguments(commands) -> None:
+    draw = commands.add_parser(
+        "draw", help="draw the (causal) bond graph as SVG, PNG, PDF or Graphviz DOT",
+        description="Draw the bond graph left to right: element symbols, half arrows in the power direction, "
+                    "bond numbers, causal strokes at the end that receives the effort, multibonds as double "
+                    "lines, submodels as labelled clusters, signal connections dashed; in colour, with a legend, "
+                    "storage elements in derivative causality, the bonds of algebraic loops and, if causality "
+                    "assignment fails, the elements and bonds of the causal conflict (the graph is still drawn, "
+                    "and the errors are printed). The format follows the suffix of -o; without -o the DOT text "
+                    "is printed. SVG, PNG and PDF need Graphviz (pip install 'bgc[draw]' and the dot program); "
+                    "DOT needs neither.")
+    _model_arguments(draw)
+    draw.add_argument("-o", "--output", metavar="FILE", help="FILE.svg, FILE.png, FILE.pdf or FILE.dot "
+                                                             "(default: DOT on standard output)")
+    draw.add_argument("--acausal", action="store_true", help="draw without assigning causality (no strokes)")
+    draw.add_argument("--flat", action="store_true", help="expand submodels instead of framing them as clusters")
+
+
+def _draw(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .diagnostics import Diagnostic
+    from .draw import FORMATS, draw, render
+
+    suffix = Path(args.output).suffix.lstrip(".").lower() if args.output else "dot"
+    if suffix not in FORMATS:
+        raise BgcError([Diagnostic(f"cannot draw to '{args.output}': the file name must end in "
+                                   + ", ".join(f".{f}" for f in FORMATS), None)])
+    model = load(args.model, args.model_name)
+    drawing = draw(model, causal=not args.acausal, flat=args.flat)
+    data = render(drawing, suffix)
+    if args.output:
+        Path(args.output).write_bytes(data)
+        print(f"wrote {args.output}" + (" (the causal conflict marked)" if drawing.conflict else ""))
+    else:
+        sys.stdout.write(data.decode("utf-8"))
+    if drawing.conflict is not None:
+        sys.stderr.write(render_all(drawing.conflict, dict(model.sources)))
+        return EXIT_USER_ERROR
+    return 0
 
 
 def _model_arguments(parser: argparse.ArgumentParser) -> None:
@@ -206,7 +252,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from .cli_analysis import ANALYSIS_HANDLERS
 
     handlers = {"check": _check, "causality": _causality, "equations": _equations, "compile": _compile,
-                "simulate": _simulate, **ANALYSIS_HANDLERS}
+                "simulate": _simulate, "draw": _draw, **ANALYSIS_HANDLERS}
     try:
         return handlers[args.command](args)
     except BgcError as error:

@@ -1,7 +1,11 @@
-"""``make figures``: the chapter's time-response figures redrawn from bgc's compiled models.
+"""``make figures``: the chapter's time-response figures redrawn from bgc's compiled models, and
+the causal bond graph of every chapter model.
 
-Each entry names the chapter figure, the model, its parameter overrides, the simulated time and
-the variables drawn; the runs go through the compiled C code.  Needs the 'plot' extra.
+Each entry of ``FIGURES`` names the chapter figure, the model, its parameter overrides, the
+simulated time and the variables drawn; the runs go through the compiled C code (needs the
+'plot' extra).  Each model of ``BOND_GRAPHS`` is drawn by ``bgc.draw`` as its causal bond graph
+into ``fig12_NN_<model>_bond_graph.svg``, NN the chapter's figure of that bond graph (needs the
+'draw' extra and Graphviz's dot program); ``--bond-graphs`` draws only those.
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ from .pipeline import compile_file
 from .plot import plot_run
 from .simulate import from_backend, simulate
 
-__all__ = ["FIGURES", "main"]
+__all__ = ["FIGURES", "BOND_GRAPHS", "bond_graph_path", "main"]
 
 
 @dataclass(frozen=True)
@@ -48,6 +52,27 @@ FIGURES = (
 )
 
 
+#: The chapter's models in the order of its sections, each with the figure of its bond graph.
+BOND_GRAPHS = {"inverted_pendulum": "12_03", "shunt_motor": "12_07", "unbalanced_rotor": "12_12",
+               "electronic_balance": "12_21", "piezo_seismometer": "12_27", "clutch": "12_32",
+               "quarter_vehicle": "12_35", "buck_converter": "12_52", "manipulator": "12_58", "three_tank": "12_61",
+               "two_tank_fdi": "12_68", "heated_tank": "12_76", "heat_exchanger": "12_79"}
+
+
+def bond_graph_path(model: str, out: Path = Path("docs/figures")) -> Path:
+    """Where ``make figures`` draws the causal bond graph of a chapter model."""
+    return out / f"fig{BOND_GRAPHS[model]}_{model}_bond_graph.svg"
+
+
+def draw_bond_graph(model: str, out: Path) -> Path:
+    from . import draw as drawing
+    from .elaborate import load
+
+    path = bond_graph_path(model, out)
+    path.write_bytes(drawing.render(drawing.draw(load(f"models/{model}.bg")), "svg"))
+    return path
+
+
 def draw(figure: Figure, out: Path) -> Path:
     system = compile_file(f"models/{figure.model}.bg")
     run = simulate(from_backend(load_backend(system, "c")), figure.t_end, parameters=figure.parameters,
@@ -61,11 +86,15 @@ def draw(figure: Figure, out: Path) -> Path:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m bgc.figures", description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="docs/figures", help="output directory (default docs/figures)")
-    parser.add_argument("names", nargs="*", help="only these figures (default: all)")
+    parser.add_argument("--bond-graphs", action="store_true", help="only the bond graphs (no simulation)")
+    parser.add_argument("names", nargs="*", help="only these figures or models (default: all)")
     args = parser.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    for figure in FIGURES:
+    for model in BOND_GRAPHS:  # in the chapter's order
+        if not args.names or model in args.names:
+            print(f"wrote {draw_bond_graph(model, out).as_posix()}")
+    for figure in () if args.bond_graphs else FIGURES:
         if not args.names or figure.name in args.names:
             print(f"wrote {draw(figure, out).as_posix()}")
     return 0

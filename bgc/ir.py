@@ -342,3 +342,9 @@ class Model:
 
     def bonds_of(self, name: str) -> tuple[Bond, ...]:
         return tuple(b for b in self.bonds if name in (b.tail, b.head))
+
+    def _repr_svg_(self) -> str | None:
+        """The causal bond graph as SVG, for notebooks (None when Graphviz is not installed)."""
+        from .draw import svg
+
+        return svg(self)

@@ -1,0 +1,218 @@
+"""A scene as Graphviz DOT text, laid out left to right as bond graphs are drawn in the literature.
+
+Layout: the junction structure, the two-ports and the sources form the left-to-right chain (an
+edge's direction is the bond's power direction, so power flows mostly rightwards; a source sits
+on the far side of the junction it feeds); a one-port C, I, R, detector or source-sensor hangs
+above or below its junction (same rank: the first above, the second below, any further ones to
+the right), as in textbook figures.  A bond is an edge with a half arrow (``lvee``) at its head;
+after causality its causal stroke (``tee``) sits at the end that receives the effort: ``teelvee``
+at the head, ``tee`` at the tail.  A multibond is a double line (Graphviz's two-colour edge).
+Signal connections are dashed arrows; those into elements do not constrain the layout.  The text
+is deterministic: everything is emitted in the model's order.
+"""
+
+from __future__ import annotations
+
+from ..ir import ElementKind as K
+from ..ir import Stroke
+from .scene import CONFLICT, DERIVATIVE, LOOP, BondLine, Cluster, Node, Scene, SignalLine
+
+__all__ = ["to_dot", "COLOURS"]
+
+#: Highlight -> (line colour, fill colour), from ColorBrewer's colour-blind safe palettes.
+COLOURS = {DERIVATIVE: ("#762a83", "#e7d4e8"), LOOP: ("#2166ac", "#d1e5f0"), CONFLICT: ("#d7191c", "#fddbc7")}
+FONT = "Helvetica"
+_LEAF_KINDS = (K.C, K.I, K.R, K.SS, K.DE, K.DF)
+_SOURCE_KINDS = (K.SE, K.SF, K.MSE, K.MSF)
+_SIGNAL_COLOUR = "#4d4d4d"
+
+
+class _Html(str):
+    """An HTML-like label, written between angle brackets instead of quotes."""
+
+
+def to_dot(scene: Scene, dpi: int | None = None) -> str:
+    """The DOT text of ``scene``; ``dpi`` sets the resolution of raster output (PNG)."""
+    writer = _Writer(scene)
+    lines = [f"digraph {_quote(scene.name)} {{", *_graph_attributes(scene, dpi)]
+    lines += writer.body("", 1)
+    lines += [f"  {line}" for line in writer.signal_lines()]
+    lines.append("}")
+    return "\n".join(lines) + "\n"
+
+
+def _graph_attributes(scene: Scene, dpi: int | None) -> list[str]:
+    graph = {"rankdir": "LR", "newrank": "true", "nodesep": "0.3", "ranksep": "0.45", "fontname": FONT,
+             "fontsize": "11", "labelloc": "b", "labeljust": "l", "label": _caption(scene)}
+    if dpi is not None:
+        graph["dpi"] = str(dpi)
+    node = {"shape": "plaintext", "fontname": FONT, "fontsize": "12", "margin": "0.03,0.02",
+            "height": "0.25", "width": "0.25"}
+    edge = {"fontname": FONT, "fontsize": "9", "fontcolor": "#333333", "arrowsize": "0.9", "dir": "both",
+            "arrowtail": "none"}
+    return [f"  graph [{_attributes(graph)}];", f"  node [{_attributes(node)}];", f"  edge [{_attributes(edge)}];"]
+
+
+def _caption(scene: Scene) -> str:
+    """The figure caption under the graph: the model and, for each highlight, a coloured key."""
+    rows = [f'<tr><td align="left">{_html(scene.title)}</td></tr>']
+    for row in scene.legend:
+        line, _ = COLOURS[row.highlight]
+        key = "\u2501\u2501" if row.highlight == LOOP else "\u25a0"  # a thick line for bonds, a square for elements
+        rows.append(f'<tr><td align="left"><font color="{line}">{key} {_html(row.text)}</font></td></tr>')
+    return _Html(f'<<table border="0" cellborder="0" cellspacing="3" cellpadding="1">{"".join(rows)}</table>>')
+
+
+class _Writer:
+    """Emits clusters recursively, each with its nodes, its hanging one-ports and its bonds."""
+
+    def __init__(self, scene: Scene):
+        self.scene = scene
+        self.nodes = {n.id: n for n in scene.nodes}
+        self.leaves = self._leaves()
+
+    def _leaves(self) -> dict[str, list[BondLine]]:
+        """Junction -> the bonds of the (at most two) one-ports hanging from it, in bond order; a
+        junction's further one-ports join the chain on its right."""
+        leaves: dict[str, list[BondLine]] = {}
+        for line in self.scene.bonds:
+            for leaf, anchor in ((line.bond.head, line.bond.tail), (line.bond.tail, line.bond.head)):
+                if self._hangs(self.nodes[leaf], self.nodes[anchor]) and len(leaves.get(anchor, [])) < 2:
+                    leaves.setdefault(anchor, []).append(line)
+                    break
+        return leaves
+
+    @staticmethod
+    def _hangs(leaf: Node, anchor: Node) -> bool:
+        return (leaf.kind in _LEAF_KINDS and "(" not in leaf.symbol and anchor.kind is not None
+                and anchor.kind.is_junction and leaf.cluster == anchor.cluster)
+
+    def body(self, prefix: str, depth: int) -> list[str]:
+        pad = "  " * depth
+        lines = []
+        for cluster in (c for c in self.scene.clusters if c.parent == prefix):
+            lines += self._cluster(cluster, depth)
+        lines += [pad + _node(n) for n in self.scene.nodes if n.cluster == prefix]
+        for anchor, bonds in self.leaves.items():
+            if self.nodes[anchor].cluster == prefix:
+                ids = [anchor] + [b.bond.head if b.bond.tail == anchor else b.bond.tail for b in bonds]
+                lines.append(pad + "{rank=same; " + " ".join(f"{_quote(i)};" for i in ids) + "}")
+        lines += [pad + self._bond(b) for b in self.scene.bonds if b.cluster == prefix]
+        return lines
+
+    def _cluster(self, cluster: Cluster, depth: int) -> list[str]:
+        pad = "  " * depth
+        attributes = {"label": _Html(f"<{_html(cluster.label)}>"), "labeljust": "l", "style": "rounded,dashed",
+                      "color": "#8c8c8c", "fontcolor": "#4d4d4d", "fontsize": "10"}
+        head = f"{pad}subgraph {_quote('cluster_' + cluster.prefix[:-1])} {{"
+        return [head, f"{pad}  graph [{_attributes(attributes)}];", *self.body(cluster.prefix, depth + 1), pad + "}"]
+
+    def _bond(self, line: BondLine) -> str:
+        """One bond, drawn from its tail to its head or, where the layout wants it, reversed.
+
+        Graphviz clips a half arrow on the left or right of the edge as drawn, so a reversed edge
+        takes the right half (``rvee``) to keep the barb on the left of the power direction."""
+        bond = line.bond
+        reverse = self._reversed(line)
+        head_end = ("tee" if line.stroke is Stroke.HEAD else "") + ("rvee" if reverse else "lvee")
+        tail_end = "tee" if line.stroke is Stroke.TAIL else "none"
+        start, end, at_start, at_end = bond.tail, bond.head, tail_end, head_end
+        if reverse:
+            start, end, at_start, at_end = end, start, at_end, at_start
+        colour, width = "black", 1.1
+        if line.highlight:
+            colour, width = COLOURS[line.highlight][0], 2.2
+        if bond.dimension > 1:  # two parallel lines; Graphviz draws the tail's arrow in the second colour
+            colour, width = f"{colour}:{colour}", width * 0.8
+        attributes = {"id": f"bond:{bond.name}", "class": _classes("bond", line.highlight, _stroke_class(line)),
+                      "label": line.label, "arrowhead": at_end, "arrowtail": at_start, "penwidth": f"{width:g}",
+                      "color": colour,
+                      "tooltip": f"{bond.name}: {_end(bond.tail, bond.tail_port)} -> {_end(bond.head, bond.head_port)}"}
+        if line.highlight:
+            attributes["fontcolor"] = COLOURS[line.highlight][0]
+        return f"{_quote(start)} -> {_quote(end)} [{_attributes(attributes)}];"
+
+    def _reversed(self, line: BondLine) -> bool:
+        """Whether the edge runs against the power direction: to hang a one-port above its anchor
+        (in a left-to-right layout an edge within a rank runs downwards), or to put a source on the
+        right of a junction that the chain already enters from the left."""
+        bond = line.bond
+        for anchor in (bond.tail, bond.head):
+            bonds = self.leaves.get(anchor, [])
+            if line in bonds:
+                leaf = bond.head if bond.tail == anchor else bond.tail
+                return (bonds.index(line) % 2 == 0) != (leaf == bond.tail)
+        for source, anchor in ((bond.tail, bond.head), (bond.head, bond.tail)):
+            if self.nodes[source].kind in _SOURCE_KINDS:
+                return (source == bond.tail) == self._entered(anchor)
+        return False
+
+    def _entered(self, anchor: str) -> bool:
+        """Whether a chain bond other than a source's points into ``anchor``."""
+        return any(b.bond.head == anchor and self.nodes[b.bond.tail].kind not in _SOURCE_KINDS
+                   and b not in self.leaves.get(anchor, []) for b in self.scene.bonds)
+
+    def signal_lines(self) -> list[str]:
+        return [self._signal(s) for s in self.scene.signals]
+
+    def _signal(self, line: SignalLine) -> str:
+        colour = COLOURS[line.highlight][0] if line.highlight else _SIGNAL_COLOUR
+        into_element = self.nodes[line.target].role == "element"  # only blocks and integrators take a rank
+        attributes = {"class": _classes("signal", line.highlight), "style": "dashed", "dir": "forward",
+                      "arrowhead": "normal", "arrowsize": "0.6", "color": colour,
+                      "penwidth": "2" if line.highlight else "0.9", "constraint": "false" if into_element else "true",
+                      "tooltip": f"signal: {line.source} -> {line.target}"}
+        return f"{_quote(line.source)} -> {_quote(line.target)} [{_attributes(attributes)}];"
+
+
+def _node(node: Node) -> str:
+    attributes = {"id": f"{node.role}:{node.id}", "class": _classes(node.role, node.highlight), "label": _label(node),
+                  "tooltip": node.id}
+    if node.role != "element":
+        attributes.update(shape="box", style="rounded", color=_SIGNAL_COLOUR, fontsize="10")
+    if node.highlight:
+        line, fill = COLOURS[node.highlight]
+        attributes.update(shape="box", style="rounded,filled", color=line, fillcolor=fill, penwidth="1.5",
+                          margin="0.08,0.03")
+    return f"{_quote(node.id)} [{_attributes(attributes)}];"
+
+
+def _label(node: Node) -> _Html:
+    return _Html(_label_text(node))
+
+
+def _label_text(node: Node) -> str:
+    if node.kind is not None and node.kind.is_junction:
+        return f'<<b>{node.symbol}</b><br/><font point-size="8" color="#666666">{_html(node.name)}</font>>'
+    if node.role == "state":
+        return f"<{node.symbol} {_html(node.name)}>"
+    if node.role == "block":
+        return f'<{_html(node.name)}<br/><font point-size="8" color="#666666">{_html(node.symbol)}</font>>'
+    value = f'<br/><font point-size="9" color="#555555">{_html(node.value)}</font>' if node.value else ""
+    return f"<{_html(node.symbol)} : {_html(node.name)}{value}>"
+
+
+def _stroke_class(line: BondLine) -> str:
+    return "" if line.stroke is None else f"stroke-{line.stroke.value}"
+
+
+def _classes(*names: str) -> str:
+    return " ".join(n for n in names if n)
+
+
+def _end(node: str, port: str) -> str:
+    return f"{node}.{port}" if port else node
+
+
+def _attributes(attributes: dict[str, str]) -> str:
+    return ", ".join(f"{k}={v if isinstance(v, _Html) else _quote(v)}" for k, v in attributes.items())
+
+
+def _quote(text: str) -> str:
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _html(text: str) -> str:
+    return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;").replace('"', "&quot;")
+
+
