@@ -102,7 +102,8 @@ class _Writer:
 
     def _cluster(self, cluster: Cluster, depth: int) -> list[str]:
         pad = "  " * depth
-        attributes = {"label": _Html(f"<{_html(cluster.label)}>"), "labeljust": "l", "style": "rounded,dashed",
+        attributes = {"id": f"cluster:{cluster.prefix[:-1]}", "label": _Html(f"<{_html(cluster.label)}>"),
+                      "labeljust": "l", "style": "rounded,dashed",
                       "color": "#8c8c8c", "fontcolor": "#4d4d4d", "fontsize": "10"}
         head = f"{pad}subgraph {_quote('cluster_' + cluster.prefix[:-1])} {{"
         return [head, f"{pad}  graph [{_attributes(attributes)}];", *self.body(cluster.prefix, depth + 1), pad + "}"]
@@ -158,7 +159,8 @@ class _Writer:
     def _signal(self, line: SignalLine) -> str:
         colour = COLOURS[line.highlight][0] if line.highlight else _SIGNAL_COLOUR
         into_element = self.nodes[line.target].role == "element"  # only blocks and integrators take a rank
-        attributes = {"class": _classes("signal", line.highlight), "style": "dashed", "dir": "forward",
+        attributes = {"id": f"signal:{line.source}:{line.target}", "class": _classes("signal", line.highlight),
+                      "style": "dashed", "dir": "forward",
                       "arrowhead": "normal", "arrowsize": "0.6", "color": colour,
                       "penwidth": "2" if line.highlight else "0.9", "constraint": "false" if into_element else "true",
                       "tooltip": f"signal: {line.source} -> {line.target}"}
