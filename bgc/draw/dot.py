@@ -70,6 +70,7 @@ class _Writer:
         self.scene = scene
         self.nodes = {n.id: n for n in scene.nodes}
         self.leaves = self._leaves()
+        self.entered = self._entered()
 
     def _leaves(self) -> dict[str, list[BondLine]]:
         """Junction -> the bonds of the (at most two) one-ports hanging from it, in bond order; a
@@ -84,7 +85,7 @@ class _Writer:
 
     @staticmethod
     def _hangs(leaf: Node, anchor: Node) -> bool:
-        return (leaf.kind in _LEAF_KINDS and "(" not in leaf.symbol and anchor.kind is not None
+        return (leaf.kind in _LEAF_KINDS and leaf.ports == 1 and anchor.kind is not None
                 and anchor.kind.is_junction and leaf.cluster == anchor.cluster)
 
     def body(self, prefix: str, depth: int) -> list[str]:
@@ -145,13 +146,13 @@ class _Writer:
                 return (bonds.index(line) % 2 == 0) != (leaf == bond.tail)
         for source, anchor in ((bond.tail, bond.head), (bond.head, bond.tail)):
             if self.nodes[source].kind in _SOURCE_KINDS:
-                return (source == bond.tail) == self._entered(anchor)
+                return (source == bond.tail) == (anchor in self.entered)
         return False
 
-    def _entered(self, anchor: str) -> bool:
-        """Whether a chain bond other than a source's points into ``anchor``."""
-        return any(b.bond.head == anchor and self.nodes[b.bond.tail].kind not in _SOURCE_KINDS
-                   and b not in self.leaves.get(anchor, []) for b in self.scene.bonds)
+    def _entered(self) -> set[str]:
+        """Nodes that a chain bond other than a source's points into."""
+        return {b.bond.head for b in self.scene.bonds if self.nodes[b.bond.tail].kind not in _SOURCE_KINDS
+                and b not in self.leaves.get(b.bond.head, [])}
 
     def signal_lines(self) -> list[str]:
         return [self._signal(s) for s in self.scene.signals]

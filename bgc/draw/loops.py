@@ -131,16 +131,18 @@ class _VariableGraph:
 
     def _port_variable(self, element: ir.Element, variable: str) -> int | None:
         """The bond variable that ``element.variable`` names (None for a state ``q``/``p``)."""
-        if variable not in own_variables(element.kind, element.ports, element.dimension):
+        bonds = self.bonds_at[element.name]
+        if variable not in own_variables(element.kind, element.ports, element.dimension) or not bonds:
             return None
-        family, port = variable[0], variable[1:].lstrip("_") if element.ports > 1 or element.kind.is_two_port else ""
+        family = variable[0]
         if family not in "ef":
             return None
-        bonds = self.bonds_at[element.name]
         if element.kind.is_junction:  # the common variable comes in on the junction's strong bond
             strong = [k for k in bonds if self._gets_effort(k, element.name) is (element.kind is K.ZERO)]
             k = strong[0] if strong else bonds[0]
-        else:
+        else:  # 'e2' of a two-port or field is its port 2; a multibond's component 'f_2' is its one bond
+            numbered = element.kind.is_two_port or element.ports > 1
+            port = variable[1:] if numbered else ""
             k = next((j for j in bonds if self._port(j, element.name) == port), bonds[0])
         return 2 * k + (family == "f")
 

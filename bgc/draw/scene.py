@@ -43,7 +43,8 @@ class Node:
     value: str  # second line: the principal value or law ('' when none or too long)
     cluster: str  # prefix of the instance it is drawn in ('water.'), '' at the top
     highlight: str  # '', DERIVATIVE or CONFLICT
-    kind: ir.ElementKind | None = None
+    kind: ir.ElementKind | None = None  # None for blocks and states
+    ports: int = 1
 
 
 @dataclass(frozen=True)
@@ -123,7 +124,7 @@ def _element_node(element: ir.Element, causal: CausalModel | None, marked: froze
     if causal is not None and causal.storage.get(element.name) is Causality.DERIVATIVE:
         highlight = DERIVATIVE
     return Node(element.name, "element", _symbol(element), element.name[len(cluster):],
-                _value(element, cluster), cluster, highlight, element.kind)
+                _value(element, cluster), cluster, highlight, element.kind, element.ports)
 
 
 def _symbol(element: ir.Element) -> str:
