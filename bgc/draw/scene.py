@@ -92,7 +92,8 @@ def build_scene(model: ir.Model, causal: CausalModel | None = None, conflict: Bg
     """The drawing of ``model``: causal when ``causal`` is given, with ``conflict`` marked if SCAP failed."""
     loops = algebraic_loops(causal) if causal is not None else ()
     marked = _conflict_names(model, conflict) if conflict is not None else frozenset()
-    kinds = _instance_models(model) if any("." in e.name for e in model.elements) or model.signals else {}
+    names = [*(e.name for e in model.elements), *(s.name for s in model.signals), *(s.name for s in model.states)]
+    kinds = _instance_models(model) if any("." in n for n in names) else {}  # only models with submodels
     clusters = () if flat else _clusters(model, kinds)
     prefixes = {c.prefix for c in clusters}
     signals = _SignalGraph(model, prefixes, kinds)
@@ -100,12 +101,10 @@ def build_scene(model: ir.Model, causal: CausalModel | None = None, conflict: Bg
     bonds = _unambiguous(tuple(_bond_line(b, causal, loops, marked, prefixes) for b in model.bonds))
     modulations = {pair for loop in loops for pair in loop.modulations}
     lines = tuple(SignalLine(s, t, LOOP if (s, t) in modulations else "") for s, t in signals.lines())
-    drawn = {n.cluster for n in nodes}
-    used = tuple(c for c in clusters if any(d.startswith(c.prefix) for d in drawn))
     state = ("bond graph with a causal conflict" if conflict is not None
              else "causal bond graph" if causal is not None else "acausal bond graph")
     title = f"{model.name}: {model.description}" if model.description else model.name
-    return Scene(model.name, f"{title} ({state})", nodes, bonds, lines, used,
+    return Scene(model.name, f"{title} ({state})", nodes, bonds, lines, clusters,
                  _legend(model, causal, loops, conflict))
 
 
