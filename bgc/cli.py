@@ -9,7 +9,6 @@ from collections.abc import Sequence
 
 from . import __version__
 from .diagnostics import BgcError, render_all
-from .elaborate import load
 
 EXIT_USER_ERROR = 2
 
@@ -24,8 +23,13 @@ def _parser() -> argparse.ArgumentParser:
         "check", help="parse and validate a model, print a summary",
         description="Parse and validate a .bg model and print a summary: elements by kind, bonds, "
                     "parameters, signals, declared states, modes, events and outputs. Errors are "
-                    "printed as file:line:col: error: ... and the exit code is 2.")
+                    "printed as file:line:col: error: ... and the exit code is 2. Units are inferred and "
+                    "checked throughout the model: a mismatch is an error, a unit the model leaves open is not.")
     _model_arguments(check)
+    check.add_argument("--units", action="store_true",
+                       help="also list every bond's effort and flow units and domain, and the inferred units")
+    check.add_argument("--strict-units", action="store_true",
+                       help="warn about every quantity and bond whose unit the model leaves open")
     causality = commands.add_parser(
         "causality", help="print the causal stroke of every bond and the causality of storage elements",
         description="Assign causality (SCAP) and print every bond with the end that carries its causal "
@@ -102,9 +106,20 @@ def _model_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _check(args: argparse.Namespace) -> int:
+    from .diagnostics import render
+    from .dimensions import format_units
+    from .pipeline import checked_model
     from .summary import summarise
 
-    print(summarise(load(args.model, args.model_name)))
+    flat, units = checked_model(args.model, args.model_name, strict_units=args.strict_units)
+    print(summarise(flat))
+    if args.units:
+        print(format_units(units))
+    if units.warnings:
+        sources = dict(flat.sources)
+        count = len(units.warnings)
+        sys.stderr.write("".join(render(w, sources) + "\n" for w in units.warnings)
+                         + f"{count} warning{'s' if count != 1 else ''} generated.\n")
     return 0
 
 

@@ -2,33 +2,48 @@
 
 from __future__ import annotations
 
-from . import ode
+from . import ir, ode
 from .causality import CausalModel, assign_causality
 from .diagnostics import BgcError
 from .elaborate import BgcSourceError, load
 
-__all__ = ["causal_model", "compile_file"]
+__all__ = ["checked_model", "causal_model", "compile_file"]
 
 
 def _with_sources(error: BgcError, sources) -> BgcSourceError:
     return BgcSourceError(error.diagnostics, dict(sources))
 
 
-def causal_model(path: str, model: str | None = None) -> CausalModel:
-    """Parse, elaborate and assign causality."""
+def checked_model(path: str, model: str | None = None, strict_units: bool = False):
+    """Parse, elaborate and check the units: the flat model and its ``UnitReport``."""
+    from .dimensions import infer_units
+
     flat = load(path, model)
+    try:
+        return flat, infer_units(flat, strict=strict_units)
+    except BgcError as error:
+        raise _with_sources(error, flat.sources) from None
+
+
+def _assign(flat: ir.Model) -> CausalModel:
     try:
         return assign_causality(flat)
     except BgcError as error:
         raise _with_sources(error, flat.sources) from None
 
 
+def causal_model(path: str, model: str | None = None) -> CausalModel:
+    """Parse, elaborate, check the units and assign causality."""
+    return _assign(checked_model(path, model)[0])
+
+
 def compile_file(path: str, model: str | None = None) -> ode.OdeSystem:
-    """Parse, elaborate, assign causality and derive the sorted equation system."""
+    """Parse, elaborate, check the units, assign causality and derive the sorted equation system."""
     from .equations import derive
 
-    causal = causal_model(path, model)
+    flat, units = checked_model(path, model)
+    causal = _assign(flat)
     try:
-        return derive(causal)
+        return units.annotate(derive(causal))
     except BgcError as error:
         raise _with_sources(error, causal.model.sources) from None

@@ -1,35 +1,116 @@
-"""Unit names accepted in ``[ ... ]`` after a value: SI units, a few customary ones, prefixes.
+"""Units: the text in ``[ ]`` after a value, parsed with bgc's grammar and mapped onto pint's registry.
 
-bgc checks that a unit is well formed and made of known names, and keeps the text as written
-for documentation and generated code; it does not convert or check dimensions.
+A unit is written with bgc's own syntax (the ``unit`` rule of ``grammar/bondgraph.lark``): names
+combined with ``* / ^``, parentheses, ``sqrt(...)``, ``[-]`` for a dimensionless value and ``[%]``.
+Every name is looked up in pint's registry, which knows the SI prefixes, the derived units and the
+customary ones (``mH``, ``kOhm``, ``rpm``, ``degC``, ``bar``, ``percent``, ``h``); bgc keeps no list
+of its own.  The result is a ``Unit``: the exponents of the base dimensions, the factor to the SI
+base units, and the names as written, so that messages and generated tables show ``N*m*s`` rather
+than ``kg*m^2/s``.
+
+bgc does not convert values: a parameter written ``5 [mH]`` is the number 5.  Dimensional checking
+(``bgc.dimensions``) compares dimensions; the factors are compared only to warn, with
+``--strict-units``, where two quantities of one dimension are written at different scales.
 """
 
 from __future__ import annotations
 
 import difflib
+import math
+from dataclasses import dataclass
+from fractions import Fraction
+from functools import lru_cache
 
-__all__ = ["is_known_unit", "suggest_unit", "KNOWN_UNITS", "UNIT_FUNCTIONS"]
+__all__ = ["Unit", "DIMENSIONLESS", "SECOND", "WATT", "UnitError", "parse_unit", "lookup_unit", "is_known_unit",
+           "suggest_unit", "UNIT_FUNCTIONS"]
 
-_BASE = {
-    "m", "s", "g", "A", "K", "mol", "cd", "rad", "sr",
-    "N", "J", "W", "V", "Ohm", "ohm", "F", "H", "C", "Pa", "Hz", "S", "Wb", "T",
-    "L", "l", "bar", "degC", "deg", "min", "h", "rpm", "percent",
-}
-_PREFIXES = ("p", "n", "u", "m", "c", "d", "k", "M", "G")
-#: Units that read as a prefixed unit but are a unit of their own, or where a prefix would be odd.
-_UNPREFIXED = {"min", "h", "rpm", "percent", "deg", "degC", "cd", "mol"}
 #: Functions allowed in unit text, e.g. the square root in ``[sqrt(kg*m)]``.
 UNIT_FUNCTIONS = {"sqrt"}
 
-KNOWN_UNITS: frozenset[str] = frozenset(
-    _BASE | {p + u for p in _PREFIXES for u in _BASE - _UNPREFIXED}
-)
+#: A dimension: (pint's base dimension, exponent) pairs, sorted by name, no zero exponents.
+Dims = tuple[tuple[str, Fraction], ...]
+
+
+@dataclass(frozen=True)
+class Unit:
+    """A unit bgc computes with: its dimension, its factor to SI, and its names as written.
+
+    ``names`` are (symbol, exponent) pairs in the order they were first written (``N*m/s`` is
+    ``(("N", 1), ("m", 1), ("s", -1))``); they are for showing the unit, while ``dims`` and
+    ``factor`` are what it means.  ``offset`` is nonzero only for a unit with a shifted zero
+    written alone, ``[degC]``: a difference or a product of temperatures uses its factor only.
+    """
+
+    dims: Dims
+    factor: float = 1.0
+    names: tuple[tuple[str, Fraction], ...] = ()
+    offset: float = 0.0
+
+    def __mul__(self, other: Unit) -> Unit:
+        return Unit(_add_dims(self.dims, other.dims), self.factor * other.factor, _add_names(self.names, other.names))
+
+    def __truediv__(self, other: Unit) -> Unit:
+        return self * other ** -1
+
+    def __pow__(self, exponent: Fraction | int) -> Unit:
+        k = Fraction(exponent)
+        if k == 1:
+            return self
+        dims = tuple((d, e * k) for d, e in self.dims if e * k)
+        names = tuple((n, e * k) for n, e in self.names if e * k)
+        return Unit(dims, self.factor ** float(k), names)
+
+    @property
+    def dimensionless(self) -> bool:
+        return not self.dims
+
+    def same_dimension(self, other: Unit) -> bool:
+        return self.dims == other.dims
+
+    def same_scale(self, other: Unit) -> bool:
+        return math.isclose(self.factor, other.factor, rel_tol=1e-9)
+
+    @property
+    def text(self) -> str:
+        """The unit in bgc's syntax, ``N*m/s``, ``J/(kg*K)``, ``1/s``; ``1`` when dimensionless."""
+        return _format(self.names) if self.names else ("1" if self.factor == 1 else _number(self.factor))
+
+    def __str__(self) -> str:
+        return self.text
+
+
+DIMENSIONLESS = Unit(())
+
+
+class UnitError(ValueError):
+    """A unit text names something pint does not know, or cannot be used as a unit."""
+
+
+def parse_unit(text: str) -> Unit:
+    """The ``Unit`` of the text inside ``[ ]``; raises ``UnitError`` for an unknown name.
+
+    The text has been checked by the parser already (``bgc.dsl``); this is the meaning of it.
+    """
+    return _parse_unit(text.strip())
+
+
+def lookup_unit(name: str) -> Unit:
+    """The ``Unit`` of one name, ``mH`` or ``degC``, from pint's registry."""
+    return _lookup(name)
 
 
 def is_known_unit(name: str) -> bool:
-    return name in KNOWN_UNITS
+    try:
+        _lookup(name)
+    except UnitError:
+        return False
+    return True
 
 
+#: Symbols people use, for 'did you mean' only: what a name means always comes from pint.
+_COMMON = ("m", "s", "g", "kg", "A", "K", "mol", "cd", "rad", "sr", "N", "J", "W", "V", "Ohm", "F", "H", "C",
+           "Pa", "Hz", "S", "Wb", "T", "L", "bar", "degC", "deg", "min", "h", "rpm", "percent",
+           "mm", "cm", "km", "ms", "mH", "uF", "nF", "pF", "kOhm", "kW", "kN", "kPa", "MPa", "mA", "mV", "kV")
 #: Units written out in words, as people type them, and their symbols.
 _SPELLED_OUT = {
     "meter": "m", "metre": "m", "second": "s", "sec": "s", "gram": "g", "kilogram": "kg", "ampere": "A",
@@ -40,10 +121,151 @@ _SPELLED_OUT = {
 
 
 def suggest_unit(name: str) -> str | None:
-    """The known unit ``name`` was probably meant to be, if any: 'farad' -> 'F', 'kgg' -> 'kg'."""
+    """The unit ``name`` was probably meant to be, if any: 'Farad' -> 'F', 'kgg' -> 'kg'."""
     lower = name.lower()
     for word in (lower, lower.removesuffix("s")):
         if word in _SPELLED_OUT:
             return _SPELLED_OUT[word]
-    close = difflib.get_close_matches(name, sorted(KNOWN_UNITS), n=1, cutoff=0.6)
+    close = difflib.get_close_matches(name, _COMMON, n=1, cutoff=0.6)
     return close[0] if close else None
+
+
+#: The unit of the time ``t``, and of a power: every bond's effort times flow, unless pseudo.
+SECOND = Unit((("[time]", Fraction(1)),), 1.0, (("s", Fraction(1)),))
+WATT = Unit((("[length]", Fraction(2)), ("[mass]", Fraction(1)), ("[time]", Fraction(-3))), 1.0,
+            (("W", Fraction(1)),))
+
+
+# ---- pint ------------------------------------------------------------------------------------
+
+
+@lru_cache(maxsize=1)
+def _registry():
+    """pint's registry, built once and only when a model has units (it takes a moment)."""
+    import pint
+
+    registry = pint.UnitRegistry()
+    registry.define("@alias ohm = Ohm")  # the usual ASCII spelling of the ohm
+    return registry
+
+
+@lru_cache(maxsize=None)
+def _lookup(name: str) -> Unit:
+    registry = _registry()
+    try:
+        unit = registry.Unit(name)
+    except Exception as error:  # pint raises several kinds for a name it cannot read
+        raise UnitError(f"unknown unit '{name}'") from error
+    definition = registry._units.get(str(unit))
+    converter = getattr(definition, "converter", None)
+    if converter is not None and getattr(converter, "is_logarithmic", False):
+        raise UnitError(f"'{name}' is a logarithmic unit, which bgc cannot compute with")
+    zero = registry.Quantity(0, unit).to_base_units().magnitude
+    one = registry.Quantity(1, unit).to_base_units().magnitude
+    dims = tuple(sorted((str(d), _fraction(e)) for d, e in unit.dimensionality.items() if e))
+    return Unit(dims, float(one - zero), ((name, Fraction(1)),), float(zero))
+
+
+def _fraction(value: float) -> Fraction:
+    return Fraction(value).limit_denominator(1000)
+
+
+# ---- unit text -------------------------------------------------------------------------------
+
+
+@lru_cache(maxsize=None)
+def _parse_unit(text: str) -> Unit:
+    from lark import Token, Tree
+    from lark.exceptions import UnexpectedInput
+
+    from .syntax import parser
+
+    if text == "-":
+        return DIMENSIONLESS
+    try:
+        tree = parser().parse(text, start="unit")
+    except UnexpectedInput as error:
+        raise UnitError(f"cannot parse unit '[{text}]'") from error
+    if tree.data == "dimensionless":
+        return DIMENSIONLESS
+    if tree.data == "percent":
+        return _lookup("percent")
+
+    def product(children) -> Unit:
+        result, op = DIMENSIONLESS, "*"
+        for child in children:
+            if isinstance(child, Token) and child.type == "UNIT_OP":
+                op = str(child)
+                continue
+            value = factor(child)
+            result = result * value if op == "*" else result / value
+        return result
+
+    def factor(node: Tree) -> Unit:
+        children = list(node.children)
+        exponent = Fraction(1)
+        if len(children) >= 2 and isinstance(children[-2], Token) and children[-2].type == "POW":
+            exponent = Fraction(str(children[-1]))
+            children = children[:-2]
+        head = children[0]
+        if isinstance(head, Token) and head.type == "NAME" and len(children) > 1:  # sqrt(...)
+            value = product(children[1:]) ** Fraction(1, 2)
+        elif isinstance(head, Token) and head.type == "NAME":
+            value = _lookup(str(head))
+        elif isinstance(head, Token) and head.type == "INT":
+            value = Unit((), float(int(head))) if int(head) != 1 else DIMENSIONLESS
+        else:
+            value = product(children)
+        return value ** exponent
+
+    unit = product(tree.children)
+    if len(unit.names) == 1 and unit.names[0][1] == 1:
+        return _lookup(unit.names[0][0])  # a name alone keeps its offset (degC)
+    return unit
+
+
+# ---- arithmetic and text ---------------------------------------------------------------------
+
+
+def _add_dims(a: Dims, b: Dims) -> Dims:
+    if not b:
+        return a
+    if not a:
+        return b
+    merged = dict(a)
+    for d, e in b:
+        merged[d] = merged.get(d, 0) + e
+    return tuple(sorted((d, e) for d, e in merged.items() if e))
+
+
+def _add_names(a, b):
+    if not b:
+        return a
+    if not a:
+        return b
+    merged = dict(a)
+    for n, e in b:
+        merged[n] = merged.get(n, 0) + e
+    return tuple((n, e) for n, e in merged.items() if e)
+
+
+def _power(name: str, exponent: Fraction) -> str:
+    if exponent == 1:
+        return name
+    if exponent.denominator == 1:
+        return f"{name}^{exponent.numerator}"
+    decimal = float(exponent)
+    return f"{name}^{decimal:g}" if Fraction(f"{decimal:g}") == exponent else f"{name}^({exponent})"
+
+
+def _format(names) -> str:
+    up = [_power(n, e) for n, e in names if e > 0]
+    down = [_power(n, -e) for n, e in names if e < 0]
+    top = "*".join(up) if up else "1"
+    if not down:
+        return top
+    return f"{top}/{down[0]}" if len(down) == 1 else f"{top}/({'*'.join(down)})"
+
+
+def _number(value: float) -> str:
+    return f"{value:g}"

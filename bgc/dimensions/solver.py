@@ -1,0 +1,327 @@
+"""Unit inference as the solution of equations between units.
+
+Every quantity of a model whose unit may be unknown is a *variable*.  What the model says becomes
+*requirements* ``unit(lhs) == unit(rhs)`` between *forms*: a known unit times a product of
+variables raised to rational powers (``e / R_f`` is ``V * R_f^-1`` once the effort is known).  In
+the exponents of the base dimensions every requirement is linear, so a requirement with a single
+unknown variable determines it, and one with none is checked.  Plain equalities (the efforts of
+the bonds at a 0-junction) join variables into one class first (union-find), so a junction of a
+thousand bonds costs a thousand steps, not a million.
+
+Propagation visits each requirement once per variable that becomes known in it: linear in the size
+of the model.  A requirement that still has two unknowns at the end is not an error: the model
+leaves those units open (gradual checking).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from fractions import Fraction
+
+from ..diagnostics import Note, Span
+from ..units import DIMENSIONLESS, Unit
+
+__all__ = ["Form", "FREE", "Site", "Solver", "Conflict", "constant", "variable"]
+
+
+@dataclass(frozen=True)
+class Form:
+    """The unit of an expression: ``const * prod(var_i ^ k_i)``; or ``free``, a bare number.
+
+    A number written in a sum or alone (``t - 2.5``, ``init x = 0``) takes the unit its place needs,
+    so it constrains nothing; a number that multiplies is a dimensionless coefficient.  ``log`` is
+    the logarithmic part of a sum of logarithms: ``log(a) - log(b)`` is dimensionless with ``log``
+    the form of ``a / b``, which must itself be dimensionless where the sum is used.
+    """
+
+    const: Unit
+    terms: tuple[tuple[int, Fraction], ...] = ()
+    free: bool = False
+    log: Form | None = None
+
+    def __mul__(self, other: Form) -> Form:
+        if not other.terms and not other.const.names and not other.const.dims:
+            return self if not self.free else Form(self.const, self.terms)
+        if not self.terms and not self.const.names and not self.const.dims:
+            return other if not other.free else Form(other.const, other.terms)
+        return Form(self.const * other.const, _merge(self.terms, other.terms))
+
+    def __truediv__(self, other: Form) -> Form:
+        return self * other ** -1
+
+    def __pow__(self, exponent) -> Form:
+        k = Fraction(exponent)
+        if k == 1 or self.free:
+            return self
+        return Form(self.const ** k, tuple((v, e * k) for v, e in self.terms if e * k))
+
+    def plain(self) -> Form:
+        """The form without its logarithmic part."""
+        return Form(self.const, self.terms, self.free) if self.log is not None else self
+
+
+FREE = Form(DIMENSIONLESS, (), free=True)
+
+
+def constant(unit: Unit) -> Form:
+    return Form(unit)
+
+
+def variable(index: int) -> Form:
+    return Form(DIMENSIONLESS, ((index, Fraction(1)),))
+
+
+def _merge(a, b):
+    if not a:
+        return b
+    if not b:
+        return a
+    merged = dict(a)
+    for v, e in b:
+        merged[v] = merged.get(v, 0) + e
+    return tuple((v, e) for v, e in merged.items() if e)
+
+
+@dataclass
+class Site:
+    """Where a requirement comes from and how to word it: ``unit mismatch in <what>``.
+
+    ``span`` is computed on demand (``locate``), since only the sites of errors need one.
+    ``owner`` groups the requirements of one declaration or element: a mismatch is reported once
+    per owner.
+    """
+
+    what: str
+    locate: Callable[[], Span | None]
+    owner: str = ""
+    notes: tuple[Note, ...] = ()
+    kind: str = ""  # what the requirement is: "declared", "relation", "modulus", "sum", ...
+
+    @property
+    def span(self) -> Span | None:
+        return self.locate()
+
+
+@dataclass
+class _Requirement:
+    lhs: Form
+    rhs: Form
+    site: Site
+    terms: dict[int, Fraction] = field(default_factory=dict)  # by class root, lhs minus rhs
+    const: Unit = DIMENSIONLESS  # lhs.const / rhs.const
+    done: bool = False
+
+
+#: Kinds of requirements that expressions imply rather than the model states.
+_IMPLIED = frozenset({"sum", "same", "compare", "argument", "exponent", "base", "log"})
+
+
+@dataclass(frozen=True)
+class Conflict:
+    """A requirement whose two sides have different dimensions once every unit in it is known."""
+
+    site: Site
+    expected: Unit
+    got: Unit
+    variables: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class Link:
+    """Why two variables are one class: the junction (or other relation) that equates them."""
+
+    a: int
+    b: int
+    why: str
+    span: Span | None
+
+
+class Solver:
+    """Variables, equalities and requirements between units; ``solve`` infers and checks them."""
+
+    def __init__(self) -> None:
+        self.labels: list[str] = []
+        self._parent: list[int] = []
+        self.value: dict[int, Unit] = {}  # by class root
+        self.origin: dict[int, tuple[Site, int]] = {}  # by root: the site that set it, and for which variable
+        self.links: list[Link] = []
+        self._requirements: list[_Requirement] = []
+        self.conflicts: list[Conflict] = []
+        self._poisoned: set[int] = set()
+        self._derived: dict[int, list[int]] = {}  # root -> roots whose unit was solved from it
+
+    # -- building --
+    def new(self, label: str) -> int:
+        self.labels.append(label)
+        self._parent.append(len(self._parent))
+        return len(self._parent) - 1
+
+    def find(self, v: int) -> int:
+        parent = self._parent
+        root = v
+        while parent[root] != root:
+            root = parent[root]
+        while parent[v] != root:
+            parent[v], v = root, parent[v]
+        return root
+
+    def same(self, a: int, b: int, why: str, span: Span | None) -> None:
+        """``a`` and ``b`` have one unit (the efforts of two bonds at a 0-junction)."""
+        ra, rb = self.find(a), self.find(b)
+        if ra != rb:
+            self._parent[rb] = ra
+            self.links.append(Link(a, b, why, span))
+
+    def require(self, lhs: Form, rhs: Form, site: Site) -> None:
+        """``lhs`` and ``rhs`` have one dimension; a bare number on either side asks nothing."""
+        if lhs.free or rhs.free:
+            return
+        self._requirements.append(_Requirement(lhs.plain(), rhs.plain(), site))
+
+    # -- values --
+    def unit_of(self, v: int) -> Unit | None:
+        return self.value.get(self.find(v))
+
+    def evaluate(self, form: Form) -> Unit | None:
+        """The unit of ``form`` if every variable in it is known."""
+        unit = form.const
+        for v, k in form.terms:
+            known = self.unit_of(v)
+            if known is None:
+                return None
+            unit = unit * known ** k
+        return unit
+
+    def poisoned(self, variables: Iterable[int]) -> bool:
+        return any(self.find(v) in self._poisoned for v in variables)
+
+    def set_default(self, v: int, unit: Unit, site: Site, from_: Iterable[int] = ()) -> None:
+        """Give the unknown ``v`` a unit that no requirement determines (a bond's power)."""
+        root = self.find(v)
+        self.value[root] = unit
+        self.origin[root] = (site, v)
+        for other in from_:
+            self._derived.setdefault(self.find(other), []).append(root)
+        self._propagate(self._users.get(root, ()))
+
+    # -- solving --
+    def solve(self) -> None:
+        """Propagate known units through the requirements; record the conflicts found."""
+        self._users: dict[int, list[int]] = {}
+        for index, r in enumerate(self._requirements):
+            terms: dict[int, Fraction] = {}
+            for form, sign in ((r.lhs, 1), (r.rhs, -1)):
+                for v, k in form.terms:
+                    root = self.find(v)
+                    terms[root] = terms.get(root, 0) + sign * k
+            r.terms = {v: k for v, k in terms.items() if k}
+            r.const = r.lhs.const / r.rhs.const
+            for v in r.terms:
+                self._users.setdefault(v, []).append(index)
+        self._propagate(range(len(self._requirements)))
+
+    def _propagate(self, start: Iterable[int]) -> None:
+        """Solve and check requirements until nothing changes.
+
+        What the model states (declarations, element laws, values) is used before what its
+        expressions merely imply (the terms of a sum, the arguments of ``min``): with ``e = q + q^3``
+        and a known flow, ``q`` is the flow's integral and the sum is wrong, not the other way round.
+        """
+        strong, weak = deque(), deque()
+        requirements, value = self._requirements, self.value
+        for index in start:
+            (weak if requirements[index].site.kind in _IMPLIED else strong).append(index)
+        while strong or weak:
+            index = strong.popleft() if strong else weak.popleft()
+            r = requirements[index]
+            if r.done:
+                continue
+            unknown = [v for v in r.terms if v not in value]
+            if len(unknown) > 1:
+                continue
+            if unknown and strong and abs(r.terms[unknown[0]]) != 1:
+                weak.append(index)  # a root (q^2 = ...) waits for what the model states
+                continue
+            r.done = True
+            if not unknown:
+                self._check(r)
+                continue
+            v = unknown[0]
+            value[v] = self._solve_for(r, v)
+            self.origin[v] = (r.site, self._variable_in(r, v))
+            for other in r.terms:
+                if other != v:
+                    self._derived.setdefault(other, []).append(v)
+            for user in self._users.get(v, ()):
+                (weak if requirements[user].site.kind in _IMPLIED else strong).append(user)
+
+    def _solve_for(self, r: _Requirement, v: int) -> Unit:
+        """The unit of ``v`` that makes ``r`` hold: ``v^k * rest == 1``."""
+        rest = DIMENSIONLESS
+        for other, k in r.terms.items():
+            if other != v:
+                rest = rest * self.value[other] ** k
+        return (rest * r.const) ** (-1 / r.terms[v])
+
+    def _variable_in(self, r: _Requirement, root: int) -> int:
+        for v, _ in r.lhs.terms + r.rhs.terms:
+            if self.find(v) == root:
+                return v
+        return root
+
+    def _check(self, r: _Requirement) -> None:
+        residual = r.const
+        for v, k in r.terms.items():
+            residual = residual * self.value[v] ** k
+        if residual.dimensionless:
+            return
+        variables = tuple(v for v, _ in r.lhs.terms + r.rhs.terms)
+        if self.poisoned(variables):
+            return
+        self.poison(variables)
+        self.conflicts.append(Conflict(r.site, self.evaluate(r.lhs), self.evaluate(r.rhs), variables))
+
+    def poison(self, variables: Iterable[int]) -> None:
+        """Report no more mismatches of these variables' inferred units: one mistake, one error.
+
+        A declared unit is not suspect, so its variable stays checked."""
+        stack = []
+        for v in variables:
+            root = self.find(v)
+            origin = self.origin.get(root)
+            if origin is None or origin[0].kind != "declared":
+                stack.append(root)
+        while stack:  # and whatever was inferred from them
+            root = stack.pop()
+            if root not in self._poisoned:
+                self._poisoned.add(root)
+                stack.extend(self._derived.get(root, ()))
+
+    # -- explanations --
+    def path(self, a: int, b: int) -> list[Link]:
+        """The links that make ``a`` and ``b`` one class, in order (breadth-first; errors only)."""
+        if a == b:
+            return []
+        adjacent: dict[int, list[tuple[int, Link]]] = {}
+        for link in self.links:
+            adjacent.setdefault(link.a, []).append((link.b, link))
+            adjacent.setdefault(link.b, []).append((link.a, link))
+        previous: dict[int, tuple[int, Link]] = {}
+        queue, seen = deque([a]), {a}
+        while queue:
+            node = queue.popleft()
+            if node == b:
+                break
+            for other, link in adjacent.get(node, ()):
+                if other not in seen:
+                    seen.add(other)
+                    previous[other] = (node, link)
+                    queue.append(other)
+        steps = []
+        node = b
+        while node in previous:
+            node, link = previous[node]
+            steps.append(link)
+        return steps[::-1]
