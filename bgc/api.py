@@ -11,9 +11,10 @@ from .simulate import SimResult, from_backend, simulate
 __all__ = ["compile_model", "load_compiled", "simulate_file"]
 
 
-def compile_model(path: str, model: str | None = None) -> ode.OdeSystem:
-    """Parse, check, assign causality and derive the equations of a ``.bg`` file."""
-    return compile_file(path, model)
+def compile_model(path: str, model: str | None = None, *, check_units: bool = True) -> ode.OdeSystem:
+    """Parse, check (units too, unless ``check_units`` is false), assign causality and derive the
+    equations of a ``.bg`` file."""
+    return compile_file(path, model, check_units)
 
 
 def load_compiled(system: ode.OdeSystem, backend: str = "python"):

@@ -37,7 +37,7 @@ from .expr import (
     what_is,
 )
 from .syntax import _describe_expected, _parse_recovering, _SyntaxAnalysis, parser
-from .units import UNIT_FUNCTIONS, is_known_unit, suggest_unit
+from .units import UNIT_FUNCTIONS, suggest_unit, unit_problem
 
 __all__ = ["parse", "parse_into", "parser", "RESERVED_NAMES"]
 
@@ -356,11 +356,17 @@ class _ToIR(Transformer_NonRecursive):
             return inner
         for name_token, is_function in _unit_names(tree):
             name = str(name_token)
-            known = name in UNIT_FUNCTIONS if is_function else is_known_unit(name)
+            problem = unit_problem(name) if not is_function else None
+            if problem is not None and not problem.startswith("unknown"):
+                self.reporter.error(f"cannot use '{name}' in unit '[{inner}]': {problem}",
+                                    Span.point(self.path, token.line, offset + name_token.column - 1, len(name)))
+                continue
+            known = name in UNIT_FUNCTIONS if is_function else problem is None
             if not known:
                 what = "function" if is_function else "unit"
                 hint = ("the only function in units is sqrt" if is_function else
-                        "units are SI names with prefixes (mH, kg, uF), combined with * / ^")
+                        "units are SI names with prefixes (mH, kg, uF) and customary "
+                        "ones (rpm, degC, bar, percent), combined with * / ^")
                 guess = _did_you_mean(name, UNIT_FUNCTIONS) if is_function else (
                     (Note(f"did you mean '{suggest_unit(name)}'?"),) if suggest_unit(name) else ())
                 self.reporter.error(f"unknown {what} '{name}' in unit '[{inner}]'",

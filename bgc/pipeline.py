@@ -37,13 +37,21 @@ def causal_model(path: str, model: str | None = None) -> CausalModel:
     return _assign(checked_model(path, model)[0])
 
 
-def compile_file(path: str, model: str | None = None) -> ode.OdeSystem:
-    """Parse, elaborate, check the units, assign causality and derive the sorted equation system."""
+def compile_file(path: str, model: str | None = None, check_units: bool = True) -> ode.OdeSystem:
+    """Parse, elaborate, check the units, assign causality and derive the sorted equation system.
+
+    ``check_units=False`` compiles a model whose units do not agree, as written (its states then
+    carry only the units it declares).
+    """
     from .equations import derive
 
-    flat, units = checked_model(path, model)
+    if check_units:
+        flat, units = checked_model(path, model)
+    else:
+        flat, units = load(path, model), None
     causal = _assign(flat)
     try:
-        return units.annotate(derive(causal))
+        system = derive(causal)
     except BgcError as error:
         raise _with_sources(error, causal.model.sources) from None
+    return units.annotate(system) if units is not None else system

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from fractions import Fraction
 from functools import lru_cache
 
-__all__ = ["Unit", "DIMENSIONLESS", "SECOND", "WATT", "UnitError", "parse_unit", "lookup_unit", "is_known_unit",
+__all__ = ["Unit", "DIMENSIONLESS", "SECOND", "WATT", "UnitError", "parse_unit", "lookup_unit", "is_known_unit", "unit_problem",
            "suggest_unit", "UNIT_FUNCTIONS"]
 
 #: Functions allowed in unit text, e.g. the square root in ``[sqrt(kg*m)]``.
@@ -100,11 +100,16 @@ def lookup_unit(name: str) -> Unit:
 
 
 def is_known_unit(name: str) -> bool:
+    return unit_problem(name) is None
+
+
+def unit_problem(name: str) -> str | None:
+    """Why ``name`` cannot be a unit ('unknown unit ...'), or None if pint knows it."""
     try:
         _lookup(name)
-    except UnitError:
-        return False
-    return True
+    except UnitError as error:
+        return str(error)
+    return None
 
 
 #: Symbols people use, for 'did you mean' only: what a name means always comes from pint.
@@ -159,7 +164,7 @@ def _lookup(name: str) -> Unit:
     definition = registry._units.get(str(unit))
     converter = getattr(definition, "converter", None)
     if converter is not None and getattr(converter, "is_logarithmic", False):
-        raise UnitError(f"'{name}' is a logarithmic unit, which bgc cannot compute with")
+        raise UnitError("it is a logarithmic unit, and bgc computes only with units that multiply")
     zero = registry.Quantity(0, unit).to_base_units().magnitude
     one = registry.Quantity(1, unit).to_base_units().magnitude
     dims = tuple(sorted((str(d), _fraction(e)) for d, e in unit.dimensionality.items() if e))

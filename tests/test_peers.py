@@ -32,10 +32,16 @@ BACKENDS = ("python", "c")
 SIM = dict(method="LSODA", rtol=1e-10, atol=1e-12)  # atol is lowered where the states are small
 
 
+#: Peer cases written as their source writes them, whose units do not agree: BondGraphTools' Duffing
+#: storage has unit coefficients, e = q + q^3, while its flow source is declared in m/s (so q is in
+#: m and q^3 in m^3). bgc rejects it as written (tests/test_units.py); here it is compiled as written.
+UNIT_DEVIATIONS = {"bgt_duffing"}
+
+
 @functools.cache
 def system(name: str):
     """The equations of tests/peers/<name>.bg, derived once per test session."""
-    return bgc.compile_model(str(PEERS / f"{name}.bg"))
+    return bgc.compile_model(str(PEERS / f"{name}.bg"), check_units=name not in UNIT_DEVIATIONS)
 
 
 @functools.cache

@@ -34,8 +34,8 @@
 #define BUCK_CONVERTER_ERROR_EVENT 3  /* no event with that number */
 
 /* states: x[...] */
-#define BUCK_CONVERTER_X_inductor__p 0  /* momentum p of I element 'inductor' */
-#define BUCK_CONVERTER_X_capacitor__q 1  /* displacement q of C element 'capacitor' */
+#define BUCK_CONVERTER_X_inductor__p 0  /* momentum p of I element 'inductor' [Wb] */
+#define BUCK_CONVERTER_X_capacitor__q 1  /* displacement q of C element 'capacitor' [C] */
 
 /* parameters: p[...] */
 #define BUCK_CONVERTER_P_E 0  /* input voltage [V] */

@@ -76,8 +76,8 @@ int clutch_outputs(double t, const double *x, const double *p, const double *mod
 {
     (void)t;
     double bgc_c[CLUTCH_N_CONSTANTS];
-    const double J1_disk__p = x[CLUTCH_X_J1_disk__p];  /* momentum p of I element 'J1_disk' */
-    const double J2_disk__p = x[CLUTCH_X_J2_disk__p];  /* momentum p of I element 'J2_disk' */
+    const double J1_disk__p = x[CLUTCH_X_J1_disk__p];  /* momentum p of I element 'J1_disk' [N*m*s] */
+    const double J2_disk__p = x[CLUTCH_X_J2_disk__p];  /* momentum p of I element 'J2_disk' [N*m*s] */
     const double M1 = p[CLUTCH_P_M1];  /* driving torque [N*m] */
     const double M2 = p[CLUTCH_P_M2];  /* load moment (inferred, see CASES.md: lost in Table 12.7) [N*m] */
     const double J1 = p[CLUTCH_P_J1];  /* moment of inertia on the drive side (inferred, see CASES.md: lost in Table 12.7) [kg*m^2] */
@@ -120,8 +120,8 @@ int clutch_events(double t, const double *x, const double *p, const double *mode
 {
     (void)t;
     (void)modes;
-    const double J1_disk__p = x[CLUTCH_X_J1_disk__p];  /* momentum p of I element 'J1_disk' */
-    const double J2_disk__p = x[CLUTCH_X_J2_disk__p];  /* momentum p of I element 'J2_disk' */
+    const double J1_disk__p = x[CLUTCH_X_J1_disk__p];  /* momentum p of I element 'J1_disk' [N*m*s] */
+    const double J2_disk__p = x[CLUTCH_X_J2_disk__p];  /* momentum p of I element 'J2_disk' [N*m*s] */
     const double J1 = p[CLUTCH_P_J1];  /* moment of inertia on the drive side (inferred, see CASES.md: lost in Table 12.7) [kg*m^2] */
     const double J2 = p[CLUTCH_P_J2];  /* moment of inertia on the power-takeoff side (inferred, see CASES.md: lost in Table 12.7) [kg*m^2] */
     out[0] = J2_disk__p/J2 - J1_disk__p/J1;  /* when rising(-J1_disk.f + J2_disk.f) (line 64) */
@@ -141,8 +141,8 @@ int clutch_guards(double t, const double *x, const double *p, const double *mode
 int clutch_apply_event(int event, double t, double *x, const double *p, double *modes)
 {
     (void)t;
-    const double J1_disk__p = x[CLUTCH_X_J1_disk__p];  /* momentum p of I element 'J1_disk' */
-    const double J2_disk__p = x[CLUTCH_X_J2_disk__p];  /* momentum p of I element 'J2_disk' */
+    const double J1_disk__p = x[CLUTCH_X_J1_disk__p];  /* momentum p of I element 'J1_disk' [N*m*s] */
+    const double J2_disk__p = x[CLUTCH_X_J2_disk__p];  /* momentum p of I element 'J2_disk' [N*m*s] */
     const double J1 = p[CLUTCH_P_J1];  /* moment of inertia on the drive side (inferred, see CASES.md: lost in Table 12.7) [kg*m^2] */
     const double J2 = p[CLUTCH_P_J2];  /* moment of inertia on the power-takeoff side (inferred, see CASES.md: lost in Table 12.7) [kg*m^2] */
     const double b = modes[CLUTCH_M_b];  /* 1: disks slip (friction moment M_R); 0: disks stick (constraint moment M) */

@@ -34,8 +34,8 @@
 #define CLUTCH_ERROR_EVENT 3  /* no event with that number */
 
 /* states: x[...] */
-#define CLUTCH_X_J1_disk__p 0  /* momentum p of I element 'J1_disk' */
-#define CLUTCH_X_J2_disk__p 1  /* momentum p of I element 'J2_disk' */
+#define CLUTCH_X_J1_disk__p 0  /* momentum p of I element 'J1_disk' [N*m*s] */
+#define CLUTCH_X_J2_disk__p 1  /* momentum p of I element 'J2_disk' [N*m*s] */
 
 /* parameters: p[...] */
 #define CLUTCH_P_M1 0  /* driving torque [N*m] */
@@ -51,7 +51,7 @@
 #define CLUTCH_M_b 0  /* 1: disks slip (friction moment M_R); 0: disks stick (constraint moment M) */
 
 /* parameter-derived constants: out[...] of clutch_constants */
-#define CLUTCH_C_M_R 0  /* parameter M_R = F_c*k */
+#define CLUTCH_C_M_R 0  /* parameter M_R = F_c*k [N*m] */
 
 /* outputs: out[...] of clutch_outputs */
 #define CLUTCH_Y_omega1 0  /* angular velocity on the drive side [rad/s] */

@@ -50,8 +50,8 @@ STATE_NAMES = (
     'J2_disk.p',
 )
 STATE_UNITS = (
-    None,
-    None,
+    'N*m*s',
+    'N*m*s',
 )
 STATE_DESCRIPTIONS = (
     "momentum p of I element 'J1_disk'",
@@ -245,8 +245,8 @@ def rhs_vectorized(t, x, p, modes):
 def outputs(t, x, p, modes):
     """The outputs at (t, x), in OUTPUT_NAMES order."""
     bgc_c = constants(p)
-    J1_disk__p = x[0]  # momentum p of I element 'J1_disk'
-    J2_disk__p = x[1]  # momentum p of I element 'J2_disk'
+    J1_disk__p = x[0]  # momentum p of I element 'J1_disk' [N*m*s]
+    J2_disk__p = x[1]  # momentum p of I element 'J2_disk' [N*m*s]
     M1 = p[0]  # driving torque [N*m]
     M2 = p[1]  # load moment (inferred, see CASES.md: lost in Table 12.7) [N*m]
     J1 = p[2]  # moment of inertia on the drive side (inferred, see CASES.md: lost in Table 12.7) [kg*m^2]
@@ -275,8 +275,8 @@ def outputs_vectorized(t, x, p, modes):
     """outputs for a trajectory: x of shape (n, k) and t of shape (k,) give shape (m, k)."""
     x = numpy.asarray(x, dtype=float)
     bgc_c = constants(p)
-    J1_disk__p = x[0]  # momentum p of I element 'J1_disk'
-    J2_disk__p = x[1]  # momentum p of I element 'J2_disk'
+    J1_disk__p = x[0]  # momentum p of I element 'J1_disk' [N*m*s]
+    J2_disk__p = x[1]  # momentum p of I element 'J2_disk' [N*m*s]
     M1 = p[0]  # driving torque [N*m]
     M2 = p[1]  # load moment (inferred, see CASES.md: lost in Table 12.7) [N*m]
     J1 = p[2]  # moment of inertia on the drive side (inferred, see CASES.md: lost in Table 12.7) [kg*m^2]
@@ -309,8 +309,8 @@ def jacobian(t, x, p, modes):
 
 def events(t, x, p, modes):
     """The event indicator functions: event k happens where out[k] crosses zero (EVENT_DIRECTIONS)."""
-    J1_disk__p = x[0]  # momentum p of I element 'J1_disk'
-    J2_disk__p = x[1]  # momentum p of I element 'J2_disk'
+    J1_disk__p = x[0]  # momentum p of I element 'J1_disk' [N*m*s]
+    J2_disk__p = x[1]  # momentum p of I element 'J2_disk' [N*m*s]
     J1 = p[2]  # moment of inertia on the drive side (inferred, see CASES.md: lost in Table 12.7) [kg*m^2]
     J2 = p[3]  # moment of inertia on the power-takeoff side (inferred, see CASES.md: lost in Table 12.7) [kg*m^2]
     out = numpy.empty(1)
@@ -332,8 +332,8 @@ def apply_event(event, t, x, p, modes):
     If the event's guard does not hold, nothing changes.  Every action is computed from the
     values before the event, as if all happened at once.
     """
-    J1_disk__p = x[0]  # momentum p of I element 'J1_disk'
-    J2_disk__p = x[1]  # momentum p of I element 'J2_disk'
+    J1_disk__p = x[0]  # momentum p of I element 'J1_disk' [N*m*s]
+    J2_disk__p = x[1]  # momentum p of I element 'J2_disk' [N*m*s]
     J1 = p[2]  # moment of inertia on the drive side (inferred, see CASES.md: lost in Table 12.7) [kg*m^2]
     J2 = p[3]  # moment of inertia on the power-takeoff side (inferred, see CASES.md: lost in Table 12.7) [kg*m^2]
     b = modes[0]  # 1: disks slip (friction moment M_R); 0: disks stick (constraint moment M)

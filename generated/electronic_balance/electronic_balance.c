@@ -35,9 +35,9 @@ void electronic_balance_default_parameters(double *out)
     out[ELECTRONIC_BALANCE_P_N_d] = 20.0;  /* PID derivative gain limitation N (Table 12.5) [-] */
     out[ELECTRONIC_BALANCE_P_A_amp] = 1.0;  /* amplifier gain (inferred, see CASES.md: not given) [-] */
     out[ELECTRONIC_BALANCE_P_E_max] = 10.0;  /* amplifier saturation, symmetric (inferred, see CASES.md: not given) [V] */
-    out[ELECTRONIC_BALANCE_P_position__k] = 1.0;  /* gain */
-    out[ELECTRONIC_BALANCE_P_position__y0] = 0.0;  /* initial output */
-    out[ELECTRONIC_BALANCE_P_controller__yI0] = 0.0;  /* initial value K*xi(0) of the integral part of the output */
+    out[ELECTRONIC_BALANCE_P_position__k] = 1.0;  /* gain [1] */
+    out[ELECTRONIC_BALANCE_P_position__y0] = 0.0;  /* initial output [m] */
+    out[ELECTRONIC_BALANCE_P_controller__yI0] = 0.0;  /* initial value K*xi(0) of the integral part of the output [V] */
 }
 
 void electronic_balance_initial_modes(double *out)
@@ -69,8 +69,8 @@ void electronic_balance_constants(const double *p, double *out)
 void electronic_balance_x0(const double *p, double *out)
 {
     double bgc_c[ELECTRONIC_BALANCE_N_CONSTANTS];
-    const double position__y0 = p[ELECTRONIC_BALANCE_P_position__y0];  /* initial output */
-    const double controller__yI0 = p[ELECTRONIC_BALANCE_P_controller__yI0];  /* initial value K*xi(0) of the integral part of the output */
+    const double position__y0 = p[ELECTRONIC_BALANCE_P_position__y0];  /* initial output [m] */
+    const double controller__yI0 = p[ELECTRONIC_BALANCE_P_controller__yI0];  /* initial value K*xi(0) of the integral part of the output [V] */
     electronic_balance_constants(p, bgc_c);
     const double controller__K = bgc_c[ELECTRONIC_BALANCE_C_controller__K];  /* parameter controller.K = K_c */
     out[ELECTRONIC_BALANCE_X_coil_L__p] = 0;  /* initial coil_L.p = 0 */
@@ -85,12 +85,12 @@ int electronic_balance_rhs(double t, const double *x, const double *p, const dou
 {
     (void)modes;
     double bgc_c[ELECTRONIC_BALANCE_N_CONSTANTS];
-    const double coil_L__p = x[ELECTRONIC_BALANCE_X_coil_L__p];  /* momentum p of I element 'coil_L' */
-    const double pan__p = x[ELECTRONIC_BALANCE_X_pan__p];  /* momentum p of I element 'pan' */
-    const double spring__q = x[ELECTRONIC_BALANCE_X_spring__q];  /* displacement q of C element 'spring' */
-    const double position__y = x[ELECTRONIC_BALANCE_X_position__y];  /* integral of k u */
-    const double controller__xi = x[ELECTRONIC_BALANCE_X_controller__xi];  /* integral of the error divided by Ti */
-    const double controller__z = x[ELECTRONIC_BALANCE_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) */
+    const double coil_L__p = x[ELECTRONIC_BALANCE_X_coil_L__p];  /* momentum p of I element 'coil_L' [Wb] */
+    const double pan__p = x[ELECTRONIC_BALANCE_X_pan__p];  /* momentum p of I element 'pan' [N*s] */
+    const double spring__q = x[ELECTRONIC_BALANCE_X_spring__q];  /* displacement q of C element 'spring' [m] */
+    const double position__y = x[ELECTRONIC_BALANCE_X_position__y];  /* integral of k u [m] */
+    const double controller__xi = x[ELECTRONIC_BALANCE_X_controller__xi];  /* integral of the error divided by Ti [m] */
+    const double controller__z = x[ELECTRONIC_BALANCE_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) [m] */
     const double R = p[ELECTRONIC_BALANCE_P_R];  /* resistance of the coil (inferred, see CASES.md: value lost, eq. 12.23 uses 1) [Ohm] */
     const double L = p[ELECTRONIC_BALANCE_P_L];  /* self-inductance of the coil [H] */
     const double T = p[ELECTRONIC_BALANCE_P_T];  /* transductance of the coil (inferred, see CASES.md: value lost, eq. 12.23 divides by 5) [V*s/m] */
@@ -101,7 +101,7 @@ int electronic_balance_rhs(double t, const double *x, const double *p, const dou
     const double g = p[ELECTRONIC_BALANCE_P_g];  /* gravitational acceleration [m/s^2] */
     const double t_load = p[ELECTRONIC_BALANCE_P_t_load];  /* time the load is put on the scale [s] */
     const double A_amp = p[ELECTRONIC_BALANCE_P_A_amp];  /* amplifier gain (inferred, see CASES.md: not given) [-] */
-    const double position__k = p[ELECTRONIC_BALANCE_P_position__k];  /* gain */
+    const double position__k = p[ELECTRONIC_BALANCE_P_position__k];  /* gain [1] */
     electronic_balance_constants(p, bgc_c);
     const double controller__K = bgc_c[ELECTRONIC_BALANCE_C_controller__K];  /* parameter controller.K = K_c */
     const double controller__Ti = bgc_c[ELECTRONIC_BALANCE_C_controller__Ti];  /* parameter controller.Ti = T_i */
@@ -145,11 +145,11 @@ int electronic_balance_outputs(double t, const double *x, const double *p, const
 {
     (void)modes;
     double bgc_c[ELECTRONIC_BALANCE_N_CONSTANTS];
-    const double coil_L__p = x[ELECTRONIC_BALANCE_X_coil_L__p];  /* momentum p of I element 'coil_L' */
-    const double pan__p = x[ELECTRONIC_BALANCE_X_pan__p];  /* momentum p of I element 'pan' */
-    const double position__y = x[ELECTRONIC_BALANCE_X_position__y];  /* integral of k u */
-    const double controller__xi = x[ELECTRONIC_BALANCE_X_controller__xi];  /* integral of the error divided by Ti */
-    const double controller__z = x[ELECTRONIC_BALANCE_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) */
+    const double coil_L__p = x[ELECTRONIC_BALANCE_X_coil_L__p];  /* momentum p of I element 'coil_L' [Wb] */
+    const double pan__p = x[ELECTRONIC_BALANCE_X_pan__p];  /* momentum p of I element 'pan' [N*s] */
+    const double position__y = x[ELECTRONIC_BALANCE_X_position__y];  /* integral of k u [m] */
+    const double controller__xi = x[ELECTRONIC_BALANCE_X_controller__xi];  /* integral of the error divided by Ti [m] */
+    const double controller__z = x[ELECTRONIC_BALANCE_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) [m] */
     const double L = p[ELECTRONIC_BALANCE_P_L];  /* self-inductance of the coil [H] */
     const double T = p[ELECTRONIC_BALANCE_P_T];  /* transductance of the coil (inferred, see CASES.md: value lost, eq. 12.23 divides by 5) [V*s/m] */
     const double m_b = p[ELECTRONIC_BALANCE_P_m_b];  /* mass of the scale pan [kg] */
@@ -184,9 +184,9 @@ int electronic_balance_jacobian(double t, const double *x, const double *p, cons
     int bgc_i;
     (void)modes;
     double bgc_c[ELECTRONIC_BALANCE_N_CONSTANTS];
-    const double position__y = x[ELECTRONIC_BALANCE_X_position__y];  /* integral of k u */
-    const double controller__xi = x[ELECTRONIC_BALANCE_X_controller__xi];  /* integral of the error divided by Ti */
-    const double controller__z = x[ELECTRONIC_BALANCE_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) */
+    const double position__y = x[ELECTRONIC_BALANCE_X_position__y];  /* integral of k u [m] */
+    const double controller__xi = x[ELECTRONIC_BALANCE_X_controller__xi];  /* integral of the error divided by Ti [m] */
+    const double controller__z = x[ELECTRONIC_BALANCE_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) [m] */
     const double R = p[ELECTRONIC_BALANCE_P_R];  /* resistance of the coil (inferred, see CASES.md: value lost, eq. 12.23 uses 1) [Ohm] */
     const double L = p[ELECTRONIC_BALANCE_P_L];  /* self-inductance of the coil [H] */
     const double T = p[ELECTRONIC_BALANCE_P_T];  /* transductance of the coil (inferred, see CASES.md: value lost, eq. 12.23 divides by 5) [V*s/m] */
@@ -196,7 +196,7 @@ int electronic_balance_jacobian(double t, const double *x, const double *p, cons
     const double m = p[ELECTRONIC_BALANCE_P_m];  /* mass of the load (0.2 kg for Fig. 12.23) [kg] */
     const double t_load = p[ELECTRONIC_BALANCE_P_t_load];  /* time the load is put on the scale [s] */
     const double A_amp = p[ELECTRONIC_BALANCE_P_A_amp];  /* amplifier gain (inferred, see CASES.md: not given) [-] */
-    const double position__k = p[ELECTRONIC_BALANCE_P_position__k];  /* gain */
+    const double position__k = p[ELECTRONIC_BALANCE_P_position__k];  /* gain [1] */
     electronic_balance_constants(p, bgc_c);
     const double controller__K = bgc_c[ELECTRONIC_BALANCE_C_controller__K];  /* parameter controller.K = K_c */
     const double controller__Ti = bgc_c[ELECTRONIC_BALANCE_C_controller__Ti];  /* parameter controller.Ti = T_i */

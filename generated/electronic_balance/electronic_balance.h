@@ -34,12 +34,12 @@
 #define ELECTRONIC_BALANCE_ERROR_EVENT 3  /* no event with that number */
 
 /* states: x[...] */
-#define ELECTRONIC_BALANCE_X_coil_L__p 0  /* momentum p of I element 'coil_L' */
-#define ELECTRONIC_BALANCE_X_pan__p 1  /* momentum p of I element 'pan' */
-#define ELECTRONIC_BALANCE_X_spring__q 2  /* displacement q of C element 'spring' */
-#define ELECTRONIC_BALANCE_X_position__y 3  /* integral of k u */
-#define ELECTRONIC_BALANCE_X_controller__xi 4  /* integral of the error divided by Ti */
-#define ELECTRONIC_BALANCE_X_controller__z 5  /* state of the derivative filter: z = u/(1 + Td/N s) */
+#define ELECTRONIC_BALANCE_X_coil_L__p 0  /* momentum p of I element 'coil_L' [Wb] */
+#define ELECTRONIC_BALANCE_X_pan__p 1  /* momentum p of I element 'pan' [N*s] */
+#define ELECTRONIC_BALANCE_X_spring__q 2  /* displacement q of C element 'spring' [m] */
+#define ELECTRONIC_BALANCE_X_position__y 3  /* integral of k u [m] */
+#define ELECTRONIC_BALANCE_X_controller__xi 4  /* integral of the error divided by Ti [m] */
+#define ELECTRONIC_BALANCE_X_controller__z 5  /* state of the derivative filter: z = u/(1 + Td/N s) [m] */
 
 /* parameters: p[...] */
 #define ELECTRONIC_BALANCE_P_R 0  /* resistance of the coil (inferred, see CASES.md: value lost, eq. 12.23 uses 1) [Ohm] */
@@ -57,17 +57,17 @@
 #define ELECTRONIC_BALANCE_P_N_d 12  /* PID derivative gain limitation N (Table 12.5) [-] */
 #define ELECTRONIC_BALANCE_P_A_amp 13  /* amplifier gain (inferred, see CASES.md: not given) [-] */
 #define ELECTRONIC_BALANCE_P_E_max 14  /* amplifier saturation, symmetric (inferred, see CASES.md: not given) [V] */
-#define ELECTRONIC_BALANCE_P_position__k 15  /* gain */
-#define ELECTRONIC_BALANCE_P_position__y0 16  /* initial output */
-#define ELECTRONIC_BALANCE_P_controller__yI0 17  /* initial value K*xi(0) of the integral part of the output */
+#define ELECTRONIC_BALANCE_P_position__k 15  /* gain [1] */
+#define ELECTRONIC_BALANCE_P_position__y0 16  /* initial output [m] */
+#define ELECTRONIC_BALANCE_P_controller__yI0 17  /* initial value K*xi(0) of the integral part of the output [V] */
 
 /* parameter-derived constants: out[...] of electronic_balance_constants */
-#define ELECTRONIC_BALANCE_C_controller__K 0  /* parameter controller.K = K_c */
-#define ELECTRONIC_BALANCE_C_controller__Ti 1  /* parameter controller.Ti = T_i */
-#define ELECTRONIC_BALANCE_C_controller__Td 2  /* parameter controller.Td = T_d */
-#define ELECTRONIC_BALANCE_C_controller__N 3  /* parameter controller.N = N_d */
-#define ELECTRONIC_BALANCE_C_amp_limit__lo 4  /* parameter amp_limit.lo = -E_max */
-#define ELECTRONIC_BALANCE_C_amp_limit__hi 5  /* parameter amp_limit.hi = E_max */
+#define ELECTRONIC_BALANCE_C_controller__K 0  /* parameter controller.K = K_c [V/m] */
+#define ELECTRONIC_BALANCE_C_controller__Ti 1  /* parameter controller.Ti = T_i [s] */
+#define ELECTRONIC_BALANCE_C_controller__Td 2  /* parameter controller.Td = T_d [s] */
+#define ELECTRONIC_BALANCE_C_controller__N 3  /* parameter controller.N = N_d [1] */
+#define ELECTRONIC_BALANCE_C_amp_limit__lo 4  /* parameter amp_limit.lo = -E_max [V] */
+#define ELECTRONIC_BALANCE_C_amp_limit__hi 5  /* parameter amp_limit.hi = E_max [V] */
 
 /* outputs: out[...] of electronic_balance_outputs */
 #define ELECTRONIC_BALANCE_Y_y 0  /* displacement of the scale pan from its set point [m] */

@@ -54,12 +54,12 @@ STATE_NAMES = (
     'controller.z',
 )
 STATE_UNITS = (
-    None,
-    None,
-    None,
-    None,
-    None,
-    None,
+    'Wb',
+    'N*s',
+    'm',
+    'm',
+    'm',
+    'm',
 )
 STATE_DESCRIPTIONS = (
     "momentum p of I element 'coil_L'",
@@ -126,9 +126,9 @@ PARAMETER_UNITS = (
     '-',
     '-',
     'V',
-    None,
-    None,
-    None,
+    '1',
+    'm',
+    'V',
 )
 PARAMETER_DESCRIPTIONS = (
     'resistance of the coil (inferred, see CASES.md: value lost, eq. 12.23 uses 1)',
@@ -267,8 +267,8 @@ def constants(p):
 def x0(p):
     """The initial state for the parameter vector p."""
     bgc_c = constants(p)
-    position__y0 = p[16]  # initial output
-    controller__yI0 = p[17]  # initial value K*xi(0) of the integral part of the output
+    position__y0 = p[16]  # initial output [m]
+    controller__yI0 = p[17]  # initial value K*xi(0) of the integral part of the output [V]
     controller__K = bgc_c[0]  # parameter controller.K = K_c
     out = numpy.empty(6)
     out[0] = 0  # initial coil_L.p = 0
@@ -283,12 +283,12 @@ def x0(p):
 def rhs(t, x, p, modes):
     """dx/dt at time t, in STATE_NAMES order: solve_ivp's fun(t, y, *args) with args=(p, modes)."""
     bgc_c = constants(p)
-    coil_L__p = x[0]  # momentum p of I element 'coil_L'
-    pan__p = x[1]  # momentum p of I element 'pan'
-    spring__q = x[2]  # displacement q of C element 'spring'
-    position__y = x[3]  # integral of k u
-    controller__xi = x[4]  # integral of the error divided by Ti
-    controller__z = x[5]  # state of the derivative filter: z = u/(1 + Td/N s)
+    coil_L__p = x[0]  # momentum p of I element 'coil_L' [Wb]
+    pan__p = x[1]  # momentum p of I element 'pan' [N*s]
+    spring__q = x[2]  # displacement q of C element 'spring' [m]
+    position__y = x[3]  # integral of k u [m]
+    controller__xi = x[4]  # integral of the error divided by Ti [m]
+    controller__z = x[5]  # state of the derivative filter: z = u/(1 + Td/N s) [m]
     R = p[0]  # resistance of the coil (inferred, see CASES.md: value lost, eq. 12.23 uses 1) [Ohm]
     L = p[1]  # self-inductance of the coil [H]
     T = p[2]  # transductance of the coil (inferred, see CASES.md: value lost, eq. 12.23 divides by 5) [V*s/m]
@@ -299,7 +299,7 @@ def rhs(t, x, p, modes):
     g = p[7]  # gravitational acceleration [m/s^2]
     t_load = p[8]  # time the load is put on the scale [s]
     A_amp = p[13]  # amplifier gain (inferred, see CASES.md: not given) [-]
-    position__k = p[15]  # gain
+    position__k = p[15]  # gain [1]
     controller__K = bgc_c[0]  # parameter controller.K = K_c
     controller__Ti = bgc_c[1]  # parameter controller.Ti = T_i
     controller__Td = bgc_c[2]  # parameter controller.Td = T_d
@@ -343,12 +343,12 @@ def rhs_vectorized(t, x, p, modes):
     """rhs for x of shape (n,) or (n, k) (t a scalar or of shape (k,)), with numpy arithmetic."""
     x = numpy.asarray(x, dtype=float)
     bgc_c = constants(p)
-    coil_L__p = x[0]  # momentum p of I element 'coil_L'
-    pan__p = x[1]  # momentum p of I element 'pan'
-    spring__q = x[2]  # displacement q of C element 'spring'
-    position__y = x[3]  # integral of k u
-    controller__xi = x[4]  # integral of the error divided by Ti
-    controller__z = x[5]  # state of the derivative filter: z = u/(1 + Td/N s)
+    coil_L__p = x[0]  # momentum p of I element 'coil_L' [Wb]
+    pan__p = x[1]  # momentum p of I element 'pan' [N*s]
+    spring__q = x[2]  # displacement q of C element 'spring' [m]
+    position__y = x[3]  # integral of k u [m]
+    controller__xi = x[4]  # integral of the error divided by Ti [m]
+    controller__z = x[5]  # state of the derivative filter: z = u/(1 + Td/N s) [m]
     R = p[0]  # resistance of the coil (inferred, see CASES.md: value lost, eq. 12.23 uses 1) [Ohm]
     L = p[1]  # self-inductance of the coil [H]
     T = p[2]  # transductance of the coil (inferred, see CASES.md: value lost, eq. 12.23 divides by 5) [V*s/m]
@@ -359,7 +359,7 @@ def rhs_vectorized(t, x, p, modes):
     g = p[7]  # gravitational acceleration [m/s^2]
     t_load = p[8]  # time the load is put on the scale [s]
     A_amp = p[13]  # amplifier gain (inferred, see CASES.md: not given) [-]
-    position__k = p[15]  # gain
+    position__k = p[15]  # gain [1]
     controller__K = bgc_c[0]  # parameter controller.K = K_c
     controller__Ti = bgc_c[1]  # parameter controller.Ti = T_i
     controller__Td = bgc_c[2]  # parameter controller.Td = T_d
@@ -402,11 +402,11 @@ def rhs_vectorized(t, x, p, modes):
 def outputs(t, x, p, modes):
     """The outputs at (t, x), in OUTPUT_NAMES order."""
     bgc_c = constants(p)
-    coil_L__p = x[0]  # momentum p of I element 'coil_L'
-    pan__p = x[1]  # momentum p of I element 'pan'
-    position__y = x[3]  # integral of k u
-    controller__xi = x[4]  # integral of the error divided by Ti
-    controller__z = x[5]  # state of the derivative filter: z = u/(1 + Td/N s)
+    coil_L__p = x[0]  # momentum p of I element 'coil_L' [Wb]
+    pan__p = x[1]  # momentum p of I element 'pan' [N*s]
+    position__y = x[3]  # integral of k u [m]
+    controller__xi = x[4]  # integral of the error divided by Ti [m]
+    controller__z = x[5]  # state of the derivative filter: z = u/(1 + Td/N s) [m]
     L = p[1]  # self-inductance of the coil [H]
     T = p[2]  # transductance of the coil (inferred, see CASES.md: value lost, eq. 12.23 divides by 5) [V*s/m]
     m_b = p[5]  # mass of the scale pan [kg]
@@ -440,11 +440,11 @@ def outputs_vectorized(t, x, p, modes):
     """outputs for a trajectory: x of shape (n, k) and t of shape (k,) give shape (m, k)."""
     x = numpy.asarray(x, dtype=float)
     bgc_c = constants(p)
-    coil_L__p = x[0]  # momentum p of I element 'coil_L'
-    pan__p = x[1]  # momentum p of I element 'pan'
-    position__y = x[3]  # integral of k u
-    controller__xi = x[4]  # integral of the error divided by Ti
-    controller__z = x[5]  # state of the derivative filter: z = u/(1 + Td/N s)
+    coil_L__p = x[0]  # momentum p of I element 'coil_L' [Wb]
+    pan__p = x[1]  # momentum p of I element 'pan' [N*s]
+    position__y = x[3]  # integral of k u [m]
+    controller__xi = x[4]  # integral of the error divided by Ti [m]
+    controller__z = x[5]  # state of the derivative filter: z = u/(1 + Td/N s) [m]
     L = p[1]  # self-inductance of the coil [H]
     T = p[2]  # transductance of the coil (inferred, see CASES.md: value lost, eq. 12.23 divides by 5) [V*s/m]
     m_b = p[5]  # mass of the scale pan [kg]
@@ -477,9 +477,9 @@ def outputs_vectorized(t, x, p, modes):
 def jacobian(t, x, p, modes):
     """d rhs / d x at (t, x), analytic: out[i, j] = d der(x_i) / d x_j, a dense (n, n) array."""
     bgc_c = constants(p)
-    position__y = x[3]  # integral of k u
-    controller__xi = x[4]  # integral of the error divided by Ti
-    controller__z = x[5]  # state of the derivative filter: z = u/(1 + Td/N s)
+    position__y = x[3]  # integral of k u [m]
+    controller__xi = x[4]  # integral of the error divided by Ti [m]
+    controller__z = x[5]  # state of the derivative filter: z = u/(1 + Td/N s) [m]
     R = p[0]  # resistance of the coil (inferred, see CASES.md: value lost, eq. 12.23 uses 1) [Ohm]
     L = p[1]  # self-inductance of the coil [H]
     T = p[2]  # transductance of the coil (inferred, see CASES.md: value lost, eq. 12.23 divides by 5) [V*s/m]
@@ -489,7 +489,7 @@ def jacobian(t, x, p, modes):
     m = p[6]  # mass of the load (0.2 kg for Fig. 12.23) [kg]
     t_load = p[8]  # time the load is put on the scale [s]
     A_amp = p[13]  # amplifier gain (inferred, see CASES.md: not given) [-]
-    position__k = p[15]  # gain
+    position__k = p[15]  # gain [1]
     controller__K = bgc_c[0]  # parameter controller.K = K_c
     controller__Ti = bgc_c[1]  # parameter controller.Ti = T_i
     controller__Td = bgc_c[2]  # parameter controller.Td = T_d

@@ -138,11 +138,11 @@ int heat_exchanger_rhs(double t, const double *x, const double *p, const double 
 {
     (void)modes;
     double bgc_c[HEAT_EXCHANGER_N_CONSTANTS];
-    const double water__store__q = x[HEAT_EXCHANGER_X_water__store__q];  /* displacement q of C element 'water.store' */
-    const double oil__store__q = x[HEAT_EXCHANGER_X_oil__store__q];  /* displacement q of C element 'oil.store' */
-    const double controller__xi = x[HEAT_EXCHANGER_X_controller__xi];  /* integral of the error divided by Ti */
-    const double controller__z = x[HEAT_EXCHANGER_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) */
-    const double valve_lag__y = x[HEAT_EXCHANGER_X_valve_lag__y];  /* output of the lag */
+    const double water__store__q = x[HEAT_EXCHANGER_X_water__store__q];  /* displacement q of C element 'water.store' [J] */
+    const double oil__store__q = x[HEAT_EXCHANGER_X_oil__store__q];  /* displacement q of C element 'oil.store' [J] */
+    const double controller__xi = x[HEAT_EXCHANGER_X_controller__xi];  /* integral of the error divided by Ti [degC] */
+    const double controller__z = x[HEAT_EXCHANGER_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) [degC] */
+    const double valve_lag__y = x[HEAT_EXCHANGER_X_valve_lag__y];  /* output of the lag [kg/s] */
     const double controlled = p[HEAT_EXCHANGER_P_controlled];  /* 0: uncontrolled step responses (Fig. 12.80); 1: PID control of the oil outlet temperature (Fig. 12.81) [-] */
     const double A = p[HEAT_EXCHANGER_P_A];  /* surface of the inner pipe effective in heat conductance [m^2] */
     const double k = p[HEAT_EXCHANGER_P_k];  /* thermal conductance coefficient [J/(s*m^2*K)] */
@@ -216,11 +216,11 @@ int heat_exchanger_outputs(double t, const double *x, const double *p, const dou
 {
     (void)modes;
     double bgc_c[HEAT_EXCHANGER_N_CONSTANTS];
-    const double water__store__q = x[HEAT_EXCHANGER_X_water__store__q];  /* displacement q of C element 'water.store' */
-    const double oil__store__q = x[HEAT_EXCHANGER_X_oil__store__q];  /* displacement q of C element 'oil.store' */
-    const double controller__xi = x[HEAT_EXCHANGER_X_controller__xi];  /* integral of the error divided by Ti */
-    const double controller__z = x[HEAT_EXCHANGER_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) */
-    const double valve_lag__y = x[HEAT_EXCHANGER_X_valve_lag__y];  /* output of the lag */
+    const double water__store__q = x[HEAT_EXCHANGER_X_water__store__q];  /* displacement q of C element 'water.store' [J] */
+    const double oil__store__q = x[HEAT_EXCHANGER_X_oil__store__q];  /* displacement q of C element 'oil.store' [J] */
+    const double controller__xi = x[HEAT_EXCHANGER_X_controller__xi];  /* integral of the error divided by Ti [degC] */
+    const double controller__z = x[HEAT_EXCHANGER_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) [degC] */
+    const double valve_lag__y = x[HEAT_EXCHANGER_X_valve_lag__y];  /* output of the lag [kg/s] */
     const double controlled = p[HEAT_EXCHANGER_P_controlled];  /* 0: uncontrolled step responses (Fig. 12.80); 1: PID control of the oil outlet temperature (Fig. 12.81) [-] */
     const double A = p[HEAT_EXCHANGER_P_A];  /* surface of the inner pipe effective in heat conductance [m^2] */
     const double k = p[HEAT_EXCHANGER_P_k];  /* thermal conductance coefficient [J/(s*m^2*K)] */
@@ -278,11 +278,11 @@ int heat_exchanger_jacobian(double t, const double *x, const double *p, const do
     int bgc_i;
     (void)modes;
     double bgc_c[HEAT_EXCHANGER_N_CONSTANTS];
-    const double water__store__q = x[HEAT_EXCHANGER_X_water__store__q];  /* displacement q of C element 'water.store' */
-    const double oil__store__q = x[HEAT_EXCHANGER_X_oil__store__q];  /* displacement q of C element 'oil.store' */
-    const double controller__xi = x[HEAT_EXCHANGER_X_controller__xi];  /* integral of the error divided by Ti */
-    const double controller__z = x[HEAT_EXCHANGER_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) */
-    const double valve_lag__y = x[HEAT_EXCHANGER_X_valve_lag__y];  /* output of the lag */
+    const double water__store__q = x[HEAT_EXCHANGER_X_water__store__q];  /* displacement q of C element 'water.store' [J] */
+    const double oil__store__q = x[HEAT_EXCHANGER_X_oil__store__q];  /* displacement q of C element 'oil.store' [J] */
+    const double controller__xi = x[HEAT_EXCHANGER_X_controller__xi];  /* integral of the error divided by Ti [degC] */
+    const double controller__z = x[HEAT_EXCHANGER_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) [degC] */
+    const double valve_lag__y = x[HEAT_EXCHANGER_X_valve_lag__y];  /* output of the lag [kg/s] */
     const double controlled = p[HEAT_EXCHANGER_P_controlled];  /* 0: uncontrolled step responses (Fig. 12.80); 1: PID control of the oil outlet temperature (Fig. 12.81) [-] */
     const double A = p[HEAT_EXCHANGER_P_A];  /* surface of the inner pipe effective in heat conductance [m^2] */
     const double k = p[HEAT_EXCHANGER_P_k];  /* thermal conductance coefficient [J/(s*m^2*K)] */

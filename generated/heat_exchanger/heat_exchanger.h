@@ -34,11 +34,11 @@
 #define HEAT_EXCHANGER_ERROR_EVENT 3  /* no event with that number */
 
 /* states: x[...] */
-#define HEAT_EXCHANGER_X_water__store__q 0  /* displacement q of C element 'water.store' */
-#define HEAT_EXCHANGER_X_oil__store__q 1  /* displacement q of C element 'oil.store' */
-#define HEAT_EXCHANGER_X_controller__xi 2  /* integral of the error divided by Ti */
-#define HEAT_EXCHANGER_X_controller__z 3  /* state of the derivative filter: z = u/(1 + Td/N s) */
-#define HEAT_EXCHANGER_X_valve_lag__y 4  /* output of the lag */
+#define HEAT_EXCHANGER_X_water__store__q 0  /* displacement q of C element 'water.store' [J] */
+#define HEAT_EXCHANGER_X_oil__store__q 1  /* displacement q of C element 'oil.store' [J] */
+#define HEAT_EXCHANGER_X_controller__xi 2  /* integral of the error divided by Ti [degC] */
+#define HEAT_EXCHANGER_X_controller__z 3  /* state of the derivative filter: z = u/(1 + Td/N s) [degC] */
+#define HEAT_EXCHANGER_X_valve_lag__y 4  /* output of the lag [kg/s] */
 
 /* parameters: p[...] */
 #define HEAT_EXCHANGER_P_controlled 0  /* 0: uncontrolled step responses (Fig. 12.80); 1: PID control of the oil outlet temperature (Fig. 12.81) [-] */
@@ -68,27 +68,27 @@
 #define HEAT_EXCHANGER_P_tau_valve 24  /* time constant of the valve's first-order lag [s] */
 
 /* parameter-derived constants: out[...] of heat_exchanger_constants */
-#define HEAT_EXCHANGER_C_T_oil0 0  /* parameter T_oil0 = Piecewise((168/5, Eq(controlled, 1)), (169/5, True)) */
-#define HEAT_EXCHANGER_C_t_flow 1  /* parameter t_flow = Piecewise((4000, Eq(controlled, 1)), (1000, True)) */
-#define HEAT_EXCHANGER_C_t_inlet 2  /* parameter t_inlet = Piecewise((8000, Eq(controlled, 1)), (5000, True)) */
-#define HEAT_EXCHANGER_C_water__c 3  /* parameter water.c = c_w */
-#define HEAT_EXCHANGER_C_water__m 4  /* parameter water.m = m_w */
-#define HEAT_EXCHANGER_C_water__T0 5  /* parameter water.T0 = T_w0 */
-#define HEAT_EXCHANGER_C_water__p_out 6  /* parameter water.p_out = p_drain */
-#define HEAT_EXCHANGER_C_oil__c 7  /* parameter oil.c = c_oil */
-#define HEAT_EXCHANGER_C_oil__m 8  /* parameter oil.m = m_oil */
-#define HEAT_EXCHANGER_C_oil__T0 9  /* parameter oil.T0 = T_oil0 */
-#define HEAT_EXCHANGER_C_oil__p_out 10  /* parameter oil.p_out = p_drain */
-#define HEAT_EXCHANGER_C_controller__K 11  /* parameter controller.K = K_c */
-#define HEAT_EXCHANGER_C_controller__Ti 12  /* parameter controller.Ti = T_i */
-#define HEAT_EXCHANGER_C_controller__Td 13  /* parameter controller.Td = T_d */
-#define HEAT_EXCHANGER_C_controller__N 14  /* parameter controller.N = N_d */
-#define HEAT_EXCHANGER_C_controller__yI0 15  /* parameter controller.yI0 = u_I0 */
-#define HEAT_EXCHANGER_C_valve_limit__lo 16  /* parameter valve_limit.lo = u_min */
-#define HEAT_EXCHANGER_C_valve_limit__hi 17  /* parameter valve_limit.hi = u_max */
-#define HEAT_EXCHANGER_C_valve_lag__k 18  /* parameter valve_lag.k = k_valve */
-#define HEAT_EXCHANGER_C_valve_lag__tau 19  /* parameter valve_lag.tau = tau_valve */
-#define HEAT_EXCHANGER_C_valve_lag__y0 20  /* parameter valve_lag.y0 = k_valve*u_I0 */
+#define HEAT_EXCHANGER_C_T_oil0 0  /* parameter T_oil0 = Piecewise((168/5, Eq(controlled, 1)), (169/5, True)) [degC] */
+#define HEAT_EXCHANGER_C_t_flow 1  /* parameter t_flow = Piecewise((4000, Eq(controlled, 1)), (1000, True)) [s] */
+#define HEAT_EXCHANGER_C_t_inlet 2  /* parameter t_inlet = Piecewise((8000, Eq(controlled, 1)), (5000, True)) [s] */
+#define HEAT_EXCHANGER_C_water__c 3  /* parameter water.c = c_w [J/(kg*K)] */
+#define HEAT_EXCHANGER_C_water__m 4  /* parameter water.m = m_w [kg] */
+#define HEAT_EXCHANGER_C_water__T0 5  /* parameter water.T0 = T_w0 [degC] */
+#define HEAT_EXCHANGER_C_water__p_out 6  /* parameter water.p_out = p_drain [Pa] */
+#define HEAT_EXCHANGER_C_oil__c 7  /* parameter oil.c = c_oil [J/(kg*K)] */
+#define HEAT_EXCHANGER_C_oil__m 8  /* parameter oil.m = m_oil [kg] */
+#define HEAT_EXCHANGER_C_oil__T0 9  /* parameter oil.T0 = T_oil0 [degC] */
+#define HEAT_EXCHANGER_C_oil__p_out 10  /* parameter oil.p_out = p_drain [Pa] */
+#define HEAT_EXCHANGER_C_controller__K 11  /* parameter controller.K = K_c [percent/K] */
+#define HEAT_EXCHANGER_C_controller__Ti 12  /* parameter controller.Ti = T_i [s] */
+#define HEAT_EXCHANGER_C_controller__Td 13  /* parameter controller.Td = T_d [s] */
+#define HEAT_EXCHANGER_C_controller__N 14  /* parameter controller.N = N_d [1] */
+#define HEAT_EXCHANGER_C_controller__yI0 15  /* parameter controller.yI0 = u_I0 [percent] */
+#define HEAT_EXCHANGER_C_valve_limit__lo 16  /* parameter valve_limit.lo = u_min [percent] */
+#define HEAT_EXCHANGER_C_valve_limit__hi 17  /* parameter valve_limit.hi = u_max [percent] */
+#define HEAT_EXCHANGER_C_valve_lag__k 18  /* parameter valve_lag.k = k_valve [kg/(s*percent)] */
+#define HEAT_EXCHANGER_C_valve_lag__tau 19  /* parameter valve_lag.tau = tau_valve [s] */
+#define HEAT_EXCHANGER_C_valve_lag__y0 20  /* parameter valve_lag.y0 = k_valve*u_I0 [kg/s] */
 
 /* outputs: out[...] of heat_exchanger_outputs */
 #define HEAT_EXCHANGER_Y_T_oil 0  /* oil temperature at the outlet [degC] */

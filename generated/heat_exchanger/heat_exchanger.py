@@ -53,11 +53,11 @@ STATE_NAMES = (
     'valve_lag.y',
 )
 STATE_UNITS = (
-    None,
-    None,
-    None,
-    None,
-    None,
+    'J',
+    'J',
+    'degC',
+    'degC',
+    'kg/s',
 )
 STATE_DESCRIPTIONS = (
     "displacement q of C element 'water.store'",
@@ -374,11 +374,11 @@ def x0(p):
 def rhs(t, x, p, modes):
     """dx/dt at time t, in STATE_NAMES order: solve_ivp's fun(t, y, *args) with args=(p, modes)."""
     bgc_c = constants(p)
-    water__store__q = x[0]  # displacement q of C element 'water.store'
-    oil__store__q = x[1]  # displacement q of C element 'oil.store'
-    controller__xi = x[2]  # integral of the error divided by Ti
-    controller__z = x[3]  # state of the derivative filter: z = u/(1 + Td/N s)
-    valve_lag__y = x[4]  # output of the lag
+    water__store__q = x[0]  # displacement q of C element 'water.store' [J]
+    oil__store__q = x[1]  # displacement q of C element 'oil.store' [J]
+    controller__xi = x[2]  # integral of the error divided by Ti [degC]
+    controller__z = x[3]  # state of the derivative filter: z = u/(1 + Td/N s) [degC]
+    valve_lag__y = x[4]  # output of the lag [kg/s]
     controlled = p[0]  # 0: uncontrolled step responses (Fig. 12.80); 1: PID control of the oil outlet temperature (Fig. 12.81) [-]
     A = p[3]  # surface of the inner pipe effective in heat conductance [m^2]
     k = p[4]  # thermal conductance coefficient [J/(s*m^2*K)]
@@ -452,11 +452,11 @@ def rhs_vectorized(t, x, p, modes):
     """rhs for x of shape (n,) or (n, k) (t a scalar or of shape (k,)), with numpy arithmetic."""
     x = numpy.asarray(x, dtype=float)
     bgc_c = constants(p)
-    water__store__q = x[0]  # displacement q of C element 'water.store'
-    oil__store__q = x[1]  # displacement q of C element 'oil.store'
-    controller__xi = x[2]  # integral of the error divided by Ti
-    controller__z = x[3]  # state of the derivative filter: z = u/(1 + Td/N s)
-    valve_lag__y = x[4]  # output of the lag
+    water__store__q = x[0]  # displacement q of C element 'water.store' [J]
+    oil__store__q = x[1]  # displacement q of C element 'oil.store' [J]
+    controller__xi = x[2]  # integral of the error divided by Ti [degC]
+    controller__z = x[3]  # state of the derivative filter: z = u/(1 + Td/N s) [degC]
+    valve_lag__y = x[4]  # output of the lag [kg/s]
     controlled = p[0]  # 0: uncontrolled step responses (Fig. 12.80); 1: PID control of the oil outlet temperature (Fig. 12.81) [-]
     A = p[3]  # surface of the inner pipe effective in heat conductance [m^2]
     k = p[4]  # thermal conductance coefficient [J/(s*m^2*K)]
@@ -529,11 +529,11 @@ def rhs_vectorized(t, x, p, modes):
 def outputs(t, x, p, modes):
     """The outputs at (t, x), in OUTPUT_NAMES order."""
     bgc_c = constants(p)
-    water__store__q = x[0]  # displacement q of C element 'water.store'
-    oil__store__q = x[1]  # displacement q of C element 'oil.store'
-    controller__xi = x[2]  # integral of the error divided by Ti
-    controller__z = x[3]  # state of the derivative filter: z = u/(1 + Td/N s)
-    valve_lag__y = x[4]  # output of the lag
+    water__store__q = x[0]  # displacement q of C element 'water.store' [J]
+    oil__store__q = x[1]  # displacement q of C element 'oil.store' [J]
+    controller__xi = x[2]  # integral of the error divided by Ti [degC]
+    controller__z = x[3]  # state of the derivative filter: z = u/(1 + Td/N s) [degC]
+    valve_lag__y = x[4]  # output of the lag [kg/s]
     controlled = p[0]  # 0: uncontrolled step responses (Fig. 12.80); 1: PID control of the oil outlet temperature (Fig. 12.81) [-]
     A = p[3]  # surface of the inner pipe effective in heat conductance [m^2]
     k = p[4]  # thermal conductance coefficient [J/(s*m^2*K)]
@@ -590,11 +590,11 @@ def outputs_vectorized(t, x, p, modes):
     """outputs for a trajectory: x of shape (n, k) and t of shape (k,) give shape (m, k)."""
     x = numpy.asarray(x, dtype=float)
     bgc_c = constants(p)
-    water__store__q = x[0]  # displacement q of C element 'water.store'
-    oil__store__q = x[1]  # displacement q of C element 'oil.store'
-    controller__xi = x[2]  # integral of the error divided by Ti
-    controller__z = x[3]  # state of the derivative filter: z = u/(1 + Td/N s)
-    valve_lag__y = x[4]  # output of the lag
+    water__store__q = x[0]  # displacement q of C element 'water.store' [J]
+    oil__store__q = x[1]  # displacement q of C element 'oil.store' [J]
+    controller__xi = x[2]  # integral of the error divided by Ti [degC]
+    controller__z = x[3]  # state of the derivative filter: z = u/(1 + Td/N s) [degC]
+    valve_lag__y = x[4]  # output of the lag [kg/s]
     controlled = p[0]  # 0: uncontrolled step responses (Fig. 12.80); 1: PID control of the oil outlet temperature (Fig. 12.81) [-]
     A = p[3]  # surface of the inner pipe effective in heat conductance [m^2]
     k = p[4]  # thermal conductance coefficient [J/(s*m^2*K)]
@@ -650,11 +650,11 @@ def outputs_vectorized(t, x, p, modes):
 def jacobian(t, x, p, modes):
     """d rhs / d x at (t, x), analytic: out[i, j] = d der(x_i) / d x_j, a dense (n, n) array."""
     bgc_c = constants(p)
-    water__store__q = x[0]  # displacement q of C element 'water.store'
-    oil__store__q = x[1]  # displacement q of C element 'oil.store'
-    controller__xi = x[2]  # integral of the error divided by Ti
-    controller__z = x[3]  # state of the derivative filter: z = u/(1 + Td/N s)
-    valve_lag__y = x[4]  # output of the lag
+    water__store__q = x[0]  # displacement q of C element 'water.store' [J]
+    oil__store__q = x[1]  # displacement q of C element 'oil.store' [J]
+    controller__xi = x[2]  # integral of the error divided by Ti [degC]
+    controller__z = x[3]  # state of the derivative filter: z = u/(1 + Td/N s) [degC]
+    valve_lag__y = x[4]  # output of the lag [kg/s]
     controlled = p[0]  # 0: uncontrolled step responses (Fig. 12.80); 1: PID control of the oil outlet temperature (Fig. 12.81) [-]
     A = p[3]  # surface of the inner pipe effective in heat conductance [m^2]
     k = p[4]  # thermal conductance coefficient [J/(s*m^2*K)]

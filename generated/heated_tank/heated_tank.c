@@ -57,8 +57,8 @@ int heated_tank_rhs(double t, const double *x, const double *p, const double *mo
 {
     (void)modes;
     double bgc_c[HEATED_TANK_N_CONSTANTS];
-    const double fluid__q = x[HEATED_TANK_X_fluid__q];  /* displacement q of C element 'fluid' */
-    const double heat__q = x[HEATED_TANK_X_heat__q];  /* displacement q of C element 'heat' */
+    const double fluid__q = x[HEATED_TANK_X_fluid__q];  /* displacement q of C element 'fluid' [kg] */
+    const double heat__q = x[HEATED_TANK_X_heat__q];  /* displacement q of C element 'heat' [J] */
     const double c_p = p[HEATED_TANK_P_c_p];  /* specific heat [J/(kg*degC)] */
     const double k2 = p[HEATED_TANK_P_k2];  /* coefficient of the hydraulic outlet resistor [sqrt(kg*m)] */
     const double T_i = p[HEATED_TANK_P_T_i];  /* inlet temperature [degC] */
@@ -91,8 +91,8 @@ int heated_tank_outputs(double t, const double *x, const double *p, const double
     (void)t;
     (void)modes;
     double bgc_c[HEATED_TANK_N_CONSTANTS];
-    const double fluid__q = x[HEATED_TANK_X_fluid__q];  /* displacement q of C element 'fluid' */
-    const double heat__q = x[HEATED_TANK_X_heat__q];  /* displacement q of C element 'heat' */
+    const double fluid__q = x[HEATED_TANK_X_fluid__q];  /* displacement q of C element 'fluid' [kg] */
+    const double heat__q = x[HEATED_TANK_X_heat__q];  /* displacement q of C element 'heat' [J] */
     const double rho = p[HEATED_TANK_P_rho];  /* fluid density [kg/m^3] */
     const double c_p = p[HEATED_TANK_P_c_p];  /* specific heat [J/(kg*degC)] */
     const double A = p[HEATED_TANK_P_A];  /* cross section area of the tank [m^2] */
@@ -117,8 +117,8 @@ int heated_tank_jacobian(double t, const double *x, const double *p, const doubl
     (void)t;
     (void)modes;
     double bgc_c[HEATED_TANK_N_CONSTANTS];
-    const double fluid__q = x[HEATED_TANK_X_fluid__q];  /* displacement q of C element 'fluid' */
-    const double heat__q = x[HEATED_TANK_X_heat__q];  /* displacement q of C element 'heat' */
+    const double fluid__q = x[HEATED_TANK_X_fluid__q];  /* displacement q of C element 'fluid' [kg] */
+    const double heat__q = x[HEATED_TANK_X_heat__q];  /* displacement q of C element 'heat' [J] */
     const double k2 = p[HEATED_TANK_P_k2];  /* coefficient of the hydraulic outlet resistor [sqrt(kg*m)] */
     heated_tank_constants(p, bgc_c);
     const double C_h = bgc_c[HEATED_TANK_C_C_h];  /* parameter C_h = A/g */

@@ -34,8 +34,8 @@
 #define HEATED_TANK_ERROR_EVENT 3  /* no event with that number */
 
 /* states: x[...] */
-#define HEATED_TANK_X_fluid__q 0  /* displacement q of C element 'fluid' */
-#define HEATED_TANK_X_heat__q 1  /* displacement q of C element 'heat' */
+#define HEATED_TANK_X_fluid__q 0  /* displacement q of C element 'fluid' [kg] */
+#define HEATED_TANK_X_heat__q 1  /* displacement q of C element 'heat' [J] */
 
 /* parameters: p[...] */
 #define HEATED_TANK_P_g 0  /* gravitational acceleration [m/s^2] */
@@ -52,7 +52,7 @@
 #define HEATED_TANK_P_t_step 11  /* time of the inlet mass flow step (eq. 12.85) [s] */
 
 /* parameter-derived constants: out[...] of heated_tank_constants */
-#define HEATED_TANK_C_C_h 0  /* parameter C_h = A/g */
+#define HEATED_TANK_C_C_h 0  /* parameter C_h = A/g [m*s^2] */
 
 /* outputs: out[...] of heated_tank_outputs */
 #define HEATED_TANK_Y_h 0  /* fluid level in the tank [m] */

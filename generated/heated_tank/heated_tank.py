@@ -50,8 +50,8 @@ STATE_NAMES = (
     'heat.q',
 )
 STATE_UNITS = (
-    None,
-    None,
+    'kg',
+    'J',
 )
 STATE_DESCRIPTIONS = (
     "displacement q of C element 'fluid'",
@@ -207,8 +207,8 @@ def x0(p):
 def rhs(t, x, p, modes):
     """dx/dt at time t, in STATE_NAMES order: solve_ivp's fun(t, y, *args) with args=(p, modes)."""
     bgc_c = constants(p)
-    fluid__q = x[0]  # displacement q of C element 'fluid'
-    heat__q = x[1]  # displacement q of C element 'heat'
+    fluid__q = x[0]  # displacement q of C element 'fluid' [kg]
+    heat__q = x[1]  # displacement q of C element 'heat' [J]
     c_p = p[2]  # specific heat [J/(kg*degC)]
     k2 = p[4]  # coefficient of the hydraulic outlet resistor [sqrt(kg*m)]
     T_i = p[5]  # inlet temperature [degC]
@@ -240,8 +240,8 @@ def rhs_vectorized(t, x, p, modes):
     """rhs for x of shape (n,) or (n, k) (t a scalar or of shape (k,)), with numpy arithmetic."""
     x = numpy.asarray(x, dtype=float)
     bgc_c = constants(p)
-    fluid__q = x[0]  # displacement q of C element 'fluid'
-    heat__q = x[1]  # displacement q of C element 'heat'
+    fluid__q = x[0]  # displacement q of C element 'fluid' [kg]
+    heat__q = x[1]  # displacement q of C element 'heat' [J]
     c_p = p[2]  # specific heat [J/(kg*degC)]
     k2 = p[4]  # coefficient of the hydraulic outlet resistor [sqrt(kg*m)]
     T_i = p[5]  # inlet temperature [degC]
@@ -272,8 +272,8 @@ def rhs_vectorized(t, x, p, modes):
 def outputs(t, x, p, modes):
     """The outputs at (t, x), in OUTPUT_NAMES order."""
     bgc_c = constants(p)
-    fluid__q = x[0]  # displacement q of C element 'fluid'
-    heat__q = x[1]  # displacement q of C element 'heat'
+    fluid__q = x[0]  # displacement q of C element 'fluid' [kg]
+    heat__q = x[1]  # displacement q of C element 'heat' [J]
     rho = p[1]  # fluid density [kg/m^3]
     c_p = p[2]  # specific heat [J/(kg*degC)]
     A = p[3]  # cross section area of the tank [m^2]
@@ -296,8 +296,8 @@ def outputs_vectorized(t, x, p, modes):
     """outputs for a trajectory: x of shape (n, k) and t of shape (k,) give shape (m, k)."""
     x = numpy.asarray(x, dtype=float)
     bgc_c = constants(p)
-    fluid__q = x[0]  # displacement q of C element 'fluid'
-    heat__q = x[1]  # displacement q of C element 'heat'
+    fluid__q = x[0]  # displacement q of C element 'fluid' [kg]
+    heat__q = x[1]  # displacement q of C element 'heat' [J]
     rho = p[1]  # fluid density [kg/m^3]
     c_p = p[2]  # specific heat [J/(kg*degC)]
     A = p[3]  # cross section area of the tank [m^2]
@@ -319,8 +319,8 @@ def outputs_vectorized(t, x, p, modes):
 def jacobian(t, x, p, modes):
     """d rhs / d x at (t, x), analytic: out[i, j] = d der(x_i) / d x_j, a dense (n, n) array."""
     bgc_c = constants(p)
-    fluid__q = x[0]  # displacement q of C element 'fluid'
-    heat__q = x[1]  # displacement q of C element 'heat'
+    fluid__q = x[0]  # displacement q of C element 'fluid' [kg]
+    heat__q = x[1]  # displacement q of C element 'heat' [J]
     k2 = p[4]  # coefficient of the hydraulic outlet resistor [sqrt(kg*m)]
     C_h = bgc_c[0]  # parameter C_h = A/g
     cse_0 = k2*math.sqrt(fluid__q/C_h)

@@ -47,7 +47,7 @@
 #define INVERTED_PENDULUM_P_g 4  /* gravitational acceleration (inferred, see CASES.md: not in Table 12.1) [m/s^2] */
 
 /* parameter-derived constants: out[...] of inverted_pendulum_constants */
-#define INVERTED_PENDULUM_C_J 0  /* parameter J = l**2*m/3 */
+#define INVERTED_PENDULUM_C_J 0  /* parameter J = l**2*m/3 [kg*m^2] */
 
 /* outputs: out[...] of inverted_pendulum_outputs */
 #define INVERTED_PENDULUM_Y_phi_out 0  /* angle of the rod (pi/2: upright) [rad] */

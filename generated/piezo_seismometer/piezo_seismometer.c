@@ -67,10 +67,10 @@ int piezo_seismometer_rhs(double t, const double *x, const double *p, const doub
     (void)t;
     (void)modes;
     double bgc_c[PIEZO_SEISMOMETER_N_CONSTANTS];
-    const double mass__p = x[PIEZO_SEISMOMETER_X_mass__p];  /* momentum p of I element 'mass' */
-    const double spring__q = x[PIEZO_SEISMOMETER_X_spring__q];  /* displacement q of C element 'spring' */
-    const double crystal_k__q = x[PIEZO_SEISMOMETER_X_crystal_k__q];  /* displacement q of C element 'crystal_k' */
-    const double feedback_C__q = x[PIEZO_SEISMOMETER_X_feedback_C__q];  /* displacement q of C element 'feedback_C' */
+    const double mass__p = x[PIEZO_SEISMOMETER_X_mass__p];  /* momentum p of I element 'mass' [N*s] */
+    const double spring__q = x[PIEZO_SEISMOMETER_X_spring__q];  /* displacement q of C element 'spring' [m] */
+    const double crystal_k__q = x[PIEZO_SEISMOMETER_X_crystal_k__q];  /* displacement q of C element 'crystal_k' [m] */
+    const double feedback_C__q = x[PIEZO_SEISMOMETER_X_feedback_C__q];  /* displacement q of C element 'feedback_C' [C] */
     const double u_dot = x[PIEZO_SEISMOMETER_X_u_dot];  /* velocity of the ground [m/s] */
     const double T = p[PIEZO_SEISMOMETER_P_T];  /* transduction coefficient of the crystal, T = d k_p (as extracted, see CASES.md) [A*s/m] */
     const double R = p[PIEZO_SEISMOMETER_P_R];  /* feedback resistance of the charge amplifier (inferred, see CASES.md: value lost, scales the gain only) [Ohm] */
@@ -122,9 +122,9 @@ int piezo_seismometer_outputs(double t, const double *x, const double *p, const 
     (void)t;
     (void)modes;
     double bgc_c[PIEZO_SEISMOMETER_N_CONSTANTS];
-    const double mass__p = x[PIEZO_SEISMOMETER_X_mass__p];  /* momentum p of I element 'mass' */
-    const double spring__q = x[PIEZO_SEISMOMETER_X_spring__q];  /* displacement q of C element 'spring' */
-    const double feedback_C__q = x[PIEZO_SEISMOMETER_X_feedback_C__q];  /* displacement q of C element 'feedback_C' */
+    const double mass__p = x[PIEZO_SEISMOMETER_X_mass__p];  /* momentum p of I element 'mass' [N*s] */
+    const double spring__q = x[PIEZO_SEISMOMETER_X_spring__q];  /* displacement q of C element 'spring' [m] */
+    const double feedback_C__q = x[PIEZO_SEISMOMETER_X_feedback_C__q];  /* displacement q of C element 'feedback_C' [C] */
     const double u_dot = x[PIEZO_SEISMOMETER_X_u_dot];  /* velocity of the ground [m/s] */
     const double T = p[PIEZO_SEISMOMETER_P_T];  /* transduction coefficient of the crystal, T = d k_p (as extracted, see CASES.md) [A*s/m] */
     const double R = p[PIEZO_SEISMOMETER_P_R];  /* feedback resistance of the charge amplifier (inferred, see CASES.md: value lost, scales the gain only) [Ohm] */

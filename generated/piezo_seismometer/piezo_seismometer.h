@@ -34,10 +34,10 @@
 #define PIEZO_SEISMOMETER_ERROR_EVENT 3  /* no event with that number */
 
 /* states: x[...] */
-#define PIEZO_SEISMOMETER_X_mass__p 0  /* momentum p of I element 'mass' */
-#define PIEZO_SEISMOMETER_X_spring__q 1  /* displacement q of C element 'spring' */
-#define PIEZO_SEISMOMETER_X_crystal_k__q 2  /* displacement q of C element 'crystal_k' */
-#define PIEZO_SEISMOMETER_X_feedback_C__q 3  /* displacement q of C element 'feedback_C' */
+#define PIEZO_SEISMOMETER_X_mass__p 0  /* momentum p of I element 'mass' [N*s] */
+#define PIEZO_SEISMOMETER_X_spring__q 1  /* displacement q of C element 'spring' [m] */
+#define PIEZO_SEISMOMETER_X_crystal_k__q 2  /* displacement q of C element 'crystal_k' [m] */
+#define PIEZO_SEISMOMETER_X_feedback_C__q 3  /* displacement q of C element 'feedback_C' [C] */
 #define PIEZO_SEISMOMETER_X_u_dot 4  /* velocity of the ground [m/s] */
 
 /* parameters: p[...] */
@@ -51,14 +51,14 @@
 #define PIEZO_SEISMOMETER_P_A 7  /* open-loop gain of the operational amplifier (inferred: A >> R T^2/(m omega_0^2 tau), see header) [-] */
 
 /* parameter-derived constants: out[...] of piezo_seismometer_constants */
-#define PIEZO_SEISMOMETER_C_omega0 0  /* parameter omega0 = 2*pi*f0 */
-#define PIEZO_SEISMOMETER_C_k_p 1  /* parameter k_p = m*omega0**2/2 */
-#define PIEZO_SEISMOMETER_C_k 2  /* parameter k = -k_p + m*omega0**2 */
-#define PIEZO_SEISMOMETER_C_r 3  /* parameter r = 2*m*omega0*zeta */
-#define PIEZO_SEISMOMETER_C_d 4  /* parameter d = T/k_p */
-#define PIEZO_SEISMOMETER_C_Delta 5  /* parameter Delta = C_e/k_p */
-#define PIEZO_SEISMOMETER_C_C_p 6  /* parameter C_p = k_p*(Delta + d**2) */
-#define PIEZO_SEISMOMETER_C_C 7  /* parameter C = tau/R */
+#define PIEZO_SEISMOMETER_C_omega0 0  /* parameter omega0 = 2*pi*f0 [rad/s] */
+#define PIEZO_SEISMOMETER_C_k_p 1  /* parameter k_p = m*omega0**2/2 [N/m] */
+#define PIEZO_SEISMOMETER_C_k 2  /* parameter k = -k_p + m*omega0**2 [N/m] */
+#define PIEZO_SEISMOMETER_C_r 3  /* parameter r = 2*m*omega0*zeta [N*s/m] */
+#define PIEZO_SEISMOMETER_C_d 4  /* parameter d = T/k_p [A*s/N] */
+#define PIEZO_SEISMOMETER_C_Delta 5  /* parameter Delta = C_e/k_p [F*m/N] */
+#define PIEZO_SEISMOMETER_C_C_p 6  /* parameter C_p = k_p*(Delta + d**2) [F] */
+#define PIEZO_SEISMOMETER_C_C 7  /* parameter C = tau/R [F] */
 
 /* outputs: out[...] of piezo_seismometer_outputs */
 #define PIEZO_SEISMOMETER_Y_u_a 0  /* output voltage of the charge amplifier [V] */

@@ -53,10 +53,10 @@ STATE_NAMES = (
     'u_dot',
 )
 STATE_UNITS = (
-    None,
-    None,
-    None,
-    None,
+    'N*s',
+    'm',
+    'm',
+    'C',
     'm/s',
 )
 STATE_DESCRIPTIONS = (
@@ -224,10 +224,10 @@ def x0(p):
 def rhs(t, x, p, modes):
     """dx/dt at time t, in STATE_NAMES order: solve_ivp's fun(t, y, *args) with args=(p, modes)."""
     bgc_c = constants(p)
-    mass__p = x[0]  # momentum p of I element 'mass'
-    spring__q = x[1]  # displacement q of C element 'spring'
-    crystal_k__q = x[2]  # displacement q of C element 'crystal_k'
-    feedback_C__q = x[3]  # displacement q of C element 'feedback_C'
+    mass__p = x[0]  # momentum p of I element 'mass' [N*s]
+    spring__q = x[1]  # displacement q of C element 'spring' [m]
+    crystal_k__q = x[2]  # displacement q of C element 'crystal_k' [m]
+    feedback_C__q = x[3]  # displacement q of C element 'feedback_C' [C]
     u_dot = x[4]  # velocity of the ground [m/s]
     T = p[2]  # transduction coefficient of the crystal, T = d k_p (as extracted, see CASES.md) [A*s/m]
     R = p[4]  # feedback resistance of the charge amplifier (inferred, see CASES.md: value lost, scales the gain only) [Ohm]
@@ -278,10 +278,10 @@ def rhs_vectorized(t, x, p, modes):
     """rhs for x of shape (n,) or (n, k) (t a scalar or of shape (k,)), with numpy arithmetic."""
     x = numpy.asarray(x, dtype=float)
     bgc_c = constants(p)
-    mass__p = x[0]  # momentum p of I element 'mass'
-    spring__q = x[1]  # displacement q of C element 'spring'
-    crystal_k__q = x[2]  # displacement q of C element 'crystal_k'
-    feedback_C__q = x[3]  # displacement q of C element 'feedback_C'
+    mass__p = x[0]  # momentum p of I element 'mass' [N*s]
+    spring__q = x[1]  # displacement q of C element 'spring' [m]
+    crystal_k__q = x[2]  # displacement q of C element 'crystal_k' [m]
+    feedback_C__q = x[3]  # displacement q of C element 'feedback_C' [C]
     u_dot = x[4]  # velocity of the ground [m/s]
     T = p[2]  # transduction coefficient of the crystal, T = d k_p (as extracted, see CASES.md) [A*s/m]
     R = p[4]  # feedback resistance of the charge amplifier (inferred, see CASES.md: value lost, scales the gain only) [Ohm]
@@ -331,9 +331,9 @@ def rhs_vectorized(t, x, p, modes):
 def outputs(t, x, p, modes):
     """The outputs at (t, x), in OUTPUT_NAMES order."""
     bgc_c = constants(p)
-    mass__p = x[0]  # momentum p of I element 'mass'
-    spring__q = x[1]  # displacement q of C element 'spring'
-    feedback_C__q = x[3]  # displacement q of C element 'feedback_C'
+    mass__p = x[0]  # momentum p of I element 'mass' [N*s]
+    spring__q = x[1]  # displacement q of C element 'spring' [m]
+    feedback_C__q = x[3]  # displacement q of C element 'feedback_C' [C]
     u_dot = x[4]  # velocity of the ground [m/s]
     T = p[2]  # transduction coefficient of the crystal, T = d k_p (as extracted, see CASES.md) [A*s/m]
     R = p[4]  # feedback resistance of the charge amplifier (inferred, see CASES.md: value lost, scales the gain only) [Ohm]
@@ -367,9 +367,9 @@ def outputs_vectorized(t, x, p, modes):
     """outputs for a trajectory: x of shape (n, k) and t of shape (k,) give shape (m, k)."""
     x = numpy.asarray(x, dtype=float)
     bgc_c = constants(p)
-    mass__p = x[0]  # momentum p of I element 'mass'
-    spring__q = x[1]  # displacement q of C element 'spring'
-    feedback_C__q = x[3]  # displacement q of C element 'feedback_C'
+    mass__p = x[0]  # momentum p of I element 'mass' [N*s]
+    spring__q = x[1]  # displacement q of C element 'spring' [m]
+    feedback_C__q = x[3]  # displacement q of C element 'feedback_C' [C]
     u_dot = x[4]  # velocity of the ground [m/s]
     T = p[2]  # transduction coefficient of the crystal, T = d k_p (as extracted, see CASES.md) [A*s/m]
     R = p[4]  # feedback resistance of the charge amplifier (inferred, see CASES.md: value lost, scales the gain only) [Ohm]

@@ -64,10 +64,10 @@ void quarter_vehicle_x0(const double *p, double *out)
 
 int quarter_vehicle_rhs(double t, const double *x, const double *p, const double *modes, double *out)
 {
-    const double tyre_k__q = x[QUARTER_VEHICLE_X_tyre_k__q];  /* displacement q of C element 'tyre_k' */
-    const double wheel__p = x[QUARTER_VEHICLE_X_wheel__p];  /* momentum p of I element 'wheel' */
-    const double strut_k__q = x[QUARTER_VEHICLE_X_strut_k__q];  /* displacement q of C element 'strut_k' */
-    const double chassis__p = x[QUARTER_VEHICLE_X_chassis__p];  /* momentum p of I element 'chassis' */
+    const double tyre_k__q = x[QUARTER_VEHICLE_X_tyre_k__q];  /* displacement q of C element 'tyre_k' [m] */
+    const double wheel__p = x[QUARTER_VEHICLE_X_wheel__p];  /* momentum p of I element 'wheel' [N*s] */
+    const double strut_k__q = x[QUARTER_VEHICLE_X_strut_k__q];  /* displacement q of C element 'strut_k' [m] */
+    const double chassis__p = x[QUARTER_VEHICLE_X_chassis__p];  /* momentum p of I element 'chassis' [N*s] */
     const double m_w = p[QUARTER_VEHICLE_P_m_w];  /* mass of the wheel [kg] */
     const double r_w = p[QUARTER_VEHICLE_P_r_w];  /* damping coefficient of the tyre [N*s/m] */
     const double k_w = p[QUARTER_VEHICLE_P_k_w];  /* stiffness of the tyre [N/m] */
@@ -121,10 +121,10 @@ int quarter_vehicle_rhs(double t, const double *x, const double *p, const double
 int quarter_vehicle_outputs(double t, const double *x, const double *p, const double *modes, double *out)
 {
     double bgc_c[QUARTER_VEHICLE_N_CONSTANTS];
-    const double tyre_k__q = x[QUARTER_VEHICLE_X_tyre_k__q];  /* displacement q of C element 'tyre_k' */
-    const double wheel__p = x[QUARTER_VEHICLE_X_wheel__p];  /* momentum p of I element 'wheel' */
-    const double strut_k__q = x[QUARTER_VEHICLE_X_strut_k__q];  /* displacement q of C element 'strut_k' */
-    const double chassis__p = x[QUARTER_VEHICLE_X_chassis__p];  /* momentum p of I element 'chassis' */
+    const double tyre_k__q = x[QUARTER_VEHICLE_X_tyre_k__q];  /* displacement q of C element 'tyre_k' [m] */
+    const double wheel__p = x[QUARTER_VEHICLE_X_wheel__p];  /* momentum p of I element 'wheel' [N*s] */
+    const double strut_k__q = x[QUARTER_VEHICLE_X_strut_k__q];  /* displacement q of C element 'strut_k' [m] */
+    const double chassis__p = x[QUARTER_VEHICLE_X_chassis__p];  /* momentum p of I element 'chassis' [N*s] */
     const double x1 = x[QUARTER_VEHICLE_X_x1];  /* vertical position of the wheel [m] */
     const double x2 = x[QUARTER_VEHICLE_X_x2];  /* vertical position of the chassis [m] */
     const double m_w = p[QUARTER_VEHICLE_P_m_w];  /* mass of the wheel [kg] */
@@ -204,10 +204,10 @@ int quarter_vehicle_events(double t, const double *x, const double *p, const dou
 {
     (void)modes;
     double bgc_c[QUARTER_VEHICLE_N_CONSTANTS];
-    const double tyre_k__q = x[QUARTER_VEHICLE_X_tyre_k__q];  /* displacement q of C element 'tyre_k' */
-    const double wheel__p = x[QUARTER_VEHICLE_X_wheel__p];  /* momentum p of I element 'wheel' */
-    const double strut_k__q = x[QUARTER_VEHICLE_X_strut_k__q];  /* displacement q of C element 'strut_k' */
-    const double chassis__p = x[QUARTER_VEHICLE_X_chassis__p];  /* momentum p of I element 'chassis' */
+    const double tyre_k__q = x[QUARTER_VEHICLE_X_tyre_k__q];  /* displacement q of C element 'tyre_k' [m] */
+    const double wheel__p = x[QUARTER_VEHICLE_X_wheel__p];  /* momentum p of I element 'wheel' [N*s] */
+    const double strut_k__q = x[QUARTER_VEHICLE_X_strut_k__q];  /* displacement q of C element 'strut_k' [m] */
+    const double chassis__p = x[QUARTER_VEHICLE_X_chassis__p];  /* momentum p of I element 'chassis' [N*s] */
     const double m_w = p[QUARTER_VEHICLE_P_m_w];  /* mass of the wheel [kg] */
     const double r_w = p[QUARTER_VEHICLE_P_r_w];  /* damping coefficient of the tyre [N*s/m] */
     const double k_w = p[QUARTER_VEHICLE_P_k_w];  /* stiffness of the tyre [N/m] */
@@ -228,10 +228,10 @@ int quarter_vehicle_events(double t, const double *x, const double *p, const dou
 int quarter_vehicle_guards(double t, const double *x, const double *p, const double *modes, double *out)
 {
     double bgc_c[QUARTER_VEHICLE_N_CONSTANTS];
-    const double tyre_k__q = x[QUARTER_VEHICLE_X_tyre_k__q];  /* displacement q of C element 'tyre_k' */
-    const double wheel__p = x[QUARTER_VEHICLE_X_wheel__p];  /* momentum p of I element 'wheel' */
-    const double strut_k__q = x[QUARTER_VEHICLE_X_strut_k__q];  /* displacement q of C element 'strut_k' */
-    const double chassis__p = x[QUARTER_VEHICLE_X_chassis__p];  /* momentum p of I element 'chassis' */
+    const double tyre_k__q = x[QUARTER_VEHICLE_X_tyre_k__q];  /* displacement q of C element 'tyre_k' [m] */
+    const double wheel__p = x[QUARTER_VEHICLE_X_wheel__p];  /* momentum p of I element 'wheel' [N*s] */
+    const double strut_k__q = x[QUARTER_VEHICLE_X_strut_k__q];  /* displacement q of C element 'strut_k' [m] */
+    const double chassis__p = x[QUARTER_VEHICLE_X_chassis__p];  /* momentum p of I element 'chassis' [N*s] */
     const double m_w = p[QUARTER_VEHICLE_P_m_w];  /* mass of the wheel [kg] */
     const double r_w = p[QUARTER_VEHICLE_P_r_w];  /* damping coefficient of the tyre [N*s/m] */
     const double k_w = p[QUARTER_VEHICLE_P_k_w];  /* stiffness of the tyre [N/m] */
@@ -253,10 +253,10 @@ int quarter_vehicle_guards(double t, const double *x, const double *p, const dou
 int quarter_vehicle_apply_event(int event, double t, double *x, const double *p, double *modes)
 {
     double bgc_c[QUARTER_VEHICLE_N_CONSTANTS];
-    const double tyre_k__q = x[QUARTER_VEHICLE_X_tyre_k__q];  /* displacement q of C element 'tyre_k' */
-    const double wheel__p = x[QUARTER_VEHICLE_X_wheel__p];  /* momentum p of I element 'wheel' */
-    const double strut_k__q = x[QUARTER_VEHICLE_X_strut_k__q];  /* displacement q of C element 'strut_k' */
-    const double chassis__p = x[QUARTER_VEHICLE_X_chassis__p];  /* momentum p of I element 'chassis' */
+    const double tyre_k__q = x[QUARTER_VEHICLE_X_tyre_k__q];  /* displacement q of C element 'tyre_k' [m] */
+    const double wheel__p = x[QUARTER_VEHICLE_X_wheel__p];  /* momentum p of I element 'wheel' [N*s] */
+    const double strut_k__q = x[QUARTER_VEHICLE_X_strut_k__q];  /* displacement q of C element 'strut_k' [m] */
+    const double chassis__p = x[QUARTER_VEHICLE_X_chassis__p];  /* momentum p of I element 'chassis' [N*s] */
     const double m_w = p[QUARTER_VEHICLE_P_m_w];  /* mass of the wheel [kg] */
     const double r_w = p[QUARTER_VEHICLE_P_r_w];  /* damping coefficient of the tyre [N*s/m] */
     const double k_w = p[QUARTER_VEHICLE_P_k_w];  /* stiffness of the tyre [N/m] */

@@ -34,10 +34,10 @@
 #define QUARTER_VEHICLE_ERROR_EVENT 3  /* no event with that number */
 
 /* states: x[...] */
-#define QUARTER_VEHICLE_X_tyre_k__q 0  /* displacement q of C element 'tyre_k' */
-#define QUARTER_VEHICLE_X_wheel__p 1  /* momentum p of I element 'wheel' */
-#define QUARTER_VEHICLE_X_strut_k__q 2  /* displacement q of C element 'strut_k' */
-#define QUARTER_VEHICLE_X_chassis__p 3  /* momentum p of I element 'chassis' */
+#define QUARTER_VEHICLE_X_tyre_k__q 0  /* displacement q of C element 'tyre_k' [m] */
+#define QUARTER_VEHICLE_X_wheel__p 1  /* momentum p of I element 'wheel' [N*s] */
+#define QUARTER_VEHICLE_X_strut_k__q 2  /* displacement q of C element 'strut_k' [m] */
+#define QUARTER_VEHICLE_X_chassis__p 3  /* momentum p of I element 'chassis' [N*s] */
 #define QUARTER_VEHICLE_X_x1 4  /* vertical position of the wheel [m] */
 #define QUARTER_VEHICLE_X_x2 5  /* vertical position of the chassis [m] */
 
@@ -58,7 +58,7 @@
 #define QUARTER_VEHICLE_M_b 0  /* 1: strut sticks (constraint force lambda); 0: strut slips (friction F_slip) */
 
 /* parameter-derived constants: out[...] of quarter_vehicle_constants */
-#define QUARTER_VEHICLE_C_mu 0  /* parameter mu = m_c/(m_c + m_w) */
+#define QUARTER_VEHICLE_C_mu 0  /* parameter mu = m_c/(m_c + m_w) [1] */
 
 /* outputs: out[...] of quarter_vehicle_outputs */
 #define QUARTER_VEHICLE_Y_x1_wheel 0  /* vertical displacement of the wheel [m] */

@@ -54,10 +54,10 @@ STATE_NAMES = (
     'x2',
 )
 STATE_UNITS = (
-    None,
-    None,
-    None,
-    None,
+    'm',
+    'N*s',
+    'm',
+    'N*s',
     'm',
     'm',
 )
@@ -271,10 +271,10 @@ def x0(p):
 
 def rhs(t, x, p, modes):
     """dx/dt at time t, in STATE_NAMES order: solve_ivp's fun(t, y, *args) with args=(p, modes)."""
-    tyre_k__q = x[0]  # displacement q of C element 'tyre_k'
-    wheel__p = x[1]  # momentum p of I element 'wheel'
-    strut_k__q = x[2]  # displacement q of C element 'strut_k'
-    chassis__p = x[3]  # momentum p of I element 'chassis'
+    tyre_k__q = x[0]  # displacement q of C element 'tyre_k' [m]
+    wheel__p = x[1]  # momentum p of I element 'wheel' [N*s]
+    strut_k__q = x[2]  # displacement q of C element 'strut_k' [m]
+    chassis__p = x[3]  # momentum p of I element 'chassis' [N*s]
     m_w = p[0]  # mass of the wheel [kg]
     r_w = p[1]  # damping coefficient of the tyre [N*s/m]
     k_w = p[2]  # stiffness of the tyre [N/m]
@@ -329,10 +329,10 @@ def rhs(t, x, p, modes):
 def rhs_vectorized(t, x, p, modes):
     """rhs for x of shape (n,) or (n, k) (t a scalar or of shape (k,)), with numpy arithmetic."""
     x = numpy.asarray(x, dtype=float)
-    tyre_k__q = x[0]  # displacement q of C element 'tyre_k'
-    wheel__p = x[1]  # momentum p of I element 'wheel'
-    strut_k__q = x[2]  # displacement q of C element 'strut_k'
-    chassis__p = x[3]  # momentum p of I element 'chassis'
+    tyre_k__q = x[0]  # displacement q of C element 'tyre_k' [m]
+    wheel__p = x[1]  # momentum p of I element 'wheel' [N*s]
+    strut_k__q = x[2]  # displacement q of C element 'strut_k' [m]
+    chassis__p = x[3]  # momentum p of I element 'chassis' [N*s]
     m_w = p[0]  # mass of the wheel [kg]
     r_w = p[1]  # damping coefficient of the tyre [N*s/m]
     k_w = p[2]  # stiffness of the tyre [N/m]
@@ -387,10 +387,10 @@ def rhs_vectorized(t, x, p, modes):
 def outputs(t, x, p, modes):
     """The outputs at (t, x), in OUTPUT_NAMES order."""
     bgc_c = constants(p)
-    tyre_k__q = x[0]  # displacement q of C element 'tyre_k'
-    wheel__p = x[1]  # momentum p of I element 'wheel'
-    strut_k__q = x[2]  # displacement q of C element 'strut_k'
-    chassis__p = x[3]  # momentum p of I element 'chassis'
+    tyre_k__q = x[0]  # displacement q of C element 'tyre_k' [m]
+    wheel__p = x[1]  # momentum p of I element 'wheel' [N*s]
+    strut_k__q = x[2]  # displacement q of C element 'strut_k' [m]
+    chassis__p = x[3]  # momentum p of I element 'chassis' [N*s]
     x1 = x[4]  # vertical position of the wheel [m]
     x2 = x[5]  # vertical position of the chassis [m]
     m_w = p[0]  # mass of the wheel [kg]
@@ -429,10 +429,10 @@ def outputs_vectorized(t, x, p, modes):
     """outputs for a trajectory: x of shape (n, k) and t of shape (k,) give shape (m, k)."""
     x = numpy.asarray(x, dtype=float)
     bgc_c = constants(p)
-    tyre_k__q = x[0]  # displacement q of C element 'tyre_k'
-    wheel__p = x[1]  # momentum p of I element 'wheel'
-    strut_k__q = x[2]  # displacement q of C element 'strut_k'
-    chassis__p = x[3]  # momentum p of I element 'chassis'
+    tyre_k__q = x[0]  # displacement q of C element 'tyre_k' [m]
+    wheel__p = x[1]  # momentum p of I element 'wheel' [N*s]
+    strut_k__q = x[2]  # displacement q of C element 'strut_k' [m]
+    chassis__p = x[3]  # momentum p of I element 'chassis' [N*s]
     x1 = x[4]  # vertical position of the wheel [m]
     x2 = x[5]  # vertical position of the chassis [m]
     m_w = p[0]  # mass of the wheel [kg]
@@ -506,10 +506,10 @@ def jacobian(t, x, p, modes):
 def events(t, x, p, modes):
     """The event indicator functions: event k happens where out[k] crosses zero (EVENT_DIRECTIONS)."""
     bgc_c = constants(p)
-    tyre_k__q = x[0]  # displacement q of C element 'tyre_k'
-    wheel__p = x[1]  # momentum p of I element 'wheel'
-    strut_k__q = x[2]  # displacement q of C element 'strut_k'
-    chassis__p = x[3]  # momentum p of I element 'chassis'
+    tyre_k__q = x[0]  # displacement q of C element 'tyre_k' [m]
+    wheel__p = x[1]  # momentum p of I element 'wheel' [N*s]
+    strut_k__q = x[2]  # displacement q of C element 'strut_k' [m]
+    chassis__p = x[3]  # momentum p of I element 'chassis' [N*s]
     m_w = p[0]  # mass of the wheel [kg]
     r_w = p[1]  # damping coefficient of the tyre [N*s/m]
     k_w = p[2]  # stiffness of the tyre [N/m]
@@ -530,10 +530,10 @@ def events(t, x, p, modes):
 def guards(t, x, p, modes):
     """1.0 where an event's guard holds at (t, x), else 0.0 (1.0 for events without a guard)."""
     bgc_c = constants(p)
-    tyre_k__q = x[0]  # displacement q of C element 'tyre_k'
-    wheel__p = x[1]  # momentum p of I element 'wheel'
-    strut_k__q = x[2]  # displacement q of C element 'strut_k'
-    chassis__p = x[3]  # momentum p of I element 'chassis'
+    tyre_k__q = x[0]  # displacement q of C element 'tyre_k' [m]
+    wheel__p = x[1]  # momentum p of I element 'wheel' [N*s]
+    strut_k__q = x[2]  # displacement q of C element 'strut_k' [m]
+    chassis__p = x[3]  # momentum p of I element 'chassis' [N*s]
     m_w = p[0]  # mass of the wheel [kg]
     r_w = p[1]  # damping coefficient of the tyre [N*s/m]
     k_w = p[2]  # stiffness of the tyre [N/m]
@@ -559,10 +559,10 @@ def apply_event(event, t, x, p, modes):
     values before the event, as if all happened at once.
     """
     bgc_c = constants(p)
-    tyre_k__q = x[0]  # displacement q of C element 'tyre_k'
-    wheel__p = x[1]  # momentum p of I element 'wheel'
-    strut_k__q = x[2]  # displacement q of C element 'strut_k'
-    chassis__p = x[3]  # momentum p of I element 'chassis'
+    tyre_k__q = x[0]  # displacement q of C element 'tyre_k' [m]
+    wheel__p = x[1]  # momentum p of I element 'wheel' [N*s]
+    strut_k__q = x[2]  # displacement q of C element 'strut_k' [m]
+    chassis__p = x[3]  # momentum p of I element 'chassis' [N*s]
     m_w = p[0]  # mass of the wheel [kg]
     r_w = p[1]  # damping coefficient of the tyre [N*s/m]
     k_w = p[2]  # stiffness of the tyre [N/m]

@@ -50,8 +50,8 @@ STATE_NAMES = (
     'flywheel.p',
 )
 STATE_UNITS = (
-    None,
-    None,
+    'Wb',
+    'N*m*s',
 )
 STATE_DESCRIPTIONS = (
     "momentum p of I element 'armature_L'",
@@ -184,8 +184,8 @@ def x0(p):
 
 def rhs(t, x, p, modes):
     """dx/dt at time t, in STATE_NAMES order: solve_ivp's fun(t, y, *args) with args=(p, modes)."""
-    armature_L__p = x[0]  # momentum p of I element 'armature_L'
-    flywheel__p = x[1]  # momentum p of I element 'flywheel'
+    armature_L__p = x[0]  # momentum p of I element 'armature_L' [Wb]
+    flywheel__p = x[1]  # momentum p of I element 'flywheel' [N*m*s]
     E = p[0]  # supply voltage [V]
     R_f = p[1]  # resistance of the field winding [Ohm]
     R_a = p[2]  # resistance of the armature winding [Ohm]
@@ -221,8 +221,8 @@ def rhs(t, x, p, modes):
 def rhs_vectorized(t, x, p, modes):
     """rhs for x of shape (n,) or (n, k) (t a scalar or of shape (k,)), with numpy arithmetic."""
     x = numpy.asarray(x, dtype=float)
-    armature_L__p = x[0]  # momentum p of I element 'armature_L'
-    flywheel__p = x[1]  # momentum p of I element 'flywheel'
+    armature_L__p = x[0]  # momentum p of I element 'armature_L' [Wb]
+    flywheel__p = x[1]  # momentum p of I element 'flywheel' [N*m*s]
     E = p[0]  # supply voltage [V]
     R_f = p[1]  # resistance of the field winding [Ohm]
     R_a = p[2]  # resistance of the armature winding [Ohm]
@@ -257,8 +257,8 @@ def rhs_vectorized(t, x, p, modes):
 
 def outputs(t, x, p, modes):
     """The outputs at (t, x), in OUTPUT_NAMES order."""
-    armature_L__p = x[0]  # momentum p of I element 'armature_L'
-    flywheel__p = x[1]  # momentum p of I element 'flywheel'
+    armature_L__p = x[0]  # momentum p of I element 'armature_L' [Wb]
+    flywheel__p = x[1]  # momentum p of I element 'flywheel' [N*m*s]
     E = p[0]  # supply voltage [V]
     R_f = p[1]  # resistance of the field winding [Ohm]
     K = p[4]  # flux constant, Psi = K i_f [V*s/A]
@@ -285,8 +285,8 @@ def outputs(t, x, p, modes):
 def outputs_vectorized(t, x, p, modes):
     """outputs for a trajectory: x of shape (n, k) and t of shape (k,) give shape (m, k)."""
     x = numpy.asarray(x, dtype=float)
-    armature_L__p = x[0]  # momentum p of I element 'armature_L'
-    flywheel__p = x[1]  # momentum p of I element 'flywheel'
+    armature_L__p = x[0]  # momentum p of I element 'armature_L' [Wb]
+    flywheel__p = x[1]  # momentum p of I element 'flywheel' [N*m*s]
     E = p[0]  # supply voltage [V]
     R_f = p[1]  # resistance of the field winding [Ohm]
     K = p[4]  # flux constant, Psi = K i_f [V*s/A]

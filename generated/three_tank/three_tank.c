@@ -45,8 +45,8 @@ void three_tank_default_parameters(double *out)
     out[THREE_TANK_P_V12__c_d] = 1.0;  /* discharge coefficient [-] */
     out[THREE_TANK_P_V23__c_d] = 1.0;  /* discharge coefficient [-] */
     out[THREE_TANK_P_V30__c_d] = 1.0;  /* discharge coefficient [-] */
-    out[THREE_TANK_P_controller__yI0] = 0.0;  /* initial value K*xi(0) of the integral part of the output */
-    out[THREE_TANK_P_pump_lag__y0] = 0.0;  /* initial output */
+    out[THREE_TANK_P_controller__yI0] = 0.0;  /* initial value K*xi(0) of the integral part of the output [m^3/s] */
+    out[THREE_TANK_P_pump_lag__y0] = 0.0;  /* initial output [m^3/s] */
 }
 
 void three_tank_initial_modes(double *out)
@@ -119,8 +119,8 @@ void three_tank_constants(const double *p, double *out)
 void three_tank_x0(const double *p, double *out)
 {
     double bgc_c[THREE_TANK_N_CONSTANTS];
-    const double controller__yI0 = p[THREE_TANK_P_controller__yI0];  /* initial value K*xi(0) of the integral part of the output */
-    const double pump_lag__y0 = p[THREE_TANK_P_pump_lag__y0];  /* initial output */
+    const double controller__yI0 = p[THREE_TANK_P_controller__yI0];  /* initial value K*xi(0) of the integral part of the output [m^3/s] */
+    const double pump_lag__y0 = p[THREE_TANK_P_pump_lag__y0];  /* initial output [m^3/s] */
     three_tank_constants(p, bgc_c);
     const double controller__K = bgc_c[THREE_TANK_C_controller__K];  /* parameter controller.K = K_c */
     out[THREE_TANK_X_T1__store__q] = 0;  /* initial T1.store.q = 0 */
@@ -135,12 +135,12 @@ int three_tank_rhs(double t, const double *x, const double *p, const double *mod
 {
     (void)modes;
     double bgc_c[THREE_TANK_N_CONSTANTS];
-    const double T1__store__q = x[THREE_TANK_X_T1__store__q];  /* displacement q of C element 'T1.store' */
-    const double T2__store__q = x[THREE_TANK_X_T2__store__q];  /* displacement q of C element 'T2.store' */
-    const double T3__store__q = x[THREE_TANK_X_T3__store__q];  /* displacement q of C element 'T3.store' */
-    const double controller__xi = x[THREE_TANK_X_controller__xi];  /* integral of the error divided by Ti */
-    const double controller__z = x[THREE_TANK_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) */
-    const double pump_lag__y = x[THREE_TANK_X_pump_lag__y];  /* output of the lag */
+    const double T1__store__q = x[THREE_TANK_X_T1__store__q];  /* displacement q of C element 'T1.store' [m^3] */
+    const double T2__store__q = x[THREE_TANK_X_T2__store__q];  /* displacement q of C element 'T2.store' [m^3] */
+    const double T3__store__q = x[THREE_TANK_X_T3__store__q];  /* displacement q of C element 'T3.store' [m^3] */
+    const double controller__xi = x[THREE_TANK_X_controller__xi];  /* integral of the error divided by Ti [m] */
+    const double controller__z = x[THREE_TANK_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) [m] */
+    const double pump_lag__y = x[THREE_TANK_X_pump_lag__y];  /* output of the lag [m^3/s] */
     const double scenario = p[THREE_TANK_P_scenario];  /* 0: uncontrolled step of Q_s (Figs. 12.62/12.63); 1: PID, set point step (Figs. 12.64/12.65); 2: PID, set point ramp (Fig. 12.66) [-] */
     const double g = p[THREE_TANK_P_g];  /* gravitational acceleration [m/s^2] */
     const double rho = p[THREE_TANK_P_rho];  /* fluid density [kg/m^3] */
@@ -224,10 +224,10 @@ int three_tank_outputs(double t, const double *x, const double *p, const double 
 {
     (void)modes;
     double bgc_c[THREE_TANK_N_CONSTANTS];
-    const double T1__store__q = x[THREE_TANK_X_T1__store__q];  /* displacement q of C element 'T1.store' */
-    const double T2__store__q = x[THREE_TANK_X_T2__store__q];  /* displacement q of C element 'T2.store' */
-    const double T3__store__q = x[THREE_TANK_X_T3__store__q];  /* displacement q of C element 'T3.store' */
-    const double pump_lag__y = x[THREE_TANK_X_pump_lag__y];  /* output of the lag */
+    const double T1__store__q = x[THREE_TANK_X_T1__store__q];  /* displacement q of C element 'T1.store' [m^3] */
+    const double T2__store__q = x[THREE_TANK_X_T2__store__q];  /* displacement q of C element 'T2.store' [m^3] */
+    const double T3__store__q = x[THREE_TANK_X_T3__store__q];  /* displacement q of C element 'T3.store' [m^3] */
+    const double pump_lag__y = x[THREE_TANK_X_pump_lag__y];  /* output of the lag [m^3/s] */
     const double scenario = p[THREE_TANK_P_scenario];  /* 0: uncontrolled step of Q_s (Figs. 12.62/12.63); 1: PID, set point step (Figs. 12.64/12.65); 2: PID, set point ramp (Fig. 12.66) [-] */
     const double p0 = p[THREE_TANK_P_p0];  /* pressure of the environment [Pa] */
     const double Q_s0 = p[THREE_TANK_P_Q_s0];  /* volume flow of the supply, uncontrolled system [m^3/s] */
@@ -294,11 +294,11 @@ int three_tank_jacobian(double t, const double *x, const double *p, const double
     int bgc_i;
     (void)modes;
     double bgc_c[THREE_TANK_N_CONSTANTS];
-    const double T1__store__q = x[THREE_TANK_X_T1__store__q];  /* displacement q of C element 'T1.store' */
-    const double T2__store__q = x[THREE_TANK_X_T2__store__q];  /* displacement q of C element 'T2.store' */
-    const double T3__store__q = x[THREE_TANK_X_T3__store__q];  /* displacement q of C element 'T3.store' */
-    const double controller__xi = x[THREE_TANK_X_controller__xi];  /* integral of the error divided by Ti */
-    const double controller__z = x[THREE_TANK_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) */
+    const double T1__store__q = x[THREE_TANK_X_T1__store__q];  /* displacement q of C element 'T1.store' [m^3] */
+    const double T2__store__q = x[THREE_TANK_X_T2__store__q];  /* displacement q of C element 'T2.store' [m^3] */
+    const double T3__store__q = x[THREE_TANK_X_T3__store__q];  /* displacement q of C element 'T3.store' [m^3] */
+    const double controller__xi = x[THREE_TANK_X_controller__xi];  /* integral of the error divided by Ti [m] */
+    const double controller__z = x[THREE_TANK_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) [m] */
     const double scenario = p[THREE_TANK_P_scenario];  /* 0: uncontrolled step of Q_s (Figs. 12.62/12.63); 1: PID, set point step (Figs. 12.64/12.65); 2: PID, set point ramp (Fig. 12.66) [-] */
     const double g = p[THREE_TANK_P_g];  /* gravitational acceleration [m/s^2] */
     const double rho = p[THREE_TANK_P_rho];  /* fluid density [kg/m^3] */

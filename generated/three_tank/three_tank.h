@@ -34,12 +34,12 @@
 #define THREE_TANK_ERROR_EVENT 3  /* no event with that number */
 
 /* states: x[...] */
-#define THREE_TANK_X_T1__store__q 0  /* displacement q of C element 'T1.store' */
-#define THREE_TANK_X_T2__store__q 1  /* displacement q of C element 'T2.store' */
-#define THREE_TANK_X_T3__store__q 2  /* displacement q of C element 'T3.store' */
-#define THREE_TANK_X_controller__xi 3  /* integral of the error divided by Ti */
-#define THREE_TANK_X_controller__z 4  /* state of the derivative filter: z = u/(1 + Td/N s) */
-#define THREE_TANK_X_pump_lag__y 5  /* output of the lag */
+#define THREE_TANK_X_T1__store__q 0  /* displacement q of C element 'T1.store' [m^3] */
+#define THREE_TANK_X_T2__store__q 1  /* displacement q of C element 'T2.store' [m^3] */
+#define THREE_TANK_X_T3__store__q 2  /* displacement q of C element 'T3.store' [m^3] */
+#define THREE_TANK_X_controller__xi 3  /* integral of the error divided by Ti [m] */
+#define THREE_TANK_X_controller__z 4  /* state of the derivative filter: z = u/(1 + Td/N s) [m] */
+#define THREE_TANK_X_pump_lag__y 5  /* output of the lag [m^3/s] */
 
 /* parameters: p[...] */
 #define THREE_TANK_P_scenario 0  /* 0: uncontrolled step of Q_s (Figs. 12.62/12.63); 1: PID, set point step (Figs. 12.64/12.65); 2: PID, set point ramp (Fig. 12.66) [-] */
@@ -62,33 +62,33 @@
 #define THREE_TANK_P_V12__c_d 17  /* discharge coefficient [-] */
 #define THREE_TANK_P_V23__c_d 18  /* discharge coefficient [-] */
 #define THREE_TANK_P_V30__c_d 19  /* discharge coefficient [-] */
-#define THREE_TANK_P_controller__yI0 20  /* initial value K*xi(0) of the integral part of the output */
-#define THREE_TANK_P_pump_lag__y0 21  /* initial output */
+#define THREE_TANK_P_controller__yI0 20  /* initial value K*xi(0) of the integral part of the output [m^3/s] */
+#define THREE_TANK_P_pump_lag__y0 21  /* initial output [m^3/s] */
 
 /* parameter-derived constants: out[...] of three_tank_constants */
-#define THREE_TANK_C_T1__A 0  /* parameter T1.A = A_T */
-#define THREE_TANK_C_T1__rho 1  /* parameter T1.rho = rho */
-#define THREE_TANK_C_T1__g 2  /* parameter T1.g = g */
-#define THREE_TANK_C_V12__A 3  /* parameter V12.A = A_V */
-#define THREE_TANK_C_V12__rho 4  /* parameter V12.rho = rho */
-#define THREE_TANK_C_T2__A 5  /* parameter T2.A = A_T */
-#define THREE_TANK_C_T2__rho 6  /* parameter T2.rho = rho */
-#define THREE_TANK_C_T2__g 7  /* parameter T2.g = g */
-#define THREE_TANK_C_V23__A 8  /* parameter V23.A = A_V */
-#define THREE_TANK_C_V23__rho 9  /* parameter V23.rho = rho */
-#define THREE_TANK_C_T3__A 10  /* parameter T3.A = A_T */
-#define THREE_TANK_C_T3__rho 11  /* parameter T3.rho = rho */
-#define THREE_TANK_C_T3__g 12  /* parameter T3.g = g */
-#define THREE_TANK_C_V30__A 13  /* parameter V30.A = A_V */
-#define THREE_TANK_C_V30__rho 14  /* parameter V30.rho = rho */
-#define THREE_TANK_C_controller__K 15  /* parameter controller.K = K_c */
-#define THREE_TANK_C_controller__Ti 16  /* parameter controller.Ti = T_i */
-#define THREE_TANK_C_controller__Td 17  /* parameter controller.Td = T_d */
-#define THREE_TANK_C_controller__N 18  /* parameter controller.N = N_d */
-#define THREE_TANK_C_pump_limit__lo 19  /* parameter pump_limit.lo = Q_min */
-#define THREE_TANK_C_pump_limit__hi 20  /* parameter pump_limit.hi = Q_max */
-#define THREE_TANK_C_pump_lag__k 21  /* parameter pump_lag.k = k_p */
-#define THREE_TANK_C_pump_lag__tau 22  /* parameter pump_lag.tau = tau_p */
+#define THREE_TANK_C_T1__A 0  /* parameter T1.A = A_T [m^2] */
+#define THREE_TANK_C_T1__rho 1  /* parameter T1.rho = rho [kg/m^3] */
+#define THREE_TANK_C_T1__g 2  /* parameter T1.g = g [m/s^2] */
+#define THREE_TANK_C_V12__A 3  /* parameter V12.A = A_V [m^2] */
+#define THREE_TANK_C_V12__rho 4  /* parameter V12.rho = rho [kg/m^3] */
+#define THREE_TANK_C_T2__A 5  /* parameter T2.A = A_T [m^2] */
+#define THREE_TANK_C_T2__rho 6  /* parameter T2.rho = rho [kg/m^3] */
+#define THREE_TANK_C_T2__g 7  /* parameter T2.g = g [m/s^2] */
+#define THREE_TANK_C_V23__A 8  /* parameter V23.A = A_V [m^2] */
+#define THREE_TANK_C_V23__rho 9  /* parameter V23.rho = rho [kg/m^3] */
+#define THREE_TANK_C_T3__A 10  /* parameter T3.A = A_T [m^2] */
+#define THREE_TANK_C_T3__rho 11  /* parameter T3.rho = rho [kg/m^3] */
+#define THREE_TANK_C_T3__g 12  /* parameter T3.g = g [m/s^2] */
+#define THREE_TANK_C_V30__A 13  /* parameter V30.A = A_V [m^2] */
+#define THREE_TANK_C_V30__rho 14  /* parameter V30.rho = rho [kg/m^3] */
+#define THREE_TANK_C_controller__K 15  /* parameter controller.K = K_c [m^2/s] */
+#define THREE_TANK_C_controller__Ti 16  /* parameter controller.Ti = T_i [s] */
+#define THREE_TANK_C_controller__Td 17  /* parameter controller.Td = T_d [s] */
+#define THREE_TANK_C_controller__N 18  /* parameter controller.N = N_d [1] */
+#define THREE_TANK_C_pump_limit__lo 19  /* parameter pump_limit.lo = Q_min [m^3/s] */
+#define THREE_TANK_C_pump_limit__hi 20  /* parameter pump_limit.hi = Q_max [m^3/s] */
+#define THREE_TANK_C_pump_lag__k 21  /* parameter pump_lag.k = k_p [1] */
+#define THREE_TANK_C_pump_lag__tau 22  /* parameter pump_lag.tau = tau_p [s] */
 
 /* outputs: out[...] of three_tank_outputs */
 #define THREE_TANK_Y_h1 0  /* fluid level in tank 1 [m] */

@@ -54,12 +54,12 @@ STATE_NAMES = (
     'pump_lag.y',
 )
 STATE_UNITS = (
-    None,
-    None,
-    None,
-    None,
-    None,
-    None,
+    'm^3',
+    'm^3',
+    'm^3',
+    'm',
+    'm',
+    'm^3/s',
 )
 STATE_DESCRIPTIONS = (
     "displacement q of C element 'T1.store'",
@@ -139,8 +139,8 @@ PARAMETER_UNITS = (
     '-',
     '-',
     '-',
-    None,
-    None,
+    'm^3/s',
+    'm^3/s',
 )
 PARAMETER_DESCRIPTIONS = (
     '0: uncontrolled step of Q_s (Figs. 12.62/12.63); 1: PID, set point step (Figs. 12.64/12.65); 2: PID, set point ramp (Fig. 12.66)',
@@ -361,8 +361,8 @@ def constants(p):
 def x0(p):
     """The initial state for the parameter vector p."""
     bgc_c = constants(p)
-    controller__yI0 = p[20]  # initial value K*xi(0) of the integral part of the output
-    pump_lag__y0 = p[21]  # initial output
+    controller__yI0 = p[20]  # initial value K*xi(0) of the integral part of the output [m^3/s]
+    pump_lag__y0 = p[21]  # initial output [m^3/s]
     controller__K = bgc_c[15]  # parameter controller.K = K_c
     out = numpy.empty(6)
     out[0] = 0  # initial T1.store.q = 0
@@ -377,12 +377,12 @@ def x0(p):
 def rhs(t, x, p, modes):
     """dx/dt at time t, in STATE_NAMES order: solve_ivp's fun(t, y, *args) with args=(p, modes)."""
     bgc_c = constants(p)
-    T1__store__q = x[0]  # displacement q of C element 'T1.store'
-    T2__store__q = x[1]  # displacement q of C element 'T2.store'
-    T3__store__q = x[2]  # displacement q of C element 'T3.store'
-    controller__xi = x[3]  # integral of the error divided by Ti
-    controller__z = x[4]  # state of the derivative filter: z = u/(1 + Td/N s)
-    pump_lag__y = x[5]  # output of the lag
+    T1__store__q = x[0]  # displacement q of C element 'T1.store' [m^3]
+    T2__store__q = x[1]  # displacement q of C element 'T2.store' [m^3]
+    T3__store__q = x[2]  # displacement q of C element 'T3.store' [m^3]
+    controller__xi = x[3]  # integral of the error divided by Ti [m]
+    controller__z = x[4]  # state of the derivative filter: z = u/(1 + Td/N s) [m]
+    pump_lag__y = x[5]  # output of the lag [m^3/s]
     scenario = p[0]  # 0: uncontrolled step of Q_s (Figs. 12.62/12.63); 1: PID, set point step (Figs. 12.64/12.65); 2: PID, set point ramp (Fig. 12.66) [-]
     g = p[1]  # gravitational acceleration [m/s^2]
     rho = p[4]  # fluid density [kg/m^3]
@@ -466,12 +466,12 @@ def rhs_vectorized(t, x, p, modes):
     """rhs for x of shape (n,) or (n, k) (t a scalar or of shape (k,)), with numpy arithmetic."""
     x = numpy.asarray(x, dtype=float)
     bgc_c = constants(p)
-    T1__store__q = x[0]  # displacement q of C element 'T1.store'
-    T2__store__q = x[1]  # displacement q of C element 'T2.store'
-    T3__store__q = x[2]  # displacement q of C element 'T3.store'
-    controller__xi = x[3]  # integral of the error divided by Ti
-    controller__z = x[4]  # state of the derivative filter: z = u/(1 + Td/N s)
-    pump_lag__y = x[5]  # output of the lag
+    T1__store__q = x[0]  # displacement q of C element 'T1.store' [m^3]
+    T2__store__q = x[1]  # displacement q of C element 'T2.store' [m^3]
+    T3__store__q = x[2]  # displacement q of C element 'T3.store' [m^3]
+    controller__xi = x[3]  # integral of the error divided by Ti [m]
+    controller__z = x[4]  # state of the derivative filter: z = u/(1 + Td/N s) [m]
+    pump_lag__y = x[5]  # output of the lag [m^3/s]
     scenario = p[0]  # 0: uncontrolled step of Q_s (Figs. 12.62/12.63); 1: PID, set point step (Figs. 12.64/12.65); 2: PID, set point ramp (Fig. 12.66) [-]
     g = p[1]  # gravitational acceleration [m/s^2]
     rho = p[4]  # fluid density [kg/m^3]
@@ -554,10 +554,10 @@ def rhs_vectorized(t, x, p, modes):
 def outputs(t, x, p, modes):
     """The outputs at (t, x), in OUTPUT_NAMES order."""
     bgc_c = constants(p)
-    T1__store__q = x[0]  # displacement q of C element 'T1.store'
-    T2__store__q = x[1]  # displacement q of C element 'T2.store'
-    T3__store__q = x[2]  # displacement q of C element 'T3.store'
-    pump_lag__y = x[5]  # output of the lag
+    T1__store__q = x[0]  # displacement q of C element 'T1.store' [m^3]
+    T2__store__q = x[1]  # displacement q of C element 'T2.store' [m^3]
+    T3__store__q = x[2]  # displacement q of C element 'T3.store' [m^3]
+    pump_lag__y = x[5]  # output of the lag [m^3/s]
     scenario = p[0]  # 0: uncontrolled step of Q_s (Figs. 12.62/12.63); 1: PID, set point step (Figs. 12.64/12.65); 2: PID, set point ramp (Fig. 12.66) [-]
     p0 = p[5]  # pressure of the environment [Pa]
     Q_s0 = p[6]  # volume flow of the supply, uncontrolled system [m^3/s]
@@ -623,10 +623,10 @@ def outputs_vectorized(t, x, p, modes):
     """outputs for a trajectory: x of shape (n, k) and t of shape (k,) give shape (m, k)."""
     x = numpy.asarray(x, dtype=float)
     bgc_c = constants(p)
-    T1__store__q = x[0]  # displacement q of C element 'T1.store'
-    T2__store__q = x[1]  # displacement q of C element 'T2.store'
-    T3__store__q = x[2]  # displacement q of C element 'T3.store'
-    pump_lag__y = x[5]  # output of the lag
+    T1__store__q = x[0]  # displacement q of C element 'T1.store' [m^3]
+    T2__store__q = x[1]  # displacement q of C element 'T2.store' [m^3]
+    T3__store__q = x[2]  # displacement q of C element 'T3.store' [m^3]
+    pump_lag__y = x[5]  # output of the lag [m^3/s]
     scenario = p[0]  # 0: uncontrolled step of Q_s (Figs. 12.62/12.63); 1: PID, set point step (Figs. 12.64/12.65); 2: PID, set point ramp (Fig. 12.66) [-]
     p0 = p[5]  # pressure of the environment [Pa]
     Q_s0 = p[6]  # volume flow of the supply, uncontrolled system [m^3/s]
@@ -691,11 +691,11 @@ def outputs_vectorized(t, x, p, modes):
 def jacobian(t, x, p, modes):
     """d rhs / d x at (t, x), analytic: out[i, j] = d der(x_i) / d x_j, a dense (n, n) array."""
     bgc_c = constants(p)
-    T1__store__q = x[0]  # displacement q of C element 'T1.store'
-    T2__store__q = x[1]  # displacement q of C element 'T2.store'
-    T3__store__q = x[2]  # displacement q of C element 'T3.store'
-    controller__xi = x[3]  # integral of the error divided by Ti
-    controller__z = x[4]  # state of the derivative filter: z = u/(1 + Td/N s)
+    T1__store__q = x[0]  # displacement q of C element 'T1.store' [m^3]
+    T2__store__q = x[1]  # displacement q of C element 'T2.store' [m^3]
+    T3__store__q = x[2]  # displacement q of C element 'T3.store' [m^3]
+    controller__xi = x[3]  # integral of the error divided by Ti [m]
+    controller__z = x[4]  # state of the derivative filter: z = u/(1 + Td/N s) [m]
     scenario = p[0]  # 0: uncontrolled step of Q_s (Figs. 12.62/12.63); 1: PID, set point step (Figs. 12.64/12.65); 2: PID, set point ramp (Fig. 12.66) [-]
     g = p[1]  # gravitational acceleration [m/s^2]
     rho = p[4]  # fluid density [kg/m^3]

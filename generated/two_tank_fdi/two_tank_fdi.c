@@ -115,10 +115,10 @@ int two_tank_fdi_rhs(double t, const double *x, const double *p, const double *m
 {
     (void)modes;
     double bgc_c[TWO_TANK_FDI_N_CONSTANTS];
-    const double T1__store__q = x[TWO_TANK_FDI_X_T1__store__q];  /* displacement q of C element 'T1.store' */
-    const double T2__store__q = x[TWO_TANK_FDI_X_T2__store__q];  /* displacement q of C element 'T2.store' */
-    const double T1r__store__q = x[TWO_TANK_FDI_X_T1r__store__q];  /* displacement q of C element 'T1r.store' */
-    const double T2r__store__q = x[TWO_TANK_FDI_X_T2r__store__q];  /* displacement q of C element 'T2r.store' */
+    const double T1__store__q = x[TWO_TANK_FDI_X_T1__store__q];  /* displacement q of C element 'T1.store' [m^3] */
+    const double T2__store__q = x[TWO_TANK_FDI_X_T2__store__q];  /* displacement q of C element 'T2.store' [m^3] */
+    const double T1r__store__q = x[TWO_TANK_FDI_X_T1r__store__q];  /* displacement q of C element 'T1r.store' [m^3] */
+    const double T2r__store__q = x[TWO_TANK_FDI_X_T2r__store__q];  /* displacement q of C element 'T2r.store' [m^3] */
     const double scenario = p[TWO_TANK_FDI_P_scenario];  /* 0: faultless (Fig. 12.70); 1: leakage from tank 1 (Figs. 12.71-12.73); 2: partial blockage of valve 1 (Fig. 12.74); 3: leakage from tank 2 [-] */
     const double Flow = p[TWO_TANK_FDI_P_Flow];  /* volume flow of the pump [m^3/s] */
     const double Q_l = p[TWO_TANK_FDI_P_Q_l];  /* leakage flow [m^3/s] */
@@ -210,10 +210,10 @@ int two_tank_fdi_outputs(double t, const double *x, const double *p, const doubl
 {
     (void)modes;
     double bgc_c[TWO_TANK_FDI_N_CONSTANTS];
-    const double T1__store__q = x[TWO_TANK_FDI_X_T1__store__q];  /* displacement q of C element 'T1.store' */
-    const double T2__store__q = x[TWO_TANK_FDI_X_T2__store__q];  /* displacement q of C element 'T2.store' */
-    const double T1r__store__q = x[TWO_TANK_FDI_X_T1r__store__q];  /* displacement q of C element 'T1r.store' */
-    const double T2r__store__q = x[TWO_TANK_FDI_X_T2r__store__q];  /* displacement q of C element 'T2r.store' */
+    const double T1__store__q = x[TWO_TANK_FDI_X_T1__store__q];  /* displacement q of C element 'T1.store' [m^3] */
+    const double T2__store__q = x[TWO_TANK_FDI_X_T2__store__q];  /* displacement q of C element 'T2.store' [m^3] */
+    const double T1r__store__q = x[TWO_TANK_FDI_X_T1r__store__q];  /* displacement q of C element 'T1r.store' [m^3] */
+    const double T2r__store__q = x[TWO_TANK_FDI_X_T2r__store__q];  /* displacement q of C element 'T2r.store' [m^3] */
     const double scenario = p[TWO_TANK_FDI_P_scenario];  /* 0: faultless (Fig. 12.70); 1: leakage from tank 1 (Figs. 12.71-12.73); 2: partial blockage of valve 1 (Fig. 12.74); 3: leakage from tank 2 [-] */
     const double Flow = p[TWO_TANK_FDI_P_Flow];  /* volume flow of the pump [m^3/s] */
     const double Q_l = p[TWO_TANK_FDI_P_Q_l];  /* leakage flow [m^3/s] */
@@ -290,8 +290,8 @@ int two_tank_fdi_jacobian(double t, const double *x, const double *p, const doub
     int bgc_i;
     (void)modes;
     double bgc_c[TWO_TANK_FDI_N_CONSTANTS];
-    const double T1r__store__q = x[TWO_TANK_FDI_X_T1r__store__q];  /* displacement q of C element 'T1r.store' */
-    const double T2r__store__q = x[TWO_TANK_FDI_X_T2r__store__q];  /* displacement q of C element 'T2r.store' */
+    const double T1r__store__q = x[TWO_TANK_FDI_X_T1r__store__q];  /* displacement q of C element 'T1r.store' [m^3] */
+    const double T2r__store__q = x[TWO_TANK_FDI_X_T2r__store__q];  /* displacement q of C element 'T2r.store' [m^3] */
     const double scenario = p[TWO_TANK_FDI_P_scenario];  /* 0: faultless (Fig. 12.70); 1: leakage from tank 1 (Figs. 12.71-12.73); 2: partial blockage of valve 1 (Fig. 12.74); 3: leakage from tank 2 [-] */
     const double p0 = p[TWO_TANK_FDI_P_p0];  /* pressure of the environment [Pa] */
     const double t_fault0 = p[TWO_TANK_FDI_P_t_fault0];  /* start of the fault [s] */

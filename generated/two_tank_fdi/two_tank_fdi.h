@@ -34,10 +34,10 @@
 #define TWO_TANK_FDI_ERROR_EVENT 3  /* no event with that number */
 
 /* states: x[...] */
-#define TWO_TANK_FDI_X_T1__store__q 0  /* displacement q of C element 'T1.store' */
-#define TWO_TANK_FDI_X_T2__store__q 1  /* displacement q of C element 'T2.store' */
-#define TWO_TANK_FDI_X_T1r__store__q 2  /* displacement q of C element 'T1r.store' */
-#define TWO_TANK_FDI_X_T2r__store__q 3  /* displacement q of C element 'T2r.store' */
+#define TWO_TANK_FDI_X_T1__store__q 0  /* displacement q of C element 'T1.store' [m^3] */
+#define TWO_TANK_FDI_X_T2__store__q 1  /* displacement q of C element 'T2.store' [m^3] */
+#define TWO_TANK_FDI_X_T1r__store__q 2  /* displacement q of C element 'T1r.store' [m^3] */
+#define TWO_TANK_FDI_X_T2r__store__q 3  /* displacement q of C element 'T2r.store' [m^3] */
 
 /* parameters: p[...] */
 #define TWO_TANK_FDI_P_scenario 0  /* 0: faultless (Fig. 12.70); 1: leakage from tank 1 (Figs. 12.71-12.73); 2: partial blockage of valve 1 (Fig. 12.74); 3: leakage from tank 2 [-] */
@@ -57,31 +57,31 @@
 #define TWO_TANK_FDI_P_blockage 14  /* blockage factor of valve 1: it passes (1 - blockage) of its flow (inferred, see CASES.md: pulse2(t, 50, 60, 0.8)) [-] */
 
 /* parameter-derived constants: out[...] of two_tank_fdi_constants */
-#define TWO_TANK_FDI_C_C_T 0  /* parameter C_T = A_T/(g*rho) */
-#define TWO_TANK_FDI_C_T1__A 1  /* parameter T1.A = A_T */
-#define TWO_TANK_FDI_C_T1__rho 2  /* parameter T1.rho = rho */
-#define TWO_TANK_FDI_C_T1__g 3  /* parameter T1.g = g */
-#define TWO_TANK_FDI_C_V1__A 4  /* parameter V1.A = A_V1 */
-#define TWO_TANK_FDI_C_V1__c_d 5  /* parameter V1.c_d = c_d */
-#define TWO_TANK_FDI_C_V1__rho 6  /* parameter V1.rho = rho */
-#define TWO_TANK_FDI_C_T2__A 7  /* parameter T2.A = A_T */
-#define TWO_TANK_FDI_C_T2__rho 8  /* parameter T2.rho = rho */
-#define TWO_TANK_FDI_C_T2__g 9  /* parameter T2.g = g */
-#define TWO_TANK_FDI_C_V2__A 10  /* parameter V2.A = A_V2 */
-#define TWO_TANK_FDI_C_V2__c_d 11  /* parameter V2.c_d = c_d */
-#define TWO_TANK_FDI_C_V2__rho 12  /* parameter V2.rho = rho */
-#define TWO_TANK_FDI_C_T1r__A 13  /* parameter T1r.A = A_T */
-#define TWO_TANK_FDI_C_T1r__rho 14  /* parameter T1r.rho = rho */
-#define TWO_TANK_FDI_C_T1r__g 15  /* parameter T1r.g = g */
-#define TWO_TANK_FDI_C_V1r__A 16  /* parameter V1r.A = A_V1 */
-#define TWO_TANK_FDI_C_V1r__c_d 17  /* parameter V1r.c_d = c_d */
-#define TWO_TANK_FDI_C_V1r__rho 18  /* parameter V1r.rho = rho */
-#define TWO_TANK_FDI_C_T2r__A 19  /* parameter T2r.A = A_T */
-#define TWO_TANK_FDI_C_T2r__rho 20  /* parameter T2r.rho = rho */
-#define TWO_TANK_FDI_C_T2r__g 21  /* parameter T2r.g = g */
-#define TWO_TANK_FDI_C_V2r__A 22  /* parameter V2r.A = A_V2 */
-#define TWO_TANK_FDI_C_V2r__c_d 23  /* parameter V2r.c_d = c_d */
-#define TWO_TANK_FDI_C_V2r__rho 24  /* parameter V2r.rho = rho */
+#define TWO_TANK_FDI_C_C_T 0  /* parameter C_T = A_T/(g*rho) [m^3/Pa] */
+#define TWO_TANK_FDI_C_T1__A 1  /* parameter T1.A = A_T [m^2] */
+#define TWO_TANK_FDI_C_T1__rho 2  /* parameter T1.rho = rho [kg/m^3] */
+#define TWO_TANK_FDI_C_T1__g 3  /* parameter T1.g = g [m/s^2] */
+#define TWO_TANK_FDI_C_V1__A 4  /* parameter V1.A = A_V1 [m^2] */
+#define TWO_TANK_FDI_C_V1__c_d 5  /* parameter V1.c_d = c_d [1] */
+#define TWO_TANK_FDI_C_V1__rho 6  /* parameter V1.rho = rho [kg/m^3] */
+#define TWO_TANK_FDI_C_T2__A 7  /* parameter T2.A = A_T [m^2] */
+#define TWO_TANK_FDI_C_T2__rho 8  /* parameter T2.rho = rho [kg/m^3] */
+#define TWO_TANK_FDI_C_T2__g 9  /* parameter T2.g = g [m/s^2] */
+#define TWO_TANK_FDI_C_V2__A 10  /* parameter V2.A = A_V2 [m^2] */
+#define TWO_TANK_FDI_C_V2__c_d 11  /* parameter V2.c_d = c_d [1] */
+#define TWO_TANK_FDI_C_V2__rho 12  /* parameter V2.rho = rho [kg/m^3] */
+#define TWO_TANK_FDI_C_T1r__A 13  /* parameter T1r.A = A_T [m^2] */
+#define TWO_TANK_FDI_C_T1r__rho 14  /* parameter T1r.rho = rho [kg/m^3] */
+#define TWO_TANK_FDI_C_T1r__g 15  /* parameter T1r.g = g [m/s^2] */
+#define TWO_TANK_FDI_C_V1r__A 16  /* parameter V1r.A = A_V1 [m^2] */
+#define TWO_TANK_FDI_C_V1r__c_d 17  /* parameter V1r.c_d = c_d [1] */
+#define TWO_TANK_FDI_C_V1r__rho 18  /* parameter V1r.rho = rho [kg/m^3] */
+#define TWO_TANK_FDI_C_T2r__A 19  /* parameter T2r.A = A_T [m^2] */
+#define TWO_TANK_FDI_C_T2r__rho 20  /* parameter T2r.rho = rho [kg/m^3] */
+#define TWO_TANK_FDI_C_T2r__g 21  /* parameter T2r.g = g [m/s^2] */
+#define TWO_TANK_FDI_C_V2r__A 22  /* parameter V2r.A = A_V2 [m^2] */
+#define TWO_TANK_FDI_C_V2r__c_d 23  /* parameter V2r.c_d = c_d [1] */
+#define TWO_TANK_FDI_C_V2r__rho 24  /* parameter V2r.rho = rho [kg/m^3] */
 
 /* outputs: out[...] of two_tank_fdi_outputs */
 #define TWO_TANK_FDI_Y_p1 0  /* tank 1 pressure, faultless model [Pa] */

@@ -52,10 +52,10 @@ STATE_NAMES = (
     'T2r.store.q',
 )
 STATE_UNITS = (
-    None,
-    None,
-    None,
-    None,
+    'm^3',
+    'm^3',
+    'm^3',
+    'm^3',
 )
 STATE_DESCRIPTIONS = (
     "displacement q of C element 'T1.store'",
@@ -324,10 +324,10 @@ def x0(p):
 def rhs(t, x, p, modes):
     """dx/dt at time t, in STATE_NAMES order: solve_ivp's fun(t, y, *args) with args=(p, modes)."""
     bgc_c = constants(p)
-    T1__store__q = x[0]  # displacement q of C element 'T1.store'
-    T2__store__q = x[1]  # displacement q of C element 'T2.store'
-    T1r__store__q = x[2]  # displacement q of C element 'T1r.store'
-    T2r__store__q = x[3]  # displacement q of C element 'T2r.store'
+    T1__store__q = x[0]  # displacement q of C element 'T1.store' [m^3]
+    T2__store__q = x[1]  # displacement q of C element 'T2.store' [m^3]
+    T1r__store__q = x[2]  # displacement q of C element 'T1r.store' [m^3]
+    T2r__store__q = x[3]  # displacement q of C element 'T2r.store' [m^3]
     scenario = p[0]  # 0: faultless (Fig. 12.70); 1: leakage from tank 1 (Figs. 12.71-12.73); 2: partial blockage of valve 1 (Fig. 12.74); 3: leakage from tank 2 [-]
     Flow = p[7]  # volume flow of the pump [m^3/s]
     Q_l = p[8]  # leakage flow [m^3/s]
@@ -419,10 +419,10 @@ def rhs_vectorized(t, x, p, modes):
     """rhs for x of shape (n,) or (n, k) (t a scalar or of shape (k,)), with numpy arithmetic."""
     x = numpy.asarray(x, dtype=float)
     bgc_c = constants(p)
-    T1__store__q = x[0]  # displacement q of C element 'T1.store'
-    T2__store__q = x[1]  # displacement q of C element 'T2.store'
-    T1r__store__q = x[2]  # displacement q of C element 'T1r.store'
-    T2r__store__q = x[3]  # displacement q of C element 'T2r.store'
+    T1__store__q = x[0]  # displacement q of C element 'T1.store' [m^3]
+    T2__store__q = x[1]  # displacement q of C element 'T2.store' [m^3]
+    T1r__store__q = x[2]  # displacement q of C element 'T1r.store' [m^3]
+    T2r__store__q = x[3]  # displacement q of C element 'T2r.store' [m^3]
     scenario = p[0]  # 0: faultless (Fig. 12.70); 1: leakage from tank 1 (Figs. 12.71-12.73); 2: partial blockage of valve 1 (Fig. 12.74); 3: leakage from tank 2 [-]
     Flow = p[7]  # volume flow of the pump [m^3/s]
     Q_l = p[8]  # leakage flow [m^3/s]
@@ -513,10 +513,10 @@ def rhs_vectorized(t, x, p, modes):
 def outputs(t, x, p, modes):
     """The outputs at (t, x), in OUTPUT_NAMES order."""
     bgc_c = constants(p)
-    T1__store__q = x[0]  # displacement q of C element 'T1.store'
-    T2__store__q = x[1]  # displacement q of C element 'T2.store'
-    T1r__store__q = x[2]  # displacement q of C element 'T1r.store'
-    T2r__store__q = x[3]  # displacement q of C element 'T2r.store'
+    T1__store__q = x[0]  # displacement q of C element 'T1.store' [m^3]
+    T2__store__q = x[1]  # displacement q of C element 'T2.store' [m^3]
+    T1r__store__q = x[2]  # displacement q of C element 'T1r.store' [m^3]
+    T2r__store__q = x[3]  # displacement q of C element 'T2r.store' [m^3]
     scenario = p[0]  # 0: faultless (Fig. 12.70); 1: leakage from tank 1 (Figs. 12.71-12.73); 2: partial blockage of valve 1 (Fig. 12.74); 3: leakage from tank 2 [-]
     Flow = p[7]  # volume flow of the pump [m^3/s]
     Q_l = p[8]  # leakage flow [m^3/s]
@@ -592,10 +592,10 @@ def outputs_vectorized(t, x, p, modes):
     """outputs for a trajectory: x of shape (n, k) and t of shape (k,) give shape (m, k)."""
     x = numpy.asarray(x, dtype=float)
     bgc_c = constants(p)
-    T1__store__q = x[0]  # displacement q of C element 'T1.store'
-    T2__store__q = x[1]  # displacement q of C element 'T2.store'
-    T1r__store__q = x[2]  # displacement q of C element 'T1r.store'
-    T2r__store__q = x[3]  # displacement q of C element 'T2r.store'
+    T1__store__q = x[0]  # displacement q of C element 'T1.store' [m^3]
+    T2__store__q = x[1]  # displacement q of C element 'T2.store' [m^3]
+    T1r__store__q = x[2]  # displacement q of C element 'T1r.store' [m^3]
+    T2r__store__q = x[3]  # displacement q of C element 'T2r.store' [m^3]
     scenario = p[0]  # 0: faultless (Fig. 12.70); 1: leakage from tank 1 (Figs. 12.71-12.73); 2: partial blockage of valve 1 (Fig. 12.74); 3: leakage from tank 2 [-]
     Flow = p[7]  # volume flow of the pump [m^3/s]
     Q_l = p[8]  # leakage flow [m^3/s]
@@ -670,8 +670,8 @@ def outputs_vectorized(t, x, p, modes):
 def jacobian(t, x, p, modes):
     """d rhs / d x at (t, x), analytic: out[i, j] = d der(x_i) / d x_j, a dense (n, n) array."""
     bgc_c = constants(p)
-    T1r__store__q = x[2]  # displacement q of C element 'T1r.store'
-    T2r__store__q = x[3]  # displacement q of C element 'T2r.store'
+    T1r__store__q = x[2]  # displacement q of C element 'T1r.store' [m^3]
+    T2r__store__q = x[3]  # displacement q of C element 'T2r.store' [m^3]
     scenario = p[0]  # 0: faultless (Fig. 12.70); 1: leakage from tank 1 (Figs. 12.71-12.73); 2: partial blockage of valve 1 (Fig. 12.74); 3: leakage from tank 2 [-]
     p0 = p[9]  # pressure of the environment [Pa]
     t_fault0 = p[12]  # start of the fault [s]

@@ -55,10 +55,10 @@ int unbalanced_rotor_rhs(double t, const double *x, const double *p, const doubl
 {
     (void)t;
     (void)modes;
-    const double armature_L__p = x[UNBALANCED_ROTOR_X_armature_L__p];  /* momentum p of I element 'armature_L' */
-    const double rotor__p = x[UNBALANCED_ROTOR_X_rotor__p];  /* momentum p of I element 'rotor' */
-    const double bed__p = x[UNBALANCED_ROTOR_X_bed__p];  /* momentum p of I element 'bed' */
-    const double spring__q = x[UNBALANCED_ROTOR_X_spring__q];  /* displacement q of C element 'spring' */
+    const double armature_L__p = x[UNBALANCED_ROTOR_X_armature_L__p];  /* momentum p of I element 'armature_L' [N*m/A] */
+    const double rotor__p = x[UNBALANCED_ROTOR_X_rotor__p];  /* momentum p of I element 'rotor' [N*m*s] */
+    const double bed__p = x[UNBALANCED_ROTOR_X_bed__p];  /* momentum p of I element 'bed' [N*s] */
+    const double spring__q = x[UNBALANCED_ROTOR_X_spring__q];  /* displacement q of C element 'spring' [m] */
     const double phi = x[UNBALANCED_ROTOR_X_phi];  /* rotor angle [rad] */
     const double m1 = p[UNBALANCED_ROTOR_P_m1];  /* mass of the bed and the rotor [kg] */
     const double m2 = p[UNBALANCED_ROTOR_P_m2];  /* unbalanced mass [kg] */
@@ -116,10 +116,10 @@ int unbalanced_rotor_outputs(double t, const double *x, const double *p, const d
     (void)t;
     (void)modes;
     double bgc_c[UNBALANCED_ROTOR_N_CONSTANTS];
-    const double armature_L__p = x[UNBALANCED_ROTOR_X_armature_L__p];  /* momentum p of I element 'armature_L' */
-    const double rotor__p = x[UNBALANCED_ROTOR_X_rotor__p];  /* momentum p of I element 'rotor' */
-    const double bed__p = x[UNBALANCED_ROTOR_X_bed__p];  /* momentum p of I element 'bed' */
-    const double spring__q = x[UNBALANCED_ROTOR_X_spring__q];  /* displacement q of C element 'spring' */
+    const double armature_L__p = x[UNBALANCED_ROTOR_X_armature_L__p];  /* momentum p of I element 'armature_L' [N*m/A] */
+    const double rotor__p = x[UNBALANCED_ROTOR_X_rotor__p];  /* momentum p of I element 'rotor' [N*m*s] */
+    const double bed__p = x[UNBALANCED_ROTOR_X_bed__p];  /* momentum p of I element 'bed' [N*s] */
+    const double spring__q = x[UNBALANCED_ROTOR_X_spring__q];  /* displacement q of C element 'spring' [m] */
     const double phi = x[UNBALANCED_ROTOR_X_phi];  /* rotor angle [rad] */
     const double m1 = p[UNBALANCED_ROTOR_P_m1];  /* mass of the bed and the rotor [kg] */
     const double J = p[UNBALANCED_ROTOR_P_J];  /* moment of inertia of the rotor [N*m*s^2] */
@@ -147,10 +147,10 @@ int unbalanced_rotor_jacobian(double t, const double *x, const double *p, const 
     int bgc_i;
     (void)t;
     (void)modes;
-    const double armature_L__p = x[UNBALANCED_ROTOR_X_armature_L__p];  /* momentum p of I element 'armature_L' */
-    const double rotor__p = x[UNBALANCED_ROTOR_X_rotor__p];  /* momentum p of I element 'rotor' */
-    const double bed__p = x[UNBALANCED_ROTOR_X_bed__p];  /* momentum p of I element 'bed' */
-    const double spring__q = x[UNBALANCED_ROTOR_X_spring__q];  /* displacement q of C element 'spring' */
+    const double armature_L__p = x[UNBALANCED_ROTOR_X_armature_L__p];  /* momentum p of I element 'armature_L' [N*m/A] */
+    const double rotor__p = x[UNBALANCED_ROTOR_X_rotor__p];  /* momentum p of I element 'rotor' [N*m*s] */
+    const double bed__p = x[UNBALANCED_ROTOR_X_bed__p];  /* momentum p of I element 'bed' [N*s] */
+    const double spring__q = x[UNBALANCED_ROTOR_X_spring__q];  /* displacement q of C element 'spring' [m] */
     const double phi = x[UNBALANCED_ROTOR_X_phi];  /* rotor angle [rad] */
     const double m1 = p[UNBALANCED_ROTOR_P_m1];  /* mass of the bed and the rotor [kg] */
     const double m2 = p[UNBALANCED_ROTOR_P_m2];  /* unbalanced mass [kg] */

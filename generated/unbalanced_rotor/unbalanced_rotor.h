@@ -34,10 +34,10 @@
 #define UNBALANCED_ROTOR_ERROR_EVENT 3  /* no event with that number */
 
 /* states: x[...] */
-#define UNBALANCED_ROTOR_X_armature_L__p 0  /* momentum p of I element 'armature_L' */
-#define UNBALANCED_ROTOR_X_rotor__p 1  /* momentum p of I element 'rotor' */
-#define UNBALANCED_ROTOR_X_bed__p 2  /* momentum p of I element 'bed' */
-#define UNBALANCED_ROTOR_X_spring__q 3  /* displacement q of C element 'spring' */
+#define UNBALANCED_ROTOR_X_armature_L__p 0  /* momentum p of I element 'armature_L' [N*m/A] */
+#define UNBALANCED_ROTOR_X_rotor__p 1  /* momentum p of I element 'rotor' [N*m*s] */
+#define UNBALANCED_ROTOR_X_bed__p 2  /* momentum p of I element 'bed' [N*s] */
+#define UNBALANCED_ROTOR_X_spring__q 3  /* displacement q of C element 'spring' [m] */
 #define UNBALANCED_ROTOR_X_phi 4  /* rotor angle [rad] */
 
 /* parameters: p[...] */
@@ -55,7 +55,7 @@
 #define UNBALANCED_ROTOR_P_g 11  /* gravitational acceleration (inferred, see CASES.md: not in Table 12.3) [m/s^2] */
 
 /* parameter-derived constants: out[...] of unbalanced_rotor_constants */
-#define UNBALANCED_ROTOR_C_y10 0  /* parameter y10 = g*(-m1 - m2)/k */
+#define UNBALANCED_ROTOR_C_y10 0  /* parameter y10 = g*(-m1 - m2)/k [m] */
 
 /* outputs: out[...] of unbalanced_rotor_outputs */
 #define UNBALANCED_ROTOR_Y_omega 0  /* angular velocity of the rotor [rad/s] */

@@ -53,10 +53,10 @@ STATE_NAMES = (
     'phi',
 )
 STATE_UNITS = (
-    None,
-    None,
-    None,
-    None,
+    'N*m/A',
+    'N*m*s',
+    'N*s',
+    'm',
     'rad',
 )
 STATE_DESCRIPTIONS = (
@@ -225,10 +225,10 @@ def x0(p):
 
 def rhs(t, x, p, modes):
     """dx/dt at time t, in STATE_NAMES order: solve_ivp's fun(t, y, *args) with args=(p, modes)."""
-    armature_L__p = x[0]  # momentum p of I element 'armature_L'
-    rotor__p = x[1]  # momentum p of I element 'rotor'
-    bed__p = x[2]  # momentum p of I element 'bed'
-    spring__q = x[3]  # displacement q of C element 'spring'
+    armature_L__p = x[0]  # momentum p of I element 'armature_L' [N*m/A]
+    rotor__p = x[1]  # momentum p of I element 'rotor' [N*m*s]
+    bed__p = x[2]  # momentum p of I element 'bed' [N*s]
+    spring__q = x[3]  # displacement q of C element 'spring' [m]
     phi = x[4]  # rotor angle [rad]
     m1 = p[0]  # mass of the bed and the rotor [kg]
     m2 = p[1]  # unbalanced mass [kg]
@@ -285,10 +285,10 @@ def rhs(t, x, p, modes):
 def rhs_vectorized(t, x, p, modes):
     """rhs for x of shape (n,) or (n, k) (t a scalar or of shape (k,)), with numpy arithmetic."""
     x = numpy.asarray(x, dtype=float)
-    armature_L__p = x[0]  # momentum p of I element 'armature_L'
-    rotor__p = x[1]  # momentum p of I element 'rotor'
-    bed__p = x[2]  # momentum p of I element 'bed'
-    spring__q = x[3]  # displacement q of C element 'spring'
+    armature_L__p = x[0]  # momentum p of I element 'armature_L' [N*m/A]
+    rotor__p = x[1]  # momentum p of I element 'rotor' [N*m*s]
+    bed__p = x[2]  # momentum p of I element 'bed' [N*s]
+    spring__q = x[3]  # displacement q of C element 'spring' [m]
     phi = x[4]  # rotor angle [rad]
     m1 = p[0]  # mass of the bed and the rotor [kg]
     m2 = p[1]  # unbalanced mass [kg]
@@ -345,10 +345,10 @@ def rhs_vectorized(t, x, p, modes):
 def outputs(t, x, p, modes):
     """The outputs at (t, x), in OUTPUT_NAMES order."""
     bgc_c = constants(p)
-    armature_L__p = x[0]  # momentum p of I element 'armature_L'
-    rotor__p = x[1]  # momentum p of I element 'rotor'
-    bed__p = x[2]  # momentum p of I element 'bed'
-    spring__q = x[3]  # displacement q of C element 'spring'
+    armature_L__p = x[0]  # momentum p of I element 'armature_L' [N*m/A]
+    rotor__p = x[1]  # momentum p of I element 'rotor' [N*m*s]
+    bed__p = x[2]  # momentum p of I element 'bed' [N*s]
+    spring__q = x[3]  # displacement q of C element 'spring' [m]
     phi = x[4]  # rotor angle [rad]
     m1 = p[0]  # mass of the bed and the rotor [kg]
     J = p[5]  # moment of inertia of the rotor [N*m*s^2]
@@ -375,10 +375,10 @@ def outputs_vectorized(t, x, p, modes):
     """outputs for a trajectory: x of shape (n, k) and t of shape (k,) give shape (m, k)."""
     x = numpy.asarray(x, dtype=float)
     bgc_c = constants(p)
-    armature_L__p = x[0]  # momentum p of I element 'armature_L'
-    rotor__p = x[1]  # momentum p of I element 'rotor'
-    bed__p = x[2]  # momentum p of I element 'bed'
-    spring__q = x[3]  # displacement q of C element 'spring'
+    armature_L__p = x[0]  # momentum p of I element 'armature_L' [N*m/A]
+    rotor__p = x[1]  # momentum p of I element 'rotor' [N*m*s]
+    bed__p = x[2]  # momentum p of I element 'bed' [N*s]
+    spring__q = x[3]  # displacement q of C element 'spring' [m]
     phi = x[4]  # rotor angle [rad]
     m1 = p[0]  # mass of the bed and the rotor [kg]
     J = p[5]  # moment of inertia of the rotor [N*m*s^2]
@@ -403,10 +403,10 @@ def outputs_vectorized(t, x, p, modes):
 
 def jacobian(t, x, p, modes):
     """d rhs / d x at (t, x), analytic: out[i, j] = d der(x_i) / d x_j, a dense (n, n) array."""
-    armature_L__p = x[0]  # momentum p of I element 'armature_L'
-    rotor__p = x[1]  # momentum p of I element 'rotor'
-    bed__p = x[2]  # momentum p of I element 'bed'
-    spring__q = x[3]  # displacement q of C element 'spring'
+    armature_L__p = x[0]  # momentum p of I element 'armature_L' [N*m/A]
+    rotor__p = x[1]  # momentum p of I element 'rotor' [N*m*s]
+    bed__p = x[2]  # momentum p of I element 'bed' [N*s]
+    spring__q = x[3]  # displacement q of C element 'spring' [m]
     phi = x[4]  # rotor angle [rad]
     m1 = p[0]  # mass of the bed and the rotor [kg]
     m2 = p[1]  # unbalanced mass [kg]
