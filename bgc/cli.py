@@ -20,13 +20,18 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"bgc {__version__}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     check = commands.add_parser(
-        "check", help="parse and validate a model, assign causality, print a summary",
-        description="Parse and validate a .bg model, assign causality (SCAP, so that a causal conflict is an "
+        "check", help="parse and validate a model, check its units, assign causality, print a summary",
+        description="Parse and validate a .bg model, infer and check its units (a mismatch is an error, a unit "
+                    "the model leaves open is not), assign causality (SCAP, so that a causal conflict is an "
                     "error here), and print a summary: elements by kind, bonds, parameters, signals, declared "
                     "states, modes, events, outputs and the causality of the storage elements. The equations are "
                     "not derived: algebraic loops and singular constraints are found by 'bgc equations' and "
                     "'bgc compile'. Errors are printed as file:line:col: error: ... and the exit code is 2.")
     _model_arguments(check)
+    check.add_argument("--units", action="store_true",
+                       help="also list every bond's effort and flow units and domain, and the inferred units")
+    check.add_argument("--strict-units", action="store_true",
+                       help="warn about every quantity and bond whose unit the model leaves open")
     causality = commands.add_parser(
         "causality", help="print the causal stroke of every bond and the causality of storage elements",
         description="Assign causality (SCAP) and print every bond with the end that carries its causal "
@@ -149,11 +154,21 @@ def _model_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _check(args: argparse.Namespace) -> int:
-    from .pipeline import causal_model
+    from .diagnostics import render
+    from .dimensions import format_units
+    from .pipeline import assign, checked_model
     from .summary import summarise
 
-    causal = causal_model(args.model, args.model_name)
+    flat, units = checked_model(args.model, args.model_name, strict_units=args.strict_units)
+    if units.warnings:
+        sources = dict(flat.sources)
+        count = len(units.warnings)
+        sys.stderr.write("".join(render(w, sources) + "\n" for w in units.warnings)
+                         + f"{count} warning{'s' if count != 1 else ''} generated.\n")
+    causal = assign(flat)
     print(summarise(causal.model, causal))
+    if args.units:
+        print(format_units(units))
     return 0
 
 

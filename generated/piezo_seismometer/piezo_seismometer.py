@@ -55,10 +55,10 @@ STATE_NAMES = (
     'u_dot',
 )
 STATE_UNITS = (
-    None,
-    None,
-    None,
-    None,
+    'N*s',
+    'm',
+    'm',
+    'C',
     'm/s',
 )
 STATE_DESCRIPTIONS = (
@@ -257,10 +257,10 @@ def x0(p):
 def rhs(t, x, p, modes):
     """dx/dt at time t, in STATE_NAMES order: solve_ivp's fun(t, y, *args) with args=(p, modes)."""
     bgc_c = constants(p)
-    mass__p = x[0]  # momentum p of I element 'mass'
-    spring__q = x[1]  # displacement q of C element 'spring'
-    crystal_k__q = x[2]  # displacement q of C element 'crystal_k'
-    feedback_C__q = x[3]  # displacement q of C element 'feedback_C'
+    mass__p = x[0]  # momentum p of I element 'mass' [N*s]
+    spring__q = x[1]  # displacement q of C element 'spring' [m]
+    crystal_k__q = x[2]  # displacement q of C element 'crystal_k' [m]
+    feedback_C__q = x[3]  # displacement q of C element 'feedback_C' [C]
     u_dot = x[4]  # velocity of the ground [m/s]
     T = p[2]  # transduction coefficient of the crystal, T = d k_p (as extracted, see CASES.md) [A*s/m]
     R = p[4]  # feedback resistance of the charge amplifier (inferred, see CASES.md: value lost, scales the gain only) [Ohm]
@@ -314,10 +314,10 @@ def rhs_vectorized(t, x, p, modes):
     x = numpy.asarray(x, dtype=float)
     t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     bgc_c = constants(p)
-    mass__p = x[0]  # momentum p of I element 'mass'
-    spring__q = x[1]  # displacement q of C element 'spring'
-    crystal_k__q = x[2]  # displacement q of C element 'crystal_k'
-    feedback_C__q = x[3]  # displacement q of C element 'feedback_C'
+    mass__p = x[0]  # momentum p of I element 'mass' [N*s]
+    spring__q = x[1]  # displacement q of C element 'spring' [m]
+    crystal_k__q = x[2]  # displacement q of C element 'crystal_k' [m]
+    feedback_C__q = x[3]  # displacement q of C element 'feedback_C' [C]
     u_dot = x[4]  # velocity of the ground [m/s]
     T = p[2]  # transduction coefficient of the crystal, T = d k_p (as extracted, see CASES.md) [A*s/m]
     R = p[4]  # feedback resistance of the charge amplifier (inferred, see CASES.md: value lost, scales the gain only) [Ohm]
@@ -369,9 +369,9 @@ def rhs_vectorized(t, x, p, modes):
 def outputs(t, x, p, modes):
     """The outputs at (t, x), in OUTPUT_NAMES order."""
     bgc_c = constants(p)
-    mass__p = x[0]  # momentum p of I element 'mass'
-    spring__q = x[1]  # displacement q of C element 'spring'
-    feedback_C__q = x[3]  # displacement q of C element 'feedback_C'
+    mass__p = x[0]  # momentum p of I element 'mass' [N*s]
+    spring__q = x[1]  # displacement q of C element 'spring' [m]
+    feedback_C__q = x[3]  # displacement q of C element 'feedback_C' [C]
     u_dot = x[4]  # velocity of the ground [m/s]
     T = p[2]  # transduction coefficient of the crystal, T = d k_p (as extracted, see CASES.md) [A*s/m]
     R = p[4]  # feedback resistance of the charge amplifier (inferred, see CASES.md: value lost, scales the gain only) [Ohm]
@@ -406,9 +406,9 @@ def outputs_vectorized(t, x, p, modes):
     x = numpy.asarray(x, dtype=float)
     t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     bgc_c = constants(p)
-    mass__p = x[0]  # momentum p of I element 'mass'
-    spring__q = x[1]  # displacement q of C element 'spring'
-    feedback_C__q = x[3]  # displacement q of C element 'feedback_C'
+    mass__p = x[0]  # momentum p of I element 'mass' [N*s]
+    spring__q = x[1]  # displacement q of C element 'spring' [m]
+    feedback_C__q = x[3]  # displacement q of C element 'feedback_C' [C]
     u_dot = x[4]  # velocity of the ground [m/s]
     T = p[2]  # transduction coefficient of the crystal, T = d k_p (as extracted, see CASES.md) [A*s/m]
     R = p[4]  # feedback resistance of the charge amplifier (inferred, see CASES.md: value lost, scales the gain only) [Ohm]
