@@ -237,3 +237,30 @@ end
     assert strokes["b3"] is Stroke.HEAD  # r2 receives effort: f = e / R
     assert strokes["b5"] is Stroke.TAIL and strokes["b6"] is Stroke.HEAD  # the gyrator receives flow at both ports
     assert any("'r2' chosen to receive effort" in d for d in result.decisions)
+
+
+# ---- bgc check assigns causality ------------------------------------------------------------
+
+
+def test_check_assigns_causality_and_says_so(capsys, monkeypatch):
+    from bgc import cli
+
+    monkeypatch.chdir(ROOT)
+    assert cli.main(["check", "models/unbalanced_rotor.bg"]) == 0
+    last = capsys.readouterr().out.splitlines()[-1]
+    assert last == ("  causality:  assigned (no conflict): 4 storage elements in integral causality, "
+                    "2 in derivative causality (m2_x, m2_y)")
+    with pytest.raises(SystemExit):
+        cli.main(["check", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "assign causality (SCAP, so that a causal conflict is an error here)" in text
+    assert "algebraic loops and singular constraints are found by 'bgc equations' and 'bgc compile'" in text
+
+
+def test_check_reports_a_causal_conflict_with_its_place(capsys, monkeypatch):
+    from bgc import cli
+
+    monkeypatch.chdir(ROOT)
+    assert cli.main(["check", "tests/errors/causal_conflict.bg"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("tests/errors/causal_conflict.bg:4:3: error: causal conflict at 0-junction 'rail'")

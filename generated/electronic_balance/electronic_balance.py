@@ -13,13 +13,14 @@ order; start from ``initial_modes()``), so it fits scipy directly::
 
 ``rhs_vectorized`` and ``outputs_vectorized`` accept x of shape (n, k) (and t of shape (k,)).
 Parameter-derived constants are computed by ``constants(p)`` at the top of each function that needs
-them: a few operations per call, no cache and no module state.  Scalar functions use the ``math``
-module for speed, so a domain error (sqrt of a negative number, 0/0) raises ValueError or
-ZeroDivisionError here where the C target returns NaN or inf.  Events: ``events`` gives the
-indicator functions (event k happens when component k crosses zero in direction
-EVENT_DIRECTIONS[k]: +1 rising, -1 falling, 0 either), ``guards`` whether each event's condition
-holds, ``apply_event`` the state and modes after an event; ``TIME_EVENTS(p)`` and
-``PERIODIC_EVENTS(p)`` are the instants of known discontinuities (in declaration order).
+them: a few operations per call, no cache and no module state.  Every function computes what
+bgc defines for it on every target (``bgc.functions``): IEEE 754 doubles, NaN for an error (the
+square root of a negative number, 0/0, a PWM period that is not positive), never a Python
+exception.  Events: ``events`` gives the indicator functions (event k happens when component k
+crosses zero in direction EVENT_DIRECTIONS[k]: +1 rising, -1 falling, 0 either), ``guards``
+whether each event's condition holds, ``apply_event`` the state and modes after an event;
+``TIME_EVENTS(p)`` and ``PERIODIC_EVENTS(p)`` are the instants of known discontinuities (in
+declaration order).
 """
 
 import math
@@ -55,12 +56,12 @@ STATE_NAMES = (
     'controller.z',
 )
 STATE_UNITS = (
-    None,
-    None,
-    None,
-    None,
-    None,
-    None,
+    'Wb',
+    'N*s',
+    'm',
+    'm',
+    'm',
+    'm',
 )
 STATE_DESCRIPTIONS = (
     "momentum p of I element 'coil_L'",
@@ -127,9 +128,9 @@ PARAMETER_UNITS = (
     '-',
     '-',
     'V',
-    None,
-    None,
-    None,
+    '1',
+    'm',
+    'V',
 )
 PARAMETER_DESCRIPTIONS = (
     'resistance of the coil (inferred, see CASES.md: value lost, eq. 12.23 uses 1)',
@@ -213,22 +214,51 @@ SINGULAR_PIVOT = 1e-13  # a linear system is singular where a pivot is at most t
 BLOCK_DESCRIPTIONS = ()  # the linear and Newton blocks, as errors name them
 
 
-def _bgc_step(x):
-    """Unit step: 1 for x >= 0, else 0."""
-    return 1.0 if x >= 0 else 0.0
+def _bgc_div(a, b):
+    """a / b in IEEE 754 arithmetic.
+
+    a / +-0 is +-inf for a nonzero a (a pole), 0 / 0 and inf / inf are NaN.
+    """
+    if b:
+        return a / b
+    if a != a or a == 0:  # NaN / 0 and 0 / 0
+        return math.nan
+    return math.copysign(math.inf, a) * math.copysign(1.0, b)
 
 
 def _bgc_limit(x, lo, hi):
-    """Saturation: x clipped to [lo, hi]."""
-    return min(max(x, lo), hi)
+    """x clipped to [lo, hi]: min(max(x, lo), hi).
+
+    NaN if lo > hi (an error) or an argument is NaN.
+    """
+    if not lo <= hi or x != x:
+        return math.nan
+    low = x if x > lo else lo
+    return low if low < hi else hi
 
 
-def _bgc_vstep(x):
-    return numpy.where(x >= 0, 1.0, 0.0)
+def _bgc_step(x):
+    """unit step: 1 for x >= 0, else 0.
+
+    step(0) = step(-0) = 1.
+    """
+    return 0.0 if x < 0 else (1.0 if x >= 0 else x)
 
 
 def _bgc_vlimit(x, lo, hi):
-    return numpy.minimum(numpy.maximum(x, lo), hi)
+    """x clipped to [lo, hi]: min(max(x, lo), hi).
+
+    NaN if lo > hi (an error) or an argument is NaN.
+    """
+    return numpy.where(lo <= hi, numpy.minimum(numpy.maximum(x, lo), hi), numpy.nan)
+
+
+def _bgc_vstep(x):
+    """unit step: 1 for x >= 0, else 0.
+
+    step(0) = step(-0) = 1.
+    """
+    return numpy.where(x < 0, 0.0, numpy.where(x >= 0, 1.0, x))
 
 
 # ---- the model ------------------------------------------------------------------------------
@@ -270,15 +300,15 @@ def constants(p):
 def x0(p):
     """The initial state for the parameter vector p."""
     bgc_c = constants(p)
-    position__y0 = p[16]  # initial output
-    controller__yI0 = p[17]  # initial value K*xi(0) of the integral part of the output
+    position__y0 = p[16]  # initial output [m]
+    controller__yI0 = p[17]  # initial value K*xi(0) of the integral part of the output [V]
     controller__K = bgc_c[0]  # parameter controller.K = K_c
     out = numpy.empty(6)
     out[0] = 0  # initial coil_L.p = 0
     out[1] = 0  # initial pan.p = 0
     out[2] = 0  # initial spring.q = 0
     out[3] = position__y0  # initial position.y = position.y0
-    out[4] = controller__yI0/controller__K  # initial controller.xi = controller.yI0/controller.K
+    out[4] = _bgc_div(controller__yI0, controller__K)  # initial controller.xi = controller.yI0/controller.K
     out[5] = 0  # initial controller.z = 0
     return out
 
@@ -286,12 +316,12 @@ def x0(p):
 def rhs(t, x, p, modes):
     """dx/dt at time t, in STATE_NAMES order: solve_ivp's fun(t, y, *args) with args=(p, modes)."""
     bgc_c = constants(p)
-    coil_L__p = x[0]  # momentum p of I element 'coil_L'
-    pan__p = x[1]  # momentum p of I element 'pan'
-    spring__q = x[2]  # displacement q of C element 'spring'
-    position__y = x[3]  # integral of k u
-    controller__xi = x[4]  # integral of the error divided by Ti
-    controller__z = x[5]  # state of the derivative filter: z = u/(1 + Td/N s)
+    coil_L__p = x[0]  # momentum p of I element 'coil_L' [Wb]
+    pan__p = x[1]  # momentum p of I element 'pan' [N*s]
+    spring__q = x[2]  # displacement q of C element 'spring' [m]
+    position__y = x[3]  # integral of k u [m]
+    controller__xi = x[4]  # integral of the error divided by Ti [m]
+    controller__z = x[5]  # state of the derivative filter: z = u/(1 + Td/N s) [m]
     R = p[0]  # resistance of the coil (inferred, see CASES.md: value lost, eq. 12.23 uses 1) [Ohm]
     L = p[1]  # self-inductance of the coil [H]
     T = p[2]  # transductance of the coil (inferred, see CASES.md: value lost, eq. 12.23 divides by 5) [V*s/m]
@@ -302,7 +332,7 @@ def rhs(t, x, p, modes):
     g = p[7]  # gravitational acceleration [m/s^2]
     t_load = p[8]  # time the load is put on the scale [s]
     A_amp = p[13]  # amplifier gain (inferred, see CASES.md: not given) [-]
-    position__k = p[15]  # gain
+    position__k = p[15]  # gain [1]
     controller__K = bgc_c[0]  # parameter controller.K = K_c
     controller__Ti = bgc_c[1]  # parameter controller.Ti = T_i
     controller__Td = bgc_c[2]  # parameter controller.Td = T_d
@@ -314,11 +344,11 @@ def rhs(t, x, p, modes):
     amp_limit__u = A_amp*controller__y  # signal amp_limit.u = A_amp*controller.y
     amp_limit__y = _bgc_limit(amp_limit__u, amp_limit__lo, amp_limit__hi)  # signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
     b1__e = amp_limit__y  # modulated effort source 'amplifier': b1.e = amp_limit.y
-    b3__f = coil_L__p/L  # I element 'coil_L': b3.f = coil_L.p/L
+    b3__f = _bgc_div(coil_L__p, L)  # I element 'coil_L': b3.f = coil_L.p/L
     b2__f = b3__f  # 1-junction 'j_coil': b2.f = b3.f
     b4__f = b3__f  # 1-junction 'j_coil': b4.f = b3.f
     b2__e = R*b2__f  # R element 'coil_R': b2.e = R*b2.f
-    b6__f = pan__p/(m*_bgc_step(t - t_load) + m_b)  # I element 'pan': b6.f = pan.p/(m*step(t - t_load) + m_b)
+    b6__f = _bgc_div(pan__p, m*_bgc_step(t - t_load) + m_b)  # I element 'pan': b6.f = pan.p/(m*step(t - t_load) + m_b)
     b5__f = b6__f  # 1-junction 'j_pan': b5.f = b6.f
     b4__e = T*b5__f  # gyrator 'coil': b4.e = T*b5.f
     b3__e = b1__e - b2__e - b4__e  # 1-junction 'j_coil' (efforts sum to zero): b3.e = b1.e - b2.e - b4.e
@@ -337,21 +367,22 @@ def rhs(t, x, p, modes):
     out[1] = b6__e  # I element 'pan': dpan.p/dt = b6.e
     out[2] = b7__f  # C element 'spring': dspring.q/dt = b7.f
     out[3] = position__k*position__u  # der(position.y) = position.k*position.u
-    out[4] = controller__u/controller__Ti  # der(controller.xi) = controller.u/controller.Ti
-    out[5] = controller__N*(controller__u - controller__z)/controller__Td  # der(controller.z) = controller.N*(controller.u - controller.z)/controller.Td
+    out[4] = _bgc_div(controller__u, controller__Ti)  # der(controller.xi) = controller.u/controller.Ti
+    out[5] = _bgc_div(controller__N*(controller__u - controller__z), controller__Td)  # der(controller.z) = controller.N*(controller.u - controller.z)/controller.Td
     return out
 
 
 def rhs_vectorized(t, x, p, modes):
     """rhs for x of shape (n,) or (n, k) (t a scalar or of shape (k,)), with numpy arithmetic."""
     x = numpy.asarray(x, dtype=float)
+    t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     bgc_c = constants(p)
-    coil_L__p = x[0]  # momentum p of I element 'coil_L'
-    pan__p = x[1]  # momentum p of I element 'pan'
-    spring__q = x[2]  # displacement q of C element 'spring'
-    position__y = x[3]  # integral of k u
-    controller__xi = x[4]  # integral of the error divided by Ti
-    controller__z = x[5]  # state of the derivative filter: z = u/(1 + Td/N s)
+    coil_L__p = x[0]  # momentum p of I element 'coil_L' [Wb]
+    pan__p = x[1]  # momentum p of I element 'pan' [N*s]
+    spring__q = x[2]  # displacement q of C element 'spring' [m]
+    position__y = x[3]  # integral of k u [m]
+    controller__xi = x[4]  # integral of the error divided by Ti [m]
+    controller__z = x[5]  # state of the derivative filter: z = u/(1 + Td/N s) [m]
     R = p[0]  # resistance of the coil (inferred, see CASES.md: value lost, eq. 12.23 uses 1) [Ohm]
     L = p[1]  # self-inductance of the coil [H]
     T = p[2]  # transductance of the coil (inferred, see CASES.md: value lost, eq. 12.23 divides by 5) [V*s/m]
@@ -362,7 +393,7 @@ def rhs_vectorized(t, x, p, modes):
     g = p[7]  # gravitational acceleration [m/s^2]
     t_load = p[8]  # time the load is put on the scale [s]
     A_amp = p[13]  # amplifier gain (inferred, see CASES.md: not given) [-]
-    position__k = p[15]  # gain
+    position__k = p[15]  # gain [1]
     controller__K = bgc_c[0]  # parameter controller.K = K_c
     controller__Ti = bgc_c[1]  # parameter controller.Ti = T_i
     controller__Td = bgc_c[2]  # parameter controller.Td = T_d
@@ -405,11 +436,11 @@ def rhs_vectorized(t, x, p, modes):
 def outputs(t, x, p, modes):
     """The outputs at (t, x), in OUTPUT_NAMES order."""
     bgc_c = constants(p)
-    coil_L__p = x[0]  # momentum p of I element 'coil_L'
-    pan__p = x[1]  # momentum p of I element 'pan'
-    position__y = x[3]  # integral of k u
-    controller__xi = x[4]  # integral of the error divided by Ti
-    controller__z = x[5]  # state of the derivative filter: z = u/(1 + Td/N s)
+    coil_L__p = x[0]  # momentum p of I element 'coil_L' [Wb]
+    pan__p = x[1]  # momentum p of I element 'pan' [N*s]
+    position__y = x[3]  # integral of k u [m]
+    controller__xi = x[4]  # integral of the error divided by Ti [m]
+    controller__z = x[5]  # state of the derivative filter: z = u/(1 + Td/N s) [m]
     L = p[1]  # self-inductance of the coil [H]
     T = p[2]  # transductance of the coil (inferred, see CASES.md: value lost, eq. 12.23 divides by 5) [V*s/m]
     m_b = p[5]  # mass of the scale pan [kg]
@@ -425,9 +456,9 @@ def outputs(t, x, p, modes):
     amp_limit__u = A_amp*controller__y  # signal amp_limit.u = A_amp*controller.y
     amp_limit__y = _bgc_limit(amp_limit__u, amp_limit__lo, amp_limit__hi)  # signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
     b1__e = amp_limit__y  # modulated effort source 'amplifier': b1.e = amp_limit.y
-    b3__f = coil_L__p/L  # I element 'coil_L': b3.f = coil_L.p/L
+    b3__f = _bgc_div(coil_L__p, L)  # I element 'coil_L': b3.f = coil_L.p/L
     b4__f = b3__f  # 1-junction 'j_coil': b4.f = b3.f
-    b6__f = pan__p/(m*_bgc_step(t - t_load) + m_b)  # I element 'pan': b6.f = pan.p/(m*step(t - t_load) + m_b)
+    b6__f = _bgc_div(pan__p, m*_bgc_step(t - t_load) + m_b)  # I element 'pan': b6.f = pan.p/(m*step(t - t_load) + m_b)
     b5__e = T*b4__f  # gyrator 'coil': b5.e = T*b4.f
     b10__f = b6__f  # 1-junction 'j_pan': b10.f = b6.f
     out = numpy.empty(5)
@@ -442,12 +473,13 @@ def outputs(t, x, p, modes):
 def outputs_vectorized(t, x, p, modes):
     """outputs for a trajectory: x of shape (n, k) and t of shape (k,) give shape (m, k)."""
     x = numpy.asarray(x, dtype=float)
+    t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     bgc_c = constants(p)
-    coil_L__p = x[0]  # momentum p of I element 'coil_L'
-    pan__p = x[1]  # momentum p of I element 'pan'
-    position__y = x[3]  # integral of k u
-    controller__xi = x[4]  # integral of the error divided by Ti
-    controller__z = x[5]  # state of the derivative filter: z = u/(1 + Td/N s)
+    coil_L__p = x[0]  # momentum p of I element 'coil_L' [Wb]
+    pan__p = x[1]  # momentum p of I element 'pan' [N*s]
+    position__y = x[3]  # integral of k u [m]
+    controller__xi = x[4]  # integral of the error divided by Ti [m]
+    controller__z = x[5]  # state of the derivative filter: z = u/(1 + Td/N s) [m]
     L = p[1]  # self-inductance of the coil [H]
     T = p[2]  # transductance of the coil (inferred, see CASES.md: value lost, eq. 12.23 divides by 5) [V*s/m]
     m_b = p[5]  # mass of the scale pan [kg]
@@ -480,9 +512,9 @@ def outputs_vectorized(t, x, p, modes):
 def jacobian(t, x, p, modes):
     """d rhs / d x at (t, x), analytic: out[i, j] = d der(x_i) / d x_j, a dense (n, n) array."""
     bgc_c = constants(p)
-    position__y = x[3]  # integral of k u
-    controller__xi = x[4]  # integral of the error divided by Ti
-    controller__z = x[5]  # state of the derivative filter: z = u/(1 + Td/N s)
+    position__y = x[3]  # integral of k u [m]
+    controller__xi = x[4]  # integral of the error divided by Ti [m]
+    controller__z = x[5]  # state of the derivative filter: z = u/(1 + Td/N s) [m]
     R = p[0]  # resistance of the coil (inferred, see CASES.md: value lost, eq. 12.23 uses 1) [Ohm]
     L = p[1]  # self-inductance of the coil [H]
     T = p[2]  # transductance of the coil (inferred, see CASES.md: value lost, eq. 12.23 divides by 5) [V*s/m]
@@ -492,19 +524,19 @@ def jacobian(t, x, p, modes):
     m = p[6]  # mass of the load (0.2 kg for Fig. 12.23) [kg]
     t_load = p[8]  # time the load is put on the scale [s]
     A_amp = p[13]  # amplifier gain (inferred, see CASES.md: not given) [-]
-    position__k = p[15]  # gain
+    position__k = p[15]  # gain [1]
     controller__K = bgc_c[0]  # parameter controller.K = K_c
     controller__Ti = bgc_c[1]  # parameter controller.Ti = T_i
     controller__Td = bgc_c[2]  # parameter controller.Td = T_d
     controller__N = bgc_c[3]  # parameter controller.N = N_d
     amp_limit__lo = bgc_c[4]  # parameter amp_limit.lo = -E_max
     amp_limit__hi = bgc_c[5]  # parameter amp_limit.hi = E_max
-    cse_0 = 1/L
-    cse_1 = 1/(m*_bgc_step(t - t_load) + m_b)
+    cse_0 = _bgc_div(1, L)
+    cse_1 = _bgc_div(1, m*_bgc_step(t - t_load) + m_b)
     cse_2 = A_amp*controller__K
     cse_3 = cse_2*(controller__N*(-controller__z - position__y) + controller__xi - position__y)
     cse_4 = cse_2*((1) if ((amp_limit__hi > cse_3) and (amp_limit__lo < cse_3)) else (0))
-    cse_5 = -controller__N/controller__Td
+    cse_5 = -_bgc_div(controller__N, controller__Td)
     out = numpy.zeros((6, 6))
     out[0, 0] = -R*cse_0  # d der(coil_L.p) / d coil_L.p
     out[0, 1] = -T*cse_1  # d der(coil_L.p) / d pan.p
@@ -516,7 +548,7 @@ def jacobian(t, x, p, modes):
     out[1, 2] = -k  # d der(pan.p) / d spring.q
     out[2, 1] = cse_1  # d der(spring.q) / d pan.p
     out[3, 1] = cse_1*position__k  # d der(position.y) / d pan.p
-    out[4, 3] = -1/controller__Ti  # d der(controller.xi) / d position.y
+    out[4, 3] = -_bgc_div(1, controller__Ti)  # d der(controller.xi) / d position.y
     out[5, 3] = cse_5  # d der(controller.z) / d position.y
     out[5, 5] = cse_5  # d der(controller.z) / d controller.z
     return out

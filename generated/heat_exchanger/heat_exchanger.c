@@ -8,14 +8,21 @@
 
 #include "heat_exchanger.h"
 
-static inline double bgc_step(double x)  /* unit step: 1 for x >= 0 */
+/* x clipped to [lo, hi]: min(max(x, lo), hi): NaN if lo > hi (an error) or an argument is NaN. */
+static inline double bgc_limit(double x, double lo, double hi)
 {
-    return x >= 0.0 ? 1.0 : 0.0;
+    double low;
+    if (!(lo <= hi) || isnan(x)) {
+        return NAN;
+    }
+    low = x > lo ? x : lo;
+    return low < hi ? low : hi;
 }
 
-static inline double bgc_limit(double x, double lo, double hi)  /* x clipped to [lo, hi] */
+/* unit step: 1 for x >= 0, else 0: step(0) = step(-0) = 1. */
+static inline double bgc_step(double x)
 {
-    return fmin(fmax(x, lo), hi);
+    return x < 0.0 ? 0.0 : (x >= 0.0 ? 1.0 : x);
 }
 
 void heat_exchanger_default_parameters(double *out)
@@ -138,11 +145,11 @@ int heat_exchanger_rhs(double t, const double *x, const double *p, const double 
 {
     (void)modes;
     double bgc_c[HEAT_EXCHANGER_N_CONSTANTS];
-    const double water__store__q = x[HEAT_EXCHANGER_X_water__store__q];  /* displacement q of C element 'water.store' */
-    const double oil__store__q = x[HEAT_EXCHANGER_X_oil__store__q];  /* displacement q of C element 'oil.store' */
-    const double controller__xi = x[HEAT_EXCHANGER_X_controller__xi];  /* integral of the error divided by Ti */
-    const double controller__z = x[HEAT_EXCHANGER_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) */
-    const double valve_lag__y = x[HEAT_EXCHANGER_X_valve_lag__y];  /* output of the lag */
+    const double water__store__q = x[HEAT_EXCHANGER_X_water__store__q];  /* displacement q of C element 'water.store' [J] */
+    const double oil__store__q = x[HEAT_EXCHANGER_X_oil__store__q];  /* displacement q of C element 'oil.store' [J] */
+    const double controller__xi = x[HEAT_EXCHANGER_X_controller__xi];  /* integral of the error divided by Ti [degC] */
+    const double controller__z = x[HEAT_EXCHANGER_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) [degC] */
+    const double valve_lag__y = x[HEAT_EXCHANGER_X_valve_lag__y];  /* output of the lag [kg/s] */
     const double controlled = p[HEAT_EXCHANGER_P_controlled];  /* 0: uncontrolled step responses (Fig. 12.80); 1: PID control of the oil outlet temperature (Fig. 12.81) [-] */
     const double A = p[HEAT_EXCHANGER_P_A];  /* surface of the inner pipe effective in heat conductance [m^2] */
     const double k = p[HEAT_EXCHANGER_P_k];  /* thermal conductance coefficient [J/(s*m^2*K)] */
@@ -216,11 +223,11 @@ int heat_exchanger_outputs(double t, const double *x, const double *p, const dou
 {
     (void)modes;
     double bgc_c[HEAT_EXCHANGER_N_CONSTANTS];
-    const double water__store__q = x[HEAT_EXCHANGER_X_water__store__q];  /* displacement q of C element 'water.store' */
-    const double oil__store__q = x[HEAT_EXCHANGER_X_oil__store__q];  /* displacement q of C element 'oil.store' */
-    const double controller__xi = x[HEAT_EXCHANGER_X_controller__xi];  /* integral of the error divided by Ti */
-    const double controller__z = x[HEAT_EXCHANGER_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) */
-    const double valve_lag__y = x[HEAT_EXCHANGER_X_valve_lag__y];  /* output of the lag */
+    const double water__store__q = x[HEAT_EXCHANGER_X_water__store__q];  /* displacement q of C element 'water.store' [J] */
+    const double oil__store__q = x[HEAT_EXCHANGER_X_oil__store__q];  /* displacement q of C element 'oil.store' [J] */
+    const double controller__xi = x[HEAT_EXCHANGER_X_controller__xi];  /* integral of the error divided by Ti [degC] */
+    const double controller__z = x[HEAT_EXCHANGER_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) [degC] */
+    const double valve_lag__y = x[HEAT_EXCHANGER_X_valve_lag__y];  /* output of the lag [kg/s] */
     const double controlled = p[HEAT_EXCHANGER_P_controlled];  /* 0: uncontrolled step responses (Fig. 12.80); 1: PID control of the oil outlet temperature (Fig. 12.81) [-] */
     const double A = p[HEAT_EXCHANGER_P_A];  /* surface of the inner pipe effective in heat conductance [m^2] */
     const double k = p[HEAT_EXCHANGER_P_k];  /* thermal conductance coefficient [J/(s*m^2*K)] */
@@ -278,11 +285,11 @@ int heat_exchanger_jacobian(double t, const double *x, const double *p, const do
     int bgc_i;
     (void)modes;
     double bgc_c[HEAT_EXCHANGER_N_CONSTANTS];
-    const double water__store__q = x[HEAT_EXCHANGER_X_water__store__q];  /* displacement q of C element 'water.store' */
-    const double oil__store__q = x[HEAT_EXCHANGER_X_oil__store__q];  /* displacement q of C element 'oil.store' */
-    const double controller__xi = x[HEAT_EXCHANGER_X_controller__xi];  /* integral of the error divided by Ti */
-    const double controller__z = x[HEAT_EXCHANGER_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) */
-    const double valve_lag__y = x[HEAT_EXCHANGER_X_valve_lag__y];  /* output of the lag */
+    const double water__store__q = x[HEAT_EXCHANGER_X_water__store__q];  /* displacement q of C element 'water.store' [J] */
+    const double oil__store__q = x[HEAT_EXCHANGER_X_oil__store__q];  /* displacement q of C element 'oil.store' [J] */
+    const double controller__xi = x[HEAT_EXCHANGER_X_controller__xi];  /* integral of the error divided by Ti [degC] */
+    const double controller__z = x[HEAT_EXCHANGER_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) [degC] */
+    const double valve_lag__y = x[HEAT_EXCHANGER_X_valve_lag__y];  /* output of the lag [kg/s] */
     const double controlled = p[HEAT_EXCHANGER_P_controlled];  /* 0: uncontrolled step responses (Fig. 12.80); 1: PID control of the oil outlet temperature (Fig. 12.81) [-] */
     const double A = p[HEAT_EXCHANGER_P_A];  /* surface of the inner pipe effective in heat conductance [m^2] */
     const double k = p[HEAT_EXCHANGER_P_k];  /* thermal conductance coefficient [J/(s*m^2*K)] */
