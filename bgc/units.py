@@ -263,7 +263,12 @@ def _power(name: str, exponent: Fraction) -> str:
     return f"{name}^{decimal:g}" if Fraction(f"{decimal:g}") == exponent else f"{name}^({exponent})"
 
 
+#: SI base units, written after the other names and in this order: N*m*s, kg*m/s, A*s, J/(kg*K).
+_BASE_ORDER = {name: k for k, name in enumerate(("kg", "g", "m", "A", "K", "mol", "cd", "s"), start=1)}
+
+
 def _format(names) -> str:
+    names = sorted(names, key=lambda f: _BASE_ORDER.get(f[0], 0))  # stable: other names as written
     up = [_power(n, e) for n, e in names if e > 0]
     down = [_power(n, -e) for n, e in names if e < 0]
     top = "*".join(up) if up else "1"

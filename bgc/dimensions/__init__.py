@@ -16,14 +16,17 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
+from functools import lru_cache
+from itertools import combinations
 from types import MappingProxyType
 
 from .. import ir, ode
 from ..collection import fewer_collections
 from ..diagnostics import BgcError, Diagnostic, Note, Severity, Span
-from ..units import DIMENSIONLESS, WATT, Unit, parse_unit
+from ..elaborate import describe
+from ..units import DIMENSIONLESS, WATT, Unit, lookup_unit, parse_unit
 from .model import BondVariables, ModelUnits
-from .solver import Conflict, Site, Solver
+from .solver import TIERS, Conflict, Site, Solver
 
 __all__ = ["infer_units", "UnitReport", "BondUnits", "DOMAINS", "format_units"]
 
@@ -42,7 +45,7 @@ DOMAINS: tuple[tuple[str, str, str], ...] = (
 )
 _PSEUDO_NOTE = ("a bond's effort times its flow is a power (W), or one of the pseudo pairs: temperature and heat "
                 "flow (K, W), pressure and mass flow (Pa, kg/s), level and volume flow (m, m^3/s)")
-_MAX_ORIGIN_NOTES = 3
+_MAX_ORIGIN_NOTES = 5
 
 
 @dataclass(frozen=True)
@@ -91,8 +94,7 @@ def infer_units(model: ir.Model, strict: bool = False) -> UnitReport:
     """Infer and check the units of ``model``; raises ``BgcError`` on a mismatch."""
     units = ModelUnits(model).build()
     solver = units.solver
-    solver.solve()
-    _power_defaults(units)
+    solver.solve(hooks=[(2, _PowerDefaults(units)), (TIERS - 1, units.mode_default)])
     vocabulary = _Vocabulary(units.declared)
     errors = [_conflict_diagnostic(c, units, vocabulary) for c in _first_per_owner(solver.conflicts)]
     errors += _power_checks(units, vocabulary)
@@ -105,6 +107,7 @@ def infer_units(model: ir.Model, strict: bool = False) -> UnitReport:
 # ---- bonds: power and domains ----------------------------------------------------------------
 
 
+@lru_cache(maxsize=1)
 def _domain_table() -> tuple[tuple[str, Unit, Unit], ...]:
     return tuple((name, parse_unit(e), parse_unit(f)) for name, e, f in DOMAINS)
 
@@ -125,29 +128,53 @@ def _pseudo_efforts_and_flows() -> tuple[list[Unit], list[Unit]]:
     return [e for e, _ in pseudo] + [DIMENSIONLESS], [f for _, f in pseudo] + [DIMENSIONLESS]
 
 
-def _power_defaults(units: ModelUnits) -> None:
+class _PowerDefaults:
     """A bond with only its effort (or flow) known gets the flow (effort) that makes a power.
 
     Not where the known half may be a pseudo bond graph's (a temperature with a heat flow, ...):
-    there the graph does not determine the other half, and bgc does not guess it.
+    there the graph does not determine the other half, and bgc does not guess it.  Called by the
+    solver with the classes that became known, so the work is linear in the model.
     """
-    solver = units.solver
-    open_efforts, open_flows = _pseudo_efforts_and_flows()
-    changed = True
-    while changed:
-        changed = False
+
+    def __init__(self, units: ModelUnits):
+        self.units = units
+        self.open_efforts, self.open_flows = _pseudo_efforts_and_flows()
+        solver = units.solver
+        self.halves: dict[int, list[tuple[BondVariables, int]]] = {}
         for bond in units.bond_variables():
-            for e, f in zip(bond.efforts, bond.flows, strict=True):
-                eu, fu = solver.unit_of(e), solver.unit_of(f)
-                if (eu is None) == (fu is None) or solver.find(e) == solver.find(f):
-                    continue
-                known, unknown, ambiguous = (eu, f, open_efforts) if fu is None else (fu, e, open_flows)
-                if any(known.same_dimension(a) for a in ambiguous):
-                    continue
-                site = Site(f"the power of bond '{bond.bond.name}' (effort times flow is W)",
-                            lambda b=bond: b.bond.span, f"bond {bond.bond.name}", kind="power")
-                solver.set_default(unknown, WATT / known, site, from_=(f if fu is not None else e,))
-                changed = True
+            for k, (e, f) in enumerate(zip(bond.efforts, bond.flows, strict=True)):
+                for v in (e, f):
+                    self.halves.setdefault(solver.find(v), []).append((bond, k))
+
+    def __call__(self, fresh: list[int]) -> bool:
+        changed = False
+        for root in fresh:
+            for bond, k in self.halves.get(root, ()):
+                changed = self._complete(bond, k) or changed
+        return changed
+
+    def _complete(self, bond: BondVariables, k: int) -> bool:
+        solver = self.units.solver
+        e, f = bond.efforts[k], bond.flows[k]
+        eu, fu = solver.unit_of(e), solver.unit_of(f)
+        if (eu is None) == (fu is None) or solver.find(e) == solver.find(f):
+            return False
+        known, unknown, ambiguous = (eu, f, self.open_efforts) if fu is None else (fu, e, self.open_flows)
+        if any(known.same_dimension(a) for a in ambiguous):
+            return False
+        site = Site(f"the power of bond '{bond.bond.name}' (effort times flow is W)", lambda: bond.bond.span,
+                    f"bond {bond.bond.name}", kind="default")
+        solver.set_default(unknown, self._partner(known, is_effort=fu is None), site,
+                           from_=(f if fu is not None else e,))
+        return True
+
+    @staticmethod
+    def _partner(known: Unit, is_effort: bool) -> Unit:
+        """W/known, written as its domain writes it (the flow of a force is m/s, not W/N)."""
+        for name, e, f in _domain_table():
+            if "pseudo" not in name and (e if is_effort else f).same_dimension(known):
+                return f if is_effort else e
+        return WATT / known
 
 
 def _power_checks(units: ModelUnits, vocabulary: _Vocabulary) -> list[Diagnostic]:
@@ -186,74 +213,152 @@ def _first_per_owner(conflicts: list[Conflict]) -> list[Conflict]:
 
 def _conflict_diagnostic(conflict: Conflict, units: ModelUnits, vocabulary: _Vocabulary) -> Diagnostic:
     site = conflict.site
+    if site.kind == "modulus":
+        unbalanced = _unbalanced_two_port(site, units, vocabulary)
+        if unbalanced is not None:
+            return unbalanced
     message = f"unit mismatch in {site.what}: expected {vocabulary.show(conflict.expected)}, " \
               f"got {vocabulary.show(conflict.got)}"
     notes = [*site.notes, *_origin_notes(units, conflict.variables, site, vocabulary)]
     return Diagnostic(message, site.span, tuple(notes))
 
 
+def _unbalanced_two_port(site: Site, units: ModelUnits, vocabulary: _Vocabulary) -> Diagnostic | None:
+    """A two-port whose ports' units need two moduli, one for the efforts and one for the flows."""
+    element = next((e for e in units.model.elements if e.name == site.owner), None)
+    ports = [units.ports.get((site.owner, p)) for p in ("1", "2")] if element is not None else []
+    if len(ports) != 2 or None in ports or len(ports[0].efforts) != 1 or len(ports[1].efforts) != 1:
+        return None
+    solver = units.solver
+    (e1, f1), (e2, f2) = ((solver.unit_of(b.efforts[0]), solver.unit_of(b.flows[0])) for b in ports)
+    if None in (e1, f1, e2, f2):
+        return None
+    if element.kind in (ir.ElementKind.TF, ir.ElementKind.MTF):
+        laws = (("e1 = m e2", e1 / e2), ("f2 = m f1", f2 / f1))
+    else:
+        laws = (("e1 = r f2", e1 / f2), ("e2 = r f1", e2 / f1))
+    if laws[0][1].same_dimension(laws[1][1]):
+        return None
+    show = vocabulary.show
+    what = describe(element.kind, element.name)
+    notes = [Note(f"port {k} is bond '{b.bond.name}': effort {show(e)}, flow {show(f)}"
+                  + (f" ({domain_of(e, f)})" if domain_of(e, f) else ""), b.bond.span)
+             for k, b, e, f in ((1, ports[0], e1, f1), (2, ports[1], e2, f2))]
+    if ("pseudo" in domain_of(e1, f1)) != ("pseudo" in domain_of(e2, f2)):
+        notes.append(Note("a two-port passes power on: it cannot join a pseudo bond to a power bond"))
+    return Diagnostic(f"{what} cannot balance power: its modulus would be {show(laws[0][1])} for "
+                      f"{laws[0][0]} but {show(laws[1][1])} for {laws[1][0]}", site.span, tuple(notes))
+
+
 def _origin_notes(units: ModelUnits, variables, site: Site | None, vocabulary: _Vocabulary) -> list[Note]:
-    """Where the units of the variables in a mismatch come from: the site that set each, and the junctions."""
+    """Where the units of the variables in a mismatch come from: the site that set each, the junctions
+    that carried it, and (a few steps back) where the units it was inferred from come from."""
     solver: Solver = units.solver
     notes: list[Note] = []
-    seen_sites: set[int] = set()
+    seen_sites: set[int] = {id(site)} if site is not None else set()
     seen_links: set[str] = set()
-    for v in dict.fromkeys(variables):
-        root = solver.find(v)
-        origin = solver.origin.get(root)
-        if origin is None:
+    queue = list(dict.fromkeys(variables))
+    while queue and len(seen_sites) <= _MAX_ORIGIN_NOTES:
+        v = queue.pop(0)
+        origin = solver.origin.get(solver.find(v))
+        if origin is None or id(origin[0]) in seen_sites:
             continue
         origin_site, origin_variable = origin
-        if origin_site is site or id(origin_site) in seen_sites:
-            continue
         seen_sites.add(id(origin_site))
-        unit = vocabulary.show(solver.unit_of(v))
-        text = (f"{solver.labels[v]} is declared [{unit}]" if origin_site.kind == "declared" else
-                f"{solver.labels[v]} is {unit}, from {origin_site.what}")
-        notes.append(Note(text, origin_site.span))
+        if origin_site.kind == "declared":
+            notes.append(Note(f"{solver.labels[v]} is declared [{_declared_text(units, v)}]", origin_site.span))
+            continue
+        notes.append(Note(f"{solver.labels[v]} is {vocabulary.show(solver.unit_of(v))}, from {origin_site.what}",
+                          origin_site.span))
         for link in solver.path(v, origin_variable):
             if link.why not in seen_links:
                 seen_links.add(link.why)
                 notes.append(Note(link.why, link.span))
-        if len(seen_sites) >= _MAX_ORIGIN_NOTES:
-            break
+        queue += solver.parents(solver.find(v))
     return notes
 
 
+def _declared_text(units: ModelUnits, v: int) -> str:
+    name = next((n for n, i in units.names.items() if i == v and any(d == n for d, _ in units.declared)), None)
+    return _declared_unit(name, units).text if name is not None else units.solver.unit_of(v).text
 
 
 # ---- the report ------------------------------------------------------------------------------
 
 
-#: Names for a derived unit the model itself does not write, after those it does.
-_SI_WORDS = ("N", "Pa", "W", "V", "A", "Ohm", "F", "H", "C", "Wb", "S", "T", "m/s", "m^3/s", "kg/s", "m/s^2", "N*s",
-             "N*m*s", "J")
+#: Names for a unit the model itself does not write: SI base and derived units.
+_SI_WORDS = ("kg", "m", "s", "A", "K", "mol", "N", "Pa", "W", "V", "Ohm", "F", "H", "C", "Wb", "S", "T", "J")
 
 
 class _Vocabulary:
-    """Shows an inferred unit in the model's own words: ``V/A`` as ``Ohm`` if the model writes ``Ohm``."""
+    """Shows an inferred unit in the model's own words: ``V/A`` as ``Ohm`` if the model writes ``Ohm``.
+
+    A unit derived along the way (``W*s*K/J``) first loses the factors that cancel (``W*s`` against
+    ``J``); then it is shown as a unit of the same dimension and scale that the model declares, or
+    else as a single SI name (``N*s^2/m`` is ``kg``), or as derived.
+    """
 
     def __init__(self, declared: list[tuple[str, Unit]]):
-        self.units: list[Unit] = []
-        for unit in [u for _, u in declared] + [parse_unit(w) for w in _SI_WORDS]:
-            if unit.names and all(not u.same_dimension(unit) or not u.same_scale(unit) for u in self.units):
-                self.units.append(unit)
+        self.declared: list[Unit] = []
+        for unit in (u for _, u in declared):
+            if unit.names and unit.offset == 0 and not any(_same(u, unit) for u in self.declared):
+                self.declared.append(unit)
+        self.si = [parse_unit(w) for w in _SI_WORDS]
 
     def show(self, unit: Unit | None) -> str:
         """The unit as a message shows it: in the model's words, 'dimensionless' for a pure number."""
         if unit is None:
             return "an unknown unit"
-        if unit.dimensionless and unit.same_scale(DIMENSIONLESS) and not unit.names:
-            return "dimensionless"
-        return self.word(unit).text
+        word = self.word(unit)
+        return "dimensionless" if word is DIMENSIONLESS else word.text
 
     def word(self, unit: Unit) -> Unit:
-        if len(unit.names) == 1 and unit.names[0][1] == 1:
-            return unit  # already a single name: V, N, degC
-        for candidate in self.units:
-            if candidate.same_dimension(unit) and candidate.same_scale(unit) and candidate.offset == 0:
+        unit = _cancel(unit)
+        if len(unit.names) <= 1 and all(e == 1 for _, e in unit.names):
+            return unit if unit.names or not unit.same_scale(DIMENSIONLESS) else DIMENSIONLESS  # V, N, rad
+        if unit.dimensionless and unit.same_scale(DIMENSIONLESS):
+            return DIMENSIONLESS  # V/(A*Ohm)
+        for candidate in self.declared:
+            if _same(candidate, unit):
                 return candidate
-        return unit
+        words = self.si if len(unit.names) > 2 else [c for c in self.si if c.text != "J"]  # a torque N*m is no J
+        return next((c for c in words if _same(c, unit)), unit)
+
+
+def _same(a: Unit, b: Unit) -> bool:
+    return a.same_dimension(b) and a.same_scale(b)
+
+
+def _cancel(unit: Unit) -> Unit:
+    """``unit`` without the factors of its numerator and denominator that are one unit (W*s and J)."""
+    names = list(unit.names)
+    changed = True
+    while changed and len(names) > 2:
+        changed = False
+        up = [f for f in names if f[1] > 0]
+        down = [f for f in names if f[1] < 0]
+        for size_up in range(1, min(3, len(up)) + 1):
+            for top in combinations(up, size_up):
+                for size_down in range(1, min(3, len(down)) + 1):
+                    for bottom in combinations(down, size_down):
+                        if _same(_product(top), _product(bottom) ** -1):
+                            names = [f for f in names if f not in top and f not in bottom]
+                            changed = True
+                            break
+                    if changed:
+                        break
+                if changed:
+                    break
+            if changed:
+                break
+    return Unit(unit.dims, unit.factor, tuple(names)) if len(names) != len(unit.names) else unit
+
+
+def _product(factors) -> Unit:
+    result = DIMENSIONLESS
+    for name, exponent in factors:
+        result = result * lookup_unit(name) ** exponent
+    return result
 
 
 def _report(model: ir.Model, units: ModelUnits, vocabulary: _Vocabulary, warnings) -> UnitReport:

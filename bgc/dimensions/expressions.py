@@ -7,10 +7,8 @@ except in a difference of logarithms of one unit (``log(a) - log(b)`` is ``log(a
 
 Gradual by design: a number takes the unit its place needs, so ``Se s = 5`` says nothing about
 the source's effort and ``T0 + 5*step(t - 1)`` adds 5 of T0's unit.  The values of ``step``,
-``sign``, ``pulse``, ``pwm`` and of the functions of dimensionless arguments (``exp``, ``sin``,
-``atan2``, ...) are numbers in that sense: ``e = sin(2*pi*f*t)`` is a force of amplitude 1 where
-the bond is mechanical.  And a function of the time alone, ``sin(t)`` or ``exp(-t)``, reads the time
-as a number of seconds.
+``sign``, ``pulse`` and ``pwm`` are numbers in that sense.  A function of the time alone,
+``sin(t)`` or ``exp(-t)``, reads the time as a number of seconds.
 
 The expressions are sympy's, which has already folded ``a - b`` into ``a + (-1)*b``: a mismatch is
 located by the names it involves (their spans in the source), or else by the whole expression.
@@ -24,12 +22,12 @@ from fractions import Fraction
 import sympy
 
 from .. import ir
-from ..diagnostics import Span
+from ..diagnostics import Note, Span
 from ..expr import TIME_SYMBOL, limit, pulse, pwm, ramp, step
 from ..units import DIMENSIONLESS, SECOND
 from .solver import FREE, Form, Site, Solver, constant, variable
 
-__all__ = ["FormBuilder"]
+__all__ = ["FormBuilder", "span_of"]
 
 #: Functions whose argument must be dimensionless, by the name a user writes.
 _TRANSCENDENTAL = {
@@ -42,6 +40,7 @@ _SWITCHES = (step, sympy.sign)
 #: Functions whose arguments share one unit, which is also their value's.
 _SAME_UNIT = {sympy.Min: "min", sympy.Max: "max", limit: "limit"}
 _RELATIONS = (sympy.core.relational.Relational,)
+_LOG_NOTE = Note("a logarithm needs a dimensionless argument; log(a) - log(b) of one unit is the logarithm of a/b")
 _LOGIC = (sympy.logic.boolalg.BooleanFunction,)
 
 
@@ -71,18 +70,18 @@ class _Walk:
         self.expr = expr
         self.owner = owner
 
-    def site(self, what: str, node: sympy.Basic, kind: str) -> Site:
-        return Site(what, lambda: _span_of(node, self.expr), self.owner, kind=kind)
+    def site(self, what: str, node: sympy.Basic, kind: str, notes: tuple[Note, ...] = ()) -> Site:
+        return Site(what, lambda: span_of(node, self.expr), self.owner, notes, kind)
 
-    def require(self, lhs: Form, rhs: Form, what: str, node: sympy.Basic, kind: str) -> None:
-        self.b.solver.require(lhs, rhs, self.site(what, node, kind))
+    def require(self, lhs: Form, rhs: Form, what: str, node: sympy.Basic, kind: str,
+                notes: tuple[Note, ...] = ()) -> None:
+        self.b.solver.require(lhs, rhs, self.site(what, node, kind, notes))
 
     def settle(self, form: Form, node: sympy.Basic) -> Form:
         """Use a sum of logarithms as a number: what is under its logarithms must be dimensionless."""
         if form.log is None:
             return form
-        self.require(form.log, constant(DIMENSIONLESS), "the argument of 'log' (a logarithm needs a dimensionless argument, "
-                     "or a difference of logarithms of one unit)", node, "log")
+        self.require(constant(DIMENSIONLESS), form.log, "the argument of 'log'", node, "log", (_LOG_NOTE,))
         return form.plain()
 
     # -- nodes --
@@ -181,10 +180,10 @@ class _Walk:
                 if not _seconds(f):
                     self.require(constant(DIMENSIONLESS), f, f"the argument of '{_TRANSCENDENTAL[func]}'", arg,
                                  "argument")
-            return FREE
+            return constant(DIMENSIONLESS)
         if func is sympy.log:
             f = args[0][1]
-            return FREE if f.free or _seconds(f) else Form(DIMENSIONLESS, free=True, log=f)
+            return constant(DIMENSIONLESS) if f.free or _seconds(f) else Form(DIMENSIONLESS, log=f)
         if func in _SWITCHES:
             return FREE
         if func in _SAME_UNIT:
@@ -193,7 +192,7 @@ class _Walk:
             return args[0][1]
         if func is sympy.atan2:
             self._same(args, "atan2")
-            return FREE
+            return constant(DIMENSIONLESS)
         if func is pulse:
             self._same(args, "pulse")
             return FREE
@@ -209,7 +208,7 @@ def _seconds(form: Form) -> bool:
     return not form.terms and bool(form.const.dims) and all(d == "[time]" for d, _ in form.const.dims)
 
 
-def _span_of(node: sympy.Basic, expr: ir.Expr) -> Span:
+def span_of(node: sympy.Basic, expr: ir.Expr) -> Span:
     """The source span of the names in ``node``, if they sit on one line; else the whole expression."""
     names = {s.name for s in node.free_symbols} if isinstance(node, sympy.Basic) else set()
     spans = [r.span for r in expr.refs if r.name in names]

@@ -21,8 +21,8 @@ from .. import ir
 from ..diagnostics import Note, Span
 from ..elaborate import describe
 from ..ir import ElementKind as K
-from ..units import SECOND, Unit, UnitError, parse_unit
-from .expressions import FormBuilder
+from ..units import DIMENSIONLESS, SECOND, Unit, UnitError, parse_unit
+from .expressions import FormBuilder, span_of
 from .solver import Form, Site, Solver, constant, variable
 
 __all__ = ["ModelUnits", "BondVariables"]
@@ -45,7 +45,11 @@ class BondVariables:
 
 
 class ModelUnits:
-    """The unit variables and requirements of a flat model, ready to be solved."""
+    """The unit variables and requirements of a flat model, ready to be solved.
+
+    A source whose value is a pure number (``Se s = 5``, ``e = sin(2*pi*f*t)``) imposes it in its
+    bond's unit, whatever that is: the amplitude 1 of the sine is one volt on an electrical bond.
+    """
 
     def __init__(self, model: ir.Model):
         self.model = model
@@ -174,12 +178,16 @@ class ModelUnits:
         if bond is None:
             return
         what = describe(element.kind, element.name)
+        kind = "constraint" if element.kind is K.SS else "source"
         for relation in element.relations:
             targets = bond.efforts if relation.variable == "e" else bond.flows
-            word = "effort" if relation.variable == "e" else "flow"
+            word = ("constraint" if kind == "constraint" else "effort" if relation.variable == "e" else "flow")
             for target, value in zip(targets, _components(relation.expr.value, len(targets)), strict=False):
-                self.require(variable(target), self.form(value, relation.expr, element.name),
-                             f"the {word} of {what}", relation.expr.span, element.name, "relation")
+                form = self.form(value, relation.expr, element.name)
+                if not form.terms and form.const.dimensionless:
+                    continue  # a pure number, sin(2*pi*f*t): an amplitude of 1 in the bond's unit
+                self.require(variable(target), form, f"the {word} of {what}", relation.expr.span, element.name,
+                             kind)
 
     def _one_port(self, element: ir.Element) -> None:
         """C, I and R: energy variables and integration, principal value, constitutive laws."""
@@ -226,7 +234,7 @@ class ModelUnits:
         what = f"the relation of {describe(element.kind, element.name)}"
         for target, value in zip(targets, _components(relation.expr.value, len(targets)), strict=False):
             self.require(variable(target), self.form(value, relation.expr, element.name), what,
-                         relation.expr.span, element.name, "relation")
+                         relation.expr.span, element.name, "law")
 
     def _ratio(self, element: ir.Element, relation: ir.Relation, what: str, numerators: list[int],
                denominators: list[int], ratio: str) -> None:
@@ -236,7 +244,7 @@ class ModelUnits:
             if i < len(numerators) and j < len(denominators):
                 self.require(variable(numerators[i]) / variable(denominators[j]),
                              self.form(entry, relation.expr, element.name), f"{what} ({ratio})",
-                             relation.expr.span, element.name, "ratio")
+                             _entry_span(entry, relation.expr), element.name, "ratio")
 
     def _two_port(self, element: ir.Element) -> None:
         one, two = self._port(element, "1"), self._port(element, "2")
@@ -259,7 +267,7 @@ class ModelUnits:
             o, n = (j, i) if transpose else (i, j)
             if o < len(outs) and n < len(ins):
                 self.require(variable(outs[o]) / variable(ins[n]), self.form(entry, relation.expr, element.name),
-                             f"{what} ({law})", relation.expr.span, element.name, "modulus")
+                             f"{what} ({law})", _entry_span(entry, relation.expr), element.name, "modulus")
 
     def _values(self) -> None:
         """The values of declarations, the derivatives of declared states, inits and events."""
@@ -271,7 +279,8 @@ class ModelUnits:
                 if expr is not None:
                     owner = f"{word} {item.name}"
                     self.require(variable(self.names[item.name]), self.form(expr.value, expr, owner),
-                                 f"the value of {word} '{item.name}'", expr.span, owner, "value")
+                                 f"the value of {word} '{item.name}'", expr.span, owner,
+                                 "parameter" if word == "parameter" else "value")
         for state in m.states:
             expr = state.derivative
             self.require(variable(self.names[state.name]) / constant(SECOND),
@@ -305,6 +314,22 @@ class ModelUnits:
 
     def bond_variables(self) -> Iterator[BondVariables]:
         return iter(self.bonds.values())
+
+    def mode_default(self, fresh: list[int]) -> bool:
+        """A mode that nothing gives a unit is a number (``mode b = 1``, ``b = 0``): dimensionless."""
+        solver, changed = self.solver, False
+        for mode in self.model.modes:
+            v = self.names[mode.name]
+            if solver.unit_of(v) is None:
+                solver.set_default(v, DIMENSIONLESS, Site("the values it takes, which are numbers", lambda m=mode: m.span,
+                                                          f"mode {mode.name}", kind="default"))
+                changed = True
+        return changed
+
+
+def _entry_span(entry: sympy.Basic, expr: ir.Expr) -> Span:
+    """Where an entry of a matrix value is written (by its names), or the whole value."""
+    return span_of(entry, expr) if isinstance(expr.value, sympy.MatrixBase) else expr.span
 
 
 def _components(value: sympy.Basic, n: int) -> list[sympy.Basic]:

@@ -23,7 +23,7 @@ from fractions import Fraction
 from ..diagnostics import Note, Span
 from ..units import DIMENSIONLESS, Unit
 
-__all__ = ["Form", "FREE", "Site", "Solver", "Conflict", "constant", "variable"]
+__all__ = ["Form", "FREE", "Site", "Solver", "Conflict", "constant", "variable", "TIERS"]
 
 
 @dataclass(frozen=True)
@@ -114,8 +114,10 @@ class _Requirement:
     done: bool = False
 
 
-#: Kinds of requirements that expressions imply rather than the model states.
-_IMPLIED = frozenset({"sum", "same", "compare", "argument", "exponent", "base", "log"})
+#: How much a requirement of each kind is trusted to determine a unit (0 most): see ``_propagate``.
+_TIER = {"declared": 0, "source": 1, "energy": 1, "parameter": 1, "value": 2, "constraint": 2, "ratio": 3,
+         "law": 3, "modulus": 4, **dict.fromkeys(("sum", "same", "compare", "argument", "exponent", "base", "log"), 5)}
+TIERS = 6
 
 
 @dataclass(frozen=True)
@@ -151,6 +153,7 @@ class Solver:
         self.conflicts: list[Conflict] = []
         self._poisoned: set[int] = set()
         self._derived: dict[int, list[int]] = {}  # root -> roots whose unit was solved from it
+        self._parents: dict[int, list[int]] = {}  # root -> roots its unit was solved from
 
     # -- building --
     def new(self, label: str) -> int:
@@ -202,13 +205,16 @@ class Solver:
         root = self.find(v)
         self.value[root] = unit
         self.origin[root] = (site, v)
-        for other in from_:
-            self._derived.setdefault(self.find(other), []).append(root)
-        self._propagate(self._users.get(root, ()))
+        self._known(root, [self.find(other) for other in from_])
 
     # -- solving --
-    def solve(self) -> None:
-        """Propagate known units through the requirements; record the conflicts found."""
+    def solve(self, hooks: Iterable[tuple[int, Callable[[list[int]], bool]]] = ()) -> None:
+        """Propagate known units through the requirements; record the conflicts found.
+
+        ``hooks`` are (tier, hook) pairs: when every requirement below ``tier`` has been used, the
+        hook may give units that no requirement determines (``set_default``), told which classes
+        became known since it last ran; it returns whether it gave any.
+        """
         self._users: dict[int, list[int]] = {}
         for index, r in enumerate(self._requirements):
             terms: dict[int, Fraction] = {}
@@ -220,29 +226,42 @@ class Solver:
             r.const = r.lhs.const / r.rhs.const
             for v in r.terms:
                 self._users.setdefault(v, []).append(index)
-        self._propagate(range(len(self._requirements)))
+        self._hooks = sorted(hooks, key=lambda h: h[0])
+        self._fresh: dict[int, list[int]] = {id(h): [] for _, h in self._hooks}
+        self._queues = [deque() for _ in range(TIERS)]
+        for index in range(len(self._requirements)):
+            self._push(index)
+        self._propagate()
 
-    def _propagate(self, start: Iterable[int]) -> None:
-        """Solve and check requirements until nothing changes.
+    def _push(self, index: int, tier: int | None = None) -> None:
+        self._queues[_TIER[self._requirements[index].site.kind] if tier is None else tier].append(index)
 
-        What the model states (declarations, element laws, values) is used before what its
-        expressions merely imply (the terms of a sum, the arguments of ``min``): with ``e = q + q^3``
-        and a known flow, ``q`` is the flow's integral and the sum is wrong, not the other way round.
+    def _propagate(self) -> None:
+        """Solve and check requirements until nothing changes, the best evidence first.
+
+        Declared units come first, then what defines a bond's variables (sources, the integral of a
+        storage's flow, parameter values), then what observes them (outputs, signals, der,
+        source-sensor constraints), then the laws of one-ports, then the moduli of two-ports (which
+        carry a mistake from one domain into another), last what expressions merely imply (the terms
+        of a sum).  So with ``e = q + q^3`` and a known flow, q is the flow's integral and the sum is
+        wrong, not the flow; and a transformer whose modulus is wrong is blamed, not the mass behind it.
         """
-        strong, weak = deque(), deque()
-        requirements, value = self._requirements, self.value
-        for index in start:
-            (weak if requirements[index].site.kind in _IMPLIED else strong).append(index)
-        while strong or weak:
-            index = strong.popleft() if strong else weak.popleft()
+        requirements, value, queues = self._requirements, self.value, self._queues
+        while True:
+            tier = next((t for t, q in enumerate(queues) if q), TIERS)
+            if self._run_hooks(tier):
+                continue
+            if tier == TIERS:
+                return
+            index = queues[tier].popleft()
             r = requirements[index]
             if r.done:
                 continue
             unknown = [v for v in r.terms if v not in value]
             if len(unknown) > 1:
                 continue
-            if unknown and strong and abs(r.terms[unknown[0]]) != 1:
-                weak.append(index)  # a root (q^2 = ...) waits for what the model states
+            if unknown and abs(r.terms[unknown[0]]) != 1 and tier < TIERS - 1:
+                self._push(index, TIERS - 1)  # a root (q^2 = ...) waits for what the model states
                 continue
             r.done = True
             if not unknown:
@@ -251,11 +270,29 @@ class Solver:
             v = unknown[0]
             value[v] = self._solve_for(r, v)
             self.origin[v] = (r.site, self._variable_in(r, v))
-            for other in r.terms:
-                if other != v:
-                    self._derived.setdefault(other, []).append(v)
-            for user in self._users.get(v, ()):
-                (weak if requirements[user].site.kind in _IMPLIED else strong).append(user)
+            self._known(v, [other for other in r.terms if other != v])
+
+    def _known(self, root: int, sources: Iterable[int]) -> None:
+        """``root`` has a unit now, solved from ``sources``: requeue its requirements, tell the hooks."""
+        sources = list(sources)
+        self._parents[root] = sources
+        for other in sources:
+            self._derived.setdefault(other, []).append(root)
+        for fresh in self._fresh.values():
+            fresh.append(root)
+        for user in self._users.get(root, ()):
+            self._push(user)
+
+    def _run_hooks(self, tier: int) -> bool:
+        """Run the hooks whose tier is reached; True if one of them gave a unit."""
+        for hook_tier, hook in self._hooks:
+            if hook_tier > tier:
+                break
+            fresh = self._fresh[id(hook)]
+            self._fresh[id(hook)] = []
+            if hook(fresh):
+                return True
+        return False
 
     def _solve_for(self, r: _Requirement, v: int) -> Unit:
         """The unit of ``v`` that makes ``r`` hold: ``v^k * rest == 1``."""
@@ -280,24 +317,38 @@ class Solver:
         variables = tuple(v for v, _ in r.lhs.terms + r.rhs.terms)
         if self.poisoned(variables):
             return
-        self.poison(variables)
+        self.poison(variables, also=r.lhs.terms[0][0] if r.site.kind in ("value", "parameter") and r.lhs.terms
+                    else None)
         self.conflicts.append(Conflict(r.site, self.evaluate(r.lhs), self.evaluate(r.rhs), variables))
 
-    def poison(self, variables: Iterable[int]) -> None:
+    def poison(self, variables: Iterable[int], also: int | None = None) -> None:
         """Report no more mismatches of these variables' inferred units: one mistake, one error.
 
-        A declared unit is not suspect, so its variable stays checked."""
-        stack = []
-        for v in variables:
-            root = self.find(v)
-            origin = self.origin.get(root)
-            if origin is None or origin[0].kind != "declared":
-                stack.append(root)
-        while stack:  # and whatever was inferred from them
+        A declared unit is not suspect, so its variable stays checked -- unless it is ``also``, the
+        quantity whose own value disagrees with its declaration.  Every unit inferred on the way to
+        the mismatch is suspect, and so is whatever was inferred from it."""
+        suspects = [self.find(also)] if also is not None else []
+        suspects += [self.find(v) for v in variables if not self._declared(self.find(v))]
+        ancestors, stack = set(), list(suspects)
+        while stack:  # what their units were inferred from, back to the declarations
+            root = stack.pop()
+            if root not in ancestors:
+                ancestors.add(root)
+                stack.extend(p for p in self._parents.get(root, ()) if not self._declared(p))
+        stack = list(ancestors)
+        while stack:  # and everything inferred from those
             root = stack.pop()
             if root not in self._poisoned:
                 self._poisoned.add(root)
                 stack.extend(self._derived.get(root, ()))
+
+    def parents(self, root: int) -> list[int]:
+        """The classes whose units the unit of ``root`` was solved from."""
+        return list(self._parents.get(root, ()))
+
+    def _declared(self, root: int) -> bool:
+        origin = self.origin.get(root)
+        return origin is not None and origin[0].kind == "declared"
 
     # -- explanations --
     def path(self, a: int, b: int) -> list[Link]:
