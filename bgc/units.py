@@ -8,9 +8,10 @@ of its own.  The result is a ``Unit``: the exponents of the base dimensions, the
 base units, and the names as written, so that messages and generated tables show ``N*m*s`` rather
 than ``kg*m^2/s``.
 
-bgc does not convert values: a parameter written ``5 [mH]`` is the number 5.  Dimensional checking
-(``bgc.dimensions``) compares dimensions; the factors are compared only to warn, with
-``--strict-units``, where two quantities of one dimension are written at different scales.
+bgc does not convert values: a parameter written ``5 [mH]`` is the number 5, and the scale of
+every quantity is the user's.  Dimensional checking (``bgc.dimensions``) compares dimensions; a
+unit's factor (and a ``degC``'s offset) are kept for what needs them, such as the base units of an
+FMU's unit definitions.
 """
 
 from __future__ import annotations

@@ -17,6 +17,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from functools import lru_cache
+from fractions import Fraction
 from itertools import combinations
 from types import MappingProxyType
 
@@ -286,16 +287,20 @@ def _declared_text(units: ModelUnits, v: int) -> str:
 # ---- the report ------------------------------------------------------------------------------
 
 
-#: Names for a unit the model itself does not write: SI base and derived units.
-_SI_WORDS = ("kg", "m", "s", "A", "K", "mol", "N", "Pa", "W", "V", "Ohm", "F", "H", "C", "Wb", "S", "T", "J")
+#: Names for a unit the model itself does not write: SI units (the first ``_SHORT_WORDS`` also replace
+#: a product of two names), then the units of bond-graph domains.
+_SI_WORDS = ("V", "A", "Ohm", "C", "W", "N", "Pa", "J", "kg", "m", "s", "K", "mol", "F", "H", "Wb", "S", "T",
+             "m/s", "rad/s", "m^3/s", "m/s^2", "N*s", "N*m*s")
+_SHORT_WORDS = 8
 
 
 class _Vocabulary:
     """Shows an inferred unit in the model's own words: ``V/A`` as ``Ohm`` if the model writes ``Ohm``.
 
     A unit derived along the way (``W*s*K/J``) first loses the factors that cancel (``W*s`` against
-    ``J``); then it is shown as a unit of the same dimension and scale that the model declares, or
-    else as a single SI name (``N*s^2/m`` is ``kg``), or as derived.
+    ``J``).  A product of one or two names stays (``V*s``, ``N*m``, not ``Wb``, ``J``), unless it is a
+    plain SI unit (``Ohm*A`` is ``V``); a longer one is shown as a unit of the same dimension and
+    scale that the model declares, or else as an SI unit (``N*s^2/m`` is ``kg``), or as derived.
     """
 
     def __init__(self, declared: list[tuple[str, Unit]]):
@@ -318,11 +323,22 @@ class _Vocabulary:
             return unit if unit.names or not unit.same_scale(DIMENSIONLESS) else DIMENSIONLESS  # V, N, rad
         if unit.dimensionless and unit.same_scale(DIMENSIONLESS):
             return DIMENSIONLESS  # V/(A*Ohm)
+        if len(unit.names) <= 2:  # V*s, N*m, 1/s read well as they are; Ohm*A is V, A*s is C, W*s is J
+            torque = {n for n, _ in unit.names} == {"N", "m"}
+            return next((c for c in self.si[:_SHORT_WORDS] if _same(c, unit) and not (torque and c.text == "J")),
+                        unit)
         for candidate in self.declared:
-            if _same(candidate, unit):
+            if _same(candidate, unit) and _angles(candidate) in (0, _angles(unit)):  # N*m*s/rad is no kg*m^2*rad/s
                 return candidate
-        words = self.si if len(unit.names) > 2 else [c for c in self.si if c.text != "J"]  # a torque N*m is no J
-        return next((c for c in words if _same(c, unit)), unit)
+        return next((c for c in self.si if _same(c, unit)), unit)
+
+
+#: Names of angles: dimensionless, yet telling an angular velocity (rad/s) from a frequency.
+_ANGLES = {"rad", "deg", "degree", "sr", "turn", "revolution", "rpm", "grad"}
+
+
+def _angles(unit: Unit) -> Fraction:
+    return sum((e for n, e in unit.names if n in _ANGLES), Fraction(0))
 
 
 def _same(a: Unit, b: Unit) -> bool:
