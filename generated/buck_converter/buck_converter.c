@@ -46,7 +46,7 @@ void buck_converter_x0(const double *p, double *out)
 int buck_converter_rhs(double t, const double *x, const double *p, const double *modes, double *out)
 {
     (void)modes;
-    const double inductor__p = x[BUCK_CONVERTER_X_inductor__p];  /* momentum p of I element 'inductor' [Wb] */
+    const double inductor__p = x[BUCK_CONVERTER_X_inductor__p];  /* momentum p of I element 'inductor' [V*s] */
     const double capacitor__q = x[BUCK_CONVERTER_X_capacitor__q];  /* displacement q of C element 'capacitor' [C] */
     const double E = p[BUCK_CONVERTER_P_E];  /* input voltage [V] */
     const double R_on = p[BUCK_CONVERTER_P_R_on];  /* ON resistance of the switches (0 for the ideal-switch formulas 12.48-12.54) [Ohm] */
@@ -75,7 +75,7 @@ int buck_converter_rhs(double t, const double *x, const double *p, const double 
 int buck_converter_outputs(double t, const double *x, const double *p, const double *modes, double *out)
 {
     (void)modes;
-    const double inductor__p = x[BUCK_CONVERTER_X_inductor__p];  /* momentum p of I element 'inductor' [Wb] */
+    const double inductor__p = x[BUCK_CONVERTER_X_inductor__p];  /* momentum p of I element 'inductor' [V*s] */
     const double capacitor__q = x[BUCK_CONVERTER_X_capacitor__q];  /* displacement q of C element 'capacitor' [C] */
     const double L = p[BUCK_CONVERTER_P_L];  /* inductance (50 mH) [H] */
     const double C = p[BUCK_CONVERTER_P_C];  /* capacitance (50 uF) [F] */

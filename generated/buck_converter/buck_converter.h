@@ -34,7 +34,7 @@
 #define BUCK_CONVERTER_ERROR_EVENT 3  /* no event with that number */
 
 /* states: x[...] */
-#define BUCK_CONVERTER_X_inductor__p 0  /* momentum p of I element 'inductor' [Wb] */
+#define BUCK_CONVERTER_X_inductor__p 0  /* momentum p of I element 'inductor' [V*s] */
 #define BUCK_CONVERTER_X_capacitor__q 1  /* displacement q of C element 'capacitor' [C] */
 
 /* parameters: p[...] */

@@ -50,7 +50,7 @@ STATE_NAMES = (
     'capacitor.q',
 )
 STATE_UNITS = (
-    'Wb',
+    'V*s',
     'C',
 )
 STATE_DESCRIPTIONS = (
@@ -175,7 +175,7 @@ def x0(p):
 
 def rhs(t, x, p, modes):
     """dx/dt at time t, in STATE_NAMES order: solve_ivp's fun(t, y, *args) with args=(p, modes)."""
-    inductor__p = x[0]  # momentum p of I element 'inductor' [Wb]
+    inductor__p = x[0]  # momentum p of I element 'inductor' [V*s]
     capacitor__q = x[1]  # displacement q of C element 'capacitor' [C]
     E = p[0]  # input voltage [V]
     R_on = p[1]  # ON resistance of the switches (0 for the ideal-switch formulas 12.48-12.54) [Ohm]
@@ -205,7 +205,7 @@ def rhs(t, x, p, modes):
 def rhs_vectorized(t, x, p, modes):
     """rhs for x of shape (n,) or (n, k) (t a scalar or of shape (k,)), with numpy arithmetic."""
     x = numpy.asarray(x, dtype=float)
-    inductor__p = x[0]  # momentum p of I element 'inductor' [Wb]
+    inductor__p = x[0]  # momentum p of I element 'inductor' [V*s]
     capacitor__q = x[1]  # displacement q of C element 'capacitor' [C]
     E = p[0]  # input voltage [V]
     R_on = p[1]  # ON resistance of the switches (0 for the ideal-switch formulas 12.48-12.54) [Ohm]
@@ -234,7 +234,7 @@ def rhs_vectorized(t, x, p, modes):
 
 def outputs(t, x, p, modes):
     """The outputs at (t, x), in OUTPUT_NAMES order."""
-    inductor__p = x[0]  # momentum p of I element 'inductor' [Wb]
+    inductor__p = x[0]  # momentum p of I element 'inductor' [V*s]
     capacitor__q = x[1]  # displacement q of C element 'capacitor' [C]
     L = p[2]  # inductance (50 mH) [H]
     C = p[3]  # capacitance (50 uF) [F]
@@ -255,7 +255,7 @@ def outputs(t, x, p, modes):
 def outputs_vectorized(t, x, p, modes):
     """outputs for a trajectory: x of shape (n, k) and t of shape (k,) give shape (m, k)."""
     x = numpy.asarray(x, dtype=float)
-    inductor__p = x[0]  # momentum p of I element 'inductor' [Wb]
+    inductor__p = x[0]  # momentum p of I element 'inductor' [V*s]
     capacitor__q = x[1]  # displacement q of C element 'capacitor' [C]
     L = p[2]  # inductance (50 mH) [H]
     C = p[3]  # capacitance (50 uF) [F]

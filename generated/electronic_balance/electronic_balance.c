@@ -85,7 +85,7 @@ int electronic_balance_rhs(double t, const double *x, const double *p, const dou
 {
     (void)modes;
     double bgc_c[ELECTRONIC_BALANCE_N_CONSTANTS];
-    const double coil_L__p = x[ELECTRONIC_BALANCE_X_coil_L__p];  /* momentum p of I element 'coil_L' [Wb] */
+    const double coil_L__p = x[ELECTRONIC_BALANCE_X_coil_L__p];  /* momentum p of I element 'coil_L' [V*s] */
     const double pan__p = x[ELECTRONIC_BALANCE_X_pan__p];  /* momentum p of I element 'pan' [N*s] */
     const double spring__q = x[ELECTRONIC_BALANCE_X_spring__q];  /* displacement q of C element 'spring' [m] */
     const double position__y = x[ELECTRONIC_BALANCE_X_position__y];  /* integral of k u [m] */
@@ -145,7 +145,7 @@ int electronic_balance_outputs(double t, const double *x, const double *p, const
 {
     (void)modes;
     double bgc_c[ELECTRONIC_BALANCE_N_CONSTANTS];
-    const double coil_L__p = x[ELECTRONIC_BALANCE_X_coil_L__p];  /* momentum p of I element 'coil_L' [Wb] */
+    const double coil_L__p = x[ELECTRONIC_BALANCE_X_coil_L__p];  /* momentum p of I element 'coil_L' [V*s] */
     const double pan__p = x[ELECTRONIC_BALANCE_X_pan__p];  /* momentum p of I element 'pan' [N*s] */
     const double position__y = x[ELECTRONIC_BALANCE_X_position__y];  /* integral of k u [m] */
     const double controller__xi = x[ELECTRONIC_BALANCE_X_controller__xi];  /* integral of the error divided by Ti [m] */

@@ -34,7 +34,7 @@
 #define ELECTRONIC_BALANCE_ERROR_EVENT 3  /* no event with that number */
 
 /* states: x[...] */
-#define ELECTRONIC_BALANCE_X_coil_L__p 0  /* momentum p of I element 'coil_L' [Wb] */
+#define ELECTRONIC_BALANCE_X_coil_L__p 0  /* momentum p of I element 'coil_L' [V*s] */
 #define ELECTRONIC_BALANCE_X_pan__p 1  /* momentum p of I element 'pan' [N*s] */
 #define ELECTRONIC_BALANCE_X_spring__q 2  /* displacement q of C element 'spring' [m] */
 #define ELECTRONIC_BALANCE_X_position__y 3  /* integral of k u [m] */

@@ -54,7 +54,7 @@ STATE_NAMES = (
     'controller.z',
 )
 STATE_UNITS = (
-    'Wb',
+    'V*s',
     'N*s',
     'm',
     'm',
@@ -283,7 +283,7 @@ def x0(p):
 def rhs(t, x, p, modes):
     """dx/dt at time t, in STATE_NAMES order: solve_ivp's fun(t, y, *args) with args=(p, modes)."""
     bgc_c = constants(p)
-    coil_L__p = x[0]  # momentum p of I element 'coil_L' [Wb]
+    coil_L__p = x[0]  # momentum p of I element 'coil_L' [V*s]
     pan__p = x[1]  # momentum p of I element 'pan' [N*s]
     spring__q = x[2]  # displacement q of C element 'spring' [m]
     position__y = x[3]  # integral of k u [m]
@@ -343,7 +343,7 @@ def rhs_vectorized(t, x, p, modes):
     """rhs for x of shape (n,) or (n, k) (t a scalar or of shape (k,)), with numpy arithmetic."""
     x = numpy.asarray(x, dtype=float)
     bgc_c = constants(p)
-    coil_L__p = x[0]  # momentum p of I element 'coil_L' [Wb]
+    coil_L__p = x[0]  # momentum p of I element 'coil_L' [V*s]
     pan__p = x[1]  # momentum p of I element 'pan' [N*s]
     spring__q = x[2]  # displacement q of C element 'spring' [m]
     position__y = x[3]  # integral of k u [m]
@@ -402,7 +402,7 @@ def rhs_vectorized(t, x, p, modes):
 def outputs(t, x, p, modes):
     """The outputs at (t, x), in OUTPUT_NAMES order."""
     bgc_c = constants(p)
-    coil_L__p = x[0]  # momentum p of I element 'coil_L' [Wb]
+    coil_L__p = x[0]  # momentum p of I element 'coil_L' [V*s]
     pan__p = x[1]  # momentum p of I element 'pan' [N*s]
     position__y = x[3]  # integral of k u [m]
     controller__xi = x[4]  # integral of the error divided by Ti [m]
@@ -440,7 +440,7 @@ def outputs_vectorized(t, x, p, modes):
     """outputs for a trajectory: x of shape (n, k) and t of shape (k,) give shape (m, k)."""
     x = numpy.asarray(x, dtype=float)
     bgc_c = constants(p)
-    coil_L__p = x[0]  # momentum p of I element 'coil_L' [Wb]
+    coil_L__p = x[0]  # momentum p of I element 'coil_L' [V*s]
     pan__p = x[1]  # momentum p of I element 'pan' [N*s]
     position__y = x[3]  # integral of k u [m]
     controller__xi = x[4]  # integral of the error divided by Ti [m]

@@ -86,7 +86,7 @@
 #define HEAT_EXCHANGER_C_controller__yI0 15  /* parameter controller.yI0 = u_I0 [percent] */
 #define HEAT_EXCHANGER_C_valve_limit__lo 16  /* parameter valve_limit.lo = u_min [percent] */
 #define HEAT_EXCHANGER_C_valve_limit__hi 17  /* parameter valve_limit.hi = u_max [percent] */
-#define HEAT_EXCHANGER_C_valve_lag__k 18  /* parameter valve_lag.k = k_valve [kg/(s*percent)] */
+#define HEAT_EXCHANGER_C_valve_lag__k 18  /* parameter valve_lag.k = k_valve [kg/(percent*s)] */
 #define HEAT_EXCHANGER_C_valve_lag__tau 19  /* parameter valve_lag.tau = tau_valve [s] */
 #define HEAT_EXCHANGER_C_valve_lag__y0 20  /* parameter valve_lag.y0 = k_valve*u_I0 [kg/s] */
 

@@ -47,7 +47,7 @@ void shunt_motor_x0(const double *p, double *out)
 int shunt_motor_rhs(double t, const double *x, const double *p, const double *modes, double *out)
 {
     (void)modes;
-    const double armature_L__p = x[SHUNT_MOTOR_X_armature_L__p];  /* momentum p of I element 'armature_L' [Wb] */
+    const double armature_L__p = x[SHUNT_MOTOR_X_armature_L__p];  /* momentum p of I element 'armature_L' [V*s] */
     const double flywheel__p = x[SHUNT_MOTOR_X_flywheel__p];  /* momentum p of I element 'flywheel' [N*m*s] */
     const double E = p[SHUNT_MOTOR_P_E];  /* supply voltage [V] */
     const double R_f = p[SHUNT_MOTOR_P_R_f];  /* resistance of the field winding [Ohm] */
@@ -84,7 +84,7 @@ int shunt_motor_outputs(double t, const double *x, const double *p, const double
 {
     (void)t;
     (void)modes;
-    const double armature_L__p = x[SHUNT_MOTOR_X_armature_L__p];  /* momentum p of I element 'armature_L' [Wb] */
+    const double armature_L__p = x[SHUNT_MOTOR_X_armature_L__p];  /* momentum p of I element 'armature_L' [V*s] */
     const double flywheel__p = x[SHUNT_MOTOR_X_flywheel__p];  /* momentum p of I element 'flywheel' [N*m*s] */
     const double E = p[SHUNT_MOTOR_P_E];  /* supply voltage [V] */
     const double R_f = p[SHUNT_MOTOR_P_R_f];  /* resistance of the field winding [Ohm] */

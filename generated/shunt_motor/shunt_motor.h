@@ -34,7 +34,7 @@
 #define SHUNT_MOTOR_ERROR_EVENT 3  /* no event with that number */
 
 /* states: x[...] */
-#define SHUNT_MOTOR_X_armature_L__p 0  /* momentum p of I element 'armature_L' [Wb] */
+#define SHUNT_MOTOR_X_armature_L__p 0  /* momentum p of I element 'armature_L' [V*s] */
 #define SHUNT_MOTOR_X_flywheel__p 1  /* momentum p of I element 'flywheel' [N*m*s] */
 
 /* parameters: p[...] */

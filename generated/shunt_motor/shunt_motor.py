@@ -50,7 +50,7 @@ STATE_NAMES = (
     'flywheel.p',
 )
 STATE_UNITS = (
-    'Wb',
+    'V*s',
     'N*m*s',
 )
 STATE_DESCRIPTIONS = (
@@ -184,7 +184,7 @@ def x0(p):
 
 def rhs(t, x, p, modes):
     """dx/dt at time t, in STATE_NAMES order: solve_ivp's fun(t, y, *args) with args=(p, modes)."""
-    armature_L__p = x[0]  # momentum p of I element 'armature_L' [Wb]
+    armature_L__p = x[0]  # momentum p of I element 'armature_L' [V*s]
     flywheel__p = x[1]  # momentum p of I element 'flywheel' [N*m*s]
     E = p[0]  # supply voltage [V]
     R_f = p[1]  # resistance of the field winding [Ohm]
@@ -221,7 +221,7 @@ def rhs(t, x, p, modes):
 def rhs_vectorized(t, x, p, modes):
     """rhs for x of shape (n,) or (n, k) (t a scalar or of shape (k,)), with numpy arithmetic."""
     x = numpy.asarray(x, dtype=float)
-    armature_L__p = x[0]  # momentum p of I element 'armature_L' [Wb]
+    armature_L__p = x[0]  # momentum p of I element 'armature_L' [V*s]
     flywheel__p = x[1]  # momentum p of I element 'flywheel' [N*m*s]
     E = p[0]  # supply voltage [V]
     R_f = p[1]  # resistance of the field winding [Ohm]
@@ -257,7 +257,7 @@ def rhs_vectorized(t, x, p, modes):
 
 def outputs(t, x, p, modes):
     """The outputs at (t, x), in OUTPUT_NAMES order."""
-    armature_L__p = x[0]  # momentum p of I element 'armature_L' [Wb]
+    armature_L__p = x[0]  # momentum p of I element 'armature_L' [V*s]
     flywheel__p = x[1]  # momentum p of I element 'flywheel' [N*m*s]
     E = p[0]  # supply voltage [V]
     R_f = p[1]  # resistance of the field winding [Ohm]
@@ -285,7 +285,7 @@ def outputs(t, x, p, modes):
 def outputs_vectorized(t, x, p, modes):
     """outputs for a trajectory: x of shape (n, k) and t of shape (k,) give shape (m, k)."""
     x = numpy.asarray(x, dtype=float)
-    armature_L__p = x[0]  # momentum p of I element 'armature_L' [Wb]
+    armature_L__p = x[0]  # momentum p of I element 'armature_L' [V*s]
     flywheel__p = x[1]  # momentum p of I element 'flywheel' [N*m*s]
     E = p[0]  # supply voltage [V]
     R_f = p[1]  # resistance of the field winding [Ohm]

@@ -55,7 +55,7 @@ int unbalanced_rotor_rhs(double t, const double *x, const double *p, const doubl
 {
     (void)t;
     (void)modes;
-    const double armature_L__p = x[UNBALANCED_ROTOR_X_armature_L__p];  /* momentum p of I element 'armature_L' [N*m/A] */
+    const double armature_L__p = x[UNBALANCED_ROTOR_X_armature_L__p];  /* momentum p of I element 'armature_L' [V*s] */
     const double rotor__p = x[UNBALANCED_ROTOR_X_rotor__p];  /* momentum p of I element 'rotor' [N*m*s] */
     const double bed__p = x[UNBALANCED_ROTOR_X_bed__p];  /* momentum p of I element 'bed' [N*s] */
     const double spring__q = x[UNBALANCED_ROTOR_X_spring__q];  /* displacement q of C element 'spring' [m] */
@@ -116,7 +116,7 @@ int unbalanced_rotor_outputs(double t, const double *x, const double *p, const d
     (void)t;
     (void)modes;
     double bgc_c[UNBALANCED_ROTOR_N_CONSTANTS];
-    const double armature_L__p = x[UNBALANCED_ROTOR_X_armature_L__p];  /* momentum p of I element 'armature_L' [N*m/A] */
+    const double armature_L__p = x[UNBALANCED_ROTOR_X_armature_L__p];  /* momentum p of I element 'armature_L' [V*s] */
     const double rotor__p = x[UNBALANCED_ROTOR_X_rotor__p];  /* momentum p of I element 'rotor' [N*m*s] */
     const double bed__p = x[UNBALANCED_ROTOR_X_bed__p];  /* momentum p of I element 'bed' [N*s] */
     const double spring__q = x[UNBALANCED_ROTOR_X_spring__q];  /* displacement q of C element 'spring' [m] */
@@ -147,7 +147,7 @@ int unbalanced_rotor_jacobian(double t, const double *x, const double *p, const 
     int bgc_i;
     (void)t;
     (void)modes;
-    const double armature_L__p = x[UNBALANCED_ROTOR_X_armature_L__p];  /* momentum p of I element 'armature_L' [N*m/A] */
+    const double armature_L__p = x[UNBALANCED_ROTOR_X_armature_L__p];  /* momentum p of I element 'armature_L' [V*s] */
     const double rotor__p = x[UNBALANCED_ROTOR_X_rotor__p];  /* momentum p of I element 'rotor' [N*m*s] */
     const double bed__p = x[UNBALANCED_ROTOR_X_bed__p];  /* momentum p of I element 'bed' [N*s] */
     const double spring__q = x[UNBALANCED_ROTOR_X_spring__q];  /* displacement q of C element 'spring' [m] */

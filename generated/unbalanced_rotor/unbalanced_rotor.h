@@ -34,7 +34,7 @@
 #define UNBALANCED_ROTOR_ERROR_EVENT 3  /* no event with that number */
 
 /* states: x[...] */
-#define UNBALANCED_ROTOR_X_armature_L__p 0  /* momentum p of I element 'armature_L' [N*m/A] */
+#define UNBALANCED_ROTOR_X_armature_L__p 0  /* momentum p of I element 'armature_L' [V*s] */
 #define UNBALANCED_ROTOR_X_rotor__p 1  /* momentum p of I element 'rotor' [N*m*s] */
 #define UNBALANCED_ROTOR_X_bed__p 2  /* momentum p of I element 'bed' [N*s] */
 #define UNBALANCED_ROTOR_X_spring__q 3  /* displacement q of C element 'spring' [m] */

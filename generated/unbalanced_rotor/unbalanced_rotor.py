@@ -53,7 +53,7 @@ STATE_NAMES = (
     'phi',
 )
 STATE_UNITS = (
-    'N*m/A',
+    'V*s',
     'N*m*s',
     'N*s',
     'm',
@@ -225,7 +225,7 @@ def x0(p):
 
 def rhs(t, x, p, modes):
     """dx/dt at time t, in STATE_NAMES order: solve_ivp's fun(t, y, *args) with args=(p, modes)."""
-    armature_L__p = x[0]  # momentum p of I element 'armature_L' [N*m/A]
+    armature_L__p = x[0]  # momentum p of I element 'armature_L' [V*s]
     rotor__p = x[1]  # momentum p of I element 'rotor' [N*m*s]
     bed__p = x[2]  # momentum p of I element 'bed' [N*s]
     spring__q = x[3]  # displacement q of C element 'spring' [m]
@@ -285,7 +285,7 @@ def rhs(t, x, p, modes):
 def rhs_vectorized(t, x, p, modes):
     """rhs for x of shape (n,) or (n, k) (t a scalar or of shape (k,)), with numpy arithmetic."""
     x = numpy.asarray(x, dtype=float)
-    armature_L__p = x[0]  # momentum p of I element 'armature_L' [N*m/A]
+    armature_L__p = x[0]  # momentum p of I element 'armature_L' [V*s]
     rotor__p = x[1]  # momentum p of I element 'rotor' [N*m*s]
     bed__p = x[2]  # momentum p of I element 'bed' [N*s]
     spring__q = x[3]  # displacement q of C element 'spring' [m]
@@ -345,7 +345,7 @@ def rhs_vectorized(t, x, p, modes):
 def outputs(t, x, p, modes):
     """The outputs at (t, x), in OUTPUT_NAMES order."""
     bgc_c = constants(p)
-    armature_L__p = x[0]  # momentum p of I element 'armature_L' [N*m/A]
+    armature_L__p = x[0]  # momentum p of I element 'armature_L' [V*s]
     rotor__p = x[1]  # momentum p of I element 'rotor' [N*m*s]
     bed__p = x[2]  # momentum p of I element 'bed' [N*s]
     spring__q = x[3]  # displacement q of C element 'spring' [m]
@@ -375,7 +375,7 @@ def outputs_vectorized(t, x, p, modes):
     """outputs for a trajectory: x of shape (n, k) and t of shape (k,) give shape (m, k)."""
     x = numpy.asarray(x, dtype=float)
     bgc_c = constants(p)
-    armature_L__p = x[0]  # momentum p of I element 'armature_L' [N*m/A]
+    armature_L__p = x[0]  # momentum p of I element 'armature_L' [V*s]
     rotor__p = x[1]  # momentum p of I element 'rotor' [N*m*s]
     bed__p = x[2]  # momentum p of I element 'bed' [N*s]
     spring__q = x[3]  # displacement q of C element 'spring' [m]
@@ -403,7 +403,7 @@ def outputs_vectorized(t, x, p, modes):
 
 def jacobian(t, x, p, modes):
     """d rhs / d x at (t, x), analytic: out[i, j] = d der(x_i) / d x_j, a dense (n, n) array."""
-    armature_L__p = x[0]  # momentum p of I element 'armature_L' [N*m/A]
+    armature_L__p = x[0]  # momentum p of I element 'armature_L' [V*s]
     rotor__p = x[1]  # momentum p of I element 'rotor' [N*m*s]
     bed__p = x[2]  # momentum p of I element 'bed' [N*s]
     spring__q = x[3]  # displacement q of C element 'spring' [m]
