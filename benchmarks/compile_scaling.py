@@ -7,7 +7,8 @@
 For each family of ``benchmarks/families.py`` and each size N, every run is a fresh interpreter
 (``--one``): its peak memory is that process's ``ru_maxrss``, and no run warms the caches
 (sympy's, the parser's) of another.  Inside, each stage is timed with ``perf_counter``: load
-(parse and elaborate), causality (SCAP), equations (sorted system and Jacobian), the Python and
+(parse and elaborate), units (dimensional inference and checking), causality (SCAP), equations
+(sorted system and Jacobian), the Python and
 the C source (each from the equations, names and CSE included).  The import of bgc and its
 libraries is reported apart, not in the total.  Then ``cc -std=c99 -O2 -c`` compiles the
 generated C, and a fresh interpreter imports the generated Python (compiling it to bytecode).
@@ -33,7 +34,7 @@ __all__ = ["run", "measure", "FAMILIES", "SIZES", "STAGES"]
 FAMILIES = ("chain", "rc_ladder", "tanks")
 SIZES = (10, 100, 1000, 10000)
 #: (key, column title) of each timed stage, in pipeline order
-STAGES = (("load", "parse + elaborate"), ("causality", "causality"), ("equations", "equations"),
+STAGES = (("load", "parse + elaborate"), ("units", "units"), ("causality", "causality"), ("equations", "equations"),
           ("python", "Python source"), ("c", "C source"))
 #: runs per size, at most (the time budget of `make bench`: the N = 10000 tanks take 3 minutes, cc included)
 REPEATS_UP_TO = ((100, None), (1000, 3), (None, 1))  # (largest N, runs; None: config.times())
@@ -137,7 +138,7 @@ def _family_table(family: str, rows: list[dict], config: Config) -> Table:
     table.notes.append(f"medians: of {runs} (fewer for the large sizes: the time budget of `make bench`); cc and "
                        f"the Python import: of at most {_runs(CC_REPEATS)}, one run for N >= {LARGE}")
     imported = fmt_time(statistics.median(r["import"] for r in rows))
-    table.notes.append("each run is a fresh interpreter; the stages are timed inside it; total = the five stages "
+    table.notes.append("each run is a fresh interpreter; the stages are timed inside it; total = the six stages "
                        f"(the import of bgc and its libraries, {imported}, is not included)")
     table.notes.append("Python source + C source = `compile_system(system, \"all\")`, what `bgc compile` does; "
                        "the names and the CSE, which both targets share, are counted in the Python source")
@@ -205,7 +206,7 @@ def _headlines(measured: dict[str, list[dict]], sizes) -> dict[str, str]:
 
 
 def _profile_table(profile: dict, n: int) -> Table:
-    table = Table(f"Where the compile time goes: cProfile of {TARGET_FAMILY} N = {n}, all five stages",
+    table = Table(f"Where the compile time goes: cProfile of {TARGET_FAMILY} N = {n}, all six stages",
                   ["code", "own time", "share"])
     total = profile["total"]
     for library, seconds in sorted(profile["libraries"].items(), key=lambda kv: -kv[1]):
@@ -238,6 +239,7 @@ def _one(family: str, n: int, directory: Path, profile: bool = False) -> dict:
     from bgc.codegen import write_files
     from bgc.codegen.render import render  # noqa: F401 -- imported with the rest, not in the first timing
     from bgc.collection import fewer_collections
+    from bgc.dimensions import infer_units
     from bgc.elaborate import load
     from bgc.equations import derive
 
@@ -256,6 +258,8 @@ def _one(family: str, n: int, directory: Path, profile: bool = False) -> dict:
     clock = time.perf_counter()
     model = load(str(path))
     times["load"], clock = _lap(clock)
+    infer_units(model)
+    times["units"], clock = _lap(clock)
     causal = assign_causality(model)
     times["causality"], clock = _lap(clock)
     system = derive(causal)

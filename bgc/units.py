@@ -47,19 +47,36 @@ class Unit:
     names: tuple[tuple[str, Fraction], ...] = ()
     offset: float = 0.0
 
+    def __post_init__(self) -> None:  # hashed once: units are dictionary keys of the caches below
+        object.__setattr__(self, "_hash", hash((self.dims, self.factor, self.names, self.offset)))
+
+    def __hash__(self) -> int:
+        return self._hash
+
     def __mul__(self, other: Unit) -> Unit:
-        return Unit(_add_dims(self.dims, other.dims), self.factor * other.factor, _add_names(self.names, other.names))
+        key = (self, other)
+        known = _PRODUCTS.get(key)
+        if known is None:
+            known = _intern(Unit(_add_dims(self.dims, other.dims), self.factor * other.factor,
+                                 _add_names(self.names, other.names)))
+            _remember(_PRODUCTS, key, known)
+        return known
 
     def __truediv__(self, other: Unit) -> Unit:
         return self * other ** -1
 
     def __pow__(self, exponent: Fraction | int) -> Unit:
-        k = Fraction(exponent)
-        if k == 1:
+        if exponent == 1:
             return self
-        dims = tuple((d, e * k) for d, e in self.dims if e * k)
-        names = tuple((n, e * k) for n, e in self.names if e * k)
-        return Unit(dims, self.factor ** float(k), names)
+        key = (self, exponent)
+        known = _POWERS.get(key)
+        if known is None:
+            k = exponent if isinstance(exponent, int) else Fraction(exponent)
+            dims = tuple((d, e * k) for d, e in self.dims if e * k)
+            names = tuple((n, e * k) for n, e in self.names if e * k)
+            known = _intern(Unit(dims, self.factor ** float(k), names))
+            _remember(_POWERS, key, known)
+        return known
 
     @property
     def dimensionless(self) -> bool:
@@ -81,6 +98,25 @@ class Unit:
 
 
 DIMENSIONLESS = Unit(())
+#: Products and powers already computed: a model has few distinct units and many operations on them.
+_PRODUCTS: dict[tuple[Unit, Unit], Unit] = {}
+_POWERS: dict[tuple[Unit, object], Unit] = {}
+
+
+_INTERNED: dict[Unit, Unit] = {}
+
+
+def _remember(cache: dict, key, value) -> None:
+    if len(cache) > 100_000:
+        cache.clear()
+    cache[key] = value
+
+
+def _intern(unit: Unit) -> Unit:
+    """One object per distinct unit, so that the caches find their keys by identity."""
+    if len(_INTERNED) > 100_000:
+        _INTERNED.clear()
+    return _INTERNED.setdefault(unit, unit)
 
 
 class UnitError(ValueError):
@@ -169,7 +205,7 @@ def _lookup(name: str) -> Unit:
     zero = registry.Quantity(0, unit).to_base_units().magnitude
     one = registry.Quantity(1, unit).to_base_units().magnitude
     dims = tuple(sorted((str(d), _fraction(e)) for d, e in unit.dimensionality.items() if e))
-    return Unit(dims, float(one - zero), ((name, Fraction(1)),), float(zero))
+    return _intern(Unit(dims, float(one - zero), ((name, 1),), float(zero)))
 
 
 def _fraction(value: float) -> Fraction:
@@ -227,7 +263,7 @@ def _parse_unit(text: str) -> Unit:
     unit = product(tree.children)
     if len(unit.names) == 1 and unit.names[0][1] == 1:
         return _lookup(unit.names[0][0])  # a name alone keeps its offset (degC)
-    return unit
+    return _intern(unit)
 
 
 # ---- arithmetic and text ---------------------------------------------------------------------

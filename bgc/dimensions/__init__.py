@@ -14,6 +14,7 @@ flow that makes effort times flow a power, unless its effort could belong to a p
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from functools import lru_cache
@@ -117,6 +118,17 @@ def domain_of(effort: Unit | None, flow: Unit | None) -> str:
     """The domain of an effort and a flow: 'electrical', ..., 'power' for another power pair, '' if unknown."""
     if effort is None or flow is None:
         return ""
+    key = (effort, flow)
+    known = _DOMAINS_OF.get(key)
+    if known is None:
+        known = _DOMAINS_OF[key] = _domain_of(effort, flow)
+    return known
+
+
+_DOMAINS_OF: dict[tuple[Unit, Unit], str] = {}
+
+
+def _domain_of(effort: Unit, flow: Unit) -> str:
     for name, e, f in _domain_table():
         if effort.same_dimension(e) and flow.same_dimension(f):
             return name
@@ -280,8 +292,9 @@ def _origin_notes(units: ModelUnits, variables, site: Site | None, vocabulary: _
 
 
 def _declared_text(units: ModelUnits, v: int) -> str:
-    name = next((n for n, i in units.names.items() if i == v and any(d == n for d, _ in units.declared)), None)
-    return _declared_unit(name, units).text if name is not None else units.solver.unit_of(v).text
+    declared = dict(units.declared)
+    name = next((n for n, i in units.names.items() if i == v and n in declared), None)
+    return declared[name].text if name is not None else units.solver.unit_of(v).text
 
 
 # ---- the report ------------------------------------------------------------------------------
@@ -309,6 +322,7 @@ class _Vocabulary:
             if unit.names and unit.offset == 0 and not any(_same(u, unit) for u in self.declared):
                 self.declared.append(unit)
         self.si = [parse_unit(w) for w in _SI_WORDS]
+        self._words: dict[Unit, Unit] = {}
 
     def show(self, unit: Unit | None) -> str:
         """The unit as a message shows it: in the model's words, 'dimensionless' for a pure number."""
@@ -318,6 +332,12 @@ class _Vocabulary:
         return "dimensionless" if word is DIMENSIONLESS else word.text
 
     def word(self, unit: Unit) -> Unit:
+        known = self._words.get(unit)
+        if known is None:
+            known = self._words[unit] = self._word(unit)
+        return known
+
+    def _word(self, unit: Unit) -> Unit:
         unit = _cancel(unit)
         if len(unit.names) <= 1 and all(e == 1 for _, e in unit.names):
             return unit if unit.names or not unit.same_scale(DIMENSIONLESS) else DIMENSIONLESS  # V, N, rad
@@ -380,11 +400,11 @@ def _product(factors) -> Unit:
 def _report(model: ir.Model, units: ModelUnits, vocabulary: _Vocabulary, warnings) -> UnitReport:
     solver = units.solver
     quantities = {}
-    declared = {name for name, _ in units.declared}
+    declared = dict(units.declared)
     for name in sorted(units.names):
         unit = solver.unit_of(units.names[name])
-        if unit is not None and (name in declared or not _is_port_variable(name, units)):
-            quantities[name] = _declared_unit(name, units) if name in declared else vocabulary.word(unit)
+        if unit is not None and (name in declared or not _is_port_variable(name)):
+            quantities[name] = declared[name] if name in declared else vocabulary.word(unit)
     bonds = []
     for bond in units.bond_variables():
         efforts = tuple(_word(solver.unit_of(v), vocabulary) for v in bond.efforts)
@@ -394,14 +414,13 @@ def _report(model: ir.Model, units: ModelUnits, vocabulary: _Vocabulary, warning
     return UnitReport(model.name, MappingProxyType(quantities), frozenset(declared), tuple(bonds), tuple(warnings))
 
 
-def _declared_unit(name: str, units: ModelUnits) -> Unit:
-    return next(u for n, u in units.declared if n == name)
+_PORT_VARIABLE = re.compile(r"\.[ef](\d+|_\d+)?$")
 
 
-def _is_port_variable(name: str, units: ModelUnits) -> bool:
-    """``R1.e``, ``j0.f``: names of bond variables (reported per bond), not quantities of their own."""
-    head, _, rest = name.rpartition(".")
-    return bool(head) and rest[:1] in ("e", "f") and name not in {n for n, _ in units.declared}
+def _is_port_variable(name: str) -> bool:
+    """``R1.e``, ``j0.f``, ``body.f_2``: names of bond variables (reported per bond), not quantities of
+    their own (a declared ``tank.f`` signal of a submodel is declared, and kept)."""
+    return _PORT_VARIABLE.search(name) is not None
 
 
 def _word(unit: Unit | None, vocabulary: _Vocabulary) -> Unit | None:

@@ -51,11 +51,19 @@ class FormBuilder:
         self.solver = solver
         self.lookup = lookup
         self._time = constant(SECOND)
+        self._forms: dict[sympy.Basic, Form] = {}
 
     def form(self, value: sympy.Basic, expr: ir.Expr, owner: str) -> Form:
-        """The unit of ``value`` (an expression of ``expr``), its logarithms settled."""
-        walk = _Walk(self, expr, owner)
-        return walk.settle(walk.form(value), value)
+        """The unit of ``value`` (an expression of ``expr``), its logarithms settled.
+
+        The same expression of the same names (``m`` of a thousand masses) is walked once: its
+        requirements are the same, and one place is enough to report them.
+        """
+        known = self._forms.get(value)
+        if known is None:
+            walk = _Walk(self, expr, owner)
+            known = self._forms[value] = walk.settle(walk.form(value), value)
+        return known
 
     def condition(self, value: sympy.Basic, expr: ir.Expr, owner: str) -> None:
         """Check a condition (``x > 0 and b == 1``): each comparison between two sides of one unit."""

@@ -58,9 +58,12 @@ class ModelUnits:
         self.forms = FormBuilder(self.solver, self.names.get)
         self.bonds = {b.name: BondVariables(self.solver, b) for b in model.bonds}
         self.ports: dict[tuple[str, str], BondVariables] = {}
+        self.at: dict[str, list[BondVariables]] = {}  # node -> its bonds, in declaration order
         for b in model.bonds:
             self.ports[(b.tail, b.tail_port)] = self.bonds[b.name]
             self.ports[(b.head, b.head_port)] = self.bonds[b.name]
+            for node in dict.fromkeys((b.tail, b.head)):
+                self.at.setdefault(node, []).append(self.bonds[b.name])
         self.declared: list[tuple[str, Unit]] = []  # (quantity, declared unit), in declaration order
         self.unit_spans: dict[str, Span] = {}
 
@@ -86,7 +89,7 @@ class ModelUnits:
         """``R1.e``, ``C1.q``, ``crystal.e2``, ``body.f_2``, ``j0.e``: names of bond (and energy) variables."""
         name, kind = element.name, element.kind
         if kind.is_junction:
-            bonds = [self.bonds[b.name] for b in self.model.bonds_of(name)]
+            bonds = self.at.get(name, [])
             if bonds:
                 own = (bonds[0].efforts if kind is K.ZERO else bonds[0].flows)
                 self._alias(name, "e" if kind is K.ZERO else "f", own)
@@ -165,7 +168,7 @@ class ModelUnits:
             self._two_port(element)
 
     def _junction(self, element: ir.Element) -> None:
-        bonds = [self.bonds[b.name] for b in self.model.bonds_of(element.name)]
+        bonds = self.at.get(element.name, [])
         what = describe(element.kind, element.name)
         for other in bonds[1:]:
             first = bonds[0]

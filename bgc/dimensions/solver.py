@@ -52,7 +52,7 @@ class Form:
         return self * other ** -1
 
     def __pow__(self, exponent) -> Form:
-        k = Fraction(exponent)
+        k = exponent if isinstance(exponent, int) else Fraction(exponent)
         if k == 1 or self.free:
             return self
         return Form(self.const ** k, tuple((v, e * k) for v, e in self.terms if e * k))
@@ -70,7 +70,7 @@ def constant(unit: Unit) -> Form:
 
 
 def variable(index: int) -> Form:
-    return Form(DIMENSIONLESS, ((index, Fraction(1)),))
+    return Form(DIMENSIONLESS, ((index, 1),))
 
 
 def _merge(a, b):
@@ -228,6 +228,7 @@ class Solver:
                 self._users.setdefault(v, []).append(index)
         self._hooks = sorted(hooks, key=lambda h: h[0])
         self._fresh: dict[int, list[int]] = {id(h): [] for _, h in self._hooks}
+        self._hooks_run: set[int] = set()
         self._queues = [deque() for _ in range(TIERS)]
         for index in range(len(self._requirements)):
             self._push(index)
@@ -247,9 +248,12 @@ class Solver:
         wrong, not the flow; and a transformer whose modulus is wrong is blamed, not the mass behind it.
         """
         requirements, value, queues = self._requirements, self.value, self._queues
+        first_hook = self._hooks[0][0] if self._hooks else TIERS
         while True:
-            tier = next((t for t, q in enumerate(queues) if q), TIERS)
-            if self._run_hooks(tier):
+            tier = 0
+            while tier < TIERS and not queues[tier]:
+                tier += 1
+            if tier >= first_hook and self._run_hooks(tier):
                 continue
             if tier == TIERS:
                 return
@@ -289,7 +293,10 @@ class Solver:
             if hook_tier > tier:
                 break
             fresh = self._fresh[id(hook)]
+            if not fresh and id(hook) in self._hooks_run:
+                continue  # nothing new since it last ran
             self._fresh[id(hook)] = []
+            self._hooks_run.add(id(hook))
             if hook(fresh):
                 return True
         return False
@@ -300,7 +307,7 @@ class Solver:
         for other, k in r.terms.items():
             if other != v:
                 rest = rest * self.value[other] ** k
-        return (rest * r.const) ** (-1 / r.terms[v])
+        return (rest * r.const) ** (Fraction(-1) / r.terms[v])
 
     def _variable_in(self, r: _Requirement, root: int) -> int:
         for v, _ in r.lhs.terms + r.rhs.terms:
