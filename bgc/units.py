@@ -8,9 +8,10 @@ of its own.  The result is a ``Unit``: the exponents of the base dimensions, the
 base units, and the names as written, so that messages and generated tables show ``N*m*s`` rather
 than ``kg*m^2/s``.
 
-bgc does not convert values: a parameter written ``5 [mH]`` is the number 5.  Dimensional checking
-(``bgc.dimensions``) compares dimensions; the factors are compared only to warn, with
-``--strict-units``, where two quantities of one dimension are written at different scales.
+bgc does not convert values: a parameter written ``5 [mH]`` is the number 5, and the scale of
+every quantity is the user's.  Dimensional checking (``bgc.dimensions``) compares dimensions; a
+unit's factor (and a ``degC``'s offset) are kept for what needs them, such as the base units of an
+FMU's unit definitions.
 """
 
 from __future__ import annotations
@@ -46,19 +47,36 @@ class Unit:
     names: tuple[tuple[str, Fraction], ...] = ()
     offset: float = 0.0
 
+    def __post_init__(self) -> None:  # hashed once: units are dictionary keys of the caches below
+        object.__setattr__(self, "_hash", hash((self.dims, self.factor, self.names, self.offset)))
+
+    def __hash__(self) -> int:
+        return self._hash
+
     def __mul__(self, other: Unit) -> Unit:
-        return Unit(_add_dims(self.dims, other.dims), self.factor * other.factor, _add_names(self.names, other.names))
+        key = (self, other)
+        known = _PRODUCTS.get(key)
+        if known is None:
+            known = _intern(Unit(_add_dims(self.dims, other.dims), self.factor * other.factor,
+                                 _add_names(self.names, other.names)))
+            _remember(_PRODUCTS, key, known)
+        return known
 
     def __truediv__(self, other: Unit) -> Unit:
         return self * other ** -1
 
     def __pow__(self, exponent: Fraction | int) -> Unit:
-        k = Fraction(exponent)
-        if k == 1:
+        if exponent == 1:
             return self
-        dims = tuple((d, e * k) for d, e in self.dims if e * k)
-        names = tuple((n, e * k) for n, e in self.names if e * k)
-        return Unit(dims, self.factor ** float(k), names)
+        key = (self, exponent)
+        known = _POWERS.get(key)
+        if known is None:
+            k = exponent if isinstance(exponent, int) else Fraction(exponent)
+            dims = tuple((d, e * k) for d, e in self.dims if e * k)
+            names = tuple((n, e * k) for n, e in self.names if e * k)
+            known = _intern(Unit(dims, self.factor ** float(k), names))
+            _remember(_POWERS, key, known)
+        return known
 
     @property
     def dimensionless(self) -> bool:
@@ -80,6 +98,25 @@ class Unit:
 
 
 DIMENSIONLESS = Unit(())
+#: Products and powers already computed: a model has few distinct units and many operations on them.
+_PRODUCTS: dict[tuple[Unit, Unit], Unit] = {}
+_POWERS: dict[tuple[Unit, object], Unit] = {}
+
+
+_INTERNED: dict[Unit, Unit] = {}
+
+
+def _remember(cache: dict, key, value) -> None:
+    if len(cache) > 100_000:
+        cache.clear()
+    cache[key] = value
+
+
+def _intern(unit: Unit) -> Unit:
+    """One object per distinct unit, so that the caches find their keys by identity."""
+    if len(_INTERNED) > 100_000:
+        _INTERNED.clear()
+    return _INTERNED.setdefault(unit, unit)
 
 
 class UnitError(ValueError):
@@ -168,7 +205,7 @@ def _lookup(name: str) -> Unit:
     zero = registry.Quantity(0, unit).to_base_units().magnitude
     one = registry.Quantity(1, unit).to_base_units().magnitude
     dims = tuple(sorted((str(d), _fraction(e)) for d, e in unit.dimensionality.items() if e))
-    return Unit(dims, float(one - zero), ((name, Fraction(1)),), float(zero))
+    return _intern(Unit(dims, float(one - zero), ((name, 1),), float(zero)))
 
 
 def _fraction(value: float) -> Fraction:
@@ -226,7 +263,7 @@ def _parse_unit(text: str) -> Unit:
     unit = product(tree.children)
     if len(unit.names) == 1 and unit.names[0][1] == 1:
         return _lookup(unit.names[0][0])  # a name alone keeps its offset (degC)
-    return unit
+    return _intern(unit)
 
 
 # ---- arithmetic and text ---------------------------------------------------------------------
@@ -263,7 +300,12 @@ def _power(name: str, exponent: Fraction) -> str:
     return f"{name}^{decimal:g}" if Fraction(f"{decimal:g}") == exponent else f"{name}^({exponent})"
 
 
+#: SI base units, written after the other names and in this order: N*m*s, kg*m/s, A*s, J/(kg*K).
+_BASE_ORDER = {name: k for k, name in enumerate(("kg", "g", "m", "A", "K", "mol", "cd", "s"), start=1)}
+
+
 def _format(names) -> str:
+    names = sorted(names, key=lambda f: _BASE_ORDER.get(f[0], 0))  # stable: other names as written
     up = [_power(n, e) for n, e in names if e > 0]
     down = [_power(n, -e) for n, e in names if e < 0]
     top = "*".join(up) if up else "1"

@@ -40,7 +40,7 @@
 #define BUCK_CONVERTER_STATUS_BLOCK(status) ((status) / 16 - 1)  /* -1: no block */
 
 /* states: x[...] */
-#define BUCK_CONVERTER_X_inductor__p 0  /* momentum p of I element 'inductor' [Wb] */
+#define BUCK_CONVERTER_X_inductor__p 0  /* momentum p of I element 'inductor' [V*s] */
 #define BUCK_CONVERTER_X_capacitor__q 1  /* displacement q of C element 'capacitor' [C] */
 
 /* parameters: p[...] */

@@ -56,7 +56,7 @@ STATE_NAMES = (
     'controller.z',
 )
 STATE_UNITS = (
-    'Wb',
+    'V*s',
     'N*s',
     'm',
     'm',
@@ -316,7 +316,7 @@ def x0(p):
 def rhs(t, x, p, modes):
     """dx/dt at time t, in STATE_NAMES order: solve_ivp's fun(t, y, *args) with args=(p, modes)."""
     bgc_c = constants(p)
-    coil_L__p = x[0]  # momentum p of I element 'coil_L' [Wb]
+    coil_L__p = x[0]  # momentum p of I element 'coil_L' [V*s]
     pan__p = x[1]  # momentum p of I element 'pan' [N*s]
     spring__q = x[2]  # displacement q of C element 'spring' [m]
     position__y = x[3]  # integral of k u [m]
@@ -377,7 +377,7 @@ def rhs_vectorized(t, x, p, modes):
     x = numpy.asarray(x, dtype=float)
     t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     bgc_c = constants(p)
-    coil_L__p = x[0]  # momentum p of I element 'coil_L' [Wb]
+    coil_L__p = x[0]  # momentum p of I element 'coil_L' [V*s]
     pan__p = x[1]  # momentum p of I element 'pan' [N*s]
     spring__q = x[2]  # displacement q of C element 'spring' [m]
     position__y = x[3]  # integral of k u [m]
@@ -436,7 +436,7 @@ def rhs_vectorized(t, x, p, modes):
 def outputs(t, x, p, modes):
     """The outputs at (t, x), in OUTPUT_NAMES order."""
     bgc_c = constants(p)
-    coil_L__p = x[0]  # momentum p of I element 'coil_L' [Wb]
+    coil_L__p = x[0]  # momentum p of I element 'coil_L' [V*s]
     pan__p = x[1]  # momentum p of I element 'pan' [N*s]
     position__y = x[3]  # integral of k u [m]
     controller__xi = x[4]  # integral of the error divided by Ti [m]
@@ -475,7 +475,7 @@ def outputs_vectorized(t, x, p, modes):
     x = numpy.asarray(x, dtype=float)
     t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     bgc_c = constants(p)
-    coil_L__p = x[0]  # momentum p of I element 'coil_L' [Wb]
+    coil_L__p = x[0]  # momentum p of I element 'coil_L' [V*s]
     pan__p = x[1]  # momentum p of I element 'pan' [N*s]
     position__y = x[3]  # integral of k u [m]
     controller__xi = x[4]  # integral of the error divided by Ti [m]
