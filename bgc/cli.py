@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 from collections.abc import Sequence
@@ -164,6 +165,8 @@ def _compile_fmu(args: argparse.Namespace) -> int:
 
 
 def _assignments(items: Sequence[str]) -> dict[str, float]:
+    """``--set NAME=VALUE`` options as numbers; a value that is not a finite number is refused before any
+    work (``inf``, ``nan``, ``1e999``: a parameter of a model is a finite double)."""
     from .simulate import SimulationError
 
     values = {}
@@ -175,6 +178,8 @@ def _assignments(items: Sequence[str]) -> dict[str, float]:
             sep = ""
         if not sep:
             raise SimulationError(f"--set expects NAME=VALUE with a number, got '{item}'")
+        if not math.isfinite(values[name.strip()]):
+            raise SimulationError(f"--set {item}: the value of '{name.strip()}' must be a finite number")
     return values
 
 
@@ -214,6 +219,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return handlers[args.command](args)
     except BgcError as error:
         sys.stderr.write(render_all(error, getattr(error, "sources", {})))
+        return EXIT_USER_ERROR
+    except RecursionError:  # the front end's limits keep each expression shallow; this is the last guard
+        sys.stderr.write("bgc: error: the model nests expressions too deeply for bgc to process (deeper than "
+                         "Python's recursion limit)\n1 error generated.\n")
         return EXIT_USER_ERROR
     except KeyboardInterrupt:
         sys.stderr.write("bgc: interrupted\n")

@@ -99,14 +99,33 @@ def _excerpt(span: Span, sources: Mapping[str, str], width: int) -> list[str]:
     lines = _source_lines(span, sources)
     if lines is None:
         return []
-    source_line = lines[span.line - 1].rstrip("\r\n").expandtabs(1)
+    source_line = "".join(ch if ch.isprintable() else "\ufffd" for ch in lines[span.line - 1].rstrip("\r\n")
+                          .expandtabs(1))  # a control character would garble the terminal (NUL, ESC)
     column = min(max(span.column, 1), len(source_line) + 1)
     end = span.end_column if span.end_line == span.line else len(source_line) + 1
     carets = max(1, min(end, len(source_line) + 1) - column)
+    source_line, column, carets = _window(source_line, column, carets)
     return [
         f" {span.line:>{width}} | {source_line}",
         f" {'':>{width}} | {' ' * (column - 1)}{'^' * carets}",
     ]
+
+
+#: An excerpt shows at most this many characters of a source line, around the caret.
+EXCERPT_WIDTH = 160
+
+
+def _window(line: str, column: int, carets: int) -> tuple[str, int, int]:
+    """A line longer than EXCERPT_WIDTH cut to the part around ``column`` ('...' where it is cut)."""
+    if len(line) <= EXCERPT_WIDTH:
+        return line, column, carets
+    start = max(0, min(column - 1 - EXCERPT_WIDTH // 4, len(line) - EXCERPT_WIDTH))
+    text = line[start:start + EXCERPT_WIDTH]
+    prefix = "..." if start > 0 else ""
+    suffix = "..." if start + EXCERPT_WIDTH < len(line) else ""
+    column = column - start + len(prefix)
+    carets = max(1, min(carets, EXCERPT_WIDTH - (column - len(prefix) - 1)))
+    return prefix + text + suffix, column, carets
 
 
 def _source_lines(span: Span, sources: Mapping[str, str]) -> list[str] | None:

@@ -9,6 +9,9 @@ Syntax errors are recovered from line by line so that one run reports all of the
 from __future__ import annotations
 
 import difflib
+import itertools
+import re
+import unicodedata
 from collections.abc import Iterator
 from decimal import Decimal
 from fractions import Fraction
@@ -17,6 +20,7 @@ import sympy
 from lark import Token, Tree, v_args
 from lark.exceptions import UnexpectedInput, VisitError
 from lark.visitors import Transformer_NonRecursive
+from sympy import S
 
 from . import ir
 from .codegen.names import RESERVED_NAMES as GENERATED_NAMES
@@ -31,13 +35,17 @@ from .expr import (
     SYMPY_ERRORS,
     TIME_SYMBOL,
     arity_problem,
+    constant_problem,
+    constant_problem_in,
     is_condition,
+    is_matrix,
     is_undefined,
     matrix_problem,
     symbol,
     too_large_power,
     what_is,
 )
+from .limits import MAX_FILE_BYTES, MAX_NESTING, MAX_STATEMENTS
 from .syntax import _describe_expected, _parse_recovering, _SyntaxAnalysis, parser
 from .units import UNIT_FUNCTIONS, is_known_unit, suggest_unit
 
@@ -69,8 +77,15 @@ def parse_into(text: str, path: str, reporter: Reporter) -> ir.SourceFile | None
     checks can still run and report their own, independent errors.
     """
     before = len(reporter.diagnostics)
+    if not _within_size(text, path, reporter):
+        return None
     tree = _parse_recovering(text, path, reporter)
     if tree is None or len(reporter.diagnostics) > before:
+        return None
+    deep = _too_deep(tree)
+    if deep is not None:  # sympy would recurse as deep: refuse before building anything
+        reporter.error(f"expression nested too deeply: more than {MAX_NESTING} levels",
+                       Span.point(path, deep.meta.line, deep.meta.column))
         return None
     try:
         return _ToIR(path, reporter).transform(tree)
@@ -86,15 +101,39 @@ class _E:
 
     ``failed`` marks a part already reported as wrong; its value is a placeholder, and the
     expressions around it are not checked again, so one mistake gives one message.
+
+    A sum ``a + b - c + ...`` (a product ``a * b / c ...``) is collected term by term and built
+    into one sympy ``Add`` (``Mul``) when its value is first read: sympy would rebuild the whole
+    sum at each operator, a cost quadratic in the length of the expression.
     """
 
-    __slots__ = ("value", "refs", "span", "failed")
+    __slots__ = ("_value", "_refs", "span", "failed", "_terms", "_chain")
 
-    def __init__(self, value: sympy.Basic, refs: tuple[ir.Ref, ...] = (), failed: bool = False):
-        self.value = value
-        self.refs = refs
+    def __init__(self, value: sympy.Basic | None, refs: tuple[ir.Ref, ...] | list[ir.Ref] = (),
+                 failed: bool = False):
+        self._value = value
+        self._refs = refs
         self.span: Span | None = None
         self.failed = failed
+        self._terms: list[sympy.Basic] | None = None  # a sum or product still being collected
+        self._chain = ""  # "+" or "*": which
+
+    @property
+    def value(self) -> sympy.Basic:
+        if self._terms is not None:
+            self._value = (sympy.Add if self._chain == "+" else sympy.Mul)(*self._terms)
+            self._terms = None
+        return self._value
+
+    @property
+    def refs(self) -> tuple[ir.Ref, ...]:
+        if isinstance(self._refs, list):
+            self._refs = tuple(self._refs)
+        return self._refs
+
+    def is_number_chain(self) -> bool:
+        """Whether this is a sum or product still collected (so a number, not a condition or matrix)."""
+        return self._terms is not None
 
 
 def _failed(refs: tuple[ir.Ref, ...] = ()) -> _E:
@@ -136,7 +175,14 @@ class _ToIR(Transformer_NonRecursive):
         return Span(self.path, token.line, token.column, token.end_line, token.end_column)
 
     def _expr(self, e: _E, meta) -> ir.Expr:
-        return ir.Expr(e.value, e.refs, e.span or self._span(meta))
+        """The ``ir.Expr`` of a finished expression; a constant in it that generated code could not
+        hold (complex, infinite, beyond the doubles) is reported at the expression."""
+        span = e.span or self._span(meta)
+        problem = "" if e.failed else constant_problem_in(e.value)
+        if problem:
+            self.reporter.error(problem, span)
+            return ir.Expr(sympy.Integer(0), e.refs, span)
+        return ir.Expr(e.value, e.refs, span)
 
     def _value(self, e: _E, meta, what: str, matrix: bool = False) -> ir.Expr:
         """The ``ir.Expr`` of a statement's value, which must be a number (or a matrix if allowed)."""
@@ -148,9 +194,11 @@ class _ToIR(Transformer_NonRecursive):
 
     def _arith(self, meta, children, op, symbol_text: str) -> _E:
         left, right = children[0], children[-1]
-        refs = left.refs + right.refs
         if left.failed or right.failed:
-            return _failed(refs)
+            return _failed(left.refs + right.refs)
+        if symbol_text in "+-*/" and _chainable(left) and _chainable(right) and not (_number(left) and _number(right)):
+            return self._chained(meta, left, right, symbol_text)
+        refs = left.refs + right.refs
         if is_condition(left.value) or is_condition(right.value):
             self.reporter.error(f"a condition cannot be used as a number in '{symbol_text}'", self._span(meta))
             return _failed(refs)
@@ -168,7 +216,42 @@ class _ToIR(Transformer_NonRecursive):
         if is_undefined(value):
             self.reporter.error("division by zero", self._span(meta))
             return _failed(refs)
-        return _E(value, refs)
+        return self._constant_checked(_E(value, refs), meta, (left, right))
+
+    def _chained(self, meta, left: _E, right: _E, symbol_text: str) -> _E:
+        """``left op right`` for + - * / of two numbers (not conditions, not matrices): the term joins
+        the sum or product ``left`` collects, or starts one."""
+        chain = "+" if symbol_text in "+-" else "*"
+        term = right.value
+        if symbol_text == "/":
+            if term.is_zero:
+                self.reporter.error("division by zero", self._span(meta))
+                return _failed(left.refs + right.refs)
+            term = sympy.Pow(term, S.NegativeOne)
+        elif symbol_text == "-":
+            term = -term
+        if left.is_number_chain() and left._chain == chain:
+            terms, refs = left._terms, left._refs  # left is read by nothing else: extend its lists
+            if not isinstance(refs, list):
+                refs = list(refs)
+        else:
+            terms, refs = [left.value], list(left.refs)
+        terms.append(term)
+        refs.extend(right.refs)
+        result = _E(None, refs)
+        result._terms, result._chain = terms, chain
+        return result
+
+    def _constant_checked(self, result: _E, meta, parts) -> _E:
+        """``result``, or a reported error if it is a constant of constant ``parts`` that generated
+        code cannot hold (the value of ``sqrt(-1)``, ``1e300 * 1e300``, ``exp(1000)``)."""
+        if not all(p.value.is_number for p in parts) or not result.value.is_number:
+            return result
+        problem = constant_problem(result.value)
+        if problem:
+            self.reporter.error(problem, self._span(meta))
+            return _failed(result.refs)
+        return result
 
     # -- expressions --
     @_spanned
@@ -301,7 +384,7 @@ class _ToIR(Transformer_NonRecursive):
         if is_undefined(value):
             self.reporter.error(f"'{name}' is not defined for these arguments", self._span(meta))
             return _failed(refs)
-        return _E(value, refs)
+        return self._constant_checked(_E(value, refs), meta, args)
 
     def _arguments_ok(self, name: str, function, args: list[_E]) -> bool:
         """Numbers everywhere, except the conditions of ``piecewise``; reports the first misfit."""
@@ -339,7 +422,17 @@ class _ToIR(Transformer_NonRecursive):
 
     # -- small pieces --
     def _text(self, token: Token | None) -> str:
-        return str(token)[1:-1] if token is not None else ""
+        """A description's text; a control character in it is reported (it would reach C, Python and XML)."""
+        if token is None:
+            return ""
+        text = str(token)[1:-1]
+        bad = next((i for i, ch in enumerate(text) if not _plain_text(ch)), None)
+        if bad is not None:
+            self.reporter.error(f"control character U+{ord(text[bad]):04X} in a description",
+                                Span.point(self.path, token.line, token.column + 1 + bad),
+                                Note("a description is copied into the generated code and the FMU's XML: "
+                                     "write it as plain text"))
+        return text
 
     def _unit(self, token: Token | None) -> str | None:
         """The unit text inside ``[ ]``; reported if it does not parse or names an unknown unit."""
@@ -542,6 +635,65 @@ class _ToIR(Transformer_NonRecursive):
             self.path,
             tuple(c for c in children if isinstance(c, ir.Import)),
             tuple(c for c in children if isinstance(c, ir.ModelDef)))
+
+
+def _chainable(e: _E) -> bool:
+    """Whether ``e`` may join a sum or product being collected: a number, not a condition or matrix."""
+    return e.is_number_chain() or not (is_condition(e.value) or is_matrix(e.value))
+
+
+def _number(e: _E) -> bool:
+    """Whether ``e`` is a plain number (computed at once, so that its range is checked where it is made)."""
+    return not e.is_number_chain() and e.value.is_Number
+
+
+def _plain_text(ch: str) -> bool:
+    """Not a control character (a tab is allowed) and a character XML 1.0 can hold."""
+    return ch == "\t" or (unicodedata.category(ch) != "Cc" and ch not in "\ufffe\uffff")
+
+
+def _within_size(text: str, path: str, reporter: Reporter) -> bool:
+    """At most MAX_FILE_BYTES characters and MAX_STATEMENTS statements (lines and ';'), found before parsing."""
+    if len(text) > MAX_FILE_BYTES:
+        reporter.error(f"the text is too large: {len(text):,} characters, more than {MAX_FILE_BYTES:,}",
+                       Span.point(path, 1, 1))
+        return False
+    if text.count("\n") + text.count(";") <= MAX_STATEMENTS:
+        return True
+    separator = next(itertools.islice(re.finditer(r"[\n;]", text), MAX_STATEMENTS, None))  # the first one too many
+    line = text.count("\n", 0, separator.start()) + 1
+    column = separator.start() - text.rfind("\n", 0, separator.start())
+    reporter.error(f"too many statements: more than {MAX_STATEMENTS:,} lines and ';' in one file",
+                   Span.point(path, line, column))
+    return False
+
+
+def _too_deep(tree: Tree) -> Tree | None:
+    """The first expression of ``tree`` nested deeper than MAX_NESTING, or None; iterative, at any depth.
+
+    Each operator and call is a level, except in a chain sympy keeps flat (``a + b - c``,
+    ``a * b / c``, ``x and y and z``, ``- - x``: one level); statements and leaves are none."""
+    stack = [(tree, 0)]
+    while stack:
+        node, depth = stack.pop()
+        family = _FLAT_FAMILIES.get(node.data)
+        for child in node.children:
+            if not isinstance(child, Tree):
+                continue
+            level = depth
+            if child.data in _NESTING and not (family is not None and _FLAT_FAMILIES.get(child.data) == family):
+                level += 1
+                if level > MAX_NESTING:
+                    return child
+            stack.append((child, level))
+    return None
+
+
+_FLAT_FAMILIES = {"add": "sum", "sub": "sum", "mul": "product", "div": "product", "and_": "and", "or_": "or",
+                  "neg": "sign", "pos": "sign", "not_": "not"}
+#: The parse-tree nodes that nest an expression one level deeper.
+_NESTING = frozenset({"add", "sub", "mul", "div", "pow", "neg", "pos", "call", "compare", "and_", "or_", "not_",
+                      "matrix", "row"})
 
 
 def _unit_names(tree: Tree) -> Iterator[tuple[Token, bool]]:

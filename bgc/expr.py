@@ -9,6 +9,7 @@ wants: zero almost everywhere for the piecewise-constant ones.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -17,7 +18,7 @@ from sympy import S
 
 __all__ = ["symbol", "step", "ramp", "pulse", "pwm", "limit", "FUNCTIONS", "Function", "TIME_SYMBOL",
            "COMPARISONS", "SYMPY_ERRORS", "is_condition", "is_matrix", "what_is", "matrix_problem",
-           "too_large_power", "is_undefined", "arity_problem"]
+           "too_large_power", "is_undefined", "arity_problem", "constant_problem", "constant_problem_in"]
 
 
 def symbol(name: str) -> sympy.Symbol:
@@ -272,6 +273,58 @@ def too_large_power(base: sympy.Basic, exponent: sympy.Basic) -> bool:
 def is_undefined(value: sympy.Basic) -> bool:
     """Whether a division by zero or a log of zero left an infinity or NaN in ``value``."""
     return any(value.has(u) for u in _UNDEFINED)
+
+
+def constant_problem(value: sympy.Basic) -> str:
+    """Why the constant ``value`` cannot be a double in generated code, or '' if it can: a complex
+    number (``sqrt(-1)``, ``log(-1)``), or beyond the range of doubles (``1e300 * 1e300``, ``exp(1000)``)."""
+    if value.is_Rational and abs(value.p) < _EXACT and value.q < _EXACT:
+        return ""  # the common case: a small whole number or fraction
+    try:
+        number = sympy.N(value, 17)
+        real, imaginary = (float(part) for part in number.as_real_imag())
+    except (TypeError, ValueError, ArithmeticError):
+        return f"this constant is not a real number: its value is {_short(value)}"
+    if imaginary != 0:
+        return f"this constant is not a real number: its value is {_short(value)}"
+    if not math.isfinite(real) or (real == 0 and not value.is_zero):
+        return (f"this constant is out of the range of double precision (about 1e-308 to 1e308): "
+                f"its value is {_short(value)}")
+    return ""
+
+
+def constant_problem_in(value: sympy.Basic) -> str:
+    """The first ``constant_problem`` of a constant in ``value`` (a whole expression), or ''.
+
+    Only the largest constant parts are evaluated, each once; an imaginary unit anywhere (``sqrt(-x^2)``
+    is ``I*|x|``) makes the expression complex."""
+    if is_matrix(value):
+        return next((p for p in map(constant_problem_in, value) if p), "")
+    stack = [value]
+    while stack:
+        node = stack.pop()
+        if node is S.ImaginaryUnit:
+            return f"this expression is not a real number: it has an imaginary part ({_short(value)})"
+        if getattr(node, "is_number", False) and isinstance(node, sympy.Expr):
+            problem = constant_problem(node)
+            if problem:
+                return problem
+            continue
+        stack.extend(node.args)
+    return ""
+
+
+def _short(value: sympy.Basic) -> str:
+    """A value in few characters, for a message."""
+    if value.is_Rational and (abs(value.p) >= _EXACT or value.q >= _EXACT):
+        return str(sympy.Float(value, 3))
+    text = str(value)
+    if len(text) <= 40:
+        return text
+    return str(sympy.N(value, 3)) if value.is_number else text[:37] + "..."
+
+
+_EXACT = 2**53
 
 
 def arity_problem(function: Function, n: int) -> str:

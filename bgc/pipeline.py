@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from . import ode
 from .causality import CausalModel, assign_causality
-from .diagnostics import BgcError
+from .diagnostics import BgcError, Diagnostic, Note
 from .elaborate import BgcSourceError, load
 
 __all__ = ["causal_model", "compile_file"]
@@ -32,3 +32,9 @@ def compile_file(path: str, model: str | None = None) -> ode.OdeSystem:
         return derive(causal)
     except BgcError as error:
         raise _with_sources(error, causal.model.sources) from None
+    except RecursionError:  # one expression is within bgc.limits.MAX_NESTING; substituted into each other, not
+        raise _with_sources(BgcError([Diagnostic(
+            f"the equations of model '{causal.model.name}' nest too deeply to derive: signals and relations "
+            f"substituted into each other go deeper than Python's recursion limit", None,
+            (Note("write a long chain of signals as fewer, flatter expressions, or give it a state"),))]),
+            causal.model.sources) from None

@@ -17,14 +17,26 @@ from lark.lexer import PatternStr
 
 from ._grammar import grammar_path
 from .diagnostics import Diagnostic, Note, Reporter, Span
+from .limits import MAX_EXPRESSION_TOKENS, MAX_NESTING, MAX_NUMBER_LENGTH, MAX_TEXT_LENGTH
 
-__all__ = ["parser", "MAX_SYNTAX_ERRORS"]
+__all__ = ["parser", "MAX_SYNTAX_ERRORS", "LimitExceeded"]
 
 MAX_SYNTAX_ERRORS = 20
 
 
+class LimitExceeded(Exception):
+    """A limit of ``bgc.limits`` passed at ``token``: the parse stops there with this message."""
+
+    def __init__(self, message: str, token: Token):
+        super().__init__(message)
+        self.message, self.token = message, token
+
+
 class _LineContinuation:
-    """Post-lexer: a newline inside brackets, or after an operator or comma, continues the line."""
+    """Post-lexer: a newline inside brackets, or after an operator or comma, continues the line.
+
+    It also enforces the limits the token stream shows (``bgc.limits``): the length of a token, the
+    depth of brackets and the tokens of one statement."""
 
     always_accept = ("_NL",)
     _OPEN = {"LPAR", "LSQB"}
@@ -33,17 +45,39 @@ class _LineContinuation:
                   "AND", "OR", "NOT"}
 
     def process(self, stream: Iterator[Token]) -> Iterator[Token]:
-        depth = 0
+        depth = tokens = 0
         previous: Token | None = None
         for token in stream:
+            _check_length(token)
+            tokens += 1
+            if tokens > MAX_EXPRESSION_TOKENS:
+                raise LimitExceeded(f"statement too large: more than {MAX_EXPRESSION_TOKENS:,} tokens", token)
             if token.type in self._OPEN:
                 depth += 1
+                if depth > MAX_NESTING:
+                    raise LimitExceeded(f"expression nested too deeply: more than {MAX_NESTING} brackets", token)
             elif token.type in self._CLOSE:
                 depth = max(0, depth - 1)
             elif token.type == "_NL" and (depth or (previous is not None and previous.type in self._CONTINUES)):
                 continue
+            if token.type in _STATEMENT_ENDS:
+                tokens = 0
             previous = token
             yield token
+
+
+_STATEMENT_ENDS = {"_NL", "SEMICOLON"}
+_NUMBERS = {"NUMBER", "INT", "SIGNED_EXPONENT"}
+_TEXTS = {"NAME": "name", "STRING": "description", "UNIT": "unit"}
+
+
+def _check_length(token: Token) -> None:
+    """A number of at most MAX_NUMBER_LENGTH characters; a name, description or unit of MAX_TEXT_LENGTH."""
+    if token.type in _NUMBERS and len(token) > MAX_NUMBER_LENGTH:
+        raise LimitExceeded(f"number too long: {len(token):,} characters, more than {MAX_NUMBER_LENGTH:,}", token)
+    if token.type in _TEXTS and len(token) > MAX_TEXT_LENGTH:
+        raise LimitExceeded(f"{_TEXTS[token.type]} too long: {len(token):,} characters, more than "
+                            f"{MAX_TEXT_LENGTH:,}", token)
 
 
 @lru_cache(maxsize=1)
@@ -295,6 +329,11 @@ def _parse_recovering(text: str, path: str, reporter: Reporter) -> Tree | None:
     for _ in range(MAX_SYNTAX_ERRORS):
         try:
             return parser().parse(attempt, start="start")
+        except LimitExceeded as limit:  # nothing after it is read: report it, and what came before
+            token = limit.token
+            width = token.end_column - token.column if token.end_line == token.line else 1
+            reporter.diagnostics.append(Diagnostic(limit.message, Span.point(path, token.line, token.column, width)))
+            return None
         except UnexpectedInput as error:
             problem = _SyntaxAnalysis(error, attempt, path).problem()
             if problem.diagnostic.span not in reported:

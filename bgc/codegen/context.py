@@ -644,8 +644,9 @@ def _with_unit(text: str, unit: str | None) -> str:
 
 
 def _comment(text: str, c: bool) -> str:
-    """One line of comment text, safe inside ``/* */`` (C) or after ``#`` (Python)."""
-    line = " ".join(str(text).split())
+    """One line of comment text, safe inside ``/* */`` (C) or after ``#`` (Python): white space
+    collapsed, other control characters (a NUL would make the Python unimportable) as '?'."""
+    line = "".join(ch if ch.isprintable() else "?" for ch in " ".join(str(text).split()))
     if c:
         line = line.replace("*/", "* /").replace("/*", "/ *").replace("??", "? ?")
     return line

@@ -27,6 +27,7 @@ decides what the FMU exposes:
 from __future__ import annotations
 
 import hashlib
+import re
 import uuid
 from xml.sax.saxutils import escape
 
@@ -158,5 +159,10 @@ def _units(system: OdeSystem) -> tuple[str, ...]:
 
 
 def _attribute(text: str) -> str:
-    """Text for a double-quoted XML attribute."""
-    return escape(str(text), {'"': "&quot;", "\n": "&#10;", "\t": "&#9;"})
+    """Text for a double-quoted XML attribute; a character XML 1.0 cannot hold (a control character:
+    the front end refuses them in descriptions, but a path or a hand-built system may bring one) is U+FFFD."""
+    text = _XML_INVALID.sub("\ufffd", str(text))
+    return escape(text, {'"': "&quot;", "\n": "&#10;", "\t": "&#9;", "\r": "&#13;"})
+
+
+_XML_INVALID = re.compile("[^\t\n\r\u0020-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]")

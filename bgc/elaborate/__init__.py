@@ -9,7 +9,9 @@ evaluates the parameters in dependency order.  All problems are collected and ra
 
 from __future__ import annotations
 
+import errno
 import os
+import stat
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
@@ -17,6 +19,7 @@ from .. import dsl, ir
 from ..codegen.names import model_symbols, reserved_reason
 from ..collection import fewer_collections
 from ..diagnostics import BgcError, Diagnostic, Note, Reporter, Span
+from ..limits import MAX_FILE_BYTES
 from .checks import _DefinitionChecker
 from .flatten import _Flattener
 from .structure import _check_structure, _finish
@@ -100,12 +103,17 @@ class _Files:
 
 
 def _read(path: str, span: Span | None, reporter: Reporter, *notes: Note) -> str:
-    """The text of ``path``; a missing or unreadable file is reported at ``span`` (the import)."""
+    """The text of ``path``; a missing or unreadable file is reported at ``span`` (the import).
+
+    Only a regular file of at most MAX_FILE_BYTES is read: a FIFO, a device (``/dev/zero``,
+    ``/dev/stdin`` on a terminal or a pipe) or a directory is refused without waiting on it."""
     try:
-        with open(path, "rb") as handle:
-            data = handle.read()
+        data = _read_regular_file(path)
     except FileNotFoundError:
         reporter.error(f"cannot find file '{path}'", span, *notes)
+        return ""
+    except _NotReadable as refused:
+        reporter.error(f"cannot read file '{path}': {refused}", span)
         return ""
     except OSError as error:
         reason = (error.strerror or "unreadable").lower()
@@ -120,6 +128,36 @@ def _read(path: str, span: Span | None, reporter: Reporter, *notes: Note) -> str
         reporter.error(f"the file is not UTF-8 text: byte 0x{data[error.start]:02x} cannot be read",
                        Span.point(path, line, column), *imported)
         return ""
+
+
+class _NotReadable(Exception):
+    """A file bgc does not read: not a regular file, or too large."""
+
+
+def _read_regular_file(path: str) -> bytes:
+    """The bytes of a regular file of at most MAX_FILE_BYTES.
+
+    The file is opened without blocking (a FIFO would wait for a writer) and checked on the open
+    descriptor, so it cannot be swapped for another kind of file between the check and the read."""
+    descriptor = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0))
+    with os.fdopen(descriptor, "rb") as handle:
+        status = os.fstat(handle.fileno())
+        if stat.S_ISDIR(status.st_mode):
+            raise IsADirectoryError(errno.EISDIR, "Is a directory", path)
+        if not stat.S_ISREG(status.st_mode):
+            raise _NotReadable(f"not a regular file (a {_file_kind(status.st_mode)})")
+        if status.st_size > MAX_FILE_BYTES:
+            raise _NotReadable(f"{status.st_size:,} bytes, more than bgc reads ({MAX_FILE_BYTES:,})")
+        data = handle.read(MAX_FILE_BYTES + 1)
+    if len(data) > MAX_FILE_BYTES:  # it grew while being read
+        raise _NotReadable(f"more than bgc reads ({MAX_FILE_BYTES:,} bytes)")
+    return data
+
+
+def _file_kind(mode: int) -> str:
+    kinds = ((stat.S_ISFIFO, "pipe"), (stat.S_ISCHR, "character device"), (stat.S_ISBLK, "block device"),
+             (stat.S_ISSOCK, "socket"))
+    return next((word for test, word in kinds if test(mode)), "special file")
 
 
 def _read_imports(source: ir.SourceFile, files: _Files, reporter: Reporter) -> bool:
