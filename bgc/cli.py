@@ -129,6 +129,7 @@ def _draw(args: argparse.Namespace) -> int:
 
     from .diagnostics import Diagnostic
     from .draw import FORMATS, draw, render
+    from .elaborate import load
 
     suffix = Path(args.output).suffix.lstrip(".").lower() if args.output else "dot"
     if suffix not in FORMATS:

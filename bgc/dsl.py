@@ -23,8 +23,6 @@ from lark.visitors import Transformer_NonRecursive
 from sympy import S
 
 from . import ir
-from .codegen.names import RESERVED_NAMES as GENERATED_NAMES
-from .codegen.names import reserved_reason
 from .diagnostics import Note, Reporter, Span
 from .expr import (
     COMPARISONS,
@@ -481,9 +479,6 @@ class _ToIR(Transformer_NonRecursive):
         elif name.startswith("cse_") or name.startswith("_"):
             self.reporter.error(f"names starting with '{name.split('_')[0]}_' are reserved for generated code",
                                 self._tspan(token))
-        elif name in GENERATED_NAMES:
-            self.reporter.error(f"'{name}' is reserved for generated code", self._tspan(token),
-                                Note(reserved_reason(name)))
         return name
 
     @staticmethod

@@ -48,6 +48,7 @@ RELAY = """\
 model relay "a relay whose braking force always pushes the velocity back through zero"
   param F = 1 [N] "braking force"
   param m = 1 [kg] "mass"
+  param v0 = 1 [m/s] "initial velocity"
   mode b = 1 "sign of the braking force"
   I   mass = m
   1   j
@@ -56,7 +57,7 @@ model relay "a relay whose braking force always pushes the velocity back through
   bond j -> mass
   bond j -> sw
   bond sw -> brake
-  init mass.p = m
+  init mass.p = m * v0
   when crossing(mass.f): b = -b
   output v = mass.f [m/s] "velocity"
 end

@@ -200,15 +200,17 @@ def test_the_seismometer_amplifier_loop_is_highlighted_with_its_modulation():
     assert "\u2501\u2501 algebraic loop (zero-order causal path): b10, b11, b15" in drawn.texts
 
 
-def _equation_loops(system: ode.OdeSystem) -> set[str]:
-    """The bond variables that the equation stage solves as algebraic loops."""
-    names = set()
+def _equation_loops(system: ode.OdeSystem) -> list[set[str]]:
+    """The tearing variables of each algebraic loop the equation stage solves (``algebraic loop k``)."""
+    loops: dict[str, set[str]] = {}
     for step in system.steps:
-        if isinstance(step, ode.NewtonBlock):
-            names |= {str(t) for t in step.targets}
-        elif isinstance(step, ode.Assignment) and step.origin.text.startswith("algebraic loop"):
-            names.add(str(step.target))
-    return names
+        found = re.match(r"algebraic loop \d+", step.origin.text)
+        if found and isinstance(step, (ode.NewtonBlock, ode.LinearBlock)):
+            # (the Jacobian's blocks of the same loop solve for d(z)/d(x): not bond variables)
+            loops.setdefault(found.group(), set()).update(str(t) for t in step.targets if not str(t).startswith("d("))
+        elif found and "tearing variable" in step.origin.text:
+            loops.setdefault(found.group(), set()).add(str(step.target))
+    return list(loops.values())
 
 
 RESISTOR_LOOP = """model loop
@@ -234,18 +236,22 @@ QUICK = [m for m in MODELS if m not in ("inverted_pendulum", "manipulator", "unb
 
 @pytest.mark.parametrize("case", [*QUICK, "linear_resistor_loop", "nonlinear_resistor_loop"])
 def test_loops_found_in_the_drawing_are_those_the_equations_solve(case, tmp_path):
-    """Two independent routes to the same loops: causal paths on bond variables, and the
-    strongly connected components of the sorted equations."""
+    """Two independent routes to the same loops: causal paths on bond variables, and the loops
+    the equation stage tears (each torn loop's tearing variables lie in one loop of the drawing)."""
     if case.endswith("resistor_loop"):
         path = tmp_path / "loop.bg"
         path.write_text(RESISTOR_LOOP.format(law=": f = e^3" if case.startswith("nonlinear") else " = 2"))
     else:
         path = ROOT / "models" / f"{case}.bg"
     causal = assign_causality(bgc.load(str(path)))
-    found = {v for loop in draw.algebraic_loops(causal) for v in loop.variables}
-    assert found == _equation_loops(compile_file(str(path)))
+    drawn = [set(loop.variables) for loop in draw.algebraic_loops(causal)]
+    torn = _equation_loops(compile_file(str(path)))
+    # one to one: each loop of the drawing holds the tearing variables of exactly one torn loop
+    assert len(drawn) == len(torn)
+    for variables in drawn:
+        assert [tearing <= variables for tearing in torn].count(True) == 1, (variables, torn)
     if case.endswith("resistor_loop"):
-        assert found  # the cases that have a loop do show it
+        assert drawn  # the cases that have a loop do show it
 
 
 def test_a_causal_conflict_still_draws_with_the_conflict_marked_and_exits_2(tmp_path, monkeypatch, capsys):

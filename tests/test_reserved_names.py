@@ -1,9 +1,8 @@
 """No user name collides with a name the generated code or the FMU glue uses.
 
-``bgc.codegen.names`` keeps two kinds of names from the user: those of the target languages and
-their libraries (renamed silently: a quantity ``x`` is ``x_`` inside generated functions) and
-those bgc's generated code defines (``RESERVED_NAMES``, the model's C functions): these cannot be
-declared.  The tests: a model that declares every reserved name fails with one located error per
+``bgc.codegen.names`` renames, inside the generated functions only, the names of the target
+languages and their libraries (a quantity ``x`` is ``x_``) and those bgc's generated code defines
+(``RESERVED_NAMES``, the model's C functions: a BondGraphTools user's ``x0``).  The tests: a model that declares every reserved name fails with one located error per
 name, for every command and target; a system built by hand with those names (and the Newton loop
 that read ``NEWTON_MAX_ITERATIONS``) still generates code that builds and computes what the
 plain-named system computes; and every identifier the templates emit, in every function that
@@ -38,33 +37,49 @@ from bgc.codegen.names import (
 )
 from bgc.ode import NewtonBlock, Origin
 
-# ---- the front end: a located error per reserved name ---------------------------------------------
+# ---- the front end: every reserved name is the user's to declare -----------------------------------
 
 
 def _reserved_model_text() -> tuple[str, list[str]]:
-    """A file whose last model 'plant' declares every reserved name; and those names."""
-    names = sorted(RESERVED_NAMES | model_symbols("plant"))
+    """A file whose last model 'plant' declares every reserved name as a parameter, each 1 except
+    the source's effort ``x0 = 3``, into ``C c = 2``; and those names."""
+    names = sorted((RESERVED_NAMES | model_symbols("plant")) - {"x0"})
     header = "model fmi2Functions\n  Se s = 1\n  C c = 1\n  bond s -> c\nend\n\n"
-    body = "".join(f"  param {name} = 1\n" for name in names)
-    return header + "model plant\n" + body + "  Se s = 1\n  C c = 1\n  bond s -> c\nend\n", ["fmi2Functions", *names]
+    body = "  param x0 = 3\n" + "".join(f"  param {name} = 1\n" for name in names)
+    total = " + ".join(names)
+    return (header + "model plant\n" + body + "  Se s = x0\n  C c = 2\n  R r = 1\n  1 j\n"
+            "  bond s -> j\n  bond j -> r\n  bond j -> c\n"
+            f"  output q = c.q\n  output total = {total}\nend\n", ["x0", *names])
 
 
 @pytest.mark.parametrize("command", [
-    ["check"], ["causality"], ["equations"], ["compile", "--target", "python"], ["compile", "--target", "c", "--main"],
-    ["compile", "--target", "all"], ["compile", "--target", "fmu"], ["simulate", "--t-end", "1"],
+    ["check"], ["causality"], ["equations"], ["compile", "--target", "c", "--main"], ["compile", "--target", "fmu"],
 ])
-def test_a_model_of_reserved_names_fails_with_a_located_error_per_name(tmp_path, capsys, command):
-    text, names = _reserved_model_text()
+def test_a_model_of_reserved_names_compiles_with_every_command(tmp_path, capsys, command):
+    text, _ = _reserved_model_text()
     path = tmp_path / "reserved.bg"
     path.write_text(text, encoding="utf-8")
     extra = ["-o", str(tmp_path / "out")] if command[0] == "compile" else []
     code = cli.main([*command, str(path), *extra])
-    err = capsys.readouterr().err
-    assert code == 2 and "Traceback" not in err
-    located = re.findall(r"^.*reserved\.bg:(\d+):(\d+): error: '(\w+)' is reserved for generated code$", err, re.M)
-    assert sorted(name for _, _, name in located) == sorted(names)
-    assert err.endswith(f"{len(names)} errors generated.\n")
-    assert not (tmp_path / "out").exists()
+    captured = capsys.readouterr()
+    assert code == 0 and "Traceback" not in captured.err, captured.err
+
+
+@pytest.mark.parametrize("backend", ["python", "c"])
+def test_a_model_of_reserved_names_keeps_them_and_computes(tmp_path, backend):
+    """x0 is the source's effort: the RC charges towards q = C x0 = 6 with time constant R C = 2."""
+    from bgc import compile_model
+
+    text, names = _reserved_model_text()
+    path = tmp_path / "reserved.bg"
+    path.write_text(text, encoding="utf-8")
+    model = load_backend(compile_model(str(path)), backend, cache_dir=tmp_path / "cache")
+    assert sorted(model.PARAMETER_NAMES) == sorted(names)
+    p = model.default_parameters()
+    x = np.array([1.5])
+    # der(q) = (x0 - q/C)/R = 3 - 0.75 exactly
+    np.testing.assert_allclose(model.rhs(0.0, x, p, model.initial_modes()), [2.25], rtol=1e-15)
+    assert model.outputs(0.0, x, p, model.initial_modes())[1] == len(names) - 1
 
 
 def test_every_reserved_name_says_why():

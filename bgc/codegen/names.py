@@ -7,14 +7,13 @@ generated code, and resolves collisions by suffixing ``_2``, ``_3`` in a fixed o
 parameters, modes, inputs, constants, steps, derivatives, outputs), so the same system always
 gets the same names.  One table serves both targets, so the Python and C code read alike.
 
-Two kinds of names are kept from the user.  The names of the languages and their libraries
-(``lambda``, ``int``, ``sqrt``, ``x``: what the generated code *uses*) are renamed silently: a
-quantity called ``x`` is ``x_`` inside the generated functions, and ``x`` everywhere a user looks.
-The names the generated code and the FMU glue *define* -- ``RESERVED_NAMES`` (the Python module's
-constants and functions, the FMI headers) and, per model, ``model_symbols`` (the C functions
-``<model>_rhs``, ...) -- cannot be declared: the front end reports a located error naming the clash
-(``reserved_reason`` says what the name is), and ``build_names`` still renames them in a system
-built by hand, so that the generated code is valid whatever it is given.
+No name is refused for what generated code calls itself.  The names of the languages and their
+libraries (``lambda``, ``int``, ``sqrt``, ``x``: what the generated code *uses*) and the names the
+generated code and the FMU glue *define* -- ``RESERVED_NAMES`` (the Python module's constants and
+functions, the FMI headers) and, per model, ``model_symbols`` (the C functions ``<model>_rhs``,
+...) -- are renamed silently: a parameter called ``x0`` (a BondGraphTools habit) is ``x0_`` inside
+the generated functions and ``x0`` everywhere a user looks (``PARAMETER_NAMES``, the FMU's model
+description, the command line).  ``reserved_reason`` says what a renamed name is, for the notes.
 """
 
 from __future__ import annotations
@@ -84,7 +83,7 @@ C_FUNCTIONS = frozenset("""
     block_description
 """.split())
 
-#: Names the generated code and the FMU glue define for themselves, which no model may declare.
+#: Names the generated code and the FMU glue define for themselves (a user quantity of one is renamed).
 RESERVED_NAMES = frozenset().union(
     PYTHON_MODULE_NAMES,
     FMI_HEADER_NAMES,

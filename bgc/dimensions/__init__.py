@@ -129,6 +129,8 @@ _DOMAINS_OF: dict[tuple[Unit, Unit], str] = {}
 
 
 def _domain_of(effort: Unit, flow: Unit) -> str:
+    if effort.same_dimension(DIMENSIONLESS) and flow.same_dimension(DIMENSIONLESS):
+        return "normalised"  # a per-unit (scaled) model, as written without units: sin(e) of an effort
     for name, e, f in _domain_table():
         if effort.same_dimension(e) and flow.same_dimension(f):
             return name

@@ -16,7 +16,6 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 from .. import dsl, ir
-from ..codegen.names import model_symbols, reserved_reason
 from ..collection import fewer_collections
 from ..diagnostics import BgcError, Diagnostic, Note, Reporter, Span
 from ..limits import MAX_FILE_BYTES
@@ -196,7 +195,6 @@ def elaborate(root: ir.SourceFile, definitions: dict[str, ir.ModelDef],
     reporter.check()
     for definition in reachable:
         _DefinitionChecker(definition, definitions, reporter).run()
-    _check_model_symbols(chosen, reachable, reporter)
     flat = _Flattener(definitions)
     flat.instantiate(chosen, "", {}, chosen.span)
     if reporter.failed:
@@ -204,19 +202,6 @@ def elaborate(root: ir.SourceFile, definitions: dict[str, ir.ModelDef],
         _check_structure(flat, reporter, complete=False)
         reporter.check()
     return _finish(chosen, root.path, flat, sources)
-
-
-def _check_model_symbols(chosen: ir.ModelDef, reachable: list[ir.ModelDef], reporter: Reporter) -> None:
-    """No name declared in the model takes a name of its generated C functions (``<model>_rhs``)."""
-    symbols = model_symbols(chosen.name)
-    for definition in reachable:
-        declared = [*definition.parameters, *definition.inputs, *definition.signals, *definition.states,
-                    *definition.modes, *definition.outputs, *definition.ports]
-        spans = [(d.name, d.span) for d in declared] + [(e.name, e.name_span) for e in definition.elements]
-        for name, span in spans:
-            if name in symbols:
-                reporter.error(f"'{name}' is reserved for generated code", span,
-                               Note(reserved_reason(name, chosen.name)))
 
 
 def _choose_model(root: ir.SourceFile, definitions: dict[str, ir.ModelDef], name: str | None,
