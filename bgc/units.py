@@ -20,10 +20,10 @@ import difflib
 import math
 from dataclasses import dataclass
 from fractions import Fraction
-from functools import lru_cache
+from functools import cache, lru_cache
 
-__all__ = ["Unit", "DIMENSIONLESS", "SECOND", "WATT", "UnitError", "parse_unit", "lookup_unit", "is_known_unit", "unit_problem",
-           "suggest_unit", "UNIT_FUNCTIONS"]
+__all__ = ["Unit", "DIMENSIONLESS", "SECOND", "WATT", "UnitError", "parse_unit", "lookup_unit",
+           "is_known_unit", "unit_problem", "suggest_unit", "UNIT_FUNCTIONS"]
 
 #: Functions allowed in unit text, e.g. the square root in ``[sqrt(kg*m)]``.
 UNIT_FUNCTIONS = {"sqrt"}
@@ -191,7 +191,7 @@ def _registry():
     return registry
 
 
-@lru_cache(maxsize=None)
+@cache
 def _lookup(name: str) -> Unit:
     registry = _registry()
     try:
@@ -215,7 +215,7 @@ def _fraction(value: float) -> Fraction:
 # ---- unit text -------------------------------------------------------------------------------
 
 
-@lru_cache(maxsize=None)
+@cache
 def _parse_unit(text: str) -> Unit:
     from lark import Token, Tree
     from lark.exceptions import UnexpectedInput

@@ -2,12 +2,12 @@
 
 ``bgc.codegen.names`` renames, inside the generated functions only, the names of the target
 languages and their libraries (a quantity ``x`` is ``x_``) and those bgc's generated code defines
-(``RESERVED_NAMES``, the model's C functions: a BondGraphTools user's ``x0``).  The tests: a model that declares every reserved name fails with one located error per
-name, for every command and target; a system built by hand with those names (and the Newton loop
-that read ``NEWTON_MAX_ITERATIONS``) still generates code that builds and computes what the
-plain-named system computes; and every identifier the templates emit, in every function that
-holds user quantities, is a user identifier or one the name table avoids -- so a new global in a
-template that the lists miss fails here.
+(``RESERVED_NAMES``, the model's C functions: a BondGraphTools user's ``x0``).  The tests: a model
+that declares every reserved name compiles with every command and keeps the names; a system built
+by hand with those names (and the Newton loop that read ``NEWTON_MAX_ITERATIONS``) still generates
+code that builds and computes what the plain-named system computes; and every identifier the
+templates emit, in every function that holds user quantities, is a user identifier or one the
+name table avoids -- so a new global in a template that the lists miss fails here.
 """
 
 from __future__ import annotations

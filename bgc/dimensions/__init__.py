@@ -17,8 +17,8 @@ from __future__ import annotations
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
-from functools import lru_cache
 from fractions import Fraction
+from functools import lru_cache
 from itertools import combinations
 from types import MappingProxyType
 
@@ -440,7 +440,8 @@ def _warnings(units: ModelUnits, vocabulary: _Vocabulary) -> list[Diagnostic]:
                                       f"[unit]", item.span))
     for bond in units.bond_variables():
         n = len(bond.efforts)
-        open_ = [f"{word}{f' {k}' if n > 1 else ''}" for word, variables in (("effort", bond.efforts), ("flow", bond.flows))
+        open_ = [f"{word}{f' {k}' if n > 1 else ''}"
+                 for word, variables in (("effort", bond.efforts), ("flow", bond.flows))
                  for k, v in enumerate(variables, start=1) if solver.unit_of(v) is None]
         if open_:
             found.append(_warning(f"the units of bond '{bond.bond.name}' are not determined: {', '.join(open_)}",

@@ -155,7 +155,8 @@ class _Walk:
         exponent_form = self.settle(self.form(exponent), exponent)
         self.require(constant(DIMENSIONLESS), exponent_form, "an exponent", exponent,
                      "exponent")
-        self.require(constant(DIMENSIONLESS), base_form, "the base of a power with an exponent that is not a number", base, "base")
+        self.require(constant(DIMENSIONLESS), base_form, "the base of a power with an exponent that is not a number",
+                     base, "base")
         return constant(DIMENSIONLESS)
 
     def _compare(self, node) -> Form:

@@ -324,8 +324,9 @@ class ModelUnits:
         for mode in self.model.modes:
             v = self.names[mode.name]
             if solver.unit_of(v) is None:
-                solver.set_default(v, DIMENSIONLESS, Site("the values it takes, which are numbers", lambda m=mode: m.span,
-                                                          f"mode {mode.name}", kind="default"))
+                site = Site("the values it takes, which are numbers", lambda m=mode: m.span, f"mode {mode.name}",
+                            kind="default")
+                solver.set_default(v, DIMENSIONLESS, site)
                 changed = True
         return changed
 
