@@ -182,7 +182,7 @@ def _parameter_values(compiled, overrides) -> dict[str, float]:
 def _bgc(compiled, case: Case, t_end: float):
     import bgc
 
-    result = bgc.simulate(bgc.from_backend(compiled), t_end, parameters=dict(case.parameters), method=METHOD,
+    result = bgc.simulate(compiled, t_end, parameters=dict(case.parameters), method=METHOD,
                           rtol=RTOL, atol=ATOL, points=SAMPLES + 1)
     changes = [(float(e.t), float(e.modes[0])) for e in result.events if e.fired]
     return result.t, result.x, changes

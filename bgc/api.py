@@ -6,7 +6,7 @@ from collections.abc import Callable, Mapping
 
 from . import ode
 from .pipeline import compile_file
-from .simulate import SimResult, from_backend, simulate
+from .simulate import SimResult, simulate
 
 __all__ = ["compile_model", "load_compiled", "simulate_file"]
 
@@ -29,5 +29,5 @@ def simulate_file(path: str, t_end: float, *, model: str | None = None, backend:
                   progress: Callable[[float], None] | None = None) -> SimResult:
     """Compile ``path`` and simulate it from ``t_start`` to ``t_end``."""
     compiled = load_compiled(compile_file(path, model), backend)
-    return simulate(from_backend(compiled), t_end, t_start=t_start, parameters=parameters, method=method,
+    return simulate(compiled, t_end, t_start=t_start, parameters=parameters, method=method,
                     rtol=rtol, atol=atol, points=points, progress=progress)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import importlib.util
+import math
 import os
 import shlex
 import shutil
@@ -26,6 +27,7 @@ from types import ModuleType
 
 import numpy
 
+from . import contract
 from .codegen import compile_system, write_files
 from .diagnostics import BgcError, Diagnostic
 from .ode import OdeSystem
@@ -37,15 +39,6 @@ BUILD_FLAGS = ("-std=c99", "-O2", "-fPIC", "-shared")
 LINK_FLAGS = ("-lm",)
 _LIBRARY_SUFFIX = {"darwin": ".dylib", "win32": ".dll"}.get(sys.platform, ".so")
 
-#: the module-level names a CModel copies from the generated Python module
-_METADATA = (
-    "MODEL_NAME", "MODEL_DESCRIPTION", "SOURCE_PATH", "SOURCE_SHA256", "BGC_VERSION",
-    "STATE_NAMES", "STATE_UNITS", "STATE_DESCRIPTIONS", "PARAMETER_NAMES", "PARAMETER_DEFAULTS",
-    "PARAMETER_UNITS", "PARAMETER_DESCRIPTIONS", "MODE_NAMES", "MODE_INITIAL", "MODE_DESCRIPTIONS",
-    "CONSTANT_NAMES", "OUTPUT_NAMES", "OUTPUT_UNITS", "OUTPUT_DESCRIPTIONS", "EVENT_DIRECTIONS",
-    "EVENT_TRIGGERS", "EVENT_DESCRIPTIONS", "JACOBIAN_IS_ANALYTIC", "JACOBIAN_SPARSITY",
-    "NEWTON_TOLERANCE", "NEWTON_MAX_ITERATIONS",
-)
 
 
 @dataclass(frozen=True)
@@ -118,26 +111,37 @@ def load_backend(system_or_dir: OdeSystem | str | Path, backend: str = "python",
 
 
 def load_python_module(path: str | Path) -> ModuleType:
-    """Import a generated module from its file, under a name unique to its content."""
+    """Import a generated module from its file, under a name unique to its content; it must
+    implement this bgc's contract (``bgc.contract``), else the error says to regenerate it."""
     path = Path(path)
     digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
     spec = importlib.util.spec_from_file_location(f"_bgc_generated_{path.stem}_{digest}", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
+    version = getattr(module, "CONTRACT_VERSION", None)
+    missing = contract.missing_names(module)
+    if version != contract.CONTRACT_VERSION or missing:
+        found = f"contract version {version}" if version is not None else "no contract version"
+        raise BgcError([Diagnostic(
+            f"{path}: generated for another version of bgc ({found}, this bgc implements "
+            f"{contract.CONTRACT_VERSION}{'; missing ' + ', '.join(missing) if missing else ''}): "
+            "regenerate it with `bgc compile`", None)])
     return module
 
 
 class CModel:
-    """A compiled model with the interface of its generated Python module.
+    """A compiled model with the interface of its generated Python module (``bgc.contract``).
 
-    Arrays are checked for size before they reach C; an error code from C becomes the exception
-    the Python module raises (``numpy.linalg.LinAlgError``, ``ArithmeticError``, ``IndexError``).
+    Its methods are made from the contract's function table: arrays are checked for size before
+    they reach C, ``out`` becomes the result, and an error status from C becomes the exception the
+    Python module raises (``numpy.linalg.LinAlgError``, ``ArithmeticError``, ``IndexError``).
     ``rhs_vectorized`` and ``outputs_vectorized`` loop over the columns.
 
-    The functions of (t, x, p, modes) are what an integrator calls thousands of times, so their
-    arguments are copied into buffers owned by this object whose addresses are taken once: numpy's
-    ctypes conversion of four arrays per call would cost several times the model's own work.  A
-    lock keeps the buffers consistent when threads share one model (ctypes releases the GIL)."""
+    The functions of the state (``rhs``, ``outputs``, ...) are what an integrator calls thousands
+    of times, so their array arguments are copied into buffers owned by this object whose
+    addresses are taken once: numpy's ctypes conversion of several arrays per call would cost
+    several times the model's own work.  A lock keeps the buffers consistent when threads share
+    one model (ctypes releases the GIL)."""
 
     BACKEND = "c"
 
@@ -145,158 +149,171 @@ class CModel:
         self.library_path = Path(library)
         self._lib = ctypes.CDLL(str(self.library_path))
         self._prefix = prefix
-        for name in _METADATA:
+        for name, _ in contract.METADATA:
             setattr(self, name, getattr(module, name))
-        self._n = (len(self.STATE_NAMES), len(self.PARAMETER_NAMES), len(self.MODE_NAMES))
+        self._sizes = _sizes(module)
         self._declare()
         self._check_names()
         self._lock = threading.Lock()
-        self._arguments = [numpy.zeros(n) for n in self._n]
-        self._addresses = [ctypes.c_void_p(a.ctypes.data) for a in self._arguments]
+        self._buffers = {a.name: numpy.zeros(self._length(a)) for a in contract.STATE_ARGUMENTS if a.array}
+        self._addresses = [ctypes.c_void_p(self._buffers[a.name].ctypes.data) if a.array else None
+                           for a in contract.STATE_ARGUMENTS]
         self._results: dict[str, tuple] = {}
         self.TIME_EVENTS = self.time_events
         self.PERIODIC_EVENTS = self.periodic_events
-        self._n_time = len(module.time_events(module.default_parameters()))
-        self._n_periodic = len(module.periodic_events(module.default_parameters()))
 
-    # -- the interface of the generated module --
-    def default_parameters(self) -> numpy.ndarray:
-        out = numpy.empty(self._n[1])
-        self._fn("default_parameters")(out)
-        return out
+    # -- the Python twins of rhs and outputs --
+    def rhs_vectorized(self, t, x, *arguments) -> numpy.ndarray:
+        return self._columns(self.rhs, t, x, arguments)
 
-    def initial_modes(self) -> numpy.ndarray:
-        out = numpy.empty(self._n[2])
-        self._fn("initial_modes")(out)
-        return out
-
-    def constants(self, p) -> tuple[float, ...]:
-        out = numpy.empty(len(self.CONSTANT_NAMES))
-        self._fn("constants")(self._vector(p, 1), out)
-        return tuple(float(v) for v in out)
-
-    def x0(self, p) -> numpy.ndarray:
-        out = numpy.empty(self._n[0])
-        self._fn("x0")(self._vector(p, 1), out)
-        return out
-
-    def rhs(self, t, x, p, modes) -> numpy.ndarray:
-        return self._call("rhs", self._n[0], t, x, p, modes)
-
-    def outputs(self, t, x, p, modes) -> numpy.ndarray:
-        return self._call("outputs", len(self.OUTPUT_NAMES), t, x, p, modes)
-
-    def jacobian(self, t, x, p, modes) -> numpy.ndarray:
-        n = self._n[0]
-        return self._call("jacobian", n * n, t, x, p, modes).reshape(n, n)
-
-    def events(self, t, x, p, modes) -> numpy.ndarray:
-        return self._call("events", len(self.EVENT_DIRECTIONS), t, x, p, modes)
-
-    def guards(self, t, x, p, modes) -> numpy.ndarray:
-        return self._call("guards", len(self.EVENT_DIRECTIONS), t, x, p, modes)
-
-    def apply_event(self, event, t, x, p, modes) -> tuple[numpy.ndarray, numpy.ndarray]:
-        new_x, new_modes = self._vector(x, 0).copy(), self._vector(modes, 2).copy()
-        status = self._fn("apply_event")(int(event), float(t), new_x, self._vector(p, 1), new_modes)
-        self._raise_for(status, f"event {event}")
-        return new_x, new_modes
-
-    def time_events(self, p) -> numpy.ndarray:
-        out = numpy.empty(self._n_time)
-        self._fn("time_events")(self._vector(p, 1), out)
-        return out
-
-    def periodic_events(self, p) -> numpy.ndarray:
-        out = numpy.empty(2 * self._n_periodic)
-        self._fn("periodic_events")(self._vector(p, 1), out)
-        return out.reshape(self._n_periodic, 2)
-
-    def rhs_vectorized(self, t, x, p, modes) -> numpy.ndarray:
-        return self._columns(self.rhs, t, x, p, modes)
-
-    def outputs_vectorized(self, t, x, p, modes) -> numpy.ndarray:
-        return self._columns(self.outputs, t, x, p, modes)
+    def outputs_vectorized(self, t, x, *arguments) -> numpy.ndarray:
+        return self._columns(self.outputs, t, x, arguments)
 
     # -- plumbing --
     def _fn(self, name: str):
         return getattr(self._lib, f"{self._prefix}_{name}")
 
     def _declare(self) -> None:
-        """The ctypes signatures of the library's functions (see the generated header)."""
-        vec = numpy.ctypeslib.ndpointer(dtype=numpy.float64, ndim=1, flags="C_CONTIGUOUS")
-        state_fn = (ctypes.c_double, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p)
-        signatures = {
-            "default_parameters": (None, (vec,)), "initial_modes": (None, (vec,)),
-            "constants": (None, (vec, vec)), "x0": (None, (vec, vec)),
-            "time_events": (None, (vec, vec)), "periodic_events": (None, (vec, vec)),
-            "rhs": (ctypes.c_int, state_fn), "outputs": (ctypes.c_int, state_fn),
-            "jacobian": (ctypes.c_int, state_fn), "events": (ctypes.c_int, state_fn),
-            "guards": (ctypes.c_int, state_fn),
-            "apply_event": (ctypes.c_int, (ctypes.c_int, ctypes.c_double, vec, vec, vec)),
-            "event_direction": (ctypes.c_int, (ctypes.c_int,)),
-        }
-        for kind in ("state", "parameter", "mode", "output"):
-            signatures[f"{kind}_name"] = (ctypes.c_char_p, (ctypes.c_int,))
-        for name, (restype, argtypes) in signatures.items():
-            function = self._fn(name)
-            function.restype, function.argtypes = restype, argtypes
+        """The ctypes signatures of the library's functions, from the contract (see the generated header)."""
+        for function in contract.C_FUNCTIONS:
+            c_function = self._fn(function.name)
+            c_function.restype = _RESTYPES[function.returns]
+            c_function.argtypes = tuple(_ARGTYPES.get(a.kind, ctypes.c_void_p) for a in function.arguments)
 
     def _check_names(self) -> None:
         """The library and the Python module must describe the same model."""
-        for kind, names in (("state", self.STATE_NAMES), ("parameter", self.PARAMETER_NAMES),
-                            ("mode", self.MODE_NAMES), ("output", self.OUTPUT_NAMES)):
-            compiled = tuple(self._fn(f"{kind}_name")(i).decode("utf-8") for i in range(len(names)))
+        for function in contract.C_FUNCTIONS:
+            if function.returns != "name":
+                continue
+            kind = function.name.removesuffix("_name")
+            names = getattr(self, f"{kind.upper()}_NAMES")
+            compiled = tuple(self._fn(function.name)(i).decode("utf-8") for i in range(len(names)))
             if compiled != tuple(names):
                 raise BgcError([Diagnostic(f"{self.library_path}: {kind} names {compiled} do not match "
                                            f"the generated Python module's {tuple(names)}", None)])
 
-    def _vector(self, values, which: int) -> numpy.ndarray:
+    def _length(self, argument: contract.Argument) -> int:
+        return math.prod(self._sizes[count] * (2 if count == "periodic_events" else 1) for count in argument.size)
+
+    def _vector(self, values, argument: contract.Argument) -> numpy.ndarray:
         array = numpy.ascontiguousarray(values, dtype=numpy.float64)
-        if array.shape != (self._n[which],):
-            what = ("state", "parameter vector", "modes")[which]
-            raise ValueError(f"{what} of shape {array.shape}, expected ({self._n[which]},)")
+        length = self._length(argument)
+        if array.shape != (length,):
+            raise ValueError(f"{_WHAT.get(argument.name, argument.name)} of shape {array.shape}, expected ({length},)")
         return array
 
-    def _call(self, name: str, size: int, t, x, p, modes) -> numpy.ndarray:
-        """Call the state function ``name`` through the argument buffers; a fresh result array."""
+    def _invoke(self, function: contract.Function, values: tuple):
+        """Call ``function`` of the library with the Python arguments ``values``; its Python result."""
+        if len(values) != len(function.python_arguments):
+            raise TypeError(f"{function.name}() takes {len(function.python_arguments)} arguments "
+                            f"({', '.join(function.python_arguments)}), {len(values)} given")
+        if function.arguments[:len(contract.STATE_ARGUMENTS)] == contract.STATE_ARGUMENTS and function.out:
+            return self._state_call(function, values)
+        given = dict(zip(function.python_arguments, values, strict=True))
+        arrays, call = {}, []
+        for argument in function.arguments:
+            if argument.kind == "time":
+                call.append(float(given[argument.name]))
+            elif argument.kind in ("event", "index"):
+                call.append(int(given[argument.name]))
+            else:
+                if argument.kind == "out":
+                    array = numpy.zeros(self._length(argument))
+                else:
+                    array = self._vector(given[argument.name], argument)
+                    array = array.copy() if argument.kind == "inout" else array
+                arrays[argument.name] = array
+                call.append(array.ctypes.data_as(ctypes.c_void_p))
+        status = self._fn(function.name)(*call)
+        if function.returns == "status":
+            self._raise_for(status, f"event {given['event']}" if "event" in given else function.name)
+        if function.python_result == "state_and_modes":
+            return arrays["x"], arrays["modes"]
+        return self._result(function, arrays["out"])
+
+    def _state_call(self, function: contract.Function, values: tuple):
+        """A function of the state through the argument buffers; a fresh result array."""
+        name = function.name
         if name not in self._results:
-            out = numpy.zeros(size)
+            out = numpy.zeros(self._length(function.out))
             self._results[name] = (self._fn(name), out, ctypes.c_void_p(out.ctypes.data))
-        function, out, out_address = self._results[name]
+        c_function, out, out_address = self._results[name]
         with self._lock:
-            for which, values in enumerate((x, p, modes)):
-                self._load(values, which)
-            status = function(float(t), *self._addresses, out_address)
+            for argument, value in zip(contract.STATE_ARGUMENTS, values, strict=True):
+                if argument.array:
+                    self._load(value, argument)
+            call = [float(v) if a.kind == "time" else address
+                    for a, v, address in zip(contract.STATE_ARGUMENTS, values, self._addresses, strict=True)]
+            status = c_function(*call, out_address)
             result = out.copy()
         self._raise_for(status, name)
-        return result
+        return self._result(function, result)
 
-    def _load(self, values, which: int) -> None:
-        buffer = self._arguments[which]
+    def _load(self, values, argument: contract.Argument) -> None:
+        buffer = self._buffers[argument.name]
         if type(values) is not numpy.ndarray or values.shape != buffer.shape:
-            values = self._vector(values, which)  # converts a sequence, or raises for a wrong shape
+            values = self._vector(values, argument)  # converts a sequence, or raises for a wrong shape
         buffer[...] = values
 
-    def _raise_for(self, status: int, what: str) -> None:
-        if status == 1:
-            raise numpy.linalg.LinAlgError(f"{self.MODEL_NAME}: {what}: singular linear system")
-        if status == 2:
-            raise ArithmeticError(f"{self.MODEL_NAME}: {what}: Newton iteration did not converge")
-        if status == 3:
-            raise IndexError(f"{what} out of range: the model has {len(self.EVENT_DIRECTIONS)} events")
-        if status != 0:
-            raise RuntimeError(f"{self.MODEL_NAME}: {what}: status {status}")
+    def _result(self, function: contract.Function, out: numpy.ndarray):
+        if function.python_result == "tuple":
+            return tuple(float(v) for v in out)
+        if function.python_result == "matrix":
+            rows, columns = (self._sizes[c] for c in function.out.size)
+            return out.reshape(rows, columns)
+        if function.python_result == "periods":
+            return out.reshape(self._sizes["periodic_events"], 2)
+        return out
 
-    def _columns(self, function, t, x, p, modes) -> numpy.ndarray:
+    def _raise_for(self, status: int, what: str) -> None:
+        if status == contract.Status.OK:
+            return
+        if status == contract.Status.ERROR_EVENT:
+            raise IndexError(f"{what} out of range: the model has {len(self.EVENT_DIRECTIONS)} events")
+        if status in (contract.Status.ERROR_SINGULAR, contract.Status.ERROR_NEWTON):
+            exception = _EXCEPTIONS[contract.Status(status).exception]
+            raise exception(f"{self.MODEL_NAME}: {what}: {contract.Status(status).text}")
+        raise RuntimeError(f"{self.MODEL_NAME}: {what}: status {status}")
+
+    def _columns(self, function, t, x, arguments) -> numpy.ndarray:
         x = numpy.asarray(x, dtype=float)
         if x.ndim == 1:
-            return function(t, x, p, modes)
+            return function(t, x, *arguments)
         times = numpy.broadcast_to(numpy.asarray(t, dtype=float), x.shape[1:])
-        return numpy.stack([function(times[k], x[:, k], p, modes) for k in range(x.shape[1])], axis=-1)
+        return numpy.stack([function(times[k], x[:, k], *arguments) for k in range(x.shape[1])], axis=-1)
+
+
+def _method(function: contract.Function):
+    """A CModel method calling the C function of ``function`` (the contract's Python signature)."""
+
+    def method(self, *values):
+        return self._invoke(function, values)
+
+    method.__name__ = method.__qualname__ = function.name
+    method.__doc__ = f"{function.summary[:1].upper()}{function.summary[1:]} ({', '.join(function.python_arguments)})."
+    return method
+
+
+for _function in contract.PYTHON_FUNCTIONS:
+    setattr(CModel, _function.name, _method(_function))
+
+_RESTYPES = {"void": None, "status": ctypes.c_int, "int": ctypes.c_int, "name": ctypes.c_char_p}
+_ARGTYPES = {"time": ctypes.c_double, "event": ctypes.c_int, "index": ctypes.c_int}  # arrays: void pointers
+_EXCEPTIONS = {"numpy.linalg.LinAlgError": numpy.linalg.LinAlgError, "ArithmeticError": ArithmeticError,
+               "IndexError": IndexError}
+_WHAT = {"x": "state", "p": "parameter vector", "modes": "modes", "u": "input vector"}
 
 
 # ---- helpers --------------------------------------------------------------------------------
+
+
+def _sizes(module: ModuleType) -> dict[str, int]:
+    """The contract's counts, read from the generated Python module of the same model."""
+    p = module.default_parameters()
+    return {"states": len(module.STATE_NAMES), "parameters": len(module.PARAMETER_NAMES),
+            "modes": len(module.MODE_NAMES), "constants": len(module.CONSTANT_NAMES),
+            "outputs": len(module.OUTPUT_NAMES), "events": len(module.EVENT_DIRECTIONS),
+            "time_events": len(module.time_events(p)), "periodic_events": len(module.periodic_events(p))}
 
 
 def _build_key(sources: dict[str, str], compiler: list[str], library_name: str | None = None) -> str:

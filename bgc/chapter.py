@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .simulate import SimResult, SimulationError, from_backend, simulate
+from .simulate import SimResult, SimulationError, simulate
 
 __all__ = ["Case", "Check", "CASES", "CHECKS", "BACKENDS", "Outcome", "evaluate", "render", "main"]
 
@@ -117,7 +117,7 @@ def _run(model: str, kind: str, t_end: float, params: tuple, method: str, rtol: 
     try:
         if kind in SIMULATORS:
             return SIMULATORS[kind](model, t_end, dict(params), points)
-        return simulate(from_backend(backend(model, kind)), t_end, parameters=dict(params), method=method,
+        return simulate(backend(model, kind), t_end, parameters=dict(params), method=method,
                         rtol=rtol, atol=atol, points=points)
     except SimulationError as error:  # kept, so that a failing scenario is tried once per backend
         return error

@@ -55,12 +55,12 @@ def _io_arguments(parser: argparse.ArgumentParser) -> None:
 def _run(args):
     from .api import load_compiled
     from .pipeline import compile_file
-    from .simulate import from_backend, simulate
+    from .simulate import simulate
 
     system = compile_file(args.model, args.model_name)
     compiled = load_compiled(system, args.backend)
     parameters = _overrides(compiled, args)
-    result = simulate(from_backend(compiled), args.t_end, parameters=_named(args), method=args.method,
+    result = simulate(compiled, args.t_end, parameters=_named(args), method=args.method,
                       rtol=args.rtol, atol=args.atol, points=args.points)
     return system, compiled, parameters, result
 

@@ -17,7 +17,7 @@ from .codegen import compile_system, write_files
 from .diagnostics import BgcError, render_all
 from .elaborate import load
 from .equations import derive
-from .simulate import from_backend, simulate
+from .simulate import simulate
 from .summary import summarise
 
 MODEL = "models/shunt_motor.bg"
@@ -46,7 +46,7 @@ def main() -> int:
     _section(f"generated code in {OUT}/")
     for name, text in sorted(files.items()):
         print(f"  {name:<16} {len(text.splitlines()):5d} lines")
-    motor = from_backend(load_backend(OUT, "c"))
+    motor = load_backend(OUT, "c")
     _section("simulation through the compiled C code")
     idle = simulate(motor, 20.0, parameters={"M_load": 0.0}, rtol=1e-10, atol=1e-10)
     loaded = simulate(motor, 30.0, rtol=1e-10, atol=1e-10, points=3001)

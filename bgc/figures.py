@@ -14,7 +14,7 @@ from pathlib import Path
 from .build import load_backend
 from .pipeline import compile_file
 from .plot import plot_run
-from .simulate import from_backend, simulate
+from .simulate import simulate
 
 __all__ = ["FIGURES", "main"]
 
@@ -50,7 +50,7 @@ FIGURES = (
 
 def draw(figure: Figure, out: Path) -> Path:
     system = compile_file(f"models/{figure.model}.bg")
-    run = simulate(from_backend(load_backend(system, "c")), figure.t_end, parameters=figure.parameters,
+    run = simulate(load_backend(system, "c"), figure.t_end, parameters=figure.parameters,
                    method=figure.method, points=figure.points)
     units = {o.target.name: o.unit for o in system.outputs if o.unit}
     path = out / f"{figure.name}.png"

@@ -1,7 +1,7 @@
 """Hybrid simulation of a compiled model: continuous integration between events.
 
-The model is anything with the interface of a generated module (or its C twin from
-``bgc.build``), seen through ``Simulatable``.  Between discontinuities the right-hand side is
+The model is a compiled model (``bgc.contract.CompiledModel``): a generated Python module or its C
+twin from ``bgc.build``, called through the contract's functions only.  Between discontinuities the right-hand side is
 integrated by ``scipy.integrate.solve_ivp``; time events (steps, pulse edges, PWM edges) end an
 integration segment exactly at their instant instead of being smeared by step-size control; state
 events are located by the solver's root finding on the model's event functions, their guard is
@@ -21,9 +21,10 @@ import numpy as np
 from scipy.integrate import BDF, DOP853, LSODA, RK23, RK45, Radau
 from scipy.optimize import brentq
 
+from .contract import CompiledModel
 from .diagnostics import BgcError, Diagnostic
 
-__all__ = ["Simulatable", "SimResult", "EventRecord", "simulate", "SimulationError", "from_backend", "instants"]
+__all__ = ["SimResult", "EventRecord", "simulate", "SimulationError", "instants"]
 
 
 class SimulationError(BgcError):
@@ -31,28 +32,6 @@ class SimulationError(BgcError):
 
     def __init__(self, message: str):
         super().__init__([Diagnostic(message, None)])
-
-
-@dataclass(frozen=True)
-class Simulatable:
-    """What the simulator needs of a compiled model, as plain callables and names."""
-
-    state_names: tuple[str, ...]
-    output_names: tuple[str, ...]
-    mode_names: tuple[str, ...]
-    parameter_names: tuple[str, ...]
-    default_parameters: Callable[[], np.ndarray]
-    initial_modes: Callable[[], np.ndarray]
-    x0: Callable[[np.ndarray], np.ndarray]
-    rhs: Callable[[float, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
-    outputs: Callable[[float, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
-    jacobian: Callable | None
-    events: Callable[[float, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
-    event_directions: tuple[int, ...]
-    apply_event: Callable  # (k, t, x, p, modes) -> (x, modes, fired)
-    guards: Callable  # (t, x, p, modes) -> whether each event's condition holds
-    time_events: Callable[[np.ndarray, float, float], list[float]]  # (p, t0, t_end) -> instants
-    event_names: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -120,25 +99,6 @@ def instants(static: np.ndarray, periodic: np.ndarray, t0: float, t1: float) -> 
     return sorted(found)
 
 
-def from_backend(model) -> Simulatable:
-    """The simulator's view of a generated Python module or a ``bgc.build.CModel``."""
-
-    def apply(k, t, x, p, modes):
-        fired = bool(model.guards(t, x, p, modes)[k]) if len(model.EVENT_DIRECTIONS) else False
-        new_x, new_modes = model.apply_event(k, t, x, p, modes)
-        return new_x, new_modes, fired
-
-    return Simulatable(
-        state_names=tuple(model.STATE_NAMES), output_names=tuple(model.OUTPUT_NAMES),
-        mode_names=tuple(model.MODE_NAMES), parameter_names=tuple(model.PARAMETER_NAMES),
-        default_parameters=model.default_parameters, initial_modes=model.initial_modes, x0=model.x0,
-        rhs=model.rhs, outputs=model.outputs, jacobian=model.jacobian if model.JACOBIAN_IS_ANALYTIC else None,
-        events=model.events, event_directions=tuple(int(d) for d in model.EVENT_DIRECTIONS), apply_event=apply,
-        guards=model.guards,
-        time_events=lambda p, t0, t1: instants(model.time_events(p), model.periodic_events(p), t0, t1),
-        event_names=tuple(model.EVENT_DESCRIPTIONS))
-
-
 # ---- the simulation loop --------------------------------------------------------------------
 
 CHATTER_EVENTS = 10  # more events than this within CHATTER_WINDOW * (t_end - t_start) is chattering
@@ -148,7 +108,7 @@ ZENO_EVENTS = 15  # this many shrinking intervals in a row between firings of on
 
 @dataclass
 class _Run:
-    model: Simulatable
+    model: CompiledModel
     p: np.ndarray
     modes: np.ndarray
     t_end: float
@@ -166,7 +126,7 @@ class _Run:
             self.mode_rows.append(self.modes.copy())
 
 
-def simulate(model: Simulatable, t_end: float, *, t_start: float = 0.0,
+def simulate(model: CompiledModel, t_end: float, *, t_start: float = 0.0,
              parameters: Mapping[str, float] | None = None, x0: Sequence[float] | None = None,
              method: str = "LSODA", rtol: float = 1e-8, atol: float = 1e-10, max_step: float = math.inf,
              points: int = 1001, progress: Callable[[float], None] | None = None) -> SimResult:
@@ -174,12 +134,14 @@ def simulate(model: Simulatable, t_end: float, *, t_start: float = 0.0,
 
     ``parameters`` overrides defaults by name; ``points`` evenly spaced instants are reported,
     plus every event instant (before and after its actions)."""
+    _check_model(model)
     p = _parameters(model, parameters)
     x = np.array(model.x0(p) if x0 is None else x0, dtype=float)
     run = _Run(model, p, np.array(model.initial_modes(), dtype=float), t_end,
                np.linspace(t_start, t_end, max(points, 2)),
                dict(method=method, rtol=rtol, atol=atol, max_step=max_step))
-    breaks = sorted({b for b in model.time_events(p, t_start, t_end) if t_start < b < t_end} | {t_end})
+    known = instants(model.time_events(p), model.periodic_events(p), t_start, t_end)
+    breaks = sorted({b for b in known if t_start < b < t_end} | {t_end})
     t = t_start
     run.record(np.array([t]), x)
     recent: list[float] = []
@@ -199,7 +161,7 @@ def simulate(model: Simulatable, t_end: float, *, t_start: float = 0.0,
     return _result(run)
 
 
-def _check_chattering(model: Simulatable, event: int, recent: list[float], log: list, t: float) -> None:
+def _check_chattering(model: CompiledModel, event: int, recent: list[float], log: list, t: float) -> None:
     """Many events in a vanishing interval, or the same event at geometrically shrinking intervals
     (a Zeno accumulation, like a ball bouncing ever lower), stop the run with an error."""
     name = _event_name(model, event)
@@ -216,12 +178,19 @@ def _check_chattering(model: Simulatable, event: int, recent: list[float], log: 
                               f"(Zeno behaviour)")
 
 
-def _parameters(model: Simulatable, overrides: Mapping[str, float] | None) -> np.ndarray:
+def _check_model(model) -> None:
+    if not isinstance(model, CompiledModel):
+        raise TypeError(f"bgc.simulate needs a compiled model (bgc.load_compiled(system, backend)), "
+                        f"not {type(model).__name__}")
+
+
+def _parameters(model: CompiledModel, overrides: Mapping[str, float] | None) -> np.ndarray:
     p = np.array(model.default_parameters(), dtype=float)
+    names = tuple(model.PARAMETER_NAMES)
     for name, value in (overrides or {}).items():
-        if name not in model.parameter_names:
-            raise SimulationError(f"unknown parameter '{name}'; parameters: {', '.join(model.parameter_names)}")
-        p[model.parameter_names.index(name)] = float(value)
+        if name not in names:
+            raise SimulationError(f"unknown parameter '{name}'; parameters: {', '.join(names)}")
+        p[names.index(name)] = float(value)
     return p
 
 
@@ -267,7 +236,7 @@ def _segment(run: _Run, t0: float, t1: float, x: np.ndarray, armed: dict[int, fl
 
     solver = _solver(run, rhs, t0, x, t1)
     collapsed = 0
-    signs = _signs(events(t0, x)) if model.event_directions else np.zeros(0)
+    signs = _signs(events(t0, x)) if len(model.EVENT_DIRECTIONS) else np.zeros(0)
     for k, sign in armed.items():  # an event that just fired sits at zero: give it the side it
         signs[k] = sign  # must leave from to fire again, so a bounce at once is seen (Zeno)
     while solver.status == "running":
@@ -298,7 +267,7 @@ def _solver(run: _Run, rhs, t0: float, x: np.ndarray, t1: float):
     method = options.pop("method")
     if method not in _SOLVERS:
         raise SimulationError(f"unknown integration method '{method}'; methods: {', '.join(_SOLVERS)}")
-    if method in ("BDF", "Radau", "LSODA") and run.model.jacobian is not None:
+    if method in ("BDF", "Radau", "LSODA") and run.model.JACOBIAN_IS_ANALYTIC:
         jacobian = run.model.jacobian
         options["jac"] = lambda t, y: jacobian(t, y, run.p, run.modes)
     return _SOLVERS[method](rhs, t0, np.array(x, dtype=float), t1, **options)
@@ -313,7 +282,7 @@ def _first_event(run: _Run, events, dense, t_old: float, t_new: float, signs: np
         return None
     after = _signs(events(t_new, dense(t_new)))
     hits = []
-    for k, direction in enumerate(run.model.event_directions):
+    for k, direction in enumerate(run.model.EVENT_DIRECTIONS):
         if not _crossed(direction, signs[k], after[k]):
             continue
         hits.append((_root(lambda t, k=k: events(t, dense(t))[k], t_old, t_new), k))
@@ -362,7 +331,8 @@ def _heading(run: _Run, k: int, t: float, x: np.ndarray) -> dict[int, float]:
 def _apply(run: _Run, k: int, t: float, x: np.ndarray) -> np.ndarray:
     """The event's guard and actions; the state after the event is recorded at the same instant."""
     model = run.model
-    new_x, new_modes, fired = model.apply_event(k, t, x, run.p, run.modes)
+    fired = bool(model.guards(t, x, run.p, run.modes)[k])
+    new_x, new_modes = model.apply_event(k, t, x, run.p, run.modes)
     run.modes = np.array(new_modes, dtype=float)
     x = np.array(new_x, dtype=float)
     run.log.append(EventRecord(t, k, _event_name(model, k), bool(fired), tuple(float(m) for m in run.modes)))
@@ -371,16 +341,17 @@ def _apply(run: _Run, k: int, t: float, x: np.ndarray) -> np.ndarray:
     return x
 
 
-def _event_name(model: Simulatable, k: int) -> str:
-    return model.event_names[k] if k < len(model.event_names) else f"event {k}"
+def _event_name(model: CompiledModel, k: int) -> str:
+    names = model.EVENT_DESCRIPTIONS
+    return names[k] if k < len(names) else f"event {k}"
 
 
 def _result(run: _Run) -> SimResult:
     model = run.model
     t = np.array(run.times)
-    x = np.array(run.states).reshape(len(t), len(model.state_names))
-    modes = np.array(run.mode_rows).reshape(len(t), len(model.mode_names))
+    x = np.array(run.states).reshape(len(t), len(model.STATE_NAMES))
+    modes = np.array(run.mode_rows).reshape(len(t), len(model.MODE_NAMES))
     y = np.array([model.outputs(tk, xk, run.p, mk) for tk, xk, mk in zip(t, x, modes, strict=True)])
-    y = y.reshape(len(t), len(model.output_names))
-    return SimResult(t, x, y, modes, tuple(model.state_names), tuple(model.output_names),
-                     tuple(model.mode_names), run.log)
+    y = y.reshape(len(t), len(model.OUTPUT_NAMES))
+    return SimResult(t, x, y, modes, tuple(model.STATE_NAMES), tuple(model.OUTPUT_NAMES),
+                     tuple(model.MODE_NAMES), run.log)

@@ -18,14 +18,14 @@ import pytest
 from bgc.analysis import cycle_summary, frequency_response, linearize, transfer_function
 from bgc.build import load_backend
 from bgc.pipeline import compile_file
-from bgc.simulate import SimulationError, from_backend, simulate
+from bgc.simulate import SimulationError, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 BACKENDS = ["python", "c"]
 
 
 def model(name: str, backend: str):
-    return from_backend(load_backend(ROOT / "generated" / name, backend))
+    return load_backend(ROOT / "generated" / name, backend)
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -140,7 +140,7 @@ def test_simulate_command_writes_csv_and_a_png_of_the_requested_size(tmp_path):
 
 def test_zeno_bouncing_ball_is_reported_as_chattering():
     system = compile_file(str(ROOT / "tests" / "models" / "zeno.bg"))
-    ball = from_backend(load_backend(system, "python"))
+    ball = load_backend(system, "python")
     with pytest.raises(SimulationError, match=r"chattering: when falling\(h\) .*happened 16 times.* near t = 1\.354"):
         simulate(ball, 3.0, method="RK45")
 

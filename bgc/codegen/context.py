@@ -25,7 +25,9 @@ from dataclasses import dataclass, replace
 
 import sympy
 
-from .. import __version__
+from types import MappingProxyType
+
+from .. import __version__, contract
 from ..diagnostics import BgcError, Diagnostic
 from ..ir import Trigger
 from ..ode import AssignKind, Assignment, Event, LinearBlock, NewtonBlock, OdeSystem, Origin
@@ -47,6 +49,7 @@ from .records import (
     Entry,
     EventCode,
     EventInfo,
+    FunctionCode,
     Helpers,
     Line,
     LinearSolve,
@@ -56,6 +59,7 @@ from .records import (
     RenderContext,
     Result,
     Step,
+    StatusCode,
 )
 
 __all__ = [
@@ -67,8 +71,8 @@ __all__ = [
 TARGETS = ("python", "c")
 NEWTON_TOLERANCE = 1e-12  # stop when every Newton step |dz_i| <= tol * (1 + |z_i|); printed with repr
 NEWTON_ITERATIONS = 50
-_STATE_ARGS = ("t", "x", "p", "modes", "out")  # arguments of rhs, outputs, jacobian, events, guards
-_PARAMETER_ARGS = ("p", "out")  # arguments of constants, x0, time_events
+_STATE_ARGS = contract.FUNCTION["rhs"].argument_names  # of rhs, outputs, jacobian, events, guards
+_PARAMETER_ARGS = contract.FUNCTION["x0"].argument_names  # of constants, x0, time_events
 _DIRECTIONS = {Trigger.RISING: 1, Trigger.FALLING: -1, Trigger.CROSSING: 0, Trigger.AT: 1}
 
 
@@ -132,9 +136,16 @@ class _Builder:
         s, n = self.system, self.names
         bodies = self._bodies()
         vector = None if self.c else self._vector_bodies()
+        functions = self._functions()
+        signature = {f.name: f.signature for f in functions}
+        if not self.c:
+            signature |= {twin: contract.python_signature(contract.FUNCTION[scalar], twin)
+                          for twin, scalar in contract.VECTORIZED.items()}
         return RenderContext(
             target=self.target, prefix=n.prefix, macro_prefix=n.macro_prefix,
-            header_lines=self._header_lines(),
+            header_lines=self._header_lines(), contract_version=contract.CONTRACT_VERSION,
+            functions=functions, signature=MappingProxyType(signature),
+            exports=_exports(), statuses=tuple(StatusCode(st.name, int(st.value), st.text) for st in contract.Status),
             n_states=len(s.states), n_parameters=len(s.parameters), n_modes=len(s.modes),
             n_constants=len(s.constants), n_outputs=len(s.outputs), n_events=len(s.events),
             model_literal=self._literal(s.name), description_literal=self._literal(s.description),
@@ -176,6 +187,20 @@ class _Builder:
         return dict(rhs_vectorized=self._body(roots, self._derivative_results(p), printer=p),
                     outputs_vectorized=self._outputs_body(p))
 
+    # -- the contract --
+    def _functions(self) -> tuple[FunctionCode, ...]:
+        """The target's functions of the contract, with their signatures and summaries."""
+        functions = contract.C_FUNCTIONS if self.c else contract.PYTHON_FUNCTIONS
+        return tuple(FunctionCode(f.name, contract.c_declaration(f, self.names.prefix) if self.c
+                                  else contract.python_signature(f), self._summary(f)) for f in functions)
+
+    def _summary(self, function: contract.Function) -> str:
+        """The function's summary as a sentence for a comment."""
+        text = function.summary
+        if function.name == "jacobian" and self.system.jacobian is None:
+            text += " (central finite differences)"
+        return _comment(text[:1].upper() + text[1:] + ".", self.c)
+
     # -- tables --
     def _quantity(self, name: str, index: int, letter: str, unit, description: str, value: str = "") -> Quantity:
         ident = self.names[name]
@@ -195,7 +220,8 @@ class _Builder:
                      for i, m in enumerate(self.system.modes))
 
     def _constants(self) -> tuple[Quantity, ...]:
-        return tuple(self._quantity(a.target.name, i, "C", a.unit, _origin_text(a))
+        return tuple(replace(self._quantity(a.target.name, i, "C", a.unit, _origin_text(a)),
+                             definition_literal=self._literal(sympy.sstr(a.rhs)))
                      for i, a in enumerate(self.system.constants))
 
     def _outputs(self) -> tuple[Quantity, ...]:
@@ -527,6 +553,12 @@ class _Builder:
 
 
 # ---- helpers --------------------------------------------------------------------------------
+
+
+def _exports() -> tuple[str, ...]:
+    """The generated Python module's ``__all__``: its metadata, functions and their twins."""
+    return (tuple(name for name, _ in contract.METADATA) + tuple(f.name for f in contract.PYTHON_FUNCTIONS)
+            + contract.PYTHON_EXTRAS)
 
 
 class _CseNames:

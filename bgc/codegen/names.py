@@ -16,6 +16,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
 
+from .. import contract
 from ..ode import Assignment, LinearBlock, NewtonBlock, OdeSystem
 
 __all__ = ["NameTable", "build_names", "identifier_candidate", "RESERVED", "INTERNAL_NAMES", "TIME_NAME"]
@@ -23,8 +24,8 @@ __all__ = ["NameTable", "build_names", "identifier_candidate", "RESERVED", "INTE
 #: The flat name of the time; it is printed as the ``t`` argument of every generated function.
 TIME_NAME = "t"
 
-#: Names the generated functions use for their own arguments and arrays.
-INTERNAL_NAMES = frozenset({"t", "x", "p", "modes", "event", "out"})
+#: Names the generated functions use for their own arguments and arrays (``bgc.contract``).
+INTERNAL_NAMES = contract.ARGUMENT_NAMES
 
 _C_KEYWORDS = frozenset("""
     auto break case char const continue default do double else enum extern float for goto if inline
@@ -51,17 +52,13 @@ _PYTHON_NAMES = frozenset("""
     self cls print
 """.split())
 
-# The functions of the generated Python module (locals must not hide them).
-_MODULE_FUNCTIONS = frozenset("""
-    default_parameters initial_modes constants x0 rhs rhs_vectorized outputs outputs_vectorized
-    jacobian events guards apply_event time_events TIME_EVENTS periodic_events PERIODIC_EVENTS
-""".split())
-
-# The functions only the C target has (as <prefix>_<name>).
-_C_ONLY_FUNCTIONS = frozenset({"event_direction", "state_name", "parameter_name", "mode_name", "output_name"})
+# The functions of the generated Python module (locals must not hide them), and the C target's
+# (as <prefix>_<name>): from the contract.
+_MODULE_FUNCTIONS = frozenset(f.name for f in contract.PYTHON_FUNCTIONS) | frozenset(contract.PYTHON_EXTRAS)
+_C_ONLY_FUNCTIONS = frozenset(f.name for f in contract.C_FUNCTIONS if not f.python)
 
 RESERVED = (frozenset(keyword.kwlist) | frozenset(keyword.softkwlist) | _C_KEYWORDS | _C_MATH
-            | _PYTHON_NAMES | _MODULE_FUNCTIONS | INTERNAL_NAMES)
+            | _PYTHON_NAMES | _MODULE_FUNCTIONS | INTERNAL_NAMES | contract.RESERVED_NAMES)
 
 # Prefixes of generated helpers (bgc_step, _bgc_solve), CSE temporaries (cse_0) and the C
 # implementation's reserved names (_X, __x).

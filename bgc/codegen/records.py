@@ -7,11 +7,13 @@ template lists the ones it uses in its opening comment.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 __all__ = [
     "Quantity", "Read", "Line", "Result", "Entry", "AssignStep", "LinearSolve", "NewtonSolve", "Step",
-    "Body", "EventInfo", "ActionCode", "EventCode", "Helpers", "RenderContext", "DriverContext",
+    "Body", "EventInfo", "ActionCode", "EventCode", "Helpers", "FunctionCode", "StatusCode", "RenderContext",
+    "DriverContext",
     "FmiVariable", "FmiUnknown", "FmiCategory", "FmiContext",
 ]
 
@@ -29,6 +31,7 @@ class Quantity:
     description_literal: str
     value: str  # printed default value (parameters) or initial value (modes); "" otherwise
     comment: str
+    definition_literal: str = ""  # constants: their definition as a string literal
 
 
 @dataclass(frozen=True)
@@ -175,11 +178,34 @@ class Helpers:
 
 
 @dataclass(frozen=True)
+class FunctionCode:
+    """One function of the compiled-model contract (``bgc.contract``), printed for the target."""
+
+    name: str
+    signature: str  # C: the prototype without ';'; Python: "rhs(t, x, p, modes)"
+    summary: str  # one line for the comment above its declaration
+
+
+@dataclass(frozen=True)
+class StatusCode:
+    """A status code of the C functions: ``<PREFIX>_<name> value`` and what it means."""
+
+    name: str
+    value: int
+    text: str
+
+
+@dataclass(frozen=True)
 class RenderContext:
     target: str
     prefix: str
     macro_prefix: str
     header_lines: tuple[str, ...]
+    contract_version: int
+    functions: tuple[FunctionCode, ...]  # the target's functions, in the contract's order
+    signature: Mapping[str, str]  # function name -> FunctionCode.signature (read-only)
+    exports: tuple[str, ...]  # Python: the module's __all__
+    statuses: tuple[StatusCode, ...]
     n_states: int
     n_parameters: int
     n_modes: int
