@@ -14,6 +14,7 @@
 #define BUCK_CONVERTER_SOURCE_PATH "models/buck_converter.bg"
 #define BUCK_CONVERTER_SOURCE_SHA256 "cd1c34b9a18f8cfe51be66e30129965b212b020dbf5af2870003e9d954e2aa8e"
 #define BUCK_CONVERTER_BGC_VERSION "0.1.0"
+#define BUCK_CONVERTER_CONTRACT_VERSION 1  /* the bgc.contract this model implements */
 
 #define BUCK_CONVERTER_N_STATES 2
 #define BUCK_CONVERTER_N_PARAMETERS 7
@@ -28,7 +29,7 @@
 #define BUCK_CONVERTER_NEWTON_MAX_ITERATIONS 50
 
 /* status codes */
-#define BUCK_CONVERTER_OK 0
+#define BUCK_CONVERTER_OK 0  /* success */
 #define BUCK_CONVERTER_ERROR_SINGULAR 1  /* a linear system of the model is singular */
 #define BUCK_CONVERTER_ERROR_NEWTON 2  /* an algebraic loop's Newton iteration did not converge */
 #define BUCK_CONVERTER_ERROR_EVENT 3  /* no event with that number */
@@ -62,43 +63,49 @@ void buck_converter_default_parameters(double *out);
 /* The modes at the start of a simulation. */
 void buck_converter_initial_modes(double *out);
 
-/* The parameter-derived constants (computed by the other functions at their start). */
+/* The parameter-derived constants. */
 void buck_converter_constants(const double *p, double *out);
 
 /* The initial state. */
 void buck_converter_x0(const double *p, double *out);
 
-/* dx/dt at (t, x). */
+/* The time derivative dx/dt at (t, x). */
 int buck_converter_rhs(double t, const double *x, const double *p, const double *modes, double *out);
 
 /* The outputs at (t, x). */
 int buck_converter_outputs(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* d rhs / d x, row-major: out[N_STATES * i + j] = d der(x_i) / d x_j. */
+/* The Jacobian d rhs / d x, row-major: out[N_STATES * i + j] = d der(x_i) / d x_j. */
 int buck_converter_jacobian(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* Event indicators: event k happens where out[k] crosses zero in the direction of event_direction(k). */
+/* The event indicators: event k happens where out[k] crosses zero in the direction of event_direction(k). */
 int buck_converter_events(double t, const double *x, const double *p, const double *modes, double *out);
 
 /* 1.0 where an event's guard holds, else 0.0. */
 int buck_converter_guards(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* Apply event number `event` in place (only if its guard holds; actions use the values before it). */
+/* Apply event number `event` in place (only if its guard holds; the actions use the values before it). */
 int buck_converter_apply_event(int event, double t, double *x, const double *p, double *modes);
 
 /* +1 rising, -1 falling, 0 either direction (also for an unknown event). */
 int buck_converter_event_direction(int event);
 
-/* Instants of known discontinuities, in declaration order. */
+/* The instants of known discontinuities, in declaration order. */
 void buck_converter_time_events(const double *p, double *out);
 
 /* Periodic discontinuities: out[2k] = period, out[2k + 1] = offset of the k-th. */
 void buck_converter_periodic_events(const double *p, double *out);
 
-/* Flat model names by index, or a null pointer out of range. */
+/* The flat model name of the state with this index, or a null pointer out of range. */
 const char *buck_converter_state_name(int index);
+
+/* The flat model name of the parameter with this index, or a null pointer out of range. */
 const char *buck_converter_parameter_name(int index);
+
+/* The flat model name of the mode with this index, or a null pointer out of range. */
 const char *buck_converter_mode_name(int index);
+
+/* The flat model name of the output with this index, or a null pointer out of range. */
 const char *buck_converter_output_name(int index);
 
 #ifdef __cplusplus

@@ -14,6 +14,7 @@
 #define ELECTRONIC_BALANCE_SOURCE_PATH "models/electronic_balance.bg"
 #define ELECTRONIC_BALANCE_SOURCE_SHA256 "e471bd3f1e14ad4ee6ad817013e7cd38e6b8ebb6a9b23ba444b793af424f5f69"
 #define ELECTRONIC_BALANCE_BGC_VERSION "0.1.0"
+#define ELECTRONIC_BALANCE_CONTRACT_VERSION 1  /* the bgc.contract this model implements */
 
 #define ELECTRONIC_BALANCE_N_STATES 6
 #define ELECTRONIC_BALANCE_N_PARAMETERS 18
@@ -28,7 +29,7 @@
 #define ELECTRONIC_BALANCE_NEWTON_MAX_ITERATIONS 50
 
 /* status codes */
-#define ELECTRONIC_BALANCE_OK 0
+#define ELECTRONIC_BALANCE_OK 0  /* success */
 #define ELECTRONIC_BALANCE_ERROR_SINGULAR 1  /* a linear system of the model is singular */
 #define ELECTRONIC_BALANCE_ERROR_NEWTON 2  /* an algebraic loop's Newton iteration did not converge */
 #define ELECTRONIC_BALANCE_ERROR_EVENT 3  /* no event with that number */
@@ -86,43 +87,49 @@ void electronic_balance_default_parameters(double *out);
 /* The modes at the start of a simulation. */
 void electronic_balance_initial_modes(double *out);
 
-/* The parameter-derived constants (computed by the other functions at their start). */
+/* The parameter-derived constants. */
 void electronic_balance_constants(const double *p, double *out);
 
 /* The initial state. */
 void electronic_balance_x0(const double *p, double *out);
 
-/* dx/dt at (t, x). */
+/* The time derivative dx/dt at (t, x). */
 int electronic_balance_rhs(double t, const double *x, const double *p, const double *modes, double *out);
 
 /* The outputs at (t, x). */
 int electronic_balance_outputs(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* d rhs / d x, row-major: out[N_STATES * i + j] = d der(x_i) / d x_j. */
+/* The Jacobian d rhs / d x, row-major: out[N_STATES * i + j] = d der(x_i) / d x_j. */
 int electronic_balance_jacobian(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* Event indicators: event k happens where out[k] crosses zero in the direction of event_direction(k). */
+/* The event indicators: event k happens where out[k] crosses zero in the direction of event_direction(k). */
 int electronic_balance_events(double t, const double *x, const double *p, const double *modes, double *out);
 
 /* 1.0 where an event's guard holds, else 0.0. */
 int electronic_balance_guards(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* Apply event number `event` in place (only if its guard holds; actions use the values before it). */
+/* Apply event number `event` in place (only if its guard holds; the actions use the values before it). */
 int electronic_balance_apply_event(int event, double t, double *x, const double *p, double *modes);
 
 /* +1 rising, -1 falling, 0 either direction (also for an unknown event). */
 int electronic_balance_event_direction(int event);
 
-/* Instants of known discontinuities, in declaration order. */
+/* The instants of known discontinuities, in declaration order. */
 void electronic_balance_time_events(const double *p, double *out);
 
 /* Periodic discontinuities: out[2k] = period, out[2k + 1] = offset of the k-th. */
 void electronic_balance_periodic_events(const double *p, double *out);
 
-/* Flat model names by index, or a null pointer out of range. */
+/* The flat model name of the state with this index, or a null pointer out of range. */
 const char *electronic_balance_state_name(int index);
+
+/* The flat model name of the parameter with this index, or a null pointer out of range. */
 const char *electronic_balance_parameter_name(int index);
+
+/* The flat model name of the mode with this index, or a null pointer out of range. */
 const char *electronic_balance_mode_name(int index);
+
+/* The flat model name of the output with this index, or a null pointer out of range. */
 const char *electronic_balance_output_name(int index);
 
 #ifdef __cplusplus

@@ -14,6 +14,7 @@
 #define HEAT_EXCHANGER_SOURCE_PATH "models/heat_exchanger.bg"
 #define HEAT_EXCHANGER_SOURCE_SHA256 "ce51cf5aa2267ccd296388aef9435e899300735cb3e2ddf80f0003261b3d1652"
 #define HEAT_EXCHANGER_BGC_VERSION "0.1.0"
+#define HEAT_EXCHANGER_CONTRACT_VERSION 1  /* the bgc.contract this model implements */
 
 #define HEAT_EXCHANGER_N_STATES 5
 #define HEAT_EXCHANGER_N_PARAMETERS 25
@@ -28,7 +29,7 @@
 #define HEAT_EXCHANGER_NEWTON_MAX_ITERATIONS 50
 
 /* status codes */
-#define HEAT_EXCHANGER_OK 0
+#define HEAT_EXCHANGER_OK 0  /* success */
 #define HEAT_EXCHANGER_ERROR_SINGULAR 1  /* a linear system of the model is singular */
 #define HEAT_EXCHANGER_ERROR_NEWTON 2  /* an algebraic loop's Newton iteration did not converge */
 #define HEAT_EXCHANGER_ERROR_EVENT 3  /* no event with that number */
@@ -109,43 +110,49 @@ void heat_exchanger_default_parameters(double *out);
 /* The modes at the start of a simulation. */
 void heat_exchanger_initial_modes(double *out);
 
-/* The parameter-derived constants (computed by the other functions at their start). */
+/* The parameter-derived constants. */
 void heat_exchanger_constants(const double *p, double *out);
 
 /* The initial state. */
 void heat_exchanger_x0(const double *p, double *out);
 
-/* dx/dt at (t, x). */
+/* The time derivative dx/dt at (t, x). */
 int heat_exchanger_rhs(double t, const double *x, const double *p, const double *modes, double *out);
 
 /* The outputs at (t, x). */
 int heat_exchanger_outputs(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* d rhs / d x, row-major: out[N_STATES * i + j] = d der(x_i) / d x_j. */
+/* The Jacobian d rhs / d x, row-major: out[N_STATES * i + j] = d der(x_i) / d x_j. */
 int heat_exchanger_jacobian(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* Event indicators: event k happens where out[k] crosses zero in the direction of event_direction(k). */
+/* The event indicators: event k happens where out[k] crosses zero in the direction of event_direction(k). */
 int heat_exchanger_events(double t, const double *x, const double *p, const double *modes, double *out);
 
 /* 1.0 where an event's guard holds, else 0.0. */
 int heat_exchanger_guards(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* Apply event number `event` in place (only if its guard holds; actions use the values before it). */
+/* Apply event number `event` in place (only if its guard holds; the actions use the values before it). */
 int heat_exchanger_apply_event(int event, double t, double *x, const double *p, double *modes);
 
 /* +1 rising, -1 falling, 0 either direction (also for an unknown event). */
 int heat_exchanger_event_direction(int event);
 
-/* Instants of known discontinuities, in declaration order. */
+/* The instants of known discontinuities, in declaration order. */
 void heat_exchanger_time_events(const double *p, double *out);
 
 /* Periodic discontinuities: out[2k] = period, out[2k + 1] = offset of the k-th. */
 void heat_exchanger_periodic_events(const double *p, double *out);
 
-/* Flat model names by index, or a null pointer out of range. */
+/* The flat model name of the state with this index, or a null pointer out of range. */
 const char *heat_exchanger_state_name(int index);
+
+/* The flat model name of the parameter with this index, or a null pointer out of range. */
 const char *heat_exchanger_parameter_name(int index);
+
+/* The flat model name of the mode with this index, or a null pointer out of range. */
 const char *heat_exchanger_mode_name(int index);
+
+/* The flat model name of the output with this index, or a null pointer out of range. */
 const char *heat_exchanger_output_name(int index);
 
 #ifdef __cplusplus

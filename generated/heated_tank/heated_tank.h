@@ -14,6 +14,7 @@
 #define HEATED_TANK_SOURCE_PATH "models/heated_tank.bg"
 #define HEATED_TANK_SOURCE_SHA256 "50c2c5f24274989c87f8c4ac00488c845085682fd7c57abfa8affa374bee240c"
 #define HEATED_TANK_BGC_VERSION "0.1.0"
+#define HEATED_TANK_CONTRACT_VERSION 1  /* the bgc.contract this model implements */
 
 #define HEATED_TANK_N_STATES 2
 #define HEATED_TANK_N_PARAMETERS 12
@@ -28,7 +29,7 @@
 #define HEATED_TANK_NEWTON_MAX_ITERATIONS 50
 
 /* status codes */
-#define HEATED_TANK_OK 0
+#define HEATED_TANK_OK 0  /* success */
 #define HEATED_TANK_ERROR_SINGULAR 1  /* a linear system of the model is singular */
 #define HEATED_TANK_ERROR_NEWTON 2  /* an algebraic loop's Newton iteration did not converge */
 #define HEATED_TANK_ERROR_EVENT 3  /* no event with that number */
@@ -71,43 +72,49 @@ void heated_tank_default_parameters(double *out);
 /* The modes at the start of a simulation. */
 void heated_tank_initial_modes(double *out);
 
-/* The parameter-derived constants (computed by the other functions at their start). */
+/* The parameter-derived constants. */
 void heated_tank_constants(const double *p, double *out);
 
 /* The initial state. */
 void heated_tank_x0(const double *p, double *out);
 
-/* dx/dt at (t, x). */
+/* The time derivative dx/dt at (t, x). */
 int heated_tank_rhs(double t, const double *x, const double *p, const double *modes, double *out);
 
 /* The outputs at (t, x). */
 int heated_tank_outputs(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* d rhs / d x, row-major: out[N_STATES * i + j] = d der(x_i) / d x_j. */
+/* The Jacobian d rhs / d x, row-major: out[N_STATES * i + j] = d der(x_i) / d x_j. */
 int heated_tank_jacobian(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* Event indicators: event k happens where out[k] crosses zero in the direction of event_direction(k). */
+/* The event indicators: event k happens where out[k] crosses zero in the direction of event_direction(k). */
 int heated_tank_events(double t, const double *x, const double *p, const double *modes, double *out);
 
 /* 1.0 where an event's guard holds, else 0.0. */
 int heated_tank_guards(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* Apply event number `event` in place (only if its guard holds; actions use the values before it). */
+/* Apply event number `event` in place (only if its guard holds; the actions use the values before it). */
 int heated_tank_apply_event(int event, double t, double *x, const double *p, double *modes);
 
 /* +1 rising, -1 falling, 0 either direction (also for an unknown event). */
 int heated_tank_event_direction(int event);
 
-/* Instants of known discontinuities, in declaration order. */
+/* The instants of known discontinuities, in declaration order. */
 void heated_tank_time_events(const double *p, double *out);
 
 /* Periodic discontinuities: out[2k] = period, out[2k + 1] = offset of the k-th. */
 void heated_tank_periodic_events(const double *p, double *out);
 
-/* Flat model names by index, or a null pointer out of range. */
+/* The flat model name of the state with this index, or a null pointer out of range. */
 const char *heated_tank_state_name(int index);
+
+/* The flat model name of the parameter with this index, or a null pointer out of range. */
 const char *heated_tank_parameter_name(int index);
+
+/* The flat model name of the mode with this index, or a null pointer out of range. */
 const char *heated_tank_mode_name(int index);
+
+/* The flat model name of the output with this index, or a null pointer out of range. */
 const char *heated_tank_output_name(int index);
 
 #ifdef __cplusplus

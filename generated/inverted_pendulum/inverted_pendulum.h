@@ -14,6 +14,7 @@
 #define INVERTED_PENDULUM_SOURCE_PATH "models/inverted_pendulum.bg"
 #define INVERTED_PENDULUM_SOURCE_SHA256 "6ce5c276b5209b38a5b95157313fa737b0d1dbe0d1c3575eb8e04216ab22718f"
 #define INVERTED_PENDULUM_BGC_VERSION "0.1.0"
+#define INVERTED_PENDULUM_CONTRACT_VERSION 1  /* the bgc.contract this model implements */
 
 #define INVERTED_PENDULUM_N_STATES 4
 #define INVERTED_PENDULUM_N_PARAMETERS 5
@@ -28,7 +29,7 @@
 #define INVERTED_PENDULUM_NEWTON_MAX_ITERATIONS 50
 
 /* status codes */
-#define INVERTED_PENDULUM_OK 0
+#define INVERTED_PENDULUM_OK 0  /* success */
 #define INVERTED_PENDULUM_ERROR_SINGULAR 1  /* a linear system of the model is singular */
 #define INVERTED_PENDULUM_ERROR_NEWTON 2  /* an algebraic loop's Newton iteration did not converge */
 #define INVERTED_PENDULUM_ERROR_EVENT 3  /* no event with that number */
@@ -66,43 +67,49 @@ void inverted_pendulum_default_parameters(double *out);
 /* The modes at the start of a simulation. */
 void inverted_pendulum_initial_modes(double *out);
 
-/* The parameter-derived constants (computed by the other functions at their start). */
+/* The parameter-derived constants. */
 void inverted_pendulum_constants(const double *p, double *out);
 
 /* The initial state. */
 void inverted_pendulum_x0(const double *p, double *out);
 
-/* dx/dt at (t, x). */
+/* The time derivative dx/dt at (t, x). */
 int inverted_pendulum_rhs(double t, const double *x, const double *p, const double *modes, double *out);
 
 /* The outputs at (t, x). */
 int inverted_pendulum_outputs(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* d rhs / d x, row-major: out[N_STATES * i + j] = d der(x_i) / d x_j. */
+/* The Jacobian d rhs / d x, row-major: out[N_STATES * i + j] = d der(x_i) / d x_j. */
 int inverted_pendulum_jacobian(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* Event indicators: event k happens where out[k] crosses zero in the direction of event_direction(k). */
+/* The event indicators: event k happens where out[k] crosses zero in the direction of event_direction(k). */
 int inverted_pendulum_events(double t, const double *x, const double *p, const double *modes, double *out);
 
 /* 1.0 where an event's guard holds, else 0.0. */
 int inverted_pendulum_guards(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* Apply event number `event` in place (only if its guard holds; actions use the values before it). */
+/* Apply event number `event` in place (only if its guard holds; the actions use the values before it). */
 int inverted_pendulum_apply_event(int event, double t, double *x, const double *p, double *modes);
 
 /* +1 rising, -1 falling, 0 either direction (also for an unknown event). */
 int inverted_pendulum_event_direction(int event);
 
-/* Instants of known discontinuities, in declaration order. */
+/* The instants of known discontinuities, in declaration order. */
 void inverted_pendulum_time_events(const double *p, double *out);
 
 /* Periodic discontinuities: out[2k] = period, out[2k + 1] = offset of the k-th. */
 void inverted_pendulum_periodic_events(const double *p, double *out);
 
-/* Flat model names by index, or a null pointer out of range. */
+/* The flat model name of the state with this index, or a null pointer out of range. */
 const char *inverted_pendulum_state_name(int index);
+
+/* The flat model name of the parameter with this index, or a null pointer out of range. */
 const char *inverted_pendulum_parameter_name(int index);
+
+/* The flat model name of the mode with this index, or a null pointer out of range. */
 const char *inverted_pendulum_mode_name(int index);
+
+/* The flat model name of the output with this index, or a null pointer out of range. */
 const char *inverted_pendulum_output_name(int index);
 
 #ifdef __cplusplus

@@ -27,18 +27,53 @@ import math
 import numpy
 
 __all__ = [
-    "MODEL_NAME", "MODEL_DESCRIPTION", "SOURCE_PATH", "SOURCE_SHA256", "BGC_VERSION",
-    "STATE_NAMES", "STATE_UNITS", "STATE_DESCRIPTIONS",
-    "PARAMETER_NAMES", "PARAMETER_DEFAULTS", "PARAMETER_UNITS", "PARAMETER_DESCRIPTIONS",
-    "MODE_NAMES", "MODE_INITIAL", "MODE_DESCRIPTIONS", "CONSTANT_NAMES",
-    "OUTPUT_NAMES", "OUTPUT_UNITS", "OUTPUT_DESCRIPTIONS",
-    "EVENT_DIRECTIONS", "EVENT_TRIGGERS", "EVENT_DESCRIPTIONS",
-    "JACOBIAN_IS_ANALYTIC", "JACOBIAN_SPARSITY", "NEWTON_TOLERANCE", "NEWTON_MAX_ITERATIONS",
-    "default_parameters", "initial_modes", "constants", "x0", "rhs", "rhs_vectorized",
-    "outputs", "outputs_vectorized", "jacobian", "events", "guards", "apply_event",
-    "time_events", "TIME_EVENTS", "periodic_events", "PERIODIC_EVENTS",
+    "CONTRACT_VERSION",
+    "MODEL_NAME",
+    "MODEL_DESCRIPTION",
+    "SOURCE_PATH",
+    "SOURCE_SHA256",
+    "BGC_VERSION",
+    "STATE_NAMES",
+    "STATE_UNITS",
+    "STATE_DESCRIPTIONS",
+    "PARAMETER_NAMES",
+    "PARAMETER_DEFAULTS",
+    "PARAMETER_UNITS",
+    "PARAMETER_DESCRIPTIONS",
+    "MODE_NAMES",
+    "MODE_INITIAL",
+    "MODE_DESCRIPTIONS",
+    "CONSTANT_NAMES",
+    "CONSTANT_DEFINITIONS",
+    "OUTPUT_NAMES",
+    "OUTPUT_UNITS",
+    "OUTPUT_DESCRIPTIONS",
+    "EVENT_DIRECTIONS",
+    "EVENT_TRIGGERS",
+    "EVENT_DESCRIPTIONS",
+    "JACOBIAN_IS_ANALYTIC",
+    "JACOBIAN_SPARSITY",
+    "NEWTON_TOLERANCE",
+    "NEWTON_MAX_ITERATIONS",
+    "default_parameters",
+    "initial_modes",
+    "constants",
+    "x0",
+    "rhs",
+    "outputs",
+    "jacobian",
+    "events",
+    "guards",
+    "apply_event",
+    "time_events",
+    "periodic_events",
+    "rhs_vectorized",
+    "outputs_vectorized",
+    "TIME_EVENTS",
+    "PERIODIC_EVENTS",
 ]
 
+CONTRACT_VERSION = 1  # the bgc.contract this module implements
 MODEL_NAME = 'inverted_pendulum'
 MODEL_DESCRIPTION = 'Borutzky 12.1: inverted pendulum on a cart, Lagrange equations by derivative causality'
 SOURCE_PATH = 'models/inverted_pendulum.bg'
@@ -99,6 +134,9 @@ MODE_DESCRIPTIONS = ()
 
 CONSTANT_NAMES = (
     'J',
+)
+CONSTANT_DEFINITIONS = (
+    'l**2*m/3',
 )
 
 OUTPUT_NAMES = (

@@ -14,6 +14,7 @@
 #define MANIPULATOR_SOURCE_PATH "models/manipulator.bg"
 #define MANIPULATOR_SOURCE_SHA256 "8048d9e5759b18d8f2883ac9206422d236dc62c8a75821355faf77f77c0271b3"
 #define MANIPULATOR_BGC_VERSION "0.1.0"
+#define MANIPULATOR_CONTRACT_VERSION 1  /* the bgc.contract this model implements */
 
 #define MANIPULATOR_N_STATES 4
 #define MANIPULATOR_N_PARAMETERS 11
@@ -28,7 +29,7 @@
 #define MANIPULATOR_NEWTON_MAX_ITERATIONS 50
 
 /* status codes */
-#define MANIPULATOR_OK 0
+#define MANIPULATOR_OK 0  /* success */
 #define MANIPULATOR_ERROR_SINGULAR 1  /* a linear system of the model is singular */
 #define MANIPULATOR_ERROR_NEWTON 2  /* an algebraic loop's Newton iteration did not converge */
 #define MANIPULATOR_ERROR_EVENT 3  /* no event with that number */
@@ -70,43 +71,49 @@ void manipulator_default_parameters(double *out);
 /* The modes at the start of a simulation. */
 void manipulator_initial_modes(double *out);
 
-/* The parameter-derived constants (computed by the other functions at their start). */
+/* The parameter-derived constants. */
 void manipulator_constants(const double *p, double *out);
 
 /* The initial state. */
 void manipulator_x0(const double *p, double *out);
 
-/* dx/dt at (t, x). */
+/* The time derivative dx/dt at (t, x). */
 int manipulator_rhs(double t, const double *x, const double *p, const double *modes, double *out);
 
 /* The outputs at (t, x). */
 int manipulator_outputs(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* d rhs / d x, row-major: out[N_STATES * i + j] = d der(x_i) / d x_j. */
+/* The Jacobian d rhs / d x, row-major: out[N_STATES * i + j] = d der(x_i) / d x_j. */
 int manipulator_jacobian(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* Event indicators: event k happens where out[k] crosses zero in the direction of event_direction(k). */
+/* The event indicators: event k happens where out[k] crosses zero in the direction of event_direction(k). */
 int manipulator_events(double t, const double *x, const double *p, const double *modes, double *out);
 
 /* 1.0 where an event's guard holds, else 0.0. */
 int manipulator_guards(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* Apply event number `event` in place (only if its guard holds; actions use the values before it). */
+/* Apply event number `event` in place (only if its guard holds; the actions use the values before it). */
 int manipulator_apply_event(int event, double t, double *x, const double *p, double *modes);
 
 /* +1 rising, -1 falling, 0 either direction (also for an unknown event). */
 int manipulator_event_direction(int event);
 
-/* Instants of known discontinuities, in declaration order. */
+/* The instants of known discontinuities, in declaration order. */
 void manipulator_time_events(const double *p, double *out);
 
 /* Periodic discontinuities: out[2k] = period, out[2k + 1] = offset of the k-th. */
 void manipulator_periodic_events(const double *p, double *out);
 
-/* Flat model names by index, or a null pointer out of range. */
+/* The flat model name of the state with this index, or a null pointer out of range. */
 const char *manipulator_state_name(int index);
+
+/* The flat model name of the parameter with this index, or a null pointer out of range. */
 const char *manipulator_parameter_name(int index);
+
+/* The flat model name of the mode with this index, or a null pointer out of range. */
 const char *manipulator_mode_name(int index);
+
+/* The flat model name of the output with this index, or a null pointer out of range. */
 const char *manipulator_output_name(int index);
 
 #ifdef __cplusplus

@@ -14,6 +14,7 @@
 #define PIEZO_SEISMOMETER_SOURCE_PATH "models/piezo_seismometer.bg"
 #define PIEZO_SEISMOMETER_SOURCE_SHA256 "4922dee4cfb0c5352c0bab18d2dd23647028dbf630d959014c218e44c61fc522"
 #define PIEZO_SEISMOMETER_BGC_VERSION "0.1.0"
+#define PIEZO_SEISMOMETER_CONTRACT_VERSION 1  /* the bgc.contract this model implements */
 
 #define PIEZO_SEISMOMETER_N_STATES 5
 #define PIEZO_SEISMOMETER_N_PARAMETERS 8
@@ -28,7 +29,7 @@
 #define PIEZO_SEISMOMETER_NEWTON_MAX_ITERATIONS 50
 
 /* status codes */
-#define PIEZO_SEISMOMETER_OK 0
+#define PIEZO_SEISMOMETER_OK 0  /* success */
 #define PIEZO_SEISMOMETER_ERROR_SINGULAR 1  /* a linear system of the model is singular */
 #define PIEZO_SEISMOMETER_ERROR_NEWTON 2  /* an algebraic loop's Newton iteration did not converge */
 #define PIEZO_SEISMOMETER_ERROR_EVENT 3  /* no event with that number */
@@ -77,43 +78,49 @@ void piezo_seismometer_default_parameters(double *out);
 /* The modes at the start of a simulation. */
 void piezo_seismometer_initial_modes(double *out);
 
-/* The parameter-derived constants (computed by the other functions at their start). */
+/* The parameter-derived constants. */
 void piezo_seismometer_constants(const double *p, double *out);
 
 /* The initial state. */
 void piezo_seismometer_x0(const double *p, double *out);
 
-/* dx/dt at (t, x). */
+/* The time derivative dx/dt at (t, x). */
 int piezo_seismometer_rhs(double t, const double *x, const double *p, const double *modes, double *out);
 
 /* The outputs at (t, x). */
 int piezo_seismometer_outputs(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* d rhs / d x, row-major: out[N_STATES * i + j] = d der(x_i) / d x_j. */
+/* The Jacobian d rhs / d x, row-major: out[N_STATES * i + j] = d der(x_i) / d x_j. */
 int piezo_seismometer_jacobian(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* Event indicators: event k happens where out[k] crosses zero in the direction of event_direction(k). */
+/* The event indicators: event k happens where out[k] crosses zero in the direction of event_direction(k). */
 int piezo_seismometer_events(double t, const double *x, const double *p, const double *modes, double *out);
 
 /* 1.0 where an event's guard holds, else 0.0. */
 int piezo_seismometer_guards(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* Apply event number `event` in place (only if its guard holds; actions use the values before it). */
+/* Apply event number `event` in place (only if its guard holds; the actions use the values before it). */
 int piezo_seismometer_apply_event(int event, double t, double *x, const double *p, double *modes);
 
 /* +1 rising, -1 falling, 0 either direction (also for an unknown event). */
 int piezo_seismometer_event_direction(int event);
 
-/* Instants of known discontinuities, in declaration order. */
+/* The instants of known discontinuities, in declaration order. */
 void piezo_seismometer_time_events(const double *p, double *out);
 
 /* Periodic discontinuities: out[2k] = period, out[2k + 1] = offset of the k-th. */
 void piezo_seismometer_periodic_events(const double *p, double *out);
 
-/* Flat model names by index, or a null pointer out of range. */
+/* The flat model name of the state with this index, or a null pointer out of range. */
 const char *piezo_seismometer_state_name(int index);
+
+/* The flat model name of the parameter with this index, or a null pointer out of range. */
 const char *piezo_seismometer_parameter_name(int index);
+
+/* The flat model name of the mode with this index, or a null pointer out of range. */
 const char *piezo_seismometer_mode_name(int index);
+
+/* The flat model name of the output with this index, or a null pointer out of range. */
 const char *piezo_seismometer_output_name(int index);
 
 #ifdef __cplusplus

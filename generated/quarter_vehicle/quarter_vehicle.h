@@ -14,6 +14,7 @@
 #define QUARTER_VEHICLE_SOURCE_PATH "models/quarter_vehicle.bg"
 #define QUARTER_VEHICLE_SOURCE_SHA256 "12c5a3ad5086dbf8c94055308dc804846779125401a876cb799fca8de07c02a1"
 #define QUARTER_VEHICLE_BGC_VERSION "0.1.0"
+#define QUARTER_VEHICLE_CONTRACT_VERSION 1  /* the bgc.contract this model implements */
 
 #define QUARTER_VEHICLE_N_STATES 6
 #define QUARTER_VEHICLE_N_PARAMETERS 11
@@ -28,7 +29,7 @@
 #define QUARTER_VEHICLE_NEWTON_MAX_ITERATIONS 50
 
 /* status codes */
-#define QUARTER_VEHICLE_OK 0
+#define QUARTER_VEHICLE_OK 0  /* success */
 #define QUARTER_VEHICLE_ERROR_SINGULAR 1  /* a linear system of the model is singular */
 #define QUARTER_VEHICLE_ERROR_NEWTON 2  /* an algebraic loop's Newton iteration did not converge */
 #define QUARTER_VEHICLE_ERROR_EVENT 3  /* no event with that number */
@@ -82,43 +83,49 @@ void quarter_vehicle_default_parameters(double *out);
 /* The modes at the start of a simulation. */
 void quarter_vehicle_initial_modes(double *out);
 
-/* The parameter-derived constants (computed by the other functions at their start). */
+/* The parameter-derived constants. */
 void quarter_vehicle_constants(const double *p, double *out);
 
 /* The initial state. */
 void quarter_vehicle_x0(const double *p, double *out);
 
-/* dx/dt at (t, x). */
+/* The time derivative dx/dt at (t, x). */
 int quarter_vehicle_rhs(double t, const double *x, const double *p, const double *modes, double *out);
 
 /* The outputs at (t, x). */
 int quarter_vehicle_outputs(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* d rhs / d x, row-major: out[N_STATES * i + j] = d der(x_i) / d x_j. */
+/* The Jacobian d rhs / d x, row-major: out[N_STATES * i + j] = d der(x_i) / d x_j. */
 int quarter_vehicle_jacobian(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* Event indicators: event k happens where out[k] crosses zero in the direction of event_direction(k). */
+/* The event indicators: event k happens where out[k] crosses zero in the direction of event_direction(k). */
 int quarter_vehicle_events(double t, const double *x, const double *p, const double *modes, double *out);
 
 /* 1.0 where an event's guard holds, else 0.0. */
 int quarter_vehicle_guards(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* Apply event number `event` in place (only if its guard holds; actions use the values before it). */
+/* Apply event number `event` in place (only if its guard holds; the actions use the values before it). */
 int quarter_vehicle_apply_event(int event, double t, double *x, const double *p, double *modes);
 
 /* +1 rising, -1 falling, 0 either direction (also for an unknown event). */
 int quarter_vehicle_event_direction(int event);
 
-/* Instants of known discontinuities, in declaration order. */
+/* The instants of known discontinuities, in declaration order. */
 void quarter_vehicle_time_events(const double *p, double *out);
 
 /* Periodic discontinuities: out[2k] = period, out[2k + 1] = offset of the k-th. */
 void quarter_vehicle_periodic_events(const double *p, double *out);
 
-/* Flat model names by index, or a null pointer out of range. */
+/* The flat model name of the state with this index, or a null pointer out of range. */
 const char *quarter_vehicle_state_name(int index);
+
+/* The flat model name of the parameter with this index, or a null pointer out of range. */
 const char *quarter_vehicle_parameter_name(int index);
+
+/* The flat model name of the mode with this index, or a null pointer out of range. */
 const char *quarter_vehicle_mode_name(int index);
+
+/* The flat model name of the output with this index, or a null pointer out of range. */
 const char *quarter_vehicle_output_name(int index);
 
 #ifdef __cplusplus

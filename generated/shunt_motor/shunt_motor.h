@@ -14,6 +14,7 @@
 #define SHUNT_MOTOR_SOURCE_PATH "models/shunt_motor.bg"
 #define SHUNT_MOTOR_SOURCE_SHA256 "027192680b7c5720ca946951d91ed1311fd3a4b651478e10aa508737aa094ceb"
 #define SHUNT_MOTOR_BGC_VERSION "0.1.0"
+#define SHUNT_MOTOR_CONTRACT_VERSION 1  /* the bgc.contract this model implements */
 
 #define SHUNT_MOTOR_N_STATES 2
 #define SHUNT_MOTOR_N_PARAMETERS 9
@@ -28,7 +29,7 @@
 #define SHUNT_MOTOR_NEWTON_MAX_ITERATIONS 50
 
 /* status codes */
-#define SHUNT_MOTOR_OK 0
+#define SHUNT_MOTOR_OK 0  /* success */
 #define SHUNT_MOTOR_ERROR_SINGULAR 1  /* a linear system of the model is singular */
 #define SHUNT_MOTOR_ERROR_NEWTON 2  /* an algebraic loop's Newton iteration did not converge */
 #define SHUNT_MOTOR_ERROR_EVENT 3  /* no event with that number */
@@ -65,43 +66,49 @@ void shunt_motor_default_parameters(double *out);
 /* The modes at the start of a simulation. */
 void shunt_motor_initial_modes(double *out);
 
-/* The parameter-derived constants (computed by the other functions at their start). */
+/* The parameter-derived constants. */
 void shunt_motor_constants(const double *p, double *out);
 
 /* The initial state. */
 void shunt_motor_x0(const double *p, double *out);
 
-/* dx/dt at (t, x). */
+/* The time derivative dx/dt at (t, x). */
 int shunt_motor_rhs(double t, const double *x, const double *p, const double *modes, double *out);
 
 /* The outputs at (t, x). */
 int shunt_motor_outputs(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* d rhs / d x, row-major: out[N_STATES * i + j] = d der(x_i) / d x_j. */
+/* The Jacobian d rhs / d x, row-major: out[N_STATES * i + j] = d der(x_i) / d x_j. */
 int shunt_motor_jacobian(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* Event indicators: event k happens where out[k] crosses zero in the direction of event_direction(k). */
+/* The event indicators: event k happens where out[k] crosses zero in the direction of event_direction(k). */
 int shunt_motor_events(double t, const double *x, const double *p, const double *modes, double *out);
 
 /* 1.0 where an event's guard holds, else 0.0. */
 int shunt_motor_guards(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* Apply event number `event` in place (only if its guard holds; actions use the values before it). */
+/* Apply event number `event` in place (only if its guard holds; the actions use the values before it). */
 int shunt_motor_apply_event(int event, double t, double *x, const double *p, double *modes);
 
 /* +1 rising, -1 falling, 0 either direction (also for an unknown event). */
 int shunt_motor_event_direction(int event);
 
-/* Instants of known discontinuities, in declaration order. */
+/* The instants of known discontinuities, in declaration order. */
 void shunt_motor_time_events(const double *p, double *out);
 
 /* Periodic discontinuities: out[2k] = period, out[2k + 1] = offset of the k-th. */
 void shunt_motor_periodic_events(const double *p, double *out);
 
-/* Flat model names by index, or a null pointer out of range. */
+/* The flat model name of the state with this index, or a null pointer out of range. */
 const char *shunt_motor_state_name(int index);
+
+/* The flat model name of the parameter with this index, or a null pointer out of range. */
 const char *shunt_motor_parameter_name(int index);
+
+/* The flat model name of the mode with this index, or a null pointer out of range. */
 const char *shunt_motor_mode_name(int index);
+
+/* The flat model name of the output with this index, or a null pointer out of range. */
 const char *shunt_motor_output_name(int index);
 
 #ifdef __cplusplus

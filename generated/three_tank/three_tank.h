@@ -14,6 +14,7 @@
 #define THREE_TANK_SOURCE_PATH "models/three_tank.bg"
 #define THREE_TANK_SOURCE_SHA256 "d12d60d3979a5cc45d39b0316409e8463bf0d0d93c3144bed03ba8da8da0080b"
 #define THREE_TANK_BGC_VERSION "0.1.0"
+#define THREE_TANK_CONTRACT_VERSION 1  /* the bgc.contract this model implements */
 
 #define THREE_TANK_N_STATES 6
 #define THREE_TANK_N_PARAMETERS 22
@@ -28,7 +29,7 @@
 #define THREE_TANK_NEWTON_MAX_ITERATIONS 50
 
 /* status codes */
-#define THREE_TANK_OK 0
+#define THREE_TANK_OK 0  /* success */
 #define THREE_TANK_ERROR_SINGULAR 1  /* a linear system of the model is singular */
 #define THREE_TANK_ERROR_NEWTON 2  /* an algebraic loop's Newton iteration did not converge */
 #define THREE_TANK_ERROR_EVENT 3  /* no event with that number */
@@ -110,43 +111,49 @@ void three_tank_default_parameters(double *out);
 /* The modes at the start of a simulation. */
 void three_tank_initial_modes(double *out);
 
-/* The parameter-derived constants (computed by the other functions at their start). */
+/* The parameter-derived constants. */
 void three_tank_constants(const double *p, double *out);
 
 /* The initial state. */
 void three_tank_x0(const double *p, double *out);
 
-/* dx/dt at (t, x). */
+/* The time derivative dx/dt at (t, x). */
 int three_tank_rhs(double t, const double *x, const double *p, const double *modes, double *out);
 
 /* The outputs at (t, x). */
 int three_tank_outputs(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* d rhs / d x, row-major: out[N_STATES * i + j] = d der(x_i) / d x_j. */
+/* The Jacobian d rhs / d x, row-major: out[N_STATES * i + j] = d der(x_i) / d x_j. */
 int three_tank_jacobian(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* Event indicators: event k happens where out[k] crosses zero in the direction of event_direction(k). */
+/* The event indicators: event k happens where out[k] crosses zero in the direction of event_direction(k). */
 int three_tank_events(double t, const double *x, const double *p, const double *modes, double *out);
 
 /* 1.0 where an event's guard holds, else 0.0. */
 int three_tank_guards(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* Apply event number `event` in place (only if its guard holds; actions use the values before it). */
+/* Apply event number `event` in place (only if its guard holds; the actions use the values before it). */
 int three_tank_apply_event(int event, double t, double *x, const double *p, double *modes);
 
 /* +1 rising, -1 falling, 0 either direction (also for an unknown event). */
 int three_tank_event_direction(int event);
 
-/* Instants of known discontinuities, in declaration order. */
+/* The instants of known discontinuities, in declaration order. */
 void three_tank_time_events(const double *p, double *out);
 
 /* Periodic discontinuities: out[2k] = period, out[2k + 1] = offset of the k-th. */
 void three_tank_periodic_events(const double *p, double *out);
 
-/* Flat model names by index, or a null pointer out of range. */
+/* The flat model name of the state with this index, or a null pointer out of range. */
 const char *three_tank_state_name(int index);
+
+/* The flat model name of the parameter with this index, or a null pointer out of range. */
 const char *three_tank_parameter_name(int index);
+
+/* The flat model name of the mode with this index, or a null pointer out of range. */
 const char *three_tank_mode_name(int index);
+
+/* The flat model name of the output with this index, or a null pointer out of range. */
 const char *three_tank_output_name(int index);
 
 #ifdef __cplusplus

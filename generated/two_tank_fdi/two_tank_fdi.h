@@ -14,6 +14,7 @@
 #define TWO_TANK_FDI_SOURCE_PATH "models/two_tank_fdi.bg"
 #define TWO_TANK_FDI_SOURCE_SHA256 "e296fe2e80e150f624806bbe3fe92c24ac2fe9b1122658e0a5c7758bbc876114"
 #define TWO_TANK_FDI_BGC_VERSION "0.1.0"
+#define TWO_TANK_FDI_CONTRACT_VERSION 1  /* the bgc.contract this model implements */
 
 #define TWO_TANK_FDI_N_STATES 4
 #define TWO_TANK_FDI_N_PARAMETERS 15
@@ -28,7 +29,7 @@
 #define TWO_TANK_FDI_NEWTON_MAX_ITERATIONS 50
 
 /* status codes */
-#define TWO_TANK_FDI_OK 0
+#define TWO_TANK_FDI_OK 0  /* success */
 #define TWO_TANK_FDI_ERROR_SINGULAR 1  /* a linear system of the model is singular */
 #define TWO_TANK_FDI_ERROR_NEWTON 2  /* an algebraic loop's Newton iteration did not converge */
 #define TWO_TANK_FDI_ERROR_EVENT 3  /* no event with that number */
@@ -104,43 +105,49 @@ void two_tank_fdi_default_parameters(double *out);
 /* The modes at the start of a simulation. */
 void two_tank_fdi_initial_modes(double *out);
 
-/* The parameter-derived constants (computed by the other functions at their start). */
+/* The parameter-derived constants. */
 void two_tank_fdi_constants(const double *p, double *out);
 
 /* The initial state. */
 void two_tank_fdi_x0(const double *p, double *out);
 
-/* dx/dt at (t, x). */
+/* The time derivative dx/dt at (t, x). */
 int two_tank_fdi_rhs(double t, const double *x, const double *p, const double *modes, double *out);
 
 /* The outputs at (t, x). */
 int two_tank_fdi_outputs(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* d rhs / d x, row-major: out[N_STATES * i + j] = d der(x_i) / d x_j. */
+/* The Jacobian d rhs / d x, row-major: out[N_STATES * i + j] = d der(x_i) / d x_j. */
 int two_tank_fdi_jacobian(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* Event indicators: event k happens where out[k] crosses zero in the direction of event_direction(k). */
+/* The event indicators: event k happens where out[k] crosses zero in the direction of event_direction(k). */
 int two_tank_fdi_events(double t, const double *x, const double *p, const double *modes, double *out);
 
 /* 1.0 where an event's guard holds, else 0.0. */
 int two_tank_fdi_guards(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* Apply event number `event` in place (only if its guard holds; actions use the values before it). */
+/* Apply event number `event` in place (only if its guard holds; the actions use the values before it). */
 int two_tank_fdi_apply_event(int event, double t, double *x, const double *p, double *modes);
 
 /* +1 rising, -1 falling, 0 either direction (also for an unknown event). */
 int two_tank_fdi_event_direction(int event);
 
-/* Instants of known discontinuities, in declaration order. */
+/* The instants of known discontinuities, in declaration order. */
 void two_tank_fdi_time_events(const double *p, double *out);
 
 /* Periodic discontinuities: out[2k] = period, out[2k + 1] = offset of the k-th. */
 void two_tank_fdi_periodic_events(const double *p, double *out);
 
-/* Flat model names by index, or a null pointer out of range. */
+/* The flat model name of the state with this index, or a null pointer out of range. */
 const char *two_tank_fdi_state_name(int index);
+
+/* The flat model name of the parameter with this index, or a null pointer out of range. */
 const char *two_tank_fdi_parameter_name(int index);
+
+/* The flat model name of the mode with this index, or a null pointer out of range. */
 const char *two_tank_fdi_mode_name(int index);
+
+/* The flat model name of the output with this index, or a null pointer out of range. */
 const char *two_tank_fdi_output_name(int index);
 
 #ifdef __cplusplus

@@ -14,6 +14,7 @@
 #define UNBALANCED_ROTOR_SOURCE_PATH "models/unbalanced_rotor.bg"
 #define UNBALANCED_ROTOR_SOURCE_SHA256 "e17a85a94e5c7323077a1f833a0f9bf5dcd8386a29f6b61deb1d0e55e3c6f9ee"
 #define UNBALANCED_ROTOR_BGC_VERSION "0.1.0"
+#define UNBALANCED_ROTOR_CONTRACT_VERSION 1  /* the bgc.contract this model implements */
 
 #define UNBALANCED_ROTOR_N_STATES 5
 #define UNBALANCED_ROTOR_N_PARAMETERS 12
@@ -28,7 +29,7 @@
 #define UNBALANCED_ROTOR_NEWTON_MAX_ITERATIONS 50
 
 /* status codes */
-#define UNBALANCED_ROTOR_OK 0
+#define UNBALANCED_ROTOR_OK 0  /* success */
 #define UNBALANCED_ROTOR_ERROR_SINGULAR 1  /* a linear system of the model is singular */
 #define UNBALANCED_ROTOR_ERROR_NEWTON 2  /* an algebraic loop's Newton iteration did not converge */
 #define UNBALANCED_ROTOR_ERROR_EVENT 3  /* no event with that number */
@@ -76,43 +77,49 @@ void unbalanced_rotor_default_parameters(double *out);
 /* The modes at the start of a simulation. */
 void unbalanced_rotor_initial_modes(double *out);
 
-/* The parameter-derived constants (computed by the other functions at their start). */
+/* The parameter-derived constants. */
 void unbalanced_rotor_constants(const double *p, double *out);
 
 /* The initial state. */
 void unbalanced_rotor_x0(const double *p, double *out);
 
-/* dx/dt at (t, x). */
+/* The time derivative dx/dt at (t, x). */
 int unbalanced_rotor_rhs(double t, const double *x, const double *p, const double *modes, double *out);
 
 /* The outputs at (t, x). */
 int unbalanced_rotor_outputs(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* d rhs / d x, row-major: out[N_STATES * i + j] = d der(x_i) / d x_j. */
+/* The Jacobian d rhs / d x, row-major: out[N_STATES * i + j] = d der(x_i) / d x_j. */
 int unbalanced_rotor_jacobian(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* Event indicators: event k happens where out[k] crosses zero in the direction of event_direction(k). */
+/* The event indicators: event k happens where out[k] crosses zero in the direction of event_direction(k). */
 int unbalanced_rotor_events(double t, const double *x, const double *p, const double *modes, double *out);
 
 /* 1.0 where an event's guard holds, else 0.0. */
 int unbalanced_rotor_guards(double t, const double *x, const double *p, const double *modes, double *out);
 
-/* Apply event number `event` in place (only if its guard holds; actions use the values before it). */
+/* Apply event number `event` in place (only if its guard holds; the actions use the values before it). */
 int unbalanced_rotor_apply_event(int event, double t, double *x, const double *p, double *modes);
 
 /* +1 rising, -1 falling, 0 either direction (also for an unknown event). */
 int unbalanced_rotor_event_direction(int event);
 
-/* Instants of known discontinuities, in declaration order. */
+/* The instants of known discontinuities, in declaration order. */
 void unbalanced_rotor_time_events(const double *p, double *out);
 
 /* Periodic discontinuities: out[2k] = period, out[2k + 1] = offset of the k-th. */
 void unbalanced_rotor_periodic_events(const double *p, double *out);
 
-/* Flat model names by index, or a null pointer out of range. */
+/* The flat model name of the state with this index, or a null pointer out of range. */
 const char *unbalanced_rotor_state_name(int index);
+
+/* The flat model name of the parameter with this index, or a null pointer out of range. */
 const char *unbalanced_rotor_parameter_name(int index);
+
+/* The flat model name of the mode with this index, or a null pointer out of range. */
 const char *unbalanced_rotor_mode_name(int index);
+
+/* The flat model name of the output with this index, or a null pointer out of range. */
 const char *unbalanced_rotor_output_name(int index);
 
 #ifdef __cplusplus
