@@ -257,13 +257,14 @@ def _time_python(built: _Built, x: numpy.ndarray, config: Config, budget: float,
     n, states = built.n, 2 * built.n
     module = built.module()
     p, modes = module.default_parameters(), module.initial_modes()
+    u = module.default_inputs(0.0, p)  # the chain has no inputs: an empty vector
     if tuple(module.PARAMETER_NAMES) != ("m", "k", "d", "F") or module.STATE_NAMES[:2] != ("mass1.p", "spring1.q"):
         raise RuntimeError(f"{built.prefix}: the generated state or parameter order is not the hand-written one")
     state_symbols, parameter_symbols, expressions = built.expressions()
     lambdified = sympy.lambdify((sympy.Symbol("t"), state_symbols, parameter_symbols), expressions, modules="numpy")
     variants = {
-        "generated": lambda: module.rhs(0.0, x, p, modes),
-        "vectorized": lambda: module.rhs_vectorized(0.0, x, p, modes),
+        "generated": lambda: module.rhs(0.0, x, u, p, modes),
+        "vectorized": lambda: module.rhs_vectorized(0.0, x, u, p, modes),
         "lambdify": lambda: lambdified(0.0, x, p),
         "numpy": lambda: chain_rhs_numpy(0.0, x, p, modes),
     }

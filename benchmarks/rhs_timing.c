@@ -35,7 +35,7 @@ static double now(void)
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
-static void call_generated(void) { BENCH_RHS(0.0, x, p, modes, out_generated); }
+static void call_generated(void) { BENCH_RHS(0.0, x, modes, p, modes, out_generated); }  /* no inputs: u unread */
 static void call_hand(void) { chain_rhs_by_hand(CELLS, x, p, out_hand); }
 
 /* Seconds per call of fn over `calls` calls. */

@@ -1,7 +1,8 @@
 """Analyses of an equation system: linearisation, transfer functions, frequency response, steady state.
 
-Linearisation is symbolic: the derivatives and outputs, with every intermediate quantity
-substituted, are differentiated by sympy with respect to the states and the chosen inputs, then
+Linearisation reads A, B, C, D from the compiled model: its generated ``jacobian``,
+``input_jacobian``, ``output_jacobian`` and ``output_input_jacobian`` (analytic, derived by the
+compiler from the equations; central differences for models with numeric algebraic blocks),
 evaluated at the operating point.  Transfer functions are formed from the numeric A, B, C, D;
 their poles and zeros are compared with the eigenvalues of A so that cancelled modes (the
 inverted pendulum's pole at the origin, eq. 12.13) are reported rather than silently lost.
@@ -16,8 +17,8 @@ import numpy as np
 import sympy
 
 from . import ode
-from .expr import TIME_SYMBOL
 from .simulate import SimulationError
+from .suggest import did_you_mean
 
 __all__ = ["LinearModel", "TransferFunction", "linearize", "transfer_function", "frequency_response",
            "substituted"]
@@ -34,7 +35,6 @@ class LinearModel:
     states: tuple[str, ...]
     inputs: tuple[str, ...]
     outputs: tuple[str, ...]
-    A_symbolic: sympy.Matrix
 
     @property
     def eigenvalues(self) -> np.ndarray:
@@ -74,53 +74,54 @@ def substituted(system: ode.OdeSystem) -> dict[sympy.Symbol, sympy.Expr]:
     return full
 
 
-def _numbers(system: ode.OdeSystem, parameters: Mapping[str, float] | None,
-             modes: Mapping[str, float] | None, t: float) -> dict[sympy.Symbol, sympy.Expr]:
-    values = {p.name: p.value for p in system.parameters} | dict(parameters or {})
-    env: dict[sympy.Symbol, sympy.Expr] = {p.symbol: sympy.Float(values[p.name], 30) for p in system.parameters}
-    mode_values = {m.name: m.initial for m in system.modes} | dict(modes or {})
-    env.update({m.symbol: sympy.Float(mode_values[m.name], 30) for m in system.modes})
-    env[TIME_SYMBOL] = sympy.Float(t, 30)
-    for c in system.constants:
-        env[c.target] = c.rhs.xreplace(env).evalf(30)
-    return env
+def linearize(model, inputs: Sequence[str], outputs: Sequence[str], at: Mapping[str, float],
+              parameters: Mapping[str, float] | None = None, modes: Mapping[str, float] | None = None,
+              u0: Mapping[str, float] | None = None, t: float = 0.0) -> LinearModel:
+    """A, B, C, D of a compiled model (or of an ``OdeSystem``, compiled to Python) at the state
+    ``at`` (by name; missing states are 0) and the inputs ``u0`` (by name; the others at their
+    declared defaults), from the generated Jacobians (analytic when the model has them).
+
+    ``inputs`` and ``outputs`` choose the columns of B and D and the rows of C and D."""
+    compiled = _compiled(model)
+    x = np.zeros(len(compiled.STATE_NAMES))
+    for name, value in at.items():
+        x[_position(compiled.STATE_NAMES, name, "state")] = float(value)
+    p = _values(compiled.default_parameters(), compiled.PARAMETER_NAMES, parameters, "parameter")
+    mode_values = _values(compiled.initial_modes(), compiled.MODE_NAMES, modes, "mode")
+    u = _values(compiled.default_inputs(t, p), compiled.INPUT_NAMES, u0, "input")
+    columns = [_position(compiled.INPUT_NAMES, name, "input") for name in inputs]
+    rows = [_position(compiled.OUTPUT_NAMES, name, "output") for name in outputs]
+    arguments = (t, x, u, p, mode_values)
+    A = np.asarray(compiled.jacobian(*arguments), dtype=float)
+    B = np.asarray(compiled.input_jacobian(*arguments), dtype=float)[:, columns]
+    C = np.asarray(compiled.output_jacobian(*arguments), dtype=float)[rows, :]
+    D = np.asarray(compiled.output_input_jacobian(*arguments), dtype=float)[np.ix_(rows, columns)]
+    return LinearModel(A, B.reshape(len(x), len(columns)), C.reshape(len(rows), len(x)),
+                       D.reshape(len(rows), len(columns)), tuple(compiled.STATE_NAMES), tuple(inputs), tuple(outputs))
 
 
-def linearize(system: ode.OdeSystem, inputs: Sequence[str], outputs: Sequence[str],
-              at: Mapping[str, float], parameters: Mapping[str, float] | None = None,
-              modes: Mapping[str, float] | None = None, u0: Mapping[str, float] | None = None,
-              t: float = 0.0) -> LinearModel:
-    """A, B, C, D of ``system`` at the state ``at`` (by name; missing states are 0)."""
-    full = substituted(system)
-    x = [s.symbol for s in system.states]
-    known = {i.name: i for i in system.inputs}
-    for name in inputs:
-        if name not in known:
-            raise SimulationError(f"'{name}' is not an input; inputs: {', '.join(known) or 'none'}")
-    u = [known[name].symbol for name in inputs]
-    out_exprs = {str(o.target): o.rhs.xreplace(full) for o in system.outputs}
-    for name in outputs:
-        if name not in out_exprs:
-            raise SimulationError(f"'{name}' is not an output; outputs: {', '.join(out_exprs)}")
-    f = sympy.Matrix([d.rhs.xreplace(full) for d in system.derivatives])
-    g = sympy.Matrix([out_exprs[name] for name in outputs])
-    env = _numbers(system, parameters, modes, t)
-    env.update({s.symbol: sympy.Float(at.get(s.name, 0.0), 30) for s in system.states})
-    other_inputs = {i.symbol: i.default for i in system.inputs if i.name not in inputs}
-    env.update({sym: sympy.Float((u0 or {}).get(name, 0.0), 30) for name, sym in zip(inputs, u, strict=True)})
-    f, g = f.xreplace(other_inputs), g.xreplace(other_inputs)
-    a_sym = f.jacobian(x)
+def _compiled(model):
+    """A compiled model as given, or the generated Python module of an ``OdeSystem``."""
+    if isinstance(model, ode.OdeSystem):
+        from .build import load_backend
 
-    def numeric(matrix: sympy.Matrix, rows: int, cols: int) -> np.ndarray:
-        if rows == 0 or cols == 0:
-            return np.zeros((rows, cols))
-        return np.array(matrix.xreplace(env).evalf(20).tolist(), dtype=float).reshape(rows, cols)
+        return load_backend(model, "python")
+    return model
 
-    n, m, p = len(x), len(u), len(outputs)
-    return LinearModel(numeric(a_sym, n, n), numeric(f.jacobian(u), n, m) if u else np.zeros((n, 0)),
-                       numeric(g.jacobian(x), p, n) if p else np.zeros((0, n)),
-                       numeric(g.jacobian(u), p, m) if u and p else np.zeros((p, m)),
-                       tuple(s.name for s in system.states), tuple(inputs), tuple(outputs), a_sym)
+
+def _position(names: Sequence[str], name: str, what: str) -> int:
+    if name not in names:
+        article = "an" if what[0] in "aeiou" else "a"
+        raise SimulationError(f"'{name}' is not {article} {what}{did_you_mean(name, names)}; {what}s: "
+                              f"{', '.join(names) or 'none'}")
+    return list(names).index(name)
+
+
+def _values(defaults, names: Sequence[str], overrides: Mapping[str, float] | None, what: str) -> np.ndarray:
+    values = np.array(defaults, dtype=float)
+    for name, value in (overrides or {}).items():
+        values[_position(names, name, what)] = float(value)
+    return values
 
 
 def transfer_function(model: LinearModel, input: str, output: str, tolerance: float = 1e-6) -> TransferFunction:
@@ -194,18 +195,21 @@ class SteadyState:
     residual: float  # max |x'| at the solution
 
 
-def steady_state(compiled, parameters: np.ndarray, modes: np.ndarray, seed: np.ndarray, t: float = 0.0) -> SteadyState:
-    """Root of the right-hand side near ``seed`` (a short simulation's end state), by scipy's hybr."""
+def steady_state(compiled, parameters: np.ndarray, modes: np.ndarray, seed: np.ndarray, t: float = 0.0,
+                 u: np.ndarray | None = None) -> SteadyState:
+    """Root of the right-hand side near ``seed`` (a short simulation's end state), by scipy's hybr,
+    with the inputs held at ``u`` (default: their declared defaults at t)."""
     from scipy.optimize import root
 
+    u = compiled.default_inputs(t, parameters) if u is None else np.asarray(u, dtype=float)
     jac = compiled.jacobian if compiled.JACOBIAN_IS_ANALYTIC else None
-    solution = root(lambda x: compiled.rhs(t, x, parameters, modes), seed,
-                    jac=(lambda x: jac(t, x, parameters, modes)) if jac else None, method="hybr", tol=1e-13)
+    solution = root(lambda x: compiled.rhs(t, x, u, parameters, modes), seed,
+                    jac=(lambda x: jac(t, x, u, parameters, modes)) if jac else None, method="hybr", tol=1e-13)
     x = solution.x
-    residual = float(np.max(np.abs(compiled.rhs(t, x, parameters, modes)), initial=0.0))
+    residual = float(np.max(np.abs(compiled.rhs(t, x, u, parameters, modes)), initial=0.0))
     if not solution.success and residual > 1e-6:
         raise SimulationError(f"no steady state found near the simulated state: {solution.message}")
-    outputs = compiled.outputs(t, x, parameters, modes)
+    outputs = compiled.outputs(t, x, u, parameters, modes)
     return SteadyState(dict(zip(compiled.STATE_NAMES, map(float, x), strict=True)),
                        dict(zip(compiled.OUTPUT_NAMES, map(float, outputs), strict=True)), residual)
 

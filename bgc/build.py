@@ -310,8 +310,9 @@ _WHAT = {"x": "state", "p": "parameter vector", "modes": "modes", "u": "input ve
 def _sizes(module: ModuleType) -> dict[str, int]:
     """The contract's counts, read from the generated Python module of the same model."""
     p = module.default_parameters()
-    return {"states": len(module.STATE_NAMES), "parameters": len(module.PARAMETER_NAMES),
-            "modes": len(module.MODE_NAMES), "constants": len(module.CONSTANT_NAMES),
+    return {"states": len(module.STATE_NAMES), "inputs": len(module.INPUT_NAMES),
+            "parameters": len(module.PARAMETER_NAMES), "modes": len(module.MODE_NAMES),
+            "constants": len(module.CONSTANT_NAMES),
             "outputs": len(module.OUTPUT_NAMES), "events": len(module.EVENT_DIRECTIONS),
             "time_events": len(module.time_events(p)), "periodic_events": len(module.periodic_events(p))}
 

@@ -169,7 +169,8 @@ def mean(result: SimResult, name: str, t0: float, t1: float) -> float:
 
 def output(compiled, t: float, x: np.ndarray, p: np.ndarray, name: str, modes=None) -> float:
     modes = compiled.initial_modes() if modes is None else modes
-    return float(compiled.outputs(t, x, p, modes)[list(compiled.OUTPUT_NAMES).index(name)])
+    u = compiled.default_inputs(t, p)
+    return float(compiled.outputs(t, x, u, p, modes)[list(compiled.OUTPUT_NAMES).index(name)])
 
 
 def steady(scenario: Scenario, kind: str, t: float = 0.0, seed: str = "end", skip: Sequence[str] = (),
@@ -184,14 +185,15 @@ def steady(scenario: Scenario, kind: str, t: float = 0.0, seed: str = "end", ski
     p, modes = scenario.parameters(kind, **more), compiled.initial_modes()
     x = np.array(compiled.x0(p) if seed == "x0" else scenario(kind).x[-1], dtype=float)
     free = [i for i, name in enumerate(compiled.STATE_NAMES) if name not in skip]
+    u = compiled.default_inputs(t, p)
     for _ in range(50):
-        dx = np.linalg.lstsq(compiled.jacobian(t, x, p, modes)[np.ix_(free, free)],
-                             compiled.rhs(t, x, p, modes)[free], rcond=None)[0]
+        dx = np.linalg.lstsq(compiled.jacobian(t, x, u, p, modes)[np.ix_(free, free)],
+                             compiled.rhs(t, x, u, p, modes)[free], rcond=None)[0]
         x[free] -= dx
         if np.all(np.abs(dx) <= 1e-14 * (1.0 + np.abs(x[free]))):
             break
-    residual = np.abs(compiled.rhs(t, x, p, modes)[free]).max()
-    scale = 1.0 + np.abs(compiled.rhs(t, compiled.x0(p), p, modes)[free]).max()
+    residual = np.abs(compiled.rhs(t, x, u, p, modes)[free]).max()
+    scale = 1.0 + np.abs(compiled.rhs(t, compiled.x0(p), u, p, modes)[free]).max()
     if not residual <= 1e-9 * scale:
         raise SimulationError(f"{scenario.model}: no steady state found (max |x'| = {residual:.3g})")
     return lambda name: output(compiled, t, x, p, name, modes)
@@ -204,26 +206,17 @@ def output_gradient(compiled, x: np.ndarray, p: np.ndarray, name: str, h: float 
                      for e in np.eye(n)])
 
 
-@functools.cache
-def _input_column(model: str, inputs: str, outputs: str, operating: tuple) -> np.ndarray:
-    """B of the linearised OdeSystem: the generated code compiles an input as its default (0)."""
-    from .analysis import linearize
-    from .pipeline import compile_file
-
-    return linearize(compile_file(str(ROOT / "models" / f"{model}.bg")), [inputs], [outputs], at=dict(operating)).B
-
-
-def linear_model(model: str, kind: str, u: str, y: str, at_states: tuple = ()):
-    """x' = A x + B u, y = C x about x0: A from the backend's Jacobian, C from its outputs."""
+def linear_model(model: str, kind: str, u: str, y: str):
+    """x' = A x + B u, y = C x about x0: A and B from the backend's Jacobians, C from its outputs."""
     from .analysis import LinearModel
 
     compiled = backend(model, kind)
     p, modes = compiled.default_parameters(), compiled.initial_modes()
-    x = compiled.x0(p)
-    B = _input_column(model, u, y, at_states)
+    x, inputs = compiled.x0(p), compiled.default_inputs(0.0, p)
+    B = compiled.input_jacobian(0.0, x, inputs, p, modes)[:, [list(compiled.INPUT_NAMES).index(u)]]
     C = output_gradient(compiled, x, p, y)[None, :]
-    return LinearModel(compiled.jacobian(0.0, x, p, modes), B, C, np.zeros((1, 1)), tuple(compiled.STATE_NAMES),
-                       (u,), (y,), None)
+    return LinearModel(compiled.jacobian(0.0, x, inputs, p, modes), B, C, np.zeros((1, 1)),
+                       tuple(compiled.STATE_NAMES), (u,), (y,))
 
 
 def events_fired(result: SimResult) -> list:
@@ -243,8 +236,7 @@ def row(section, quantity, chapter, equations, tolerance, kind, value, how, note
 def _pendulum_poles(kind: str) -> np.ndarray:
     from .analysis import transfer_function
 
-    tf = transfer_function(linear_model("inverted_pendulum", kind, "F", "phi_dev", (("phi", math.pi / 2),)),
-                           "F", "phi_dev")
+    tf = transfer_function(linear_model("inverted_pendulum", kind, "F", "phi_dev"), "F", "phi_dev")
     return tf.poles.real
 
 
@@ -252,15 +244,17 @@ def _pendulum_finite_difference(kind: str) -> float:
     compiled = backend("inverted_pendulum", kind)
     p, modes = compiled.default_parameters(), compiled.initial_modes()
     x, h = compiled.x0(p), 1e-6
-    A = np.column_stack([(compiled.rhs(0, x + h * e, p, modes) - compiled.rhs(0, x - h * e, p, modes)) / (2 * h)
-                         for e in np.eye(len(x))])
+    u = compiled.default_inputs(0.0, p)
+    A = np.column_stack([(compiled.rhs(0, x + h * e, u, p, modes) - compiled.rhs(0, x - h * e, u, p, modes))
+                         / (2 * h) for e in np.eye(len(x))])
     return float(np.linalg.eigvals(A).real.max())
 
 
 def _pendulum_jacobian(kind: str) -> float:
     compiled = backend("inverted_pendulum", kind)
     p, modes = compiled.default_parameters(), compiled.initial_modes()
-    return float(np.linalg.eigvals(compiled.jacobian(0.0, compiled.x0(p), p, modes)).real.max())
+    x, u = compiled.x0(p), compiled.default_inputs(0.0, p)
+    return float(np.linalg.eigvals(compiled.jacobian(0.0, x, u, p, modes)).real.max())
 
 
 row("12.1", "p1 (positive real pole of 12.13)", 5.087, 5.08353, 0.001, "rel",
@@ -295,7 +289,8 @@ def _bed_frequency(kind: str, k: float) -> float:
     compiled = backend("unbalanced_rotor", kind)
     p = ROTOR_BALANCED.parameters(kind, k=k)
     block = [list(compiled.STATE_NAMES).index(n) for n in ("spring.q", "bed.p")]
-    jac = compiled.jacobian(0.0, compiled.x0(p), p, compiled.initial_modes())[np.ix_(block, block)]
+    x, u = compiled.x0(p), compiled.default_inputs(0.0, p)
+    jac = compiled.jacobian(0.0, x, u, p, compiled.initial_modes())[np.ix_(block, block)]
     return float(np.abs(np.linalg.eigvals(jac)).max())
 
 
@@ -391,7 +386,7 @@ def _clutch_slip_rates(kind: str) -> tuple[float, float, float, float]:
     compiled = backend("clutch", kind)
     p, modes = compiled.default_parameters(), compiled.initial_modes()
     x = compiled.x0(p)
-    f = compiled.rhs(0.0, x, p, modes)
+    f = compiled.rhs(0.0, x, compiled.default_inputs(0.0, p), p, modes)
     w1, w2 = (output(compiled, 0.0, x, p, n, modes) for n in ("omega1", "omega2"))
     r1, r2 = (output(compiled, 0.0, x + f, p, n, modes) - w for n, w in (("omega1", w1), ("omega2", w2)))
     return w1, w2, r1, r2
@@ -442,7 +437,8 @@ def _vehicle_frequency(kind: str) -> float:
 def _vehicle_stuck_frequency(kind: str) -> float:
     compiled = backend("quarter_vehicle", kind)
     p = compiled.default_parameters()
-    eigenvalues = np.linalg.eigvals(compiled.jacobian(1.0, compiled.x0(p), p, np.array([1.0])))
+    x, u = compiled.x0(p), compiled.default_inputs(1.0, p)
+    eigenvalues = np.linalg.eigvals(compiled.jacobian(1.0, x, u, p, np.array([1.0])))
     return float(np.abs(eigenvalues).max() / (2 * math.pi))
 
 
@@ -629,7 +625,8 @@ def _energy_balance_flow(kind: str) -> float:
 
     def total(mdot_w: float) -> float:
         p = EXCHANGER.parameters(kind, mdot_w0=mdot_w)
-        return float(compiled.rhs(0.0, compiled.x0(p), p, compiled.initial_modes())[streams].sum())
+        x, u = compiled.x0(p), compiled.default_inputs(0.0, p)
+        return float(compiled.rhs(0.0, x, u, p, compiled.initial_modes())[streams].sum())
 
     return -total(0.0) / (total(1.0) - total(0.0))  # affine in mdot_w
 

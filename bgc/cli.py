@@ -58,7 +58,7 @@ def _parser() -> argparse.ArgumentParser:
     _simulate_arguments(commands)
     from .cli_analysis import add_analysis_commands
 
-    add_analysis_commands(commands, _model_arguments, _run_arguments)
+    add_analysis_commands(commands, _model_arguments, _run_arguments, _input_arguments)
     return parser
 
 
@@ -77,7 +77,14 @@ def _run_arguments(parser: argparse.ArgumentParser, default_t_end: float | None 
     parser.add_argument("--atol", type=float, default=1e-10, help="absolute tolerance (default 1e-10)")
     parser.add_argument("--points", type=int, default=1001, help="reported instants (default 1001)")
     parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                        help="override a parameter (repeatable)")
+                        help="override a parameter, also a derived one (repeatable)")
+
+
+def _input_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--input NAME=VALUE|FILE.csv``: drive an input of the model while it is simulated."""
+    parser.add_argument("--input", action="append", default=[], metavar="NAME=VALUE|NAME=FILE.csv",
+                        help="hold an input at VALUE, or drive it by a CSV table of rows time,value (linear "
+                             "interpolation, the ends held); repeatable; other inputs follow their defaults")
 
 
 def _simulate_arguments(commands) -> None:
@@ -89,7 +96,10 @@ def _simulate_arguments(commands) -> None:
                     "extra: pip install 'bgc[plot]').")
     _model_arguments(simulate)
     _run_arguments(simulate)
+    _input_arguments(simulate)
     simulate.add_argument("--t-start", type=float, default=0.0, metavar="T", help="start time (default 0)")
+    simulate.add_argument("--init", action="append", default=[], metavar="NAME=VALUE",
+                          help="override the initial value of a state (the name an 'init' line sets); repeatable")
     simulate.add_argument("--vars", nargs="+", metavar="NAME", help="variables to print, write and plot")
     simulate.add_argument("--out", metavar="FILE.csv", help="write the run as CSV")
     simulate.add_argument("--plot", metavar="FILE.png", help="plot the chosen variables against time")
@@ -137,6 +147,8 @@ def _compile(args: argparse.Namespace) -> int:
         raise BgcError([Diagnostic("--fmi-type chooses the interfaces of an FMU: use it with --target fmu", None)])
     if args.target == "fmu":
         return _compile_fmu(args)
+    if args.output:
+        check_directory(args.output, "-o")
     system = compile_file(args.model, args.model_name)
     files = compile_system(system, args.target, main=args.main)
     directory = Path(args.output) if args.output else Path("generated") / Path(next(iter(files))).stem
@@ -154,13 +166,15 @@ def _compile_fmu(args: argparse.Namespace) -> int:
     from .pipeline import compile_file
 
     fmi2_headers()  # fails at once, before the model is compiled, if fmpy is missing
+    if args.output:
+        check_directory(args.output, "-o")
     path, written = export_fmu(compile_file(args.model, args.model_name), Path(args.output or "."),
                                args.fmi_type or "both")
     print(f"{'wrote' if written else 'unchanged'} {path.as_posix()}")
     return 0
 
 
-def _assignments(items: Sequence[str]) -> dict[str, float]:
+def _assignments(items: Sequence[str], option: str = "--set") -> dict[str, float]:
     from .simulate import SimulationError
 
     values = {}
@@ -170,23 +184,49 @@ def _assignments(items: Sequence[str]) -> dict[str, float]:
             values[name.strip()] = float(value)
         except ValueError:
             sep = ""
-        if not sep:
-            raise SimulationError(f"--set expects NAME=VALUE with a number, got '{item}'")
+        if not sep or not name.strip():
+            raise SimulationError(f"{option} expects NAME=VALUE with a number, got '{item}'")
     return values
 
 
-def _simulate(args: argparse.Namespace) -> int:
-    from .api import simulate_file
-    from .report import print_run
+def _input_sources(items: Sequence[str]) -> dict:
+    """``--input NAME=VALUE|NAME=FILE.csv`` -> name -> a constant or an InputTable."""
+    from .inputs import read_table
+    from .simulate import SimulationError
 
+    sources: dict = {}
+    for item in items:
+        name, sep, value = (part.strip() for part in item.partition("="))
+        if not sep or not name or not value:
+            raise SimulationError(f"--input expects NAME=VALUE or NAME=FILE.csv, got '{item}'")
+        try:
+            sources[name] = float(value)
+        except ValueError:
+            sources[name] = read_table(value)
+    return sources
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from .api import compile_overridable, load_compiled
+    from .report import print_run
+    from .simulate import simulate
+
+    if args.out:
+        check_writable(args.out, "--out")
+    if args.plot:
+        check_writable(args.plot, "--plot")
+        _check_plotting()
+    parameters = _assignments(args.set)
+    compiled = load_compiled(compile_overridable(args.model, args.model_name, parameters), args.backend)
+    check_variables(compiled, args.vars or (), "--vars")
     progress = None
     if sys.stderr.isatty():
         def progress(t: float) -> None:
             sys.stderr.write(f"\r  t = {t:.6g} / {args.t_end:g} s")
             sys.stderr.flush()
-    result = simulate_file(args.model, args.t_end, model=args.model_name, backend=args.backend,
-                           parameters=_assignments(args.set), t_start=args.t_start, method=args.method,
-                           rtol=args.rtol, atol=args.atol, points=args.points, progress=progress)
+    result = simulate(compiled, args.t_end, parameters=parameters, inputs=_input_sources(args.input),
+                      initial=_assignments(args.init, "--init"), t_start=args.t_start, method=args.method,
+                      rtol=args.rtol, atol=args.atol, points=args.points, progress=progress)
     if progress is not None:
         sys.stderr.write("\n")
     print_run(result, args.vars)
@@ -201,6 +241,66 @@ def _simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+# ---- checks before any work: the command line keeps its promise ----------------------------------
+
+
+def _usage_error(message: str) -> BgcError:
+    from .diagnostics import Diagnostic
+
+    return BgcError([Diagnostic(message, None)])
+
+
+def _check_span(args: argparse.Namespace) -> None:
+    """--t-end after the start (--t-start, or 0)."""
+    start = getattr(args, "t_start", 0.0)
+    if not args.t_end > start:
+        raise _usage_error(f"--t-end must be after the start time {start:g} s, got {args.t_end:g}")
+
+
+def _check_plotting() -> None:
+    """--plot needs matplotlib: said before the model is compiled and simulated, not after."""
+    import importlib.util
+
+    if importlib.util.find_spec("matplotlib") is None:
+        raise _usage_error("--plot needs matplotlib: pip install 'bgc[plot]'")
+
+
+def check_writable(path: str, option: str) -> None:
+    """A file ``option`` will write: its directory exists and is writable, and it is no directory."""
+    from pathlib import Path
+
+    target = Path(path)
+    folder = target.parent
+    if target.is_dir():
+        raise _usage_error(f"{option} {path}: is a directory")
+    if not folder.is_dir():
+        raise _usage_error(f"{option} {path}: cannot write there, '{folder.as_posix()}' is not a directory")
+    if not os.access(folder, os.W_OK) or (target.exists() and not os.access(target, os.W_OK)):
+        raise _usage_error(f"{option} {path}: not writable")
+
+
+def check_directory(path: str, option: str) -> None:
+    """A directory ``option`` will write into (created if missing): no file in the way, writable."""
+    from pathlib import Path
+
+    target = Path(path)
+    existing = next(p for p in (target, *target.parents) if p.exists() or p == Path(p.anchor or "."))
+    if existing.exists() and not existing.is_dir():
+        raise _usage_error(f"{option} {path}: cannot write there, '{existing.as_posix()}' is not a directory")
+    if existing.exists() and not os.access(existing, os.W_OK):
+        raise _usage_error(f"{option} {path}: not writable")
+
+
+def check_variables(compiled, names: Sequence[str], option: str) -> None:
+    """Every name is a variable of a run of ``compiled``: t, a state, output, mode or input."""
+    from .suggest import unknown
+
+    known = (*compiled.STATE_NAMES, *compiled.OUTPUT_NAMES, *compiled.MODE_NAMES, *compiled.INPUT_NAMES)
+    for name in names:
+        if name != "t" and name not in known:
+            raise _usage_error(f"{option}: {unknown('variable', name, known)}")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     from .cli_analysis import ANALYSIS_HANDLERS
@@ -208,7 +308,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     handlers = {"check": _check, "causality": _causality, "equations": _equations, "compile": _compile,
                 "simulate": _simulate, **ANALYSIS_HANDLERS}
     try:
+        if getattr(args, "t_end", None) is not None:
+            _check_span(args)
         return handlers[args.command](args)
+    except OSError as error:  # a file that could not be read or written after all the checks
+        sys.stderr.write(f"bgc: error: {error.filename or ''}{': ' if error.filename else ''}"
+                         f"{error.strerror or error}\n")
+        return EXIT_USER_ERROR
     except BgcError as error:
         sys.stderr.write(render_all(error, getattr(error, "sources", {})))
         return EXIT_USER_ERROR

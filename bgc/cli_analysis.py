@@ -9,7 +9,7 @@ import numpy as np
 __all__ = ["add_analysis_commands", "ANALYSIS_HANDLERS"]
 
 
-def add_analysis_commands(commands, model_arguments, simulation_arguments) -> None:
+def add_analysis_commands(commands, model_arguments, simulation_arguments, input_arguments) -> None:
     steady = commands.add_parser(
         "steady", help="steady state (or, for switched models, cycle means and ripple)",
         description="Simulate for --t-end seconds, then find the steady state by root finding on the "
@@ -18,6 +18,7 @@ def add_analysis_commands(commands, model_arguments, simulation_arguments) -> No
                     "last period instead.")
     model_arguments(steady)
     simulation_arguments(steady, default_t_end=100.0)
+    input_arguments(steady)
     linear = commands.add_parser(
         "linearize", help="A, B, C, D, transfer function, poles and zeros",
         description="Linearise the model about an operating point (symbolically, from the equations) and "
@@ -41,6 +42,7 @@ def add_analysis_commands(commands, model_arguments, simulation_arguments) -> No
                                    description="Simulate, then print the strongest peaks of the power spectral "
                                                "density of --var over [--from, t-end].")
     model_arguments(spectrum)
+    input_arguments(spectrum)
     spectrum.add_argument("--var", required=True, help="the variable to analyse")
     spectrum.add_argument("--from", dest="t_from", type=float, default=0.0, help="start of the window in s")
     spectrum.add_argument("--peaks", type=int, default=5, help="how many peaks to print")
@@ -50,33 +52,46 @@ def add_analysis_commands(commands, model_arguments, simulation_arguments) -> No
 def _io_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--input", required=True, help="name of a model input")
     parser.add_argument("--output", required=True, help="name of a model output")
+    parser.add_argument("--u0", action="append", default=[], metavar="NAME=VALUE",
+                        help="the operating value of an input (repeatable; default: its declared default at "
+                             "t = 0), also while the steady state is simulated")
 
 
-def _run(args):
-    from .api import load_compiled
-    from .pipeline import compile_file
+def _compiled(args):
+    """The model compiled (derived parameters named by --set made tunable) and its parameter vector,
+    every --set name checked."""
+    from .api import compile_overridable, load_compiled
+    from .simulate import parameter_vector
+
+    system = compile_overridable(args.model, args.model_name, _named(args))
+    compiled = load_compiled(system, args.backend)
+    return system, compiled, parameter_vector(compiled, _named(args))
+
+
+def _run(args, variables=()):
+    from .cli import check_variables
     from .simulate import simulate
 
-    system = compile_file(args.model, args.model_name)
-    compiled = load_compiled(system, args.backend)
-    parameters = _overrides(compiled, args)
-    result = simulate(compiled, args.t_end, parameters=_named(args), method=args.method,
+    system, compiled, parameters = _compiled(args)
+    check_variables(compiled, variables, "--var")
+    result = simulate(compiled, args.t_end, parameters=_named(args), inputs=_inputs(args), method=args.method,
                       rtol=args.rtol, atol=args.atol, points=args.points)
     return system, compiled, parameters, result
+
+
+def _inputs(args) -> dict:
+    """The inputs of a run: --input sources (simulate, steady, spectrum) or --u0 values (linearize, bode)."""
+    from .cli import _assignments, _input_sources
+
+    if hasattr(args, "u0"):
+        return _assignments(args.u0, "--u0")
+    return _input_sources(args.input)
 
 
 def _named(args) -> dict[str, float]:
     from .cli import _assignments
 
     return _assignments(args.set)
-
-
-def _overrides(compiled, args) -> np.ndarray:
-    p = np.array(compiled.default_parameters(), dtype=float)
-    for name, value in _named(args).items():
-        if name in compiled.PARAMETER_NAMES:
-            p[list(compiled.PARAMETER_NAMES).index(name)] = value
-    return p
 
 
 def _steady(args) -> int:
@@ -92,7 +107,7 @@ def _steady(args) -> int:
             summary = cycle_summary(result, name, period)
             print(f"  {name:<20} {summary.mean:>14.8g} {summary.ripple:>14.6g}")
         return 0
-    state = steady_state(compiled, p, compiled.initial_modes(), result.x[-1], t=float(result.t[-1]))
+    state = steady_state(compiled, p, compiled.initial_modes(), result.x[-1], t=float(result.t[-1]), u=result.u[-1])
     print(f"steady state (max |dx/dt| = {state.residual:.3g}):")
     for name, value in {**state.states, **state.outputs}.items():
         print(f"  {name:<20} {value: .10g}")
@@ -104,16 +119,11 @@ def _linear(args):
 
     if args.at == "steady":
         system, compiled, p, result = _run(args)
-        point = steady_state(compiled, p, compiled.initial_modes(), result.x[-1]).states
+        point = steady_state(compiled, p, compiled.initial_modes(), result.x[-1], u=result.u[-1]).states
     else:
-        from .api import load_compiled
-        from .pipeline import compile_file
-
-        system = compile_file(args.model, args.model_name)
-        compiled = load_compiled(system, args.backend)
-        p = _overrides(compiled, args)
+        system, compiled, p = _compiled(args)
         point = dict(zip(compiled.STATE_NAMES, compiled.x0(p), strict=True))
-    return linearize(system, [args.input], [args.output], at=point, parameters=_named(args))
+    return linearize(compiled, [args.input], [args.output], at=point, parameters=_named(args), u0=_inputs(args))
 
 
 def _linearize(args) -> int:
@@ -153,7 +163,7 @@ def _bode(args) -> int:
 def _spectrum(args) -> int:
     from .analysis import power_spectrum
 
-    _, _, _, result = _run(args)
+    _, _, _, result = _run(args, [args.var])
     omega, density = power_spectrum(result.t, result[args.var], args.t_from)
     peaks = [k for k in range(1, len(density) - 1) if density[k] >= density[k - 1] and density[k] > density[k + 1]]
     peaks = sorted(peaks, key=lambda k: -density[k])[: args.peaks]

@@ -33,7 +33,7 @@ __all__ = [
 
 #: bumped whenever a function, an argument or a metadata name changes: a loader refuses a module
 #: generated for another version (``CONTRACT_VERSION`` in the module, ``<PREFIX>_CONTRACT_VERSION`` in C)
-CONTRACT_VERSION = 1
+CONTRACT_VERSION = 2
 
 
 class Status(IntEnum):
@@ -64,7 +64,7 @@ _STATUS_EXCEPTION = {Status.OK: "", Status.ERROR_SINGULAR: "numpy.linalg.LinAlgE
                      Status.ERROR_NEWTON: "ArithmeticError", Status.ERROR_EVENT: "IndexError"}
 
 #: the counts an array's length is made of, with the C size macro of each (``<PREFIX>_N_STATES``)
-COUNTS = {"states": "N_STATES", "parameters": "N_PARAMETERS", "modes": "N_MODES",
+COUNTS = {"states": "N_STATES", "inputs": "N_INPUTS", "parameters": "N_PARAMETERS", "modes": "N_MODES",
           "constants": "N_CONSTANTS", "outputs": "N_OUTPUTS", "events": "N_EVENTS", "time_events": "N_TIME_EVENTS",
           "periodic_events": "N_PERIODIC_EVENTS"}
 
@@ -131,8 +131,8 @@ def _out(*size: str) -> Argument:
     return Argument("out", "out", size)
 
 
-#: the arguments of every function of the state: time, state, parameters, modes (then ``out``)
-STATE_ARGUMENTS = (_time(), _in("x", "states"), _in("p", "parameters"), _in("modes", "modes"))
+#: the arguments of every function of the state: time, state, inputs, parameters, modes (then ``out``)
+STATE_ARGUMENTS = (_time(), _in("x", "states"), _in("u", "inputs"), _in("p", "parameters"), _in("modes", "modes"))
 
 
 def _state_function(name: str, size: tuple[str, ...], summary: str, result: str = "array") -> Function:
@@ -152,17 +152,26 @@ def _name_function(kind: str) -> Function:
 FUNCTIONS: tuple[Function, ...] = (
     Function("default_parameters", (_out("parameters"),), "void", "every parameter at its default value"),
     Function("initial_modes", (_out("modes"),), "void", "the modes at the start of a simulation"),
+    Function("default_inputs", (_time(), _in("p", "parameters"), _out("inputs")), "void",
+             "every input at its declared default (an expression of t and the parameters)"),
     _parameter_function("constants", ("constants",), "the parameter-derived constants", "tuple"),
     _parameter_function("x0", ("states",), "the initial state"),
     _state_function("rhs", ("states",), "the time derivative dx/dt at (t, x)"),
     _state_function("outputs", ("outputs",), "the outputs at (t, x)"),
-    _state_function("jacobian", ("states", "states"), "the Jacobian d rhs / d x, row-major: out[N_STATES * i + j] = d der(x_i) / d x_j",
-                    "matrix"),
+    _state_function("jacobian", ("states", "states"), "the Jacobian d rhs / d x (A), row-major: "
+                    "out[N_STATES * i + j] = d der(x_i) / d x_j", "matrix"),
+    _state_function("input_jacobian", ("states", "inputs"), "d rhs / d u (B), row-major: "
+                    "out[N_INPUTS * i + j] = d der(x_i) / d u_j", "matrix"),
+    _state_function("output_jacobian", ("outputs", "states"), "d outputs / d x (C), row-major: "
+                    "out[N_STATES * i + j] = d y_i / d x_j", "matrix"),
+    _state_function("output_input_jacobian", ("outputs", "inputs"), "d outputs / d u (D), row-major: "
+                    "out[N_INPUTS * i + j] = d y_i / d u_j", "matrix"),
     _state_function("events", ("events",), "the event indicators: event k happens where out[k] crosses zero in "
                     "the direction of event_direction(k)"),
     _state_function("guards", ("events",), "1.0 where an event's guard holds, else 0.0"),
     Function("apply_event", (Argument("event", "event"), _time(), Argument("x", "inout", ("states",)),
-                             _in("p", "parameters"), Argument("modes", "inout", ("modes",))), "status",
+                             _in("u", "inputs"), _in("p", "parameters"), Argument("modes", "inout", ("modes",))),
+             "status",
              "apply event number `event` in place (only if its guard holds; the actions use the values before it)",
              python_result="state_and_modes"),
     Function("event_direction", (Argument("event", "event"),), "int",
@@ -172,6 +181,7 @@ FUNCTIONS: tuple[Function, ...] = (
     _parameter_function("periodic_events", ("periodic_events",), "periodic discontinuities: out[2k] = period, "
                         "out[2k + 1] = offset of the k-th", "periods"),
     _name_function("state"),
+    _name_function("input"),
     _name_function("parameter"),
     _name_function("mode"),
     _name_function("output"),
@@ -196,6 +206,10 @@ METADATA: tuple[tuple[str, str], ...] = (
     ("STATE_NAMES", "the states, in the order of x"),
     ("STATE_UNITS", "their units (None: none declared)"),
     ("STATE_DESCRIPTIONS", "what each state is"),
+    ("INPUT_NAMES", "the inputs, in the order of u"),
+    ("INPUT_DEFAULTS", "the declared default of each input, as written (an expression of t and the parameters)"),
+    ("INPUT_UNITS", "their units"),
+    ("INPUT_DESCRIPTIONS", "their descriptions"),
     ("PARAMETER_NAMES", "the tunable parameters, in the order of p"),
     ("PARAMETER_DEFAULTS", "name -> default value"),
     ("PARAMETER_UNITS", "their units"),
@@ -211,7 +225,8 @@ METADATA: tuple[tuple[str, str], ...] = (
     ("EVENT_DIRECTIONS", "+1 rising, -1 falling, 0 either, per event"),
     ("EVENT_TRIGGERS", "the trigger of each event as written (rising, falling, crossing, at)"),
     ("EVENT_DESCRIPTIONS", "where each event comes from"),
-    ("JACOBIAN_IS_ANALYTIC", "whether jacobian() is analytic (else central finite differences)"),
+    ("JACOBIAN_IS_ANALYTIC", "whether jacobian() is analytic (else central finite differences); the input "
+     "and output Jacobians are analytic with it in every model the compiler derives"),
     ("JACOBIAN_SPARSITY", "the (row, column) entries jacobian() may make nonzero, or None"),
     ("NEWTON_TOLERANCE", "algebraic loops: Newton stops when every |dz| <= tol * (1 + |z|)"),
     ("NEWTON_MAX_ITERATIONS", "... or fails after this many iterations"),
@@ -244,6 +259,7 @@ class CompiledModel(Protocol):
 
     MODEL_NAME: str
     STATE_NAMES: tuple[str, ...]
+    INPUT_NAMES: tuple[str, ...]
     PARAMETER_NAMES: tuple[str, ...]
     MODE_NAMES: tuple[str, ...]
     CONSTANT_NAMES: tuple[str, ...]
@@ -254,23 +270,28 @@ class CompiledModel(Protocol):
 
     def default_parameters(self) -> Any: ...
     def initial_modes(self) -> Any: ...
+    def default_inputs(self, t, p) -> Any: ...
     def constants(self, p) -> tuple[float, ...]: ...
     def x0(self, p) -> Any: ...
-    def rhs(self, t, x, p, modes) -> Any: ...
-    def outputs(self, t, x, p, modes) -> Any: ...
-    def jacobian(self, t, x, p, modes) -> Any: ...
-    def events(self, t, x, p, modes) -> Any: ...
-    def guards(self, t, x, p, modes) -> Any: ...
-    def apply_event(self, event, t, x, p, modes) -> tuple[Any, Any]: ...
+    def rhs(self, t, x, u, p, modes) -> Any: ...
+    def outputs(self, t, x, u, p, modes) -> Any: ...
+    def jacobian(self, t, x, u, p, modes) -> Any: ...
+    def input_jacobian(self, t, x, u, p, modes) -> Any: ...
+    def output_jacobian(self, t, x, u, p, modes) -> Any: ...
+    def output_input_jacobian(self, t, x, u, p, modes) -> Any: ...
+    def events(self, t, x, u, p, modes) -> Any: ...
+    def guards(self, t, x, u, p, modes) -> Any: ...
+    def apply_event(self, event, t, x, u, p, modes) -> tuple[Any, Any]: ...
     def time_events(self, p) -> Any: ...
     def periodic_events(self, p) -> Any: ...
 
 
 def sizes(system: ode.OdeSystem) -> dict[str, int]:
     """Each count of ``COUNTS`` for ``system``."""
-    return {"states": len(system.states), "parameters": len(system.parameters), "modes": len(system.modes),
-            "constants": len(system.constants), "outputs": len(system.outputs), "events": len(system.events),
-            "time_events": len(system.time_events), "periodic_events": len(system.periodic_events)}
+    return {"states": len(system.states), "inputs": len(system.inputs), "parameters": len(system.parameters),
+            "modes": len(system.modes), "constants": len(system.constants), "outputs": len(system.outputs),
+            "events": len(system.events), "time_events": len(system.time_events),
+            "periodic_events": len(system.periodic_events)}
 
 
 def missing_names(namespace: Any) -> list[str]:
@@ -296,5 +317,5 @@ def c_declaration(function: Function, prefix: str) -> str:
 
 
 def python_signature(function: Function, name: str | None = None) -> str:
-    """The Python function's name (or ``name``) and parameters: ``rhs(t, x, p, modes)``."""
+    """The Python function's name (or ``name``) and parameters: ``rhs(t, x, u, p, modes)``."""
     return f"{name or function.name}({', '.join(function.python_arguments)})"

@@ -23,8 +23,10 @@ from scipy.optimize import brentq
 
 from .contract import CompiledModel
 from .diagnostics import BgcError, Diagnostic
+from .inputs import InputSignals, InputSource
+from .suggest import unknown
 
-__all__ = ["SimResult", "EventRecord", "simulate", "SimulationError", "instants"]
+__all__ = ["SimResult", "EventRecord", "simulate", "SimulationError", "instants", "parameter_vector"]
 
 
 class SimulationError(BgcError):
@@ -45,7 +47,7 @@ class EventRecord:
 
 @dataclass
 class SimResult:
-    """Time, states and outputs at the reported instants; the mode history and event log."""
+    """Time, states and outputs at the reported instants; the mode history, the inputs and the event log."""
 
     t: np.ndarray
     x: np.ndarray  # (len(t), n_states)
@@ -55,16 +57,20 @@ class SimResult:
     output_names: tuple[str, ...]
     mode_names: tuple[str, ...]
     events: list[EventRecord] = field(default_factory=list)
+    u: np.ndarray | None = None  # (len(t), n_inputs): the inputs the model saw
+    input_names: tuple[str, ...] = ()
 
     @property
     def names(self) -> tuple[str, ...]:
-        return ("t",) + self.state_names + self.output_names + self.mode_names
+        return ("t",) + self.state_names + self.output_names + self.mode_names + self.input_names
 
     def __getitem__(self, name: str) -> np.ndarray:
-        """A column by name: ``'t'``, a state, an output or a mode."""
+        """A column by name: ``'t'``, a state, an output, a mode or an input."""
         if name == "t":
             return self.t
-        for names, data in ((self.state_names, self.x), (self.output_names, self.y), (self.mode_names, self.modes)):
+        tables = ((self.state_names, self.x), (self.output_names, self.y), (self.mode_names, self.modes),
+                  (self.input_names, self.u))
+        for names, data in tables:
             if name in names:
                 return data[:, names.index(name)]
         raise KeyError(f"no variable '{name}'; have {', '.join(self.names)}")
@@ -110,6 +116,7 @@ ZENO_EVENTS = 15  # this many shrinking intervals in a row between firings of on
 class _Run:
     model: CompiledModel
     p: np.ndarray
+    u: InputSignals
     modes: np.ndarray
     t_end: float
     grid: np.ndarray
@@ -127,20 +134,25 @@ class _Run:
 
 
 def simulate(model: CompiledModel, t_end: float, *, t_start: float = 0.0,
-             parameters: Mapping[str, float] | None = None, x0: Sequence[float] | None = None,
+             parameters: Mapping[str, float] | None = None, inputs: Mapping[str, InputSource] | None = None,
+             initial: Mapping[str, float] | None = None, x0: Sequence[float] | None = None,
              method: str = "LSODA", rtol: float = 1e-8, atol: float = 1e-10, max_step: float = math.inf,
              points: int = 1001, progress: Callable[[float], None] | None = None) -> SimResult:
-    """Integrate ``model`` from ``t_start`` to ``t_end`` through its events.
+    """Integrate ``model`` (a compiled model, Python or C) from ``t_start`` to ``t_end`` through its events.
 
-    ``parameters`` overrides defaults by name; ``points`` evenly spaced instants are reported,
-    plus every event instant (before and after its actions)."""
+    ``parameters`` overrides defaults by name.  ``inputs`` drives inputs by name: each a constant,
+    a function of t, or a table of rows (time, value) (``bgc.inputs.InputTable``; linear
+    interpolation, the ends held); the others follow their declared defaults.  ``initial``
+    overrides initial states by name (``x0`` replaces the whole initial state).  ``points``
+    evenly spaced instants are reported, plus every event instant (before and after its actions)."""
     _check_model(model)
     p = _parameters(model, parameters)
-    x = np.array(model.x0(p) if x0 is None else x0, dtype=float)
-    run = _Run(model, p, np.array(model.initial_modes(), dtype=float), t_end,
+    x = _initial_state(model, p, x0, initial)
+    u = InputSignals(model, inputs, p)
+    run = _Run(model, p, u, np.array(model.initial_modes(), dtype=float), t_end,
                np.linspace(t_start, t_end, max(points, 2)),
                dict(method=method, rtol=rtol, atol=atol, max_step=max_step))
-    known = instants(model.time_events(p), model.periodic_events(p), t_start, t_end)
+    known = instants(model.time_events(p), model.periodic_events(p), t_start, t_end) + u.breaks(t_start, t_end)
     breaks = sorted({b for b in known if t_start < b < t_end} | {t_end})
     t = t_start
     run.record(np.array([t]), x)
@@ -184,14 +196,44 @@ def _check_model(model) -> None:
                         f"not {type(model).__name__}")
 
 
+def parameter_vector(model: CompiledModel, overrides: Mapping[str, float] | None) -> np.ndarray:
+    """The default parameters of ``model`` with ``overrides`` by name; an unknown or derived name
+    is a SimulationError that says why (and what was meant)."""
+    return _parameters(model, overrides)
+
+
 def _parameters(model: CompiledModel, overrides: Mapping[str, float] | None) -> np.ndarray:
     p = np.array(model.default_parameters(), dtype=float)
     names = tuple(model.PARAMETER_NAMES)
     for name, value in (overrides or {}).items():
         if name not in names:
-            raise SimulationError(f"unknown parameter '{name}'; parameters: {', '.join(names)}")
+            raise SimulationError(_not_a_parameter(model, name))
         p[names.index(name)] = float(value)
     return p
+
+
+def _not_a_parameter(model: CompiledModel, name: str) -> str:
+    """Why ``name`` cannot be set: a derived parameter (and its definition), or no parameter at all."""
+    derived = tuple(model.CONSTANT_NAMES)
+    if name in derived:
+        definition = model.CONSTANT_DEFINITIONS[derived.index(name)]
+        shown = definition if len(definition) <= 80 else definition[:77] + "..."
+        return (f"'{name}' is a derived parameter, {name} = {shown}: set the parameters it is computed "
+                f"from, or compile the model with it tunable (bgc.compile_model(path, tunable=['{name}']); "
+                f"bgc simulate --set does this itself)")
+    return unknown("parameter", name, model.PARAMETER_NAMES)
+
+
+def _initial_state(model: CompiledModel, p: np.ndarray, x0: Sequence[float] | None,
+                   initial: Mapping[str, float] | None) -> np.ndarray:
+    """x0(p), or the given x0, with the states of ``initial`` overridden by name."""
+    x = np.array(model.x0(p) if x0 is None else x0, dtype=float)
+    names = tuple(model.STATE_NAMES)
+    for name, value in (initial or {}).items():
+        if name not in names:
+            raise SimulationError(unknown("state", name, names))
+        x[names.index(name)] = float(value)
+    return x
 
 
 #: |g| below this counts as zero: a crossing needs a definite sign on both sides, so the noise of
@@ -229,10 +271,12 @@ def _segment(run: _Run, t0: float, t1: float, x: np.ndarray, armed: dict[int, fl
     low, high = t0 + margin, max(t0 + margin, t1 - margin)
 
     def rhs(t, y):
-        return model.rhs(min(max(t, low), high), y, run.p, run.modes)
+        tc = min(max(t, low), high)
+        return model.rhs(tc, y, run.u(tc), run.p, run.modes)
 
     def events(t, y):
-        return np.asarray(model.events(min(max(t, low), high), y, run.p, run.modes), dtype=float)
+        tc = min(max(t, low), high)
+        return np.asarray(model.events(tc, y, run.u(tc), run.p, run.modes), dtype=float)
 
     solver = _solver(run, rhs, t0, x, t1)
     collapsed = 0
@@ -269,7 +313,7 @@ def _solver(run: _Run, rhs, t0: float, x: np.ndarray, t1: float):
         raise SimulationError(f"unknown integration method '{method}'; methods: {', '.join(_SOLVERS)}")
     if method in ("BDF", "Radau", "LSODA") and run.model.JACOBIAN_IS_ANALYTIC:
         jacobian = run.model.jacobian
-        options["jac"] = lambda t, y: jacobian(t, y, run.p, run.modes)
+        options["jac"] = lambda t, y: jacobian(t, y, run.u(t), run.p, run.modes)
     return _SOLVERS[method](rhs, t0, np.array(x, dtype=float), t1, **options)
 
 
@@ -322,17 +366,18 @@ def _heading(run: _Run, k: int, t: float, x: np.ndarray) -> dict[int, float]:
     its sign from now on -- a ball that bounces heads up and is armed to fall again at once."""
     model = run.model
     delta = 1e-9 * max(1.0, abs(t))
-    g0 = float(model.events(t, x, run.p, run.modes)[k])
-    ahead = x + delta * np.asarray(model.rhs(t, x, run.p, run.modes), dtype=float)
-    trend = float(model.events(t + delta, ahead, run.p, run.modes)[k]) - g0
+    g0 = float(model.events(t, x, run.u(t), run.p, run.modes)[k])
+    ahead = x + delta * np.asarray(model.rhs(t, x, run.u(t), run.p, run.modes), dtype=float)
+    trend = float(model.events(t + delta, ahead, run.u(t + delta), run.p, run.modes)[k]) - g0
     return {k: float(np.sign(trend))} if trend != 0 else {}
 
 
 def _apply(run: _Run, k: int, t: float, x: np.ndarray) -> np.ndarray:
     """The event's guard and actions; the state after the event is recorded at the same instant."""
     model = run.model
-    fired = bool(model.guards(t, x, run.p, run.modes)[k])
-    new_x, new_modes = model.apply_event(k, t, x, run.p, run.modes)
+    u = run.u(t)
+    fired = bool(model.guards(t, x, u, run.p, run.modes)[k])
+    new_x, new_modes = model.apply_event(k, t, x, u, run.p, run.modes)
     run.modes = np.array(new_modes, dtype=float)
     x = np.array(new_x, dtype=float)
     run.log.append(EventRecord(t, k, _event_name(model, k), bool(fired), tuple(float(m) for m in run.modes)))
@@ -351,7 +396,8 @@ def _result(run: _Run) -> SimResult:
     t = np.array(run.times)
     x = np.array(run.states).reshape(len(t), len(model.STATE_NAMES))
     modes = np.array(run.mode_rows).reshape(len(t), len(model.MODE_NAMES))
-    y = np.array([model.outputs(tk, xk, run.p, mk) for tk, xk, mk in zip(t, x, modes, strict=True)])
+    u = np.array([run.u(tk) for tk in t]).reshape(len(t), len(model.INPUT_NAMES))
+    y = np.array([model.outputs(tk, xk, uk, run.p, mk) for tk, xk, uk, mk in zip(t, x, u, modes, strict=True)])
     y = y.reshape(len(t), len(model.OUTPUT_NAMES))
     return SimResult(t, x, y, modes, tuple(model.STATE_NAMES), tuple(model.OUTPUT_NAMES),
-                     tuple(model.MODE_NAMES), run.log)
+                     tuple(model.MODE_NAMES), run.log, u, tuple(model.INPUT_NAMES))

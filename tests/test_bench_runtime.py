@@ -58,7 +58,8 @@ def test_numpy_chain_by_hand_matches_the_generated_rhs(config):
     module = built.module()
     p, modes = module.default_parameters(), module.initial_modes()
     x = np.random.default_rng(1).standard_normal(10)
-    np.testing.assert_allclose(rhs_speed.chain_rhs_numpy(0.0, x, p, modes), module.rhs(0.0, x, p, modes),
+    u = module.default_inputs(0.0, p)
+    np.testing.assert_allclose(rhs_speed.chain_rhs_numpy(0.0, x, p, modes), module.rhs(0.0, x, u, p, modes),
                                rtol=1e-13, atol=1e-13)
 
 

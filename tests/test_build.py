@@ -74,7 +74,8 @@ def test_load_backend_from_a_generated_directory(tmp_path):
     assert c.STATE_NAMES == py.STATE_NAMES == ("ball.h", "ball.v")
     p, modes = py.default_parameters(), py.initial_modes()
     x = np.array([1.0, 0.5])
-    np.testing.assert_array_equal(c.rhs(0.6, x, p, modes), py.rhs(0.6, x, p, modes))
+    u = py.default_inputs(0.6, p)
+    np.testing.assert_array_equal(c.rhs(0.6, x, u, p, modes), py.rhs(0.6, x, u, p, modes))
     with pytest.raises(ValueError, match="unknown backend"):
         build.load_backend(tmp_path / "gen", "fortran")
 
@@ -83,11 +84,11 @@ def test_c_backend_checks_array_sizes(tmp_path):
     c = build.load_backend(systems.rlc(), "c", cache_dir=tmp_path)
     p = c.default_parameters()
     with pytest.raises(ValueError, match=r"state of shape \(3,\), expected \(2,\)"):
-        c.rhs(0.0, np.zeros(3), p, [])
+        c.rhs(0.0, np.zeros(3), [], p, [])
     with pytest.raises(ValueError, match="parameter vector"):
-        c.rhs(0.0, np.zeros(2), p[:2], [])
+        c.rhs(0.0, np.zeros(2), [], p[:2], [])
     with pytest.raises(IndexError):
-        c.apply_event(0, 0.0, np.zeros(2), p, [])
+        c.apply_event(0, 0.0, np.zeros(2), [], p, [])
 
 
 def test_c_backend_results_are_fresh_arrays_and_safe_across_threads(tmp_path):
@@ -96,14 +97,14 @@ def test_c_backend_results_are_fresh_arrays_and_safe_across_threads(tmp_path):
     c = build.load_backend(systems.rlc(), "c", cache_dir=tmp_path)
     py = build.load_backend(systems.rlc(), "python", cache_dir=tmp_path)
     p = c.default_parameters()
-    first = c.rhs(0.0, np.array([1.0, 0.0]), p, [])
-    second = c.rhs(0.0, np.array([0.0, 1.0]), p, [])
+    first = c.rhs(0.0, np.array([1.0, 0.0]), [], p, [])
+    second = c.rhs(0.0, np.array([0.0, 1.0]), [], p, [])
     assert not np.array_equal(first, second)  # the first result is not overwritten by the second call
     states = [np.array([np.sin(k), np.cos(3 * k)]) for k in range(400)]
     with ThreadPoolExecutor(4) as pool:
-        results = list(pool.map(lambda x: c.rhs(0.0, x, p, []), states))
+        results = list(pool.map(lambda x: c.rhs(0.0, x, [], p, []), states))
     for x, got in zip(states, results, strict=True):  # 1e-12: C and Python differ only by rounding
-        np.testing.assert_allclose(got, py.rhs(0.0, x, p, []), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(got, py.rhs(0.0, x, [], p, []), rtol=1e-12, atol=1e-12)
 
 
 @pytest.mark.parametrize("backend", ["python", "c"])
@@ -113,7 +114,7 @@ def test_singular_linear_block_raises(backend, tmp_path):
     for name in ("m1", "m2", "J"):  # a massless cart and pendulum: the mass matrix is zero
         p[model.PARAMETER_NAMES.index(name)] = 0.0
     with pytest.raises(np.linalg.LinAlgError):
-        model.rhs(0.0, model.x0(p), p, model.initial_modes())
+        model.rhs(0.0, model.x0(p), [], p, model.initial_modes())
 
 
 def no_root() -> object:
@@ -129,7 +130,7 @@ def test_newton_failure_raises(backend, tmp_path):
     model = build.load_backend(no_root(), backend, cache_dir=tmp_path)
     p = model.default_parameters()
     with pytest.raises(ArithmeticError, match="did not converge"):
-        model.rhs(0.0, model.x0(p), p, model.initial_modes())
+        model.rhs(0.0, model.x0(p), [], p, model.initial_modes())
 
 
 def test_names_of_the_library_must_match_the_module(tmp_path):

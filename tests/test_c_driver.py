@@ -143,7 +143,7 @@ def _segmented_reference(m, p, modes, x0, breaks):
     x, start = np.asarray(x0, dtype=float), 0.0
     for end in breaks:
         def rhs(t, y, p, modes, low=start + 1e-13, high=end - 1e-13):
-            return m.rhs(min(max(t, low), high), y, p, modes)
+            return m.rhs(min(max(t, low), high), y, [], p, modes)
 
         solution = solve_ivp(rhs, (start, end), x, args=(p, modes), **REFERENCE)
         assert solution.success, solution.message
@@ -199,7 +199,7 @@ def test_cli_compile_writes_the_driver_on_request(tmp_path, capsys):
 def test_every_model_builds_strictly_and_runs_with_the_defaults(name, driver):
     m = _python(name)
     names, data, _ = _simulate(driver(name))
-    assert names == ["t", *m.STATE_NAMES, *m.OUTPUT_NAMES, *m.MODE_NAMES]
+    assert names == ["t", *m.STATE_NAMES, *m.OUTPUT_NAMES, *m.MODE_NAMES, *m.INPUT_NAMES]
     grid = np.delete(data[:, 0], [j for i in _event_rows(names, data) for j in (i, i + 1)])  # not the event rows
     np.testing.assert_allclose(grid, np.linspace(0.0, 10.0, 1001), rtol=0, atol=1e-12)  # t_end 10, dt t_end/1000
     assert data[-1, 0] == 10.0 and np.all(np.isfinite(data))
@@ -229,7 +229,7 @@ def test_shunt_motor_matches_solve_ivp_before_and_after_the_load_step(driver):
     assert data[20, 0] == 2.0 and data[-1, 0] == 3.0
     for row, breaks in ((20, [2.0]), (-1, [2.5, 3.0])):  # t_step = 2.5 s is a time event
         t = data[row, 0]
-        expected = m.outputs(t, _segmented_reference(m, p, modes, m.x0(p), breaks), p, modes)
+        expected = m.outputs(t, _segmented_reference(m, p, modes, m.x0(p), breaks), [], p, modes)
         for output in ("i_a", "omega"):
             actual = _column(names, data, output)[row]
             assert actual == pytest.approx(expected[list(m.OUTPUT_NAMES).index(output)], rel=RTOL), (output, t)
@@ -256,11 +256,11 @@ def test_clutch_event_time_matches_solve_ivp_root_finding(driver):
     m = _python("clutch")
     p, modes = m.default_parameters(), m.initial_modes()
 
-    def speeds_meet(t, x, p, modes):
-        return m.events(t, x, p, modes)[0]
+    def speeds_meet(t, x, u, p, modes):
+        return m.events(t, x, u, p, modes)[0]
 
     speeds_meet.terminal, speeds_meet.direction = True, m.EVENT_DIRECTIONS[0]
-    reference = solve_ivp(m.rhs, (0.0, 10.0), m.x0(p), args=(p, modes), events=speeds_meet, **REFERENCE)
+    reference = solve_ivp(m.rhs, (0.0, 10.0), m.x0(p), args=([], p, modes), events=speeds_meet, **REFERENCE)
     names, data, _ = _simulate(driver("clutch"))
     (before,) = _event_rows(names, data)
     assert data[before, 0] == pytest.approx(reference.t_events[0][0], abs=1e-6)
@@ -276,7 +276,7 @@ def test_buck_converter_hits_every_pwm_edge_and_matches_segmented_solve_ivp(driv
     names, data, stats = _simulate(driver("buck_converter"), "--t-end", repr(t_end), "--stats")
     assert f"breaks {len(edges) + 1}," in stats  # each edge and t_end ended a step exactly
     assert data[-1, 0] == t_end
-    expected = m.outputs(t_end, _segmented_reference(m, p, modes, m.x0(p), edges + [t_end]), p, modes)
+    expected = m.outputs(t_end, _segmented_reference(m, p, modes, m.x0(p), edges + [t_end]), [], p, modes)
     actual = _column(names, data, "i_L")[-1]
     assert actual == pytest.approx(expected[list(m.OUTPUT_NAMES).index("i_L")], rel=RTOL)
 

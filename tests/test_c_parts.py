@@ -71,10 +71,11 @@ def test_split_c_compiles_and_agrees_with_python(name, tiny_parts, tmp_path, cac
         for _ in range(4):
             x = py.x0(p0) * rng.uniform(0.8, 1.2, len(py.x0(p0))) + rng.uniform(0.05, 0.5, len(py.x0(p0)))
             t = float(rng.uniform(0.0, 1.0))
-            for function in ("rhs", "outputs", "jacobian", "events", "guards"):
-                expected = np.asarray(getattr(py, function)(t, x, p0, m0), dtype=float)
+            u = py.default_inputs(t, p0)
+            for function in ("rhs", "outputs", "jacobian", "output_jacobian", "events", "guards"):
+                expected = np.asarray(getattr(py, function)(t, x, u, p0, m0), dtype=float)
                 scale = max(1.0, float(np.max(np.abs(expected)))) if expected.size else 1.0
-                np.testing.assert_allclose(getattr(c, function)(t, x, p0, m0), expected, rtol=1e-12,
+                np.testing.assert_allclose(getattr(c, function)(t, x, u, p0, m0), expected, rtol=1e-12,
                                            atol=1e-12 * scale, err_msg=f"{name}.{function}")
 
 

@@ -55,7 +55,8 @@ def backends(name: str, cache: Path):
 
 
 def sample_points(module, rng: np.random.Generator, count: int = 12):
-    """Random (t, x, p, modes) near the defaults, away from the kinks of the test systems."""
+    """Random (t, x, u, p, modes) near the defaults, away from the kinks of the test systems; the
+    inputs u at their defaults at t, moved by a random offset."""
     p0, m0 = module.default_parameters(), module.initial_modes()
     x0 = module.x0(p0)
     for _ in range(count):
@@ -66,7 +67,9 @@ def sample_points(module, rng: np.random.Generator, count: int = 12):
         if module.MODEL_NAME == "bouncing":
             x[0] = abs(x[0]) + 0.2  # above the floor
         modes = m0 + rng.integers(0, 3, m0.shape)
-        yield float(rng.uniform(0.0, 4.0)), x, p, modes
+        t = float(rng.uniform(0.0, 4.0))
+        u = module.default_inputs(t, p) + rng.uniform(-0.5, 0.5, len(module.INPUT_NAMES))
+        yield t, x, u, p, modes
 
 
 def assert_close(actual, expected, rtol=RTOL, what=""):
@@ -83,14 +86,17 @@ def assert_close(actual, expected, rtol=RTOL, what=""):
 def test_python_and_c_agree_at_random_points(name, cache_dir):
     py, c = backends(name, cache_dir)
     rng = np.random.default_rng(20240612)
-    for t, x, p, modes in sample_points(py, rng):
-        for function in ("rhs", "outputs", "jacobian", "events", "guards"):
-            assert_close(getattr(c, function)(t, x, p, modes), getattr(py, function)(t, x, p, modes),
+    for t, x, u, p, modes in sample_points(py, rng):
+        for function in ("rhs", "outputs", "jacobian", "input_jacobian", "output_jacobian", "output_input_jacobian",
+                         "events", "guards"):
+            assert_close(getattr(c, function)(t, x, u, p, modes), getattr(py, function)(t, x, u, p, modes),
                          what=f"{name}.{function} at t={t}, x={x}, p={p}, modes={modes}")
         for k in range(len(py.EVENT_DIRECTIONS)):
-            for got, want in zip(c.apply_event(k, t, x, p, modes), py.apply_event(k, t, x, p, modes), strict=True):
+            pairs = zip(c.apply_event(k, t, x, u, p, modes), py.apply_event(k, t, x, u, p, modes), strict=True)
+            for got, want in pairs:
                 assert_close(got, want, what=f"{name}.apply_event({k})")
         assert_close(c.x0(p), py.x0(p))
+        assert_close(c.default_inputs(t, p), py.default_inputs(t, p))
         assert_close(c.constants(p), py.constants(p))
         assert_close(c.time_events(p), py.time_events(p))
         assert_close(c.periodic_events(p), py.periodic_events(p))
@@ -110,56 +116,81 @@ def test_c_backend_exposes_the_python_tables(name, cache_dir):
 def test_vectorized_functions_match_column_by_column(name, cache_dir):
     py, c = backends(name, cache_dir)
     points = list(sample_points(py, np.random.default_rng(7), count=6))
-    p, modes = points[0][2], points[0][3]
+    u, p, modes = points[0][2], points[0][3], points[0][4]
     times = np.array([t for t, *_ in points])
     xs = np.stack([x for _, x, *_ in points], axis=1)
     # numpy's element-wise functions may differ from the math module by an ulp: RTOL covers it
-    derivatives = np.stack([py.rhs(times[0], x, p, modes) for x in xs.T], axis=1)
-    assert_close(py.rhs_vectorized(times[0], xs, p, modes), derivatives)
-    assert_close(c.rhs_vectorized(times[0], xs, p, modes), derivatives)
-    assert_close(py.rhs_vectorized(times[0], xs[:, 0], p, modes), derivatives[:, 0])
-    outputs = np.stack([py.outputs(t, x, p, modes) for t, x in zip(times, xs.T, strict=True)], axis=1)
-    assert_close(py.outputs_vectorized(times, xs, p, modes), outputs)
-    assert_close(c.outputs_vectorized(times, xs, p, modes), outputs)
+    derivatives = np.stack([py.rhs(times[0], x, u, p, modes) for x in xs.T], axis=1)
+    assert_close(py.rhs_vectorized(times[0], xs, u, p, modes), derivatives)
+    assert_close(c.rhs_vectorized(times[0], xs, u, p, modes), derivatives)
+    assert_close(py.rhs_vectorized(times[0], xs[:, 0], u, p, modes), derivatives[:, 0])
+    outputs = np.stack([py.outputs(t, x, u, p, modes) for t, x in zip(times, xs.T, strict=True)], axis=1)
+    assert_close(py.outputs_vectorized(times, xs, u, p, modes), outputs)
+    assert_close(c.outputs_vectorized(times, xs, u, p, modes), outputs)
 
 
 # ---- calculus and physics -------------------------------------------------------------------
 
 
-def central_differences(function, t, x, p, modes, step=1e-6):
+def central_differences(function, t, x, u, p, modes, step=1e-6, wrt="x"):
+    """d function / d x (or d u), column by column, with h = step * max(1, |v_j|)."""
+    v = np.array(x if wrt == "x" else u, dtype=float)
     columns = []
-    for j in range(len(x)):
-        h = step * max(1.0, abs(x[j]))
-        up, down = x.copy(), x.copy()
+    for j in range(len(v)):
+        h = step * max(1.0, abs(v[j]))
+        up, down = v.copy(), v.copy()
         up[j] += h
         down[j] -= h
-        columns.append((function(t, up, p, modes) - function(t, down, p, modes)) / (up[j] - down[j]))
-    return np.stack(columns, axis=1)
+        at = (lambda w: function(t, w, u, p, modes)) if wrt == "x" else (lambda w: function(t, x, w, p, modes))
+        columns.append((at(up) - at(down)) / (up[j] - down[j]))
+    rows = len(function(t, x, u, p, modes))
+    return np.stack(columns, axis=1) if columns else np.zeros((rows, 0))
 
 
 @pytest.mark.parametrize("name", ANALYTIC)
 def test_analytic_jacobian_matches_central_differences(name, cache_dir):
     py, _ = backends(name, cache_dir)
     assert py.JACOBIAN_IS_ANALYTIC
-    for t, x, p, modes in sample_points(py, np.random.default_rng(11)):
+    for t, x, u, p, modes in sample_points(py, np.random.default_rng(11)):
         # Central differences with h = 1e-6 |x|: truncation ~ h^2 |f'''| ~ 1e-12 and rounding
         # ~ eps |f| / h ~ 1e-10 relative to the largest entry, so 1e-6 leaves a wide margin while
-        # still catching any wrong entry (those are off by O(1)).
-        assert_close(py.jacobian(t, x, p, modes), central_differences(py.rhs, t, x, p, modes), rtol=1e-6,
-                     what=f"{name} at x={x}")
+        # still catching any wrong entry (those are off by O(1)).  The same for B, C and D.
+        for analytic, function, wrt in (("jacobian", py.rhs, "x"), ("input_jacobian", py.rhs, "u"),
+                                        ("output_jacobian", py.outputs, "x"),
+                                        ("output_input_jacobian", py.outputs, "u")):
+            assert_close(getattr(py, analytic)(t, x, u, p, modes),
+                         central_differences(function, t, x, u, p, modes, wrt=wrt), rtol=1e-6,
+                         what=f"{name}.{analytic} at x={x}, u={u}")
+
+
+@pytest.mark.parametrize("name", systems.SYSTEMS)
+def test_input_defaults_are_the_declared_expressions(name, cache_dir):
+    py, c = backends(name, cache_dir)
+    system = systems.build(name)
+    assert py.INPUT_NAMES == c.INPUT_NAMES == tuple(i.name for i in system.inputs)
+    assert py.INPUT_DEFAULTS == tuple(str(i.default) for i in system.inputs)
+    if name == "bouncing":  # wind = sin(3 t) / 10
+        p = py.default_parameters()
+        for t in (0.0, 0.3, 2.0):
+            for model in (py, c):
+                assert model.default_inputs(t, p) == pytest.approx([0.1 * np.sin(3 * t)], rel=1e-15)
 
 
 def test_finite_difference_fallback_matches_analytic_jacobian(cache_dir):
     numeric, numeric_c = backends("rlc_numeric_jacobian", cache_dir)
     exact, _ = backends("rlc", cache_dir)
     assert not numeric.JACOBIAN_IS_ANALYTIC and numeric.JACOBIAN_SPARSITY is None
-    for t, x, p, modes in sample_points(exact, np.random.default_rng(5)):
+    for t, x, u, p, modes in sample_points(exact, np.random.default_rng(5)):
         # The RLC right-hand side is linear, so central differences are exact up to rounding:
         # eps * |f| / h with h ~ 6e-6 gives ~ 4e-11 relative; 1e-8 is safe.
-        assert_close(numeric.jacobian(t, x, p, modes), exact.jacobian(t, x, p, modes), rtol=1e-8)
+        assert_close(numeric.jacobian(t, x, u, p, modes), exact.jacobian(t, x, u, p, modes), rtol=1e-8)
         # C runs the same difference formula on the same right-hand side: identical but for ulps
         # of rhs amplified by 1/h ~ 2e5, i.e. below 1e-10
-        assert_close(numeric_c.jacobian(t, x, p, modes), numeric.jacobian(t, x, p, modes), rtol=1e-10)
+        assert_close(numeric_c.jacobian(t, x, u, p, modes), numeric.jacobian(t, x, u, p, modes), rtol=1e-10)
+        # the outputs of the RLC are linear too: C by differences, exact to rounding as above
+        assert_close(numeric.output_jacobian(t, x, u, p, modes), exact.output_jacobian(t, x, u, p, modes), rtol=1e-8)
+        assert_close(numeric_c.output_jacobian(t, x, u, p, modes), numeric.output_jacobian(t, x, u, p, modes),
+                     rtol=1e-10)
 
 
 @pytest.mark.parametrize("backend", [0, 1], ids=["python", "c"])
@@ -168,7 +199,7 @@ def test_solve_ivp_reproduces_the_analytic_rlc_response(backend, cache_dir):
     p, modes = model.default_parameters(), model.initial_modes()
     V, R, L, C = (p[model.PARAMETER_NAMES.index(n)] for n in ("V", "R", "L", "C"))
     times = np.linspace(0.0, 3.0, 61)
-    solution = solve_ivp(model.rhs, (0.0, 3.0), model.x0(p), args=(p, modes), jac=model.jacobian,
+    solution = solve_ivp(model.rhs, (0.0, 3.0), model.x0(p), args=([], p, modes), jac=model.jacobian,
                          method="Radau", t_eval=times, rtol=1e-11, atol=1e-13)
     assert solution.success
     alpha = R / (2 * L)
@@ -179,34 +210,34 @@ def test_solve_ivp_reproduces_the_analytic_rlc_response(backend, cache_dir):
     # solver tolerance 1e-11 relative; the global error stays below 1e-8 of the amplitudes C V and V / (L omega)
     np.testing.assert_allclose(solution.y[0], charge, rtol=0, atol=1e-8 * C * V)
     np.testing.assert_allclose(solution.y[1] / L, current, rtol=0, atol=1e-8 * V / (L * omega))
-    outputs = model.outputs_vectorized(times, solution.y, p, modes)
+    outputs = model.outputs_vectorized(times, solution.y, [], p, modes)
     np.testing.assert_allclose(outputs[0], current, rtol=0, atol=1e-8 * V / (L * omega))
 
 
 def test_linear_block_solves_the_mass_matrix(cache_dir):
     py, c = backends("cart_pendulum", cache_dir)
     names = py.PARAMETER_NAMES
-    for t, x, p, modes in sample_points(py, np.random.default_rng(3)):
+    for t, x, u, p, modes in sample_points(py, np.random.default_rng(3)):
         m1, m2, l, J, g, k, F = (p[names.index(n)] for n in ("m1", "m2", "l", "J", "g", "k", "F"))
         _, phi, v, w = x
         matrix = np.array([[m1 + m2, m2 * l * np.cos(phi)], [m2 * l * np.cos(phi), m2 * l**2 + J]])
         force = np.array([F - k * x[0] + m2 * l * np.sin(phi) * w**2, -m2 * g * l * np.sin(phi)])
         expected = np.concatenate([[v, w], np.linalg.solve(matrix, force)])
-        assert_close(py.rhs(t, x, p, modes), expected)
-        assert_close(c.rhs(t, x, p, modes), expected)
+        assert_close(py.rhs(t, x, u, p, modes), expected)
+        assert_close(c.rhs(t, x, u, p, modes), expected)
 
 
 def test_newton_block_solves_the_algebraic_loop(cache_dir):
     py, c = backends("newton_loop", cache_dir)
     a_index, b_index = py.PARAMETER_NAMES.index("a"), py.PARAMETER_NAMES.index("b")
-    for t, x, p, modes in sample_points(py, np.random.default_rng(13)):
+    for t, x, u, p, modes in sample_points(py, np.random.default_rng(13)):
         for model in (py, c):
-            z1, z2 = model.outputs(t, x, p, modes)
+            z1, z2 = model.outputs(t, x, u, p, modes)
             # Newton stops when the step is below 1e-12 (1 + |z|); quadratic convergence leaves
             # residuals far below that, so 1e-12 absolute holds with room
             assert abs(z1 + p[a_index] * z2**3 - x[0]) < 1e-12
             assert abs(z2 - np.tanh(p[b_index] * z1) - x[1]) < 1e-12
-            assert_close(model.rhs(t, x, p, modes), [-z1, z1 - 2 * z2])
+            assert_close(model.rhs(t, x, u, p, modes), [-z1, z1 - 2 * z2])
 
 
 # ---- modes, events, helpers -----------------------------------------------------------------
@@ -219,22 +250,22 @@ def test_events_guards_and_actions(backend, cache_dir):
     e, t_stop, h_mark = (p[model.PARAMETER_NAMES.index(n)] for n in ("e", "t_stop", "h_mark"))
     assert model.EVENT_DIRECTIONS == (-1, 1, 0)
     assert model.EVENT_TRIGGERS == ("falling", "at", "crossing")
-    x = np.array([0.25, -3.0])
-    np.testing.assert_array_equal(model.events(1.0, x, p, modes), [0.25, 1.0 - t_stop, 0.25 - h_mark])
-    np.testing.assert_array_equal(model.guards(1.0, x, p, modes), [1.0, 1.0, 0.0])
-    new_x, new_modes = model.apply_event(0, 1.0, x, p, modes)
+    x, u = np.array([0.25, -3.0]), model.default_inputs(1.0, p)
+    np.testing.assert_array_equal(model.events(1.0, x, u, p, modes), [0.25, 1.0 - t_stop, 0.25 - h_mark])
+    np.testing.assert_array_equal(model.guards(1.0, x, u, p, modes), [1.0, 1.0, 0.0])
+    new_x, new_modes = model.apply_event(0, 1.0, x, u, p, modes)
     np.testing.assert_array_equal(new_x, [0.25, 3.0 * e])
     np.testing.assert_array_equal(new_modes, [0.0, 1.0])
     np.testing.assert_array_equal(x, [0.25, -3.0])  # the caller's arrays are untouched
     held = np.array([1.0, 5.0])  # stuck: the guard of the bounce is false, nothing changes
-    np.testing.assert_array_equal(model.apply_event(0, 1.0, x, p, held)[0], x)
-    np.testing.assert_array_equal(model.guards(1.0, x, p, held), [0.0, 1.0, 1.0])
-    after_x, after_modes = model.apply_event(1, t_stop, x, p, modes)
+    np.testing.assert_array_equal(model.apply_event(0, 1.0, x, u, p, held)[0], x)
+    np.testing.assert_array_equal(model.guards(1.0, x, u, p, held), [0.0, 1.0, 1.0])
+    after_x, after_modes = model.apply_event(1, t_stop, x, u, p, modes)
     np.testing.assert_array_equal(after_x, [0.25, 0.0])
     np.testing.assert_array_equal(after_modes, [1.0, 0.0])
-    np.testing.assert_array_equal(model.rhs(1.0, after_x, p, after_modes), [0.0, 0.0])
+    np.testing.assert_array_equal(model.rhs(1.0, after_x, u, p, after_modes), [0.0, 0.0])
     with pytest.raises(IndexError):
-        model.apply_event(3, 1.0, x, p, modes)
+        model.apply_event(3, 1.0, x, u, p, modes)
     np.testing.assert_array_equal(model.TIME_EVENTS(p), [p[model.PARAMETER_NAMES.index("t_on")]])
     T, duty = (p[model.PARAMETER_NAMES.index(n)] for n in ("T", "duty"))
     np.testing.assert_array_equal(model.PERIODIC_EVENTS(p), [[T, 0.0], [T, duty * T]])
@@ -250,7 +281,7 @@ def test_signal_helpers_have_the_documented_values(backend, cache_dir):
     cases = [(0.4, 0.0, 0.0, 0.0), (0.5, 3.0, 1.0, 0.0), (0.55, 3.0, 1.0, 0.05), (0.6, 0.0, 1.0, 0.1),
              (0.76, 3.0, 1.0, 0.26), (3.0, 3.0, 0.0, 2.5)]
     for t, force, window, ramp in cases:
-        y = model.outputs(t, np.array([1.0, -2.5]), p, modes)
+        y = model.outputs(t, np.array([1.0, -2.5]), model.default_inputs(t, p), p, modes)
         assert y[index("force_out")] == force, t
         assert y[index("window")] == window, t
         assert y[index("ramp_out")] == pytest.approx(ramp, abs=1e-15), t
@@ -273,9 +304,11 @@ def test_generated_python_imports_without_bgc(tmp_path):
         "    m = importlib.import_module(name)",
         "    p, modes = m.default_parameters(), m.initial_modes()",
         "    x = m.x0(p)",
-        "    assert m.rhs(0.1, x, p, modes).shape == x.shape",
-        "    assert m.jacobian(0.1, x, p, modes).shape == (len(x), len(x))",
-        "    assert m.outputs(0.1, x, p, modes).shape == (len(m.OUTPUT_NAMES),)",
+        "    u = m.default_inputs(0.1, p)",
+        "    assert m.rhs(0.1, x, u, p, modes).shape == x.shape",
+        "    assert m.jacobian(0.1, x, u, p, modes).shape == (len(x), len(x))",
+        "    assert m.input_jacobian(0.1, x, u, p, modes).shape == (len(x), len(u))",
+        "    assert m.outputs(0.1, x, u, p, modes).shape == (len(m.OUTPUT_NAMES),)",
         "    print(name, sorted(k for k in sys.modules if k.split('.')[0] in ('bgc', 'sympy', 'jinja2')))",
     ])
     result = subprocess.run([sys.executable, "-I", "-c", script, *systems.SYSTEMS], cwd=tmp_path,
@@ -318,7 +351,7 @@ int main(void)
     rlc_x0(p1, x1);
     tanks_x0(p2, x2);
     x1[RLC_X_L1__p] = 0.25;
-    if (rlc_rhs(0.0, x1, p1, 0, d1) != RLC_OK || tanks_rhs(0.0, x2, p2, 0, d2) != TANKS_OK) {
+    if (rlc_rhs(0.0, x1, 0, p1, 0, d1) != RLC_OK || tanks_rhs(0.0, x2, 0, p2, 0, d2) != TANKS_OK) {
         return 1;
     }
     printf("%.17g %.17g %.17g %.17g\\n", d1[RLC_X_C1__q], d1[RLC_X_L1__p],
@@ -333,7 +366,7 @@ int main(void)
     rlc, _ = backends("rlc", cache_dir)
     tanks, _ = backends("tanks", cache_dir)
     p1, p2 = rlc.default_parameters(), tanks.default_parameters()
-    expected = [*rlc.rhs(0.0, np.array([0.0, 0.25]), p1, []), *tanks.rhs(0.0, tanks.x0(p2), p2, [])]
+    expected = [*rlc.rhs(0.0, np.array([0.0, 0.25]), [], p1, []), *tanks.rhs(0.0, tanks.x0(p2), [], p2, [])]
     assert_close([float(v) for v in run.stdout.split()], expected)
 
 

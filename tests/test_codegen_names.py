@@ -76,7 +76,7 @@ def test_awkward_names_compile_and_compute(tmp_path):
     lam, xx, ab, a__b, integer = x
     expected = [-2.0 * lam, 0.5 * 1.0, 3.0 * xx - 9.0 * ab, 0.25 * a__b + 1.0, 4.0 * integer]
     for model in (py, c):
-        np.testing.assert_allclose(model.rhs(0.0, x, p, modes), expected, rtol=1e-15)
+        np.testing.assert_allclose(model.rhs(0.0, x, [], p, modes), expected, rtol=1e-15)
         assert model.STATE_NAMES == ("lambda", "x", "a.b", "a__b", "int")
 
 

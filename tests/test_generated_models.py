@@ -104,27 +104,43 @@ def cache_dir(tmp_path_factory):
     return tmp_path_factory.mktemp("bgc-cache")
 
 
+FUNCTIONS = ("rhs", "outputs", "jacobian", "input_jacobian", "output_jacobian", "output_input_jacobian", "events")
+
+
 @pytest.mark.parametrize("name", MODELS)
-def test_python_and_c_agree_and_jacobian_matches_differences(name, cache_dir):
+def test_python_and_c_agree_and_jacobians_match_differences(name, cache_dir):
+    """Python vs C for every function of the state, at random inputs too; A, B, C and D vs central
+    differences of rhs and outputs in x and in u (the tolerance of the module docstring)."""
     directory = ROOT / "generated" / name
     py = load_backend(directory, "python", cache_dir=cache_dir)
     c = load_backend(directory, "c", cache_dir=cache_dir)
     rng = np.random.default_rng(12)
     with np.errstate(all="ignore"):
         for t, x, p, modes in _points(py, rng):
-            for function in ("rhs", "outputs", "jacobian", "events"):
-                _close(getattr(c, function)(t, x, p, modes), getattr(py, function)(t, x, p, modes), 1e-12,
+            u = py.default_inputs(t, p) + rng.uniform(-1.0, 1.0, len(py.INPUT_NAMES))
+            for function in FUNCTIONS:
+                _close(getattr(c, function)(t, x, u, p, modes), getattr(py, function)(t, x, u, p, modes), 1e-12,
                        f"{name}.{function}")
             if not py.JACOBIAN_IS_ANALYTIC:
                 continue
-            numeric = []
-            for j in range(len(x)):
-                h = 1e-7 * max(1.0, abs(x[j]))
-                up, down = x.copy(), x.copy()
-                up[j] += h
-                down[j] -= h
-                numeric.append((py.rhs(t, up, p, modes) - py.rhs(t, down, p, modes)) / (2 * h))
-            _close(py.jacobian(t, x, p, modes), np.stack(numeric, axis=1), 1e-5, f"{name} jacobian")
+            for analytic, of, wrt in (("jacobian", "rhs", 1), ("input_jacobian", "rhs", 2),
+                                      ("output_jacobian", "outputs", 1), ("output_input_jacobian", "outputs", 2)):
+                numeric = _differences(getattr(py, of), (t, x, u, p, modes), wrt)
+                _close(getattr(py, analytic)(t, x, u, p, modes), numeric, 1e-5, f"{name} {analytic}")
+
+
+def _differences(function, arguments: tuple, wrt: int) -> np.ndarray:
+    """Central differences of function(*arguments) with respect to arguments[wrt] (h = 1e-7 max(1, |v|))."""
+    rows = len(function(*arguments))
+    columns = []
+    for j in range(len(arguments[wrt])):
+        up, down = list(arguments), list(arguments)
+        up[wrt], down[wrt] = np.array(arguments[wrt], dtype=float), np.array(arguments[wrt], dtype=float)
+        h = 1e-7 * max(1.0, abs(up[wrt][j]))
+        up[wrt][j] += h
+        down[wrt][j] -= h
+        columns.append((function(*up) - function(*down)) / (2 * h))
+    return np.stack(columns, axis=1) if columns else np.zeros((rows, 0))
 
 
 @pytest.mark.parametrize("name", MODELS)
@@ -132,7 +148,7 @@ def test_generated_python_imports_without_bgc(name):
     """The checked-in module runs in a fresh interpreter in which bgc cannot be imported."""
     code = ("import sys; sys.modules['bgc'] = None; sys.path.insert(0, sys.argv[1]); "
             f"import {name} as m; p = m.default_parameters(); "
-            "print(len(m.rhs(0.0, m.x0(p), p, m.initial_modes())), len(m.STATE_NAMES))")
+            "print(len(m.rhs(0.0, m.x0(p), m.default_inputs(0.0, p), p, m.initial_modes())), len(m.STATE_NAMES))")
     result = subprocess.run([sys.executable, "-I", "-c", code, str(ROOT / "generated" / name)],
                             capture_output=True, text=True)
     assert result.returncode == 0, result.stderr

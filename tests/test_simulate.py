@@ -103,7 +103,7 @@ def test_pendulum_pole_from_the_jacobian_of_the_compiled_model(backend):
     p, modes = compiled.default_parameters(), compiled.initial_modes()
     x = compiled.x0(p)
     assert x[list(compiled.STATE_NAMES).index("phi")] == pytest.approx(np.pi / 2)
-    eigenvalues = np.linalg.eigvals(compiled.jacobian(0.0, x, p, modes))
+    eigenvalues = np.linalg.eigvals(compiled.jacobian(0.0, x, compiled.default_inputs(0.0, p), p, modes))
     assert eigenvalues.real.max() == pytest.approx(5.08353, rel=1e-5)
 
 
@@ -207,7 +207,8 @@ def test_seismometer_amplifier_pole_in_the_compiled_jacobian(backend):
     """The lower corner 0.2 1/s is the charge amplifier's pole -1/tau, seen by both backends."""
     compiled = load_backend(ROOT / "generated" / "piezo_seismometer", backend)
     p, modes = compiled.default_parameters(), compiled.initial_modes()
-    eigenvalues = np.linalg.eigvals(compiled.jacobian(0.0, compiled.x0(p), p, modes))
+    x, u = compiled.x0(p), compiled.default_inputs(0.0, p)
+    eigenvalues = np.linalg.eigvals(compiled.jacobian(0.0, x, u, p, modes))
     pole = eigenvalues[np.argmin(np.abs(eigenvalues + 0.2))]
     # 1e-4: the finite op-amp gain shifts the ideal pole -1/tau by about 5e-6 relative
     assert pole.real == pytest.approx(-0.2, rel=1e-4) and abs(pole.imag) < 1e-9

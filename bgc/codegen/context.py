@@ -22,15 +22,14 @@ import itertools
 import posixpath
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
+from types import MappingProxyType
 
 import sympy
-
-from types import MappingProxyType
 
 from .. import __version__, contract
 from ..diagnostics import BgcError, Diagnostic
 from ..ir import Trigger
-from ..ode import AssignKind, Assignment, Event, LinearBlock, NewtonBlock, OdeSystem, Origin
+from ..ode import Assignment, Event, LinearBlock, NewtonBlock, OdeSystem
 from .names import TIME_NAME, NameTable
 from .parts import Statement, split_body, splittable, tabulated
 from .printers import (
@@ -58,9 +57,11 @@ from .records import (
     Read,
     RenderContext,
     Result,
-    Step,
+    Sparsity,
     StatusCode,
+    Step,
 )
+from .sensitivities import Entries, sensitivities
 
 __all__ = [
     "RenderContext", "Quantity", "Read", "Line", "Result", "Entry", "LinearSolve", "NewtonSolve",
@@ -94,15 +95,23 @@ class CommonSubexpressions:
     names: _CseNames  # the temporaries drawn, cse_0, cse_1, ...
     blocks: dict[int, tuple[list, list]]  # index in context steps -> (replacements, reduced)
     jacobian: tuple[list, list]  # (replacements, reduced entries in row-major order)
+    #: B, C, D: name -> (entries, (replacements, reduced entries)); None without an analytic Jacobian
+    sensitivities: dict[str, tuple[Entries, tuple[list, list]]] | None
 
 
 def common_subexpressions(system: OdeSystem, names: NameTable) -> CommonSubexpressions:
     """Run ``sympy.cse`` where the context needs it, in the order that numbers the temporaries."""
     cse_names = _CseNames(names)
-    steps = _input_steps(system) + tuple(system.steps)
+    steps = _runtime_steps(system)
     blocks = {i: _cse(_block_expressions(s), cse_names) for i, s in enumerate(steps) if not isinstance(s, Assignment)}
     jacobian = _cse([e for _, _, e in _jacobian_entries(system)], cse_names)
-    return CommonSubexpressions(cse_names, blocks, jacobian)
+    derivatives = _resolved_derivatives(system)
+    found = sensitivities(system, steps, [d.rhs for d in derivatives], _resolved_outputs(system, derivatives))
+    matrices = None if found is None else {
+        name: (entries, _cse([e for _, _, e in entries], cse_names))
+        for name, entries in (("input_jacobian", found.input_jacobian), ("output_jacobian", found.output_jacobian),
+                              ("output_input_jacobian", found.output_input_jacobian))}
+    return CommonSubexpressions(cse_names, blocks, jacobian, matrices)
 
 
 # ---- the builder ----------------------------------------------------------------------------
@@ -114,10 +123,11 @@ class _Builder:
     def __init__(self, system: OdeSystem, names: NameTable, target: str, common: CommonSubexpressions):
         self.system, self.names, self.target = system, names, target
         self.c = target == "c"
-        self.steps = _input_steps(system) + tuple(system.steps)
+        self.steps = _runtime_steps(system)
         self.cse = common.names
         self.blocks = common.blocks
         self.jacobian_cse = common.jacobian
+        self.sensitivities = common.sensitivities
         self.derivatives = _resolved_derivatives(system)
         self.identifiers = dict(names.identifiers) | self.cse.identifiers()  # after every cse call
         self.printer = BgcCPrinter(self.identifiers) if self.c else BgcPythonPrinter(self.identifiers)
@@ -125,6 +135,7 @@ class _Builder:
         self._printed_steps: dict[tuple[int, int], Step] = {}
         self._sorted_jacobian: list | None = None
         self.positions = {"states": {st.name: i for i, st in enumerate(system.states)},
+                          "inputs": {u.name: i for i, u in enumerate(system.inputs)},
                           "parameters": {p.name: i for i, p in enumerate(system.parameters)},
                           "constants": {a.target.name: i for i, a in enumerate(system.constants)},
                           "modes": {m.name: i for i, m in enumerate(system.modes)}}
@@ -146,21 +157,24 @@ class _Builder:
             header_lines=self._header_lines(), contract_version=contract.CONTRACT_VERSION,
             functions=functions, signature=MappingProxyType(signature),
             exports=_exports(), statuses=tuple(StatusCode(st.name, int(st.value), st.text) for st in contract.Status),
-            n_states=len(s.states), n_parameters=len(s.parameters), n_modes=len(s.modes),
+            n_states=len(s.states), n_inputs=len(s.inputs), n_parameters=len(s.parameters), n_modes=len(s.modes),
             n_constants=len(s.constants), n_outputs=len(s.outputs), n_events=len(s.events),
             model_literal=self._literal(s.name), description_literal=self._literal(s.description),
             source_path_literal=self._literal(_relative(s.source_path)),
             sha256_literal=self._literal(s.source_sha256), version_literal=self._literal(__version__),
-            states=self._states(), parameters=self._parameters(), modes=self._modes(),
+            states=self._states(), inputs=self._inputs(), parameters=self._parameters(), modes=self._modes(),
             constants=self._constants(), outputs=self._outputs(), events=self._event_infos(),
             n_time_events=len(s.time_events), jacobian_analytic=s.jacobian is not None,
-            jacobian_sparsity=tuple(self._pair(i, j) for i, j, _ in self._jacobian_entries()),
-            fd_size=max(1, len(s.states)), newton_tolerance=repr(NEWTON_TOLERANCE),
+            sensitivities_analytic=self.sensitivities is not None,
+            jacobian_sparsity=tuple(self._cell(i, j, "X", "X") for i, j, _ in self._jacobian_entries()),
+            sparsity=self._sparsity(),
+            fd_size=max(1, len(s.states), len(s.inputs), len(s.outputs)), newton_tolerance=repr(NEWTON_TOLERANCE),
             newton_iterations=NEWTON_ITERATIONS,
             helpers=_helpers(self.printer.used_helpers, self._uses_solve()),
             vector_helpers=_helpers(self.vector_printer.used_helpers if vector else (), self._uses_solve()),
             split=any(isinstance(b, Body) and b.parts for b in bodies.values()),
-            name_tables=self.c and tabulated(max(len(s.states), len(s.parameters), len(s.modes), len(s.outputs))),
+            name_tables=self.c and tabulated(max(len(s.states), len(s.inputs), len(s.parameters), len(s.modes),
+                                                 len(s.outputs))),
             **bodies, **(vector or {"rhs_vectorized": None, "outputs_vectorized": None}))
 
     def _bodies(self) -> dict:
@@ -168,10 +182,14 @@ class _Builder:
         apply_event, event_codes = self._apply_event()
         return dict(
             constants_body=self._constants_body(),
+            default_inputs=self._default_inputs_body(),
             x0=self._parameter_body([st.initial for st in s.states], self._state_results, "initial value"),
             rhs=self._body([d.rhs for d in self.derivatives], self._derivative_results(self.printer)),
             outputs_body=self._outputs_body(self.printer),
             jacobian=self._jacobian_body(),
+            input_jacobian=self._matrix_body("input_jacobian", "X", "U"),
+            output_jacobian=self._matrix_body("output_jacobian", "Y", "X"),
+            output_input_jacobian=self._matrix_body("output_input_jacobian", "Y", "U"),
             events_body=self._events_body(),
             guards=self._guards_body(),
             apply_event=apply_event, event_codes=event_codes,
@@ -210,6 +228,11 @@ class _Builder:
 
     def _states(self) -> tuple[Quantity, ...]:
         return tuple(self._quantity(s.name, i, "X", s.unit, s.description) for i, s in enumerate(self.system.states))
+
+    def _inputs(self) -> tuple[Quantity, ...]:
+        return tuple(replace(self._quantity(u.name, i, "U", u.unit, u.description),
+                             definition_literal=self._literal(sympy.sstr(u.default)))
+                     for i, u in enumerate(self.system.inputs))
 
     def _parameters(self) -> tuple[Quantity, ...]:
         return tuple(self._quantity(p.name, i, "P", p.unit, p.description, self._float(p.value))
@@ -277,15 +300,16 @@ class _Builder:
     def _assemble(self, needed: set[str], steps, unused, temporaries, results,
                   args: Sequence[str] = _PARAMETER_ARGS, also_used: Sequence[str] = ()) -> Body:
         """The reads a body needs, and (for C) which of its ``args`` it never uses."""
-        states, params, consts, modes = self._reads(needed)
-        used = {"t": TIME_NAME in needed, "x": bool(states) or "x" in also_used, "p": bool(params or consts),
-                "modes": bool(modes) or "modes" in also_used, "out": bool(results), "event": "event" in also_used}
+        states, inputs, params, consts, modes = self._reads(needed)
+        used = {"t": TIME_NAME in needed, "x": bool(states) or "x" in also_used, "u": bool(inputs),
+                "p": bool(params or consts), "modes": bool(modes) or "modes" in also_used, "out": bool(results),
+                "event": "event" in also_used}
         void = tuple(a for a in args if not used[a])
         return Body(void, bool(consts), states, params, consts, modes, tuple(steps), tuple(unused),
-                    tuple(temporaries), tuple(results))
+                    tuple(temporaries), tuple(results), inputs=inputs)
 
     def _reads(self, needed: set[str]) -> tuple[tuple[Read, ...], ...]:
-        """The states, parameters, constants and modes among ``needed``, read at a function's top
+        """The states, inputs, parameters, constants and modes among ``needed``, read at a function's top
         in table order (each found through ``self.positions``: a part of a large model needs few)."""
         s, positions = self.system, self.positions
 
@@ -295,6 +319,9 @@ class _Builder:
         states = tuple(self._read(s.states[i].name, f"x[{self._x(i, s.states[i].name)}]",
                                   _with_unit(s.states[i].description or "state", s.states[i].unit))
                        for i in among("states"))
+        inputs = tuple(self._read(s.inputs[i].name, f"u[{self._index('U', i, s.inputs[i].name)}]",
+                                  _with_unit(s.inputs[i].description or "input", s.inputs[i].unit))
+                       for i in among("inputs"))
         params = tuple(self._read(s.parameters[i].name, f"p[{self._index('P', i, s.parameters[i].name)}]",
                                   _with_unit(s.parameters[i].description or "parameter", s.parameters[i].unit))
                        for i in among("parameters"))
@@ -305,14 +332,14 @@ class _Builder:
         modes = tuple(self._read(s.modes[i].name, f"modes[{self._index('M', i, s.modes[i].name)}]",
                                  s.modes[i].description or "mode")
                       for i in among("modes"))
-        return states, params, consts, modes
+        return states, inputs, params, consts, modes
 
     def _read(self, name: str, source: str, comment: str) -> Read:
         return Read(self.names[name], source, _comment(comment or name, self.c))
 
     def _available(self, kept: Sequence[int]) -> set[str]:
         s = self.system
-        names = {TIME_NAME} | {x.name for x in s.states} | {p.name for p in s.parameters}
+        names = {TIME_NAME} | {x.name for x in s.states} | {u.name for u in s.inputs} | {p.name for p in s.parameters}
         names |= {m.name for m in s.modes} | {a.target.name for a in s.constants} | set(self.cse.names)
         return names | {t.name for i in kept for t in _targets(self.steps[i])}
 
@@ -342,6 +369,20 @@ class _Builder:
         statements = [Statement(r, frozenset(), frozenset(_names_in([root])))
                       for r, root in zip(results, roots, strict=True)]
         return self._split(body, statements, _PARAMETER_ARGS, ())
+
+    def _default_inputs_body(self) -> Body:
+        """``default_inputs(t, p)``: every input's declared default, an expression of t and the parameters."""
+        s = self.system
+        roots = [u.default for u in s.inputs]
+        needed = _names_in(roots)
+        allowed = {TIME_NAME} | {p.name for p in s.parameters} | {a.target.name for a in s.constants}
+        if needed - allowed:
+            raise BgcError([Diagnostic(
+                f"model '{s.name}': an input's default depends on {', '.join(sorted(needed - allowed))}, "
+                "which are not parameters or the time", None)])
+        results = [Result(self._index("U", i, u.name), self._print(u.default, self.printer, f"the default of {u.name}"),
+                          _comment(f"input {u.name} = {u.default}", self.c)) for i, u in enumerate(s.inputs)]
+        return self._assemble(needed, (), (), (), results, contract.FUNCTION["default_inputs"].argument_names)
 
     def _constants_body(self) -> Body:
         """``constants(p)``: the parameter-derived constants in order, each from earlier ones."""
@@ -375,11 +416,39 @@ class _Builder:
         temporaries = [Line(self.identifiers[sym.name], self._print(expr, self.printer, "the Jacobian"), "")
                        for sym, expr in replacements]
         states = self.system.states
-        results = [Result(self._pair(i, j), self._print(e, self.printer, "the Jacobian"),
+        results = [Result(self._cell(i, j, "X", "X"), self._print(e, self.printer, "the Jacobian"),
                           _comment(f"d der({states[i].name}) / d {states[j].name}", self.c))
                    for (i, j, _), e in zip(self._jacobian_entries(), reduced, strict=True)]
         roots = [expr for _, expr in replacements] + list(reduced)
         return self._body(roots, results, temporaries, result_roots=list(reduced), temporary_roots=replacements)
+
+    def _matrix_body(self, name: str, rows: str, columns: str) -> Body:
+        """B, C or D (``name``), rows and columns of the kinds ``rows``/``columns`` ("X" states or
+        derivatives, "U" inputs, "Y" outputs); empty without an analytic Jacobian (then the
+        template takes finite differences)."""
+        if self.sensitivities is None:
+            return self._body([], [])
+        entries, (replacements, reduced) = self.sensitivities[name]
+        what = f"the {name.replace('_', ' ')}"
+        temporaries = [Line(self.identifiers[sym.name], self._print(expr, self.printer, what), "")
+                       for sym, expr in replacements]
+        results = [Result(self._cell(i, j, rows, columns), self._print(e, self.printer, what),
+                          _comment(f"d {self._row_name(rows, i)} / d {self._column_name(columns, j)}", self.c))
+                   for (i, j, _), e in zip(entries, reduced, strict=True)]
+        roots = [expr for _, expr in replacements] + list(reduced)
+        return self._body(roots, results, temporaries, result_roots=list(reduced), temporary_roots=replacements)
+
+    def _sparsity(self) -> Sparsity:
+        pairs = {name: tuple((i, j) for i, j, _ in entries)
+                 for name, (entries, _) in (self.sensitivities or {}).items()}
+        return Sparsity(tuple((i, j) for i, j, _ in self._jacobian_entries()), pairs.get("input_jacobian", ()),
+                        pairs.get("output_jacobian", ()), pairs.get("output_input_jacobian", ()))
+
+    def _row_name(self, kind: str, i: int) -> str:
+        return f"der({self.system.states[i].name})" if kind == "X" else self.system.outputs[i].target.name
+
+    def _column_name(self, kind: str, j: int) -> str:
+        return self.system.states[j].name if kind == "X" else self.system.inputs[j].name
 
     def _events_body(self) -> Body:
         roots = [_indicator(e) for e in self.system.events]
@@ -402,7 +471,8 @@ class _Builder:
             roots += ([e.guard] if e.guard is not None else []) + [a.value for a in e.actions]
             codes.append(EventCode(k, _comment(e.origin.text, self.c), guard, actions))
         also_used = sorted({a.array for c in codes for a in c.actions} | ({"event"} if codes else set()))
-        return self._body(roots, [], args=("event", "t", "x", "p", "modes"), also_used=also_used), tuple(codes)
+        return (self._body(roots, [], args=contract.FUNCTION["apply_event"].argument_names, also_used=also_used),
+                tuple(codes))
 
     def _action(self, action) -> ActionCode:
         name = action.target.name
@@ -515,12 +585,16 @@ class _Builder:
     def _x(self, i: int, name: str) -> str:
         return self._index("X", i, name)
 
-    def _pair(self, i: int, j: int) -> str:
+    def _cell(self, i: int, j: int, rows: str, columns: str) -> str:
+        """The index of entry (i, j) of a row-major matrix: "i, j" in Python; in C, of the rows and
+        columns of the kinds "X" (states), "U" (inputs) or "Y" (outputs), by their index names."""
         if not self.c:
             return f"{i}, {j}"
-        states = self.system.states
-        return (f"{self.names.macro_prefix}_N_STATES * {self._x(i, states[i].name)} + "
-                f"{self._x(j, states[j].name)}")
+        names = {"X": [x.name for x in self.system.states], "U": [u.name for u in self.system.inputs],
+                 "Y": [y.target.name for y in self.system.outputs]}
+        width = "N_INPUTS" if columns == "U" else "N_STATES"
+        return (f"{self.names.macro_prefix}_{width} * {self._index(rows, i, names[rows][i])} + "
+                f"{self._index(columns, j, names[columns][j])}")
 
     def _state_index(self, name: str) -> int:
         for i, s in enumerate(self.system.states):
@@ -609,12 +683,11 @@ def _jacobian_entries(system: OdeSystem) -> list[tuple[int, int, sympy.Expr]]:
     return sorted(entries, key=lambda e: (e[0], e[1]))
 
 
-def _input_steps(system: OdeSystem) -> tuple[Assignment, ...]:
-    """Inputs not computed by a step take their default value, before every step."""
-    computed = {t.name for step in system.steps for t in _targets(step)}
-    return tuple(Assignment(i.symbol, i.default, Origin(f"input {i.name}: {i.description or 'default'} "
-                                                         f"= {i.default}"), AssignKind.INPUT)
-                 for i in system.inputs if i.name not in computed)
+def _runtime_steps(system: OdeSystem) -> tuple:
+    """The steps the generated functions evaluate: the inputs are read from ``u``, not computed
+    (their defaults are ``default_inputs``)."""
+    inputs = {i.name for i in system.inputs}
+    return tuple(s for s in system.steps if not (isinstance(s, Assignment) and s.target.name in inputs))
 
 
 def _resolved_derivatives(system: OdeSystem) -> tuple[Assignment, ...]:

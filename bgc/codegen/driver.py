@@ -47,11 +47,11 @@ def _usage(program: str, model: str) -> list[str]:
     """The lines of ``--help``, before the parameter table the driver prints itself."""
     return [
         f"usage: {program} [--t-end T] [--dt DT] [--rtol R] [--atol A] [--set NAME=VALUE ...] "
-        "[-o FILE.csv] [--stats]",
+        "[--input NAME=VALUE|NAME=FILE.csv ...] [-o FILE.csv] [--stats]",
         "",
         f"Simulate the bgc model '{model}' from t = 0 to T (Dormand-Prince 5(4), adaptive steps, state",
         "events located on the dense output, time and periodic events hit exactly) and write CSV:",
-        "the header t,<states>,<outputs>,<modes>, then one row every DT and two rows (before and",
+        "the header t,<states>,<outputs>,<modes>,<inputs>, then one row every DT and two rows (before and",
         "after) at every event instant, all values printed with %.17g.",
         "",
         f"  --t-end T         end time (default {DEFAULT_T_END:g})",
@@ -59,12 +59,15 @@ def _usage(program: str, model: str) -> list[str]:
         f"  --rtol R          relative tolerance (default {DEFAULT_RTOL:g})",
         f"  --atol A          absolute tolerance (default {DEFAULT_ATOL:g})",
         "  --set NAME=VALUE  override a parameter; repeat --set or list several NAME=VALUE after it",
+        "  --input NAME=VALUE  hold an input at VALUE (default: its declared default)",
+        "  --input NAME=FILE.csv  drive an input by a table of rows time,value (a header line is",
+        "                    allowed): linear interpolation, the first and last value held outside",
         "  -o FILE.csv       write the CSV to FILE.csv instead of standard output",
         "  --stats           print step, event and evaluation counts to standard error at the end",
         "",
-        f"Exit status: 0 done, {EXIT_FAILURE} the model or the integrator failed, {EXIT_USAGE} bad command line "
-        f"or unknown parameter, {EXIT_CHATTER} chattering (more than {CHATTER_EVENTS} events within "
-        f"{CHATTER_WINDOW:g} * T).",
+        f"Exit status: 0 done, {EXIT_FAILURE} the model or the integrator failed, {EXIT_USAGE} bad command line, "
+        f"unknown parameter or input or a bad table, {EXIT_CHATTER} chattering (more than {CHATTER_EVENTS} "
+        f"events within {CHATTER_WINDOW:g} * T).",
         "",
         "Parameters and their defaults:",
     ]

@@ -7,7 +7,7 @@ and the model description (``templates/fmi/modelDescription.xml.j2``).  ``build_
 decides what the FMU exposes:
 
 - value references are contiguous, in this order: states, their derivatives, parameters,
-  derived parameters (bgc's constants), outputs, modes; time is not a variable;
+  derived parameters (bgc's constants), outputs, modes, inputs; time is not a variable;
 - states are ``local``/``continuous`` with ``initial="calculated"``: the generated ``x0(p)``
   computes them from the parameters (bgc models state their initial values through parameters,
   ``init J1.p = J1 * omega10``), so they cannot be given start values of their own, and a
@@ -18,8 +18,11 @@ decides what the FMU exposes:
   time events then.  Constants are ``calculatedParameter``s;
 - modes are ``discrete`` local variables with their initial value as ``start`` (``exact``): they
   may be set before initialization (to start in another mode) and change only at events;
-- outputs are ``output``/``continuous``, ``calculated``; the derivatives' dependencies in
-  ``ModelStructure`` come from the sparsity of the analytic Jacobian (none listed without one);
+- inputs are ``input``/``continuous`` with their declared default at t = 0 (default parameters)
+  as ``start``; an input the importer never sets follows its default (an expression of t);
+- outputs are ``output``/``continuous``, ``calculated``; the dependencies of the derivatives and
+  outputs in ``ModelStructure`` come from the sparsity of the analytic Jacobians A, B, C, D (none
+  listed without them);
 - the GUID is derived from the sha256 of the source, the model's name and bgc's version, so the
   same input gives the same model description byte for byte.
 """
@@ -90,8 +93,10 @@ def build_fmi_context(system: OdeSystem, ctx: RenderContext, fmi_type: str = "bo
         source_files=(f"{ctx.prefix}.c", f"{ctx.prefix}_fmi2.c"), units=_units(system),
         log_categories=tuple(FmiCategory(name, _attribute(text)) for name, text in LOG_CATEGORIES),
         start_time=repr(0.0), tolerance=repr(EXPERIMENT_TOLERANCE), variables=variables,
-        outputs=tuple(FmiUnknown(v.index, False, "") for v in variables if v.causality == "output"),
-        derivatives=_derivatives(system, variables), initial_unknowns=_initial_unknowns(variables),
+        outputs=_dependencies(ctx, [v for v in variables if v.causality == "output"], "output_jacobian",
+                              "output_input_jacobian"),
+        derivatives=_dependencies(ctx, [v for v in variables if v.derivative], "jacobian", "input_jacobian"),
+        initial_unknowns=_initial_unknowns(variables),
         guid_literal=_c_string(guid(system)), **first, zero_band=repr(ZERO_BAND), rtol=repr(DEFAULT_RTOL),
         atol_per_rtol=repr(DEFAULT_ATOL / DEFAULT_RTOL), chatter_events=CHATTER_EVENTS,
         chatter_window=repr(CHATTER_WINDOW))
@@ -104,7 +109,7 @@ def _first_references(system: OdeSystem) -> dict[str, int]:
     """The first value reference of each kind of variable, in the order of ModelVariables."""
     counts = (("states", len(system.states)), ("derivatives", len(system.states)),
               ("parameters", len(system.parameters)), ("constants", len(system.constants)),
-              ("outputs", len(system.outputs)), ("modes", len(system.modes)))
+              ("outputs", len(system.outputs)), ("modes", len(system.modes)), ("inputs", len(system.inputs)))
     first, reference = {}, 0
     for kind, count in counts:
         first[f"vr_{kind}"] = reference
@@ -127,32 +132,58 @@ def _variables(system: OdeSystem, model_exchange: bool) -> tuple[FmiVariable, ..
     rows += [(o.target.name, "output", "continuous", "calculated", o.description or o.origin.text, None, o.unit, 0,
               False) for o in system.outputs]
     rows += [(m.name, "local", "discrete", "exact", m.description, m.initial, None, 0, False) for m in system.modes]
+    starts = _input_starts(system)
+    rows += [(u.name, "input", "continuous", "", u.description, start, u.unit, 0, False)
+             for u, start in zip(system.inputs, starts, strict=True)]
     return tuple(FmiVariable(index + 1, _attribute(name), index, causality, variability, initial, _attribute(text),
                              "" if start is None else repr(float(start)), _attribute(unit or ""), derivative, reinit_)
                  for index, (name, causality, variability, initial, text, start, unit, derivative, reinit_)
                  in enumerate(rows))
 
 
-def _derivatives(system: OdeSystem, variables: tuple[FmiVariable, ...]) -> tuple[FmiUnknown, ...]:
-    """The state derivatives, each depending on the states its row of the analytic Jacobian has."""
-    derivatives = [v for v in variables if v.derivative]
-    if system.jacobian is None:
-        return tuple(FmiUnknown(v.index, False, "") for v in derivatives)
-    rows: dict[int, set[int]] = {i: set() for i in range(len(derivatives))}
-    for i, j, _ in system.jacobian:
-        rows[i].add(j + 1)  # the state x_j is variable j + 1
+def _dependencies(ctx: RenderContext, unknowns: list[FmiVariable], of_states: str, of_inputs: str
+                  ) -> tuple[FmiUnknown, ...]:
+    """Derivatives or outputs, each depending on the states (variables 1..n) and inputs its rows of
+    the analytic Jacobians ``of_states`` and ``of_inputs`` have (none listed without them)."""
+    if not (ctx.jacobian_analytic and ctx.sensitivities_analytic):
+        return tuple(FmiUnknown(v.index, False, "") for v in unknowns)
+    first_input = 1 + len(ctx.states) * 2 + len(ctx.parameters) + len(ctx.constants) + len(ctx.outputs) + len(
+        ctx.modes)
+    rows: dict[int, set[int]] = {i: set() for i in range(len(unknowns))}
+    for i, j in getattr(ctx.sparsity, of_states):
+        rows[i].add(j + 1)
+    for i, j in getattr(ctx.sparsity, of_inputs):
+        rows[i].add(first_input + j)
     return tuple(FmiUnknown(v.index, True, " ".join(str(j) for j in sorted(rows[i])))
-                 for i, v in enumerate(derivatives))
+                 for i, v in enumerate(unknowns))
+
+
+def _input_starts(system: OdeSystem) -> list[float]:
+    """Each input's declared default at t = 0 with the default parameters (0.0 if it is not a number)."""
+    import sympy
+
+    from ..expr import TIME_SYMBOL
+
+    values: dict = {p.symbol: sympy.Float(p.value) for p in system.parameters}
+    values[TIME_SYMBOL] = sympy.Integer(0)
+    for c in system.constants:
+        values[c.target] = c.rhs.xreplace(values)
+    starts = []
+    for u in system.inputs:
+        value = u.default.xreplace(values).evalf()
+        starts.append(float(value) if value.is_real and value.is_finite else 0.0)
+    return starts
 
 
 def _initial_unknowns(variables: tuple[FmiVariable, ...]) -> tuple[FmiUnknown, ...]:
     """What initialization computes (FMI 2.0, 2.2.8): outputs, calculated parameters, states and derivatives."""
     return tuple(FmiUnknown(v.index, False, "") for v in variables
-                 if v.causality in ("output", "calculatedParameter") or v.variability == "continuous")
+                 if v.causality in ("output", "calculatedParameter")
+                 or (v.causality == "local" and v.variability == "continuous"))
 
 
 def _units(system: OdeSystem) -> tuple[str, ...]:
-    units = {q.unit for q in (*system.states, *system.parameters) if q.unit}
+    units = {q.unit for q in (*system.states, *system.inputs, *system.parameters) if q.unit}
     units |= {a.unit for a in (*system.constants, *system.outputs) if a.unit}
     return tuple(_attribute(u) for u in sorted(units))
 

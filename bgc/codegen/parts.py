@@ -28,8 +28,9 @@ SPLIT_STATEMENTS = 1000
 #: ... of at most this many statements each (a linear or Newton block counts as one)
 PART_STATEMENTS = 100
 #: the C declaration of each argument a part may take, in the order parts take them
-_DECLARATIONS = {"t": "double t", "x": "const double *x", "p": "const double *p", "bgc_c": "const double *bgc_c",
-                 "modes": "const double *modes", "bgc_w": "double *bgc_w", "out": "double *out"}
+_DECLARATIONS = {"t": "double t", "x": "const double *x", "u": "const double *u", "p": "const double *p",
+                 "bgc_c": "const double *bgc_c", "modes": "const double *modes", "bgc_w": "double *bgc_w",
+                 "out": "double *out"}
 
 
 @dataclass(frozen=True)
@@ -41,8 +42,8 @@ class Statement:
     uses: frozenset[str]
 
 
-#: (names used) -> the reads of states, parameters, constants and modes, as the body's own
-Reads = Callable[[set[str]], tuple[tuple[Read, ...], tuple[Read, ...], tuple[Read, ...], tuple[Read, ...]]]
+#: (names used) -> the reads of states, inputs, parameters, constants and modes, as the body's own
+Reads = Callable[[set[str]], tuple[tuple[Read, ...], ...]]
 
 
 def tabulated(count: int) -> bool:
@@ -139,13 +140,13 @@ def _part(chunk: Sequence[Statement], c: int, args: Sequence[str], defined_in: d
     steps = tuple(s.item for s in chunk if not isinstance(s.item, (Line, Result)))
     temporaries = tuple(s.item for s in chunk if isinstance(s.item, Line))
     results = tuple(s.item for s in chunk if isinstance(s.item, Result))
-    states, parameters, constants, modes = reads(uses)
+    states, inputs, parameters, constants, modes = reads(uses)
     void_casts = tuple(t for step in steps for t in _block_targets(step) if t in unused)
-    used = {"t": TIME_NAME in uses, "x": bool(states), "p": bool(parameters), "bgc_c": bool(constants),
-            "modes": bool(modes), "bgc_w": bool(loads or stores), "out": bool(results)}
+    used = {"t": TIME_NAME in uses, "x": bool(states), "u": bool(inputs), "p": bool(parameters),
+            "bgc_c": bool(constants), "modes": bool(modes), "bgc_w": bool(loads or stores), "out": bool(results)}
     void = tuple(a for a in args if not used[a])
     return Body(void, False, states, parameters, constants, modes, steps, void_casts, temporaries, results,
-                loads=loads, stores=stores)
+                loads=loads, stores=stores, inputs=inputs)
 
 
 def _block_targets(step: Step) -> tuple[str, ...]:

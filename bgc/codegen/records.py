@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 __all__ = [
     "Quantity", "Read", "Line", "Result", "Entry", "AssignStep", "LinearSolve", "NewtonSolve", "Step",
-    "Body", "EventInfo", "ActionCode", "EventCode", "Helpers", "FunctionCode", "StatusCode", "RenderContext",
-    "DriverContext",
+    "Body", "EventInfo", "ActionCode", "EventCode", "Helpers", "FunctionCode", "StatusCode", "Sparsity",
+    "RenderContext", "DriverContext",
     "FmiVariable", "FmiUnknown", "FmiCategory", "FmiContext",
 ]
 
@@ -135,6 +135,7 @@ class Body:
     call_arguments: str = ""  # the arguments the function passes to each of its parts
     loads: tuple[Read, ...] = ()  # a part: values of earlier parts, read from bgc_w[]
     stores: tuple[Line, ...] = ()  # a part: bgc_w[k] = value, for later parts
+    inputs: tuple[Read, ...] = ()  # the inputs it reads from u (after the states)
 
 
 @dataclass(frozen=True)
@@ -196,6 +197,16 @@ class StatusCode:
 
 
 @dataclass(frozen=True)
+class Sparsity:
+    """The (row, column) entries each analytic Jacobian may make nonzero (empty without them)."""
+
+    jacobian: tuple[tuple[int, int], ...]  # A = d rhs / d x
+    input_jacobian: tuple[tuple[int, int], ...]  # B = d rhs / d u
+    output_jacobian: tuple[tuple[int, int], ...]  # C = d outputs / d x
+    output_input_jacobian: tuple[tuple[int, int], ...]  # D = d outputs / d u
+
+
+@dataclass(frozen=True)
 class RenderContext:
     target: str
     prefix: str
@@ -207,6 +218,7 @@ class RenderContext:
     exports: tuple[str, ...]  # Python: the module's __all__
     statuses: tuple[StatusCode, ...]
     n_states: int
+    n_inputs: int
     n_parameters: int
     n_modes: int
     n_constants: int
@@ -218,6 +230,7 @@ class RenderContext:
     sha256_literal: str
     version_literal: str
     states: tuple[Quantity, ...]
+    inputs: tuple[Quantity, ...]  # definition_literal: the declared default
     parameters: tuple[Quantity, ...]
     modes: tuple[Quantity, ...]
     constants: tuple[Quantity, ...]
@@ -225,17 +238,23 @@ class RenderContext:
     events: tuple[EventInfo, ...]
     n_time_events: int
     jacobian_analytic: bool
+    sensitivities_analytic: bool  # B, C, D analytic (else central differences), as A for compiled systems
     jacobian_sparsity: tuple[str, ...]
-    fd_size: int  # C: size of the finite-difference work arrays (>= 1)
+    sparsity: Sparsity
+    fd_size: int  # C: size of the finite-difference work arrays (>= 1, states, inputs and outputs)
     newton_tolerance: str
     newton_iterations: int
     helpers: Helpers
     vector_helpers: Helpers  # Python: helpers of the vectorised functions
     constants_body: Body
+    default_inputs: Body
     x0: Body
     rhs: Body
     outputs_body: Body
     jacobian: Body
+    input_jacobian: Body  # B; these three: empty bodies without an analytic Jacobian
+    output_jacobian: Body  # C
+    output_input_jacobian: Body  # D
     events_body: Body
     guards: Body
     apply_event: Body
@@ -277,7 +296,7 @@ class FmiVariable:
     value_reference: int
     causality: str
     variability: str
-    initial: str
+    initial: str  # "" for none (inputs)
     description: str
     start: str  # printed float
     unit: str
@@ -329,6 +348,7 @@ class FmiContext:
     vr_constants: int
     vr_outputs: int
     vr_modes: int
+    vr_inputs: int
     vr_end: int
     zero_band: str  # |g| below this is zero for a model-exchange event indicator (as in bgc.simulate)
     rtol: str  # co-simulation: the relative tolerance if the importer gives none
