@@ -30,6 +30,13 @@ void buck_converter_initial_modes(double *out)
     (void)out;
 }
 
+void buck_converter_default_inputs(double t, const double *p, double *out)
+{
+    (void)t;
+    (void)p;
+    (void)out;
+}
+
 void buck_converter_constants(const double *p, double *out)
 {
     (void)p;
@@ -43,8 +50,9 @@ void buck_converter_x0(const double *p, double *out)
     out[BUCK_CONVERTER_X_capacitor__q] = 0;  /* initial capacitor.q = 0 */
 }
 
-int buck_converter_rhs(double t, const double *x, const double *p, const double *modes, double *out)
+int buck_converter_rhs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
+    (void)u;
     (void)modes;
     const double inductor__p = x[BUCK_CONVERTER_X_inductor__p];  /* momentum p of I element 'inductor' */
     const double capacitor__q = x[BUCK_CONVERTER_X_capacitor__q];  /* displacement q of C element 'capacitor' */
@@ -72,8 +80,9 @@ int buck_converter_rhs(double t, const double *x, const double *p, const double 
     return BUCK_CONVERTER_OK;
 }
 
-int buck_converter_outputs(double t, const double *x, const double *p, const double *modes, double *out)
+int buck_converter_outputs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
+    (void)u;
     (void)modes;
     const double inductor__p = x[BUCK_CONVERTER_X_inductor__p];  /* momentum p of I element 'inductor' */
     const double capacitor__q = x[BUCK_CONVERTER_X_capacitor__q];  /* displacement q of C element 'capacitor' */
@@ -92,11 +101,12 @@ int buck_converter_outputs(double t, const double *x, const double *p, const dou
     return BUCK_CONVERTER_OK;
 }
 
-int buck_converter_jacobian(double t, const double *x, const double *p, const double *modes, double *out)
+int buck_converter_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     int bgc_i;
     (void)t;
     (void)x;
+    (void)u;
     (void)modes;
     const double R_on = p[BUCK_CONVERTER_P_R_on];  /* ON resistance of the switches (0 for the ideal-switch formulas 12.48-12.54) [Ohm] */
     const double L = p[BUCK_CONVERTER_P_L];  /* inductance (50 mH) [H] */
@@ -114,31 +124,84 @@ int buck_converter_jacobian(double t, const double *x, const double *p, const do
     return BUCK_CONVERTER_OK;
 }
 
-int buck_converter_events(double t, const double *x, const double *p, const double *modes, double *out)
+int buck_converter_input_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    (void)out;
+    for (bgc_i = 0; bgc_i < BUCK_CONVERTER_N_STATES * BUCK_CONVERTER_N_INPUTS; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    return BUCK_CONVERTER_OK;
+}
+
+int buck_converter_output_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)x;
+    (void)u;
+    (void)modes;
+    const double L = p[BUCK_CONVERTER_P_L];  /* inductance (50 mH) [H] */
+    const double C = p[BUCK_CONVERTER_P_C];  /* capacitance (50 uF) [F] */
+    const double T = p[BUCK_CONVERTER_P_T];  /* period of the switching signal [s] */
+    const double alpha = p[BUCK_CONVERTER_P_alpha];  /* duty cycle: the transistor is on for alpha T [-] */
+    const double cse_2 = 1.0/L;
+    for (bgc_i = 0; bgc_i < BUCK_CONVERTER_N_OUTPUTS * BUCK_CONVERTER_N_STATES; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    out[BUCK_CONVERTER_N_STATES * BUCK_CONVERTER_Y_i_L + BUCK_CONVERTER_X_inductor__p] = cse_2;  /* d i_L / d inductor.p */
+    out[BUCK_CONVERTER_N_STATES * BUCK_CONVERTER_Y_u_C + BUCK_CONVERTER_X_capacitor__q] = 1.0/C;  /* d u_C / d capacitor.q */
+    out[BUCK_CONVERTER_N_STATES * BUCK_CONVERTER_Y_i_source + BUCK_CONVERTER_X_inductor__p] = cse_2*bgc_pwm(t, T, alpha);  /* d i_source / d inductor.p */
+    return BUCK_CONVERTER_OK;
+}
+
+int buck_converter_output_input_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    (void)out;
+    for (bgc_i = 0; bgc_i < BUCK_CONVERTER_N_OUTPUTS * BUCK_CONVERTER_N_INPUTS; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    return BUCK_CONVERTER_OK;
+}
+
+int buck_converter_events(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     (void)out;
     return BUCK_CONVERTER_OK;
 }
 
-int buck_converter_guards(double t, const double *x, const double *p, const double *modes, double *out)
+int buck_converter_guards(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     (void)out;
     return BUCK_CONVERTER_OK;
 }
 
-int buck_converter_apply_event(int event, double t, double *x, const double *p, double *modes)
+int buck_converter_apply_event(int event, double t, double *x, const double *u, const double *p, double *modes)
 {
     (void)event;
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     return BUCK_CONVERTER_ERROR_EVENT;
@@ -173,6 +236,12 @@ const char *buck_converter_state_name(int index)
     case BUCK_CONVERTER_X_capacitor__q: return "capacitor.q";
     default: return 0;
     }
+}
+
+const char *buck_converter_input_name(int index)
+{
+    (void)index;
+    return 0;
 }
 
 const char *buck_converter_parameter_name(int index)

@@ -25,6 +25,13 @@ void clutch_initial_modes(double *out)
     out[CLUTCH_M_b] = 1.0;  /* 1: disks slip (friction moment M_R); 0: disks stick (constraint moment M) */
 }
 
+void clutch_default_inputs(double t, const double *p, double *out)
+{
+    (void)t;
+    (void)p;
+    (void)out;
+}
+
 void clutch_constants(const double *p, double *out)
 {
     const double F_c = p[CLUTCH_P_F_c];  /* contact force [N] */
@@ -43,10 +50,11 @@ void clutch_x0(const double *p, double *out)
     out[CLUTCH_X_J2_disk__p] = J2*omega20;  /* initial J2_disk.p = J2*omega20 */
 }
 
-int clutch_rhs(double t, const double *x, const double *p, const double *modes, double *out)
+int clutch_rhs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
     (void)x;
+    (void)u;
     double bgc_c[CLUTCH_N_CONSTANTS];
     const double M1 = p[CLUTCH_P_M1];  /* driving torque [N*m] */
     const double M2 = p[CLUTCH_P_M2];  /* load moment (inferred, see CASES.md: lost in Table 12.7) [N*m] */
@@ -72,9 +80,10 @@ int clutch_rhs(double t, const double *x, const double *p, const double *modes, 
     return CLUTCH_OK;
 }
 
-int clutch_outputs(double t, const double *x, const double *p, const double *modes, double *out)
+int clutch_outputs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
+    (void)u;
     double bgc_c[CLUTCH_N_CONSTANTS];
     const double J1_disk__p = x[CLUTCH_X_J1_disk__p];  /* momentum p of I element 'J1_disk' */
     const double J2_disk__p = x[CLUTCH_X_J2_disk__p];  /* momentum p of I element 'J2_disk' */
@@ -102,11 +111,12 @@ int clutch_outputs(double t, const double *x, const double *p, const double *mod
     return CLUTCH_OK;
 }
 
-int clutch_jacobian(double t, const double *x, const double *p, const double *modes, double *out)
+int clutch_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     int bgc_i;
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     (void)out;
@@ -116,9 +126,57 @@ int clutch_jacobian(double t, const double *x, const double *p, const double *mo
     return CLUTCH_OK;
 }
 
-int clutch_events(double t, const double *x, const double *p, const double *modes, double *out)
+int clutch_input_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    (void)out;
+    for (bgc_i = 0; bgc_i < CLUTCH_N_STATES * CLUTCH_N_INPUTS; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    return CLUTCH_OK;
+}
+
+int clutch_output_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)modes;
+    const double J1 = p[CLUTCH_P_J1];  /* moment of inertia on the drive side (inferred, see CASES.md: lost in Table 12.7) [kg*m^2] */
+    const double J2 = p[CLUTCH_P_J2];  /* moment of inertia on the power-takeoff side (inferred, see CASES.md: lost in Table 12.7) [kg*m^2] */
+    for (bgc_i = 0; bgc_i < CLUTCH_N_OUTPUTS * CLUTCH_N_STATES; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    out[CLUTCH_N_STATES * CLUTCH_Y_omega1 + CLUTCH_X_J1_disk__p] = 1.0/J1;  /* d omega1 / d J1_disk.p */
+    out[CLUTCH_N_STATES * CLUTCH_Y_omega2 + CLUTCH_X_J2_disk__p] = 1.0/J2;  /* d omega2 / d J2_disk.p */
+    return CLUTCH_OK;
+}
+
+int clutch_output_input_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    (void)out;
+    for (bgc_i = 0; bgc_i < CLUTCH_N_OUTPUTS * CLUTCH_N_INPUTS; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    return CLUTCH_OK;
+}
+
+int clutch_events(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
+    (void)u;
     (void)modes;
     const double J1_disk__p = x[CLUTCH_X_J1_disk__p];  /* momentum p of I element 'J1_disk' */
     const double J2_disk__p = x[CLUTCH_X_J2_disk__p];  /* momentum p of I element 'J2_disk' */
@@ -128,19 +186,21 @@ int clutch_events(double t, const double *x, const double *p, const double *mode
     return CLUTCH_OK;
 }
 
-int clutch_guards(double t, const double *x, const double *p, const double *modes, double *out)
+int clutch_guards(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     const double b = modes[CLUTCH_M_b];  /* 1: disks slip (friction moment M_R); 0: disks stick (constraint moment M) */
     out[0] = ((b == 1) ? 1.0 : 0.0);  /* guard of: when rising(-J1_disk.f + J2_disk.f) (line 64) */
     return CLUTCH_OK;
 }
 
-int clutch_apply_event(int event, double t, double *x, const double *p, double *modes)
+int clutch_apply_event(int event, double t, double *x, const double *u, const double *p, double *modes)
 {
     (void)t;
+    (void)u;
     const double J1_disk__p = x[CLUTCH_X_J1_disk__p];  /* momentum p of I element 'J1_disk' */
     const double J2_disk__p = x[CLUTCH_X_J2_disk__p];  /* momentum p of I element 'J2_disk' */
     const double J1 = p[CLUTCH_P_J1];  /* moment of inertia on the drive side (inferred, see CASES.md: lost in Table 12.7) [kg*m^2] */
@@ -186,6 +246,12 @@ const char *clutch_state_name(int index)
     case CLUTCH_X_J2_disk__p: return "J2_disk.p";
     default: return 0;
     }
+}
+
+const char *clutch_input_name(int index)
+{
+    (void)index;
+    return 0;
 }
 
 const char *clutch_parameter_name(int index)

@@ -45,6 +45,13 @@ void electronic_balance_initial_modes(double *out)
     (void)out;
 }
 
+void electronic_balance_default_inputs(double t, const double *p, double *out)
+{
+    (void)t;
+    (void)p;
+    (void)out;
+}
+
 void electronic_balance_constants(const double *p, double *out)
 {
     const double K_c = p[ELECTRONIC_BALANCE_P_K_c];  /* PID proportional gain K (Table 12.5) [V/m] */
@@ -81,8 +88,9 @@ void electronic_balance_x0(const double *p, double *out)
     out[ELECTRONIC_BALANCE_X_controller__z] = 0;  /* initial controller.z = 0 */
 }
 
-int electronic_balance_rhs(double t, const double *x, const double *p, const double *modes, double *out)
+int electronic_balance_rhs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
+    (void)u;
     (void)modes;
     double bgc_c[ELECTRONIC_BALANCE_N_CONSTANTS];
     const double coil_L__p = x[ELECTRONIC_BALANCE_X_coil_L__p];  /* momentum p of I element 'coil_L' */
@@ -141,8 +149,9 @@ int electronic_balance_rhs(double t, const double *x, const double *p, const dou
     return ELECTRONIC_BALANCE_OK;
 }
 
-int electronic_balance_outputs(double t, const double *x, const double *p, const double *modes, double *out)
+int electronic_balance_outputs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
+    (void)u;
     (void)modes;
     double bgc_c[ELECTRONIC_BALANCE_N_CONSTANTS];
     const double coil_L__p = x[ELECTRONIC_BALANCE_X_coil_L__p];  /* momentum p of I element 'coil_L' */
@@ -179,9 +188,10 @@ int electronic_balance_outputs(double t, const double *x, const double *p, const
     return ELECTRONIC_BALANCE_OK;
 }
 
-int electronic_balance_jacobian(double t, const double *x, const double *p, const double *modes, double *out)
+int electronic_balance_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     int bgc_i;
+    (void)u;
     (void)modes;
     double bgc_c[ELECTRONIC_BALANCE_N_CONSTANTS];
     const double position__y = x[ELECTRONIC_BALANCE_X_position__y];  /* integral of k u */
@@ -229,31 +239,101 @@ int electronic_balance_jacobian(double t, const double *x, const double *p, cons
     return ELECTRONIC_BALANCE_OK;
 }
 
-int electronic_balance_events(double t, const double *x, const double *p, const double *modes, double *out)
+int electronic_balance_input_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    (void)out;
+    for (bgc_i = 0; bgc_i < ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_N_INPUTS; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    return ELECTRONIC_BALANCE_OK;
+}
+
+int electronic_balance_output_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)u;
+    (void)modes;
+    double bgc_c[ELECTRONIC_BALANCE_N_CONSTANTS];
+    const double position__y = x[ELECTRONIC_BALANCE_X_position__y];  /* integral of k u */
+    const double controller__xi = x[ELECTRONIC_BALANCE_X_controller__xi];  /* integral of the error divided by Ti */
+    const double controller__z = x[ELECTRONIC_BALANCE_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) */
+    const double L = p[ELECTRONIC_BALANCE_P_L];  /* self-inductance of the coil [H] */
+    const double T = p[ELECTRONIC_BALANCE_P_T];  /* transductance of the coil (inferred, see CASES.md: value lost, eq. 12.23 divides by 5) [V*s/m] */
+    const double m_b = p[ELECTRONIC_BALANCE_P_m_b];  /* mass of the scale pan [kg] */
+    const double m = p[ELECTRONIC_BALANCE_P_m];  /* mass of the load (0.2 kg for Fig. 12.23) [kg] */
+    const double t_load = p[ELECTRONIC_BALANCE_P_t_load];  /* time the load is put on the scale [s] */
+    const double A_amp = p[ELECTRONIC_BALANCE_P_A_amp];  /* amplifier gain (inferred, see CASES.md: not given) [-] */
+    electronic_balance_constants(p, bgc_c);
+    const double controller__K = bgc_c[ELECTRONIC_BALANCE_C_controller__K];  /* parameter controller.K = K_c */
+    const double controller__N = bgc_c[ELECTRONIC_BALANCE_C_controller__N];  /* parameter controller.N = N_d */
+    const double amp_limit__lo = bgc_c[ELECTRONIC_BALANCE_C_amp_limit__lo];  /* parameter amp_limit.lo = -E_max */
+    const double amp_limit__hi = bgc_c[ELECTRONIC_BALANCE_C_amp_limit__hi];  /* parameter amp_limit.hi = E_max */
+    const double cse_6 = 1.0/L;
+    const double cse_7 = A_amp*controller__K;
+    const double cse_8 = cse_7*(controller__N*(-controller__z - position__y) + controller__xi - position__y);
+    const double cse_9 = cse_7*((amp_limit__hi > cse_8 && amp_limit__lo < cse_8) ? (1) : (0));
+    for (bgc_i = 0; bgc_i < ELECTRONIC_BALANCE_N_OUTPUTS * ELECTRONIC_BALANCE_N_STATES; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_Y_y + ELECTRONIC_BALANCE_X_position__y] = 1;  /* d y / d position.y */
+    out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_Y_i + ELECTRONIC_BALANCE_X_coil_L__p] = cse_6;  /* d i / d coil_L.p */
+    out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_Y_E_coil + ELECTRONIC_BALANCE_X_position__y] = cse_9*(-controller__N - 1);  /* d E_coil / d position.y */
+    out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_Y_E_coil + ELECTRONIC_BALANCE_X_controller__xi] = cse_9;  /* d E_coil / d controller.xi */
+    out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_Y_E_coil + ELECTRONIC_BALANCE_X_controller__z] = -controller__N*cse_9;  /* d E_coil / d controller.z */
+    out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_Y_F_coil + ELECTRONIC_BALANCE_X_coil_L__p] = T*cse_6;  /* d F_coil / d coil_L.p */
+    out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_Y_v + ELECTRONIC_BALANCE_X_pan__p] = 1.0/(m*bgc_step(t - t_load) + m_b);  /* d v / d pan.p */
+    return ELECTRONIC_BALANCE_OK;
+}
+
+int electronic_balance_output_input_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    (void)out;
+    for (bgc_i = 0; bgc_i < ELECTRONIC_BALANCE_N_OUTPUTS * ELECTRONIC_BALANCE_N_INPUTS; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    return ELECTRONIC_BALANCE_OK;
+}
+
+int electronic_balance_events(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     (void)out;
     return ELECTRONIC_BALANCE_OK;
 }
 
-int electronic_balance_guards(double t, const double *x, const double *p, const double *modes, double *out)
+int electronic_balance_guards(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     (void)out;
     return ELECTRONIC_BALANCE_OK;
 }
 
-int electronic_balance_apply_event(int event, double t, double *x, const double *p, double *modes)
+int electronic_balance_apply_event(int event, double t, double *x, const double *u, const double *p, double *modes)
 {
     (void)event;
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     return ELECTRONIC_BALANCE_ERROR_EVENT;
@@ -288,6 +368,12 @@ const char *electronic_balance_state_name(int index)
     case ELECTRONIC_BALANCE_X_controller__z: return "controller.z";
     default: return 0;
     }
+}
+
+const char *electronic_balance_input_name(int index)
+{
+    (void)index;
+    return 0;
 }
 
 const char *electronic_balance_parameter_name(int index)

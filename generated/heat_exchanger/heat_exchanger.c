@@ -52,6 +52,13 @@ void heat_exchanger_initial_modes(double *out)
     (void)out;
 }
 
+void heat_exchanger_default_inputs(double t, const double *p, double *out)
+{
+    (void)t;
+    (void)p;
+    (void)out;
+}
+
 void heat_exchanger_constants(const double *p, double *out)
 {
     const double controlled = p[HEAT_EXCHANGER_P_controlled];  /* 0: uncontrolled step responses (Fig. 12.80); 1: PID control of the oil outlet temperature (Fig. 12.81) [-] */
@@ -134,8 +141,9 @@ void heat_exchanger_x0(const double *p, double *out)
     out[HEAT_EXCHANGER_X_valve_lag__y] = valve_lag__y0;  /* initial valve_lag.y = valve_lag.y0 */
 }
 
-int heat_exchanger_rhs(double t, const double *x, const double *p, const double *modes, double *out)
+int heat_exchanger_rhs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
+    (void)u;
     (void)modes;
     double bgc_c[HEAT_EXCHANGER_N_CONSTANTS];
     const double water__store__q = x[HEAT_EXCHANGER_X_water__store__q];  /* displacement q of C element 'water.store' */
@@ -212,8 +220,9 @@ int heat_exchanger_rhs(double t, const double *x, const double *p, const double 
     return HEAT_EXCHANGER_OK;
 }
 
-int heat_exchanger_outputs(double t, const double *x, const double *p, const double *modes, double *out)
+int heat_exchanger_outputs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
+    (void)u;
     (void)modes;
     double bgc_c[HEAT_EXCHANGER_N_CONSTANTS];
     const double water__store__q = x[HEAT_EXCHANGER_X_water__store__q];  /* displacement q of C element 'water.store' */
@@ -273,9 +282,10 @@ int heat_exchanger_outputs(double t, const double *x, const double *p, const dou
     return HEAT_EXCHANGER_OK;
 }
 
-int heat_exchanger_jacobian(double t, const double *x, const double *p, const double *modes, double *out)
+int heat_exchanger_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     int bgc_i;
+    (void)u;
     (void)modes;
     double bgc_c[HEAT_EXCHANGER_N_CONSTANTS];
     const double water__store__q = x[HEAT_EXCHANGER_X_water__store__q];  /* displacement q of C element 'water.store' */
@@ -351,31 +361,125 @@ int heat_exchanger_jacobian(double t, const double *x, const double *p, const do
     return HEAT_EXCHANGER_OK;
 }
 
-int heat_exchanger_events(double t, const double *x, const double *p, const double *modes, double *out)
+int heat_exchanger_input_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    (void)out;
+    for (bgc_i = 0; bgc_i < HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_N_INPUTS; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    return HEAT_EXCHANGER_OK;
+}
+
+int heat_exchanger_output_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)u;
+    (void)modes;
+    double bgc_c[HEAT_EXCHANGER_N_CONSTANTS];
+    const double water__store__q = x[HEAT_EXCHANGER_X_water__store__q];  /* displacement q of C element 'water.store' */
+    const double oil__store__q = x[HEAT_EXCHANGER_X_oil__store__q];  /* displacement q of C element 'oil.store' */
+    const double controller__xi = x[HEAT_EXCHANGER_X_controller__xi];  /* integral of the error divided by Ti */
+    const double controller__z = x[HEAT_EXCHANGER_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) */
+    const double controlled = p[HEAT_EXCHANGER_P_controlled];  /* 0: uncontrolled step responses (Fig. 12.80); 1: PID control of the oil outlet temperature (Fig. 12.81) [-] */
+    const double A = p[HEAT_EXCHANGER_P_A];  /* surface of the inner pipe effective in heat conductance [m^2] */
+    const double k = p[HEAT_EXCHANGER_P_k];  /* thermal conductance coefficient [J/(s*m^2*K)] */
+    const double T_i_oil0 = p[HEAT_EXCHANGER_P_T_i_oil0];  /* oil temperature at the inlet [degC] */
+    const double T_i_w = p[HEAT_EXCHANGER_P_T_i_w];  /* water temperature at the inlet [degC] */
+    const double T_set0 = p[HEAT_EXCHANGER_P_T_set0];  /* set point of the oil outlet temperature [degC] */
+    const double T_set1 = p[HEAT_EXCHANGER_P_T_set1];  /* set point after t_set [degC] */
+    const double t_set = p[HEAT_EXCHANGER_P_t_set];  /* time of the set point step [s] */
+    heat_exchanger_constants(p, bgc_c);
+    const double t_inlet = bgc_c[HEAT_EXCHANGER_C_t_inlet];  /* parameter t_inlet = Piecewise((8000, Eq(controlled, 1)), (5000, True)) */
+    const double water__c = bgc_c[HEAT_EXCHANGER_C_water__c];  /* parameter water.c = c_w */
+    const double water__m = bgc_c[HEAT_EXCHANGER_C_water__m];  /* parameter water.m = m_w */
+    const double oil__c = bgc_c[HEAT_EXCHANGER_C_oil__c];  /* parameter oil.c = c_oil */
+    const double oil__m = bgc_c[HEAT_EXCHANGER_C_oil__m];  /* parameter oil.m = m_oil */
+    const double controller__K = bgc_c[HEAT_EXCHANGER_C_controller__K];  /* parameter controller.K = K_c */
+    const double controller__N = bgc_c[HEAT_EXCHANGER_C_controller__N];  /* parameter controller.N = N_d */
+    const double valve_limit__lo = bgc_c[HEAT_EXCHANGER_C_valve_limit__lo];  /* parameter valve_limit.lo = u_min */
+    const double valve_limit__hi = bgc_c[HEAT_EXCHANGER_C_valve_limit__hi];  /* parameter valve_limit.hi = u_max */
+    const double cse_25 = 1.0/oil__c;
+    const double cse_26 = 1.0/oil__m;
+    const double cse_27 = cse_25*cse_26;
+    const double cse_28 = 1.0/water__c;
+    const double cse_29 = 1.0/water__m;
+    const double cse_30 = cse_28*cse_29;
+    const double cse_31 = -cse_27*oil__store__q;
+    const double cse_32 = T_i_w + cse_31;
+    const double cse_33 = T_i_oil0 - cse_30*water__store__q + 5*bgc_step(t - t_inlet);
+    const double cse_34 = cse_32 + cse_33;
+    const double cse_35 = fabs(cse_34) < 1.0/1000000000.0;
+    const double cse_36 = -cse_32;
+    const double cse_37 = log(cse_33) - log(cse_36);
+    const double cse_38 = 1.0/cse_37;
+    const double cse_39 = pow(cse_37, -2);
+    const double cse_40 = A*k;
+    const double cse_41 = T_set0 + cse_31 + (-T_set0 + T_set1)*bgc_step(t - t_set);
+    const double cse_42 = controller__K*(controller__N*(-controller__z + cse_41) + controller__xi + cse_41);
+    const double cse_43 = controller__K*((cse_42 > valve_limit__lo && cse_42 < valve_limit__hi) ? (1) : (0));
+    for (bgc_i = 0; bgc_i < HEAT_EXCHANGER_N_OUTPUTS * HEAT_EXCHANGER_N_STATES; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_Y_T_oil + HEAT_EXCHANGER_X_oil__store__q] = cse_27;  /* d T_oil / d oil.store.q */
+    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_Y_T_w + HEAT_EXCHANGER_X_water__store__q] = cse_30;  /* d T_w / d water.store.q */
+    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_Y_mdot_w + HEAT_EXCHANGER_X_valve_lag__y] = ((controlled == 1) ? (1) : (0));  /* d mdot_w / d valve_lag.y */
+    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_Y_Q_wall + HEAT_EXCHANGER_X_water__store__q] = cse_40*((cse_35) ? (-1.0/2.0*cse_30) : (cse_28*cse_29*cse_34*cse_39/cse_33 - cse_30*cse_38));  /* d Q_wall / d water.store.q */
+    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_Y_Q_wall + HEAT_EXCHANGER_X_oil__store__q] = cse_40*((cse_35) ? ((1.0/2.0)*cse_27) : (cse_25*cse_26*cse_34*cse_39/cse_36 - cse_27*cse_38));  /* d Q_wall / d oil.store.q */
+    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_Y_valve_command + HEAT_EXCHANGER_X_oil__store__q] = cse_43*(-controller__N*cse_27 - cse_27);  /* d valve_command / d oil.store.q */
+    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_Y_valve_command + HEAT_EXCHANGER_X_controller__xi] = cse_43;  /* d valve_command / d controller.xi */
+    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_Y_valve_command + HEAT_EXCHANGER_X_controller__z] = -controller__N*cse_43;  /* d valve_command / d controller.z */
+    return HEAT_EXCHANGER_OK;
+}
+
+int heat_exchanger_output_input_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    (void)out;
+    for (bgc_i = 0; bgc_i < HEAT_EXCHANGER_N_OUTPUTS * HEAT_EXCHANGER_N_INPUTS; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    return HEAT_EXCHANGER_OK;
+}
+
+int heat_exchanger_events(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     (void)out;
     return HEAT_EXCHANGER_OK;
 }
 
-int heat_exchanger_guards(double t, const double *x, const double *p, const double *modes, double *out)
+int heat_exchanger_guards(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     (void)out;
     return HEAT_EXCHANGER_OK;
 }
 
-int heat_exchanger_apply_event(int event, double t, double *x, const double *p, double *modes)
+int heat_exchanger_apply_event(int event, double t, double *x, const double *u, const double *p, double *modes)
 {
     (void)event;
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     return HEAT_EXCHANGER_ERROR_EVENT;
@@ -415,6 +519,12 @@ const char *heat_exchanger_state_name(int index)
     case HEAT_EXCHANGER_X_valve_lag__y: return "valve_lag.y";
     default: return 0;
     }
+}
+
+const char *heat_exchanger_input_name(int index)
+{
+    (void)index;
+    return 0;
 }
 
 const char *heat_exchanger_parameter_name(int index)

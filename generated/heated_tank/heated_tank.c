@@ -34,6 +34,13 @@ void heated_tank_initial_modes(double *out)
     (void)out;
 }
 
+void heated_tank_default_inputs(double t, const double *p, double *out)
+{
+    (void)t;
+    (void)p;
+    (void)out;
+}
+
 void heated_tank_constants(const double *p, double *out)
 {
     const double g = p[HEATED_TANK_P_g];  /* gravitational acceleration [m/s^2] */
@@ -53,8 +60,9 @@ void heated_tank_x0(const double *p, double *out)
     out[HEATED_TANK_X_heat__q] = A*T0*c_p*h0*rho;  /* initial heat.q = A*T0*c_p*h0*rho */
 }
 
-int heated_tank_rhs(double t, const double *x, const double *p, const double *modes, double *out)
+int heated_tank_rhs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
+    (void)u;
     (void)modes;
     double bgc_c[HEATED_TANK_N_CONSTANTS];
     const double fluid__q = x[HEATED_TANK_X_fluid__q];  /* displacement q of C element 'fluid' */
@@ -86,9 +94,10 @@ int heated_tank_rhs(double t, const double *x, const double *p, const double *mo
     return HEATED_TANK_OK;
 }
 
-int heated_tank_outputs(double t, const double *x, const double *p, const double *modes, double *out)
+int heated_tank_outputs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
+    (void)u;
     (void)modes;
     double bgc_c[HEATED_TANK_N_CONSTANTS];
     const double fluid__q = x[HEATED_TANK_X_fluid__q];  /* displacement q of C element 'fluid' */
@@ -111,10 +120,11 @@ int heated_tank_outputs(double t, const double *x, const double *p, const double
     return HEATED_TANK_OK;
 }
 
-int heated_tank_jacobian(double t, const double *x, const double *p, const double *modes, double *out)
+int heated_tank_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     int bgc_i;
     (void)t;
+    (void)u;
     (void)modes;
     double bgc_c[HEATED_TANK_N_CONSTANTS];
     const double fluid__q = x[HEATED_TANK_X_fluid__q];  /* displacement q of C element 'fluid' */
@@ -133,31 +143,94 @@ int heated_tank_jacobian(double t, const double *x, const double *p, const doubl
     return HEATED_TANK_OK;
 }
 
-int heated_tank_events(double t, const double *x, const double *p, const double *modes, double *out)
+int heated_tank_input_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    (void)out;
+    for (bgc_i = 0; bgc_i < HEATED_TANK_N_STATES * HEATED_TANK_N_INPUTS; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    return HEATED_TANK_OK;
+}
+
+int heated_tank_output_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)u;
+    (void)modes;
+    double bgc_c[HEATED_TANK_N_CONSTANTS];
+    const double fluid__q = x[HEATED_TANK_X_fluid__q];  /* displacement q of C element 'fluid' */
+    const double heat__q = x[HEATED_TANK_X_heat__q];  /* displacement q of C element 'heat' */
+    const double rho = p[HEATED_TANK_P_rho];  /* fluid density [kg/m^3] */
+    const double c_p = p[HEATED_TANK_P_c_p];  /* specific heat [J/(kg*degC)] */
+    const double A = p[HEATED_TANK_P_A];  /* cross section area of the tank [m^2] */
+    const double k2 = p[HEATED_TANK_P_k2];  /* coefficient of the hydraulic outlet resistor [sqrt(kg*m)] */
+    heated_tank_constants(p, bgc_c);
+    const double C_h = bgc_c[HEATED_TANK_C_C_h];  /* parameter C_h = A/g */
+    const double cse_2 = 1.0/c_p;
+    const double cse_3 = 1.0/fluid__q;
+    const double cse_4 = 1.0/C_h;
+    for (bgc_i = 0; bgc_i < HEATED_TANK_N_OUTPUTS * HEATED_TANK_N_STATES; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    out[HEATED_TANK_N_STATES * HEATED_TANK_Y_h + HEATED_TANK_X_fluid__q] = 1/(A*rho);  /* d h / d fluid.q */
+    out[HEATED_TANK_N_STATES * HEATED_TANK_Y_T + HEATED_TANK_X_fluid__q] = -cse_2*heat__q/pow(fluid__q, 2);  /* d T / d fluid.q */
+    out[HEATED_TANK_N_STATES * HEATED_TANK_Y_T + HEATED_TANK_X_heat__q] = cse_2*cse_3;  /* d T / d heat.q */
+    out[HEATED_TANK_N_STATES * HEATED_TANK_Y_p_ + HEATED_TANK_X_fluid__q] = cse_4;  /* d p / d fluid.q */
+    out[HEATED_TANK_N_STATES * HEATED_TANK_Y_mdot_o + HEATED_TANK_X_fluid__q] = (1.0/2.0)*cse_3*k2*sqrt(cse_4*fluid__q);  /* d mdot_o / d fluid.q */
+    out[HEATED_TANK_N_STATES * HEATED_TANK_Y_H + HEATED_TANK_X_heat__q] = 1;  /* d H / d heat.q */
+    return HEATED_TANK_OK;
+}
+
+int heated_tank_output_input_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    (void)out;
+    for (bgc_i = 0; bgc_i < HEATED_TANK_N_OUTPUTS * HEATED_TANK_N_INPUTS; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    return HEATED_TANK_OK;
+}
+
+int heated_tank_events(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     (void)out;
     return HEATED_TANK_OK;
 }
 
-int heated_tank_guards(double t, const double *x, const double *p, const double *modes, double *out)
+int heated_tank_guards(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     (void)out;
     return HEATED_TANK_OK;
 }
 
-int heated_tank_apply_event(int event, double t, double *x, const double *p, double *modes)
+int heated_tank_apply_event(int event, double t, double *x, const double *u, const double *p, double *modes)
 {
     (void)event;
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     return HEATED_TANK_ERROR_EVENT;
@@ -188,6 +261,12 @@ const char *heated_tank_state_name(int index)
     case HEATED_TANK_X_heat__q: return "heat.q";
     default: return 0;
     }
+}
+
+const char *heated_tank_input_name(int index)
+{
+    (void)index;
+    return 0;
 }
 
 const char *heated_tank_parameter_name(int index)

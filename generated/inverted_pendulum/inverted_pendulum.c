@@ -22,6 +22,13 @@ void inverted_pendulum_initial_modes(double *out)
     (void)out;
 }
 
+void inverted_pendulum_default_inputs(double t, const double *p, double *out)
+{
+    (void)t;
+    (void)p;
+    out[INVERTED_PENDULUM_U_F] = 0;  /* input F = 0 */
+}
+
 void inverted_pendulum_constants(const double *p, double *out)
 {
     const double m = p[INVERTED_PENDULUM_P_m];  /* mass of the rigid rod [kg] */
@@ -39,7 +46,7 @@ void inverted_pendulum_x0(const double *p, double *out)
     out[INVERTED_PENDULUM_X_af_x1__f] = 0;  /* initial af_x1.f = 0 */
 }
 
-int inverted_pendulum_rhs(double t, const double *x, const double *p, const double *modes, double *out)
+int inverted_pendulum_rhs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
     (void)modes;
@@ -47,6 +54,7 @@ int inverted_pendulum_rhs(double t, const double *x, const double *p, const doub
     const double phi = x[INVERTED_PENDULUM_X_phi];  /* angle of the rod against the horizontal [rad] */
     const double af_phi__f = x[INVERTED_PENDULUM_X_af_phi__f];  /* generalised velocity imposed by source-sensor 'af_phi' */
     const double af_x1__f = x[INVERTED_PENDULUM_X_af_x1__f];  /* generalised velocity imposed by source-sensor 'af_x1' */
+    const double F = u[INVERTED_PENDULUM_U_F];  /* force F(t) pushing the cart [N] */
     const double M = p[INVERTED_PENDULUM_P_M];  /* cart mass [kg] */
     const double m = p[INVERTED_PENDULUM_P_m];  /* mass of the rigid rod [kg] */
     const double l = p[INVERTED_PENDULUM_P_l];  /* half the pendulum length (2l = 0.61 m) [m] */
@@ -55,7 +63,6 @@ int inverted_pendulum_rhs(double t, const double *x, const double *p, const doub
     inverted_pendulum_constants(p, bgc_c);
     const double J = bgc_c[INVERTED_PENDULUM_C_J];  /* parameter J = l**2*m/3 */
     const double b1__f = af_phi__f;  /* source-sensor 'af_phi': b1.f = af_phi.f, the flow that keeps b1.e = 0 */
-    const double F = 0;  /* input F */
     const double b2__f = af_x1__f;  /* source-sensor 'af_x1': b2.f = af_x1.f, the flow that keeps b2.e = 0 */
     const double rate_af_phi__f_ = l*m*(F*sin(phi) - M*g*cos(phi) + (1.0/2.0)*pow(af_phi__f, 2)*l*m*sin(2*phi) - af_x1__f*b*sin(phi) - g*m*cos(phi))/(J*M + J*m + M*pow(l, 2)*m + pow(l, 2)*pow(m, 2)*pow(cos(phi), 2));  /* derivative causality / constraints: linear system in rate(rod_J.p), rate(cart.p), rate(rod_x.p), rate(rod_y.p), rate(af_phi.f), rate(af_x1.f) */
     const double rate_af_x1__f_ = (F*J + F*pow(l, 2)*m + J*pow(af_phi__f, 2)*l*m*cos(phi) - J*af_x1__f*b + pow(af_phi__f, 2)*pow(l, 3)*pow(m, 2)*cos(phi) - af_x1__f*b*pow(l, 2)*m - 1.0/2.0*g*pow(l, 2)*pow(m, 2)*sin(2*phi))/(J*M + J*m + M*pow(l, 2)*m + pow(l, 2)*pow(m, 2)*pow(cos(phi), 2));  /* derivative causality / constraints: linear system in rate(rod_J.p), rate(cart.p), rate(rod_x.p), rate(rod_y.p), rate(af_phi.f), rate(af_x1.f) */
@@ -66,9 +73,10 @@ int inverted_pendulum_rhs(double t, const double *x, const double *p, const doub
     return INVERTED_PENDULUM_OK;
 }
 
-int inverted_pendulum_outputs(double t, const double *x, const double *p, const double *modes, double *out)
+int inverted_pendulum_outputs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
+    (void)u;
     (void)p;
     (void)modes;
     const double phi = x[INVERTED_PENDULUM_X_phi];  /* angle of the rod against the horizontal [rad] */
@@ -85,7 +93,7 @@ int inverted_pendulum_outputs(double t, const double *x, const double *p, const 
     return INVERTED_PENDULUM_OK;
 }
 
-int inverted_pendulum_jacobian(double t, const double *x, const double *p, const double *modes, double *out)
+int inverted_pendulum_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     int bgc_i;
     (void)t;
@@ -94,6 +102,7 @@ int inverted_pendulum_jacobian(double t, const double *x, const double *p, const
     const double phi = x[INVERTED_PENDULUM_X_phi];  /* angle of the rod against the horizontal [rad] */
     const double af_phi__f = x[INVERTED_PENDULUM_X_af_phi__f];  /* generalised velocity imposed by source-sensor 'af_phi' */
     const double af_x1__f = x[INVERTED_PENDULUM_X_af_x1__f];  /* generalised velocity imposed by source-sensor 'af_x1' */
+    const double F = u[INVERTED_PENDULUM_U_F];  /* force F(t) pushing the cart [N] */
     const double M = p[INVERTED_PENDULUM_P_M];  /* cart mass [kg] */
     const double m = p[INVERTED_PENDULUM_P_m];  /* mass of the rigid rod [kg] */
     const double l = p[INVERTED_PENDULUM_P_l];  /* half the pendulum length (2l = 0.61 m) [m] */
@@ -101,7 +110,6 @@ int inverted_pendulum_jacobian(double t, const double *x, const double *p, const
     const double g = p[INVERTED_PENDULUM_P_g];  /* gravitational acceleration (inferred, see CASES.md: not in Table 12.1) [m/s^2] */
     inverted_pendulum_constants(p, bgc_c);
     const double J = bgc_c[INVERTED_PENDULUM_C_J];  /* parameter J = l**2*m/3 */
-    const double F = 0;  /* input F */
     const double cse_0 = cos(phi);
     const double cse_1 = sin(phi);
     const double cse_2 = cse_1*g;
@@ -144,31 +152,92 @@ int inverted_pendulum_jacobian(double t, const double *x, const double *p, const
     return INVERTED_PENDULUM_OK;
 }
 
-int inverted_pendulum_events(double t, const double *x, const double *p, const double *modes, double *out)
+int inverted_pendulum_input_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)u;
+    (void)modes;
+    double bgc_c[INVERTED_PENDULUM_N_CONSTANTS];
+    const double phi = x[INVERTED_PENDULUM_X_phi];  /* angle of the rod against the horizontal [rad] */
+    const double M = p[INVERTED_PENDULUM_P_M];  /* cart mass [kg] */
+    const double m = p[INVERTED_PENDULUM_P_m];  /* mass of the rigid rod [kg] */
+    const double l = p[INVERTED_PENDULUM_P_l];  /* half the pendulum length (2l = 0.61 m) [m] */
+    inverted_pendulum_constants(p, bgc_c);
+    const double J = bgc_c[INVERTED_PENDULUM_C_J];  /* parameter J = l**2*m/3 */
+    const double cse_28 = pow(l, 2);
+    const double cse_29 = cse_28*m;
+    const double cse_30 = 1.0/(J*M + J*m + M*cse_29 + cse_28*pow(m, 2)*pow(cos(phi), 2));
+    for (bgc_i = 0; bgc_i < INVERTED_PENDULUM_N_STATES * INVERTED_PENDULUM_N_INPUTS; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    out[INVERTED_PENDULUM_N_INPUTS * INVERTED_PENDULUM_X_af_phi__f + INVERTED_PENDULUM_U_F] = cse_30*l*m*sin(phi);  /* d der(af_phi.f) / d F */
+    out[INVERTED_PENDULUM_N_INPUTS * INVERTED_PENDULUM_X_af_x1__f + INVERTED_PENDULUM_U_F] = cse_30*(J + cse_29);  /* d der(af_x1.f) / d F */
+    return INVERTED_PENDULUM_OK;
+}
+
+int inverted_pendulum_output_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    for (bgc_i = 0; bgc_i < INVERTED_PENDULUM_N_OUTPUTS * INVERTED_PENDULUM_N_STATES; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    out[INVERTED_PENDULUM_N_STATES * INVERTED_PENDULUM_Y_phi_out + INVERTED_PENDULUM_X_phi] = 1;  /* d phi_out / d phi */
+    out[INVERTED_PENDULUM_N_STATES * INVERTED_PENDULUM_Y_phi_dev + INVERTED_PENDULUM_X_phi] = 1;  /* d phi_dev / d phi */
+    out[INVERTED_PENDULUM_N_STATES * INVERTED_PENDULUM_Y_x1_out + INVERTED_PENDULUM_X_x1] = 1;  /* d x1_out / d x1 */
+    out[INVERTED_PENDULUM_N_STATES * INVERTED_PENDULUM_Y_omega + INVERTED_PENDULUM_X_af_phi__f] = 1;  /* d omega / d af_phi.f */
+    out[INVERTED_PENDULUM_N_STATES * INVERTED_PENDULUM_Y_v_cart + INVERTED_PENDULUM_X_af_x1__f] = 1;  /* d v_cart / d af_x1.f */
+    return INVERTED_PENDULUM_OK;
+}
+
+int inverted_pendulum_output_input_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    (void)out;
+    for (bgc_i = 0; bgc_i < INVERTED_PENDULUM_N_OUTPUTS * INVERTED_PENDULUM_N_INPUTS; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    return INVERTED_PENDULUM_OK;
+}
+
+int inverted_pendulum_events(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     (void)out;
     return INVERTED_PENDULUM_OK;
 }
 
-int inverted_pendulum_guards(double t, const double *x, const double *p, const double *modes, double *out)
+int inverted_pendulum_guards(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     (void)out;
     return INVERTED_PENDULUM_OK;
 }
 
-int inverted_pendulum_apply_event(int event, double t, double *x, const double *p, double *modes)
+int inverted_pendulum_apply_event(int event, double t, double *x, const double *u, const double *p, double *modes)
 {
     (void)event;
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     return INVERTED_PENDULUM_ERROR_EVENT;
@@ -199,6 +268,14 @@ const char *inverted_pendulum_state_name(int index)
     case INVERTED_PENDULUM_X_x1: return "x1";
     case INVERTED_PENDULUM_X_af_phi__f: return "af_phi.f";
     case INVERTED_PENDULUM_X_af_x1__f: return "af_x1.f";
+    default: return 0;
+    }
+}
+
+const char *inverted_pendulum_input_name(int index)
+{
+    switch (index) {
+    case INVERTED_PENDULUM_U_F: return "F";
     default: return 0;
     }
 }

@@ -28,6 +28,13 @@ void manipulator_initial_modes(double *out)
     (void)out;
 }
 
+void manipulator_default_inputs(double t, const double *p, double *out)
+{
+    (void)t;
+    (void)p;
+    (void)out;
+}
+
 void manipulator_constants(const double *p, double *out)
 {
     (void)p;
@@ -43,9 +50,10 @@ void manipulator_x0(const double *p, double *out)
     out[MANIPULATOR_X_af_theta2__f] = 0;  /* initial af_theta2.f = 0 */
 }
 
-int manipulator_rhs(double t, const double *x, const double *p, const double *modes, double *out)
+int manipulator_rhs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
+    (void)u;
     (void)modes;
     const double theta2 = x[MANIPULATOR_X_theta2];  /* joint angle Theta2 [rad] */
     const double af_theta1__f = x[MANIPULATOR_X_af_theta1__f];  /* generalised velocity imposed by source-sensor 'af_theta1' */
@@ -72,9 +80,10 @@ int manipulator_rhs(double t, const double *x, const double *p, const double *mo
     return MANIPULATOR_OK;
 }
 
-int manipulator_outputs(double t, const double *x, const double *p, const double *modes, double *out)
+int manipulator_outputs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
+    (void)u;
     (void)modes;
     const double theta1 = x[MANIPULATOR_X_theta1];  /* joint angle Theta1 [rad] */
     const double theta2 = x[MANIPULATOR_X_theta2];  /* joint angle Theta2 [rad] */
@@ -133,10 +142,11 @@ int manipulator_outputs(double t, const double *x, const double *p, const double
     return MANIPULATOR_OK;
 }
 
-int manipulator_jacobian(double t, const double *x, const double *p, const double *modes, double *out)
+int manipulator_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     int bgc_i;
     (void)t;
+    (void)u;
     (void)modes;
     const double theta2 = x[MANIPULATOR_X_theta2];  /* joint angle Theta2 [rad] */
     const double af_theta1__f = x[MANIPULATOR_X_af_theta1__f];  /* generalised velocity imposed by source-sensor 'af_theta1' */
@@ -177,31 +187,135 @@ int manipulator_jacobian(double t, const double *x, const double *p, const doubl
     return MANIPULATOR_OK;
 }
 
-int manipulator_events(double t, const double *x, const double *p, const double *modes, double *out)
+int manipulator_input_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    (void)out;
+    for (bgc_i = 0; bgc_i < MANIPULATOR_N_STATES * MANIPULATOR_N_INPUTS; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    return MANIPULATOR_OK;
+}
+
+int manipulator_output_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)u;
+    (void)modes;
+    const double theta2 = x[MANIPULATOR_X_theta2];  /* joint angle Theta2 [rad] */
+    const double af_theta1__f = x[MANIPULATOR_X_af_theta1__f];  /* generalised velocity imposed by source-sensor 'af_theta1' */
+    const double af_theta2__f = x[MANIPULATOR_X_af_theta2__f];  /* generalised velocity imposed by source-sensor 'af_theta2' */
+    const double J_y1 = p[MANIPULATOR_P_J_y1];  /* moment of inertia of body 1 with respect to c1 [kg*m^2] */
+    const double J_x2 = p[MANIPULATOR_P_J_x2];  /* moment of inertia of body 2 with respect to c2, x axis (inferred, see CASES.md: lost in Table 12.11) [kg*m^2] */
+    const double J_y2 = p[MANIPULATOR_P_J_y2];  /* moment of inertia of body 2 with respect to c2, y axis [kg*m^2] */
+    const double J_z2 = p[MANIPULATOR_P_J_z2];  /* moment of inertia of body 2 with respect to c2, z axis [kg*m^2] */
+    const double R1 = p[MANIPULATOR_P_R1];  /* friction between body 0 and body 1 [N*m*s/rad] */
+    const double R2 = p[MANIPULATOR_P_R2];  /* friction in pivot point A [N*m*s/rad] */
+    const double tau1 = p[MANIPULATOR_P_tau1];  /* torque acting on body 1 [N*m] */
+    const double cse_12 = cos(theta2);
+    const double cse_13 = -J_z2;
+    const double cse_14 = -J_y2 - cse_13;
+    const double cse_15 = af_theta2__f*cse_12;
+    const double cse_16 = cse_14*cse_15;
+    const double cse_17 = pow(cse_12, 3);
+    const double cse_18 = J_x2*af_theta2__f;
+    const double cse_19 = cse_17*cse_18;
+    const double cse_20 = cse_12*cse_18;
+    const double cse_21 = af_theta1__f*cse_20;
+    const double cse_22 = J_y2*af_theta2__f;
+    const double cse_23 = cse_17*cse_22;
+    const double cse_24 = J_y2*af_theta1__f;
+    const double cse_25 = cse_15*cse_24;
+    const double cse_26 = sin(theta2);
+    const double cse_27 = R1*cse_26;
+    const double cse_28 = J_y1*cse_15;
+    const double cse_29 = -af_theta1__f*cse_27 + af_theta1__f*cse_28 + cse_26*tau1;
+    const double cse_30 = af_theta1__f*cse_19 - af_theta1__f*cse_23 - cse_21 + 2*cse_25 + cse_29;
+    const double cse_31 = pow(cse_26, 2);
+    const double cse_32 = pow(cse_12, 2);
+    const double cse_33 = J_x2*cse_31 + J_y1 + J_y2*cse_32;
+    const double cse_34 = 1.0/cse_33;
+    const double cse_35 = J_x2*cse_34;
+    const double cse_36 = J_x2 + cse_13;
+    const double cse_37 = af_theta2__f*cse_26;
+    const double cse_38 = cse_36*cse_37;
+    const double cse_39 = pow(cse_26, 3);
+    const double cse_40 = cse_22*cse_39;
+    const double cse_41 = af_theta1__f*cse_26;
+    const double cse_42 = cse_18*cse_41;
+    const double cse_43 = R1*cse_12;
+    const double cse_44 = J_y1*cse_37;
+    const double cse_45 = af_theta1__f*cse_43 + af_theta1__f*cse_44 - cse_12*tau1;
+    const double cse_46 = J_x2*af_theta1__f*af_theta2__f*cse_39 + J_y2*af_theta1__f*af_theta2__f*cse_26 - af_theta1__f*cse_40 - 2*cse_42 - cse_45;
+    const double cse_47 = J_y2*cse_34;
+    const double cse_48 = 2*cse_26;
+    const double cse_49 = (-J_x2*cse_12*cse_48 + 2*J_y2*cse_12*cse_26)/pow(cse_33, 2);
+    const double cse_50 = 2*J_y2;
+    const double cse_51 = af_theta1__f*cse_12;
+    const double cse_52 = J_x2*af_theta1__f;
+    for (bgc_i = 0; bgc_i < MANIPULATOR_N_OUTPUTS * MANIPULATOR_N_STATES; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    out[MANIPULATOR_N_STATES * MANIPULATOR_Y_omega1 + MANIPULATOR_X_af_theta1__f] = 1;  /* d omega1 / d af_theta1.f */
+    out[MANIPULATOR_N_STATES * MANIPULATOR_Y_omega2 + MANIPULATOR_X_af_theta2__f] = 1;  /* d omega2 / d af_theta2.f */
+    out[MANIPULATOR_N_STATES * MANIPULATOR_Y_Theta1 + MANIPULATOR_X_theta1] = 1;  /* d Theta1 / d theta1 */
+    out[MANIPULATOR_N_STATES * MANIPULATOR_Y_Theta2 + MANIPULATOR_X_theta2] = 1;  /* d Theta2 / d theta2 */
+    out[MANIPULATOR_N_STATES * MANIPULATOR_Y_tau_y1 + MANIPULATOR_X_theta2] = cse_12*(af_theta1__f*cse_16 + cse_30*cse_35) + cse_12*(J_y2*cse_46*cse_49 + af_theta1__f*cse_15*cse_36 + cse_47*(3*J_x2*af_theta1__f*af_theta2__f*cse_12*cse_31 + J_y2*af_theta1__f*af_theta2__f*cse_12 - 2*cse_21 - 3*cse_25*cse_31 - cse_29)) - cse_26*(af_theta1__f*cse_38 + cse_46*cse_47) + cse_26*(J_x2*cse_30*cse_49 - af_theta1__f*cse_14*cse_37 + cse_35*(J_x2*af_theta1__f*af_theta2__f*cse_26 + 3*J_y2*af_theta1__f*af_theta2__f*cse_26*cse_32 - 2*af_theta1__f*cse_22*cse_26 - 3*cse_32*cse_42 - cse_45));  /* d tau_y1 / d theta2 */
+    out[MANIPULATOR_N_STATES * MANIPULATOR_Y_tau_y1 + MANIPULATOR_X_af_theta1__f] = cse_12*(cse_38 + cse_47*(J_x2*af_theta2__f*cse_39 + J_y2*af_theta2__f*cse_26 - cse_18*cse_48 - cse_40 - cse_43 - cse_44)) + cse_26*(cse_16 + cse_35*(cse_15*cse_50 + cse_19 - cse_20 - cse_23 - cse_27 + cse_28));  /* d tau_y1 / d af_theta1.f */
+    out[MANIPULATOR_N_STATES * MANIPULATOR_Y_tau_y1 + MANIPULATOR_X_af_theta2__f] = cse_12*(cse_36*cse_41 + cse_47*(J_x2*af_theta1__f*cse_39 - J_y1*cse_41 + J_y2*af_theta1__f*cse_26 - cse_24*cse_39 - cse_48*cse_52)) + cse_26*(cse_14*cse_51 + cse_35*(J_y1*cse_51 - cse_12*cse_52 - cse_17*cse_24 + cse_17*cse_52 + cse_50*cse_51));  /* d tau_y1 / d af_theta2.f */
+    out[MANIPULATOR_N_STATES * MANIPULATOR_Y_tau_z1 + MANIPULATOR_X_af_theta2__f] = -R2;  /* d tau_z1 / d af_theta2.f */
+    return MANIPULATOR_OK;
+}
+
+int manipulator_output_input_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    (void)out;
+    for (bgc_i = 0; bgc_i < MANIPULATOR_N_OUTPUTS * MANIPULATOR_N_INPUTS; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    return MANIPULATOR_OK;
+}
+
+int manipulator_events(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     (void)out;
     return MANIPULATOR_OK;
 }
 
-int manipulator_guards(double t, const double *x, const double *p, const double *modes, double *out)
+int manipulator_guards(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     (void)out;
     return MANIPULATOR_OK;
 }
 
-int manipulator_apply_event(int event, double t, double *x, const double *p, double *modes)
+int manipulator_apply_event(int event, double t, double *x, const double *u, const double *p, double *modes)
 {
     (void)event;
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     return MANIPULATOR_ERROR_EVENT;
@@ -234,6 +348,12 @@ const char *manipulator_state_name(int index)
     case MANIPULATOR_X_af_theta2__f: return "af_theta2.f";
     default: return 0;
     }
+}
+
+const char *manipulator_input_name(int index)
+{
+    (void)index;
+    return 0;
 }
 
 const char *manipulator_parameter_name(int index)

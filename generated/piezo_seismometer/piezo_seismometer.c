@@ -25,6 +25,13 @@ void piezo_seismometer_initial_modes(double *out)
     (void)out;
 }
 
+void piezo_seismometer_default_inputs(double t, const double *p, double *out)
+{
+    (void)t;
+    (void)p;
+    out[PIEZO_SEISMOMETER_U_a_g] = 0;  /* input a_g = 0 */
+}
+
 void piezo_seismometer_constants(const double *p, double *out)
 {
     const double f0 = p[PIEZO_SEISMOMETER_P_f0];  /* eigenfrequency of the undamped seismometer, omega_0 = 2 pi f0 [1/s] */
@@ -62,7 +69,7 @@ void piezo_seismometer_x0(const double *p, double *out)
     out[PIEZO_SEISMOMETER_X_u_dot] = 0;  /* initial u_dot = 0 */
 }
 
-int piezo_seismometer_rhs(double t, const double *x, const double *p, const double *modes, double *out)
+int piezo_seismometer_rhs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
     (void)modes;
@@ -72,6 +79,7 @@ int piezo_seismometer_rhs(double t, const double *x, const double *p, const doub
     const double crystal_k__q = x[PIEZO_SEISMOMETER_X_crystal_k__q];  /* displacement q of C element 'crystal_k' */
     const double feedback_C__q = x[PIEZO_SEISMOMETER_X_feedback_C__q];  /* displacement q of C element 'feedback_C' */
     const double u_dot = x[PIEZO_SEISMOMETER_X_u_dot];  /* velocity of the ground [m/s] */
+    const double a_g = u[PIEZO_SEISMOMETER_U_a_g];  /* acceleration u'' of the ground [m/s^2] */
     const double T = p[PIEZO_SEISMOMETER_P_T];  /* transduction coefficient of the crystal, T = d k_p (as extracted, see CASES.md) [A*s/m] */
     const double R = p[PIEZO_SEISMOMETER_P_R];  /* feedback resistance of the charge amplifier (inferred, see CASES.md: value lost, scales the gain only) [Ohm] */
     const double m = p[PIEZO_SEISMOMETER_P_m];  /* seismic mass (inferred: free choice, Table 12.6 fixes only omega_0) [kg] */
@@ -108,7 +116,6 @@ int piezo_seismometer_rhs(double t, const double *x, const double *p, const doub
     const double b14__e = b13__e;  /* 0-junction 'j_uC': b14.e = b13.e */
     const double b14__f = b14__e/R;  /* R element 'feedback_R': b14.f = b14.e/R */
     const double b13__f = b12__f - b14__f;  /* 0-junction 'j_uC' (flows sum to zero): b13.f = b12.f - b14.f */
-    const double a_g = 0;  /* input a_g */
     out[PIEZO_SEISMOMETER_X_mass__p] = b3__e;  /* I element 'mass': dmass.p/dt = b3.e */
     out[PIEZO_SEISMOMETER_X_spring__q] = b4__f;  /* C element 'spring': dspring.q/dt = b4.f */
     out[PIEZO_SEISMOMETER_X_crystal_k__q] = b6__f;  /* C element 'crystal_k': dcrystal_k.q/dt = b6.f */
@@ -117,9 +124,10 @@ int piezo_seismometer_rhs(double t, const double *x, const double *p, const doub
     return PIEZO_SEISMOMETER_OK;
 }
 
-int piezo_seismometer_outputs(double t, const double *x, const double *p, const double *modes, double *out)
+int piezo_seismometer_outputs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
+    (void)u;
     (void)modes;
     double bgc_c[PIEZO_SEISMOMETER_N_CONSTANTS];
     const double mass__p = x[PIEZO_SEISMOMETER_X_mass__p];  /* momentum p of I element 'mass' */
@@ -154,11 +162,12 @@ int piezo_seismometer_outputs(double t, const double *x, const double *p, const 
     return PIEZO_SEISMOMETER_OK;
 }
 
-int piezo_seismometer_jacobian(double t, const double *x, const double *p, const double *modes, double *out)
+int piezo_seismometer_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     int bgc_i;
     (void)t;
     (void)x;
+    (void)u;
     (void)modes;
     double bgc_c[PIEZO_SEISMOMETER_N_CONSTANTS];
     const double T = p[PIEZO_SEISMOMETER_P_T];  /* transduction coefficient of the crystal, T = d k_p (as extracted, see CASES.md) [A*s/m] */
@@ -193,31 +202,97 @@ int piezo_seismometer_jacobian(double t, const double *x, const double *p, const
     return PIEZO_SEISMOMETER_OK;
 }
 
-int piezo_seismometer_events(double t, const double *x, const double *p, const double *modes, double *out)
+int piezo_seismometer_input_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    for (bgc_i = 0; bgc_i < PIEZO_SEISMOMETER_N_STATES * PIEZO_SEISMOMETER_N_INPUTS; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    out[PIEZO_SEISMOMETER_N_INPUTS * PIEZO_SEISMOMETER_X_u_dot + PIEZO_SEISMOMETER_U_a_g] = 1;  /* d der(u_dot) / d a_g */
+    return PIEZO_SEISMOMETER_OK;
+}
+
+int piezo_seismometer_output_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)modes;
+    double bgc_c[PIEZO_SEISMOMETER_N_CONSTANTS];
+    const double T = p[PIEZO_SEISMOMETER_P_T];  /* transduction coefficient of the crystal, T = d k_p (as extracted, see CASES.md) [A*s/m] */
+    const double R = p[PIEZO_SEISMOMETER_P_R];  /* feedback resistance of the charge amplifier (inferred, see CASES.md: value lost, scales the gain only) [Ohm] */
+    const double m = p[PIEZO_SEISMOMETER_P_m];  /* seismic mass (inferred: free choice, Table 12.6 fixes only omega_0) [kg] */
+    const double C_e = p[PIEZO_SEISMOMETER_P_C_e];  /* electrical capacitance of the clamped crystal k_p Delta = C_p - d^2 k_p (inferred: free choice) [F] */
+    const double A = p[PIEZO_SEISMOMETER_P_A];  /* open-loop gain of the operational amplifier (inferred: A >> R T^2/(m omega_0^2 tau), see header) [-] */
+    piezo_seismometer_constants(p, bgc_c);
+    const double C = bgc_c[PIEZO_SEISMOMETER_C_C];  /* parameter C = tau/R */
+    const double cse_4 = 1.0/C;
+    const double cse_5 = cse_4/(A + 1);
+    const double cse_6 = 1.0/m;
+    const double cse_7 = C_e/(A*C + C + C_e);
+    for (bgc_i = 0; bgc_i < PIEZO_SEISMOMETER_N_OUTPUTS * PIEZO_SEISMOMETER_N_STATES; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    out[PIEZO_SEISMOMETER_N_STATES * PIEZO_SEISMOMETER_Y_u_a + PIEZO_SEISMOMETER_X_feedback_C__q] = -A*cse_5;  /* d u_a / d feedback_C.q */
+    out[PIEZO_SEISMOMETER_N_STATES * PIEZO_SEISMOMETER_Y_u_p + PIEZO_SEISMOMETER_X_feedback_C__q] = cse_5;  /* d u_p / d feedback_C.q */
+    out[PIEZO_SEISMOMETER_N_STATES * PIEZO_SEISMOMETER_Y_i_amp + PIEZO_SEISMOMETER_X_mass__p] = -T*cse_6*cse_7 + T*cse_6;  /* d i_amp / d mass.p */
+    out[PIEZO_SEISMOMETER_N_STATES * PIEZO_SEISMOMETER_Y_i_amp + PIEZO_SEISMOMETER_X_feedback_C__q] = cse_4*cse_7/R;  /* d i_amp / d feedback_C.q */
+    out[PIEZO_SEISMOMETER_N_STATES * PIEZO_SEISMOMETER_Y_i_amp + PIEZO_SEISMOMETER_X_u_dot] = T*cse_7 - T;  /* d i_amp / d u_dot */
+    out[PIEZO_SEISMOMETER_N_STATES * PIEZO_SEISMOMETER_Y_y_r + PIEZO_SEISMOMETER_X_spring__q] = 1;  /* d y_r / d spring.q */
+    out[PIEZO_SEISMOMETER_N_STATES * PIEZO_SEISMOMETER_Y_v_r + PIEZO_SEISMOMETER_X_mass__p] = cse_6;  /* d v_r / d mass.p */
+    out[PIEZO_SEISMOMETER_N_STATES * PIEZO_SEISMOMETER_Y_v_r + PIEZO_SEISMOMETER_X_u_dot] = -1;  /* d v_r / d u_dot */
+    return PIEZO_SEISMOMETER_OK;
+}
+
+int piezo_seismometer_output_input_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    (void)out;
+    for (bgc_i = 0; bgc_i < PIEZO_SEISMOMETER_N_OUTPUTS * PIEZO_SEISMOMETER_N_INPUTS; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    return PIEZO_SEISMOMETER_OK;
+}
+
+int piezo_seismometer_events(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     (void)out;
     return PIEZO_SEISMOMETER_OK;
 }
 
-int piezo_seismometer_guards(double t, const double *x, const double *p, const double *modes, double *out)
+int piezo_seismometer_guards(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     (void)out;
     return PIEZO_SEISMOMETER_OK;
 }
 
-int piezo_seismometer_apply_event(int event, double t, double *x, const double *p, double *modes)
+int piezo_seismometer_apply_event(int event, double t, double *x, const double *u, const double *p, double *modes)
 {
     (void)event;
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     return PIEZO_SEISMOMETER_ERROR_EVENT;
@@ -249,6 +324,14 @@ const char *piezo_seismometer_state_name(int index)
     case PIEZO_SEISMOMETER_X_crystal_k__q: return "crystal_k.q";
     case PIEZO_SEISMOMETER_X_feedback_C__q: return "feedback_C.q";
     case PIEZO_SEISMOMETER_X_u_dot: return "u_dot";
+    default: return 0;
+    }
+}
+
+const char *piezo_seismometer_input_name(int index)
+{
+    switch (index) {
+    case PIEZO_SEISMOMETER_U_a_g: return "a_g";
     default: return 0;
     }
 }

@@ -43,6 +43,13 @@ void quarter_vehicle_initial_modes(double *out)
     out[QUARTER_VEHICLE_M_b] = 1.0;  /* 1: strut sticks (constraint force lambda); 0: strut slips (friction F_slip) */
 }
 
+void quarter_vehicle_default_inputs(double t, const double *p, double *out)
+{
+    (void)t;
+    (void)p;
+    (void)out;
+}
+
 void quarter_vehicle_constants(const double *p, double *out)
 {
     const double m_w = p[QUARTER_VEHICLE_P_m_w];  /* mass of the wheel [kg] */
@@ -62,8 +69,9 @@ void quarter_vehicle_x0(const double *p, double *out)
     out[QUARTER_VEHICLE_X_x2] = 0;  /* initial x2 = 0 */
 }
 
-int quarter_vehicle_rhs(double t, const double *x, const double *p, const double *modes, double *out)
+int quarter_vehicle_rhs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
+    (void)u;
     const double tyre_k__q = x[QUARTER_VEHICLE_X_tyre_k__q];  /* displacement q of C element 'tyre_k' */
     const double wheel__p = x[QUARTER_VEHICLE_X_wheel__p];  /* momentum p of I element 'wheel' */
     const double strut_k__q = x[QUARTER_VEHICLE_X_strut_k__q];  /* displacement q of C element 'strut_k' */
@@ -118,8 +126,9 @@ int quarter_vehicle_rhs(double t, const double *x, const double *p, const double
     return QUARTER_VEHICLE_OK;
 }
 
-int quarter_vehicle_outputs(double t, const double *x, const double *p, const double *modes, double *out)
+int quarter_vehicle_outputs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
+    (void)u;
     double bgc_c[QUARTER_VEHICLE_N_CONSTANTS];
     const double tyre_k__q = x[QUARTER_VEHICLE_X_tyre_k__q];  /* displacement q of C element 'tyre_k' */
     const double wheel__p = x[QUARTER_VEHICLE_X_wheel__p];  /* momentum p of I element 'wheel' */
@@ -159,11 +168,12 @@ int quarter_vehicle_outputs(double t, const double *x, const double *p, const do
     return QUARTER_VEHICLE_OK;
 }
 
-int quarter_vehicle_jacobian(double t, const double *x, const double *p, const double *modes, double *out)
+int quarter_vehicle_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     int bgc_i;
     (void)t;
     (void)x;
+    (void)u;
     const double m_w = p[QUARTER_VEHICLE_P_m_w];  /* mass of the wheel [kg] */
     const double r_w = p[QUARTER_VEHICLE_P_r_w];  /* damping coefficient of the tyre [N*s/m] */
     const double k_w = p[QUARTER_VEHICLE_P_k_w];  /* stiffness of the tyre [N/m] */
@@ -200,8 +210,81 @@ int quarter_vehicle_jacobian(double t, const double *x, const double *p, const d
     return QUARTER_VEHICLE_OK;
 }
 
-int quarter_vehicle_events(double t, const double *x, const double *p, const double *modes, double *out)
+int quarter_vehicle_input_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    (void)out;
+    for (bgc_i = 0; bgc_i < QUARTER_VEHICLE_N_STATES * QUARTER_VEHICLE_N_INPUTS; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    return QUARTER_VEHICLE_OK;
+}
+
+int quarter_vehicle_output_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)modes;
+    double bgc_c[QUARTER_VEHICLE_N_CONSTANTS];
+    const double m_w = p[QUARTER_VEHICLE_P_m_w];  /* mass of the wheel [kg] */
+    const double r_w = p[QUARTER_VEHICLE_P_r_w];  /* damping coefficient of the tyre [N*s/m] */
+    const double k_w = p[QUARTER_VEHICLE_P_k_w];  /* stiffness of the tyre [N/m] */
+    const double r_c = p[QUARTER_VEHICLE_P_r_c];  /* damping coefficient of the suspension [N*s/m] */
+    const double k_c = p[QUARTER_VEHICLE_P_k_c];  /* stiffness of the suspension [N/m] */
+    const double m_c = p[QUARTER_VEHICLE_P_m_c];  /* mass of the chassis [kg] */
+    quarter_vehicle_constants(p, bgc_c);
+    const double mu = bgc_c[QUARTER_VEHICLE_C_mu];  /* parameter mu = m_c/(m_c + m_w) */
+    const double cse_10 = 1.0/m_w;
+    const double cse_11 = 1.0/m_c;
+    const double cse_12 = 1.0/(-cse_10 - cse_11);
+    const double cse_13 = cse_10*r_c;
+    const double cse_14 = cse_11*cse_13;
+    const double cse_15 = cse_10*r_w;
+    for (bgc_i = 0; bgc_i < QUARTER_VEHICLE_N_OUTPUTS * QUARTER_VEHICLE_N_STATES; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    out[QUARTER_VEHICLE_N_STATES * QUARTER_VEHICLE_Y_x1_wheel + QUARTER_VEHICLE_X_x1] = 1;  /* d x1_wheel / d x1 */
+    out[QUARTER_VEHICLE_N_STATES * QUARTER_VEHICLE_Y_x2_chassis + QUARTER_VEHICLE_X_x2] = 1;  /* d x2_chassis / d x2 */
+    out[QUARTER_VEHICLE_N_STATES * QUARTER_VEHICLE_Y_v1 + QUARTER_VEHICLE_X_wheel__p] = cse_10;  /* d v1 / d wheel.p */
+    out[QUARTER_VEHICLE_N_STATES * QUARTER_VEHICLE_Y_v2 + QUARTER_VEHICLE_X_chassis__p] = cse_11;  /* d v2 / d chassis.p */
+    out[QUARTER_VEHICLE_N_STATES * QUARTER_VEHICLE_Y_v_rel + QUARTER_VEHICLE_X_wheel__p] = cse_10;  /* d v_rel / d wheel.p */
+    out[QUARTER_VEHICLE_N_STATES * QUARTER_VEHICLE_Y_v_rel + QUARTER_VEHICLE_X_chassis__p] = -cse_11;  /* d v_rel / d chassis.p */
+    out[QUARTER_VEHICLE_N_STATES * QUARTER_VEHICLE_Y_lambda_ + QUARTER_VEHICLE_X_tyre_k__q] = -cse_10*cse_12*k_w;  /* d lambda / d tyre_k.q */
+    out[QUARTER_VEHICLE_N_STATES * QUARTER_VEHICLE_Y_lambda_ + QUARTER_VEHICLE_X_wheel__p] = cse_12*(-cse_10*(-cse_13 - cse_15) + cse_14);  /* d lambda / d wheel.p */
+    out[QUARTER_VEHICLE_N_STATES * QUARTER_VEHICLE_Y_lambda_ + QUARTER_VEHICLE_X_strut_k__q] = cse_12*(cse_10*k_c + cse_11*k_c);  /* d lambda / d strut_k.q */
+    out[QUARTER_VEHICLE_N_STATES * QUARTER_VEHICLE_Y_lambda_ + QUARTER_VEHICLE_X_chassis__p] = cse_12*(-cse_14 - r_c/pow(m_c, 2));  /* d lambda / d chassis.p */
+    out[QUARTER_VEHICLE_N_STATES * QUARTER_VEHICLE_Y_lambda_12_43 + QUARTER_VEHICLE_X_tyre_k__q] = k_w*mu;  /* d lambda_12_43 / d tyre_k.q */
+    out[QUARTER_VEHICLE_N_STATES * QUARTER_VEHICLE_Y_lambda_12_43 + QUARTER_VEHICLE_X_wheel__p] = -cse_13 - cse_15*mu;  /* d lambda_12_43 / d wheel.p */
+    out[QUARTER_VEHICLE_N_STATES * QUARTER_VEHICLE_Y_lambda_12_43 + QUARTER_VEHICLE_X_strut_k__q] = -k_c;  /* d lambda_12_43 / d strut_k.q */
+    out[QUARTER_VEHICLE_N_STATES * QUARTER_VEHICLE_Y_lambda_12_43 + QUARTER_VEHICLE_X_chassis__p] = cse_11*r_c;  /* d lambda_12_43 / d chassis.p */
+    return QUARTER_VEHICLE_OK;
+}
+
+int quarter_vehicle_output_input_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    (void)out;
+    for (bgc_i = 0; bgc_i < QUARTER_VEHICLE_N_OUTPUTS * QUARTER_VEHICLE_N_INPUTS; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    return QUARTER_VEHICLE_OK;
+}
+
+int quarter_vehicle_events(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    (void)u;
     (void)modes;
     double bgc_c[QUARTER_VEHICLE_N_CONSTANTS];
     const double tyre_k__q = x[QUARTER_VEHICLE_X_tyre_k__q];  /* displacement q of C element 'tyre_k' */
@@ -225,8 +308,9 @@ int quarter_vehicle_events(double t, const double *x, const double *p, const dou
     return QUARTER_VEHICLE_OK;
 }
 
-int quarter_vehicle_guards(double t, const double *x, const double *p, const double *modes, double *out)
+int quarter_vehicle_guards(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
+    (void)u;
     double bgc_c[QUARTER_VEHICLE_N_CONSTANTS];
     const double tyre_k__q = x[QUARTER_VEHICLE_X_tyre_k__q];  /* displacement q of C element 'tyre_k' */
     const double wheel__p = x[QUARTER_VEHICLE_X_wheel__p];  /* momentum p of I element 'wheel' */
@@ -250,8 +334,9 @@ int quarter_vehicle_guards(double t, const double *x, const double *p, const dou
     return QUARTER_VEHICLE_OK;
 }
 
-int quarter_vehicle_apply_event(int event, double t, double *x, const double *p, double *modes)
+int quarter_vehicle_apply_event(int event, double t, double *x, const double *u, const double *p, double *modes)
 {
+    (void)u;
     double bgc_c[QUARTER_VEHICLE_N_CONSTANTS];
     const double tyre_k__q = x[QUARTER_VEHICLE_X_tyre_k__q];  /* displacement q of C element 'tyre_k' */
     const double wheel__p = x[QUARTER_VEHICLE_X_wheel__p];  /* momentum p of I element 'wheel' */
@@ -322,6 +407,12 @@ const char *quarter_vehicle_state_name(int index)
     case QUARTER_VEHICLE_X_x2: return "x2";
     default: return 0;
     }
+}
+
+const char *quarter_vehicle_input_name(int index)
+{
+    (void)index;
+    return 0;
 }
 
 const char *quarter_vehicle_parameter_name(int index)

@@ -31,6 +31,13 @@ void shunt_motor_initial_modes(double *out)
     (void)out;
 }
 
+void shunt_motor_default_inputs(double t, const double *p, double *out)
+{
+    (void)t;
+    (void)p;
+    (void)out;
+}
+
 void shunt_motor_constants(const double *p, double *out)
 {
     (void)p;
@@ -44,8 +51,9 @@ void shunt_motor_x0(const double *p, double *out)
     out[SHUNT_MOTOR_X_flywheel__p] = 0;  /* initial flywheel.p = 0 */
 }
 
-int shunt_motor_rhs(double t, const double *x, const double *p, const double *modes, double *out)
+int shunt_motor_rhs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
+    (void)u;
     (void)modes;
     const double armature_L__p = x[SHUNT_MOTOR_X_armature_L__p];  /* momentum p of I element 'armature_L' */
     const double flywheel__p = x[SHUNT_MOTOR_X_flywheel__p];  /* momentum p of I element 'flywheel' */
@@ -80,9 +88,10 @@ int shunt_motor_rhs(double t, const double *x, const double *p, const double *mo
     return SHUNT_MOTOR_OK;
 }
 
-int shunt_motor_outputs(double t, const double *x, const double *p, const double *modes, double *out)
+int shunt_motor_outputs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
+    (void)u;
     (void)modes;
     const double armature_L__p = x[SHUNT_MOTOR_X_armature_L__p];  /* momentum p of I element 'armature_L' */
     const double flywheel__p = x[SHUNT_MOTOR_X_flywheel__p];  /* momentum p of I element 'flywheel' */
@@ -108,11 +117,12 @@ int shunt_motor_outputs(double t, const double *x, const double *p, const double
     return SHUNT_MOTOR_OK;
 }
 
-int shunt_motor_jacobian(double t, const double *x, const double *p, const double *modes, double *out)
+int shunt_motor_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     int bgc_i;
     (void)t;
     (void)x;
+    (void)u;
     (void)modes;
     const double E = p[SHUNT_MOTOR_P_E];  /* supply voltage [V] */
     const double R_f = p[SHUNT_MOTOR_P_R_f];  /* resistance of the field winding [Ohm] */
@@ -134,31 +144,89 @@ int shunt_motor_jacobian(double t, const double *x, const double *p, const doubl
     return SHUNT_MOTOR_OK;
 }
 
-int shunt_motor_events(double t, const double *x, const double *p, const double *modes, double *out)
+int shunt_motor_input_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    (void)out;
+    for (bgc_i = 0; bgc_i < SHUNT_MOTOR_N_STATES * SHUNT_MOTOR_N_INPUTS; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    return SHUNT_MOTOR_OK;
+}
+
+int shunt_motor_output_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)modes;
+    const double E = p[SHUNT_MOTOR_P_E];  /* supply voltage [V] */
+    const double R_f = p[SHUNT_MOTOR_P_R_f];  /* resistance of the field winding [Ohm] */
+    const double K = p[SHUNT_MOTOR_P_K];  /* flux constant, Psi = K i_f [V*s/A] */
+    const double L_a = p[SHUNT_MOTOR_P_L_a];  /* self-inductance of the armature winding [H] */
+    const double J_m = p[SHUNT_MOTOR_P_J_m];  /* moment of inertia of the flywheel [N*m*s^2] */
+    const double cse_3 = 1.0/J_m;
+    const double cse_4 = 1.0/L_a;
+    const double cse_5 = E*K/R_f;
+    for (bgc_i = 0; bgc_i < SHUNT_MOTOR_N_OUTPUTS * SHUNT_MOTOR_N_STATES; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    out[SHUNT_MOTOR_N_STATES * SHUNT_MOTOR_Y_omega + SHUNT_MOTOR_X_flywheel__p] = cse_3;  /* d omega / d flywheel.p */
+    out[SHUNT_MOTOR_N_STATES * SHUNT_MOTOR_Y_i_a + SHUNT_MOTOR_X_armature_L__p] = cse_4;  /* d i_a / d armature_L.p */
+    out[SHUNT_MOTOR_N_STATES * SHUNT_MOTOR_Y_M_motor + SHUNT_MOTOR_X_armature_L__p] = cse_4*cse_5;  /* d M_motor / d armature_L.p */
+    out[SHUNT_MOTOR_N_STATES * SHUNT_MOTOR_Y_u_a + SHUNT_MOTOR_X_flywheel__p] = cse_3*cse_5;  /* d u_a / d flywheel.p */
+    return SHUNT_MOTOR_OK;
+}
+
+int shunt_motor_output_input_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    (void)out;
+    for (bgc_i = 0; bgc_i < SHUNT_MOTOR_N_OUTPUTS * SHUNT_MOTOR_N_INPUTS; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    return SHUNT_MOTOR_OK;
+}
+
+int shunt_motor_events(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     (void)out;
     return SHUNT_MOTOR_OK;
 }
 
-int shunt_motor_guards(double t, const double *x, const double *p, const double *modes, double *out)
+int shunt_motor_guards(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     (void)out;
     return SHUNT_MOTOR_OK;
 }
 
-int shunt_motor_apply_event(int event, double t, double *x, const double *p, double *modes)
+int shunt_motor_apply_event(int event, double t, double *x, const double *u, const double *p, double *modes)
 {
     (void)event;
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     return SHUNT_MOTOR_ERROR_EVENT;
@@ -189,6 +257,12 @@ const char *shunt_motor_state_name(int index)
     case SHUNT_MOTOR_X_flywheel__p: return "flywheel.p";
     default: return 0;
     }
+}
+
+const char *shunt_motor_input_name(int index)
+{
+    (void)index;
+    return 0;
 }
 
 const char *shunt_motor_parameter_name(int index)

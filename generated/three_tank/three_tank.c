@@ -54,6 +54,13 @@ void three_tank_initial_modes(double *out)
     (void)out;
 }
 
+void three_tank_default_inputs(double t, const double *p, double *out)
+{
+    (void)t;
+    (void)p;
+    (void)out;
+}
+
 void three_tank_constants(const double *p, double *out)
 {
     const double g = p[THREE_TANK_P_g];  /* gravitational acceleration [m/s^2] */
@@ -131,8 +138,9 @@ void three_tank_x0(const double *p, double *out)
     out[THREE_TANK_X_pump_lag__y] = pump_lag__y0;  /* initial pump_lag.y = pump_lag.y0 */
 }
 
-int three_tank_rhs(double t, const double *x, const double *p, const double *modes, double *out)
+int three_tank_rhs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
+    (void)u;
     (void)modes;
     double bgc_c[THREE_TANK_N_CONSTANTS];
     const double T1__store__q = x[THREE_TANK_X_T1__store__q];  /* displacement q of C element 'T1.store' */
@@ -220,8 +228,9 @@ int three_tank_rhs(double t, const double *x, const double *p, const double *mod
     return THREE_TANK_OK;
 }
 
-int three_tank_outputs(double t, const double *x, const double *p, const double *modes, double *out)
+int three_tank_outputs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
+    (void)u;
     (void)modes;
     double bgc_c[THREE_TANK_N_CONSTANTS];
     const double T1__store__q = x[THREE_TANK_X_T1__store__q];  /* displacement q of C element 'T1.store' */
@@ -289,9 +298,10 @@ int three_tank_outputs(double t, const double *x, const double *p, const double 
     return THREE_TANK_OK;
 }
 
-int three_tank_jacobian(double t, const double *x, const double *p, const double *modes, double *out)
+int three_tank_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     int bgc_i;
+    (void)u;
     (void)modes;
     double bgc_c[THREE_TANK_N_CONSTANTS];
     const double T1__store__q = x[THREE_TANK_X_T1__store__q];  /* displacement q of C element 'T1.store' */
@@ -379,31 +389,124 @@ int three_tank_jacobian(double t, const double *x, const double *p, const double
     return THREE_TANK_OK;
 }
 
-int three_tank_events(double t, const double *x, const double *p, const double *modes, double *out)
+int three_tank_input_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    (void)out;
+    for (bgc_i = 0; bgc_i < THREE_TANK_N_STATES * THREE_TANK_N_INPUTS; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    return THREE_TANK_OK;
+}
+
+int three_tank_output_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)u;
+    (void)modes;
+    double bgc_c[THREE_TANK_N_CONSTANTS];
+    const double T1__store__q = x[THREE_TANK_X_T1__store__q];  /* displacement q of C element 'T1.store' */
+    const double T2__store__q = x[THREE_TANK_X_T2__store__q];  /* displacement q of C element 'T2.store' */
+    const double T3__store__q = x[THREE_TANK_X_T3__store__q];  /* displacement q of C element 'T3.store' */
+    const double scenario = p[THREE_TANK_P_scenario];  /* 0: uncontrolled step of Q_s (Figs. 12.62/12.63); 1: PID, set point step (Figs. 12.64/12.65); 2: PID, set point ramp (Fig. 12.66) [-] */
+    const double p0 = p[THREE_TANK_P_p0];  /* pressure of the environment [Pa] */
+    const double V12__c_d = p[THREE_TANK_P_V12__c_d];  /* discharge coefficient [-] */
+    const double V23__c_d = p[THREE_TANK_P_V23__c_d];  /* discharge coefficient [-] */
+    const double V30__c_d = p[THREE_TANK_P_V30__c_d];  /* discharge coefficient [-] */
+    three_tank_constants(p, bgc_c);
+    const double T1__A = bgc_c[THREE_TANK_C_T1__A];  /* parameter T1.A = A_T */
+    const double T1__rho = bgc_c[THREE_TANK_C_T1__rho];  /* parameter T1.rho = rho */
+    const double T1__g = bgc_c[THREE_TANK_C_T1__g];  /* parameter T1.g = g */
+    const double V12__A = bgc_c[THREE_TANK_C_V12__A];  /* parameter V12.A = A_V */
+    const double V12__rho = bgc_c[THREE_TANK_C_V12__rho];  /* parameter V12.rho = rho */
+    const double T2__A = bgc_c[THREE_TANK_C_T2__A];  /* parameter T2.A = A_T */
+    const double T2__rho = bgc_c[THREE_TANK_C_T2__rho];  /* parameter T2.rho = rho */
+    const double T2__g = bgc_c[THREE_TANK_C_T2__g];  /* parameter T2.g = g */
+    const double V23__A = bgc_c[THREE_TANK_C_V23__A];  /* parameter V23.A = A_V */
+    const double V23__rho = bgc_c[THREE_TANK_C_V23__rho];  /* parameter V23.rho = rho */
+    const double T3__A = bgc_c[THREE_TANK_C_T3__A];  /* parameter T3.A = A_T */
+    const double T3__rho = bgc_c[THREE_TANK_C_T3__rho];  /* parameter T3.rho = rho */
+    const double T3__g = bgc_c[THREE_TANK_C_T3__g];  /* parameter T3.g = g */
+    const double V30__A = bgc_c[THREE_TANK_C_V30__A];  /* parameter V30.A = A_V */
+    const double V30__rho = bgc_c[THREE_TANK_C_V30__rho];  /* parameter V30.rho = rho */
+    const double cse_26 = 1.0/T1__A;
+    const double cse_27 = 1.0/T2__A;
+    const double cse_28 = 1.0/T3__A;
+    const double cse_29 = T1__g*T1__rho*cse_26;
+    const double cse_30 = T2__g*T2__rho*cse_27;
+    const double cse_31 = T2__store__q*cse_30;
+    const double cse_32 = -T1__store__q*cse_29 + cse_31;
+    const double cse_33 = (1.0/2.0)*sqrt(2);
+    const double cse_34 = -V12__A*V12__c_d*cse_33*sqrt(1.0/V12__rho)*pow(bgc_sign(cse_32), 2)/sqrt(fabs(cse_32));
+    const double cse_35 = T3__g*T3__rho*cse_28;
+    const double cse_36 = T3__store__q*cse_35;
+    const double cse_37 = -cse_31 + cse_36;
+    const double cse_38 = -V23__A*V23__c_d*cse_33*sqrt(1.0/V23__rho)*pow(bgc_sign(cse_37), 2)/sqrt(fabs(cse_37));
+    const double cse_39 = -cse_36 + p0;
+    for (bgc_i = 0; bgc_i < THREE_TANK_N_OUTPUTS * THREE_TANK_N_STATES; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    out[THREE_TANK_N_STATES * THREE_TANK_Y_h1 + THREE_TANK_X_T1__store__q] = cse_26;  /* d h1 / d T1.store.q */
+    out[THREE_TANK_N_STATES * THREE_TANK_Y_h2 + THREE_TANK_X_T2__store__q] = cse_27;  /* d h2 / d T2.store.q */
+    out[THREE_TANK_N_STATES * THREE_TANK_Y_h3 + THREE_TANK_X_T3__store__q] = cse_28;  /* d h3 / d T3.store.q */
+    out[THREE_TANK_N_STATES * THREE_TANK_Y_Q_s + THREE_TANK_X_pump_lag__y] = ((scenario == 0) ? (0) : (1));  /* d Q_s / d pump_lag.y */
+    out[THREE_TANK_N_STATES * THREE_TANK_Y_Q12 + THREE_TANK_X_T1__store__q] = -cse_29*cse_34;  /* d Q12 / d T1.store.q */
+    out[THREE_TANK_N_STATES * THREE_TANK_Y_Q12 + THREE_TANK_X_T2__store__q] = cse_30*cse_34;  /* d Q12 / d T2.store.q */
+    out[THREE_TANK_N_STATES * THREE_TANK_Y_Q23 + THREE_TANK_X_T2__store__q] = -cse_30*cse_38;  /* d Q23 / d T2.store.q */
+    out[THREE_TANK_N_STATES * THREE_TANK_Y_Q23 + THREE_TANK_X_T3__store__q] = cse_35*cse_38;  /* d Q23 / d T3.store.q */
+    out[THREE_TANK_N_STATES * THREE_TANK_Y_Q30 + THREE_TANK_X_T3__store__q] = V30__A*V30__c_d*cse_33*cse_35*sqrt(1.0/V30__rho)*pow(bgc_sign(cse_39), 2)/sqrt(fabs(cse_39));  /* d Q30 / d T3.store.q */
+    return THREE_TANK_OK;
+}
+
+int three_tank_output_input_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    (void)out;
+    for (bgc_i = 0; bgc_i < THREE_TANK_N_OUTPUTS * THREE_TANK_N_INPUTS; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    return THREE_TANK_OK;
+}
+
+int three_tank_events(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     (void)out;
     return THREE_TANK_OK;
 }
 
-int three_tank_guards(double t, const double *x, const double *p, const double *modes, double *out)
+int three_tank_guards(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     (void)out;
     return THREE_TANK_OK;
 }
 
-int three_tank_apply_event(int event, double t, double *x, const double *p, double *modes)
+int three_tank_apply_event(int event, double t, double *x, const double *u, const double *p, double *modes)
 {
     (void)event;
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     return THREE_TANK_ERROR_EVENT;
@@ -438,6 +541,12 @@ const char *three_tank_state_name(int index)
     case THREE_TANK_X_pump_lag__y: return "pump_lag.y";
     default: return 0;
     }
+}
+
+const char *three_tank_input_name(int index)
+{
+    (void)index;
+    return 0;
 }
 
 const char *three_tank_parameter_name(int index)

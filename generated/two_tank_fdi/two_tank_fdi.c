@@ -42,6 +42,13 @@ void two_tank_fdi_initial_modes(double *out)
     (void)out;
 }
 
+void two_tank_fdi_default_inputs(double t, const double *p, double *out)
+{
+    (void)t;
+    (void)p;
+    (void)out;
+}
+
 void two_tank_fdi_constants(const double *p, double *out)
 {
     const double g = p[TWO_TANK_FDI_P_g];  /* gravitational acceleration [m/s^2] */
@@ -111,8 +118,9 @@ void two_tank_fdi_x0(const double *p, double *out)
     out[TWO_TANK_FDI_X_T2r__store__q] = 0;  /* initial T2r.store.q = 0 */
 }
 
-int two_tank_fdi_rhs(double t, const double *x, const double *p, const double *modes, double *out)
+int two_tank_fdi_rhs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
+    (void)u;
     (void)modes;
     double bgc_c[TWO_TANK_FDI_N_CONSTANTS];
     const double T1__store__q = x[TWO_TANK_FDI_X_T1__store__q];  /* displacement q of C element 'T1.store' */
@@ -206,8 +214,9 @@ int two_tank_fdi_rhs(double t, const double *x, const double *p, const double *m
     return TWO_TANK_FDI_OK;
 }
 
-int two_tank_fdi_outputs(double t, const double *x, const double *p, const double *modes, double *out)
+int two_tank_fdi_outputs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
+    (void)u;
     (void)modes;
     double bgc_c[TWO_TANK_FDI_N_CONSTANTS];
     const double T1__store__q = x[TWO_TANK_FDI_X_T1__store__q];  /* displacement q of C element 'T1.store' */
@@ -285,9 +294,10 @@ int two_tank_fdi_outputs(double t, const double *x, const double *p, const doubl
     return TWO_TANK_FDI_OK;
 }
 
-int two_tank_fdi_jacobian(double t, const double *x, const double *p, const double *modes, double *out)
+int two_tank_fdi_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     int bgc_i;
+    (void)u;
     (void)modes;
     double bgc_c[TWO_TANK_FDI_N_CONSTANTS];
     const double T1r__store__q = x[TWO_TANK_FDI_X_T1r__store__q];  /* displacement q of C element 'T1r.store' */
@@ -344,31 +354,148 @@ int two_tank_fdi_jacobian(double t, const double *x, const double *p, const doub
     return TWO_TANK_FDI_OK;
 }
 
-int two_tank_fdi_events(double t, const double *x, const double *p, const double *modes, double *out)
+int two_tank_fdi_input_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    (void)out;
+    for (bgc_i = 0; bgc_i < TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_N_INPUTS; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    return TWO_TANK_FDI_OK;
+}
+
+int two_tank_fdi_output_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)u;
+    (void)modes;
+    double bgc_c[TWO_TANK_FDI_N_CONSTANTS];
+    const double T1__store__q = x[TWO_TANK_FDI_X_T1__store__q];  /* displacement q of C element 'T1.store' */
+    const double T2__store__q = x[TWO_TANK_FDI_X_T2__store__q];  /* displacement q of C element 'T2.store' */
+    const double T1r__store__q = x[TWO_TANK_FDI_X_T1r__store__q];  /* displacement q of C element 'T1r.store' */
+    const double T2r__store__q = x[TWO_TANK_FDI_X_T2r__store__q];  /* displacement q of C element 'T2r.store' */
+    const double scenario = p[TWO_TANK_FDI_P_scenario];  /* 0: faultless (Fig. 12.70); 1: leakage from tank 1 (Figs. 12.71-12.73); 2: partial blockage of valve 1 (Fig. 12.74); 3: leakage from tank 2 [-] */
+    const double p0 = p[TWO_TANK_FDI_P_p0];  /* pressure of the environment [Pa] */
+    const double t_fault0 = p[TWO_TANK_FDI_P_t_fault0];  /* start of the fault [s] */
+    const double t_fault1 = p[TWO_TANK_FDI_P_t_fault1];  /* end of the fault [s] */
+    const double blockage = p[TWO_TANK_FDI_P_blockage];  /* blockage factor of valve 1: it passes (1 - blockage) of its flow (inferred, see CASES.md: pulse2(t, 50, 60, 0.8)) [-] */
+    two_tank_fdi_constants(p, bgc_c);
+    const double T1__A = bgc_c[TWO_TANK_FDI_C_T1__A];  /* parameter T1.A = A_T */
+    const double T1__rho = bgc_c[TWO_TANK_FDI_C_T1__rho];  /* parameter T1.rho = rho */
+    const double T1__g = bgc_c[TWO_TANK_FDI_C_T1__g];  /* parameter T1.g = g */
+    const double V1__A = bgc_c[TWO_TANK_FDI_C_V1__A];  /* parameter V1.A = A_V1 */
+    const double V1__c_d = bgc_c[TWO_TANK_FDI_C_V1__c_d];  /* parameter V1.c_d = c_d */
+    const double V1__rho = bgc_c[TWO_TANK_FDI_C_V1__rho];  /* parameter V1.rho = rho */
+    const double T2__A = bgc_c[TWO_TANK_FDI_C_T2__A];  /* parameter T2.A = A_T */
+    const double T2__rho = bgc_c[TWO_TANK_FDI_C_T2__rho];  /* parameter T2.rho = rho */
+    const double T2__g = bgc_c[TWO_TANK_FDI_C_T2__g];  /* parameter T2.g = g */
+    const double V2__A = bgc_c[TWO_TANK_FDI_C_V2__A];  /* parameter V2.A = A_V2 */
+    const double V2__c_d = bgc_c[TWO_TANK_FDI_C_V2__c_d];  /* parameter V2.c_d = c_d */
+    const double V2__rho = bgc_c[TWO_TANK_FDI_C_V2__rho];  /* parameter V2.rho = rho */
+    const double T1r__A = bgc_c[TWO_TANK_FDI_C_T1r__A];  /* parameter T1r.A = A_T */
+    const double T1r__rho = bgc_c[TWO_TANK_FDI_C_T1r__rho];  /* parameter T1r.rho = rho */
+    const double T1r__g = bgc_c[TWO_TANK_FDI_C_T1r__g];  /* parameter T1r.g = g */
+    const double V1r__A = bgc_c[TWO_TANK_FDI_C_V1r__A];  /* parameter V1r.A = A_V1 */
+    const double V1r__c_d = bgc_c[TWO_TANK_FDI_C_V1r__c_d];  /* parameter V1r.c_d = c_d */
+    const double V1r__rho = bgc_c[TWO_TANK_FDI_C_V1r__rho];  /* parameter V1r.rho = rho */
+    const double T2r__A = bgc_c[TWO_TANK_FDI_C_T2r__A];  /* parameter T2r.A = A_T */
+    const double T2r__rho = bgc_c[TWO_TANK_FDI_C_T2r__rho];  /* parameter T2r.rho = rho */
+    const double T2r__g = bgc_c[TWO_TANK_FDI_C_T2r__g];  /* parameter T2r.g = g */
+    const double V2r__A = bgc_c[TWO_TANK_FDI_C_V2r__A];  /* parameter V2r.A = A_V2 */
+    const double V2r__c_d = bgc_c[TWO_TANK_FDI_C_V2r__c_d];  /* parameter V2r.c_d = c_d */
+    const double V2r__rho = bgc_c[TWO_TANK_FDI_C_V2r__rho];  /* parameter V2r.rho = rho */
+    const double cse_14 = T1__g*T1__rho/T1__A;
+    const double cse_15 = T2__g*T2__rho/T2__A;
+    const double cse_16 = T1r__g*T1r__rho/T1r__A;
+    const double cse_17 = T2r__g*T2r__rho/T2r__A;
+    const double cse_18 = T2__store__q*cse_15;
+    const double cse_19 = -T1__store__q*cse_14 + cse_18;
+    const double cse_20 = (1.0/2.0)*sqrt(2);
+    const double cse_21 = -V1__A*V1__c_d*cse_20*sqrt(1.0/V1__rho)*pow(bgc_sign(cse_19), 2)/sqrt(fabs(cse_19));
+    const double cse_22 = cse_14*cse_21;
+    const double cse_23 = cse_15*cse_21;
+    const double cse_24 = T2r__store__q*cse_17;
+    const double cse_25 = -T1r__store__q*cse_16 + cse_24;
+    const double cse_26 = -V1r__A*V1r__c_d*(-blockage*((scenario == 2) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + 1)*sqrt(1.0/V1r__rho)*pow(bgc_sign(cse_25), 2)/sqrt(fabs(cse_25));
+    const double cse_27 = cse_20*cse_26;
+    const double cse_28 = T1__A/(T1__g*T1__rho);
+    const double cse_29 = cse_17*cse_20;
+    const double cse_30 = cse_26*cse_29;
+    const double cse_31 = -cse_22;
+    const double cse_32 = -cse_18 + p0;
+    const double cse_33 = T2__A*cse_17/(T2__g*T2__rho);
+    const double cse_34 = cse_16*cse_27;
+    const double cse_35 = -cse_24 + p0;
+    for (bgc_i = 0; bgc_i < TWO_TANK_FDI_N_OUTPUTS * TWO_TANK_FDI_N_STATES; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_p1 + TWO_TANK_FDI_X_T1__store__q] = cse_14;  /* d p1 / d T1.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_p2 + TWO_TANK_FDI_X_T2__store__q] = cse_15;  /* d p2 / d T2.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_tp1 + TWO_TANK_FDI_X_T1r__store__q] = cse_16;  /* d tp1 / d T1r.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_tp2 + TWO_TANK_FDI_X_T2r__store__q] = cse_17;  /* d tp2 / d T2r.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_f1 + TWO_TANK_FDI_X_T1__store__q] = cse_22;  /* d f1 / d T1.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_f1 + TWO_TANK_FDI_X_T2__store__q] = -cse_23;  /* d f1 / d T2.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_f1 + TWO_TANK_FDI_X_T1r__store__q] = -pow(T1r__g, 2)*pow(T1r__rho, 2)*cse_27*cse_28/pow(T1r__A, 2);  /* d f1 / d T1r.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_f1 + TWO_TANK_FDI_X_T2r__store__q] = cse_16*cse_28*cse_30;  /* d f1 / d T2r.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_f2 + TWO_TANK_FDI_X_T1__store__q] = cse_31;  /* d f2 / d T1.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_f2 + TWO_TANK_FDI_X_T2__store__q] = -V2__A*V2__c_d*cse_15*cse_20*sqrt(1.0/V2__rho)*pow(bgc_sign(cse_32), 2)/sqrt(fabs(cse_32)) + cse_23;  /* d f2 / d T2.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_f2 + TWO_TANK_FDI_X_T1r__store__q] = cse_33*cse_34;  /* d f2 / d T1r.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_f2 + TWO_TANK_FDI_X_T2r__store__q] = -cse_33*(-V2r__A*V2r__c_d*cse_29*sqrt(1.0/V2r__rho)*pow(bgc_sign(cse_35), 2)/sqrt(fabs(cse_35)) + cse_30);  /* d f2 / d T2r.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_QR1 + TWO_TANK_FDI_X_T1__store__q] = cse_31;  /* d QR1 / d T1.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_QR1 + TWO_TANK_FDI_X_T2__store__q] = cse_23;  /* d QR1 / d T2.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_tQR1 + TWO_TANK_FDI_X_T1r__store__q] = -cse_34;  /* d tQR1 / d T1r.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_tQR1 + TWO_TANK_FDI_X_T2r__store__q] = cse_30;  /* d tQR1 / d T2r.store.q */
+    return TWO_TANK_FDI_OK;
+}
+
+int two_tank_fdi_output_input_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    (void)out;
+    for (bgc_i = 0; bgc_i < TWO_TANK_FDI_N_OUTPUTS * TWO_TANK_FDI_N_INPUTS; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    return TWO_TANK_FDI_OK;
+}
+
+int two_tank_fdi_events(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     (void)out;
     return TWO_TANK_FDI_OK;
 }
 
-int two_tank_fdi_guards(double t, const double *x, const double *p, const double *modes, double *out)
+int two_tank_fdi_guards(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     (void)out;
     return TWO_TANK_FDI_OK;
 }
 
-int two_tank_fdi_apply_event(int event, double t, double *x, const double *p, double *modes)
+int two_tank_fdi_apply_event(int event, double t, double *x, const double *u, const double *p, double *modes)
 {
     (void)event;
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     return TWO_TANK_FDI_ERROR_EVENT;
@@ -407,6 +534,12 @@ const char *two_tank_fdi_state_name(int index)
     case TWO_TANK_FDI_X_T2r__store__q: return "T2r.store.q";
     default: return 0;
     }
+}
+
+const char *two_tank_fdi_input_name(int index)
+{
+    (void)index;
+    return 0;
 }
 
 const char *two_tank_fdi_parameter_name(int index)

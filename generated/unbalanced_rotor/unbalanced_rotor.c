@@ -29,6 +29,13 @@ void unbalanced_rotor_initial_modes(double *out)
     (void)out;
 }
 
+void unbalanced_rotor_default_inputs(double t, const double *p, double *out)
+{
+    (void)t;
+    (void)p;
+    (void)out;
+}
+
 void unbalanced_rotor_constants(const double *p, double *out)
 {
     const double m1 = p[UNBALANCED_ROTOR_P_m1];  /* mass of the bed and the rotor [kg] */
@@ -51,9 +58,10 @@ void unbalanced_rotor_x0(const double *p, double *out)
     out[UNBALANCED_ROTOR_X_phi] = 0;  /* initial phi = 0 */
 }
 
-int unbalanced_rotor_rhs(double t, const double *x, const double *p, const double *modes, double *out)
+int unbalanced_rotor_rhs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
+    (void)u;
     (void)modes;
     const double armature_L__p = x[UNBALANCED_ROTOR_X_armature_L__p];  /* momentum p of I element 'armature_L' */
     const double rotor__p = x[UNBALANCED_ROTOR_X_rotor__p];  /* momentum p of I element 'rotor' */
@@ -111,9 +119,10 @@ int unbalanced_rotor_rhs(double t, const double *x, const double *p, const doubl
     return UNBALANCED_ROTOR_OK;
 }
 
-int unbalanced_rotor_outputs(double t, const double *x, const double *p, const double *modes, double *out)
+int unbalanced_rotor_outputs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
+    (void)u;
     (void)modes;
     double bgc_c[UNBALANCED_ROTOR_N_CONSTANTS];
     const double armature_L__p = x[UNBALANCED_ROTOR_X_armature_L__p];  /* momentum p of I element 'armature_L' */
@@ -142,10 +151,11 @@ int unbalanced_rotor_outputs(double t, const double *x, const double *p, const d
     return UNBALANCED_ROTOR_OK;
 }
 
-int unbalanced_rotor_jacobian(double t, const double *x, const double *p, const double *modes, double *out)
+int unbalanced_rotor_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     int bgc_i;
     (void)t;
+    (void)u;
     (void)modes;
     const double armature_L__p = x[UNBALANCED_ROTOR_X_armature_L__p];  /* momentum p of I element 'armature_L' */
     const double rotor__p = x[UNBALANCED_ROTOR_X_rotor__p];  /* momentum p of I element 'rotor' */
@@ -265,31 +275,89 @@ int unbalanced_rotor_jacobian(double t, const double *x, const double *p, const 
     return UNBALANCED_ROTOR_OK;
 }
 
-int unbalanced_rotor_events(double t, const double *x, const double *p, const double *modes, double *out)
+int unbalanced_rotor_input_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    (void)out;
+    for (bgc_i = 0; bgc_i < UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_N_INPUTS; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    return UNBALANCED_ROTOR_OK;
+}
+
+int unbalanced_rotor_output_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)modes;
+    const double m1 = p[UNBALANCED_ROTOR_P_m1];  /* mass of the bed and the rotor [kg] */
+    const double J = p[UNBALANCED_ROTOR_P_J];  /* moment of inertia of the rotor [N*m*s^2] */
+    const double L_a = p[UNBALANCED_ROTOR_P_L_a];  /* inductance of the armature winding [H] */
+    const double k_T = p[UNBALANCED_ROTOR_P_k_T];  /* torque constant of the motor [N*m/A] */
+    const double cse_82 = 1.0/L_a;
+    for (bgc_i = 0; bgc_i < UNBALANCED_ROTOR_N_OUTPUTS * UNBALANCED_ROTOR_N_STATES; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_Y_omega + UNBALANCED_ROTOR_X_rotor__p] = 1.0/J;  /* d omega / d rotor.p */
+    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_Y_M_m + UNBALANCED_ROTOR_X_armature_L__p] = cse_82*k_T;  /* d M_m / d armature_L.p */
+    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_Y_i_a + UNBALANCED_ROTOR_X_armature_L__p] = cse_82;  /* d i_a / d armature_L.p */
+    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_Y_y1 + UNBALANCED_ROTOR_X_spring__q] = 1;  /* d y1 / d spring.q */
+    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_Y_y1_dev + UNBALANCED_ROTOR_X_spring__q] = 1;  /* d y1_dev / d spring.q */
+    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_Y_v1 + UNBALANCED_ROTOR_X_bed__p] = 1.0/m1;  /* d v1 / d bed.p */
+    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_Y_phi_out + UNBALANCED_ROTOR_X_phi] = 1;  /* d phi_out / d phi */
+    return UNBALANCED_ROTOR_OK;
+}
+
+int unbalanced_rotor_output_input_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    (void)out;
+    for (bgc_i = 0; bgc_i < UNBALANCED_ROTOR_N_OUTPUTS * UNBALANCED_ROTOR_N_INPUTS; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    return UNBALANCED_ROTOR_OK;
+}
+
+int unbalanced_rotor_events(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     (void)out;
     return UNBALANCED_ROTOR_OK;
 }
 
-int unbalanced_rotor_guards(double t, const double *x, const double *p, const double *modes, double *out)
+int unbalanced_rotor_guards(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     (void)out;
     return UNBALANCED_ROTOR_OK;
 }
 
-int unbalanced_rotor_apply_event(int event, double t, double *x, const double *p, double *modes)
+int unbalanced_rotor_apply_event(int event, double t, double *x, const double *u, const double *p, double *modes)
 {
     (void)event;
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     return UNBALANCED_ROTOR_ERROR_EVENT;
@@ -323,6 +391,12 @@ const char *unbalanced_rotor_state_name(int index)
     case UNBALANCED_ROTOR_X_phi: return "phi";
     default: return 0;
     }
+}
+
+const char *unbalanced_rotor_input_name(int index)
+{
+    (void)index;
+    return 0;
 }
 
 const char *unbalanced_rotor_parameter_name(int index)
