@@ -23,6 +23,10 @@ decides what the FMU exposes:
 - outputs are ``output``/``continuous``, ``calculated``; the dependencies of the derivatives and
   outputs in ``ModelStructure`` come from the sparsity of the analytic Jacobians A, B, C, D (none
   listed without them);
+- both interfaces get, set and serialise the FMU state (a copy of the instance: the simulation,
+  the integrator's step and event bookkeeping, the phase) and provide directional derivatives of
+  derivatives and outputs with respect to states and inputs, from the generated Jacobians A, B,
+  C, D (analytic; central differences for models with numeric algebraic blocks);
 - the GUID is derived from the sha256 of the source, the model's name and bgc's version, so the
   same input gives the same model description byte for byte.
 """
