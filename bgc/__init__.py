@@ -7,16 +7,34 @@ The public API is small; each function runs the pipeline up to one stage::
     system = bgc.compile_model("models/shunt_motor.bg")  # ... -> causality -> sorted equations
     compiled = bgc.load_compiled(system, "c")            # generated C, built and loaded
     run = bgc.simulate(compiled, 30.0)                   # hybrid simulation -> bgc.SimResult
+
+The names are imported when first used (PEP 562), so that ``import bgc`` and ``bgc --version``
+do not load sympy, scipy and lark.
 """
 
 from __future__ import annotations
 
-__version__ = "0.1.0"
+import importlib
 
-from .api import compile_model, load_compiled, simulate_file  # noqa: E402
-from .diagnostics import BgcError, Diagnostic, Span  # noqa: E402
-from .elaborate import load, load_text  # noqa: E402
-from .simulate import SimResult, simulate  # noqa: E402
+__version__ = "0.1.0"
 
 __all__ = ["__version__", "load", "load_text", "compile_model", "load_compiled", "simulate_file", "simulate",
            "SimResult", "BgcError", "Diagnostic", "Span"]
+
+#: public name -> the module that defines it
+_HOMES = {"compile_model": "api", "load_compiled": "api", "simulate_file": "api", "BgcError": "diagnostics",
+          "Diagnostic": "diagnostics", "Span": "diagnostics", "load": "elaborate", "load_text": "elaborate",
+          "SimResult": "simulate", "simulate": "simulate"}
+
+
+def __getattr__(name: str):
+    home = _HOMES.get(name)
+    if home is None:
+        raise AttributeError(f"module 'bgc' has no attribute '{name}'")
+    value = getattr(importlib.import_module(f".{home}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -9,7 +9,6 @@ from collections.abc import Sequence
 
 from . import __version__
 from .diagnostics import BgcError, render_all
-from .elaborate import load
 
 EXIT_USER_ERROR = 2
 
@@ -112,6 +111,7 @@ def _model_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _check(args: argparse.Namespace) -> int:
+    from .elaborate import load
     from .summary import summarise
 
     print(summarise(load(args.model, args.model_name)))

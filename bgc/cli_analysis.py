@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import argparse
 
-import numpy as np
-
 __all__ = ["add_analysis_commands", "ANALYSIS_HANDLERS"]
 
 
@@ -95,6 +93,8 @@ def _named(args) -> dict[str, float]:
 
 
 def _steady(args) -> int:
+    import numpy as np  # here, not at the top: `bgc --help` should not load numpy
+
     from .analysis import cycle_summary, steady_state
 
     system, compiled, p, result = _run(args)
@@ -127,6 +127,8 @@ def _linear(args):
 
 
 def _linearize(args) -> int:
+    import numpy as np
+
     from .analysis import transfer_function
 
     lin = _linear(args)
@@ -149,6 +151,8 @@ def _roots(values) -> str:
 
 
 def _bode(args) -> int:
+    import numpy as np
+
     from .analysis import frequency_response
 
     lin = _linear(args)
