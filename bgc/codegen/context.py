@@ -139,6 +139,8 @@ class _Builder:
                           "parameters": {p.name: i for i, p in enumerate(system.parameters)},
                           "constants": {a.target.name: i for i, a in enumerate(system.constants)},
                           "modes": {m.name: i for i, m in enumerate(system.modes)}}
+        self._kind_names = {"X": [x.name for x in system.states], "U": [u.name for u in system.inputs],
+                            "Y": [y.target.name for y in system.outputs]}  # the row and column names of _cell
         self.step_names = [_step_names(step) for step in self.steps]
         self.step_targets = [{t.name for t in _targets(step)} for step in self.steps]
 
@@ -590,8 +592,7 @@ class _Builder:
         columns of the kinds "X" (states), "U" (inputs) or "Y" (outputs), by their index names."""
         if not self.c:
             return f"{i}, {j}"
-        names = {"X": [x.name for x in self.system.states], "U": [u.name for u in self.system.inputs],
-                 "Y": [y.target.name for y in self.system.outputs]}
+        names = self._kind_names
         width = "N_INPUTS" if columns == "U" else "N_STATES"
         return (f"{self.names.macro_prefix}_{width} * {self._index(rows, i, names[rows][i])} + "
                 f"{self._index(columns, j, names[columns][j])}")

@@ -40,6 +40,8 @@ def sensitivities(system: OdeSystem, steps: Sequence, derivatives: Sequence[symp
     system has no analytic Jacobian."""
     if system.jacobian is None or not all(isinstance(s, Assignment) for s in steps):
         return None
+    if not system.inputs and not outputs:  # nothing to differentiate: spare the substitution
+        return Sensitivities((), (), ())
     from ..equations.shapes import substitute
 
     memo: dict = {}
