@@ -8,8 +8,8 @@ The public API is small; each function runs the pipeline up to one stage::
     compiled = bgc.load_compiled(system, "c")            # generated C, built and loaded
     run = bgc.simulate(compiled, 30.0)                   # hybrid simulation -> bgc.SimResult
 
-The names are imported when first used (PEP 562), so that ``import bgc`` and ``bgc --version``
-do not load sympy, scipy and lark.
+The other names are imported when first used (PEP 562), so that ``import bgc`` and ``bgc --version``
+do not load sympy, scipy, lark or jinja2.
 """
 
 from __future__ import annotations
@@ -18,13 +18,17 @@ import importlib
 
 __version__ = "0.1.0"
 
+# bgc.simulate is both a module and the package's function of that name: the function is bound
+# here, after the module is imported, so that importing the module later cannot shadow it.  The
+# module needs numpy only (scipy is imported when a simulation starts).
+from .simulate import SimResult, simulate  # noqa: E402
+
 __all__ = ["__version__", "load", "load_text", "compile_model", "load_compiled", "simulate_file", "simulate",
            "SimResult", "BgcError", "Diagnostic", "Span"]
 
 #: public name -> the module that defines it
 _HOMES = {"compile_model": "api", "load_compiled": "api", "simulate_file": "api", "BgcError": "diagnostics",
-          "Diagnostic": "diagnostics", "Span": "diagnostics", "load": "elaborate", "load_text": "elaborate",
-          "SimResult": "simulate", "simulate": "simulate"}
+          "Diagnostic": "diagnostics", "Span": "diagnostics", "load": "elaborate", "load_text": "elaborate"}
 
 
 def __getattr__(name: str):

@@ -14,16 +14,18 @@ call only what it names.  Adding an argument is one edit here and the templates'
 ``RESERVED_NAMES`` and ``RESERVED_PREFIXES`` are every identifier the generated code and the FMU
 glue emit besides the model's own, so that a user's name can be checked against them.
 
-This is a bottom-floor module: it imports nothing of bgc but ``bgc.ode``.
+This is a bottom-floor module: it imports nothing of bgc but ``bgc.ode`` (for a type only), and no
+third-party library, so that ``import bgc`` stays light.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
-from . import ode
+if TYPE_CHECKING:  # the only module of bgc this one uses, for a type: importing the contract loads no sympy
+    from . import ode
 
 __all__ = [
     "CONTRACT_VERSION", "Status", "Argument", "Function", "FUNCTIONS", "FUNCTION", "PYTHON_FUNCTIONS",

@@ -18,8 +18,6 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.integrate import BDF, DOP853, LSODA, RK23, RK45, Radau
-from scipy.optimize import brentq
 
 from .contract import CompiledModel
 from .diagnostics import BgcError, Diagnostic
@@ -246,7 +244,8 @@ STALL_STEPS = 100
 STALL_STEP = 1e-8
 #: ... and an event function this close to zero there counts as having reached zero.
 STALL_BAND = 1e-6
-_SOLVERS = {"RK45": RK45, "RK23": RK23, "DOP853": DOP853, "Radau": Radau, "BDF": BDF, "LSODA": LSODA}
+#: the scipy integrators by name (imported when a simulation starts: ``import bgc`` loads no scipy)
+_SOLVERS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 
 
 def _signs(values: np.ndarray) -> np.ndarray:
@@ -314,7 +313,9 @@ def _solver(run: _Run, rhs, t0: float, x: np.ndarray, t1: float):
     if method in ("BDF", "Radau", "LSODA") and run.model.JACOBIAN_IS_ANALYTIC:
         jacobian = run.model.jacobian
         options["jac"] = lambda t, y: jacobian(t, y, run.u(t), run.p, run.modes)
-    return _SOLVERS[method](rhs, t0, np.array(x, dtype=float), t1, **options)
+    import scipy.integrate
+
+    return getattr(scipy.integrate, method)(rhs, t0, np.array(x, dtype=float), t1, **options)
 
 
 def _first_event(run: _Run, events, dense, t_old: float, t_new: float, signs: np.ndarray):
@@ -349,6 +350,8 @@ def _root(g, t_old: float, t_new: float) -> float:
     """Where g crosses zero in [t_old, t_new]; the step's ends when the dense output disagrees."""
     before, after = g(t_old), g(t_new)
     if before * after < 0:
+        from scipy.optimize import brentq
+
         return brentq(g, t_old, t_new, xtol=1e-15 * max(1.0, abs(t_new)), rtol=4 * np.finfo(float).eps)
     return t_old if abs(before) <= ZERO_BAND else t_new
 

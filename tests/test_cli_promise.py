@@ -110,12 +110,12 @@ def test_a_malformed_set_is_an_error(capsys, nothing_is_compiled):
 
 @pytest.mark.parametrize("option", ["--version", "--help"])
 def test_version_and_help_load_no_heavy_library(option):
-    """`bgc --version` and `bgc --help` answer at once: no sympy, scipy, numpy, lark or jinja2 is imported."""
+    """`bgc --version` and `bgc --help` answer at once: no sympy, scipy, lark or jinja2 is imported."""
     import subprocess
     import sys
 
     code = ("import sys\nfrom bgc import cli\ntry:\n    cli.main([sys.argv[1]])\nexcept SystemExit:\n    pass\n"
-            "print(sorted(m for m in ('sympy', 'scipy', 'numpy', 'lark', 'jinja2') if m in sys.modules))")
+            "print(sorted(m for m in ('sympy', 'scipy', 'lark', 'jinja2') if m in sys.modules))")
     result = subprocess.run([sys.executable, "-c", code, option], capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
     assert result.stdout.splitlines()[-1] == "[]"

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from .. import dsl, ir
 from ..collection import fewer_collections
 from ..diagnostics import BgcError, Diagnostic, Note, Reporter, Span
+from ..library import library_contents, resolve_import
 from .checks import _DefinitionChecker
 from .flatten import _Flattener
 from .structure import _check_structure, _finish
@@ -125,12 +126,13 @@ def _read_imports(source: ir.SourceFile, files: _Files, reporter: Reporter) -> b
     """Read and parse every file ``source`` imports, recursively; False if one is missing or broken."""
     complete = True
     for imported in source.imports:
-        path = os.path.normpath(os.path.join(os.path.dirname(source.path), imported.path))
+        path = resolve_import(source.path, imported.path)
         if files.known(path):
             continue
         before = len(reporter.diagnostics)
         text = _read(path, imported.span, reporter,
-                     Note("an import is read relative to the folder of the file that imports it"))
+                     Note("an import is read relative to the folder of the file that imports it, then from "
+                          f"each folder of $BGC_PATH and from {library_contents()}"))
         if len(reporter.diagnostics) > before:
             complete = False
             continue
