@@ -84,13 +84,34 @@ def test_co_simulation_holds_a_ramp_over_each_communication_step(fmus):
     assert run["v"][-1] == pytest.approx(v, rel=1e-9)
 
 
-def _instance(path: Path, kind: str):
+def _callbacks(messages: list):
+    """Callbacks of our own, the logger collecting (status, category) into ``messages``.
+
+    Not FMPy's default ones: their logger is a native proxy that calls the logger last given to
+    any simulate_fmu(logger=...) in the process, a Python function freed since (test_fmi logs that
+    way), so an FMU that logs an error through the defaults afterwards can crash the process."""
+    from fmpy.fmi2 import (
+        fmi2CallbackAllocateMemoryTYPE,
+        fmi2CallbackFreeMemoryTYPE,
+        fmi2CallbackFunctions,
+        fmi2CallbackLoggerTYPE,
+    )
+
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(lambda env, name, status, category, message: messages.append(
+        (status, category.decode())))
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
+    return callbacks
+
+
+def _instance(path: Path, kind: str, messages: list | None = None):
     description = fmpy.read_model_description(str(path))
     cls = fmpy.fmi2.FMU2Model if kind == "ModelExchange" else fmpy.fmi2.FMU2Slave
     interface = description.modelExchange if kind == "ModelExchange" else description.coSimulation
     fmu = cls(guid=description.guid, unzipDirectory=fmpy.extract(str(path)), instanceName="test",
               modelIdentifier=interface.modelIdentifier)
-    fmu.instantiate()
+    fmu.instantiate(callbacks=_callbacks([] if messages is None else messages))
     fmu.setupExperiment(tolerance=1e-10, startTime=0.0)
     return fmu, {v.name: v.valueReference for v in description.modelVariables}
 
@@ -158,7 +179,8 @@ def test_a_co_simulation_state_set_back_repeats_the_run(fmus):
 
 
 def test_a_serialised_state_of_another_fmu_is_refused(fmus):
-    fmu, _ = _instance(fmus["shunt_motor"], "CoSimulation")
+    messages: list = []
+    fmu, _ = _instance(fmus["shunt_motor"], "CoSimulation", messages)
     other, _ = _instance(fmus["rc_input"], "CoSimulation")
     try:
         for instance in (fmu, other):
@@ -169,6 +191,7 @@ def test_a_serialised_state_of_another_fmu_is_refused(fmus):
         other.freeFMUstate(state)
         with pytest.raises(fmpy.fmi1.FMICallException, match="fmi2DeSerializeFMUstate"):
             fmu.deSerializeFMUstate(foreign)
+        assert messages == [(3, "logError")]  # fmi2Error, reported in the category logError
     finally:
         for instance in (fmu, other):
             instance.terminate()
