@@ -337,3 +337,39 @@ def test_the_c_driver_names_the_singular_block(tmp_path):
     run = subprocess.run([str(binary), "--t-end", "1", *settings], capture_output=True, text=True, timeout=60)
     assert run.returncode != 0
     assert "a linear system of the model is singular, in algebraic loop 1 through p1, p2, p3" in run.stderr
+
+
+# ---- index reduction through the same machinery -----------------------------------------------
+
+
+def rigid_masses(n: int) -> str:
+    """n masses on one 1-junction, pushed by a force and held by a spring: one momentum is the state,
+    the others are in derivative causality."""
+    lines = ["model rigid", "  param F = 3; param k = 2", "  Se push = F", "  1 v", "  C spring = 1/k",
+             "  bond push -> v", "  bond v -> spring"]
+    for i in range(1, n + 1):
+        lines += [f"  param m{i} = {1 + 0.25 * i}", f"  I mass{i} = m{i}", f"  bond v -> mass{i}"]
+    return "\n".join(lines + ["end", ""])
+
+
+@pytest.mark.parametrize("n", [3, 12])
+def test_dependent_storages_are_torn_and_solved_symbolically_or_by_a_mass_matrix_block(n, tmp_path):
+    system = compiled(rigid_masses(n), f"rigid{n}")
+    blocks = [s for s in system.steps if isinstance(s, ode.LinearBlock)]
+    decision = next(d for d in system.decisions if d.startswith("derivative causality"))
+    if n == 3:
+        assert not blocks and "solved symbolically" in decision
+    else:
+        assert blocks and "mass-matrix" in decision
+    total = sum(1 + 0.25 * i for i in range(1, n + 1))
+    for name in ("python", "c"):
+        backend = build.load_backend(system, name, cache_dir=tmp_path)
+        x = np.array([0.7, 0.4])  # the spring's q and the first mass's momentum (STATE_NAMES order)
+        assert list(backend.STATE_NAMES) == ["spring.q", "mass1.p"]
+        got = backend.rhs(0.0, x, backend.default_parameters(), backend.initial_modes())
+        # the whole rigid body: m1 dv/dt share of (F - k q), v = p1/m1
+        assert got[1] == pytest.approx(1.25 * (3 - 2 * 0.7) / total, rel=1e-12)
+        assert got[0] == pytest.approx(0.4 / 1.25, rel=1e-12)
+        p, modes = backend.default_parameters(), backend.initial_modes()
+        np.testing.assert_allclose(backend.jacobian(0.0, x, p, modes), finite_differences(backend, 0.0, x, p, modes),
+                                   rtol=1e-6, atol=1e-8)

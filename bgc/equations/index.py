@@ -9,6 +9,7 @@ from ..diagnostics import BgcError, Diagnostic
 from ..elaborate import describe
 from ..expr import TIME_SYMBOL, limit, pulse, pwm, ramp, step, symbol
 from .model import MAX_INDEX, SYMBOLIC_SOLVE_LIMIT, Build, Constraint, Equation, short
+from .tearing import affine_residuals, tear
 
 # ---- derivative causality and constraints ---------------------------------------------------
 
@@ -120,23 +121,27 @@ class Reducer:
         if not unknowns:
             self._promote(promoted, velocity)
             return []
-        matrix, rhs = sympy.linear_eq_to_matrix([e.lhs - e.rhs for e in equations], unknowns)
-        if any(m.has(*unknowns) for m in matrix):
-            raise BgcError([Diagnostic("the derivative-causality equations are not linear in the unknown "
-                                       "derivatives", None)])
         origin = ode.Origin("derivative causality / constraints: linear system in " +
                             ", ".join(str(u) for u in unknowns))
-        if len(unknowns) <= SYMBOLIC_SOLVE_LIMIT:
-            solution = _solve_linear(matrix, rhs)
+        torn = _torn_system(equations, unknowns)
+        if torn is None:
+            raise BgcError([Diagnostic("the derivative-causality equations are not linear in the unknown "
+                                       "derivatives", None)])
+        variables, inner, system = torn
+        forward = [Equation(eq.target, eq.rhs, origin) for eq in inner]
+        named = ", ".join(map(str, unknowns))
+        torn_at = ", ".join(map(str, variables))
+        if len(variables) <= SYMBOLIC_SOLVE_LIMIT:
+            solution = _solve_linear(sympy.Matrix(system.dense()), sympy.Matrix(system.rhs)) if variables else []
             self.build.decisions.append(f"derivative causality and constraints: the {len(unknowns)} unknowns "
-                                        f"({', '.join(map(str, unknowns))}) solved symbolically")
-            eqs = [Equation(u, v, origin) for u, v in zip(unknowns, solution, strict=True)]
+                                        f"({named}) solved symbolically" + _torn_words(variables, torn_at, unknowns))
+            eqs = [Equation(u, v, origin) for u, v in zip(variables, solution, strict=True)] + forward
         else:
             self.build.decisions.append(f"derivative causality: {len(unknowns)} unknowns kept as a mass-matrix "
-                                        f"system M(x) x' = g(x) solved numerically")
-            eqs = [Equation(u, sympy.Integer(0), origin) for u in unknowns]
-            self.linear_block = ode.LinearBlock(tuple(unknowns), tuple(tuple(r) for r in matrix.tolist()),
-                                                tuple(rhs), origin)
+                                        f"system M(x) x' = g(x) solved numerically" +
+                                        _torn_words(variables, torn_at, unknowns))
+            eqs = [Equation(u, sympy.Integer(0), origin) for u in variables] + forward
+            self.linear_block = ode.LinearBlock(tuple(variables), system.dense(), system.rhs, origin)
         self._promote(promoted, velocity)
         return eqs
 
@@ -156,14 +161,57 @@ _NONSMOOTH = (sympy.sign, sympy.Abs, sympy.Piecewise, sympy.Min, sympy.Max, symp
 
 
 def _tidy(value: sympy.Expr) -> sympy.Expr:
-    """Simplify a solved unknown when that is safe and cheap; sympy would turn sign and abs
-    into case distinctions, so expressions with non-smooth functions are only cancelled."""
+    """A solved unknown as one cancelled fraction with its common factors taken out; sympy would
+    turn sign and abs into case distinctions, so expressions with non-smooth functions are left
+    as they are.  ``sympy.simplify`` would shorten the trigonometric ones by a quarter (sin(2 phi)
+    for 2 sin(phi) cos(phi)) but costs seconds per unknown: it made the inverted pendulum's and the
+    unbalanced rotor's compile 20 to 30 times slower."""
     if value.has(*_NONSMOOTH):
         return value
     value = sympy.cancel(sympy.together(value))
-    if sympy.count_ops(value) < 300:
-        value = sympy.simplify(value)
-    return value
+    if value.has(sympy.sin):
+        value = sympy.cancel(_pythagoras(value))
+    return sympy.factor_terms(value)
+
+
+def _pythagoras(value: sympy.Expr) -> sympy.Expr:
+    """Even powers of sines written in cosines (sin^2 = 1 - cos^2), so that the sin^2 + cos^2 that
+    the chain rule leaves in a mechanism's mass matrix cancel: the cheap step of trigsimp."""
+    def even_sine(e: sympy.Basic) -> bool:
+        return (isinstance(e, sympy.Pow) and isinstance(e.base, sympy.sin) and e.exp.is_Integer
+                and e.exp > 0 and e.exp % 2 == 0)
+
+    return value.replace(even_sine, lambda e: (1 - sympy.cos(e.base.args[0]) ** 2) ** (e.exp // 2))
+
+
+def _torn_system(equations: list[sympy.Eq], unknowns: list[sympy.Symbol]):
+    """The linear system of index reduction, torn: (tearing variables, forward equations, A z = b).
+
+    An equation ``u = expr`` with an unknown u alone on its left (a dependent storage element's
+    rate) is a forward substitution; the unknowns no such equation gives (the generalised
+    accelerations, the constraint forces) and those where the forward equations form a loop are
+    the tearing variables, and the other equations (the constraints, differentiated) their
+    residuals.  A system of six unknowns, as the inverted pendulum's, becomes one of two."""
+    wanted = set(unknowns)
+    explicit, residuals = {}, []
+    for e in equations:
+        lhs = e.lhs
+        if lhs in wanted and lhs not in explicit and not e.rhs.has(lhs):
+            explicit[lhs] = Equation(lhs, e.rhs, ode.Origin(""))
+        else:
+            residuals.append(e.lhs - e.rhs)
+    defined = [explicit[u] for u in unknowns if u in explicit]
+    cut = tear(defined)  # the forward equations that form loops among themselves need tearing too
+    variables = [u for u in unknowns if u not in explicit] + list(cut.variables)
+    residuals += [eq.target - eq.rhs for eq in cut.torn]
+    system = affine_residuals(variables, cut.inner, residuals)
+    return None if system is None else (variables, list(cut.inner), system)
+
+
+def _torn_words(variables, torn_at: str, unknowns) -> str:
+    if len(variables) == len(unknowns):
+        return ""
+    return f", torn at {torn_at or 'no unknown'} ({len(variables)} of {len(unknowns)}: the others by forward substitution)"
 
 
 def _is_switching(f: sympy.Basic) -> bool:

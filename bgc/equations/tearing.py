@@ -35,7 +35,8 @@ from sympy import S
 from .derivative import derivative
 from .model import Equation
 
-__all__ = ["Tearing", "AffineSystem", "tear", "affine_system", "residual_jacobian", "expression_size"]
+__all__ = ["Tearing", "AffineSystem", "tear", "affine_system", "affine_residuals", "residual_jacobian",
+           "expression_size"]
 
 
 @dataclass(frozen=True)
@@ -119,6 +120,32 @@ def affine_system(tearing: Tearing) -> AffineSystem | None:
     return AffineSystem(tuple(rows), tuple(rhs))
 
 
+def affine_residuals(variables: Sequence[sympy.Symbol], inner: Sequence[Equation],
+                     residuals: Sequence[sympy.Expr]) -> AffineSystem | None:
+    """``A z = b`` for residual expressions ``r(z) = 0`` through the forward substitution ``inner``
+    (None if something is not affine in z and the inner targets): the equations of index reduction,
+    where constraints are residuals with no target of their own."""
+    unknowns = set(variables) | {eq.target for eq in inner}
+    forms: dict = {v: (S.Zero, {v: S.One}) for v in variables}
+    memo: dict = {}
+    for eq in inner:
+        form = _affine(eq.rhs, unknowns, forms, memo)
+        if form is None:
+            return None
+        forms[eq.target] = form
+    column = {v: j for j, v in enumerate(variables)}
+    rows, rhs = [], []
+    for r in residuals:
+        form = _affine(r, unknowns, forms, memo)
+        if form is None:
+            return None
+        constant, coefficients = form
+        rows.append({column[u]: c for u, c in sorted(coefficients.items(), key=lambda item: column[item[0]])
+                     if c != 0})
+        rhs.append(-constant)
+    return AffineSystem(tuple(rows), tuple(rhs))
+
+
 def residual_jacobian(tearing: Tearing) -> tuple[tuple[sympy.Expr, ...], tuple[tuple[sympy.Expr, ...], ...]]:
     """The residuals ``z - rhs`` and their total derivatives ``dr_i/dz_j`` through the inner equations.
 
@@ -172,14 +199,13 @@ def _greedy(uses: list[list[int]], users: list[list[int]], preferred: list[bool]
     heap = [(-live_out[i], -preferred[i], i) for i in range(n)]
     heapq.heapify(heap)
 
-    def learn(j: int) -> None:
-        """``j`` is torn; propagate what becomes computable."""
-        known[j] = True
-        queue = deque([j])
+    def learn(starts: list[int]) -> None:
+        """``starts`` are known (torn, or computable from the start); propagate what follows."""
+        queue = deque(starts)
+        for j in starts:
+            known[j] = True
         while queue:
             node = queue.popleft()
-            if node == j or support[node] is None:
-                pass
             for predecessor in uses[node]:
                 if not known[predecessor]:
                     live_out[predecessor] -= 1
@@ -196,6 +222,9 @@ def _greedy(uses: list[list[int]], users: list[list[int]], preferred: list[bool]
                         support[user] = reach
                     queue.append(user)
 
+    ready = [i for i in range(n) if missing[i] == 0]  # an equation of no other's target (not in a loop)
+    order.extend(ready)
+    learn(ready)
     while len(torn) + len(order) < n:
         while True:
             negative_live, _, i = heapq.heappop(heap)
@@ -207,7 +236,7 @@ def _greedy(uses: list[list[int]], users: list[list[int]], preferred: list[bool]
             break
         torn.append(i)
         support[i] = frozenset({i})
-        learn(i)
+        learn([i])
     return torn, order
 
 

@@ -56,9 +56,9 @@ int inverted_pendulum_rhs(double t, const double *x, const double *p, const doub
     const double J = bgc_c[INVERTED_PENDULUM_C_J];  /* parameter J = l**2*m/3 */
     const double b1__f = af_phi__f;  /* source-sensor 'af_phi': b1.f = af_phi.f, the flow that keeps b1.e = 0 */
     const double F = 0;  /* input F */
+    const double rate_af_phi__f_ = l*m*(F*sin(phi) - M*g*cos(phi) + pow(af_phi__f, 2)*l*m*sin(phi)*cos(phi) - af_x1__f*b*sin(phi) - g*m*cos(phi))/(J*M + J*m + M*pow(l, 2)*m + pow(l, 2)*pow(m, 2)*pow(cos(phi), 2));  /* derivative causality / constraints: linear system in rate(rod_J.p), rate(cart.p), rate(rod_x.p), rate(rod_y.p), rate(af_phi.f), rate(af_x1.f) */
+    const double rate_af_x1__f_ = (F*J + F*pow(l, 2)*m + J*pow(af_phi__f, 2)*l*m*cos(phi) - J*af_x1__f*b + pow(af_phi__f, 2)*pow(l, 3)*pow(m, 2)*cos(phi) - af_x1__f*b*pow(l, 2)*m - g*pow(l, 2)*pow(m, 2)*sin(phi)*cos(phi))/(J*M + J*m + M*pow(l, 2)*m + pow(l, 2)*pow(m, 2)*pow(cos(phi), 2));  /* derivative causality / constraints: linear system in rate(rod_J.p), rate(cart.p), rate(rod_x.p), rate(rod_y.p), rate(af_phi.f), rate(af_x1.f) */
     const double b2__f = af_x1__f;  /* source-sensor 'af_x1': b2.f = af_x1.f, the flow that keeps b2.e = 0 */
-    const double rate_af_phi__f_ = l*m*(F*sin(phi) - M*g*cos(phi) + (1.0/2.0)*pow(af_phi__f, 2)*l*m*sin(2*phi) - af_x1__f*b*sin(phi) - g*m*cos(phi))/(J*M + J*m + M*pow(l, 2)*m + pow(l, 2)*pow(m, 2)*pow(cos(phi), 2));  /* derivative causality / constraints: linear system in rate(rod_J.p), rate(cart.p), rate(rod_x.p), rate(rod_y.p), rate(af_phi.f), rate(af_x1.f) */
-    const double rate_af_x1__f_ = (F*J + F*pow(l, 2)*m + J*pow(af_phi__f, 2)*l*m*cos(phi) - J*af_x1__f*b + pow(af_phi__f, 2)*pow(l, 3)*pow(m, 2)*cos(phi) - af_x1__f*b*pow(l, 2)*m - 1.0/2.0*g*pow(l, 2)*pow(m, 2)*sin(2*phi))/(J*M + J*m + M*pow(l, 2)*m + pow(l, 2)*pow(m, 2)*pow(cos(phi), 2));  /* derivative causality / constraints: linear system in rate(rod_J.p), rate(cart.p), rate(rod_x.p), rate(rod_y.p), rate(af_phi.f), rate(af_x1.f) */
     out[INVERTED_PENDULUM_X_phi] = b1__f;  /* der(phi) = j_phi.f */
     out[INVERTED_PENDULUM_X_x1] = b2__f;  /* der(x1) = j_x1.f */
     out[INVERTED_PENDULUM_X_af_phi__f] = rate_af_phi__f_;  /* generalised velocity af_phi.f */
@@ -106,41 +106,42 @@ int inverted_pendulum_jacobian(double t, const double *x, const double *p, const
     const double cse_1 = sin(phi);
     const double cse_2 = cse_1*g;
     const double cse_3 = af_x1__f*b;
-    const double cse_4 = 2*phi;
-    const double cse_5 = cos(cse_4);
-    const double cse_6 = pow(af_phi__f, 2);
-    const double cse_7 = l*m;
-    const double cse_8 = J*m;
-    const double cse_9 = pow(l, 2);
-    const double cse_10 = cse_9*m;
-    const double cse_11 = pow(m, 2);
-    const double cse_12 = cse_11*cse_9;
-    const double cse_13 = J*M + M*cse_10 + pow(cse_0, 2)*cse_12 + cse_8;
-    const double cse_14 = 1.0/cse_13;
-    const double cse_15 = cse_14*cse_7;
-    const double cse_16 = pow(l, 3);
-    const double cse_17 = cse_0*g;
-    const double cse_18 = sin(cse_4);
-    const double cse_19 = 2*cse_0;
-    const double cse_20 = cse_1*cse_19/pow(cse_13, 2);
-    const double cse_21 = cse_1*cse_6;
-    const double cse_22 = cse_8*l;
-    const double cse_23 = cse_11*cse_16;
-    const double cse_24 = cse_12*g;
-    const double cse_25 = J*b;
-    const double cse_26 = cse_0*cse_6;
-    const double cse_27 = af_phi__f*cse_19;
+    const double cse_4 = pow(cse_0, 2);
+    const double cse_5 = pow(af_phi__f, 2);
+    const double cse_6 = l*m;
+    const double cse_7 = cse_5*cse_6;
+    const double cse_8 = pow(cse_1, 2);
+    const double cse_9 = J*m;
+    const double cse_10 = pow(l, 2);
+    const double cse_11 = cse_10*m;
+    const double cse_12 = pow(m, 2);
+    const double cse_13 = cse_10*cse_12;
+    const double cse_14 = cse_13*cse_4;
+    const double cse_15 = J*M + M*cse_11 + cse_14 + cse_9;
+    const double cse_16 = 1.0/cse_15;
+    const double cse_17 = cse_16*cse_6;
+    const double cse_18 = pow(l, 3);
+    const double cse_19 = cse_0*g;
+    const double cse_20 = cse_0*cse_1;
+    const double cse_21 = 2*cse_20/pow(cse_15, 2);
+    const double cse_22 = 2*af_phi__f;
+    const double cse_23 = cse_1*cse_5;
+    const double cse_24 = cse_9*l;
+    const double cse_25 = cse_12*cse_18;
+    const double cse_26 = J*b;
+    const double cse_27 = cse_0*cse_5;
+    const double cse_28 = cse_0*cse_22;
     for (bgc_i = 0; bgc_i < INVERTED_PENDULUM_N_STATES * INVERTED_PENDULUM_N_STATES; ++bgc_i) {
         out[bgc_i] = 0.0;
     }
     out[INVERTED_PENDULUM_N_STATES * INVERTED_PENDULUM_X_phi + INVERTED_PENDULUM_X_af_phi__f] = 1;  /* d der(phi) / d af_phi.f */
     out[INVERTED_PENDULUM_N_STATES * INVERTED_PENDULUM_X_x1 + INVERTED_PENDULUM_X_af_x1__f] = 1;  /* d der(x1) / d af_x1.f */
-    out[INVERTED_PENDULUM_N_STATES * INVERTED_PENDULUM_X_af_phi__f + INVERTED_PENDULUM_X_phi] = cse_15*(F*cse_0 + M*cse_2 - cse_0*cse_3 + cse_2*m + cse_5*cse_6*cse_7) + cse_16*cse_20*pow(m, 3)*(F*cse_1 - M*cse_17 - cse_1*cse_3 - cse_17*m + (1.0/2.0)*cse_18*cse_6*l*m);  /* d der(af_phi.f) / d phi */
-    out[INVERTED_PENDULUM_N_STATES * INVERTED_PENDULUM_X_af_phi__f + INVERTED_PENDULUM_X_af_phi__f] = af_phi__f*cse_12*cse_14*cse_18;  /* d der(af_phi.f) / d af_phi.f */
-    out[INVERTED_PENDULUM_N_STATES * INVERTED_PENDULUM_X_af_phi__f + INVERTED_PENDULUM_X_af_x1__f] = -b*cse_1*cse_15;  /* d der(af_phi.f) / d af_x1.f */
-    out[INVERTED_PENDULUM_N_STATES * INVERTED_PENDULUM_X_af_x1__f + INVERTED_PENDULUM_X_phi] = cse_12*cse_20*(F*J + F*cse_10 - af_x1__f*cse_25 - cse_10*cse_3 - 1.0/2.0*cse_18*cse_24 + cse_22*cse_26 + cse_23*cse_26) + cse_14*(-cse_21*cse_22 - cse_21*cse_23 - cse_24*cse_5);  /* d der(af_x1.f) / d phi */
-    out[INVERTED_PENDULUM_N_STATES * INVERTED_PENDULUM_X_af_x1__f + INVERTED_PENDULUM_X_af_phi__f] = cse_14*(cse_22*cse_27 + cse_23*cse_27);  /* d der(af_x1.f) / d af_phi.f */
-    out[INVERTED_PENDULUM_N_STATES * INVERTED_PENDULUM_X_af_x1__f + INVERTED_PENDULUM_X_af_x1__f] = cse_14*(-b*cse_10 - cse_25);  /* d der(af_x1.f) / d af_x1.f */
+    out[INVERTED_PENDULUM_N_STATES * INVERTED_PENDULUM_X_af_phi__f + INVERTED_PENDULUM_X_phi] = cse_17*(F*cse_0 + M*cse_2 - cse_0*cse_3 + cse_2*m + cse_4*cse_7 - cse_7*cse_8) + cse_18*cse_21*pow(m, 3)*(F*cse_1 - M*cse_19 + cse_0*cse_1*cse_5*l*m - cse_1*cse_3 - cse_19*m);  /* d der(af_phi.f) / d phi */
+    out[INVERTED_PENDULUM_N_STATES * INVERTED_PENDULUM_X_af_phi__f + INVERTED_PENDULUM_X_af_phi__f] = cse_13*cse_16*cse_20*cse_22;  /* d der(af_phi.f) / d af_phi.f */
+    out[INVERTED_PENDULUM_N_STATES * INVERTED_PENDULUM_X_af_phi__f + INVERTED_PENDULUM_X_af_x1__f] = -b*cse_1*cse_17;  /* d der(af_phi.f) / d af_x1.f */
+    out[INVERTED_PENDULUM_N_STATES * INVERTED_PENDULUM_X_af_x1__f + INVERTED_PENDULUM_X_phi] = cse_13*cse_21*(F*J + F*cse_11 - af_x1__f*cse_26 - cse_0*cse_13*cse_2 - cse_11*cse_3 + cse_24*cse_27 + cse_25*cse_27) + cse_16*(cse_10*cse_12*cse_8*g - cse_14*g - cse_23*cse_24 - cse_23*cse_25);  /* d der(af_x1.f) / d phi */
+    out[INVERTED_PENDULUM_N_STATES * INVERTED_PENDULUM_X_af_x1__f + INVERTED_PENDULUM_X_af_phi__f] = cse_16*(cse_24*cse_28 + cse_25*cse_28);  /* d der(af_x1.f) / d af_phi.f */
+    out[INVERTED_PENDULUM_N_STATES * INVERTED_PENDULUM_X_af_x1__f + INVERTED_PENDULUM_X_af_x1__f] = cse_16*(-b*cse_11 - cse_26);  /* d der(af_x1.f) / d af_x1.f */
     return INVERTED_PENDULUM_OK;
 }
 

@@ -192,9 +192,9 @@ def rhs(t, x, p, modes):
     J = bgc_c[0]  # parameter J = l**2*m/3
     b1__f = af_phi__f  # source-sensor 'af_phi': b1.f = af_phi.f, the flow that keeps b1.e = 0
     F = 0  # input F
+    rate_af_phi__f_ = l*m*(F*math.sin(phi) - M*g*math.cos(phi) + af_phi__f**2*l*m*math.sin(phi)*math.cos(phi) - af_x1__f*b*math.sin(phi) - g*m*math.cos(phi))/(J*M + J*m + M*l**2*m + l**2*m**2*math.cos(phi)**2)  # derivative causality / constraints: linear system in rate(rod_J.p), rate(cart.p), rate(rod_x.p), rate(rod_y.p), rate(af_phi.f), rate(af_x1.f)
+    rate_af_x1__f_ = (F*J + F*l**2*m + J*af_phi__f**2*l*m*math.cos(phi) - J*af_x1__f*b + af_phi__f**2*l**3*m**2*math.cos(phi) - af_x1__f*b*l**2*m - g*l**2*m**2*math.sin(phi)*math.cos(phi))/(J*M + J*m + M*l**2*m + l**2*m**2*math.cos(phi)**2)  # derivative causality / constraints: linear system in rate(rod_J.p), rate(cart.p), rate(rod_x.p), rate(rod_y.p), rate(af_phi.f), rate(af_x1.f)
     b2__f = af_x1__f  # source-sensor 'af_x1': b2.f = af_x1.f, the flow that keeps b2.e = 0
-    rate_af_phi__f_ = l*m*(F*math.sin(phi) - M*g*math.cos(phi) + (1/2)*af_phi__f**2*l*m*math.sin(2*phi) - af_x1__f*b*math.sin(phi) - g*m*math.cos(phi))/(J*M + J*m + M*l**2*m + l**2*m**2*math.cos(phi)**2)  # derivative causality / constraints: linear system in rate(rod_J.p), rate(cart.p), rate(rod_x.p), rate(rod_y.p), rate(af_phi.f), rate(af_x1.f)
-    rate_af_x1__f_ = (F*J + F*l**2*m + J*af_phi__f**2*l*m*math.cos(phi) - J*af_x1__f*b + af_phi__f**2*l**3*m**2*math.cos(phi) - af_x1__f*b*l**2*m - 1/2*g*l**2*m**2*math.sin(2*phi))/(J*M + J*m + M*l**2*m + l**2*m**2*math.cos(phi)**2)  # derivative causality / constraints: linear system in rate(rod_J.p), rate(cart.p), rate(rod_x.p), rate(rod_y.p), rate(af_phi.f), rate(af_x1.f)
     out = numpy.empty(4)
     out[0] = b1__f  # der(phi) = j_phi.f
     out[1] = b2__f  # der(x1) = j_x1.f
@@ -218,9 +218,9 @@ def rhs_vectorized(t, x, p, modes):
     J = bgc_c[0]  # parameter J = l**2*m/3
     b1__f = af_phi__f  # source-sensor 'af_phi': b1.f = af_phi.f, the flow that keeps b1.e = 0
     F = 0  # input F
+    rate_af_phi__f_ = l*m*(F*numpy.sin(phi) - M*g*numpy.cos(phi) + af_phi__f**2*l*m*numpy.sin(phi)*numpy.cos(phi) - af_x1__f*b*numpy.sin(phi) - g*m*numpy.cos(phi))/(J*M + J*m + M*l**2*m + l**2*m**2*numpy.cos(phi)**2)  # derivative causality / constraints: linear system in rate(rod_J.p), rate(cart.p), rate(rod_x.p), rate(rod_y.p), rate(af_phi.f), rate(af_x1.f)
+    rate_af_x1__f_ = (F*J + F*l**2*m + J*af_phi__f**2*l*m*numpy.cos(phi) - J*af_x1__f*b + af_phi__f**2*l**3*m**2*numpy.cos(phi) - af_x1__f*b*l**2*m - g*l**2*m**2*numpy.sin(phi)*numpy.cos(phi))/(J*M + J*m + M*l**2*m + l**2*m**2*numpy.cos(phi)**2)  # derivative causality / constraints: linear system in rate(rod_J.p), rate(cart.p), rate(rod_x.p), rate(rod_y.p), rate(af_phi.f), rate(af_x1.f)
     b2__f = af_x1__f  # source-sensor 'af_x1': b2.f = af_x1.f, the flow that keeps b2.e = 0
-    rate_af_phi__f_ = l*m*(F*numpy.sin(phi) - M*g*numpy.cos(phi) + (1/2)*af_phi__f**2*l*m*numpy.sin(2*phi) - af_x1__f*b*numpy.sin(phi) - g*m*numpy.cos(phi))/(J*M + J*m + M*l**2*m + l**2*m**2*numpy.cos(phi)**2)  # derivative causality / constraints: linear system in rate(rod_J.p), rate(cart.p), rate(rod_x.p), rate(rod_y.p), rate(af_phi.f), rate(af_x1.f)
-    rate_af_x1__f_ = (F*J + F*l**2*m + J*af_phi__f**2*l*m*numpy.cos(phi) - J*af_x1__f*b + af_phi__f**2*l**3*m**2*numpy.cos(phi) - af_x1__f*b*l**2*m - 1/2*g*l**2*m**2*numpy.sin(2*phi))/(J*M + J*m + M*l**2*m + l**2*m**2*numpy.cos(phi)**2)  # derivative causality / constraints: linear system in rate(rod_J.p), rate(cart.p), rate(rod_x.p), rate(rod_y.p), rate(af_phi.f), rate(af_x1.f)
     out = numpy.empty((4,) + numpy.broadcast_shapes(numpy.shape(t), x.shape[1:]))
     out[0] = b1__f  # der(phi) = j_phi.f
     out[1] = b2__f  # der(x1) = j_x1.f
@@ -281,39 +281,40 @@ def jacobian(t, x, p, modes):
     cse_1 = math.sin(phi)
     cse_2 = cse_1*g
     cse_3 = af_x1__f*b
-    cse_4 = 2*phi
-    cse_5 = math.cos(cse_4)
-    cse_6 = af_phi__f**2
-    cse_7 = l*m
-    cse_8 = J*m
-    cse_9 = l**2
-    cse_10 = cse_9*m
-    cse_11 = m**2
-    cse_12 = cse_11*cse_9
-    cse_13 = J*M + M*cse_10 + cse_0**2*cse_12 + cse_8
-    cse_14 = 1/cse_13
-    cse_15 = cse_14*cse_7
-    cse_16 = l**3
-    cse_17 = cse_0*g
-    cse_18 = math.sin(cse_4)
-    cse_19 = 2*cse_0
-    cse_20 = cse_1*cse_19/cse_13**2
-    cse_21 = cse_1*cse_6
-    cse_22 = cse_8*l
-    cse_23 = cse_11*cse_16
-    cse_24 = cse_12*g
-    cse_25 = J*b
-    cse_26 = cse_0*cse_6
-    cse_27 = af_phi__f*cse_19
+    cse_4 = cse_0**2
+    cse_5 = af_phi__f**2
+    cse_6 = l*m
+    cse_7 = cse_5*cse_6
+    cse_8 = cse_1**2
+    cse_9 = J*m
+    cse_10 = l**2
+    cse_11 = cse_10*m
+    cse_12 = m**2
+    cse_13 = cse_10*cse_12
+    cse_14 = cse_13*cse_4
+    cse_15 = J*M + M*cse_11 + cse_14 + cse_9
+    cse_16 = 1/cse_15
+    cse_17 = cse_16*cse_6
+    cse_18 = l**3
+    cse_19 = cse_0*g
+    cse_20 = cse_0*cse_1
+    cse_21 = 2*cse_20/cse_15**2
+    cse_22 = 2*af_phi__f
+    cse_23 = cse_1*cse_5
+    cse_24 = cse_9*l
+    cse_25 = cse_12*cse_18
+    cse_26 = J*b
+    cse_27 = cse_0*cse_5
+    cse_28 = cse_0*cse_22
     out = numpy.zeros((4, 4))
     out[0, 2] = 1  # d der(phi) / d af_phi.f
     out[1, 3] = 1  # d der(x1) / d af_x1.f
-    out[2, 0] = cse_15*(F*cse_0 + M*cse_2 - cse_0*cse_3 + cse_2*m + cse_5*cse_6*cse_7) + cse_16*cse_20*m**3*(F*cse_1 - M*cse_17 - cse_1*cse_3 - cse_17*m + (1/2)*cse_18*cse_6*l*m)  # d der(af_phi.f) / d phi
-    out[2, 2] = af_phi__f*cse_12*cse_14*cse_18  # d der(af_phi.f) / d af_phi.f
-    out[2, 3] = -b*cse_1*cse_15  # d der(af_phi.f) / d af_x1.f
-    out[3, 0] = cse_12*cse_20*(F*J + F*cse_10 - af_x1__f*cse_25 - cse_10*cse_3 - 1/2*cse_18*cse_24 + cse_22*cse_26 + cse_23*cse_26) + cse_14*(-cse_21*cse_22 - cse_21*cse_23 - cse_24*cse_5)  # d der(af_x1.f) / d phi
-    out[3, 2] = cse_14*(cse_22*cse_27 + cse_23*cse_27)  # d der(af_x1.f) / d af_phi.f
-    out[3, 3] = cse_14*(-b*cse_10 - cse_25)  # d der(af_x1.f) / d af_x1.f
+    out[2, 0] = cse_17*(F*cse_0 + M*cse_2 - cse_0*cse_3 + cse_2*m + cse_4*cse_7 - cse_7*cse_8) + cse_18*cse_21*m**3*(F*cse_1 - M*cse_19 + cse_0*cse_1*cse_5*l*m - cse_1*cse_3 - cse_19*m)  # d der(af_phi.f) / d phi
+    out[2, 2] = cse_13*cse_16*cse_20*cse_22  # d der(af_phi.f) / d af_phi.f
+    out[2, 3] = -b*cse_1*cse_17  # d der(af_phi.f) / d af_x1.f
+    out[3, 0] = cse_13*cse_21*(F*J + F*cse_11 - af_x1__f*cse_26 - cse_0*cse_13*cse_2 - cse_11*cse_3 + cse_24*cse_27 + cse_25*cse_27) + cse_16*(cse_10*cse_12*cse_8*g - cse_14*g - cse_23*cse_24 - cse_23*cse_25)  # d der(af_x1.f) / d phi
+    out[3, 2] = cse_16*(cse_24*cse_28 + cse_25*cse_28)  # d der(af_x1.f) / d af_phi.f
+    out[3, 3] = cse_16*(-b*cse_11 - cse_26)  # d der(af_x1.f) / d af_x1.f
     return out
 
 

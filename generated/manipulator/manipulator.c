@@ -62,9 +62,9 @@ int manipulator_rhs(double t, const double *x, const double *p, const double *mo
     const double tau2 = p[MANIPULATOR_P_tau2];  /* torque acting on body 2 [N*m] */
     const double g = p[MANIPULATOR_P_g];  /* gravitational acceleration (inferred, see CASES.md: not in Table 12.11) [m/s^2] */
     const double b1__f = af_theta1__f;  /* source-sensor 'af_theta1': b1.f = af_theta1.f, the flow that keeps b1.e = 0 */
+    const double rate_af_theta1__f_ = (2*J_x2*af_theta1__f*af_theta2__f*sin(theta2)*cos(theta2) - 2*J_y2*af_theta1__f*af_theta2__f*sin(theta2)*cos(theta2) + R1*af_theta1__f - tau1)/(J_x2*pow(cos(theta2), 2) - J_x2 - J_y1 - J_y2*pow(cos(theta2), 2));  /* derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f) */
     const double b6__f = af_theta2__f;  /* source-sensor 'af_theta2': b6.f = af_theta2.f, the flow that keeps b6.e = 0 */
-    const double rate_af_theta1__f_ = (-J_x2*af_theta1__f*af_theta2__f*sin(2*theta2) + J_y2*af_theta1__f*af_theta2__f*sin(2*theta2) - R1*af_theta1__f + tau1)/(J_x2*pow(sin(theta2), 2) + J_y1 + J_y2*pow(cos(theta2), 2));  /* derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f) */
-    const double rate_af_theta2__f_ = ((1.0/2.0)*J_x2*pow(af_theta1__f, 2)*sin(2*theta2) - 1.0/2.0*J_y2*pow(af_theta1__f, 2)*sin(2*theta2) - R2*af_theta2__f - g*l2*m2*cos(theta2) + tau2)/J_z2;  /* derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f) */
+    const double rate_af_theta2__f_ = (J_x2*pow(af_theta1__f, 2)*sin(theta2)*cos(theta2) - J_y2*pow(af_theta1__f, 2)*sin(theta2)*cos(theta2) - R2*af_theta2__f - g*l2*m2*cos(theta2) + tau2)/J_z2;  /* derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f) */
     out[MANIPULATOR_X_theta1] = b1__f;  /* der(theta1) = j_theta1.f */
     out[MANIPULATOR_X_theta2] = b6__f;  /* der(theta2) = j_theta2.f */
     out[MANIPULATOR_X_af_theta1__f] = rate_af_theta1__f_;  /* generalised velocity af_theta1.f */
@@ -91,7 +91,8 @@ int manipulator_outputs(double t, const double *x, const double *p, const double
     const double tau2 = p[MANIPULATOR_P_tau2];  /* torque acting on body 2 [N*m] */
     const double b1__f = af_theta1__f;  /* source-sensor 'af_theta1': b1.f = af_theta1.f, the flow that keeps b1.e = 0 */
     const double b5__f = b1__f;  /* 1-junction 'j_theta1': b5.f = b1.f */
-    const double rate_body2__p_1_ = J_x2*(J_x2*af_theta1__f*af_theta2__f*pow(cos(theta2), 3) - J_x2*af_theta1__f*af_theta2__f*cos(theta2) + J_y1*af_theta1__f*af_theta2__f*cos(theta2) - J_y2*af_theta1__f*af_theta2__f*pow(cos(theta2), 3) + 2*J_y2*af_theta1__f*af_theta2__f*cos(theta2) - R1*af_theta1__f*sin(theta2) + tau1*sin(theta2))/(J_x2*pow(sin(theta2), 2) + J_y1 + J_y2*pow(cos(theta2), 2));  /* derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f) */
+    const double rate_af_theta1__f_ = (2*J_x2*af_theta1__f*af_theta2__f*sin(theta2)*cos(theta2) - 2*J_y2*af_theta1__f*af_theta2__f*sin(theta2)*cos(theta2) + R1*af_theta1__f - tau1)/(J_x2*pow(cos(theta2), 2) - J_x2 - J_y1 - J_y2*pow(cos(theta2), 2));  /* derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f) */
+    const double rate_body2__p_1_ = J_x2*af_theta1__f*af_theta2__f*cos(theta2) + J_x2*rate_af_theta1__f_*sin(theta2);  /* derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f) */
     const double b14__e_1 = rate_body2__p_1_;  /* I element 'body2' (derivative causality): b14.e_1 = dbody2.p_1/dt */
     const double b10__f_1 = 0;  /* transformer 'axis1': b10.f_1 = 0 */
     const double b11__f_1 = 0;  /* transformer 'axis2': b11.f_1 = 0 */
@@ -109,7 +110,7 @@ int manipulator_outputs(double t, const double *x, const double *p, const double
     const double b15__e_1 = b13__f_2*b13__f_3*(-J_y2 + J_z2);  /* modulated effort source 'ejs': b15.e_1 = b13.f_2*b13.f_3*(-J_y2 + J_z2) */
     const double b16__e_1 = 0;  /* transformer 'lever': b16.e_1 = 0 */
     const double b13__e_1 = b14__e_1 + b15__e_1 + b16__e_1;  /* 1-junction 'body2_w' (efforts sum to zero): b13.e_1 = b14.e_1 + b15.e_1 + b16.e_1 */
-    const double rate_body2__p_2_ = J_y2*(J_x2*af_theta1__f*af_theta2__f*pow(sin(theta2), 3) - 2*J_x2*af_theta1__f*af_theta2__f*sin(theta2) - J_y1*af_theta1__f*af_theta2__f*sin(theta2) - J_y2*af_theta1__f*af_theta2__f*pow(sin(theta2), 3) + J_y2*af_theta1__f*af_theta2__f*sin(theta2) - R1*af_theta1__f*cos(theta2) + tau1*cos(theta2))/(J_x2*pow(sin(theta2), 2) + J_y1 + J_y2*pow(cos(theta2), 2));  /* derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f) */
+    const double rate_body2__p_2_ = -J_y2*af_theta1__f*af_theta2__f*sin(theta2) + J_y2*rate_af_theta1__f_*cos(theta2);  /* derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f) */
     const double b14__e_2 = rate_body2__p_2_;  /* I element 'body2' (derivative causality): b14.e_2 = dbody2.p_2/dt */
     const double b13__f_1 = b12__f_1*cos(theta2) + b12__f_2*sin(theta2);  /* modulated transformer 'A21': b13.f_1 = b12.f_1*cos(theta2) + b12.f_2*sin(theta2) */
     const double b15__e_2 = b13__f_1*b13__f_3*(J_x2 - J_z2);  /* modulated effort source 'ejs': b15.e_2 = b13.f_1*b13.f_3*(J_x2 - J_z2) */
@@ -151,29 +152,33 @@ int manipulator_jacobian(double t, const double *x, const double *p, const doubl
     const double R2 = p[MANIPULATOR_P_R2];  /* friction in pivot point A [N*m*s/rad] */
     const double tau1 = p[MANIPULATOR_P_tau1];  /* torque acting on body 1 [N*m] */
     const double g = p[MANIPULATOR_P_g];  /* gravitational acceleration (inferred, see CASES.md: not in Table 12.11) [m/s^2] */
-    const double cse_0 = sin(theta2);
-    const double cse_1 = cos(theta2);
-    const double cse_2 = J_x2*pow(cse_0, 2) + J_y1 + J_y2*pow(cse_1, 2);
-    const double cse_3 = 1.0/cse_2;
-    const double cse_4 = 2*J_x2;
-    const double cse_5 = 2*theta2;
-    const double cse_6 = cos(cse_5);
-    const double cse_7 = sin(cse_5);
-    const double cse_8 = J_x2*af_theta2__f*cse_7;
-    const double cse_9 = J_x2*af_theta1__f*cse_7 - J_y2*af_theta1__f*cse_7;
-    const double cse_10 = 1.0/J_z2;
-    const double cse_11 = pow(af_theta1__f, 2)*cse_6;
+    const double cse_0 = cos(theta2);
+    const double cse_1 = pow(cse_0, 2);
+    const double cse_2 = J_y2*cse_1;
+    const double cse_3 = J_x2*cse_1 - J_x2 - J_y1 - cse_2;
+    const double cse_4 = 1.0/cse_3;
+    const double cse_5 = 2*J_x2;
+    const double cse_6 = sin(theta2);
+    const double cse_7 = pow(cse_6, 2);
+    const double cse_8 = af_theta1__f*af_theta2__f;
+    const double cse_9 = cse_0*cse_6;
+    const double cse_10 = cse_5*cse_9;
+    const double cse_11 = 2*J_y2*cse_9;
+    const double cse_12 = af_theta1__f*cse_10 - af_theta1__f*cse_11;
+    const double cse_13 = 1.0/J_z2;
+    const double cse_14 = pow(af_theta1__f, 2);
+    const double cse_15 = cse_14*cse_7;
     for (bgc_i = 0; bgc_i < MANIPULATOR_N_STATES * MANIPULATOR_N_STATES; ++bgc_i) {
         out[bgc_i] = 0.0;
     }
     out[MANIPULATOR_N_STATES * MANIPULATOR_X_theta1 + MANIPULATOR_X_af_theta1__f] = 1;  /* d der(theta1) / d af_theta1.f */
     out[MANIPULATOR_N_STATES * MANIPULATOR_X_theta2 + MANIPULATOR_X_af_theta2__f] = 1;  /* d der(theta2) / d af_theta2.f */
-    out[MANIPULATOR_N_STATES * MANIPULATOR_X_af_theta1__f + MANIPULATOR_X_theta2] = cse_3*(2*J_y2*af_theta1__f*af_theta2__f*cse_6 - af_theta1__f*af_theta2__f*cse_4*cse_6) + (2*J_y2*cse_0*cse_1 - cse_0*cse_1*cse_4)*(J_y2*af_theta1__f*af_theta2__f*cse_7 - R1*af_theta1__f - af_theta1__f*cse_8 + tau1)/pow(cse_2, 2);  /* d der(af_theta1.f) / d theta2 */
-    out[MANIPULATOR_N_STATES * MANIPULATOR_X_af_theta1__f + MANIPULATOR_X_af_theta1__f] = cse_3*(J_y2*af_theta2__f*cse_7 - R1 - cse_8);  /* d der(af_theta1.f) / d af_theta1.f */
-    out[MANIPULATOR_N_STATES * MANIPULATOR_X_af_theta1__f + MANIPULATOR_X_af_theta2__f] = -cse_3*cse_9;  /* d der(af_theta1.f) / d af_theta2.f */
-    out[MANIPULATOR_N_STATES * MANIPULATOR_X_af_theta2__f + MANIPULATOR_X_theta2] = cse_10*(J_x2*cse_11 - J_y2*cse_11 + cse_0*g*l2*m2);  /* d der(af_theta2.f) / d theta2 */
-    out[MANIPULATOR_N_STATES * MANIPULATOR_X_af_theta2__f + MANIPULATOR_X_af_theta1__f] = cse_10*cse_9;  /* d der(af_theta2.f) / d af_theta1.f */
-    out[MANIPULATOR_N_STATES * MANIPULATOR_X_af_theta2__f + MANIPULATOR_X_af_theta2__f] = -R2*cse_10;  /* d der(af_theta2.f) / d af_theta2.f */
+    out[MANIPULATOR_N_STATES * MANIPULATOR_X_af_theta1__f + MANIPULATOR_X_theta2] = cse_4*(2*J_x2*af_theta1__f*af_theta2__f*cse_1 + 2*J_y2*af_theta1__f*af_theta2__f*cse_7 - 2*cse_2*cse_8 - cse_5*cse_7*cse_8) + (cse_10 - cse_11)*(R1*af_theta1__f + cse_10*cse_8 - cse_11*cse_8 - tau1)/pow(cse_3, 2);  /* d der(af_theta1.f) / d theta2 */
+    out[MANIPULATOR_N_STATES * MANIPULATOR_X_af_theta1__f + MANIPULATOR_X_af_theta1__f] = cse_4*(R1 + af_theta2__f*cse_10 - af_theta2__f*cse_11);  /* d der(af_theta1.f) / d af_theta1.f */
+    out[MANIPULATOR_N_STATES * MANIPULATOR_X_af_theta1__f + MANIPULATOR_X_af_theta2__f] = cse_12*cse_4;  /* d der(af_theta1.f) / d af_theta2.f */
+    out[MANIPULATOR_N_STATES * MANIPULATOR_X_af_theta2__f + MANIPULATOR_X_theta2] = cse_13*(J_x2*cse_1*cse_14 - J_x2*cse_15 + J_y2*cse_15 - cse_14*cse_2 + cse_6*g*l2*m2);  /* d der(af_theta2.f) / d theta2 */
+    out[MANIPULATOR_N_STATES * MANIPULATOR_X_af_theta2__f + MANIPULATOR_X_af_theta1__f] = cse_12*cse_13;  /* d der(af_theta2.f) / d af_theta1.f */
+    out[MANIPULATOR_N_STATES * MANIPULATOR_X_af_theta2__f + MANIPULATOR_X_af_theta2__f] = -R2*cse_13;  /* d der(af_theta2.f) / d af_theta2.f */
     return MANIPULATOR_OK;
 }
 

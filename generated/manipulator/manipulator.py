@@ -216,9 +216,9 @@ def rhs(t, x, p, modes):
     tau2 = p[9]  # torque acting on body 2 [N*m]
     g = p[10]  # gravitational acceleration (inferred, see CASES.md: not in Table 12.11) [m/s^2]
     b1__f = af_theta1__f  # source-sensor 'af_theta1': b1.f = af_theta1.f, the flow that keeps b1.e = 0
+    rate_af_theta1__f_ = (2*J_x2*af_theta1__f*af_theta2__f*math.sin(theta2)*math.cos(theta2) - 2*J_y2*af_theta1__f*af_theta2__f*math.sin(theta2)*math.cos(theta2) + R1*af_theta1__f - tau1)/(J_x2*math.cos(theta2)**2 - J_x2 - J_y1 - J_y2*math.cos(theta2)**2)  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
     b6__f = af_theta2__f  # source-sensor 'af_theta2': b6.f = af_theta2.f, the flow that keeps b6.e = 0
-    rate_af_theta1__f_ = (-J_x2*af_theta1__f*af_theta2__f*math.sin(2*theta2) + J_y2*af_theta1__f*af_theta2__f*math.sin(2*theta2) - R1*af_theta1__f + tau1)/(J_x2*math.sin(theta2)**2 + J_y1 + J_y2*math.cos(theta2)**2)  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
-    rate_af_theta2__f_ = ((1/2)*J_x2*af_theta1__f**2*math.sin(2*theta2) - 1/2*J_y2*af_theta1__f**2*math.sin(2*theta2) - R2*af_theta2__f - g*l2*m2*math.cos(theta2) + tau2)/J_z2  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
+    rate_af_theta2__f_ = (J_x2*af_theta1__f**2*math.sin(theta2)*math.cos(theta2) - J_y2*af_theta1__f**2*math.sin(theta2)*math.cos(theta2) - R2*af_theta2__f - g*l2*m2*math.cos(theta2) + tau2)/J_z2  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
     out = numpy.empty(4)
     out[0] = b1__f  # der(theta1) = j_theta1.f
     out[1] = b6__f  # der(theta2) = j_theta2.f
@@ -245,9 +245,9 @@ def rhs_vectorized(t, x, p, modes):
     tau2 = p[9]  # torque acting on body 2 [N*m]
     g = p[10]  # gravitational acceleration (inferred, see CASES.md: not in Table 12.11) [m/s^2]
     b1__f = af_theta1__f  # source-sensor 'af_theta1': b1.f = af_theta1.f, the flow that keeps b1.e = 0
+    rate_af_theta1__f_ = (2*J_x2*af_theta1__f*af_theta2__f*numpy.sin(theta2)*numpy.cos(theta2) - 2*J_y2*af_theta1__f*af_theta2__f*numpy.sin(theta2)*numpy.cos(theta2) + R1*af_theta1__f - tau1)/(J_x2*numpy.cos(theta2)**2 - J_x2 - J_y1 - J_y2*numpy.cos(theta2)**2)  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
     b6__f = af_theta2__f  # source-sensor 'af_theta2': b6.f = af_theta2.f, the flow that keeps b6.e = 0
-    rate_af_theta1__f_ = (-J_x2*af_theta1__f*af_theta2__f*numpy.sin(2*theta2) + J_y2*af_theta1__f*af_theta2__f*numpy.sin(2*theta2) - R1*af_theta1__f + tau1)/(J_x2*numpy.sin(theta2)**2 + J_y1 + J_y2*numpy.cos(theta2)**2)  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
-    rate_af_theta2__f_ = ((1/2)*J_x2*af_theta1__f**2*numpy.sin(2*theta2) - 1/2*J_y2*af_theta1__f**2*numpy.sin(2*theta2) - R2*af_theta2__f - g*l2*m2*numpy.cos(theta2) + tau2)/J_z2  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
+    rate_af_theta2__f_ = (J_x2*af_theta1__f**2*numpy.sin(theta2)*numpy.cos(theta2) - J_y2*af_theta1__f**2*numpy.sin(theta2)*numpy.cos(theta2) - R2*af_theta2__f - g*l2*m2*numpy.cos(theta2) + tau2)/J_z2  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
     out = numpy.empty((4,) + numpy.broadcast_shapes(numpy.shape(t), x.shape[1:]))
     out[0] = b1__f  # der(theta1) = j_theta1.f
     out[1] = b6__f  # der(theta2) = j_theta2.f
@@ -273,7 +273,8 @@ def outputs(t, x, p, modes):
     tau2 = p[9]  # torque acting on body 2 [N*m]
     b1__f = af_theta1__f  # source-sensor 'af_theta1': b1.f = af_theta1.f, the flow that keeps b1.e = 0
     b5__f = b1__f  # 1-junction 'j_theta1': b5.f = b1.f
-    rate_body2__p_1_ = J_x2*(J_x2*af_theta1__f*af_theta2__f*math.cos(theta2)**3 - J_x2*af_theta1__f*af_theta2__f*math.cos(theta2) + J_y1*af_theta1__f*af_theta2__f*math.cos(theta2) - J_y2*af_theta1__f*af_theta2__f*math.cos(theta2)**3 + 2*J_y2*af_theta1__f*af_theta2__f*math.cos(theta2) - R1*af_theta1__f*math.sin(theta2) + tau1*math.sin(theta2))/(J_x2*math.sin(theta2)**2 + J_y1 + J_y2*math.cos(theta2)**2)  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
+    rate_af_theta1__f_ = (2*J_x2*af_theta1__f*af_theta2__f*math.sin(theta2)*math.cos(theta2) - 2*J_y2*af_theta1__f*af_theta2__f*math.sin(theta2)*math.cos(theta2) + R1*af_theta1__f - tau1)/(J_x2*math.cos(theta2)**2 - J_x2 - J_y1 - J_y2*math.cos(theta2)**2)  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
+    rate_body2__p_1_ = J_x2*af_theta1__f*af_theta2__f*math.cos(theta2) + J_x2*rate_af_theta1__f_*math.sin(theta2)  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
     b14__e_1 = rate_body2__p_1_  # I element 'body2' (derivative causality): b14.e_1 = dbody2.p_1/dt
     b10__f_1 = 0  # transformer 'axis1': b10.f_1 = 0
     b11__f_1 = 0  # transformer 'axis2': b11.f_1 = 0
@@ -291,7 +292,7 @@ def outputs(t, x, p, modes):
     b15__e_1 = b13__f_2*b13__f_3*(-J_y2 + J_z2)  # modulated effort source 'ejs': b15.e_1 = b13.f_2*b13.f_3*(-J_y2 + J_z2)
     b16__e_1 = 0  # transformer 'lever': b16.e_1 = 0
     b13__e_1 = b14__e_1 + b15__e_1 + b16__e_1  # 1-junction 'body2_w' (efforts sum to zero): b13.e_1 = b14.e_1 + b15.e_1 + b16.e_1
-    rate_body2__p_2_ = J_y2*(J_x2*af_theta1__f*af_theta2__f*math.sin(theta2)**3 - 2*J_x2*af_theta1__f*af_theta2__f*math.sin(theta2) - J_y1*af_theta1__f*af_theta2__f*math.sin(theta2) - J_y2*af_theta1__f*af_theta2__f*math.sin(theta2)**3 + J_y2*af_theta1__f*af_theta2__f*math.sin(theta2) - R1*af_theta1__f*math.cos(theta2) + tau1*math.cos(theta2))/(J_x2*math.sin(theta2)**2 + J_y1 + J_y2*math.cos(theta2)**2)  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
+    rate_body2__p_2_ = -J_y2*af_theta1__f*af_theta2__f*math.sin(theta2) + J_y2*rate_af_theta1__f_*math.cos(theta2)  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
     b14__e_2 = rate_body2__p_2_  # I element 'body2' (derivative causality): b14.e_2 = dbody2.p_2/dt
     b13__f_1 = b12__f_1*math.cos(theta2) + b12__f_2*math.sin(theta2)  # modulated transformer 'A21': b13.f_1 = b12.f_1*cos(theta2) + b12.f_2*sin(theta2)
     b15__e_2 = b13__f_1*b13__f_3*(J_x2 - J_z2)  # modulated effort source 'ejs': b15.e_2 = b13.f_1*b13.f_3*(J_x2 - J_z2)
@@ -334,7 +335,8 @@ def outputs_vectorized(t, x, p, modes):
     tau2 = p[9]  # torque acting on body 2 [N*m]
     b1__f = af_theta1__f  # source-sensor 'af_theta1': b1.f = af_theta1.f, the flow that keeps b1.e = 0
     b5__f = b1__f  # 1-junction 'j_theta1': b5.f = b1.f
-    rate_body2__p_1_ = J_x2*(J_x2*af_theta1__f*af_theta2__f*numpy.cos(theta2)**3 - J_x2*af_theta1__f*af_theta2__f*numpy.cos(theta2) + J_y1*af_theta1__f*af_theta2__f*numpy.cos(theta2) - J_y2*af_theta1__f*af_theta2__f*numpy.cos(theta2)**3 + 2*J_y2*af_theta1__f*af_theta2__f*numpy.cos(theta2) - R1*af_theta1__f*numpy.sin(theta2) + tau1*numpy.sin(theta2))/(J_x2*numpy.sin(theta2)**2 + J_y1 + J_y2*numpy.cos(theta2)**2)  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
+    rate_af_theta1__f_ = (2*J_x2*af_theta1__f*af_theta2__f*numpy.sin(theta2)*numpy.cos(theta2) - 2*J_y2*af_theta1__f*af_theta2__f*numpy.sin(theta2)*numpy.cos(theta2) + R1*af_theta1__f - tau1)/(J_x2*numpy.cos(theta2)**2 - J_x2 - J_y1 - J_y2*numpy.cos(theta2)**2)  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
+    rate_body2__p_1_ = J_x2*af_theta1__f*af_theta2__f*numpy.cos(theta2) + J_x2*rate_af_theta1__f_*numpy.sin(theta2)  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
     b14__e_1 = rate_body2__p_1_  # I element 'body2' (derivative causality): b14.e_1 = dbody2.p_1/dt
     b10__f_1 = 0  # transformer 'axis1': b10.f_1 = 0
     b11__f_1 = 0  # transformer 'axis2': b11.f_1 = 0
@@ -352,7 +354,7 @@ def outputs_vectorized(t, x, p, modes):
     b15__e_1 = b13__f_2*b13__f_3*(-J_y2 + J_z2)  # modulated effort source 'ejs': b15.e_1 = b13.f_2*b13.f_3*(-J_y2 + J_z2)
     b16__e_1 = 0  # transformer 'lever': b16.e_1 = 0
     b13__e_1 = b14__e_1 + b15__e_1 + b16__e_1  # 1-junction 'body2_w' (efforts sum to zero): b13.e_1 = b14.e_1 + b15.e_1 + b16.e_1
-    rate_body2__p_2_ = J_y2*(J_x2*af_theta1__f*af_theta2__f*numpy.sin(theta2)**3 - 2*J_x2*af_theta1__f*af_theta2__f*numpy.sin(theta2) - J_y1*af_theta1__f*af_theta2__f*numpy.sin(theta2) - J_y2*af_theta1__f*af_theta2__f*numpy.sin(theta2)**3 + J_y2*af_theta1__f*af_theta2__f*numpy.sin(theta2) - R1*af_theta1__f*numpy.cos(theta2) + tau1*numpy.cos(theta2))/(J_x2*numpy.sin(theta2)**2 + J_y1 + J_y2*numpy.cos(theta2)**2)  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
+    rate_body2__p_2_ = -J_y2*af_theta1__f*af_theta2__f*numpy.sin(theta2) + J_y2*rate_af_theta1__f_*numpy.cos(theta2)  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
     b14__e_2 = rate_body2__p_2_  # I element 'body2' (derivative causality): b14.e_2 = dbody2.p_2/dt
     b13__f_1 = b12__f_1*numpy.cos(theta2) + b12__f_2*numpy.sin(theta2)  # modulated transformer 'A21': b13.f_1 = b12.f_1*cos(theta2) + b12.f_2*sin(theta2)
     b15__e_2 = b13__f_1*b13__f_3*(J_x2 - J_z2)  # modulated effort source 'ejs': b15.e_2 = b13.f_1*b13.f_3*(J_x2 - J_z2)
@@ -392,27 +394,31 @@ def jacobian(t, x, p, modes):
     R2 = p[7]  # friction in pivot point A [N*m*s/rad]
     tau1 = p[8]  # torque acting on body 1 [N*m]
     g = p[10]  # gravitational acceleration (inferred, see CASES.md: not in Table 12.11) [m/s^2]
-    cse_0 = math.sin(theta2)
-    cse_1 = math.cos(theta2)
-    cse_2 = J_x2*cse_0**2 + J_y1 + J_y2*cse_1**2
-    cse_3 = 1/cse_2
-    cse_4 = 2*J_x2
-    cse_5 = 2*theta2
-    cse_6 = math.cos(cse_5)
-    cse_7 = math.sin(cse_5)
-    cse_8 = J_x2*af_theta2__f*cse_7
-    cse_9 = J_x2*af_theta1__f*cse_7 - J_y2*af_theta1__f*cse_7
-    cse_10 = 1/J_z2
-    cse_11 = af_theta1__f**2*cse_6
+    cse_0 = math.cos(theta2)
+    cse_1 = cse_0**2
+    cse_2 = J_y2*cse_1
+    cse_3 = J_x2*cse_1 - J_x2 - J_y1 - cse_2
+    cse_4 = 1/cse_3
+    cse_5 = 2*J_x2
+    cse_6 = math.sin(theta2)
+    cse_7 = cse_6**2
+    cse_8 = af_theta1__f*af_theta2__f
+    cse_9 = cse_0*cse_6
+    cse_10 = cse_5*cse_9
+    cse_11 = 2*J_y2*cse_9
+    cse_12 = af_theta1__f*cse_10 - af_theta1__f*cse_11
+    cse_13 = 1/J_z2
+    cse_14 = af_theta1__f**2
+    cse_15 = cse_14*cse_7
     out = numpy.zeros((4, 4))
     out[0, 2] = 1  # d der(theta1) / d af_theta1.f
     out[1, 3] = 1  # d der(theta2) / d af_theta2.f
-    out[2, 1] = cse_3*(2*J_y2*af_theta1__f*af_theta2__f*cse_6 - af_theta1__f*af_theta2__f*cse_4*cse_6) + (2*J_y2*cse_0*cse_1 - cse_0*cse_1*cse_4)*(J_y2*af_theta1__f*af_theta2__f*cse_7 - R1*af_theta1__f - af_theta1__f*cse_8 + tau1)/cse_2**2  # d der(af_theta1.f) / d theta2
-    out[2, 2] = cse_3*(J_y2*af_theta2__f*cse_7 - R1 - cse_8)  # d der(af_theta1.f) / d af_theta1.f
-    out[2, 3] = -cse_3*cse_9  # d der(af_theta1.f) / d af_theta2.f
-    out[3, 1] = cse_10*(J_x2*cse_11 - J_y2*cse_11 + cse_0*g*l2*m2)  # d der(af_theta2.f) / d theta2
-    out[3, 2] = cse_10*cse_9  # d der(af_theta2.f) / d af_theta1.f
-    out[3, 3] = -R2*cse_10  # d der(af_theta2.f) / d af_theta2.f
+    out[2, 1] = cse_4*(2*J_x2*af_theta1__f*af_theta2__f*cse_1 + 2*J_y2*af_theta1__f*af_theta2__f*cse_7 - 2*cse_2*cse_8 - cse_5*cse_7*cse_8) + (cse_10 - cse_11)*(R1*af_theta1__f + cse_10*cse_8 - cse_11*cse_8 - tau1)/cse_3**2  # d der(af_theta1.f) / d theta2
+    out[2, 2] = cse_4*(R1 + af_theta2__f*cse_10 - af_theta2__f*cse_11)  # d der(af_theta1.f) / d af_theta1.f
+    out[2, 3] = cse_12*cse_4  # d der(af_theta1.f) / d af_theta2.f
+    out[3, 1] = cse_13*(J_x2*cse_1*cse_14 - J_x2*cse_15 + J_y2*cse_15 - cse_14*cse_2 + cse_6*g*l2*m2)  # d der(af_theta2.f) / d theta2
+    out[3, 2] = cse_12*cse_13  # d der(af_theta2.f) / d af_theta1.f
+    out[3, 3] = -R2*cse_13  # d der(af_theta2.f) / d af_theta2.f
     return out
 
 
