@@ -311,11 +311,20 @@ def _resistors(a: _Assigner) -> None:
 
 
 def _remaining(a: _Assigner) -> None:
-    """Bonds still free after storage and R preferences: choose, preferring R elements."""
-    while len(a.strokes) < len(a.model.bonds):
-        free = [b for b in a.model.bonds if b.name not in a.strokes]
-        r_bond = next((b for b in free if a.elements[b.head].kind is K.R or a.elements[b.tail].kind is K.R), None)
-        bond = r_bond or free[0]
+    """Bonds still free after storage and R preferences: choose, preferring R elements.
+
+    The first free bond at an R element (in bond order), else the first free bond; a choice only
+    ever fixes more strokes, so each list is walked once (a large resistive network has hundreds)."""
+    bonds = a.model.bonds
+    at_r = [b for b in bonds if a.elements[b.head].kind is K.R or a.elements[b.tail].kind is K.R]
+    next_r = next_any = 0
+    while len(a.strokes) < len(bonds):
+        while next_r < len(at_r) and at_r[next_r].name in a.strokes:
+            next_r += 1
+        while bonds[next_any].name in a.strokes:
+            next_any += 1
+        r_bond = at_r[next_r] if next_r < len(at_r) else None
+        bond = r_bond or bonds[next_any]
         node = bond.head if a.elements[bond.head].kind is K.R else bond.tail if r_bond else bond.head
         element = a.elements[node]
         a.decisions.append(

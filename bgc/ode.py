@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import Enum
+from functools import cached_property
 
 import sympy
 
@@ -75,6 +76,16 @@ class LinearBlock:
     matrix: tuple[tuple[sympy.Expr, ...], ...]
     rhs: tuple[sympy.Expr, ...]
     origin: Origin
+    #: the columns of each row's nonzero entries, if known (a large torn loop's matrix is sparse);
+    #: else found by looking at every entry
+    pattern: tuple[tuple[int, ...], ...] | None = None
+
+    @cached_property
+    def places(self) -> tuple[tuple[int, int], ...]:
+        """(row, column) of every nonzero entry of ``matrix``, row-major."""
+        if self.pattern is not None:
+            return tuple((i, j) for i, row in enumerate(self.pattern) for j in row)
+        return tuple((i, j) for i, row in enumerate(self.matrix) for j, e in enumerate(row) if e != 0)
 
 
 @dataclass(frozen=True)

@@ -452,7 +452,7 @@ class _Builder:
 
     def _linear(self, block: LinearBlock, index: int, temporaries, reduced, printer) -> LinearSolve:
         n = len(block.targets)
-        places = _matrix_places(block.matrix)
+        places = block.places
         codes = [self._print(e, printer, block.origin.text) for e in reduced]
         lower, upper = _band(places, n)
         width = lower + upper + 1
@@ -585,14 +585,8 @@ def _block_expressions(block) -> list:
     """What a block prints: a linear block's nonzero matrix entries (row-major) and right-hand side
     entries; a Newton block's residuals and Jacobian (row-major, zeros included: it is dense)."""
     if isinstance(block, LinearBlock):
-        places = _matrix_places(block.matrix)
-        return [block.matrix[i][j] for i, j in places] + [block.rhs[i] for i in _nonzero_places(block.rhs)]
+        return [block.matrix[i][j] for i, j in block.places] + [block.rhs[i] for i in _nonzero_places(block.rhs)]
     return list(block.residuals) + [e for row in block.jacobian for e in row]
-
-
-def _matrix_places(matrix) -> list[tuple[int, int]]:
-    """(row, column) of every nonzero entry, row-major."""
-    return [(i, j) for i, row in enumerate(matrix) for j, e in enumerate(row) if e is not sympy.S.Zero]
 
 
 def _nonzero_places(vector) -> list[int]:

@@ -141,7 +141,7 @@ class Reducer:
                                         f"system M(x) x' = g(x) solved numerically" +
                                         _torn_words(variables, torn_at, unknowns))
             eqs = [Equation(u, sympy.Integer(0), origin) for u in variables] + forward
-            self.linear_block = ode.LinearBlock(tuple(variables), system.dense(), system.rhs, origin)
+            self.linear_block = ode.LinearBlock(tuple(variables), system.dense(), system.rhs, origin, system.pattern())
         self._promote(promoted, velocity)
         return eqs
 

@@ -86,7 +86,7 @@ def _loop(equations: list[Equation], decisions: list[str], loops: LoopContext) -
         return _newton(block, decisions, loops)
     _check_solvable(block, system, loops)
     if loops.explicit or _small(system):
-        solution = _symbolic(system)
+        solution = _symbolic(system, bounded=not loops.explicit)
         if loops.explicit or expression_size(solution) <= LOOP_SYMBOLIC_SIZE:
             decisions.append(block.decision("linear", "solved symbolically", _why_symbolic(system, solution, loops)))
             origin = ode.Origin(f"{block.name} through {block.where()}: tearing variable, solved symbolically")
@@ -100,7 +100,8 @@ def _loop(equations: list[Equation], decisions: list[str], loops: LoopContext) -
     z = block.tearing.variables
     system = _permuted(system, order)
     origin = ode.Origin(block.origin_text())
-    return [ode.LinearBlock(tuple(z[k] for k in order), system.dense(), system.rhs, origin)] + block.inner()
+    return [ode.LinearBlock(tuple(z[k] for k in order), system.dense(), system.rhs, origin,
+                            system.pattern())] + block.inner()
 
 
 def _newton(block: _Block, decisions: list[str], loops: LoopContext) -> list[ode.Step]:
@@ -121,11 +122,19 @@ def _small(system: AffineSystem) -> bool:
         system.entries() + list(system.rhs)) <= LOOP_SYMBOLIC_SIZE
 
 
-def _symbolic(system: AffineSystem) -> list[sympy.Expr]:
+def _symbolic(system: AffineSystem, bounded: bool = True) -> list[sympy.Expr]:
+    """The solution by Gaussian elimination, each entry cancelled where that is cheap: only a raw
+    solution within ``LOOP_SYMBOLIC_SIZE`` nodes is cancelled (cancelling large nested fractions
+    expands them combinatorially), and the cancelled form is kept only if it is not larger."""
     matrix, rhs = sympy.Matrix(system.dense()), sympy.Matrix(system.rhs)
-    if matrix.shape == (1, 1):
-        return [sympy.cancel(rhs[0] / matrix[0, 0])]
-    return [sympy.cancel(v) for v in matrix.LUsolve(rhs)]
+    raw = [rhs[0] / matrix[0, 0]] if matrix.shape == (1, 1) else list(matrix.LUsolve(rhs))
+    if bounded and expression_size(raw) > LOOP_SYMBOLIC_SIZE:
+        return raw
+    solution = []
+    for value in raw:
+        cancelled = sympy.cancel(value)
+        solution.append(cancelled if expression_size([cancelled]) <= expression_size([value]) else value)
+    return solution
 
 
 def _why_symbolic(system: AffineSystem, solution: list[sympy.Expr], loops: LoopContext) -> str:

@@ -20,7 +20,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import sympy
-from sympy import S
 
 from .. import ode
 from .derivative import derivative
@@ -85,8 +84,9 @@ class _Walk:
         return sympy.Add(*terms)
 
     def _linear(self, block: ode.LinearBlock) -> None:
-        matrix = [{k: substitute(e, self.full, self.memo) for k, e in enumerate(row) if e is not S.Zero}
-                  for row in block.matrix]
+        matrix: list[dict[int, sympy.Expr]] = [{} for _ in block.targets]
+        for i, k in block.places:
+            matrix[i][k] = substitute(block.matrix[i][k], self.full, self.memo)
         rhs = [substitute(e, self.full, self.memo) for e in block.rhs]
         z = block.targets
 
@@ -94,7 +94,7 @@ class _Walk:
             return [self.total(b, j) - sympy.Add(*[self.total(a, j) * z[k] for k, a in row.items()])
                     for row, b in zip(matrix, rhs, strict=True)]
 
-        self._columns(block, block.matrix, column)
+        self._columns(block, block.matrix, column, block.pattern)
 
     def _newton(self, block: ode.NewtonBlock) -> None:
         inner: dict[sympy.Symbol, sympy.Expr] = {}
@@ -105,9 +105,9 @@ class _Walk:
         def column(j: int) -> list[sympy.Expr]:
             return [-self.total(r, j) for r in residuals]
 
-        self._columns(block, block.jacobian, column)
+        self._columns(block, block.jacobian, column, None)
 
-    def _columns(self, block, matrix, column) -> None:
+    def _columns(self, block, matrix, column, pattern) -> None:
         """One sensitivity block per state the block's solution depends on."""
         for z in block.targets:
             self.sensitivities[z] = {}
@@ -117,6 +117,6 @@ class _Walk:
                 continue
             targets = tuple(sensitivity_symbol(z, state) for z in block.targets)
             origin = ode.Origin(f"{block.origin.text}: its sensitivity to {state.name} (implicit function theorem)")
-            self.extra.append(ode.LinearBlock(targets, matrix, tuple(rhs), origin))
+            self.extra.append(ode.LinearBlock(targets, matrix, tuple(rhs), origin, pattern))
             for z, s in zip(block.targets, targets, strict=True):
                 self.sensitivities[z][j] = s

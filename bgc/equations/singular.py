@@ -33,6 +33,8 @@ __all__ = ["structurally_singular", "singular_everywhere", "singular_at", "evalu
 #: that cancel (a row that is zero for every value) far below.
 RANDOM_TOLERANCE = 1e-9
 _SEEDS = (20240601, 4711)
+#: larger matrices are factored sparse (a torn network's matrix has a few entries per row)
+SPARSE_FROM = 200
 
 
 def structurally_singular(rows: Sequence[Mapping[int, sympy.Expr]]) -> list[int]:
@@ -45,7 +47,14 @@ def structurally_singular(rows: Sequence[Mapping[int, sympy.Expr]]) -> list[int]
         for j in row:
             rows_of[j].append(i)
     match_row: list[int | None] = [None] * n  # row -> column
-    for column in range(n):
+    unmatched = []
+    for column in range(n):  # a torn loop's own residuals sit on the diagonal: most match at once
+        row = next((i for i in rows_of[column] if match_row[i] is None), None)
+        if row is None:
+            unmatched.append(column)
+        else:
+            match_row[row] = column
+    for column in unmatched:
         _augment(column, rows_of, match_row, set())
     matched = {c for c in match_row if c is not None}
     return [j for j in range(n) if j not in matched]
@@ -86,20 +95,37 @@ def singular_at(values: np.ndarray, scale: np.ndarray | None = None, tolerance: 
     the largest entry of its row as it was before elimination (or ``scale``, each row's magnitude).
     LAPACK's factorisation (``scipy.linalg.lu_factor``) pivots alike; its row interchanges carry the
     row scales along."""
-    from scipy.linalg import lu_factor
-
     a = np.array(values, dtype=float)
     if a.size == 0:
         return False
     scale = np.max(np.abs(a), axis=1) if scale is None else np.array(scale, dtype=float)
     if np.any(scale == 0):
         return True
+    if len(a) > SPARSE_FROM:
+        return _sparse_singular(a, scale, tolerance)
+    from scipy.linalg import lu_factor
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # LAPACK's own warning about an exactly singular factor
         lu, pivots = lu_factor(a, check_finite=False)
     for k, p in enumerate(pivots):
         scale[[k, p]] = scale[[p, k]]
     return bool(np.any(np.abs(np.diag(lu)) <= tolerance * scale))
+
+
+def _sparse_singular(a: np.ndarray, scale: np.ndarray, tolerance: float) -> bool:
+    """``singular_at`` of a large sparse matrix: SuperLU with partial pivoting (a column order that
+    keeps the fill small, any row in a column allowed as its pivot), each pivot against its row."""
+    from scipy.sparse import csc_matrix
+    from scipy.sparse.linalg import splu
+
+    try:
+        lu = splu(csc_matrix(a), permc_spec="COLAMD", diag_pivot_thresh=1.0)
+    except RuntimeError:  # "Factor is exactly singular"
+        return True
+    position = np.empty(len(scale))
+    position[lu.perm_r] = scale  # row i of a is row perm_r[i] of L U
+    return bool(np.any(np.abs(lu.U.diagonal()) <= tolerance * position))
 
 
 # ---- helpers --------------------------------------------------------------------------------

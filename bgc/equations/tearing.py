@@ -67,6 +67,10 @@ class AffineSystem:
     def entries(self) -> list[sympy.Expr]:
         return [e for row in self.rows for e in row.values()]
 
+    def pattern(self) -> tuple[tuple[int, ...], ...]:
+        """The columns of each row's nonzero entries, in order."""
+        return tuple(tuple(sorted(row)) for row in self.rows)
+
     def dense(self) -> tuple[tuple[sympy.Expr, ...], ...]:
         """A as a tuple of rows (zeros included), as ``ode.LinearBlock`` holds it."""
         n = self.size
