@@ -28,9 +28,11 @@ from pathlib import Path
 
 from .harness import ROOT, Config, Section, Table, fit_exponent, fmt_time
 
-__all__ = ["run", "measure", "FAMILIES", "SIZES", "STAGES"]
+__all__ = ["run", "measure", "measure_size", "FAMILIES", "LOOP_FAMILIES", "SIZES", "STAGES"]
 
 FAMILIES = ("chain", "rc_ladder", "tanks")
+#: the families of one large algebraic loop, measured by the loops section (benchmarks/loops.py)
+LOOP_FAMILIES = ("ladder", "grid")
 SIZES = (10, 100, 1000, 10000)
 #: (key, column title) of each timed stage, in pipeline order
 STAGES = (("load", "parse + elaborate"), ("causality", "causality"), ("equations", "equations"),
@@ -76,11 +78,18 @@ def measure(family: str, n: int, directory: Path) -> dict:
 # ---- the parent: repeats, cc, tables -----------------------------------------------------------
 
 
-def _measure_size(family: str, n: int, work: Path, config: Config) -> dict:
+def measure_size(family: str, n: int, work: Path, config: Config, repeats: int | None = None) -> dict:
+    """The medians of ``repeats`` runs of one size (by default as many as the size allows), cc and
+    the Python import included."""
+    return _measure_size(family, n, work, config, repeats)
+
+
+def _measure_size(family: str, n: int, work: Path, config: Config, repeats: int | None = None) -> dict:
     directory = work / f"{family}_{n}"
-    repeats = _repeats(n, config)
+    repeats = repeats or _repeats(n, config)
     runs = [measure(family, n, directory) for _ in range(repeats)]
     row = {"n": n, "runs": repeats, "states": runs[0]["states"], "c_lines": runs[0]["c_lines"],
+           "elements": runs[0]["elements"], "cpu": statistics.median(r["cpu"] for r in runs),
            "import": statistics.median(r["import"] for r in runs),
            "baseline_rss_mib": statistics.median(r["baseline_rss_mib"] for r in runs),
            "peak_rss_mib": statistics.median(r["peak_rss_mib"] for r in runs)}
@@ -253,6 +262,7 @@ def _one(family: str, n: int, directory: Path, profile: bool = False) -> dict:
         profiler = cProfile.Profile()
         profiler.enable()
     times, files = {}, {}
+    cpu = time.process_time()
     clock = time.perf_counter()
     model = load(str(path))
     times["load"], clock = _lap(clock)
@@ -267,12 +277,14 @@ def _one(family: str, n: int, directory: Path, profile: bool = False) -> dict:
     times["python"], clock = _lap(clock)
     files.update(fewer_collections(_c_source)(system, names, common))
     times["c"], clock = _lap(clock)
+    cpu = time.process_time() - cpu
     if profiler is not None:
         profiler.disable()
         return _summary(profiler)
     write_files(directory, files)
     c_file = next(name for name in files if name.endswith(".c"))
-    return {**times, "total": sum(times.values()), "import": imported, "states": len(system.states),
+    return {**times, "total": sum(times.values()), "cpu": cpu, "import": imported, "states": len(system.states),
+            "elements": len(model.elements),
             "baseline_rss_mib": baseline, "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
             "c_file": c_file, "py_file": next(name for name in files if name.endswith(".py")),
             "c_lines": files[c_file].count("\n")}
@@ -351,8 +363,8 @@ def main(argv=None) -> int:
     chosen = args.one or args.profile
     if chosen:
         family, n, directory = chosen
-        if family not in FAMILIES:
-            parser.error(f"unknown family {family!r}; expected one of {', '.join(FAMILIES)}")
+        if family not in FAMILIES + LOOP_FAMILIES:
+            parser.error(f"unknown family {family!r}; expected one of {', '.join(FAMILIES + LOOP_FAMILIES)}")
         print(json.dumps(_one(family, int(n), Path(directory), profile=bool(args.profile))))
         return 0
     work = ROOT / "build" / ("bench-quick" if args.quick else "bench")

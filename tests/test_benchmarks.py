@@ -50,3 +50,25 @@ def test_headlines_profile_and_result_files(section, tmp_path):
     md, js = write_results([section], tmp_path, Config(quick=True))
     assert "Compile time: chain" in md.read_text()
     assert json.loads(js.read_text())["sections"][0]["name"] == "compile"
+
+
+def test_the_loops_section_measures_both_families_and_the_torn_block(tmp_path):
+    """The algebraic-loop section (benchmarks/loops.py) in quick mode: every family and size is
+    measured stage by stage, the exponents are numbers, the torn and the symbolic rhs agreed before
+    they were timed (the section raises otherwise), and the headlines name the targets."""
+    import math
+
+    from benchmarks import loops
+
+    section = loops.run(Config(quick=True, work=tmp_path))
+    for family, sizes in loops.QUICK.items():
+        table = next(t for t in section.tables if t.title.startswith(f"Compile time: {family} "))
+        assert [row["n"] for row in table.data] == list(sizes)
+        assert all(row["total"] > 0 and row["cpu"] > 0 and row["elements"] > 0 for row in table.data)
+    exponents = next(t for t in section.tables if t.title.startswith("Fitted scaling exponents of the loop"))
+    assert all(math.isfinite(row["total"]) for row in exponents.data)
+    runtime = next(t for t in section.tables if t.title.startswith("Run time of a torn loop"))
+    assert [row["stages"] for row in runtime.data] == list(loops.RUNTIME_STAGES)
+    assert all(row["c_torn"] > 0 and row["py_symbolic"] > 0 for row in runtime.data)
+    assert "torn / symbolic loop rhs (ladder, C)" in section.headlines
+    assert any(key.startswith("scaling exponent (grid)") for key in section.headlines)

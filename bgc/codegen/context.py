@@ -30,6 +30,7 @@ from ..diagnostics import BgcError, Diagnostic
 from ..ir import Trigger
 from ..ode import SINGULAR_PIVOT, AssignKind, Assignment, Event, LinearBlock, NewtonBlock, OdeSystem, Origin
 from .names import TIME_NAME, NameTable
+from .lu import UNROLL_LIMIT, unrolled_solve
 from .parts import Statement, split_body, splittable, tabulated
 from .printers import (
     HELPERS,
@@ -462,9 +463,30 @@ class _Builder:
                                                          strict=True))
         comment = block.origin.text
         targets = tuple(self.names[t.name] for t in block.targets)
+        status = self._status("SINGULAR", index)
+        unrolled = ()
+        if n <= UNROLL_LIMIT and printer is not self.vector_printer:
+            unrolled = self._unrolled(block, places, codes, targets, status)
         return LinearSolve(_comment(comment, self.c), n, targets, _unpack(targets), temporaries, lower, upper,
-                           n * width, matrix, vector, self._literal(block.origin.text),
-                           self._status("SINGULAR", index))
+                           n * width, matrix, vector, self._literal(block.origin.text), status, unrolled)
+
+    def _unrolled(self, block: LinearBlock, places, codes, targets, status: str) -> tuple[str, ...]:
+        """The LU of a small block written out (``lu.unrolled_solve``), on the printed entries."""
+        n = len(block.targets)
+        zero = "0.0"
+        dense = [[zero] * n for _ in range(n)]
+        for (i, j), code in zip(places, codes, strict=False):
+            dense[i][j] = code
+        vector = [zero] * n
+        for i, code in zip(_nonzero_places(block.rhs), codes[len(places):], strict=True):
+            vector[i] = code
+        if self.c:
+            tolerance, fail = f"{self.names.macro_prefix}_SINGULAR_PIVOT", f"return {status}"
+        else:
+            tolerance = "SINGULAR_PIVOT"
+            fail = (f"raise numpy.linalg.LinAlgError({self._literal(block.origin.text)} + "
+                    "\": singular linear system at t = \" + repr(t))")
+        return unrolled_solve(dense, vector, targets, self.c, tolerance, fail)
 
     def _newton(self, block: NewtonBlock, index: int, temporaries, reduced, printer) -> NewtonSolve:
         n = len(block.targets)
@@ -496,6 +518,11 @@ class _Builder:
         return self._sorted_jacobian
 
     def _uses_solve(self) -> bool:
+        """Whether the LU helpers are needed: C only for blocks that are not written out (an unused
+        static function is a warning), Python for any block (the vectorised functions loop)."""
+        if self.c:
+            return any(isinstance(s, NewtonBlock) or (isinstance(s, LinearBlock) and len(s.targets) > UNROLL_LIMIT)
+                       for s in self.steps)
         return any(not isinstance(s, Assignment) for s in self.steps)
 
     # -- target-specific text --

@@ -95,6 +95,7 @@ class LinearSolve:
     vector: tuple[Entry, ...]  # the nonzero entries of the right-hand side
     origin_literal: str  # the block, for the error raised where it is singular
     status: str  # C: what a function returns where the block is singular
+    unrolled: tuple[str, ...] = ()  # a small block: the LU written out (lines, indented relative to the block)
     kind: str = "linear"
 
 
