@@ -183,10 +183,15 @@ def _time_python(torn, symbolic, work: Path, budget: float, config: Config) -> t
         raise RuntimeError(f"torn {values[0]} and symbolic {values[1]} disagree")
     times = []
     for m in modules:
-        p, modes = m.default_parameters(), m.initial_modes()
-        number = max(1, int(budget / max(median_time(lambda: m.rhs(0.0, x, p, modes), 1, 10) * 10, 1e-9) * 10))
-        times.append(median_time(lambda: m.rhs(0.0, x, p, modes), config.times(), number, warmup=True))
+        call = _rhs_call(m, x)
+        number = max(1, int(budget / max(median_time(call, 1, 10) * 10, 1e-9) * 10))
+        times.append(median_time(call, config.times(), number, warmup=True))
     return times[0], times[1]
+
+
+def _rhs_call(module, x):
+    p, modes = module.default_parameters(), module.initial_modes()
+    return lambda: module.rhs(0.0, x, p, modes)
 
 
 # ---- headlines ----------------------------------------------------------------------------------

@@ -7,9 +7,11 @@ numerically, a Newton block, a mass matrix) is linearised at the operating point
 steps are evaluated in order with their exact partial derivatives (forward mode), and a block's
 targets get theirs by the implicit function theorem, ``dz = A^-1 (db - dA z)`` or
 ``dz = -(dF/dz)^-1 dF``, on numbers.  That is exact, like the symbolic way, without the closed
-form of the block's solution, whose size is what made it a block.  Transfer functions are formed from the numeric A, B, C, D;
-their poles and zeros are compared with the eigenvalues of A so that cancelled modes (the
-inverted pendulum's pole at the origin, eq. 12.13) are reported rather than silently lost.
+form of the block's solution, whose size is what made it a block.
+
+Transfer functions are formed from the numeric A, B, C, D; their poles and zeros are compared
+with the eigenvalues of A so that cancelled modes (the inverted pendulum's pole at the origin,
+eq. 12.13) are reported rather than silently lost.
 """
 
 from __future__ import annotations

@@ -373,3 +373,45 @@ def test_dependent_storages_are_torn_and_solved_symbolically_or_by_a_mass_matrix
         p, modes = backend.default_parameters(), backend.initial_modes()
         np.testing.assert_allclose(backend.jacobian(0.0, x, p, modes), finite_differences(backend, 0.0, x, p, modes),
                                    rtol=1e-6, atol=1e-8)
+
+
+# ---- the generated LU itself ---------------------------------------------------------------------
+
+
+def _block_system(n: int):
+    """A linear block of n unknowns whose matrix and right-hand side are parameters (the rhs reads
+    the solution), to drive the written-out (n <= 3) and the banded (n > 3) LU with any numbers."""
+    from test_codegen_systems import S, _der, _param, _state, _system
+
+    a = [[S(f"a{i}{j}") for j in range(n)] for i in range(n)]
+    b = [S(f"b{i}") for i in range(n)]
+    z = tuple(S(f"loop.z{i}") for i in range(n))
+    block = ode.LinearBlock(z, tuple(tuple(row) for row in a), tuple(b), ode.Origin("a test block"))
+    params = [_param(f"a{i}{j}", 1.0 if i == j else 0.0) for i in range(n) for j in range(n)]
+    params += [_param(f"b{i}", 0.0) for i in range(n)]
+    return _system(f"block{n}", [_state(f"x{i}", None, f"x{i}") for i in range(n)], params, [block],
+                   [_der(f"x{i}", z[i], f"der(x{i}) = z{i}") for i in range(n)], [])
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 5])
+def test_the_generated_lu_solves_with_pivoting_and_flags_singular_matrices(n, tmp_path):
+    """Against numpy.linalg.solve (LAPACK's LU): 1e-12 relative, the rounding of two different
+    eliminations of well-conditioned matrices; zero diagonals need the row interchanges."""
+    rng = np.random.default_rng(n)
+    backends = {name: build.load_backend(_block_system(n), name, cache_dir=tmp_path) for name in ("python", "c")}
+    x = np.zeros(n)
+    for trial in range(6):
+        a = rng.uniform(-1, 1, (n, n))
+        if trial % 2 and n > 1:
+            np.fill_diagonal(a, 0.0)  # only pivoting finds the nonzero entries
+        b = rng.uniform(-1, 1, n)
+        expected = np.linalg.solve(a, b)
+        for backend in backends.values():
+            p = np.concatenate([a.ravel(), b])
+            np.testing.assert_allclose(backend.rhs(0.0, x, p, backend.initial_modes()), expected, rtol=1e-12,
+                                       atol=1e-12)
+    singular = np.ones((n, n)) if n > 1 else np.zeros((1, 1))
+    for backend in backends.values():
+        p = np.concatenate([singular.ravel(), np.ones(n)])
+        with pytest.raises(np.linalg.LinAlgError, match="a test block: singular linear system at t = 0.5"):
+            backend.rhs(0.5, x, p, backend.initial_modes())

@@ -29,8 +29,8 @@ from .. import __version__
 from ..diagnostics import BgcError, Diagnostic
 from ..ir import Trigger
 from ..ode import SINGULAR_PIVOT, AssignKind, Assignment, Event, LinearBlock, NewtonBlock, OdeSystem, Origin
-from .names import TIME_NAME, NameTable
 from .lu import UNROLL_LIMIT, unrolled_solve
+from .names import TIME_NAME, NameTable
 from .parts import Statement, split_body, splittable, tabulated
 from .printers import (
     HELPERS,

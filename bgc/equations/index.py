@@ -211,7 +211,8 @@ def _torn_system(equations: list[sympy.Eq], unknowns: list[sympy.Symbol]):
 def _torn_words(variables, torn_at: str, unknowns) -> str:
     if len(variables) == len(unknowns):
         return ""
-    return f", torn at {torn_at or 'no unknown'} ({len(variables)} of {len(unknowns)}: the others by forward substitution)"
+    return (f", torn at {torn_at or 'no unknown'} ({len(variables)} of {len(unknowns)}: the others by forward "
+            "substitution)")
 
 
 def _is_switching(f: sympy.Basic) -> bool:

@@ -86,7 +86,7 @@ def _loop(equations: list[Equation], decisions: list[str], loops: LoopContext) -
         return _newton(block, decisions, loops)
     _check_solvable(block, system, loops)
     if loops.explicit or _small(system):
-        solution = _symbolic(system, bounded=not loops.explicit)
+        solution = _symbolic(system)
         if loops.explicit or expression_size(solution) <= LOOP_SYMBOLIC_SIZE:
             decisions.append(block.decision("linear", "solved symbolically", _why_symbolic(system, solution, loops)))
             origin = ode.Origin(f"{block.name} through {block.where()}: tearing variable, solved symbolically")

@@ -83,7 +83,15 @@ class AffineSystem:
         return tuple(out)
 
 
-def tear(equations: Sequence[Equation], preferred: Iterable[sympy.Symbol] = (), support_limit: int = 4) -> Tearing:
+#: an equation that would depend, through the forward substitution, on more tearing variables than
+#: this is torn itself: every residual then stays local and A sparse (a chain of substitutions
+#: accumulating every earlier tearing variable would make A dense, as the series currents of a
+#: resistor ladder do when its node voltages are computed from them)
+SUPPORT_LIMIT = 4
+
+
+def tear(equations: Sequence[Equation], preferred: Iterable[sympy.Symbol] = (),
+         support_limit: int = SUPPORT_LIMIT) -> Tearing:
     """Tearing variables and a forward-substitution order for one algebraic loop."""
     targets = [eq.target for eq in equations]
     index = {t: i for i, t in enumerate(targets)}
