@@ -197,14 +197,16 @@ class _Forward:
             self._newton(step)
 
     def _linear(self, block: ode.LinearBlock) -> None:
+        n = len(block.matrix)
         a = np.array([[self.value(e) for e in row] for row in block.matrix])
-        b = np.array([self.value(e) for e in block.rhs])
-        z = np.linalg.solve(a, b)
-        self._set(block.targets, z)
-        da_z = np.array([sum((self.gradient(e) * z[k] for k, e in enumerate(row) if e != 0), np.zeros(self.width))
-                         for row in block.matrix])
-        db = np.array([self.gradient(e) for e in block.rhs])
-        self._set_gradients(block.targets, np.linalg.solve(a, db - da_z))
+        for c in range(block.columns):  # each right-hand side with its own targets
+            targets, rhs = block.targets[c * n:(c + 1) * n], block.rhs[c * n:(c + 1) * n]
+            z = np.linalg.solve(a, np.array([self.value(e) for e in rhs]))
+            self._set(targets, z)
+            da_z = np.array([sum((self.gradient(e) * z[k] for k, e in enumerate(row) if e != 0),
+                                 np.zeros(self.width)) for row in block.matrix])
+            db = np.array([self.gradient(e) for e in rhs])
+            self._set_gradients(targets, np.linalg.solve(a, db - da_z))
 
     def _newton(self, block: ode.NewtonBlock) -> None:
         from .reference import evaluate_step

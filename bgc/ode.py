@@ -79,6 +79,9 @@ class LinearBlock:
     #: the columns of each row's nonzero entries, if known (a large torn loop's matrix is sparse);
     #: else found by looking at every entry
     pattern: tuple[tuple[int, ...], ...] | None = None
+    #: right-hand sides solved with one factorisation of ``matrix`` (the sensitivities to several
+    #: states): ``rhs`` and ``targets`` hold them one after the other, n entries each
+    columns: int = 1
 
     @cached_property
     def places(self) -> tuple[tuple[int, int], ...]:

@@ -40,8 +40,11 @@ def evaluate_step(step: ode.Step, env: dict) -> None:
         env[step.target] = step.rhs.xreplace(env).evalf(30)
     elif isinstance(step, ode.LinearBlock):
         matrix = sympy.Matrix(step.matrix).xreplace(env).evalf(30)
-        rhs = sympy.Matrix(step.rhs).xreplace(env).evalf(30)
-        env.update(dict(zip(step.targets, matrix.LUsolve(rhs), strict=True)))
+        n = len(step.matrix)
+        rhs = sympy.Matrix(step.columns, n, list(step.rhs)).T.xreplace(env).evalf(30)  # a column per right-hand side
+        solution = matrix.LUsolve(rhs)
+        env.update(dict(zip(step.targets, [solution[i, c] for c in range(step.columns) for i in range(n)],
+                            strict=True)))
     else:
         inner: dict = {}
         for a in step.inner:  # a torn loop's forward substitution, in the tearing variables

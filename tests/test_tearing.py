@@ -105,7 +105,7 @@ def test_ladder_is_one_numeric_block_torn_at_a_few_variables(ladder):
     n, system, _ = ladder
     blocks = [s for s in system.steps if isinstance(s, ode.LinearBlock)]
     assert len(blocks) == 2  # the loop, and for the Jacobian its sensitivity to the one state
-    assert blocks[1].origin.text.endswith("its sensitivity to cap.q (implicit function theorem)")
+    assert blocks[1].origin.text.endswith("its sensitivities to cap.q (implicit function theorem)")
     assert blocks[1].matrix == blocks[0].matrix
     assert len(blocks[0].targets) < 4 * n  # torn: far fewer unknowns than the loop's equations
     decision = next(d for d in system.decisions if d.startswith("algebraic loop 1"))

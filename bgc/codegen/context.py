@@ -452,7 +452,7 @@ class _Builder:
                           _comment(_origin_text(a), self.c))
 
     def _linear(self, block: LinearBlock, index: int, temporaries, reduced, printer) -> LinearSolve:
-        n = len(block.targets)
+        n = len(block.matrix)
         places = block.places
         codes = [self._print(e, printer, block.origin.text) for e in reduced]
         lower, upper = _band(places, n)
@@ -465,14 +465,15 @@ class _Builder:
         targets = tuple(self.names[t.name] for t in block.targets)
         status = self._status("SINGULAR", index)
         unrolled = ()
-        if n <= UNROLL_LIMIT and printer is not self.vector_printer:
+        if n <= UNROLL_LIMIT and block.columns == 1 and printer is not self.vector_printer:
             unrolled = self._unrolled(block, places, codes, targets, status)
         return LinearSolve(_comment(comment, self.c), n, targets, _unpack(targets), temporaries, lower, upper,
-                           n * width, matrix, vector, self._literal(block.origin.text), status, unrolled)
+                           n * width, matrix, vector, block.columns, n * block.columns, self._literal(block.origin.text),
+                           status, unrolled)
 
     def _unrolled(self, block: LinearBlock, places, codes, targets, status: str) -> tuple[str, ...]:
         """The LU of a small block written out (``lu.unrolled_solve``), on the printed entries."""
-        n = len(block.targets)
+        n = len(block.matrix)
         zero = "0.0"
         dense = [[zero] * n for _ in range(n)]
         for (i, j), code in zip(places, codes, strict=False):
@@ -521,8 +522,8 @@ class _Builder:
         """Whether the LU helpers are needed: C only for blocks that are not written out (an unused
         static function is a warning), Python for any block (the vectorised functions loop)."""
         if self.c:
-            return any(isinstance(s, NewtonBlock) or (isinstance(s, LinearBlock) and len(s.targets) > UNROLL_LIMIT)
-                       for s in self.steps)
+            return any(isinstance(s, NewtonBlock) or (isinstance(s, LinearBlock) and (
+                len(s.matrix) > UNROLL_LIMIT or s.columns > 1)) for s in self.steps)
         return any(not isinstance(s, Assignment) for s in self.steps)
 
     # -- target-specific text --

@@ -92,7 +92,9 @@ class LinearSolve:
     upper: int
     cells: int
     matrix: tuple[Entry, ...]  # the nonzero entries, at their place in the band
-    vector: tuple[Entry, ...]  # the nonzero entries of the right-hand side
+    vector: tuple[Entry, ...]  # the nonzero entries of the right-hand sides (column c, row i at c * size + i)
+    columns: int  # right-hand sides, one factorisation
+    vector_cells: int  # size * columns
     origin_literal: str  # the block, for the error raised where it is singular
     status: str  # C: what a function returns where the block is singular
     unrolled: tuple[str, ...] = ()  # a small block: the LU written out (lines, indented relative to the block)

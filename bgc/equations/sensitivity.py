@@ -9,9 +9,9 @@ its targets z stay symbols, functions of the states through
     dz/dx_j = -(dF/dz)^-1 dF/dx_j                  (Newton block, dF/dz its Newton Jacobian)
 
 where d/dx_j is the total derivative: the partial one plus, for every earlier block target w in the
-expression, d/dw times dw/dx_j.  Each column is one more linear block of the generated code, with
-the block's own matrix: its targets are the sensitivities ``d(z)/d(x)``, placed after every other
-step (only the Jacobian reads them).  The Jacobian entries are then ``d der_i / d x_j`` in the
+expression, d/dw times dw/dx_j.  The columns are one more linear block of the generated code, with
+the block's own matrix; one linear block solves all the columns with one factorisation (its targets
+are the sensitivities ``d(z)/d(x)``), placed after every other step (only the Jacobian reads them).  The Jacobian entries are then ``d der_i / d x_j`` in the
 states, the block targets and their sensitivities.
 """
 
@@ -108,15 +108,25 @@ class _Walk:
         self._columns(block, block.jacobian, column, None)
 
     def _columns(self, block, matrix, column, pattern) -> None:
-        """One sensitivity block per state the block's solution depends on."""
+        """One sensitivity block, its right-hand sides the states the block's solution depends on."""
         for z in block.targets:
             self.sensitivities[z] = {}
+        targets, rhs, names = [], [], []
         for j, state in enumerate(self.states):
-            rhs = column(j)
-            if all(r == 0 for r in rhs):
+            values = column(j)
+            if all(r == 0 for r in values):
                 continue
-            targets = tuple(sensitivity_symbol(z, state) for z in block.targets)
-            origin = ode.Origin(f"{block.origin.text}: its sensitivity to {state.name} (implicit function theorem)")
-            self.extra.append(ode.LinearBlock(targets, matrix, tuple(rhs), origin, pattern))
-            for z, s in zip(block.targets, targets, strict=True):
+            column_targets = [sensitivity_symbol(z, state) for z in block.targets]
+            targets += column_targets
+            rhs += values
+            names.append(state.name)
+            for z, s in zip(block.targets, column_targets, strict=True):
                 self.sensitivities[z][j] = s
+        if names:
+            origin = ode.Origin(f"{block.origin.text}: its sensitivities to {_listed(names)} (implicit function "
+                                "theorem)")
+            self.extra.append(ode.LinearBlock(tuple(targets), matrix, tuple(rhs), origin, pattern, len(names)))
+
+
+def _listed(names: list[str], shown: int = 4) -> str:
+    return ", ".join(names) if len(names) <= shown else ", ".join(names[:shown]) + f" and {len(names) - shown} more"
