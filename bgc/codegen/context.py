@@ -468,8 +468,8 @@ class _Builder:
         if n <= UNROLL_LIMIT and block.columns == 1 and printer is not self.vector_printer:
             unrolled = self._unrolled(block, places, codes, targets, status)
         return LinearSolve(_comment(comment, self.c), n, targets, _unpack(targets), temporaries, lower, upper,
-                           n * width, matrix, vector, block.columns, n * block.columns, self._literal(block.origin.text),
-                           status, unrolled)
+                           n * width, matrix, vector, block.columns, n * block.columns,
+                           self._literal(block.origin.text), status, unrolled)
 
     def _unrolled(self, block: LinearBlock, places, codes, targets, status: str) -> tuple[str, ...]:
         """The LU of a small block written out (``lu.unrolled_solve``), on the printed entries."""

@@ -79,12 +79,14 @@ def _text(symbol: sympy.Basic) -> str:
 
 
 def _loop(equations: list[Equation], decisions: list[str], loops: LoopContext) -> list[ode.Step]:
+    """One algebraic loop torn, then solved symbolically, by a numeric block, or by Newton."""
     loops.count += 1
     block = _Block(loops.count, equations, tear(equations, loops.preferred))
     system = affine_system(block.tearing)
     if system is None:
         return _newton(block, decisions, loops)
     _check_solvable(block, system, loops)
+    why = _why_numeric(system)
     if loops.explicit or _small(system):
         solution = _symbolic(system)
         if loops.explicit or expression_size(solution) <= LOOP_SYMBOLIC_SIZE:
@@ -93,15 +95,17 @@ def _loop(equations: list[Equation], decisions: list[str], loops: LoopContext) -
             return [ode.Assignment(z, v, origin, ode.AssignKind.ALGEBRAIC)
                     for z, v in zip(block.tearing.variables, solution, strict=True)] + block.inner()
         why = f"its symbolic solution would have {expression_size(solution)} > {LOOP_SYMBOLIC_SIZE} expression nodes"
-    else:
-        why = _why_numeric(system)
     decisions.append(block.decision("linear", "solved numerically (LU with partial pivoting)", why))
+    return [_numeric(block, system)] + block.inner()
+
+
+def _numeric(block: _Block, system: AffineSystem) -> ode.LinearBlock:
+    """The loop's ``A z = b`` as a linear block, its unknowns in an order of narrow band."""
     order = _banded_order(system)
     z = block.tearing.variables
     system = _permuted(system, order)
-    origin = ode.Origin(block.origin_text())
-    return [ode.LinearBlock(tuple(z[k] for k in order), system.dense(), system.rhs, origin,
-                            system.pattern())] + block.inner()
+    return ode.LinearBlock(tuple(z[k] for k in order), system.dense(), system.rhs, ode.Origin(block.origin_text()),
+                           system.pattern())
 
 
 def _newton(block: _Block, decisions: list[str], loops: LoopContext) -> list[ode.Step]:
@@ -122,13 +126,13 @@ def _small(system: AffineSystem) -> bool:
         system.entries() + list(system.rhs)) <= LOOP_SYMBOLIC_SIZE
 
 
-def _symbolic(system: AffineSystem, bounded: bool = True) -> list[sympy.Expr]:
+def _symbolic(system: AffineSystem) -> list[sympy.Expr]:
     """The solution by Gaussian elimination, each entry cancelled where that is cheap: only a raw
     solution within ``LOOP_SYMBOLIC_SIZE`` nodes is cancelled (cancelling large nested fractions
     expands them combinatorially), and the cancelled form is kept only if it is not larger."""
     matrix, rhs = sympy.Matrix(system.dense()), sympy.Matrix(system.rhs)
     raw = [rhs[0] / matrix[0, 0]] if matrix.shape == (1, 1) else list(matrix.LUsolve(rhs))
-    if bounded and expression_size(raw) > LOOP_SYMBOLIC_SIZE:
+    if expression_size(raw) > LOOP_SYMBOLIC_SIZE:
         return raw
     solution = []
     for value in raw:
@@ -145,6 +149,7 @@ def _why_symbolic(system: AffineSystem, solution: list[sympy.Expr], loops: LoopC
 
 
 def _why_numeric(system: AffineSystem) -> str:
+    """Why a loop is not solved symbolically before its solution is tried (too many unknowns or nodes)."""
     n = len(system.rhs)
     if n > LOOP_SYMBOLIC_UNKNOWNS:
         return f"{_count(n, 'tearing variable')} > {LOOP_SYMBOLIC_UNKNOWNS}"

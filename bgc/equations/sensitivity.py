@@ -9,10 +9,11 @@ its targets z stay symbols, functions of the states through
     dz/dx_j = -(dF/dz)^-1 dF/dx_j                  (Newton block, dF/dz its Newton Jacobian)
 
 where d/dx_j is the total derivative: the partial one plus, for every earlier block target w in the
-expression, d/dw times dw/dx_j.  The columns are one more linear block of the generated code, with
-the block's own matrix; one linear block solves all the columns with one factorisation (its targets
-are the sensitivities ``d(z)/d(x)``), placed after every other step (only the Jacobian reads them).  The Jacobian entries are then ``d der_i / d x_j`` in the
-states, the block targets and their sensitivities.
+expression, d/dw times dw/dx_j.  All the columns are one more linear block of the generated code,
+with the block's own matrix and one right-hand side per state (one factorisation); its targets are
+the sensitivities ``d(z)/d(x)``, and it follows every other step (only the Jacobian reads them).
+The Jacobian entries are then ``d der_i / d x_j`` in the states, the block targets and their
+sensitivities.
 """
 
 from __future__ import annotations
