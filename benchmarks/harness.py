@@ -71,9 +71,14 @@ class Section:
     tables: list[Table] = field(default_factory=list)
     headlines: dict[str, str] = field(default_factory=dict)
     seconds: float = 0.0
+    #: the machine of an earlier run this section's results come from (``run.py --merge``); None:
+    #: the machine of the results file
+    machine: dict[str, str] | None = None
 
     def markdown(self) -> str:
-        return "\n".join([f"## {self.title}", ""] + [t.markdown() for t in self.tables])
+        measured = ([f"Measured in an earlier run, on {self.machine['cpu']} (load average "
+                     f"{self.machine.get('load average', 'unknown')}).", ""] if self.machine else [])
+        return "\n".join([f"## {self.title}", ""] + measured + [t.markdown() for t in self.tables])
 
 
 def median_time(fn: Callable[[], object], repeats: int, number: int = 1, warmup: bool = False) -> float:
@@ -183,7 +188,13 @@ def headline_block(results: dict) -> str:
     """The README's list of headline figures from a results.json payload."""
     lines = [f"- {key}: {value}" for s in results["sections"] for key, value in s["headlines"].items()]
     info = results["machine"]
-    lines.append(f"- measured on {info['cpu']}, {info['cores']} cores, Python {info['python']}")
+    earlier = [s for s in results["sections"] if s.get("machine")]
+    now = [s["name"] for s in results["sections"] if not s.get("machine")]
+    where = f"- measured on {info['cpu']}, {info['cores']} cores, Python {info['python']}"
+    if earlier:
+        where += f" ({', '.join(now)}); " + "; ".join(
+            f"{s['name']} on {s['machine']['cpu']}, {s['machine']['cores']} cores" for s in earlier)
+    lines.append(where)
     return "\n".join(lines)
 
 
@@ -196,10 +207,11 @@ def update_readme(readme: str, results: dict) -> str:
     return f"{head}{README_BEGIN}\n{headline_block(results)}\n{README_END}{tail}"
 
 
-def write_results(sections: Sequence[Section], out_dir: Path, config: Config) -> tuple[Path, Path]:
-    """Write results.md and results.json under ``out_dir``."""
+def write_results(sections: Sequence[Section], out_dir: Path, config: Config,
+                  info: dict[str, str] | None = None) -> tuple[Path, Path]:
+    """Write results.md and results.json under ``out_dir`` (``info``: the machine, by default this one now)."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    info = machine()
+    info = info or machine()
     md = ["# bgc benchmarks", "", "Written by `make bench` (`python -m benchmarks.run`); every ratio compares "
           "two measurements of the same run. Times are medians.", "", "## Machine", ""]
     md += [f"- {k}: {v}" for k, v in info.items()]
@@ -210,6 +222,7 @@ def write_results(sections: Sequence[Section], out_dir: Path, config: Config) ->
     md_path.write_text("\n".join(md).rstrip() + "\n", encoding="utf-8")
     payload = {"machine": info, "quick": config.quick, "repeats": config.times(),
                "sections": [{"name": s.name, "title": s.title, "seconds": round(s.seconds, 3),
-                             "headlines": s.headlines, "tables": [asdict(t) for t in s.tables]} for s in sections]}
+                             "headlines": s.headlines, "tables": [asdict(t) for t in s.tables]}
+                            | ({"machine": s.machine} if s.machine else {}) for s in sections]}
     json_path.write_text(json.dumps(payload, indent=1, sort_keys=True) + "\n", encoding="utf-8")
     return md_path, json_path

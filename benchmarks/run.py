@@ -45,9 +45,9 @@ def run_sections(names, config: Config) -> list[Section]:
 
 def merged(fresh: list[Section], results: Path) -> list[Section]:
     """The sections of an earlier results.json with ``fresh`` in place of theirs, in SECTIONS order."""
-    earlier = json.loads(results.read_text(encoding="utf-8"))["sections"] if results.exists() else []
+    payload = json.loads(results.read_text(encoding="utf-8")) if results.exists() else {"sections": []}
     by_name = {s["name"]: Section(s["name"], s["title"], [Table(**t) for t in s["tables"]], dict(s["headlines"]),
-                                  s["seconds"]) for s in earlier}
+                                  s["seconds"], s.get("machine") or payload["machine"]) for s in payload["sections"]}
     by_name.update({s.name: s for s in fresh})
     return [by_name[name] for name in SECTIONS if name in by_name]
 

@@ -30,5 +30,7 @@ def test_speed_headlines_in_readme_are_the_committed_benchmark_results():
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
     results = json.loads((ROOT / "benchmarks" / "results.json").read_text(encoding="utf-8"))
     assert not results["quick"], "benchmarks/results.json must come from a full `make bench`"
-    assert {s["name"] for s in results["sections"]} == {"compile", "peer", "rhs", "simulation"}
+    from benchmarks.run import SECTIONS
+
+    assert [s["name"] for s in results["sections"]] == list(SECTIONS)  # every section, in order
     assert update_headlines(readme, results) == readme, 'run "make bench" to refresh the README headlines'
