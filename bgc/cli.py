@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 from collections.abc import Sequence
 
 from . import __version__
 from .diagnostics import BgcError, render_all
-from .elaborate import load
 
 EXIT_USER_ERROR = 2
 
@@ -21,11 +21,18 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"bgc {__version__}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     check = commands.add_parser(
-        "check", help="parse and validate a model, print a summary",
-        description="Parse and validate a .bg model and print a summary: elements by kind, bonds, "
-                    "parameters, signals, declared states, modes, events and outputs. Errors are "
-                    "printed as file:line:col: error: ... and the exit code is 2.")
+        "check", help="parse and validate a model, check its units, assign causality, print a summary",
+        description="Parse and validate a .bg model, infer and check its units (a mismatch is an error, a unit "
+                    "the model leaves open is not), assign causality (SCAP, so that a causal conflict is an "
+                    "error here), and print a summary: elements by kind, bonds, parameters, signals, declared "
+                    "states, modes, events, outputs and the causality of the storage elements. The equations are "
+                    "not derived: algebraic loops and singular constraints are found by 'bgc equations' and "
+                    "'bgc compile'. Errors are printed as file:line:col: error: ... and the exit code is 2.")
     _model_arguments(check)
+    check.add_argument("--units", action="store_true",
+                       help="also list every bond's effort and flow units and domain, and the inferred units")
+    check.add_argument("--strict-units", action="store_true",
+                       help="warn about every quantity and bond whose unit the model leaves open")
     causality = commands.add_parser(
         "causality", help="print the causal stroke of every bond and the causality of storage elements",
         description="Assign causality (SCAP) and print every bond with the end that carries its causal "
@@ -56,6 +63,7 @@ def _parser() -> argparse.ArgumentParser:
                                "Dormand-Prince 5(4) with events, CSV output; build: cc <model>.c "
                                "<model>_main.c -lm); needs --target c or all")
     _simulate_arguments(commands)
+    _draw_arguments(commands)
     from .cli_analysis import add_analysis_commands
 
     add_analysis_commands(commands, _model_arguments, _run_arguments)
@@ -95,6 +103,51 @@ def _simulate_arguments(commands) -> None:
     simulate.add_argument("--plot", metavar="FILE.png", help="plot the chosen variables against time")
 
 
+# ---- bgc draw --------------------------------------------------------------------------------
+
+
+def _draw_arguments(commands) -> None:
+    draw = commands.add_parser(
+        "draw", help="draw the (causal) bond graph as SVG, PNG, PDF or Graphviz DOT",
+        description="Draw the bond graph left to right: element symbols, half arrows in the power direction, "
+                    "bond numbers, causal strokes at the end that receives the effort, multibonds as double "
+                    "lines, submodels as labelled clusters, signal connections dashed; in colour, with a legend, "
+                    "storage elements in derivative causality, the bonds of algebraic loops and, if causality "
+                    "assignment fails, the elements and bonds of the causal conflict (the graph is still drawn, "
+                    "and the errors are printed). The format follows the suffix of -o; without -o the DOT text "
+                    "is printed. SVG, PNG and PDF need Graphviz (pip install 'bgc[draw]' and the dot program); "
+                    "DOT needs neither.")
+    _model_arguments(draw)
+    draw.add_argument("-o", "--output", metavar="FILE", help="FILE.svg, FILE.png, FILE.pdf or FILE.dot "
+                                                             "(default: DOT on standard output)")
+    draw.add_argument("--acausal", action="store_true", help="draw without assigning causality (no strokes)")
+    draw.add_argument("--flat", action="store_true", help="expand submodels instead of framing them as clusters")
+
+
+def _draw(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .diagnostics import Diagnostic
+    from .draw import FORMATS, draw, render
+
+    suffix = Path(args.output).suffix.lstrip(".").lower() if args.output else "dot"
+    if suffix not in FORMATS:
+        raise BgcError([Diagnostic(f"cannot draw to '{args.output}': the file name must end in "
+                                   + ", ".join(f".{f}" for f in FORMATS), None)])
+    model = load(args.model, args.model_name)
+    drawing = draw(model, causal=not args.acausal, flat=args.flat)
+    data = render(drawing, suffix)
+    if args.output:
+        Path(args.output).write_bytes(data)
+        print(f"wrote {args.output}" + (" (the causal conflict marked)" if drawing.conflict else ""))
+    else:
+        sys.stdout.write(data.decode("utf-8"))
+    if drawing.conflict is not None:
+        sys.stderr.write(render_all(drawing.conflict, dict(model.sources)))
+        return EXIT_USER_ERROR
+    return 0
+
+
 def _model_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("model", metavar="MODEL.bg", help="the bond-graph file")
     parser.add_argument("--model", dest="model_name", metavar="NAME",
@@ -102,9 +155,21 @@ def _model_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _check(args: argparse.Namespace) -> int:
+    from .diagnostics import render
+    from .dimensions import format_units
+    from .pipeline import assign, checked_model
     from .summary import summarise
 
-    print(summarise(load(args.model, args.model_name)))
+    flat, units = checked_model(args.model, args.model_name, strict_units=args.strict_units)
+    if units.warnings:
+        sources = dict(flat.sources)
+        count = len(units.warnings)
+        sys.stderr.write("".join(render(w, sources) + "\n" for w in units.warnings)
+                         + f"{count} warning{'s' if count != 1 else ''} generated.\n")
+    causal = assign(flat)
+    print(summarise(causal.model, causal))
+    if args.units:
+        print(format_units(units))
     return 0
 
 
@@ -161,6 +226,8 @@ def _compile_fmu(args: argparse.Namespace) -> int:
 
 
 def _assignments(items: Sequence[str]) -> dict[str, float]:
+    """``--set NAME=VALUE`` options as numbers; a value that is not a finite number is refused before any
+    work (``inf``, ``nan``, ``1e999``: a parameter of a model is a finite double)."""
     from .simulate import SimulationError
 
     values = {}
@@ -172,6 +239,8 @@ def _assignments(items: Sequence[str]) -> dict[str, float]:
             sep = ""
         if not sep:
             raise SimulationError(f"--set expects NAME=VALUE with a number, got '{item}'")
+        if not math.isfinite(values[name.strip()]):
+            raise SimulationError(f"--set {item}: the value of '{name.strip()}' must be a finite number")
     return values
 
 
@@ -206,11 +275,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     from .cli_analysis import ANALYSIS_HANDLERS
 
     handlers = {"check": _check, "causality": _causality, "equations": _equations, "compile": _compile,
-                "simulate": _simulate, **ANALYSIS_HANDLERS}
+                "simulate": _simulate, "draw": _draw, **ANALYSIS_HANDLERS}
     try:
         return handlers[args.command](args)
     except BgcError as error:
         sys.stderr.write(render_all(error, getattr(error, "sources", {})))
+        return EXIT_USER_ERROR
+    except RecursionError:  # the front end's limits keep each expression shallow; this is the last guard
+        sys.stderr.write("bgc: error: the model nests expressions too deeply for bgc to process (deeper than "
+                         "Python's recursion limit)\n1 error generated.\n")
         return EXIT_USER_ERROR
     except KeyboardInterrupt:
         sys.stderr.write("bgc: interrupted\n")

@@ -8,19 +8,26 @@
 
 #include "quarter_vehicle.h"
 
-static inline double bgc_ramp(double x)  /* unit ramp: x for x >= 0, else 0 */
+/* -1, 0 or 1: sign(+-0) = 0. */
+static inline double bgc_sign(double x)
 {
-    return x >= 0.0 ? x : 0.0;
+    return x > 0.0 ? 1.0 : (x < 0.0 ? -1.0 : (x == 0.0 ? 0.0 : x));
 }
 
-static inline double bgc_pulse(double t, double t0, double t1)  /* 1 for t0 <= t < t1 */
+/* unit ramp: x for x >= 0, else 0: ramp(-0) = -0. */
+static inline double bgc_ramp(double x)
 {
+    return x < 0.0 ? 0.0 : x;
+}
+
+/* rectangular pulse: 1 for t0 <= t < t1, else 0: 0 everywhere for t0 = t1; NaN if t1 < t0 (an
+   error) or an argument is NaN. */
+static inline double bgc_pulse(double t, double t0, double t1)
+{
+    if (!(t0 <= t1) || isnan(t)) {
+        return NAN;
+    }
     return (t0 <= t && t < t1) ? 1.0 : 0.0;
-}
-
-static inline double bgc_sign(double x)  /* -1, 0 or 1 */
-{
-    return x > 0.0 ? 1.0 : (x < 0.0 ? -1.0 : 0.0);
 }
 
 void quarter_vehicle_default_parameters(double *out)
@@ -64,10 +71,10 @@ void quarter_vehicle_x0(const double *p, double *out)
 
 int quarter_vehicle_rhs(double t, const double *x, const double *p, const double *modes, double *out)
 {
-    const double tyre_k__q = x[QUARTER_VEHICLE_X_tyre_k__q];  /* displacement q of C element 'tyre_k' */
-    const double wheel__p = x[QUARTER_VEHICLE_X_wheel__p];  /* momentum p of I element 'wheel' */
-    const double strut_k__q = x[QUARTER_VEHICLE_X_strut_k__q];  /* displacement q of C element 'strut_k' */
-    const double chassis__p = x[QUARTER_VEHICLE_X_chassis__p];  /* momentum p of I element 'chassis' */
+    const double tyre_k__q = x[QUARTER_VEHICLE_X_tyre_k__q];  /* displacement q of C element 'tyre_k' [m] */
+    const double wheel__p = x[QUARTER_VEHICLE_X_wheel__p];  /* momentum p of I element 'wheel' [N*s] */
+    const double strut_k__q = x[QUARTER_VEHICLE_X_strut_k__q];  /* displacement q of C element 'strut_k' [m] */
+    const double chassis__p = x[QUARTER_VEHICLE_X_chassis__p];  /* momentum p of I element 'chassis' [N*s] */
     const double m_w = p[QUARTER_VEHICLE_P_m_w];  /* mass of the wheel [kg] */
     const double r_w = p[QUARTER_VEHICLE_P_r_w];  /* damping coefficient of the tyre [N*s/m] */
     const double k_w = p[QUARTER_VEHICLE_P_k_w];  /* stiffness of the tyre [N/m] */
@@ -121,10 +128,10 @@ int quarter_vehicle_rhs(double t, const double *x, const double *p, const double
 int quarter_vehicle_outputs(double t, const double *x, const double *p, const double *modes, double *out)
 {
     double bgc_c[QUARTER_VEHICLE_N_CONSTANTS];
-    const double tyre_k__q = x[QUARTER_VEHICLE_X_tyre_k__q];  /* displacement q of C element 'tyre_k' */
-    const double wheel__p = x[QUARTER_VEHICLE_X_wheel__p];  /* momentum p of I element 'wheel' */
-    const double strut_k__q = x[QUARTER_VEHICLE_X_strut_k__q];  /* displacement q of C element 'strut_k' */
-    const double chassis__p = x[QUARTER_VEHICLE_X_chassis__p];  /* momentum p of I element 'chassis' */
+    const double tyre_k__q = x[QUARTER_VEHICLE_X_tyre_k__q];  /* displacement q of C element 'tyre_k' [m] */
+    const double wheel__p = x[QUARTER_VEHICLE_X_wheel__p];  /* momentum p of I element 'wheel' [N*s] */
+    const double strut_k__q = x[QUARTER_VEHICLE_X_strut_k__q];  /* displacement q of C element 'strut_k' [m] */
+    const double chassis__p = x[QUARTER_VEHICLE_X_chassis__p];  /* momentum p of I element 'chassis' [N*s] */
     const double x1 = x[QUARTER_VEHICLE_X_x1];  /* vertical position of the wheel [m] */
     const double x2 = x[QUARTER_VEHICLE_X_x2];  /* vertical position of the chassis [m] */
     const double m_w = p[QUARTER_VEHICLE_P_m_w];  /* mass of the wheel [kg] */
@@ -204,10 +211,10 @@ int quarter_vehicle_events(double t, const double *x, const double *p, const dou
 {
     (void)modes;
     double bgc_c[QUARTER_VEHICLE_N_CONSTANTS];
-    const double tyre_k__q = x[QUARTER_VEHICLE_X_tyre_k__q];  /* displacement q of C element 'tyre_k' */
-    const double wheel__p = x[QUARTER_VEHICLE_X_wheel__p];  /* momentum p of I element 'wheel' */
-    const double strut_k__q = x[QUARTER_VEHICLE_X_strut_k__q];  /* displacement q of C element 'strut_k' */
-    const double chassis__p = x[QUARTER_VEHICLE_X_chassis__p];  /* momentum p of I element 'chassis' */
+    const double tyre_k__q = x[QUARTER_VEHICLE_X_tyre_k__q];  /* displacement q of C element 'tyre_k' [m] */
+    const double wheel__p = x[QUARTER_VEHICLE_X_wheel__p];  /* momentum p of I element 'wheel' [N*s] */
+    const double strut_k__q = x[QUARTER_VEHICLE_X_strut_k__q];  /* displacement q of C element 'strut_k' [m] */
+    const double chassis__p = x[QUARTER_VEHICLE_X_chassis__p];  /* momentum p of I element 'chassis' [N*s] */
     const double m_w = p[QUARTER_VEHICLE_P_m_w];  /* mass of the wheel [kg] */
     const double r_w = p[QUARTER_VEHICLE_P_r_w];  /* damping coefficient of the tyre [N*s/m] */
     const double k_w = p[QUARTER_VEHICLE_P_k_w];  /* stiffness of the tyre [N/m] */
@@ -228,10 +235,10 @@ int quarter_vehicle_events(double t, const double *x, const double *p, const dou
 int quarter_vehicle_guards(double t, const double *x, const double *p, const double *modes, double *out)
 {
     double bgc_c[QUARTER_VEHICLE_N_CONSTANTS];
-    const double tyre_k__q = x[QUARTER_VEHICLE_X_tyre_k__q];  /* displacement q of C element 'tyre_k' */
-    const double wheel__p = x[QUARTER_VEHICLE_X_wheel__p];  /* momentum p of I element 'wheel' */
-    const double strut_k__q = x[QUARTER_VEHICLE_X_strut_k__q];  /* displacement q of C element 'strut_k' */
-    const double chassis__p = x[QUARTER_VEHICLE_X_chassis__p];  /* momentum p of I element 'chassis' */
+    const double tyre_k__q = x[QUARTER_VEHICLE_X_tyre_k__q];  /* displacement q of C element 'tyre_k' [m] */
+    const double wheel__p = x[QUARTER_VEHICLE_X_wheel__p];  /* momentum p of I element 'wheel' [N*s] */
+    const double strut_k__q = x[QUARTER_VEHICLE_X_strut_k__q];  /* displacement q of C element 'strut_k' [m] */
+    const double chassis__p = x[QUARTER_VEHICLE_X_chassis__p];  /* momentum p of I element 'chassis' [N*s] */
     const double m_w = p[QUARTER_VEHICLE_P_m_w];  /* mass of the wheel [kg] */
     const double r_w = p[QUARTER_VEHICLE_P_r_w];  /* damping coefficient of the tyre [N*s/m] */
     const double k_w = p[QUARTER_VEHICLE_P_k_w];  /* stiffness of the tyre [N/m] */
@@ -253,10 +260,10 @@ int quarter_vehicle_guards(double t, const double *x, const double *p, const dou
 int quarter_vehicle_apply_event(int event, double t, double *x, const double *p, double *modes)
 {
     double bgc_c[QUARTER_VEHICLE_N_CONSTANTS];
-    const double tyre_k__q = x[QUARTER_VEHICLE_X_tyre_k__q];  /* displacement q of C element 'tyre_k' */
-    const double wheel__p = x[QUARTER_VEHICLE_X_wheel__p];  /* momentum p of I element 'wheel' */
-    const double strut_k__q = x[QUARTER_VEHICLE_X_strut_k__q];  /* displacement q of C element 'strut_k' */
-    const double chassis__p = x[QUARTER_VEHICLE_X_chassis__p];  /* momentum p of I element 'chassis' */
+    const double tyre_k__q = x[QUARTER_VEHICLE_X_tyre_k__q];  /* displacement q of C element 'tyre_k' [m] */
+    const double wheel__p = x[QUARTER_VEHICLE_X_wheel__p];  /* momentum p of I element 'wheel' [N*s] */
+    const double strut_k__q = x[QUARTER_VEHICLE_X_strut_k__q];  /* displacement q of C element 'strut_k' [m] */
+    const double chassis__p = x[QUARTER_VEHICLE_X_chassis__p];  /* momentum p of I element 'chassis' [N*s] */
     const double m_w = p[QUARTER_VEHICLE_P_m_w];  /* mass of the wheel [kg] */
     const double r_w = p[QUARTER_VEHICLE_P_r_w];  /* damping coefficient of the tyre [N*s/m] */
     const double k_w = p[QUARTER_VEHICLE_P_k_w];  /* stiffness of the tyre [N/m] */

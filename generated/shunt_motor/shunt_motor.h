@@ -40,8 +40,8 @@
 #define SHUNT_MOTOR_STATUS_BLOCK(status) ((status) / 16 - 1)  /* -1: no block */
 
 /* states: x[...] */
-#define SHUNT_MOTOR_X_armature_L__p 0  /* momentum p of I element 'armature_L' */
-#define SHUNT_MOTOR_X_flywheel__p 1  /* momentum p of I element 'flywheel' */
+#define SHUNT_MOTOR_X_armature_L__p 0  /* momentum p of I element 'armature_L' [V*s] */
+#define SHUNT_MOTOR_X_flywheel__p 1  /* momentum p of I element 'flywheel' [N*m*s] */
 
 /* parameters: p[...] */
 #define SHUNT_MOTOR_P_E 0  /* supply voltage [V] */

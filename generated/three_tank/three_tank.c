@@ -8,19 +8,34 @@
 
 #include "three_tank.h"
 
-static inline double bgc_step(double x)  /* unit step: 1 for x >= 0 */
+/* -1, 0 or 1: sign(+-0) = 0. */
+static inline double bgc_sign(double x)
 {
-    return x >= 0.0 ? 1.0 : 0.0;
+    return x > 0.0 ? 1.0 : (x < 0.0 ? -1.0 : (x == 0.0 ? 0.0 : x));
 }
 
-static inline double bgc_limit(double x, double lo, double hi)  /* x clipped to [lo, hi] */
+/* the smaller argument (more than two: pairwise): NaN if an argument is NaN; the second on a
+   tie (min(0, -0) = -0, min(-0, 0) = 0). */
+static inline double bgc_min(double a, double b)
 {
-    return fmin(fmax(x, lo), hi);
+    return a < b ? a : (a == a ? b : a);
 }
 
-static inline double bgc_sign(double x)  /* -1, 0 or 1 */
+/* x clipped to [lo, hi]: min(max(x, lo), hi): NaN if lo > hi (an error) or an argument is NaN. */
+static inline double bgc_limit(double x, double lo, double hi)
 {
-    return x > 0.0 ? 1.0 : (x < 0.0 ? -1.0 : 0.0);
+    double low;
+    if (!(lo <= hi) || isnan(x)) {
+        return NAN;
+    }
+    low = x > lo ? x : lo;
+    return low < hi ? low : hi;
+}
+
+/* unit step: 1 for x >= 0, else 0: step(0) = step(-0) = 1. */
+static inline double bgc_step(double x)
+{
+    return x < 0.0 ? 0.0 : (x >= 0.0 ? 1.0 : x);
 }
 
 void three_tank_default_parameters(double *out)
@@ -45,8 +60,8 @@ void three_tank_default_parameters(double *out)
     out[THREE_TANK_P_V12__c_d] = 1.0;  /* discharge coefficient [-] */
     out[THREE_TANK_P_V23__c_d] = 1.0;  /* discharge coefficient [-] */
     out[THREE_TANK_P_V30__c_d] = 1.0;  /* discharge coefficient [-] */
-    out[THREE_TANK_P_controller__yI0] = 0.0;  /* initial value K*xi(0) of the integral part of the output */
-    out[THREE_TANK_P_pump_lag__y0] = 0.0;  /* initial output */
+    out[THREE_TANK_P_controller__yI0] = 0.0;  /* initial value K*xi(0) of the integral part of the output [m^3/s] */
+    out[THREE_TANK_P_pump_lag__y0] = 0.0;  /* initial output [m^3/s] */
 }
 
 void three_tank_initial_modes(double *out)
@@ -119,8 +134,8 @@ void three_tank_constants(const double *p, double *out)
 void three_tank_x0(const double *p, double *out)
 {
     double bgc_c[THREE_TANK_N_CONSTANTS];
-    const double controller__yI0 = p[THREE_TANK_P_controller__yI0];  /* initial value K*xi(0) of the integral part of the output */
-    const double pump_lag__y0 = p[THREE_TANK_P_pump_lag__y0];  /* initial output */
+    const double controller__yI0 = p[THREE_TANK_P_controller__yI0];  /* initial value K*xi(0) of the integral part of the output [m^3/s] */
+    const double pump_lag__y0 = p[THREE_TANK_P_pump_lag__y0];  /* initial output [m^3/s] */
     three_tank_constants(p, bgc_c);
     const double controller__K = bgc_c[THREE_TANK_C_controller__K];  /* parameter controller.K = K_c */
     out[THREE_TANK_X_T1__store__q] = 0;  /* initial T1.store.q = 0 */
@@ -135,12 +150,12 @@ int three_tank_rhs(double t, const double *x, const double *p, const double *mod
 {
     (void)modes;
     double bgc_c[THREE_TANK_N_CONSTANTS];
-    const double T1__store__q = x[THREE_TANK_X_T1__store__q];  /* displacement q of C element 'T1.store' */
-    const double T2__store__q = x[THREE_TANK_X_T2__store__q];  /* displacement q of C element 'T2.store' */
-    const double T3__store__q = x[THREE_TANK_X_T3__store__q];  /* displacement q of C element 'T3.store' */
-    const double controller__xi = x[THREE_TANK_X_controller__xi];  /* integral of the error divided by Ti */
-    const double controller__z = x[THREE_TANK_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) */
-    const double pump_lag__y = x[THREE_TANK_X_pump_lag__y];  /* output of the lag */
+    const double T1__store__q = x[THREE_TANK_X_T1__store__q];  /* displacement q of C element 'T1.store' [m^3] */
+    const double T2__store__q = x[THREE_TANK_X_T2__store__q];  /* displacement q of C element 'T2.store' [m^3] */
+    const double T3__store__q = x[THREE_TANK_X_T3__store__q];  /* displacement q of C element 'T3.store' [m^3] */
+    const double controller__xi = x[THREE_TANK_X_controller__xi];  /* integral of the error divided by Ti [m] */
+    const double controller__z = x[THREE_TANK_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) [m] */
+    const double pump_lag__y = x[THREE_TANK_X_pump_lag__y];  /* output of the lag [m^3/s] */
     const double scenario = p[THREE_TANK_P_scenario];  /* 0: uncontrolled step of Q_s (Figs. 12.62/12.63); 1: PID, set point step (Figs. 12.64/12.65); 2: PID, set point ramp (Fig. 12.66) [-] */
     const double g = p[THREE_TANK_P_g];  /* gravitational acceleration [m/s^2] */
     const double rho = p[THREE_TANK_P_rho];  /* fluid density [kg/m^3] */
@@ -205,7 +220,7 @@ int three_tank_rhs(double t, const double *x, const double *p, const double *mod
     const double b8__f = 0;  /* effort detector 'level_sensor': b8.f = 0 (an ideal sensor draws no power) */
     const double T3__b1__f = b5__f - b6__f - b8__f;  /* 0-junction 'T3.pressure' (flows sum to zero): T3.b1.f = b5.f - b6.f - b8.f */
     const double h3_measured = b8__e/(g*rho);  /* signal h3_measured = level_sensor.e/(g*rho) */
-    const double h_ref = h_set*((scenario == 2) ? (fmin(1, t/t_ramp)) : (1));  /* signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True)) */
+    const double h_ref = h_set*((scenario == 2) ? (bgc_min(1, t/t_ramp)) : (1));  /* signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True)) */
     const double controller__u = -h3_measured + h_ref;  /* signal controller.u = -h3_measured + h_ref */
     const double controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi);  /* signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi) */
     const double pump_limit__u = controller__y;  /* signal pump_limit.u = controller.y */
@@ -224,10 +239,10 @@ int three_tank_outputs(double t, const double *x, const double *p, const double 
 {
     (void)modes;
     double bgc_c[THREE_TANK_N_CONSTANTS];
-    const double T1__store__q = x[THREE_TANK_X_T1__store__q];  /* displacement q of C element 'T1.store' */
-    const double T2__store__q = x[THREE_TANK_X_T2__store__q];  /* displacement q of C element 'T2.store' */
-    const double T3__store__q = x[THREE_TANK_X_T3__store__q];  /* displacement q of C element 'T3.store' */
-    const double pump_lag__y = x[THREE_TANK_X_pump_lag__y];  /* output of the lag */
+    const double T1__store__q = x[THREE_TANK_X_T1__store__q];  /* displacement q of C element 'T1.store' [m^3] */
+    const double T2__store__q = x[THREE_TANK_X_T2__store__q];  /* displacement q of C element 'T2.store' [m^3] */
+    const double T3__store__q = x[THREE_TANK_X_T3__store__q];  /* displacement q of C element 'T3.store' [m^3] */
+    const double pump_lag__y = x[THREE_TANK_X_pump_lag__y];  /* output of the lag [m^3/s] */
     const double scenario = p[THREE_TANK_P_scenario];  /* 0: uncontrolled step of Q_s (Figs. 12.62/12.63); 1: PID, set point step (Figs. 12.64/12.65); 2: PID, set point ramp (Fig. 12.66) [-] */
     const double p0 = p[THREE_TANK_P_p0];  /* pressure of the environment [Pa] */
     const double Q_s0 = p[THREE_TANK_P_Q_s0];  /* volume flow of the supply, uncontrolled system [m^3/s] */
@@ -277,7 +292,7 @@ int three_tank_outputs(double t, const double *x, const double *p, const double 
     const double V23__Q = V23__b1__f;  /* signal V23.Q = V23.valve.f */
     const double T3__h = T3__b1__e/(T3__g*T3__rho);  /* signal T3.h = T3.store.e/(T3.g*T3.rho) */
     const double V30__Q = V30__b1__f;  /* signal V30.Q = V30.valve.f */
-    const double h_ref = h_set*((scenario == 2) ? (fmin(1, t/t_ramp)) : (1));  /* signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True)) */
+    const double h_ref = h_set*((scenario == 2) ? (bgc_min(1, t/t_ramp)) : (1));  /* signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True)) */
     out[THREE_TANK_Y_h1] = T1__h;  /* output h1 = T1.h */
     out[THREE_TANK_Y_h2] = T2__h;  /* output h2 = T2.h */
     out[THREE_TANK_Y_h3] = T3__h;  /* output h3 = T3.h */
@@ -294,11 +309,11 @@ int three_tank_jacobian(double t, const double *x, const double *p, const double
     int bgc_i;
     (void)modes;
     double bgc_c[THREE_TANK_N_CONSTANTS];
-    const double T1__store__q = x[THREE_TANK_X_T1__store__q];  /* displacement q of C element 'T1.store' */
-    const double T2__store__q = x[THREE_TANK_X_T2__store__q];  /* displacement q of C element 'T2.store' */
-    const double T3__store__q = x[THREE_TANK_X_T3__store__q];  /* displacement q of C element 'T3.store' */
-    const double controller__xi = x[THREE_TANK_X_controller__xi];  /* integral of the error divided by Ti */
-    const double controller__z = x[THREE_TANK_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) */
+    const double T1__store__q = x[THREE_TANK_X_T1__store__q];  /* displacement q of C element 'T1.store' [m^3] */
+    const double T2__store__q = x[THREE_TANK_X_T2__store__q];  /* displacement q of C element 'T2.store' [m^3] */
+    const double T3__store__q = x[THREE_TANK_X_T3__store__q];  /* displacement q of C element 'T3.store' [m^3] */
+    const double controller__xi = x[THREE_TANK_X_controller__xi];  /* integral of the error divided by Ti [m] */
+    const double controller__z = x[THREE_TANK_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) [m] */
     const double scenario = p[THREE_TANK_P_scenario];  /* 0: uncontrolled step of Q_s (Figs. 12.62/12.63); 1: PID, set point step (Figs. 12.64/12.65); 2: PID, set point ramp (Fig. 12.66) [-] */
     const double g = p[THREE_TANK_P_g];  /* gravitational acceleration [m/s^2] */
     const double rho = p[THREE_TANK_P_rho];  /* fluid density [kg/m^3] */
@@ -351,7 +366,7 @@ int three_tank_jacobian(double t, const double *x, const double *p, const double
     const double cse_16 = cse_15*cse_8;
     const double cse_17 = controller__N/controller__Td;
     const double cse_18 = 1.0/pump_lag__tau;
-    const double cse_19 = fmin(1, t/t_ramp);
+    const double cse_19 = bgc_min(1, t/t_ramp);
     const double cse_20 = cse_15*cse_9;
     const double cse_21 = controller__z + cse_20;
     const double cse_22 = controller__xi - cse_20;
