@@ -7,7 +7,8 @@
 For each family of ``benchmarks/families.py`` and each size N, every run is a fresh interpreter
 (``--one``): its peak memory is that process's ``ru_maxrss``, and no run warms the caches
 (sympy's, the parser's) of another.  Inside, each stage is timed with ``perf_counter``: load
-(parse and elaborate), causality (SCAP), equations (sorted system and Jacobian), the Python and
+(parse and elaborate), units (dimensional inference and checking), causality (SCAP), equations
+(sorted system and Jacobian), the Python and
 the C source (each from the equations, names and CSE included).  The import of bgc and its
 libraries is reported apart, not in the total.  Then ``cc -std=c99 -O2 -c`` compiles the
 generated C, and a fresh interpreter imports the generated Python (compiling it to bytecode).
@@ -28,12 +29,14 @@ from pathlib import Path
 
 from .harness import ROOT, Config, Section, Table, fit_exponent, fmt_time
 
-__all__ = ["run", "measure", "FAMILIES", "SIZES", "STAGES"]
+__all__ = ["run", "measure", "measure_size", "FAMILIES", "LOOP_FAMILIES", "SIZES", "STAGES"]
 
 FAMILIES = ("chain", "rc_ladder", "tanks")
+#: the families of one large algebraic loop, measured by the loops section (benchmarks/loops.py)
+LOOP_FAMILIES = ("ladder", "grid")
 SIZES = (10, 100, 1000, 10000)
 #: (key, column title) of each timed stage, in pipeline order
-STAGES = (("load", "parse + elaborate"), ("causality", "causality"), ("equations", "equations"),
+STAGES = (("load", "parse + elaborate"), ("units", "units"), ("causality", "causality"), ("equations", "equations"),
           ("python", "Python source"), ("c", "C source"))
 #: runs per size, at most (the time budget of `make bench`: the N = 10000 tanks take 3 minutes, cc included)
 REPEATS_UP_TO = ((100, None), (1000, 3), (None, 1))  # (largest N, runs; None: config.times())
@@ -76,11 +79,18 @@ def measure(family: str, n: int, directory: Path) -> dict:
 # ---- the parent: repeats, cc, tables -----------------------------------------------------------
 
 
-def _measure_size(family: str, n: int, work: Path, config: Config) -> dict:
+def measure_size(family: str, n: int, work: Path, config: Config, repeats: int | None = None) -> dict:
+    """The medians of ``repeats`` runs of one size (by default as many as the size allows), cc and
+    the Python import included."""
+    return _measure_size(family, n, work, config, repeats)
+
+
+def _measure_size(family: str, n: int, work: Path, config: Config, repeats: int | None = None) -> dict:
     directory = work / f"{family}_{n}"
-    repeats = _repeats(n, config)
+    repeats = repeats or _repeats(n, config)
     runs = [measure(family, n, directory) for _ in range(repeats)]
     row = {"n": n, "runs": repeats, "states": runs[0]["states"], "c_lines": runs[0]["c_lines"],
+           "elements": runs[0]["elements"], "cpu": statistics.median(r["cpu"] for r in runs),
            "import": statistics.median(r["import"] for r in runs),
            "baseline_rss_mib": statistics.median(r["baseline_rss_mib"] for r in runs),
            "peak_rss_mib": statistics.median(r["peak_rss_mib"] for r in runs)}
@@ -137,7 +147,7 @@ def _family_table(family: str, rows: list[dict], config: Config) -> Table:
     table.notes.append(f"medians: of {runs} (fewer for the large sizes: the time budget of `make bench`); cc and "
                        f"the Python import: of at most {_runs(CC_REPEATS)}, one run for N >= {LARGE}")
     imported = fmt_time(statistics.median(r["import"] for r in rows))
-    table.notes.append("each run is a fresh interpreter; the stages are timed inside it; total = the five stages "
+    table.notes.append("each run is a fresh interpreter; the stages are timed inside it; total = the six stages "
                        f"(the import of bgc and its libraries, {imported}, is not included)")
     table.notes.append("Python source + C source = `compile_system(system, \"all\")`, what `bgc compile` does; "
                        "the names and the CSE, which both targets share, are counted in the Python source")
@@ -205,7 +215,7 @@ def _headlines(measured: dict[str, list[dict]], sizes) -> dict[str, str]:
 
 
 def _profile_table(profile: dict, n: int) -> Table:
-    table = Table(f"Where the compile time goes: cProfile of {TARGET_FAMILY} N = {n}, all five stages",
+    table = Table(f"Where the compile time goes: cProfile of {TARGET_FAMILY} N = {n}, all six stages",
                   ["code", "own time", "share"])
     total = profile["total"]
     for library, seconds in sorted(profile["libraries"].items(), key=lambda kv: -kv[1]):
@@ -238,6 +248,7 @@ def _one(family: str, n: int, directory: Path, profile: bool = False) -> dict:
     from bgc.codegen import write_files
     from bgc.codegen.render import render  # noqa: F401 -- imported with the rest, not in the first timing
     from bgc.collection import fewer_collections
+    from bgc.dimensions import infer_units
     from bgc.elaborate import load
     from bgc.equations import derive
 
@@ -253,9 +264,12 @@ def _one(family: str, n: int, directory: Path, profile: bool = False) -> dict:
         profiler = cProfile.Profile()
         profiler.enable()
     times, files = {}, {}
+    cpu = time.process_time()
     clock = time.perf_counter()
     model = load(str(path))
     times["load"], clock = _lap(clock)
+    infer_units(model)
+    times["units"], clock = _lap(clock)
     causal = assign_causality(model)
     times["causality"], clock = _lap(clock)
     system = derive(causal)
@@ -267,12 +281,14 @@ def _one(family: str, n: int, directory: Path, profile: bool = False) -> dict:
     times["python"], clock = _lap(clock)
     files.update(fewer_collections(_c_source)(system, names, common))
     times["c"], clock = _lap(clock)
+    cpu = time.process_time() - cpu
     if profiler is not None:
         profiler.disable()
         return _summary(profiler)
     write_files(directory, files)
     c_file = next(name for name in files if name.endswith(".c"))
-    return {**times, "total": sum(times.values()), "import": imported, "states": len(system.states),
+    return {**times, "total": sum(times.values()), "cpu": cpu, "import": imported, "states": len(system.states),
+            "elements": len(model.elements),
             "baseline_rss_mib": baseline, "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
             "c_file": c_file, "py_file": next(name for name in files if name.endswith(".py")),
             "c_lines": files[c_file].count("\n")}
@@ -351,8 +367,8 @@ def main(argv=None) -> int:
     chosen = args.one or args.profile
     if chosen:
         family, n, directory = chosen
-        if family not in FAMILIES:
-            parser.error(f"unknown family {family!r}; expected one of {', '.join(FAMILIES)}")
+        if family not in FAMILIES + LOOP_FAMILIES:
+            parser.error(f"unknown family {family!r}; expected one of {', '.join(FAMILIES + LOOP_FAMILIES)}")
         print(json.dumps(_one(family, int(n), Path(directory), profile=bool(args.profile))))
         return 0
     work = ROOT / "build" / ("bench-quick" if args.quick else "bench")

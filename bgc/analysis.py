@@ -129,7 +129,10 @@ def transfer_function(model: LinearModel, input: str, output: str, tolerance: fl
     from scipy.signal import ss2tf
 
     i, j = model.inputs.index(input), model.outputs.index(output)
-    num, den = ss2tf(model.A, model.B[:, i:i + 1], model.C[j:j + 1, :], model.D[j:j + 1, i:i + 1])
+    if model.A.shape[0] == 0:  # no states: G(s) = D, a static gain
+        num, den = np.array([[model.D[j, i]]]), np.array([1.0])
+    else:
+        num, den = ss2tf(model.A, model.B[:, i:i + 1], model.C[j:j + 1, :], model.D[j:j + 1, i:i + 1])
     num = np.trim_zeros(np.real_if_close(num[0]), "f")
     num = np.where(np.abs(num) < 1e-12 * max(np.abs(num).max(initial=0.0), 1.0), 0.0, num)
     num = np.trim_zeros(num, "f")

@@ -12,12 +12,14 @@ from .simulate import SimResult, simulate
 __all__ = ["compile_model", "load_compiled", "simulate_file"]
 
 
-def compile_model(path: str, model: str | None = None, tunable: Iterable[str] = ()) -> ode.OdeSystem:
-    """Parse, check, assign causality and derive the equations of a ``.bg`` file.
+def compile_model(path: str, model: str | None = None, tunable: Iterable[str] = (), *,
+                  check_units: bool = True) -> ode.OdeSystem:
+    """Parse, check (units too, unless ``check_units`` is false), assign causality and derive the
+    equations of a ``.bg`` file.
 
     ``tunable`` names derived parameters to make tunable parameters (``bgc.pipeline.make_tunable``),
     so that they can be set at run time like the others."""
-    return make_tunable(compile_file(path, model), tunable)
+    return make_tunable(compile_file(path, model, check_units), tunable)
 
 
 def load_compiled(system: ode.OdeSystem, backend: str = "python"):

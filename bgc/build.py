@@ -183,7 +183,7 @@ class CModel:
     def _check_names(self) -> None:
         """The library and the Python module must describe the same model."""
         for function in contract.C_FUNCTIONS:
-            if function.returns != "name":
+            if function.returns != "name" or not function.name.endswith("_name"):
                 continue
             kind = function.name.removesuffix("_name")
             names = getattr(self, f"{kind.upper()}_NAMES")
@@ -226,7 +226,7 @@ class CModel:
                 call.append(array.ctypes.data_as(ctypes.c_void_p))
         status = self._fn(function.name)(*call)
         if function.returns == "status":
-            self._raise_for(status, f"event {given['event']}" if "event" in given else function.name)
+            self._raise_for(status, f"event {given['event']}" if "event" in given else function.name, given.get("t"))
         if function.python_result == "state_and_modes":
             return arrays["x"], arrays["modes"]
         return self._result(function, arrays["out"])
@@ -246,7 +246,7 @@ class CModel:
                     for a, v, address in zip(contract.STATE_ARGUMENTS, values, self._addresses, strict=True)]
             status = c_function(*call, out_address)
             result = out.copy()
-        self._raise_for(status, name)
+        self._raise_for(status, name, values[0])
         return self._result(function, result)
 
     def _load(self, values, argument: contract.Argument) -> None:
@@ -265,15 +265,19 @@ class CModel:
             return out.reshape(self._sizes["periodic_events"], 2)
         return out
 
-    def _raise_for(self, status: int, what: str) -> None:
+    def _raise_for(self, status: int, what: str, t=None) -> None:
+        """The exception the Python module raises for the same failure, naming the block and the time."""
         if status == contract.Status.OK:
             return
-        if status == contract.Status.ERROR_EVENT:
+        try:
+            kind, block = contract.split_status(status)
+        except ValueError:
+            raise RuntimeError(f"{self.MODEL_NAME}: {what}: status {status}") from None
+        if kind == contract.Status.ERROR_EVENT:
             raise IndexError(f"{what} out of range: the model has {len(self.EVENT_DIRECTIONS)} events")
-        if status in (contract.Status.ERROR_SINGULAR, contract.Status.ERROR_NEWTON):
-            exception = _EXCEPTIONS[contract.Status(status).exception]
-            raise exception(f"{self.MODEL_NAME}: {what}: {contract.Status(status).text}")
-        raise RuntimeError(f"{self.MODEL_NAME}: {what}: status {status}")
+        where = self.BLOCK_DESCRIPTIONS[block] if block is not None and block < len(self.BLOCK_DESCRIPTIONS) else None
+        at = "" if t is None else f" at t = {float(t)!r}"
+        raise _EXCEPTIONS[kind.exception](f"{where or self.MODEL_NAME + ': ' + what}: {kind.failure}{at}")
 
     def _columns(self, function, t, x, arguments) -> numpy.ndarray:
         x = numpy.asarray(x, dtype=float)

@@ -28,18 +28,25 @@ if TYPE_CHECKING:  # the only module of bgc this one uses, for a type: importing
     from . import ode
 
 __all__ = [
-    "CONTRACT_VERSION", "Status", "Argument", "Function", "FUNCTIONS", "FUNCTION", "PYTHON_FUNCTIONS",
-    "C_FUNCTIONS", "METADATA", "ARGUMENT_NAMES", "RESERVED_NAMES", "RESERVED_PREFIXES", "CompiledModel",
+    "CONTRACT_VERSION", "BLOCK_STATUS", "Status", "split_status", "Argument", "Function", "FUNCTIONS", "FUNCTION",
+    "PYTHON_FUNCTIONS",    "C_FUNCTIONS", "METADATA", "ARGUMENT_NAMES", "RESERVED_NAMES", "RESERVED_PREFIXES", "CompiledModel",
     "sizes", "missing_names", "c_parameter", "c_declaration", "python_signature",
 ]
 
 #: bumped whenever a function, an argument or a metadata name changes: a loader refuses a module
 #: generated for another version (``CONTRACT_VERSION`` in the module, ``<PREFIX>_CONTRACT_VERSION`` in C)
-CONTRACT_VERSION = 2
+CONTRACT_VERSION = 3
+
+
+#: a failure inside block number k (a linear or Newton block: an algebraic loop, a mass matrix) is
+#: reported as its kind plus BLOCK_STATUS * (1 + k), so that the caller can name the block
+#: (``<PREFIX>_STATUS_KIND``, ``<PREFIX>_STATUS_BLOCK`` and ``block_description`` in C)
+BLOCK_STATUS = 16
 
 
 class Status(IntEnum):
-    """What a C function returning a status gives; the Python target raises the exception instead."""
+    """What a C function returning a status gives (plus a block's code, ``BLOCK_STATUS``); the
+    Python target raises the exception instead."""
 
     OK = 0
     ERROR_SINGULAR = 1
@@ -49,6 +56,12 @@ class Status(IntEnum):
     @property
     def text(self) -> str:
         return _STATUS_TEXT[self]
+
+    @property
+    def failure(self) -> str:
+        """How the exception's message says it, after the block's description: ``<block>: <failure> at t = ...``
+        (the generated Python module's words)."""
+        return _STATUS_FAILURE[self]
 
     @property
     def exception(self) -> str:
@@ -62,6 +75,14 @@ _STATUS_TEXT = {
     Status.ERROR_NEWTON: "an algebraic loop's Newton iteration did not converge",
     Status.ERROR_EVENT: "no event with that number",
 }
+def split_status(status: int) -> tuple[Status, int | None]:
+    """The kind of a C status and the number of the block that failed (None: no block)."""
+    kind, block = Status(status % BLOCK_STATUS), status // BLOCK_STATUS - 1
+    return kind, (block if block >= 0 else None)
+
+
+_STATUS_FAILURE = {Status.OK: "", Status.ERROR_SINGULAR: "singular linear system",
+                   Status.ERROR_NEWTON: "Newton iteration did not converge", Status.ERROR_EVENT: "no such event"}
 _STATUS_EXCEPTION = {Status.OK: "", Status.ERROR_SINGULAR: "numpy.linalg.LinAlgError",
                      Status.ERROR_NEWTON: "ArithmeticError", Status.ERROR_EVENT: "IndexError"}
 
@@ -182,6 +203,9 @@ FUNCTIONS: tuple[Function, ...] = (
                         "order"),
     _parameter_function("periodic_events", ("periodic_events",), "periodic discontinuities: out[2k] = period, "
                         "out[2k + 1] = offset of the k-th", "periods"),
+    Function("block_description", (Argument("block", "index"),), "name",
+             "the description of block number `block` (what a failure names), or a null pointer out of range",
+             python=False),
     _name_function("state"),
     _name_function("input"),
     _name_function("parameter"),
@@ -232,6 +256,8 @@ METADATA: tuple[tuple[str, str], ...] = (
     ("JACOBIAN_SPARSITY", "the (row, column) entries jacobian() may make nonzero, or None"),
     ("NEWTON_TOLERANCE", "algebraic loops: Newton stops when every |dz| <= tol * (1 + |z|)"),
     ("NEWTON_MAX_ITERATIONS", "... or fails after this many iterations"),
+    ("SINGULAR_PIVOT", "LU of a linear block: a pivot at most this times its row's largest entry is singular"),
+    ("BLOCK_DESCRIPTIONS", "what each linear or Newton block is (algebraic loop k through ..., a mass matrix)"),
 )
 
 #: the names of every argument of every function

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import Enum
+from functools import cached_property
 
 import sympy
 
@@ -21,8 +22,14 @@ from .ir import Trigger
 
 __all__ = [
     "AssignKind", "Origin", "Assignment", "LinearBlock", "NewtonBlock", "Step", "State", "Parameter",
-    "Input", "Mode", "Action", "Event", "OdeSystem", "derivative_symbol",
+    "Input", "Mode", "Action", "Event", "OdeSystem", "derivative_symbol", "SINGULAR_PIVOT",
 ]
+
+#: The generated LU's singularity test: a block is singular where partial pivoting meets a pivot of
+#: at most this times the largest entry of its row (before elimination).  Rounding leaves about the
+#: machine epsilon times the size of the block there when a matrix is singular; a regular matrix of
+#: a physical model is far from it.
+SINGULAR_PIVOT = 1e-13
 
 
 def derivative_symbol(state_name: str) -> sympy.Symbol:
@@ -59,23 +66,44 @@ class Assignment:
 
 @dataclass(frozen=True)
 class LinearBlock:
-    """Solve ``matrix @ targets = rhs`` numerically (matrix and rhs use earlier quantities)."""
+    """Solve ``matrix @ targets = rhs`` numerically (matrix and rhs use earlier quantities).
+
+    A torn algebraic loop is one: its targets are the tearing variables, and the loop's other
+    equations follow the block as ordinary assignments.  The generated code solves it by LU
+    with partial pivoting and fails, naming ``origin``, where it is singular."""
 
     targets: tuple[sympy.Symbol, ...]
     matrix: tuple[tuple[sympy.Expr, ...], ...]
     rhs: tuple[sympy.Expr, ...]
     origin: Origin
+    #: the columns of each row's nonzero entries, if known (a large torn loop's matrix is sparse);
+    #: else found by looking at every entry
+    pattern: tuple[tuple[int, ...], ...] | None = None
+    #: right-hand sides solved with one factorisation of ``matrix`` (the sensitivities to several
+    #: states): ``rhs`` and ``targets`` hold them one after the other, n entries each
+    columns: int = 1
+
+    @cached_property
+    def places(self) -> tuple[tuple[int, int], ...]:
+        """(row, column) of every nonzero entry of ``matrix``, row-major."""
+        if self.pattern is not None:
+            return tuple((i, j) for i, row in enumerate(self.pattern) for j in row)
+        return tuple((i, j) for i, row in enumerate(self.matrix) for j, e in enumerate(row) if e != 0)
 
 
 @dataclass(frozen=True)
 class NewtonBlock:
-    """Find ``targets`` with ``residuals == 0`` by Newton's method from ``guess``."""
+    """Find ``targets`` with ``residuals == 0`` by Newton's method from ``guess``.
+
+    ``inner`` (a torn loop's forward substitution) is evaluated in every iteration before the
+    residuals and the Jacobian, which may use its targets; it is repeated after the block."""
 
     targets: tuple[sympy.Symbol, ...]
     residuals: tuple[sympy.Expr, ...]
-    jacobian: tuple[tuple[sympy.Expr, ...], ...]  # d residual_i / d target_j
+    jacobian: tuple[tuple[sympy.Expr, ...], ...]  # d residual_i / d target_j (total, through inner)
     guess: tuple[sympy.Expr, ...]
     origin: Origin
+    inner: tuple[Assignment, ...] = ()
 
 
 Step = Assignment | LinearBlock | NewtonBlock

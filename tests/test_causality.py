@@ -152,7 +152,7 @@ end
     system = compile_file(str(path))
     decisions = "\n".join(system.decisions)
     assert "zero-order causal path" in decisions
-    assert "algebraic loop through" in decisions and "r1" in decisions and "r2" in decisions
+    assert "algebraic loop 1 through" in decisions and "r1" in decisions and "r2" in decisions
     assert "solved symbolically" in decisions
     # check against the hand solution: u_c = q; current through r1: i = (10 - v)/1, v node voltage
     from bgc.reference import evaluate
@@ -183,7 +183,7 @@ end
     system = compile_file(str(path))
     blocks = [s for s in system.steps if isinstance(s, ode.NewtonBlock)]
     assert len(blocks) == 1
-    assert system.jacobian is None
+    assert system.jacobian is not None  # analytic: the implicit function theorem through the Newton block
     from bgc.reference import evaluate
     derivatives, _ = evaluate(system, 0.0, [1.5])
     # v solves (10 - v) = v^3 + (v - 1.5)/3; check the residual of the reported current
@@ -209,3 +209,58 @@ def test_conflict_from_the_command_line_exits_2_without_traceback(tmp_path):
     assert result.returncode == 2
     assert "Traceback" not in result.stderr
     assert ": error: causal conflict at 1-junction 'j'" in result.stderr
+
+
+def test_a_free_choice_that_leads_to_a_conflict_later_is_taken_back(tmp_path):
+    """Sf into a 0-junction, a gyrator and a resistor closing a loop of junctions: the first free
+    choice (the R receives flow) only meets a conflict two choices later, at j4; the search goes
+    back and lets the R receive effort, the one consistent causality."""
+    result = causal("""
+model loop
+  R r2 = 1
+  GY gy1 = 1
+  Sf sf1 = 1
+  0 j1
+  0 j2
+  1 j3
+  1 j4
+  bond j3 -> j2
+  bond j3 -> j1
+  bond j4 -> r2
+  bond j4 -> j1
+  bond j2 -> gy1.1
+  bond gy1.2 -> j4
+  bond sf1 -> j2
+end
+""", tmp_path)
+    strokes = result.strokes
+    assert strokes["b3"] is Stroke.HEAD  # r2 receives effort: f = e / R
+    assert strokes["b5"] is Stroke.TAIL and strokes["b6"] is Stroke.HEAD  # the gyrator receives flow at both ports
+    assert any("'r2' chosen to receive effort" in d for d in result.decisions)
+
+
+# ---- bgc check assigns causality ------------------------------------------------------------
+
+
+def test_check_assigns_causality_and_says_so(capsys, monkeypatch):
+    from bgc import cli
+
+    monkeypatch.chdir(ROOT)
+    assert cli.main(["check", "models/unbalanced_rotor.bg"]) == 0
+    last = capsys.readouterr().out.splitlines()[-1]
+    assert last == ("  causality:  assigned (no conflict): 4 storage elements in integral causality, "
+                    "2 in derivative causality (m2_x, m2_y)")
+    with pytest.raises(SystemExit):
+        cli.main(["check", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "assign causality (SCAP, so that a causal conflict is an error here)" in text
+    assert "algebraic loops and singular constraints are found by 'bgc equations' and 'bgc compile'" in text
+
+
+def test_check_reports_a_causal_conflict_with_its_place(capsys, monkeypatch):
+    from bgc import cli
+
+    monkeypatch.chdir(ROOT)
+    assert cli.main(["check", "tests/errors/causal_conflict.bg"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("tests/errors/causal_conflict.bg:4:3: error: causal conflict at 0-junction 'rail'")

@@ -28,12 +28,13 @@ import sympy
 
 from .. import __version__, contract
 from ..diagnostics import BgcError, Diagnostic
+from ..functions import helper_definitions
 from ..ir import Trigger
-from ..ode import Assignment, Event, LinearBlock, NewtonBlock, OdeSystem
+from ..ode import SINGULAR_PIVOT, Assignment, Event, LinearBlock, NewtonBlock, OdeSystem
+from .lu import UNROLL_LIMIT, unrolled_solve
 from .names import TIME_NAME, NameTable
 from .parts import Statement, split_body, splittable, tabulated
 from .printers import (
-    HELPERS,
     BgcCPrinter,
     BgcNumPyPrinter,
     BgcPythonPrinter,
@@ -143,6 +144,8 @@ class _Builder:
                             "Y": [y.target.name for y in system.outputs]}  # the row and column names of _cell
         self.step_names = [_step_names(step) for step in self.steps]
         self.step_targets = [{t.name for t in _targets(step)} for step in self.steps]
+        self.block_numbers = {i: k for k, i in enumerate(i for i, step in enumerate(self.steps)
+                                                          if not isinstance(step, Assignment))}
 
     # -- the whole context --
     def context(self) -> RenderContext:
@@ -158,7 +161,8 @@ class _Builder:
             target=self.target, prefix=n.prefix, macro_prefix=n.macro_prefix,
             header_lines=self._header_lines(), contract_version=contract.CONTRACT_VERSION,
             functions=functions, signature=MappingProxyType(signature),
-            exports=_exports(), statuses=tuple(StatusCode(st.name, int(st.value), st.text) for st in contract.Status),
+            exports=_exports(), block_status=contract.BLOCK_STATUS,
+            statuses=tuple(StatusCode(st.name, int(st.value), st.text) for st in contract.Status),
             n_states=len(s.states), n_inputs=len(s.inputs), n_parameters=len(s.parameters), n_modes=len(s.modes),
             n_constants=len(s.constants), n_outputs=len(s.outputs), n_events=len(s.events),
             model_literal=self._literal(s.name), description_literal=self._literal(s.description),
@@ -171,9 +175,10 @@ class _Builder:
             jacobian_sparsity=tuple(self._cell(i, j, "X", "X") for i, j, _ in self._jacobian_entries()),
             sparsity=self._sparsity(),
             fd_size=max(1, len(s.states), len(s.inputs), len(s.outputs)), newton_tolerance=repr(NEWTON_TOLERANCE),
-            newton_iterations=NEWTON_ITERATIONS,
-            helpers=_helpers(self.printer.used_helpers, self._uses_solve()),
-            vector_helpers=_helpers(self.vector_printer.used_helpers if vector else (), self._uses_solve()),
+            newton_iterations=NEWTON_ITERATIONS, singular_pivot=repr(SINGULAR_PIVOT),
+            blocks=tuple(self._literal(_comment(self.steps[i].origin.text, False)) for i in self.block_numbers),
+            helpers=_helpers(self.printer.used_helpers, self.target, self._uses_solve()),
+            vector_helpers=_helpers(self.vector_printer.used_helpers if vector else (), "numpy", self._uses_solve()),
             split=any(isinstance(b, Body) and b.parts for b in bodies.values()),
             name_tables=self.c and tabulated(max(len(s.states), len(s.inputs), len(s.parameters), len(s.modes),
                                                  len(s.outputs))),
@@ -534,36 +539,75 @@ class _Builder:
         temporaries = tuple(Line(self.identifiers[s.name], self._print(e, printer, _origin_text(step)), "")
                             for s, e in replacements)
         if isinstance(step, LinearBlock):
-            return self._linear(step, temporaries, reduced, printer)
-        return self._newton(step, temporaries, reduced, printer)
+            return self._linear(step, index, temporaries, reduced, printer)
+        return self._newton(step, index, temporaries, reduced, printer)
 
     def _assign_step(self, a: Assignment, printer=None) -> AssignStep:
         printer = printer or self.printer
         return AssignStep(self.names[a.target.name], self._print(a.rhs, printer, a.target.name),
                           _comment(_origin_text(a), self.c))
 
-    def _linear(self, block: LinearBlock, temporaries, reduced, printer) -> LinearSolve:
-        n = len(block.targets)
+    def _linear(self, block: LinearBlock, index: int, temporaries, reduced, printer) -> LinearSolve:
+        n = len(block.matrix)
+        places = block.places
         codes = [self._print(e, printer, block.origin.text) for e in reduced]
-        matrix, vector = codes[: n * n], codes[n * n:]
-        comment = f"{block.origin.text}: solve the linear system for {', '.join(t.name for t in block.targets)}"
+        lower, upper = _band(places, n)
+        width = lower + upper + 1
+        matrix = tuple(Entry(i * width + j - i + lower, code) for (i, j), code in zip(places, codes[:len(places)],
+                                                                                        strict=True))
+        vector = tuple(Entry(i, code) for i, code in zip(_nonzero_places(block.rhs), codes[len(places):],
+                                                         strict=True))
+        comment = block.origin.text
         targets = tuple(self.names[t.name] for t in block.targets)
-        return LinearSolve(_comment(comment, self.c), n, targets, _unpack(targets), temporaries,
-                           _rows(matrix, n), tuple(vector), _entries(matrix), _entries(vector))
+        status = self._status("SINGULAR", index)
+        unrolled = ()
+        if n <= UNROLL_LIMIT and block.columns == 1 and printer is not self.vector_printer:
+            unrolled = self._unrolled(block, places, codes, targets, status)
+        return LinearSolve(_comment(comment, self.c), n, targets, _unpack(targets), temporaries, lower, upper,
+                           n * width, matrix, vector, block.columns, n * block.columns,
+                           self._literal(block.origin.text), status, unrolled)
 
-    def _newton(self, block: NewtonBlock, temporaries, reduced, printer) -> NewtonSolve:
+    def _unrolled(self, block: LinearBlock, places, codes, targets, status: str) -> tuple[str, ...]:
+        """The LU of a small block written out (``lu.unrolled_solve``), on the printed entries."""
+        n = len(block.matrix)
+        zero = "0.0"
+        dense = [[zero] * n for _ in range(n)]
+        for (i, j), code in zip(places, codes, strict=False):
+            dense[i][j] = code
+        vector = [zero] * n
+        for i, code in zip(_nonzero_places(block.rhs), codes[len(places):], strict=True):
+            vector[i] = code
+        if self.c:
+            tolerance, fail = f"{self.names.macro_prefix}_SINGULAR_PIVOT", f"return {status}"
+        else:
+            tolerance = "SINGULAR_PIVOT"
+            fail = (f"raise numpy.linalg.LinAlgError({self._literal(block.origin.text)} + "
+                    "\": singular linear system at t = \" + repr(t))")
+        return unrolled_solve(dense, vector, targets, self.c, tolerance, fail)
+
+    def _newton(self, block: NewtonBlock, index: int, temporaries, reduced, printer) -> NewtonSolve:
         n = len(block.targets)
         codes = [self._print(e, printer, block.origin.text) for e in reduced]
-        residuals, matrix = codes[:n], codes[n:]
+        residuals, jacobian = codes[:n], codes[n:]
         guesses = tuple(Line(self.names[t.name], self._print(g, printer, block.origin.text),
                              _comment(f"initial guess for {t.name}", self.c))
                         for t, g in zip(block.targets, block.guess, strict=True))
+        inner = tuple(Line(self.names[a.target.name], self._print(a.rhs, printer, a.target.name),
+                           _comment(_origin_text(a), self.c)) for a in block.inner)
+        width = 2 * n - 1  # dense: lower = upper = n - 1
+        matrix = tuple(Entry(i * width + j - i + n - 1, jacobian[i * n + j]) for i in range(n) for j in range(n))
         comment = (f"{block.origin.text}: Newton's method with the analytic Jacobian for "
                    f"{', '.join(t.name for t in block.targets)}; stops when every step |dz| <= "
                    f"{NEWTON_TOLERANCE:g} * (1 + |z|), fails after {NEWTON_ITERATIONS} iterations")
-        return NewtonSolve(_comment(comment, self.c), n, guesses, _unpack([g.target for g in guesses]), temporaries,
-                           _rows(matrix, n), tuple(residuals),
-                           _entries(matrix), _entries(residuals), self._literal(block.origin.text))
+        return NewtonSolve(_comment(comment, self.c), n, guesses, _unpack([g.target for g in guesses]), inner,
+                           temporaries, n - 1, n - 1, n * width, matrix, tuple(_entries(residuals)),
+                           self._literal(block.origin.text), self._status("SINGULAR", index),
+                           self._status("NEWTON", index))
+
+    def _status(self, kind: str, index: int) -> str:
+        """C: the status a function returns where block ``index`` fails (``kind``: SINGULAR, NEWTON)."""
+        return f"{self.names.macro_prefix}_BLOCK_STATUS({self.names.macro_prefix}_ERROR_{kind}, " \
+               f"{self.block_numbers[index]})"
 
     def _jacobian_entries(self) -> list[tuple[int, int, sympy.Expr]]:
         if self._sorted_jacobian is None:
@@ -571,6 +615,11 @@ class _Builder:
         return self._sorted_jacobian
 
     def _uses_solve(self) -> bool:
+        """Whether the LU helpers are needed: C only for blocks that are not written out (an unused
+        static function is a warning), Python for any block (the vectorised functions loop)."""
+        if self.c:
+            return any(isinstance(s, NewtonBlock) or (isinstance(s, LinearBlock) and (
+                len(s.matrix) > UNROLL_LIMIT or s.columns > 1)) for s in self.steps)
         return any(not isinstance(s, Assignment) for s in self.steps)
 
     # -- target-specific text --
@@ -666,9 +715,24 @@ def _cse(exprs: list, names: _CseNames) -> tuple[list, list]:
 
 
 def _block_expressions(block) -> list:
+    """What a block prints: a linear block's nonzero matrix entries (row-major) and right-hand side
+    entries; a Newton block's residuals and Jacobian (row-major, zeros included: it is dense)."""
     if isinstance(block, LinearBlock):
-        return [e for row in block.matrix for e in row] + list(block.rhs)
+        return [block.matrix[i][j] for i, j in block.places] + [block.rhs[i] for i in _nonzero_places(block.rhs)]
     return list(block.residuals) + [e for row in block.jacobian for e in row]
+
+
+def _nonzero_places(vector) -> list[int]:
+    return [i for i, e in enumerate(vector) if e is not sympy.S.Zero]
+
+
+def _band(places: Sequence[tuple[int, int]], n: int) -> tuple[int, int]:
+    """(lower, upper): the subdiagonals of the pattern and the superdiagonals LU with partial pivoting
+    may fill (its own plus the lower ones, at most n - 1)."""
+    lower = max((i - j for i, j in places), default=0)
+    upper = max((j - i for i, j in places), default=0)
+    lower = max(lower, 0)
+    return lower, min(lower + max(upper, 0), n - 1)
 
 
 def _jacobian_entries(system: OdeSystem) -> list[tuple[int, int, sympy.Expr]]:
@@ -730,11 +794,15 @@ def _targets(step) -> tuple[sympy.Symbol, ...]:
 
 
 def _step_names(step) -> set[str]:
+    """The names a step reads from earlier steps (a Newton block's inner equations are its own)."""
     if isinstance(step, Assignment):
         return _names_in([step.rhs])
     if isinstance(step, LinearBlock):
-        return _names_in([e for row in step.matrix for e in row] + list(step.rhs))
-    return _names_in(list(step.residuals) + [e for row in step.jacobian for e in row] + list(step.guess))
+        return _names_in(_block_expressions(step))
+    inner = {a.target.name for a in step.inner}
+    used = _names_in(list(step.residuals) + [e for row in step.jacobian for e in row] + list(step.guess)
+                     + [a.rhs for a in step.inner])
+    return used - inner
 
 
 def _names_in(exprs: Iterable) -> set[str]:
@@ -750,8 +818,9 @@ def _with_unit(text: str, unit: str | None) -> str:
 
 
 def _comment(text: str, c: bool) -> str:
-    """One line of comment text, safe inside ``/* */`` (C) or after ``#`` (Python)."""
-    line = " ".join(str(text).split())
+    """One line of comment text, safe inside ``/* */`` (C) or after ``#`` (Python): white space
+    collapsed, other control characters (a NUL would make the Python unimportable) as '?'."""
+    line = "".join(ch if ch.isprintable() else "?" for ch in " ".join(str(text).split()))
     if c:
         line = line.replace("*/", "* /").replace("/*", "/ *").replace("??", "? ?")
     return line
@@ -783,15 +852,10 @@ def _unpack(targets: Sequence[str]) -> str:
     return ", ".join(targets) + ("," if len(targets) == 1 else "")
 
 
-def _rows(codes: Sequence[str], n: int) -> tuple[tuple[str, ...], ...]:
-    return tuple(tuple(codes[i * n:(i + 1) * n]) for i in range(n))
-
-
 def _entries(codes: Sequence[str]) -> tuple[Entry, ...]:
     return tuple(Entry(i, c) for i, c in enumerate(codes))
 
 
-def _helpers(used: Iterable[str], solve: bool) -> Helpers:
-    used = set(used)
-    return Helpers(**{name: name in used for name in HELPERS}, solve=solve)
+def _helpers(used: Iterable[str], target: str, solve: bool) -> Helpers:
+    return Helpers(helper_definitions(set(used), target), solve)
 

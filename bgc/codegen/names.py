@@ -6,6 +6,14 @@ keywords of both languages, the ``<math.h>`` names, the builtins and the interna
 generated code, and resolves collisions by suffixing ``_2``, ``_3`` in a fixed order (states,
 parameters, modes, inputs, constants, steps, derivatives, outputs), so the same system always
 gets the same names.  One table serves both targets, so the Python and C code read alike.
+
+No name is refused for what generated code calls itself.  The names of the languages and their
+libraries (``lambda``, ``int``, ``sqrt``, ``x``: what the generated code *uses*) and the names the
+generated code and the FMU glue *define* -- ``RESERVED_NAMES`` (the Python module's constants and
+functions, the FMI headers) and, per model, ``model_symbols`` (the C functions ``<model>_rhs``,
+...) -- are renamed silently: a parameter called ``x0`` (a BondGraphTools habit) is ``x0_`` inside
+the generated functions and ``x0`` everywhere a user looks (``PARAMETER_NAMES``, the FMU's model
+description, the command line).  ``reserved_reason`` says what a renamed name is, for the notes.
 """
 
 from __future__ import annotations
@@ -19,13 +27,16 @@ from types import MappingProxyType
 from .. import contract
 from ..ode import Assignment, LinearBlock, NewtonBlock, OdeSystem
 
-__all__ = ["NameTable", "build_names", "identifier_candidate", "RESERVED", "INTERNAL_NAMES", "TIME_NAME"]
+__all__ = ["NameTable", "build_names", "identifier_candidate", "RESERVED", "RESERVED_NAMES", "INTERNAL_NAMES",
+           "TIME_NAME", "PYTHON_MODULE_NAMES", "FMI_HEADER_NAMES", "C_FUNCTIONS", "model_prefix", "model_symbols",
+           "reserved_reason"]
 
 #: The flat name of the time; it is printed as the ``t`` argument of every generated function.
 TIME_NAME = "t"
 
-#: Names the generated functions use for their own arguments and arrays (``bgc.contract``).
-INTERNAL_NAMES = contract.ARGUMENT_NAMES
+#: Names the generated functions use for their own arguments and arrays (``bgc.contract``), and the
+#: C name tables.
+INTERNAL_NAMES = contract.ARGUMENT_NAMES | frozenset({"names"})
 
 _C_KEYWORDS = frozenset("""
     auto break case char const continue default do double else enum extern float for goto if inline
@@ -49,20 +60,31 @@ _C_MATH = frozenset("""
 # ``dir(builtins)``, which changes between Python versions and would change generated names).
 _PYTHON_NAMES = frozenset("""
     abs min max range float int len tuple dict ArithmeticError IndexError ValueError math numpy
-    self cls print
+    self cls print repr
 """.split())
 
-# The functions of the generated Python module (locals must not hide them), and the C target's
-# (as <prefix>_<name>): from the contract.
-_MODULE_FUNCTIONS = frozenset(f.name for f in contract.PYTHON_FUNCTIONS) | frozenset(contract.PYTHON_EXTRAS)
-_C_ONLY_FUNCTIONS = frozenset(f.name for f in contract.C_FUNCTIONS if not f.python)
+#: What the generated Python module defines for its users: its functions and metadata (``bgc.contract``).
+PYTHON_MODULE_NAMES = (frozenset(f.name for f in contract.PYTHON_FUNCTIONS) | frozenset(contract.PYTHON_EXTRAS)
+                       | frozenset(name for name, _ in contract.METADATA))
 
+#: The FMI 2.0 headers an FMU's C is built with (from FMPy): a model (the file stem of its C) of one
+#: of these names would replace the header.
+FMI_HEADER_NAMES = frozenset({"fmi2Functions", "fmi2FunctionTypes", "fmi2TypesPlatform"})
+
+#: The functions of the C target, each ``<model>_<name>`` (large models add ``<model>_<name>_part<k>``).
+C_FUNCTIONS = frozenset(f.name for f in contract.C_FUNCTIONS)
+
+#: Names the generated code and the FMU glue define for themselves (a user quantity of one is renamed).
+RESERVED_NAMES = PYTHON_MODULE_NAMES | FMI_HEADER_NAMES
+
+#: Every name a user quantity's identifier must avoid: the languages' (renamed silently) and bgc's own.
 RESERVED = (frozenset(keyword.kwlist) | frozenset(keyword.softkwlist) | _C_KEYWORDS | _C_MATH
-            | _PYTHON_NAMES | _MODULE_FUNCTIONS | INTERNAL_NAMES | contract.RESERVED_NAMES)
+            | _PYTHON_NAMES | INTERNAL_NAMES | RESERVED_NAMES | contract.RESERVED_NAMES)
 
 # Prefixes of generated helpers (bgc_step, _bgc_solve), CSE temporaries (cse_0) and the C
 # implementation's reserved names (_X, __x).
 _RESERVED_PREFIX = re.compile(r"^(bgc_|_|cse_|BGC_)", re.IGNORECASE)
+_PART_FUNCTION = re.compile(r"_part[0-9]+$")  # <prefix>_<function>_part<k>: a part of a large model's function
 _NOT_IDENTIFIER_CHAR = re.compile(r"[^A-Za-z0-9_]")
 _DERIVATIVE = re.compile(r"^der\((.*)\)$")
 
@@ -84,16 +106,17 @@ class NameTable:
 
 def build_names(system: OdeSystem) -> NameTable:
     """Name every quantity of ``system`` (and its model prefix) deterministically."""
-    prefix = _model_prefix(system.name)
-    reserved = RESERVED | {f"{prefix}_{f}" for f in _MODULE_FUNCTIONS | _C_ONLY_FUNCTIONS}
+    prefix = model_prefix(system.name)
+    reserved = RESERVED | model_symbols(system.name)
     table: dict[str, str] = {TIME_NAME: TIME_NAME}
     taken = set(table.values())
     for name in _flat_names(system):
         if name in table:
             continue
         candidate = identifier_candidate(name, reserved)
-        if candidate.startswith(prefix.upper() + "_"):  # would collide with the header's macros
-            candidate = "u_" + candidate
+        if candidate.startswith(prefix.upper() + "_") or (candidate.startswith(prefix + "_")
+                                                          and _PART_FUNCTION.search(candidate)):
+            candidate = "u_" + candidate  # would collide with the header's macros or a part of a function
         table[name] = _unique(candidate, taken, reserved)
         taken.add(table[name])
     return NameTable(prefix, prefix.upper(), MappingProxyType(table))
@@ -130,7 +153,7 @@ def _unique(candidate: str, taken: set[str], reserved: Iterable[str]) -> str:
     return f"{candidate}_{number}"
 
 
-def _model_prefix(model_name: str) -> str:
+def model_prefix(model_name: str) -> str:
     """The C prefix and file stem of a model: its name as an identifier, never reserved."""
     text = _sanitise(model_name or "model")
     if text.startswith("_"):
@@ -138,6 +161,26 @@ def _model_prefix(model_name: str) -> str:
     if text in RESERVED or keyword.iskeyword(text) or text.startswith("bgc"):
         text += "_model"
     return text
+
+
+def model_symbols(model_name: str) -> frozenset[str]:
+    """The C functions the model of this name defines (``<prefix>_rhs``, ...): reserved in that model."""
+    prefix = model_prefix(model_name)
+    return frozenset(f"{prefix}_{function}" for function in C_FUNCTIONS)
+
+
+def reserved_reason(name: str, model_name: str | None = None) -> str:
+    """Why ``name`` cannot be declared (in the model ``model_name``), or '' if it can."""
+    if name in FMI_HEADER_NAMES:
+        return f"the C of an FMU is built with the FMI 2.0 header {name}.h"
+    if name in PYTHON_MODULE_NAMES:
+        kind = "constant" if name.isupper() else "function"
+        return f"the generated Python module defines the {kind} {name}"
+    if name in RESERVED_NAMES:
+        return "the generated code defines it"
+    if model_name is not None and name in model_symbols(model_name):
+        return f"the generated C of model '{model_name}' defines the function {name}()"
+    return ""
 
 
 def _flat_names(system: OdeSystem) -> list[str]:

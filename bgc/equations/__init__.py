@@ -28,9 +28,11 @@ from ..collection import fewer_collections
 from ..expr import TIME_SYMBOL, pulse, pwm, ramp, step, symbol
 from .derivative import derivative
 from .index import Reducer, drop_deltas
-from .loops import sort_equations
-from .model import SYMBOLIC_SOLVE_LIMIT, Build, Equation, short
+from .initial import consistent_initial_values
+from .loops import LoopContext, sort_equations
+from .model import SYMBOLIC_SOLVE_LIMIT, Build, Equation, effort, flow, short
 from .report import format_equations
+from .sensitivity import implicit_jacobian
 from .shapes import by_shape, substitute
 from .writer import Writer, signal_equations
 
@@ -49,22 +51,40 @@ def derive(causal: CausalModel) -> ode.OdeSystem:
     equations = build.equations + signal_equations(model, build)
     equations += _inputs(model, build)
     linear_block = None
+    initial: dict[str, sympy.Expr] = {}
     if build.dependent or build.constraints:
-        reducer = Reducer(build, sort_equations(_algebraic(equations), []), model)
+        explicit = LoopContext(model, _open_resistor_inputs(causal), explicit=True)
+        reducer = Reducer(build, sort_equations(_algebraic(equations), [], explicit), model)
+        if build.dependent:
+            initial = consistent_initial_values(model, reducer.full, reducer.state_derivatives, build.dependent,
+                                                build.decisions, bool(build.constraints))
         extra, new_states = reducer.run()
         build.states += new_states
         linear_block = getattr(reducer, "linear_block", None)
-        equations += extra
+        build.input_rates = list(reducer.input_rates.values())
+        equations += extra + build.input_rates
     for eq in build.derivatives.values():
         eq.rhs = eq.rhs.xreplace(build.aliases)
-    steps = sort_equations(_algebraic(equations), build.decisions)
+    steps = sort_equations(_algebraic(equations), build.decisions, LoopContext(model, _open_resistor_inputs(causal)))
     if linear_block is not None:
         steps = _place_block(steps, linear_block)
-    return _assemble(model, causal, build, steps)
+    return _assemble(model, causal, build, steps, initial)
 
 
 def _algebraic(equations: list[Equation]) -> list[Equation]:
     return [eq for eq in equations if eq.kind is not ode.AssignKind.DERIVATIVE]
+
+
+def _open_resistor_inputs(causal: CausalModel) -> frozenset[sympy.Symbol]:
+    """The inputs of the R elements whose causality SCAP chose rather than propagated: where it
+    met an algebraic loop (or a preferred law).  They are the bond graph's tearing variables."""
+    resistors = {e.name for e in causal.model.elements if e.kind is ir.ElementKind.R}
+    found: set[sympy.Symbol] = set()
+    for bond in causal.model.bonds:
+        for end in (bond.tail, bond.head):
+            if end in resistors and causal.causes.get(bond.name) == end:
+                found.update(effort(bond) if causal.receives_effort(bond, end) else flow(bond))
+    return frozenset(found)
 
 
 def _inputs(model: ir.Model, build: Build) -> list[Equation]:
@@ -84,10 +104,11 @@ def _place_block(steps: list[ode.Step], block: ode.LinearBlock) -> list[ode.Step
     return rest
 
 
-def _assemble(model: ir.Model, causal: CausalModel, build: Build, steps: list[ode.Step]) -> ode.OdeSystem:
+def _assemble(model: ir.Model, causal: CausalModel, build: Build, steps: list[ode.Step],
+              initial: dict[str, sympy.Expr]) -> ode.OdeSystem:
     values = {symbol(p.name): p.value for p in model.parameters}
     parameters, constants = _parameters(model)
-    inits = {i.target.name: i.expr.value for i in model.inits}
+    inits = {i.target.name: i.expr.value for i in model.inits} | initial
     states = tuple(ode.State(s.name, s.symbol, s.unit, s.description, inits.get(s.name, s.initial))
                    for s in build.states)
     derivatives = tuple(ode.Assignment(build.derivatives[s.symbol].target, build.derivatives[s.symbol].rhs,
@@ -99,19 +120,37 @@ def _assemble(model: ir.Model, causal: CausalModel, build: Build, steps: list[od
     full = _full_substitution(steps)
     signals = _signal_functions(steps)
     state_symbols = [s.symbol for s in states]
+    if full is None:  # implicit blocks: their targets' sensitivities are further (linear) steps
+        jacobian, sensitivities = implicit_jacobian(derivatives, state_symbols, steps)
+        steps = steps + sensitivities
+    else:
+        jacobian = _jacobian(derivatives, state_symbols, full)
     main_text = dict(model.sources).get(model.path, "")
     return ode.OdeSystem(
         name=model.name, description=model.description, source_path=model.path,
         source_sha256=hashlib.sha256(main_text.encode("utf-8")).hexdigest(),
         states=states, parameters=parameters,
-        inputs=tuple(ode.Input(i.name, symbol(i.name), i.default.value if i.default is not None else sympy.Integer(0),
-                               i.unit, i.description) for i in model.inputs),
+        inputs=_declared_inputs(model, build),
         modes=tuple(ode.Mode(m.name, symbol(m.name), float(m.initial.value.xreplace(values)), m.description)
                     for m in model.modes),
         constants=constants, steps=tuple(steps), derivatives=derivatives, outputs=outputs,
-        jacobian=_jacobian(derivatives, state_symbols, full),
+        jacobian=jacobian,
         events=_events(model, build, full), time_events=_time_events(signals),
         decisions=tuple(build.decisions), periodic_events=_periodic_events(signals))
+
+
+def _declared_inputs(model: ir.Model, build: Build) -> tuple[ode.Input, ...]:
+    """The top-level inputs, then the rates ``der(u)`` of those that index reduction differentiates."""
+    units = {i.name: i.unit for i in model.inputs}
+    declared = [ode.Input(i.name, symbol(i.name), i.default.value if i.default is not None else sympy.Integer(0),
+                          i.unit, i.description) for i in model.inputs]
+    rates = [ode.Input(eq.target.name, eq.target, eq.rhs, _rate_unit(units[eq.target.name[4:-1]]),
+                       f"rate of input {eq.target.name[4:-1]}") for eq in build.input_rates]
+    return tuple(declared + rates)
+
+
+def _rate_unit(unit: str | None) -> str | None:
+    return None if unit is None else f"({unit})/s"
 
 
 def _parameters(model: ir.Model) -> tuple[tuple[ode.Parameter, ...], tuple[ode.Assignment, ...]]:
@@ -141,10 +180,8 @@ def _full_substitution(steps: list[ode.Step]) -> dict[sympy.Symbol, sympy.Expr] 
     return full
 
 
-def _jacobian(derivatives, states, full) -> tuple[tuple[int, int, sympy.Expr], ...] | None:
-    """Sparse d(der_i)/d(x_j) in states, parameters, modes and t; None with implicit blocks."""
-    if full is None:
-        return None
+def _jacobian(derivatives, states, full) -> tuple[tuple[int, int, sympy.Expr], ...]:
+    """Sparse d(der_i)/d(x_j) in states, parameters, modes and t (no implicit blocks)."""
     position = {s: j for j, s in enumerate(states)}
     entries, memo = [], {}
 

@@ -8,10 +8,15 @@
 
 #include "buck_converter.h"
 
-static inline double bgc_pwm(double t, double period, double duty)  /* 1 for the first duty * period of each period */
+/* pulse-width modulation: 1 for the first duty * period of every period (t >= 0 or not): duty
+   <= 0 is always off, duty >= 1 always on; NaN if the period is not positive and finite (an
+   error), t is infinite or an argument is NaN. */
+static inline double bgc_pwm(double t, double period, double duty)
 {
-    const double phase = t - period * floor(t / period);
-    return phase < duty * period ? 1.0 : 0.0;
+    if (!(period > 0.0) || !isfinite(period) || !isfinite(t) || isnan(duty)) {
+        return NAN;
+    }
+    return t - period * floor(t / period) < duty * period ? 1.0 : 0.0;
 }
 
 void buck_converter_default_parameters(double *out)
@@ -54,8 +59,8 @@ int buck_converter_rhs(double t, const double *x, const double *u, const double 
 {
     (void)u;
     (void)modes;
-    const double inductor__p = x[BUCK_CONVERTER_X_inductor__p];  /* momentum p of I element 'inductor' */
-    const double capacitor__q = x[BUCK_CONVERTER_X_capacitor__q];  /* displacement q of C element 'capacitor' */
+    const double inductor__p = x[BUCK_CONVERTER_X_inductor__p];  /* momentum p of I element 'inductor' [V*s] */
+    const double capacitor__q = x[BUCK_CONVERTER_X_capacitor__q];  /* displacement q of C element 'capacitor' [C] */
     const double E = p[BUCK_CONVERTER_P_E];  /* input voltage [V] */
     const double R_on = p[BUCK_CONVERTER_P_R_on];  /* ON resistance of the switches (0 for the ideal-switch formulas 12.48-12.54) [Ohm] */
     const double L = p[BUCK_CONVERTER_P_L];  /* inductance (50 mH) [H] */
@@ -84,8 +89,8 @@ int buck_converter_outputs(double t, const double *x, const double *u, const dou
 {
     (void)u;
     (void)modes;
-    const double inductor__p = x[BUCK_CONVERTER_X_inductor__p];  /* momentum p of I element 'inductor' */
-    const double capacitor__q = x[BUCK_CONVERTER_X_capacitor__q];  /* displacement q of C element 'capacitor' */
+    const double inductor__p = x[BUCK_CONVERTER_X_inductor__p];  /* momentum p of I element 'inductor' [V*s] */
+    const double capacitor__q = x[BUCK_CONVERTER_X_capacitor__q];  /* displacement q of C element 'capacitor' [C] */
     const double L = p[BUCK_CONVERTER_P_L];  /* inductance (50 mH) [H] */
     const double C = p[BUCK_CONVERTER_P_C];  /* capacitance (50 uF) [F] */
     const double T = p[BUCK_CONVERTER_P_T];  /* period of the switching signal [s] */
@@ -273,4 +278,10 @@ const char *buck_converter_output_name(int index)
     case BUCK_CONVERTER_Y_i_source: return "i_source";
     default: return 0;
     }
+}
+
+const char *buck_converter_block_description(int block)
+{
+    (void)block;
+    return 0;
 }

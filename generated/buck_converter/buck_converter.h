@@ -15,7 +15,7 @@
 #define BUCK_CONVERTER_SOURCE_PATH "models/buck_converter.bg"
 #define BUCK_CONVERTER_SOURCE_SHA256 "cd1c34b9a18f8cfe51be66e30129965b212b020dbf5af2870003e9d954e2aa8e"
 #define BUCK_CONVERTER_BGC_VERSION "0.1.0"
-#define BUCK_CONVERTER_CONTRACT_VERSION 2  /* the bgc.contract this model implements */
+#define BUCK_CONVERTER_CONTRACT_VERSION 3  /* the bgc.contract this model implements */
 
 #define BUCK_CONVERTER_N_STATES 2
 #define BUCK_CONVERTER_N_INPUTS 0
@@ -30,15 +30,21 @@
 #define BUCK_CONVERTER_NEWTON_TOLERANCE 1e-12  /* algebraic loops: every |dz| <= tol * (1 + |z|) */
 #define BUCK_CONVERTER_NEWTON_MAX_ITERATIONS 50
 
-/* status codes */
+#define BUCK_CONVERTER_SINGULAR_PIVOT 1e-13  /* LU: a pivot at most this times its row's largest entry is singular */
+#define BUCK_CONVERTER_N_BLOCKS 0  /* linear and Newton blocks (algebraic loops, mass matrices) */
+
+/* status codes: the kind of failure; a block's failure adds 16 * (1 + the block's number) */
 #define BUCK_CONVERTER_OK 0  /* success */
 #define BUCK_CONVERTER_ERROR_SINGULAR 1  /* a linear system of the model is singular */
 #define BUCK_CONVERTER_ERROR_NEWTON 2  /* an algebraic loop's Newton iteration did not converge */
 #define BUCK_CONVERTER_ERROR_EVENT 3  /* no event with that number */
+#define BUCK_CONVERTER_BLOCK_STATUS(kind, block) ((kind) + 16 * ((block) + 1))
+#define BUCK_CONVERTER_STATUS_KIND(status) ((status) % 16)
+#define BUCK_CONVERTER_STATUS_BLOCK(status) ((status) / 16 - 1)  /* -1: no block */
 
 /* states: x[...] */
-#define BUCK_CONVERTER_X_inductor__p 0  /* momentum p of I element 'inductor' */
-#define BUCK_CONVERTER_X_capacitor__q 1  /* displacement q of C element 'capacitor' */
+#define BUCK_CONVERTER_X_inductor__p 0  /* momentum p of I element 'inductor' [V*s] */
+#define BUCK_CONVERTER_X_capacitor__q 1  /* displacement q of C element 'capacitor' [C] */
 
 /* parameters: p[...] */
 #define BUCK_CONVERTER_P_E 0  /* input voltage [V] */
@@ -109,6 +115,9 @@ void buck_converter_time_events(const double *p, double *out);
 
 /* Periodic discontinuities: out[2k] = period, out[2k + 1] = offset of the k-th. */
 void buck_converter_periodic_events(const double *p, double *out);
+
+/* The description of block number `block` (what a failure names), or a null pointer out of range. */
+const char *buck_converter_block_description(int block);
 
 /* The flat model name of the state with this index, or a null pointer out of range. */
 const char *buck_converter_state_name(int index);

@@ -15,7 +15,7 @@
 #define CLUTCH_SOURCE_PATH "models/clutch.bg"
 #define CLUTCH_SOURCE_SHA256 "325f1dbb613514606fb2ca0792ce123fe1851ce855763017d56735cd9d6b658d"
 #define CLUTCH_BGC_VERSION "0.1.0"
-#define CLUTCH_CONTRACT_VERSION 2  /* the bgc.contract this model implements */
+#define CLUTCH_CONTRACT_VERSION 3  /* the bgc.contract this model implements */
 
 #define CLUTCH_N_STATES 2
 #define CLUTCH_N_INPUTS 0
@@ -30,15 +30,21 @@
 #define CLUTCH_NEWTON_TOLERANCE 1e-12  /* algebraic loops: every |dz| <= tol * (1 + |z|) */
 #define CLUTCH_NEWTON_MAX_ITERATIONS 50
 
-/* status codes */
+#define CLUTCH_SINGULAR_PIVOT 1e-13  /* LU: a pivot at most this times its row's largest entry is singular */
+#define CLUTCH_N_BLOCKS 0  /* linear and Newton blocks (algebraic loops, mass matrices) */
+
+/* status codes: the kind of failure; a block's failure adds 16 * (1 + the block's number) */
 #define CLUTCH_OK 0  /* success */
 #define CLUTCH_ERROR_SINGULAR 1  /* a linear system of the model is singular */
 #define CLUTCH_ERROR_NEWTON 2  /* an algebraic loop's Newton iteration did not converge */
 #define CLUTCH_ERROR_EVENT 3  /* no event with that number */
+#define CLUTCH_BLOCK_STATUS(kind, block) ((kind) + 16 * ((block) + 1))
+#define CLUTCH_STATUS_KIND(status) ((status) % 16)
+#define CLUTCH_STATUS_BLOCK(status) ((status) / 16 - 1)  /* -1: no block */
 
 /* states: x[...] */
-#define CLUTCH_X_J1_disk__p 0  /* momentum p of I element 'J1_disk' */
-#define CLUTCH_X_J2_disk__p 1  /* momentum p of I element 'J2_disk' */
+#define CLUTCH_X_J1_disk__p 0  /* momentum p of I element 'J1_disk' [N*m*s] */
+#define CLUTCH_X_J2_disk__p 1  /* momentum p of I element 'J2_disk' [N*m*s] */
 
 /* parameters: p[...] */
 #define CLUTCH_P_M1 0  /* driving torque [N*m] */
@@ -54,7 +60,7 @@
 #define CLUTCH_M_b 0  /* 1: disks slip (friction moment M_R); 0: disks stick (constraint moment M) */
 
 /* parameter-derived constants: out[...] of clutch_constants */
-#define CLUTCH_C_M_R 0  /* parameter M_R = F_c*k */
+#define CLUTCH_C_M_R 0  /* parameter M_R = F_c*k [N*m] */
 
 /* outputs: out[...] of clutch_outputs */
 #define CLUTCH_Y_omega1 0  /* angular velocity on the drive side [rad/s] */
@@ -117,6 +123,9 @@ void clutch_time_events(const double *p, double *out);
 
 /* Periodic discontinuities: out[2k] = period, out[2k + 1] = offset of the k-th. */
 void clutch_periodic_events(const double *p, double *out);
+
+/* The description of block number `block` (what a failure names), or a null pointer out of range. */
+const char *clutch_block_description(int block);
 
 /* The flat model name of the state with this index, or a null pointer out of range. */
 const char *clutch_state_name(int index);

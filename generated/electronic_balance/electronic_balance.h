@@ -15,7 +15,7 @@
 #define ELECTRONIC_BALANCE_SOURCE_PATH "models/electronic_balance.bg"
 #define ELECTRONIC_BALANCE_SOURCE_SHA256 "e471bd3f1e14ad4ee6ad817013e7cd38e6b8ebb6a9b23ba444b793af424f5f69"
 #define ELECTRONIC_BALANCE_BGC_VERSION "0.1.0"
-#define ELECTRONIC_BALANCE_CONTRACT_VERSION 2  /* the bgc.contract this model implements */
+#define ELECTRONIC_BALANCE_CONTRACT_VERSION 3  /* the bgc.contract this model implements */
 
 #define ELECTRONIC_BALANCE_N_STATES 6
 #define ELECTRONIC_BALANCE_N_INPUTS 0
@@ -30,19 +30,25 @@
 #define ELECTRONIC_BALANCE_NEWTON_TOLERANCE 1e-12  /* algebraic loops: every |dz| <= tol * (1 + |z|) */
 #define ELECTRONIC_BALANCE_NEWTON_MAX_ITERATIONS 50
 
-/* status codes */
+#define ELECTRONIC_BALANCE_SINGULAR_PIVOT 1e-13  /* LU: a pivot at most this times its row's largest entry is singular */
+#define ELECTRONIC_BALANCE_N_BLOCKS 0  /* linear and Newton blocks (algebraic loops, mass matrices) */
+
+/* status codes: the kind of failure; a block's failure adds 16 * (1 + the block's number) */
 #define ELECTRONIC_BALANCE_OK 0  /* success */
 #define ELECTRONIC_BALANCE_ERROR_SINGULAR 1  /* a linear system of the model is singular */
 #define ELECTRONIC_BALANCE_ERROR_NEWTON 2  /* an algebraic loop's Newton iteration did not converge */
 #define ELECTRONIC_BALANCE_ERROR_EVENT 3  /* no event with that number */
+#define ELECTRONIC_BALANCE_BLOCK_STATUS(kind, block) ((kind) + 16 * ((block) + 1))
+#define ELECTRONIC_BALANCE_STATUS_KIND(status) ((status) % 16)
+#define ELECTRONIC_BALANCE_STATUS_BLOCK(status) ((status) / 16 - 1)  /* -1: no block */
 
 /* states: x[...] */
-#define ELECTRONIC_BALANCE_X_coil_L__p 0  /* momentum p of I element 'coil_L' */
-#define ELECTRONIC_BALANCE_X_pan__p 1  /* momentum p of I element 'pan' */
-#define ELECTRONIC_BALANCE_X_spring__q 2  /* displacement q of C element 'spring' */
-#define ELECTRONIC_BALANCE_X_position__y 3  /* integral of k u */
-#define ELECTRONIC_BALANCE_X_controller__xi 4  /* integral of the error divided by Ti */
-#define ELECTRONIC_BALANCE_X_controller__z 5  /* state of the derivative filter: z = u/(1 + Td/N s) */
+#define ELECTRONIC_BALANCE_X_coil_L__p 0  /* momentum p of I element 'coil_L' [V*s] */
+#define ELECTRONIC_BALANCE_X_pan__p 1  /* momentum p of I element 'pan' [N*s] */
+#define ELECTRONIC_BALANCE_X_spring__q 2  /* displacement q of C element 'spring' [m] */
+#define ELECTRONIC_BALANCE_X_position__y 3  /* integral of k u [m] */
+#define ELECTRONIC_BALANCE_X_controller__xi 4  /* integral of the error divided by Ti [m] */
+#define ELECTRONIC_BALANCE_X_controller__z 5  /* state of the derivative filter: z = u/(1 + Td/N s) [m] */
 
 /* parameters: p[...] */
 #define ELECTRONIC_BALANCE_P_R 0  /* resistance of the coil (inferred, see CASES.md: value lost, eq. 12.23 uses 1) [Ohm] */
@@ -60,17 +66,17 @@
 #define ELECTRONIC_BALANCE_P_N_d 12  /* PID derivative gain limitation N (Table 12.5) [-] */
 #define ELECTRONIC_BALANCE_P_A_amp 13  /* amplifier gain (inferred, see CASES.md: not given) [-] */
 #define ELECTRONIC_BALANCE_P_E_max 14  /* amplifier saturation, symmetric (inferred, see CASES.md: not given) [V] */
-#define ELECTRONIC_BALANCE_P_position__k 15  /* gain */
-#define ELECTRONIC_BALANCE_P_position__y0 16  /* initial output */
-#define ELECTRONIC_BALANCE_P_controller__yI0 17  /* initial value K*xi(0) of the integral part of the output */
+#define ELECTRONIC_BALANCE_P_position__k 15  /* gain [1] */
+#define ELECTRONIC_BALANCE_P_position__y0 16  /* initial output [m] */
+#define ELECTRONIC_BALANCE_P_controller__yI0 17  /* initial value K*xi(0) of the integral part of the output [V] */
 
 /* parameter-derived constants: out[...] of electronic_balance_constants */
-#define ELECTRONIC_BALANCE_C_controller__K 0  /* parameter controller.K = K_c */
-#define ELECTRONIC_BALANCE_C_controller__Ti 1  /* parameter controller.Ti = T_i */
-#define ELECTRONIC_BALANCE_C_controller__Td 2  /* parameter controller.Td = T_d */
-#define ELECTRONIC_BALANCE_C_controller__N 3  /* parameter controller.N = N_d */
-#define ELECTRONIC_BALANCE_C_amp_limit__lo 4  /* parameter amp_limit.lo = -E_max */
-#define ELECTRONIC_BALANCE_C_amp_limit__hi 5  /* parameter amp_limit.hi = E_max */
+#define ELECTRONIC_BALANCE_C_controller__K 0  /* parameter controller.K = K_c [V/m] */
+#define ELECTRONIC_BALANCE_C_controller__Ti 1  /* parameter controller.Ti = T_i [s] */
+#define ELECTRONIC_BALANCE_C_controller__Td 2  /* parameter controller.Td = T_d [s] */
+#define ELECTRONIC_BALANCE_C_controller__N 3  /* parameter controller.N = N_d [1] */
+#define ELECTRONIC_BALANCE_C_amp_limit__lo 4  /* parameter amp_limit.lo = -E_max [V] */
+#define ELECTRONIC_BALANCE_C_amp_limit__hi 5  /* parameter amp_limit.hi = E_max [V] */
 
 /* outputs: out[...] of electronic_balance_outputs */
 #define ELECTRONIC_BALANCE_Y_y 0  /* displacement of the scale pan from its set point [m] */
@@ -133,6 +139,9 @@ void electronic_balance_time_events(const double *p, double *out);
 
 /* Periodic discontinuities: out[2k] = period, out[2k + 1] = offset of the k-th. */
 void electronic_balance_periodic_events(const double *p, double *out);
+
+/* The description of block number `block` (what a failure names), or a null pointer out of range. */
+const char *electronic_balance_block_description(int block);
 
 /* The flat model name of the state with this index, or a null pointer out of range. */
 const char *electronic_balance_state_name(int index);

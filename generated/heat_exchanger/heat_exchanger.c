@@ -8,14 +8,21 @@
 
 #include "heat_exchanger.h"
 
-static inline double bgc_step(double x)  /* unit step: 1 for x >= 0 */
+/* x clipped to [lo, hi]: min(max(x, lo), hi): NaN if lo > hi (an error) or an argument is NaN. */
+static inline double bgc_limit(double x, double lo, double hi)
 {
-    return x >= 0.0 ? 1.0 : 0.0;
+    double low;
+    if (!(lo <= hi) || isnan(x)) {
+        return NAN;
+    }
+    low = x > lo ? x : lo;
+    return low < hi ? low : hi;
 }
 
-static inline double bgc_limit(double x, double lo, double hi)  /* x clipped to [lo, hi] */
+/* unit step: 1 for x >= 0, else 0: step(0) = step(-0) = 1. */
+static inline double bgc_step(double x)
 {
-    return fmin(fmax(x, lo), hi);
+    return x < 0.0 ? 0.0 : (x >= 0.0 ? 1.0 : x);
 }
 
 void heat_exchanger_default_parameters(double *out)
@@ -146,11 +153,11 @@ int heat_exchanger_rhs(double t, const double *x, const double *u, const double 
     (void)u;
     (void)modes;
     double bgc_c[HEAT_EXCHANGER_N_CONSTANTS];
-    const double water__store__q = x[HEAT_EXCHANGER_X_water__store__q];  /* displacement q of C element 'water.store' */
-    const double oil__store__q = x[HEAT_EXCHANGER_X_oil__store__q];  /* displacement q of C element 'oil.store' */
-    const double controller__xi = x[HEAT_EXCHANGER_X_controller__xi];  /* integral of the error divided by Ti */
-    const double controller__z = x[HEAT_EXCHANGER_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) */
-    const double valve_lag__y = x[HEAT_EXCHANGER_X_valve_lag__y];  /* output of the lag */
+    const double water__store__q = x[HEAT_EXCHANGER_X_water__store__q];  /* displacement q of C element 'water.store' [J] */
+    const double oil__store__q = x[HEAT_EXCHANGER_X_oil__store__q];  /* displacement q of C element 'oil.store' [J] */
+    const double controller__xi = x[HEAT_EXCHANGER_X_controller__xi];  /* integral of the error divided by Ti [degC] */
+    const double controller__z = x[HEAT_EXCHANGER_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) [degC] */
+    const double valve_lag__y = x[HEAT_EXCHANGER_X_valve_lag__y];  /* output of the lag [kg/s] */
     const double controlled = p[HEAT_EXCHANGER_P_controlled];  /* 0: uncontrolled step responses (Fig. 12.80); 1: PID control of the oil outlet temperature (Fig. 12.81) [-] */
     const double A = p[HEAT_EXCHANGER_P_A];  /* surface of the inner pipe effective in heat conductance [m^2] */
     const double k = p[HEAT_EXCHANGER_P_k];  /* thermal conductance coefficient [J/(s*m^2*K)] */
@@ -225,11 +232,11 @@ int heat_exchanger_outputs(double t, const double *x, const double *u, const dou
     (void)u;
     (void)modes;
     double bgc_c[HEAT_EXCHANGER_N_CONSTANTS];
-    const double water__store__q = x[HEAT_EXCHANGER_X_water__store__q];  /* displacement q of C element 'water.store' */
-    const double oil__store__q = x[HEAT_EXCHANGER_X_oil__store__q];  /* displacement q of C element 'oil.store' */
-    const double controller__xi = x[HEAT_EXCHANGER_X_controller__xi];  /* integral of the error divided by Ti */
-    const double controller__z = x[HEAT_EXCHANGER_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) */
-    const double valve_lag__y = x[HEAT_EXCHANGER_X_valve_lag__y];  /* output of the lag */
+    const double water__store__q = x[HEAT_EXCHANGER_X_water__store__q];  /* displacement q of C element 'water.store' [J] */
+    const double oil__store__q = x[HEAT_EXCHANGER_X_oil__store__q];  /* displacement q of C element 'oil.store' [J] */
+    const double controller__xi = x[HEAT_EXCHANGER_X_controller__xi];  /* integral of the error divided by Ti [degC] */
+    const double controller__z = x[HEAT_EXCHANGER_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) [degC] */
+    const double valve_lag__y = x[HEAT_EXCHANGER_X_valve_lag__y];  /* output of the lag [kg/s] */
     const double controlled = p[HEAT_EXCHANGER_P_controlled];  /* 0: uncontrolled step responses (Fig. 12.80); 1: PID control of the oil outlet temperature (Fig. 12.81) [-] */
     const double A = p[HEAT_EXCHANGER_P_A];  /* surface of the inner pipe effective in heat conductance [m^2] */
     const double k = p[HEAT_EXCHANGER_P_k];  /* thermal conductance coefficient [J/(s*m^2*K)] */
@@ -288,11 +295,11 @@ int heat_exchanger_jacobian(double t, const double *x, const double *u, const do
     (void)u;
     (void)modes;
     double bgc_c[HEAT_EXCHANGER_N_CONSTANTS];
-    const double water__store__q = x[HEAT_EXCHANGER_X_water__store__q];  /* displacement q of C element 'water.store' */
-    const double oil__store__q = x[HEAT_EXCHANGER_X_oil__store__q];  /* displacement q of C element 'oil.store' */
-    const double controller__xi = x[HEAT_EXCHANGER_X_controller__xi];  /* integral of the error divided by Ti */
-    const double controller__z = x[HEAT_EXCHANGER_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) */
-    const double valve_lag__y = x[HEAT_EXCHANGER_X_valve_lag__y];  /* output of the lag */
+    const double water__store__q = x[HEAT_EXCHANGER_X_water__store__q];  /* displacement q of C element 'water.store' [J] */
+    const double oil__store__q = x[HEAT_EXCHANGER_X_oil__store__q];  /* displacement q of C element 'oil.store' [J] */
+    const double controller__xi = x[HEAT_EXCHANGER_X_controller__xi];  /* integral of the error divided by Ti [degC] */
+    const double controller__z = x[HEAT_EXCHANGER_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) [degC] */
+    const double valve_lag__y = x[HEAT_EXCHANGER_X_valve_lag__y];  /* output of the lag [kg/s] */
     const double controlled = p[HEAT_EXCHANGER_P_controlled];  /* 0: uncontrolled step responses (Fig. 12.80); 1: PID control of the oil outlet temperature (Fig. 12.81) [-] */
     const double A = p[HEAT_EXCHANGER_P_A];  /* surface of the inner pipe effective in heat conductance [m^2] */
     const double k = p[HEAT_EXCHANGER_P_k];  /* thermal conductance coefficient [J/(s*m^2*K)] */
@@ -382,10 +389,10 @@ int heat_exchanger_output_jacobian(double t, const double *x, const double *u, c
     (void)u;
     (void)modes;
     double bgc_c[HEAT_EXCHANGER_N_CONSTANTS];
-    const double water__store__q = x[HEAT_EXCHANGER_X_water__store__q];  /* displacement q of C element 'water.store' */
-    const double oil__store__q = x[HEAT_EXCHANGER_X_oil__store__q];  /* displacement q of C element 'oil.store' */
-    const double controller__xi = x[HEAT_EXCHANGER_X_controller__xi];  /* integral of the error divided by Ti */
-    const double controller__z = x[HEAT_EXCHANGER_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) */
+    const double water__store__q = x[HEAT_EXCHANGER_X_water__store__q];  /* displacement q of C element 'water.store' [J] */
+    const double oil__store__q = x[HEAT_EXCHANGER_X_oil__store__q];  /* displacement q of C element 'oil.store' [J] */
+    const double controller__xi = x[HEAT_EXCHANGER_X_controller__xi];  /* integral of the error divided by Ti [degC] */
+    const double controller__z = x[HEAT_EXCHANGER_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) [degC] */
     const double controlled = p[HEAT_EXCHANGER_P_controlled];  /* 0: uncontrolled step responses (Fig. 12.80); 1: PID control of the oil outlet temperature (Fig. 12.81) [-] */
     const double A = p[HEAT_EXCHANGER_P_A];  /* surface of the inner pipe effective in heat conductance [m^2] */
     const double k = p[HEAT_EXCHANGER_P_k];  /* thermal conductance coefficient [J/(s*m^2*K)] */
@@ -577,4 +584,10 @@ const char *heat_exchanger_output_name(int index)
     case HEAT_EXCHANGER_Y_T_setpoint: return "T_setpoint";
     default: return 0;
     }
+}
+
+const char *heat_exchanger_block_description(int block)
+{
+    (void)block;
+    return 0;
 }

@@ -15,7 +15,7 @@
 #define HEATED_TANK_SOURCE_PATH "models/heated_tank.bg"
 #define HEATED_TANK_SOURCE_SHA256 "50c2c5f24274989c87f8c4ac00488c845085682fd7c57abfa8affa374bee240c"
 #define HEATED_TANK_BGC_VERSION "0.1.0"
-#define HEATED_TANK_CONTRACT_VERSION 2  /* the bgc.contract this model implements */
+#define HEATED_TANK_CONTRACT_VERSION 3  /* the bgc.contract this model implements */
 
 #define HEATED_TANK_N_STATES 2
 #define HEATED_TANK_N_INPUTS 0
@@ -30,15 +30,21 @@
 #define HEATED_TANK_NEWTON_TOLERANCE 1e-12  /* algebraic loops: every |dz| <= tol * (1 + |z|) */
 #define HEATED_TANK_NEWTON_MAX_ITERATIONS 50
 
-/* status codes */
+#define HEATED_TANK_SINGULAR_PIVOT 1e-13  /* LU: a pivot at most this times its row's largest entry is singular */
+#define HEATED_TANK_N_BLOCKS 0  /* linear and Newton blocks (algebraic loops, mass matrices) */
+
+/* status codes: the kind of failure; a block's failure adds 16 * (1 + the block's number) */
 #define HEATED_TANK_OK 0  /* success */
 #define HEATED_TANK_ERROR_SINGULAR 1  /* a linear system of the model is singular */
 #define HEATED_TANK_ERROR_NEWTON 2  /* an algebraic loop's Newton iteration did not converge */
 #define HEATED_TANK_ERROR_EVENT 3  /* no event with that number */
+#define HEATED_TANK_BLOCK_STATUS(kind, block) ((kind) + 16 * ((block) + 1))
+#define HEATED_TANK_STATUS_KIND(status) ((status) % 16)
+#define HEATED_TANK_STATUS_BLOCK(status) ((status) / 16 - 1)  /* -1: no block */
 
 /* states: x[...] */
-#define HEATED_TANK_X_fluid__q 0  /* displacement q of C element 'fluid' */
-#define HEATED_TANK_X_heat__q 1  /* displacement q of C element 'heat' */
+#define HEATED_TANK_X_fluid__q 0  /* displacement q of C element 'fluid' [kg] */
+#define HEATED_TANK_X_heat__q 1  /* displacement q of C element 'heat' [J] */
 
 /* parameters: p[...] */
 #define HEATED_TANK_P_g 0  /* gravitational acceleration [m/s^2] */
@@ -55,7 +61,7 @@
 #define HEATED_TANK_P_t_step 11  /* time of the inlet mass flow step (eq. 12.85) [s] */
 
 /* parameter-derived constants: out[...] of heated_tank_constants */
-#define HEATED_TANK_C_C_h 0  /* parameter C_h = A/g */
+#define HEATED_TANK_C_C_h 0  /* parameter C_h = A/g [m*s^2] */
 
 /* outputs: out[...] of heated_tank_outputs */
 #define HEATED_TANK_Y_h 0  /* fluid level in the tank [m] */
@@ -118,6 +124,9 @@ void heated_tank_time_events(const double *p, double *out);
 
 /* Periodic discontinuities: out[2k] = period, out[2k + 1] = offset of the k-th. */
 void heated_tank_periodic_events(const double *p, double *out);
+
+/* The description of block number `block` (what a failure names), or a null pointer out of range. */
+const char *heated_tank_block_description(int block);
 
 /* The flat model name of the state with this index, or a null pointer out of range. */
 const char *heated_tank_state_name(int index);

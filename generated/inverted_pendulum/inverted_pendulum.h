@@ -15,7 +15,7 @@
 #define INVERTED_PENDULUM_SOURCE_PATH "models/inverted_pendulum.bg"
 #define INVERTED_PENDULUM_SOURCE_SHA256 "6ce5c276b5209b38a5b95157313fa737b0d1dbe0d1c3575eb8e04216ab22718f"
 #define INVERTED_PENDULUM_BGC_VERSION "0.1.0"
-#define INVERTED_PENDULUM_CONTRACT_VERSION 2  /* the bgc.contract this model implements */
+#define INVERTED_PENDULUM_CONTRACT_VERSION 3  /* the bgc.contract this model implements */
 
 #define INVERTED_PENDULUM_N_STATES 4
 #define INVERTED_PENDULUM_N_INPUTS 1
@@ -30,11 +30,17 @@
 #define INVERTED_PENDULUM_NEWTON_TOLERANCE 1e-12  /* algebraic loops: every |dz| <= tol * (1 + |z|) */
 #define INVERTED_PENDULUM_NEWTON_MAX_ITERATIONS 50
 
-/* status codes */
+#define INVERTED_PENDULUM_SINGULAR_PIVOT 1e-13  /* LU: a pivot at most this times its row's largest entry is singular */
+#define INVERTED_PENDULUM_N_BLOCKS 0  /* linear and Newton blocks (algebraic loops, mass matrices) */
+
+/* status codes: the kind of failure; a block's failure adds 16 * (1 + the block's number) */
 #define INVERTED_PENDULUM_OK 0  /* success */
 #define INVERTED_PENDULUM_ERROR_SINGULAR 1  /* a linear system of the model is singular */
 #define INVERTED_PENDULUM_ERROR_NEWTON 2  /* an algebraic loop's Newton iteration did not converge */
 #define INVERTED_PENDULUM_ERROR_EVENT 3  /* no event with that number */
+#define INVERTED_PENDULUM_BLOCK_STATUS(kind, block) ((kind) + 16 * ((block) + 1))
+#define INVERTED_PENDULUM_STATUS_KIND(status) ((status) % 16)
+#define INVERTED_PENDULUM_STATUS_BLOCK(status) ((status) / 16 - 1)  /* -1: no block */
 
 /* states: x[...] */
 #define INVERTED_PENDULUM_X_phi 0  /* angle of the rod against the horizontal [rad] */
@@ -53,7 +59,7 @@
 #define INVERTED_PENDULUM_P_g 4  /* gravitational acceleration (inferred, see CASES.md: not in Table 12.1) [m/s^2] */
 
 /* parameter-derived constants: out[...] of inverted_pendulum_constants */
-#define INVERTED_PENDULUM_C_J 0  /* parameter J = l**2*m/3 */
+#define INVERTED_PENDULUM_C_J 0  /* parameter J = l**2*m/3 [kg*m^2] */
 
 /* outputs: out[...] of inverted_pendulum_outputs */
 #define INVERTED_PENDULUM_Y_phi_out 0  /* angle of the rod (pi/2: upright) [rad] */
@@ -116,6 +122,9 @@ void inverted_pendulum_time_events(const double *p, double *out);
 
 /* Periodic discontinuities: out[2k] = period, out[2k + 1] = offset of the k-th. */
 void inverted_pendulum_periodic_events(const double *p, double *out);
+
+/* The description of block number `block` (what a failure names), or a null pointer out of range. */
+const char *inverted_pendulum_block_description(int block);
 
 /* The flat model name of the state with this index, or a null pointer out of range. */
 const char *inverted_pendulum_state_name(int index);

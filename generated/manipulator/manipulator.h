@@ -15,7 +15,7 @@
 #define MANIPULATOR_SOURCE_PATH "models/manipulator.bg"
 #define MANIPULATOR_SOURCE_SHA256 "8048d9e5759b18d8f2883ac9206422d236dc62c8a75821355faf77f77c0271b3"
 #define MANIPULATOR_BGC_VERSION "0.1.0"
-#define MANIPULATOR_CONTRACT_VERSION 2  /* the bgc.contract this model implements */
+#define MANIPULATOR_CONTRACT_VERSION 3  /* the bgc.contract this model implements */
 
 #define MANIPULATOR_N_STATES 4
 #define MANIPULATOR_N_INPUTS 0
@@ -30,11 +30,17 @@
 #define MANIPULATOR_NEWTON_TOLERANCE 1e-12  /* algebraic loops: every |dz| <= tol * (1 + |z|) */
 #define MANIPULATOR_NEWTON_MAX_ITERATIONS 50
 
-/* status codes */
+#define MANIPULATOR_SINGULAR_PIVOT 1e-13  /* LU: a pivot at most this times its row's largest entry is singular */
+#define MANIPULATOR_N_BLOCKS 0  /* linear and Newton blocks (algebraic loops, mass matrices) */
+
+/* status codes: the kind of failure; a block's failure adds 16 * (1 + the block's number) */
 #define MANIPULATOR_OK 0  /* success */
 #define MANIPULATOR_ERROR_SINGULAR 1  /* a linear system of the model is singular */
 #define MANIPULATOR_ERROR_NEWTON 2  /* an algebraic loop's Newton iteration did not converge */
 #define MANIPULATOR_ERROR_EVENT 3  /* no event with that number */
+#define MANIPULATOR_BLOCK_STATUS(kind, block) ((kind) + 16 * ((block) + 1))
+#define MANIPULATOR_STATUS_KIND(status) ((status) % 16)
+#define MANIPULATOR_STATUS_BLOCK(status) ((status) / 16 - 1)  /* -1: no block */
 
 /* states: x[...] */
 #define MANIPULATOR_X_theta1 0  /* joint angle Theta1 [rad] */
@@ -117,6 +123,9 @@ void manipulator_time_events(const double *p, double *out);
 
 /* Periodic discontinuities: out[2k] = period, out[2k + 1] = offset of the k-th. */
 void manipulator_periodic_events(const double *p, double *out);
+
+/* The description of block number `block` (what a failure names), or a null pointer out of range. */
+const char *manipulator_block_description(int block);
 
 /* The flat model name of the state with this index, or a null pointer out of range. */
 const char *manipulator_state_name(int index);

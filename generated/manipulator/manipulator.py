@@ -18,13 +18,14 @@ d rhs / d x (A), ``input_jacobian`` d rhs / d u (B), ``output_jacobian`` d outpu
 ``output_input_jacobian`` d outputs / d u (D), the linearisation at (t, x, u).
 ``rhs_vectorized`` and ``outputs_vectorized`` accept x of shape (n, k) (and t of shape (k,)).
 Parameter-derived constants are computed by ``constants(p)`` at the top of each function that needs
-them: a few operations per call, no cache and no module state.  Scalar functions use the ``math``
-module for speed, so a domain error (sqrt of a negative number, 0/0) raises ValueError or
-ZeroDivisionError here where the C target returns NaN or inf.  Events: ``events`` gives the
-indicator functions (event k happens when component k crosses zero in direction
-EVENT_DIRECTIONS[k]: +1 rising, -1 falling, 0 either), ``guards`` whether each event's condition
-holds, ``apply_event`` the state and modes after an event; ``TIME_EVENTS(p)`` and
-``PERIODIC_EVENTS(p)`` are the instants of known discontinuities (in declaration order).
+them: a few operations per call, no cache and no module state.  Every function computes what
+bgc defines for it on every target (``bgc.functions``): IEEE 754 doubles, NaN for an error (the
+square root of a negative number, 0/0, a PWM period that is not positive), never a Python
+exception.  Events: ``events`` gives the indicator functions (event k happens when component k
+crosses zero in direction EVENT_DIRECTIONS[k]: +1 rising, -1 falling, 0 either), ``guards``
+whether each event's condition holds, ``apply_event`` the state and modes after an event;
+``TIME_EVENTS(p)`` and ``PERIODIC_EVENTS(p)`` are the instants of known discontinuities (in
+declaration order).
 """
 
 import math
@@ -64,6 +65,8 @@ __all__ = [
     "JACOBIAN_SPARSITY",
     "NEWTON_TOLERANCE",
     "NEWTON_MAX_ITERATIONS",
+    "SINGULAR_PIVOT",
+    "BLOCK_DESCRIPTIONS",
     "default_parameters",
     "initial_modes",
     "default_inputs",
@@ -86,7 +89,7 @@ __all__ = [
     "PERIODIC_EVENTS",
 ]
 
-CONTRACT_VERSION = 2  # the bgc.contract this module implements
+CONTRACT_VERSION = 3  # the bgc.contract this module implements
 MODEL_NAME = 'manipulator'
 MODEL_DESCRIPTION = 'Borutzky 12.9: two degrees of freedom rotary joint manipulator (Lagrange equations)'
 SOURCE_PATH = 'models/manipulator.bg'
@@ -219,6 +222,59 @@ JACOBIAN_SPARSITY = (  # the (row, column) entries jacobian() may make nonzero
 )
 NEWTON_TOLERANCE = 1e-12  # algebraic loops: stop when every |dz| <= tol * (1 + |z|)
 NEWTON_MAX_ITERATIONS = 50
+SINGULAR_PIVOT = 1e-13  # a linear system is singular where a pivot is at most this times its row
+BLOCK_DESCRIPTIONS = ()  # the linear and Newton blocks, as errors name them
+
+
+def _bgc_div(a, b):
+    """a / b in IEEE 754 arithmetic.
+
+    a / +-0 is +-inf for a nonzero a (a pole), 0 / 0 and inf / inf are NaN.
+    """
+    if b:
+        return a / b
+    if a != a or a == 0:  # NaN / 0 and 0 / 0
+        return math.nan
+    return math.copysign(math.inf, a) * math.copysign(1.0, b)
+
+
+def _bgc_pow(x, y):
+    """x to the power y, as C's pow.
+
+    NaN for a negative x and a y that is not whole (also y = 1/3); 0 ^ y for y < 0 is inf (a
+    pole), -inf for -0 and an odd y; an overflow is +-inf; x ^ 0 = 1 and 1 ^ y = 1 even for
+    NaN.
+    """
+    try:
+        return math.pow(x, y)
+    except ValueError:  # a negative x and a y that is not whole, or a pole at x = 0
+        if x != 0:
+            return math.nan
+        return -math.inf if y % 2 == 1 and math.copysign(1.0, x) < 0 else math.inf
+    except OverflowError:
+        return -math.inf if x < 0 and y % 2 == 1 else math.inf
+
+
+def _bgc_sin(x):
+    """sine.
+
+    NaN at +-inf.
+    """
+    try:
+        return math.sin(x)
+    except ValueError:  # x is +-inf
+        return math.nan
+
+
+def _bgc_cos(x):
+    """cosine.
+
+    NaN at +-inf.
+    """
+    try:
+        return math.cos(x)
+    except ValueError:  # x is +-inf
+        return math.nan
 
 
 # ---- the model ------------------------------------------------------------------------------
@@ -273,9 +329,9 @@ def rhs(t, x, u, p, modes):
     tau2 = p[9]  # torque acting on body 2 [N*m]
     g = p[10]  # gravitational acceleration (inferred, see CASES.md: not in Table 12.11) [m/s^2]
     b1__f = af_theta1__f  # source-sensor 'af_theta1': b1.f = af_theta1.f, the flow that keeps b1.e = 0
+    rate_af_theta1__f_ = _bgc_div((2*J_x2*af_theta1__f*af_theta2__f*_bgc_sin(theta2)*_bgc_cos(theta2) - 2*J_y2*af_theta1__f*af_theta2__f*_bgc_sin(theta2)*_bgc_cos(theta2) + R1*af_theta1__f - tau1), J_x2*_bgc_pow(_bgc_cos(theta2), 2) - J_x2 - J_y1 - J_y2*_bgc_pow(_bgc_cos(theta2), 2))  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
     b6__f = af_theta2__f  # source-sensor 'af_theta2': b6.f = af_theta2.f, the flow that keeps b6.e = 0
-    rate_af_theta1__f_ = (-J_x2*af_theta1__f*af_theta2__f*math.sin(2*theta2) + J_y2*af_theta1__f*af_theta2__f*math.sin(2*theta2) - R1*af_theta1__f + tau1)/(J_x2*math.sin(theta2)**2 + J_y1 + J_y2*math.cos(theta2)**2)  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
-    rate_af_theta2__f_ = ((1/2)*J_x2*af_theta1__f**2*math.sin(2*theta2) - 1/2*J_y2*af_theta1__f**2*math.sin(2*theta2) - R2*af_theta2__f - g*l2*m2*math.cos(theta2) + tau2)/J_z2  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
+    rate_af_theta2__f_ = _bgc_div((J_x2*_bgc_pow(af_theta1__f, 2)*_bgc_sin(theta2)*_bgc_cos(theta2) - J_y2*_bgc_pow(af_theta1__f, 2)*_bgc_sin(theta2)*_bgc_cos(theta2) - R2*af_theta2__f - g*l2*m2*_bgc_cos(theta2) + tau2), J_z2)  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
     out = numpy.empty(4)
     out[0] = b1__f  # der(theta1) = j_theta1.f
     out[1] = b6__f  # der(theta2) = j_theta2.f
@@ -287,6 +343,7 @@ def rhs(t, x, u, p, modes):
 def rhs_vectorized(t, x, u, p, modes):
     """rhs for x of shape (n,) or (n, k) (t a scalar or of shape (k,)), with numpy arithmetic."""
     x = numpy.asarray(x, dtype=float)
+    t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     theta2 = x[1]  # joint angle Theta2 [rad]
     af_theta1__f = x[2]  # generalised velocity imposed by source-sensor 'af_theta1'
     af_theta2__f = x[3]  # generalised velocity imposed by source-sensor 'af_theta2'
@@ -302,9 +359,9 @@ def rhs_vectorized(t, x, u, p, modes):
     tau2 = p[9]  # torque acting on body 2 [N*m]
     g = p[10]  # gravitational acceleration (inferred, see CASES.md: not in Table 12.11) [m/s^2]
     b1__f = af_theta1__f  # source-sensor 'af_theta1': b1.f = af_theta1.f, the flow that keeps b1.e = 0
+    rate_af_theta1__f_ = (2*J_x2*af_theta1__f*af_theta2__f*numpy.sin(theta2)*numpy.cos(theta2) - 2*J_y2*af_theta1__f*af_theta2__f*numpy.sin(theta2)*numpy.cos(theta2) + R1*af_theta1__f - tau1)/(J_x2*numpy.cos(theta2)**2 - J_x2 - J_y1 - J_y2*numpy.cos(theta2)**2)  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
     b6__f = af_theta2__f  # source-sensor 'af_theta2': b6.f = af_theta2.f, the flow that keeps b6.e = 0
-    rate_af_theta1__f_ = (-J_x2*af_theta1__f*af_theta2__f*numpy.sin(2*theta2) + J_y2*af_theta1__f*af_theta2__f*numpy.sin(2*theta2) - R1*af_theta1__f + tau1)/(J_x2*numpy.sin(theta2)**2 + J_y1 + J_y2*numpy.cos(theta2)**2)  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
-    rate_af_theta2__f_ = ((1/2)*J_x2*af_theta1__f**2*numpy.sin(2*theta2) - 1/2*J_y2*af_theta1__f**2*numpy.sin(2*theta2) - R2*af_theta2__f - g*l2*m2*numpy.cos(theta2) + tau2)/J_z2  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
+    rate_af_theta2__f_ = (J_x2*af_theta1__f**2*numpy.sin(theta2)*numpy.cos(theta2) - J_y2*af_theta1__f**2*numpy.sin(theta2)*numpy.cos(theta2) - R2*af_theta2__f - g*l2*m2*numpy.cos(theta2) + tau2)/J_z2  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
     out = numpy.empty((4,) + numpy.broadcast_shapes(numpy.shape(t), x.shape[1:]))
     out[0] = b1__f  # der(theta1) = j_theta1.f
     out[1] = b6__f  # der(theta2) = j_theta2.f
@@ -330,7 +387,8 @@ def outputs(t, x, u, p, modes):
     tau2 = p[9]  # torque acting on body 2 [N*m]
     b1__f = af_theta1__f  # source-sensor 'af_theta1': b1.f = af_theta1.f, the flow that keeps b1.e = 0
     b5__f = b1__f  # 1-junction 'j_theta1': b5.f = b1.f
-    rate_body2__p_1_ = J_x2*(J_x2*af_theta1__f*af_theta2__f*math.cos(theta2)**3 - J_x2*af_theta1__f*af_theta2__f*math.cos(theta2) + J_y1*af_theta1__f*af_theta2__f*math.cos(theta2) - J_y2*af_theta1__f*af_theta2__f*math.cos(theta2)**3 + 2*J_y2*af_theta1__f*af_theta2__f*math.cos(theta2) - R1*af_theta1__f*math.sin(theta2) + tau1*math.sin(theta2))/(J_x2*math.sin(theta2)**2 + J_y1 + J_y2*math.cos(theta2)**2)  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
+    rate_af_theta1__f_ = _bgc_div((2*J_x2*af_theta1__f*af_theta2__f*_bgc_sin(theta2)*_bgc_cos(theta2) - 2*J_y2*af_theta1__f*af_theta2__f*_bgc_sin(theta2)*_bgc_cos(theta2) + R1*af_theta1__f - tau1), J_x2*_bgc_pow(_bgc_cos(theta2), 2) - J_x2 - J_y1 - J_y2*_bgc_pow(_bgc_cos(theta2), 2))  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
+    rate_body2__p_1_ = J_x2*af_theta1__f*af_theta2__f*_bgc_cos(theta2) + J_x2*rate_af_theta1__f_*_bgc_sin(theta2)  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
     b14__e_1 = rate_body2__p_1_  # I element 'body2' (derivative causality): b14.e_1 = dbody2.p_1/dt
     b10__f_1 = 0  # transformer 'axis1': b10.f_1 = 0
     b11__f_1 = 0  # transformer 'axis2': b11.f_1 = 0
@@ -338,7 +396,7 @@ def outputs(t, x, u, p, modes):
     b10__f_2 = b5__f  # transformer 'axis1': b10.f_2 = b5.f
     b11__f_2 = 0  # transformer 'axis2': b11.f_2 = 0
     b12__f_2 = b10__f_2 + b11__f_2  # 0-junction 'joints' (flows sum to zero): b12.f_2 = b10.f_2 + b11.f_2
-    b13__f_2 = -b12__f_1*math.sin(theta2) + b12__f_2*math.cos(theta2)  # modulated transformer 'A21': b13.f_2 = -b12.f_1*sin(theta2) + b12.f_2*cos(theta2)
+    b13__f_2 = -b12__f_1*_bgc_sin(theta2) + b12__f_2*_bgc_cos(theta2)  # modulated transformer 'A21': b13.f_2 = -b12.f_1*sin(theta2) + b12.f_2*cos(theta2)
     b10__f_3 = 0  # transformer 'axis1': b10.f_3 = 0
     b6__f = af_theta2__f  # source-sensor 'af_theta2': b6.f = af_theta2.f, the flow that keeps b6.e = 0
     b9__f = b6__f  # 1-junction 'j_theta2': b9.f = b6.f
@@ -348,16 +406,16 @@ def outputs(t, x, u, p, modes):
     b15__e_1 = b13__f_2*b13__f_3*(-J_y2 + J_z2)  # modulated effort source 'ejs': b15.e_1 = b13.f_2*b13.f_3*(-J_y2 + J_z2)
     b16__e_1 = 0  # transformer 'lever': b16.e_1 = 0
     b13__e_1 = b14__e_1 + b15__e_1 + b16__e_1  # 1-junction 'body2_w' (efforts sum to zero): b13.e_1 = b14.e_1 + b15.e_1 + b16.e_1
-    rate_body2__p_2_ = J_y2*(J_x2*af_theta1__f*af_theta2__f*math.sin(theta2)**3 - 2*J_x2*af_theta1__f*af_theta2__f*math.sin(theta2) - J_y1*af_theta1__f*af_theta2__f*math.sin(theta2) - J_y2*af_theta1__f*af_theta2__f*math.sin(theta2)**3 + J_y2*af_theta1__f*af_theta2__f*math.sin(theta2) - R1*af_theta1__f*math.cos(theta2) + tau1*math.cos(theta2))/(J_x2*math.sin(theta2)**2 + J_y1 + J_y2*math.cos(theta2)**2)  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
+    rate_body2__p_2_ = -J_y2*af_theta1__f*af_theta2__f*_bgc_sin(theta2) + J_y2*rate_af_theta1__f_*_bgc_cos(theta2)  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
     b14__e_2 = rate_body2__p_2_  # I element 'body2' (derivative causality): b14.e_2 = dbody2.p_2/dt
-    b13__f_1 = b12__f_1*math.cos(theta2) + b12__f_2*math.sin(theta2)  # modulated transformer 'A21': b13.f_1 = b12.f_1*cos(theta2) + b12.f_2*sin(theta2)
+    b13__f_1 = b12__f_1*_bgc_cos(theta2) + b12__f_2*_bgc_sin(theta2)  # modulated transformer 'A21': b13.f_1 = b12.f_1*cos(theta2) + b12.f_2*sin(theta2)
     b15__e_2 = b13__f_1*b13__f_3*(J_x2 - J_z2)  # modulated effort source 'ejs': b15.e_2 = b13.f_1*b13.f_3*(J_x2 - J_z2)
     b18__e_1 = 0  # effort source 'weight': b18.e_1 = 0
     b18__e_3 = 0  # effort source 'weight': b18.e_3 = 0
-    b17__e_3 = b18__e_1*math.sin(theta1) + b18__e_3*math.cos(theta1)  # modulated transformer 'A02': b17.e_3 = b18.e_1*sin(theta1) + b18.e_3*cos(theta1)
+    b17__e_3 = b18__e_1*_bgc_sin(theta1) + b18__e_3*_bgc_cos(theta1)  # modulated transformer 'A02': b17.e_3 = b18.e_1*sin(theta1) + b18.e_3*cos(theta1)
     b16__e_2 = -b17__e_3*l2  # transformer 'lever': b16.e_2 = -b17.e_3*l2
     b13__e_2 = b14__e_2 + b15__e_2 + b16__e_2  # 1-junction 'body2_w' (efforts sum to zero): b13.e_2 = b14.e_2 + b15.e_2 + b16.e_2
-    b12__e_2 = b13__e_1*math.sin(theta2) + b13__e_2*math.cos(theta2)  # modulated transformer 'A21': b12.e_2 = b13.e_1*sin(theta2) + b13.e_2*cos(theta2)
+    b12__e_2 = b13__e_1*_bgc_sin(theta2) + b13__e_2*_bgc_cos(theta2)  # modulated transformer 'A21': b12.e_2 = b13.e_1*sin(theta2) + b13.e_2*cos(theta2)
     b10__e_2 = b12__e_2  # 0-junction 'joints': b10.e_2 = b12.e_2
     b5__e = b10__e_2  # transformer 'axis1': b5.e = b10.e_2
     b8__f = b6__f  # 1-junction 'j_theta2': b8.f = b6.f
@@ -376,6 +434,7 @@ def outputs(t, x, u, p, modes):
 def outputs_vectorized(t, x, u, p, modes):
     """outputs for a trajectory: x of shape (n, k) and t of shape (k,) give shape (m, k)."""
     x = numpy.asarray(x, dtype=float)
+    t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     theta1 = x[0]  # joint angle Theta1 [rad]
     theta2 = x[1]  # joint angle Theta2 [rad]
     af_theta1__f = x[2]  # generalised velocity imposed by source-sensor 'af_theta1'
@@ -391,7 +450,8 @@ def outputs_vectorized(t, x, u, p, modes):
     tau2 = p[9]  # torque acting on body 2 [N*m]
     b1__f = af_theta1__f  # source-sensor 'af_theta1': b1.f = af_theta1.f, the flow that keeps b1.e = 0
     b5__f = b1__f  # 1-junction 'j_theta1': b5.f = b1.f
-    rate_body2__p_1_ = J_x2*(J_x2*af_theta1__f*af_theta2__f*numpy.cos(theta2)**3 - J_x2*af_theta1__f*af_theta2__f*numpy.cos(theta2) + J_y1*af_theta1__f*af_theta2__f*numpy.cos(theta2) - J_y2*af_theta1__f*af_theta2__f*numpy.cos(theta2)**3 + 2*J_y2*af_theta1__f*af_theta2__f*numpy.cos(theta2) - R1*af_theta1__f*numpy.sin(theta2) + tau1*numpy.sin(theta2))/(J_x2*numpy.sin(theta2)**2 + J_y1 + J_y2*numpy.cos(theta2)**2)  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
+    rate_af_theta1__f_ = (2*J_x2*af_theta1__f*af_theta2__f*numpy.sin(theta2)*numpy.cos(theta2) - 2*J_y2*af_theta1__f*af_theta2__f*numpy.sin(theta2)*numpy.cos(theta2) + R1*af_theta1__f - tau1)/(J_x2*numpy.cos(theta2)**2 - J_x2 - J_y1 - J_y2*numpy.cos(theta2)**2)  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
+    rate_body2__p_1_ = J_x2*af_theta1__f*af_theta2__f*numpy.cos(theta2) + J_x2*rate_af_theta1__f_*numpy.sin(theta2)  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
     b14__e_1 = rate_body2__p_1_  # I element 'body2' (derivative causality): b14.e_1 = dbody2.p_1/dt
     b10__f_1 = 0  # transformer 'axis1': b10.f_1 = 0
     b11__f_1 = 0  # transformer 'axis2': b11.f_1 = 0
@@ -409,7 +469,7 @@ def outputs_vectorized(t, x, u, p, modes):
     b15__e_1 = b13__f_2*b13__f_3*(-J_y2 + J_z2)  # modulated effort source 'ejs': b15.e_1 = b13.f_2*b13.f_3*(-J_y2 + J_z2)
     b16__e_1 = 0  # transformer 'lever': b16.e_1 = 0
     b13__e_1 = b14__e_1 + b15__e_1 + b16__e_1  # 1-junction 'body2_w' (efforts sum to zero): b13.e_1 = b14.e_1 + b15.e_1 + b16.e_1
-    rate_body2__p_2_ = J_y2*(J_x2*af_theta1__f*af_theta2__f*numpy.sin(theta2)**3 - 2*J_x2*af_theta1__f*af_theta2__f*numpy.sin(theta2) - J_y1*af_theta1__f*af_theta2__f*numpy.sin(theta2) - J_y2*af_theta1__f*af_theta2__f*numpy.sin(theta2)**3 + J_y2*af_theta1__f*af_theta2__f*numpy.sin(theta2) - R1*af_theta1__f*numpy.cos(theta2) + tau1*numpy.cos(theta2))/(J_x2*numpy.sin(theta2)**2 + J_y1 + J_y2*numpy.cos(theta2)**2)  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
+    rate_body2__p_2_ = -J_y2*af_theta1__f*af_theta2__f*numpy.sin(theta2) + J_y2*rate_af_theta1__f_*numpy.cos(theta2)  # derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f)
     b14__e_2 = rate_body2__p_2_  # I element 'body2' (derivative causality): b14.e_2 = dbody2.p_2/dt
     b13__f_1 = b12__f_1*numpy.cos(theta2) + b12__f_2*numpy.sin(theta2)  # modulated transformer 'A21': b13.f_1 = b12.f_1*cos(theta2) + b12.f_2*sin(theta2)
     b15__e_2 = b13__f_1*b13__f_3*(J_x2 - J_z2)  # modulated effort source 'ejs': b15.e_2 = b13.f_1*b13.f_3*(J_x2 - J_z2)
@@ -449,27 +509,31 @@ def jacobian(t, x, u, p, modes):
     R2 = p[7]  # friction in pivot point A [N*m*s/rad]
     tau1 = p[8]  # torque acting on body 1 [N*m]
     g = p[10]  # gravitational acceleration (inferred, see CASES.md: not in Table 12.11) [m/s^2]
-    cse_0 = math.sin(theta2)
-    cse_1 = math.cos(theta2)
-    cse_2 = J_x2*cse_0**2 + J_y1 + J_y2*cse_1**2
-    cse_3 = 1/cse_2
-    cse_4 = 2*J_x2
-    cse_5 = 2*theta2
-    cse_6 = math.cos(cse_5)
-    cse_7 = math.sin(cse_5)
-    cse_8 = J_x2*af_theta2__f*cse_7
-    cse_9 = J_x2*af_theta1__f*cse_7 - J_y2*af_theta1__f*cse_7
-    cse_10 = 1/J_z2
-    cse_11 = af_theta1__f**2*cse_6
+    cse_0 = _bgc_cos(theta2)
+    cse_1 = _bgc_pow(cse_0, 2)
+    cse_2 = J_y2*cse_1
+    cse_3 = J_x2*cse_1 - J_x2 - J_y1 - cse_2
+    cse_4 = _bgc_div(1, cse_3)
+    cse_5 = 2*J_x2
+    cse_6 = _bgc_sin(theta2)
+    cse_7 = _bgc_pow(cse_6, 2)
+    cse_8 = af_theta1__f*af_theta2__f
+    cse_9 = cse_0*cse_6
+    cse_10 = cse_5*cse_9
+    cse_11 = 2*J_y2*cse_9
+    cse_12 = af_theta1__f*cse_10 - af_theta1__f*cse_11
+    cse_13 = _bgc_div(1, J_z2)
+    cse_14 = _bgc_pow(af_theta1__f, 2)
+    cse_15 = cse_14*cse_7
     out = numpy.zeros((4, 4))
     out[0, 2] = 1  # d der(theta1) / d af_theta1.f
     out[1, 3] = 1  # d der(theta2) / d af_theta2.f
-    out[2, 1] = cse_3*(2*J_y2*af_theta1__f*af_theta2__f*cse_6 - af_theta1__f*af_theta2__f*cse_4*cse_6) + (2*J_y2*cse_0*cse_1 - cse_0*cse_1*cse_4)*(J_y2*af_theta1__f*af_theta2__f*cse_7 - R1*af_theta1__f - af_theta1__f*cse_8 + tau1)/cse_2**2  # d der(af_theta1.f) / d theta2
-    out[2, 2] = cse_3*(J_y2*af_theta2__f*cse_7 - R1 - cse_8)  # d der(af_theta1.f) / d af_theta1.f
-    out[2, 3] = -cse_3*cse_9  # d der(af_theta1.f) / d af_theta2.f
-    out[3, 1] = cse_10*(J_x2*cse_11 - J_y2*cse_11 + cse_0*g*l2*m2)  # d der(af_theta2.f) / d theta2
-    out[3, 2] = cse_10*cse_9  # d der(af_theta2.f) / d af_theta1.f
-    out[3, 3] = -R2*cse_10  # d der(af_theta2.f) / d af_theta2.f
+    out[2, 1] = cse_4*(2*J_x2*af_theta1__f*af_theta2__f*cse_1 + 2*J_y2*af_theta1__f*af_theta2__f*cse_7 - 2*cse_2*cse_8 - cse_5*cse_7*cse_8) + _bgc_div((cse_10 - cse_11)*(R1*af_theta1__f + cse_10*cse_8 - cse_11*cse_8 - tau1), _bgc_pow(cse_3, 2))  # d der(af_theta1.f) / d theta2
+    out[2, 2] = cse_4*(R1 + af_theta2__f*cse_10 - af_theta2__f*cse_11)  # d der(af_theta1.f) / d af_theta1.f
+    out[2, 3] = cse_12*cse_4  # d der(af_theta1.f) / d af_theta2.f
+    out[3, 1] = cse_13*(J_x2*cse_1*cse_14 - J_x2*cse_15 + J_y2*cse_15 - cse_14*cse_2 + cse_6*g*l2*m2)  # d der(af_theta2.f) / d theta2
+    out[3, 2] = cse_12*cse_13  # d der(af_theta2.f) / d af_theta1.f
+    out[3, 3] = -R2*cse_13  # d der(af_theta2.f) / d af_theta2.f
     return out
 
 
@@ -491,55 +555,50 @@ def output_jacobian(t, x, u, p, modes):
     R1 = p[6]  # friction between body 0 and body 1 [N*m*s/rad]
     R2 = p[7]  # friction in pivot point A [N*m*s/rad]
     tau1 = p[8]  # torque acting on body 1 [N*m]
-    cse_12 = math.cos(theta2)
-    cse_13 = -J_z2
-    cse_14 = -J_y2 - cse_13
-    cse_15 = af_theta2__f*cse_12
-    cse_16 = cse_14*cse_15
-    cse_17 = cse_12**3
-    cse_18 = J_x2*af_theta2__f
-    cse_19 = cse_17*cse_18
-    cse_20 = cse_12*cse_18
-    cse_21 = af_theta1__f*cse_20
-    cse_22 = J_y2*af_theta2__f
-    cse_23 = cse_17*cse_22
-    cse_24 = J_y2*af_theta1__f
-    cse_25 = cse_15*cse_24
-    cse_26 = math.sin(theta2)
-    cse_27 = R1*cse_26
-    cse_28 = J_y1*cse_15
-    cse_29 = -af_theta1__f*cse_27 + af_theta1__f*cse_28 + cse_26*tau1
-    cse_30 = af_theta1__f*cse_19 - af_theta1__f*cse_23 - cse_21 + 2*cse_25 + cse_29
-    cse_31 = cse_26**2
-    cse_32 = cse_12**2
-    cse_33 = J_x2*cse_31 + J_y1 + J_y2*cse_32
-    cse_34 = 1/cse_33
-    cse_35 = J_x2*cse_34
-    cse_36 = J_x2 + cse_13
-    cse_37 = af_theta2__f*cse_26
-    cse_38 = cse_36*cse_37
-    cse_39 = cse_26**3
-    cse_40 = cse_22*cse_39
-    cse_41 = af_theta1__f*cse_26
-    cse_42 = cse_18*cse_41
-    cse_43 = R1*cse_12
-    cse_44 = J_y1*cse_37
-    cse_45 = af_theta1__f*cse_43 + af_theta1__f*cse_44 - cse_12*tau1
-    cse_46 = J_x2*af_theta1__f*af_theta2__f*cse_39 + J_y2*af_theta1__f*af_theta2__f*cse_26 - af_theta1__f*cse_40 - 2*cse_42 - cse_45
-    cse_47 = J_y2*cse_34
-    cse_48 = 2*cse_26
-    cse_49 = (-J_x2*cse_12*cse_48 + 2*J_y2*cse_12*cse_26)/cse_33**2
-    cse_50 = 2*J_y2
-    cse_51 = af_theta1__f*cse_12
-    cse_52 = J_x2*af_theta1__f
+    cse_16 = _bgc_cos(theta2)
+    cse_17 = af_theta2__f*cse_16
+    cse_18 = J_x2*cse_17
+    cse_19 = -J_z2
+    cse_20 = -J_y2 - cse_19
+    cse_21 = cse_17*cse_20
+    cse_22 = _bgc_sin(theta2)
+    cse_23 = J_x2*cse_22
+    cse_24 = _bgc_pow(cse_16, 2)
+    cse_25 = J_y2*cse_24
+    cse_26 = J_x2*cse_24 - J_x2 - J_y1 - cse_25
+    cse_27 = _bgc_div(1, cse_26)
+    cse_28 = af_theta1__f*cse_22
+    cse_29 = J_y2*cse_28
+    cse_30 = R1*af_theta1__f - 2*cse_17*cse_29 + 2*cse_18*cse_28 - tau1
+    cse_31 = cse_27*cse_30
+    cse_32 = af_theta2__f*cse_22
+    cse_33 = J_y2*cse_32
+    cse_34 = J_x2 + cse_19
+    cse_35 = cse_32*cse_34
+    cse_36 = cse_16*cse_31
+    cse_37 = af_theta1__f*cse_32
+    cse_38 = _bgc_pow(cse_22, 2)
+    cse_39 = 2*af_theta1__f*af_theta2__f
+    cse_40 = cse_27*(2*J_x2*af_theta1__f*af_theta2__f*cse_24 - J_x2*cse_38*cse_39 + 2*J_y2*af_theta1__f*af_theta2__f*cse_38 - cse_25*cse_39)
+    cse_41 = 2*cse_16
+    cse_42 = J_y2*cse_22
+    cse_43 = _bgc_div(cse_30*(cse_23*cse_41 - cse_41*cse_42), _bgc_pow(cse_26, 2))
+    cse_44 = af_theta1__f*cse_17
+    cse_45 = J_y2*cse_16
+    cse_46 = 2*cse_22
+    cse_47 = 2*cse_42
+    cse_48 = cse_27*(R1 - cse_17*cse_47 + cse_18*cse_46)
+    cse_49 = af_theta1__f*cse_16
+    cse_50 = J_x2*cse_49
+    cse_51 = cse_27*(cse_46*cse_50 - cse_47*cse_49)
     out = numpy.zeros((6, 4))
     out[0, 2] = 1  # d omega1 / d af_theta1.f
     out[1, 3] = 1  # d omega2 / d af_theta2.f
     out[2, 0] = 1  # d Theta1 / d theta1
     out[3, 1] = 1  # d Theta2 / d theta2
-    out[4, 1] = cse_12*(af_theta1__f*cse_16 + cse_30*cse_35) + cse_12*(J_y2*cse_46*cse_49 + af_theta1__f*cse_15*cse_36 + cse_47*(3*J_x2*af_theta1__f*af_theta2__f*cse_12*cse_31 + J_y2*af_theta1__f*af_theta2__f*cse_12 - 2*cse_21 - 3*cse_25*cse_31 - cse_29)) - cse_26*(af_theta1__f*cse_38 + cse_46*cse_47) + cse_26*(J_x2*cse_30*cse_49 - af_theta1__f*cse_14*cse_37 + cse_35*(J_x2*af_theta1__f*af_theta2__f*cse_26 + 3*J_y2*af_theta1__f*af_theta2__f*cse_26*cse_32 - 2*af_theta1__f*cse_22*cse_26 - 3*cse_32*cse_42 - cse_45))  # d tau_y1 / d theta2
-    out[4, 2] = cse_12*(cse_38 + cse_47*(J_x2*af_theta2__f*cse_39 + J_y2*af_theta2__f*cse_26 - cse_18*cse_48 - cse_40 - cse_43 - cse_44)) + cse_26*(cse_16 + cse_35*(cse_15*cse_50 + cse_19 - cse_20 - cse_23 - cse_27 + cse_28))  # d tau_y1 / d af_theta1.f
-    out[4, 3] = cse_12*(cse_36*cse_41 + cse_47*(J_x2*af_theta1__f*cse_39 - J_y1*cse_41 + J_y2*af_theta1__f*cse_26 - cse_24*cse_39 - cse_48*cse_52)) + cse_26*(cse_14*cse_51 + cse_35*(J_y1*cse_51 - cse_12*cse_52 - cse_17*cse_24 + cse_17*cse_52 + cse_50*cse_51))  # d tau_y1 / d af_theta2.f
+    out[4, 1] = cse_16*(af_theta1__f*cse_18 + af_theta1__f*cse_21 + cse_23*cse_31) + cse_16*(-J_y2*cse_44 - cse_31*cse_42 + cse_34*cse_44 + cse_40*cse_45 + cse_43*cse_45) - cse_22*(J_y2*cse_36 - af_theta1__f*cse_33 + af_theta1__f*cse_35) + cse_22*(J_x2*cse_36 - J_x2*cse_37 - cse_20*cse_37 + cse_23*cse_40 + cse_23*cse_43)  # d tau_y1 / d theta2
+    out[4, 2] = cse_16*(-cse_33 + cse_35 + cse_45*cse_48) + cse_22*(cse_18 + cse_21 + cse_23*cse_48)  # d tau_y1 / d af_theta1.f
+    out[4, 3] = cse_16*(cse_28*cse_34 - cse_29 + cse_45*cse_51) + cse_22*(cse_20*cse_49 + cse_23*cse_51 + cse_50)  # d tau_y1 / d af_theta2.f
     out[5, 3] = -R2  # d tau_z1 / d af_theta2.f
     return out
 

@@ -15,7 +15,7 @@
 #define PIEZO_SEISMOMETER_SOURCE_PATH "models/piezo_seismometer.bg"
 #define PIEZO_SEISMOMETER_SOURCE_SHA256 "4922dee4cfb0c5352c0bab18d2dd23647028dbf630d959014c218e44c61fc522"
 #define PIEZO_SEISMOMETER_BGC_VERSION "0.1.0"
-#define PIEZO_SEISMOMETER_CONTRACT_VERSION 2  /* the bgc.contract this model implements */
+#define PIEZO_SEISMOMETER_CONTRACT_VERSION 3  /* the bgc.contract this model implements */
 
 #define PIEZO_SEISMOMETER_N_STATES 5
 #define PIEZO_SEISMOMETER_N_INPUTS 1
@@ -30,17 +30,23 @@
 #define PIEZO_SEISMOMETER_NEWTON_TOLERANCE 1e-12  /* algebraic loops: every |dz| <= tol * (1 + |z|) */
 #define PIEZO_SEISMOMETER_NEWTON_MAX_ITERATIONS 50
 
-/* status codes */
+#define PIEZO_SEISMOMETER_SINGULAR_PIVOT 1e-13  /* LU: a pivot at most this times its row's largest entry is singular */
+#define PIEZO_SEISMOMETER_N_BLOCKS 0  /* linear and Newton blocks (algebraic loops, mass matrices) */
+
+/* status codes: the kind of failure; a block's failure adds 16 * (1 + the block's number) */
 #define PIEZO_SEISMOMETER_OK 0  /* success */
 #define PIEZO_SEISMOMETER_ERROR_SINGULAR 1  /* a linear system of the model is singular */
 #define PIEZO_SEISMOMETER_ERROR_NEWTON 2  /* an algebraic loop's Newton iteration did not converge */
 #define PIEZO_SEISMOMETER_ERROR_EVENT 3  /* no event with that number */
+#define PIEZO_SEISMOMETER_BLOCK_STATUS(kind, block) ((kind) + 16 * ((block) + 1))
+#define PIEZO_SEISMOMETER_STATUS_KIND(status) ((status) % 16)
+#define PIEZO_SEISMOMETER_STATUS_BLOCK(status) ((status) / 16 - 1)  /* -1: no block */
 
 /* states: x[...] */
-#define PIEZO_SEISMOMETER_X_mass__p 0  /* momentum p of I element 'mass' */
-#define PIEZO_SEISMOMETER_X_spring__q 1  /* displacement q of C element 'spring' */
-#define PIEZO_SEISMOMETER_X_crystal_k__q 2  /* displacement q of C element 'crystal_k' */
-#define PIEZO_SEISMOMETER_X_feedback_C__q 3  /* displacement q of C element 'feedback_C' */
+#define PIEZO_SEISMOMETER_X_mass__p 0  /* momentum p of I element 'mass' [N*s] */
+#define PIEZO_SEISMOMETER_X_spring__q 1  /* displacement q of C element 'spring' [m] */
+#define PIEZO_SEISMOMETER_X_crystal_k__q 2  /* displacement q of C element 'crystal_k' [m] */
+#define PIEZO_SEISMOMETER_X_feedback_C__q 3  /* displacement q of C element 'feedback_C' [C] */
 #define PIEZO_SEISMOMETER_X_u_dot 4  /* velocity of the ground [m/s] */
 
 /* inputs: u[...] (defaults: piezo_seismometer_default_inputs) */
@@ -57,14 +63,14 @@
 #define PIEZO_SEISMOMETER_P_A 7  /* open-loop gain of the operational amplifier (inferred: A >> R T^2/(m omega_0^2 tau), see header) [-] */
 
 /* parameter-derived constants: out[...] of piezo_seismometer_constants */
-#define PIEZO_SEISMOMETER_C_omega0 0  /* parameter omega0 = 2*pi*f0 */
-#define PIEZO_SEISMOMETER_C_k_p 1  /* parameter k_p = m*omega0**2/2 */
-#define PIEZO_SEISMOMETER_C_k 2  /* parameter k = -k_p + m*omega0**2 */
-#define PIEZO_SEISMOMETER_C_r 3  /* parameter r = 2*m*omega0*zeta */
-#define PIEZO_SEISMOMETER_C_d 4  /* parameter d = T/k_p */
-#define PIEZO_SEISMOMETER_C_Delta 5  /* parameter Delta = C_e/k_p */
-#define PIEZO_SEISMOMETER_C_C_p 6  /* parameter C_p = k_p*(Delta + d**2) */
-#define PIEZO_SEISMOMETER_C_C 7  /* parameter C = tau/R */
+#define PIEZO_SEISMOMETER_C_omega0 0  /* parameter omega0 = 2*pi*f0 [rad/s] */
+#define PIEZO_SEISMOMETER_C_k_p 1  /* parameter k_p = m*omega0**2/2 [N/m] */
+#define PIEZO_SEISMOMETER_C_k 2  /* parameter k = -k_p + m*omega0**2 [N/m] */
+#define PIEZO_SEISMOMETER_C_r 3  /* parameter r = 2*m*omega0*zeta [N*s/m] */
+#define PIEZO_SEISMOMETER_C_d 4  /* parameter d = T/k_p [A*s/N] */
+#define PIEZO_SEISMOMETER_C_Delta 5  /* parameter Delta = C_e/k_p [F*m/N] */
+#define PIEZO_SEISMOMETER_C_C_p 6  /* parameter C_p = k_p*(Delta + d**2) [F] */
+#define PIEZO_SEISMOMETER_C_C 7  /* parameter C = tau/R [F] */
 
 /* outputs: out[...] of piezo_seismometer_outputs */
 #define PIEZO_SEISMOMETER_Y_u_a 0  /* output voltage of the charge amplifier [V] */
@@ -127,6 +133,9 @@ void piezo_seismometer_time_events(const double *p, double *out);
 
 /* Periodic discontinuities: out[2k] = period, out[2k + 1] = offset of the k-th. */
 void piezo_seismometer_periodic_events(const double *p, double *out);
+
+/* The description of block number `block` (what a failure names), or a null pointer out of range. */
+const char *piezo_seismometer_block_description(int block);
 
 /* The flat model name of the state with this index, or a null pointer out of range. */
 const char *piezo_seismometer_state_name(int index);

@@ -15,7 +15,7 @@
 #define QUARTER_VEHICLE_SOURCE_PATH "models/quarter_vehicle.bg"
 #define QUARTER_VEHICLE_SOURCE_SHA256 "12c5a3ad5086dbf8c94055308dc804846779125401a876cb799fca8de07c02a1"
 #define QUARTER_VEHICLE_BGC_VERSION "0.1.0"
-#define QUARTER_VEHICLE_CONTRACT_VERSION 2  /* the bgc.contract this model implements */
+#define QUARTER_VEHICLE_CONTRACT_VERSION 3  /* the bgc.contract this model implements */
 
 #define QUARTER_VEHICLE_N_STATES 6
 #define QUARTER_VEHICLE_N_INPUTS 0
@@ -30,17 +30,23 @@
 #define QUARTER_VEHICLE_NEWTON_TOLERANCE 1e-12  /* algebraic loops: every |dz| <= tol * (1 + |z|) */
 #define QUARTER_VEHICLE_NEWTON_MAX_ITERATIONS 50
 
-/* status codes */
+#define QUARTER_VEHICLE_SINGULAR_PIVOT 1e-13  /* LU: a pivot at most this times its row's largest entry is singular */
+#define QUARTER_VEHICLE_N_BLOCKS 0  /* linear and Newton blocks (algebraic loops, mass matrices) */
+
+/* status codes: the kind of failure; a block's failure adds 16 * (1 + the block's number) */
 #define QUARTER_VEHICLE_OK 0  /* success */
 #define QUARTER_VEHICLE_ERROR_SINGULAR 1  /* a linear system of the model is singular */
 #define QUARTER_VEHICLE_ERROR_NEWTON 2  /* an algebraic loop's Newton iteration did not converge */
 #define QUARTER_VEHICLE_ERROR_EVENT 3  /* no event with that number */
+#define QUARTER_VEHICLE_BLOCK_STATUS(kind, block) ((kind) + 16 * ((block) + 1))
+#define QUARTER_VEHICLE_STATUS_KIND(status) ((status) % 16)
+#define QUARTER_VEHICLE_STATUS_BLOCK(status) ((status) / 16 - 1)  /* -1: no block */
 
 /* states: x[...] */
-#define QUARTER_VEHICLE_X_tyre_k__q 0  /* displacement q of C element 'tyre_k' */
-#define QUARTER_VEHICLE_X_wheel__p 1  /* momentum p of I element 'wheel' */
-#define QUARTER_VEHICLE_X_strut_k__q 2  /* displacement q of C element 'strut_k' */
-#define QUARTER_VEHICLE_X_chassis__p 3  /* momentum p of I element 'chassis' */
+#define QUARTER_VEHICLE_X_tyre_k__q 0  /* displacement q of C element 'tyre_k' [m] */
+#define QUARTER_VEHICLE_X_wheel__p 1  /* momentum p of I element 'wheel' [N*s] */
+#define QUARTER_VEHICLE_X_strut_k__q 2  /* displacement q of C element 'strut_k' [m] */
+#define QUARTER_VEHICLE_X_chassis__p 3  /* momentum p of I element 'chassis' [N*s] */
 #define QUARTER_VEHICLE_X_x1 4  /* vertical position of the wheel [m] */
 #define QUARTER_VEHICLE_X_x2 5  /* vertical position of the chassis [m] */
 
@@ -61,7 +67,7 @@
 #define QUARTER_VEHICLE_M_b 0  /* 1: strut sticks (constraint force lambda); 0: strut slips (friction F_slip) */
 
 /* parameter-derived constants: out[...] of quarter_vehicle_constants */
-#define QUARTER_VEHICLE_C_mu 0  /* parameter mu = m_c/(m_c + m_w) */
+#define QUARTER_VEHICLE_C_mu 0  /* parameter mu = m_c/(m_c + m_w) [1] */
 
 /* outputs: out[...] of quarter_vehicle_outputs */
 #define QUARTER_VEHICLE_Y_x1_wheel 0  /* vertical displacement of the wheel [m] */
@@ -129,6 +135,9 @@ void quarter_vehicle_time_events(const double *p, double *out);
 
 /* Periodic discontinuities: out[2k] = period, out[2k + 1] = offset of the k-th. */
 void quarter_vehicle_periodic_events(const double *p, double *out);
+
+/* The description of block number `block` (what a failure names), or a null pointer out of range. */
+const char *quarter_vehicle_block_description(int block);
 
 /* The flat model name of the state with this index, or a null pointer out of range. */
 const char *quarter_vehicle_state_name(int index);

@@ -15,7 +15,7 @@
 #define SHUNT_MOTOR_SOURCE_PATH "models/shunt_motor.bg"
 #define SHUNT_MOTOR_SOURCE_SHA256 "027192680b7c5720ca946951d91ed1311fd3a4b651478e10aa508737aa094ceb"
 #define SHUNT_MOTOR_BGC_VERSION "0.1.0"
-#define SHUNT_MOTOR_CONTRACT_VERSION 2  /* the bgc.contract this model implements */
+#define SHUNT_MOTOR_CONTRACT_VERSION 3  /* the bgc.contract this model implements */
 
 #define SHUNT_MOTOR_N_STATES 2
 #define SHUNT_MOTOR_N_INPUTS 0
@@ -30,15 +30,21 @@
 #define SHUNT_MOTOR_NEWTON_TOLERANCE 1e-12  /* algebraic loops: every |dz| <= tol * (1 + |z|) */
 #define SHUNT_MOTOR_NEWTON_MAX_ITERATIONS 50
 
-/* status codes */
+#define SHUNT_MOTOR_SINGULAR_PIVOT 1e-13  /* LU: a pivot at most this times its row's largest entry is singular */
+#define SHUNT_MOTOR_N_BLOCKS 0  /* linear and Newton blocks (algebraic loops, mass matrices) */
+
+/* status codes: the kind of failure; a block's failure adds 16 * (1 + the block's number) */
 #define SHUNT_MOTOR_OK 0  /* success */
 #define SHUNT_MOTOR_ERROR_SINGULAR 1  /* a linear system of the model is singular */
 #define SHUNT_MOTOR_ERROR_NEWTON 2  /* an algebraic loop's Newton iteration did not converge */
 #define SHUNT_MOTOR_ERROR_EVENT 3  /* no event with that number */
+#define SHUNT_MOTOR_BLOCK_STATUS(kind, block) ((kind) + 16 * ((block) + 1))
+#define SHUNT_MOTOR_STATUS_KIND(status) ((status) % 16)
+#define SHUNT_MOTOR_STATUS_BLOCK(status) ((status) / 16 - 1)  /* -1: no block */
 
 /* states: x[...] */
-#define SHUNT_MOTOR_X_armature_L__p 0  /* momentum p of I element 'armature_L' */
-#define SHUNT_MOTOR_X_flywheel__p 1  /* momentum p of I element 'flywheel' */
+#define SHUNT_MOTOR_X_armature_L__p 0  /* momentum p of I element 'armature_L' [V*s] */
+#define SHUNT_MOTOR_X_flywheel__p 1  /* momentum p of I element 'flywheel' [N*m*s] */
 
 /* parameters: p[...] */
 #define SHUNT_MOTOR_P_E 0  /* supply voltage [V] */
@@ -112,6 +118,9 @@ void shunt_motor_time_events(const double *p, double *out);
 
 /* Periodic discontinuities: out[2k] = period, out[2k + 1] = offset of the k-th. */
 void shunt_motor_periodic_events(const double *p, double *out);
+
+/* The description of block number `block` (what a failure names), or a null pointer out of range. */
+const char *shunt_motor_block_description(int block);
 
 /* The flat model name of the state with this index, or a null pointer out of range. */
 const char *shunt_motor_state_name(int index);

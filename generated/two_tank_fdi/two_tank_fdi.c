@@ -8,14 +8,20 @@
 
 #include "two_tank_fdi.h"
 
-static inline double bgc_pulse(double t, double t0, double t1)  /* 1 for t0 <= t < t1 */
+/* -1, 0 or 1: sign(+-0) = 0. */
+static inline double bgc_sign(double x)
 {
-    return (t0 <= t && t < t1) ? 1.0 : 0.0;
+    return x > 0.0 ? 1.0 : (x < 0.0 ? -1.0 : (x == 0.0 ? 0.0 : x));
 }
 
-static inline double bgc_sign(double x)  /* -1, 0 or 1 */
+/* rectangular pulse: 1 for t0 <= t < t1, else 0: 0 everywhere for t0 = t1; NaN if t1 < t0 (an
+   error) or an argument is NaN. */
+static inline double bgc_pulse(double t, double t0, double t1)
 {
-    return x > 0.0 ? 1.0 : (x < 0.0 ? -1.0 : 0.0);
+    if (!(t0 <= t1) || isnan(t)) {
+        return NAN;
+    }
+    return (t0 <= t && t < t1) ? 1.0 : 0.0;
 }
 
 void two_tank_fdi_default_parameters(double *out)
@@ -123,10 +129,10 @@ int two_tank_fdi_rhs(double t, const double *x, const double *u, const double *p
     (void)u;
     (void)modes;
     double bgc_c[TWO_TANK_FDI_N_CONSTANTS];
-    const double T1__store__q = x[TWO_TANK_FDI_X_T1__store__q];  /* displacement q of C element 'T1.store' */
-    const double T2__store__q = x[TWO_TANK_FDI_X_T2__store__q];  /* displacement q of C element 'T2.store' */
-    const double T1r__store__q = x[TWO_TANK_FDI_X_T1r__store__q];  /* displacement q of C element 'T1r.store' */
-    const double T2r__store__q = x[TWO_TANK_FDI_X_T2r__store__q];  /* displacement q of C element 'T2r.store' */
+    const double T1__store__q = x[TWO_TANK_FDI_X_T1__store__q];  /* displacement q of C element 'T1.store' [m^3] */
+    const double T2__store__q = x[TWO_TANK_FDI_X_T2__store__q];  /* displacement q of C element 'T2.store' [m^3] */
+    const double T1r__store__q = x[TWO_TANK_FDI_X_T1r__store__q];  /* displacement q of C element 'T1r.store' [m^3] */
+    const double T2r__store__q = x[TWO_TANK_FDI_X_T2r__store__q];  /* displacement q of C element 'T2r.store' [m^3] */
     const double scenario = p[TWO_TANK_FDI_P_scenario];  /* 0: faultless (Fig. 12.70); 1: leakage from tank 1 (Figs. 12.71-12.73); 2: partial blockage of valve 1 (Fig. 12.74); 3: leakage from tank 2 [-] */
     const double Flow = p[TWO_TANK_FDI_P_Flow];  /* volume flow of the pump [m^3/s] */
     const double Q_l = p[TWO_TANK_FDI_P_Q_l];  /* leakage flow [m^3/s] */
@@ -219,10 +225,10 @@ int two_tank_fdi_outputs(double t, const double *x, const double *u, const doubl
     (void)u;
     (void)modes;
     double bgc_c[TWO_TANK_FDI_N_CONSTANTS];
-    const double T1__store__q = x[TWO_TANK_FDI_X_T1__store__q];  /* displacement q of C element 'T1.store' */
-    const double T2__store__q = x[TWO_TANK_FDI_X_T2__store__q];  /* displacement q of C element 'T2.store' */
-    const double T1r__store__q = x[TWO_TANK_FDI_X_T1r__store__q];  /* displacement q of C element 'T1r.store' */
-    const double T2r__store__q = x[TWO_TANK_FDI_X_T2r__store__q];  /* displacement q of C element 'T2r.store' */
+    const double T1__store__q = x[TWO_TANK_FDI_X_T1__store__q];  /* displacement q of C element 'T1.store' [m^3] */
+    const double T2__store__q = x[TWO_TANK_FDI_X_T2__store__q];  /* displacement q of C element 'T2.store' [m^3] */
+    const double T1r__store__q = x[TWO_TANK_FDI_X_T1r__store__q];  /* displacement q of C element 'T1r.store' [m^3] */
+    const double T2r__store__q = x[TWO_TANK_FDI_X_T2r__store__q];  /* displacement q of C element 'T2r.store' [m^3] */
     const double scenario = p[TWO_TANK_FDI_P_scenario];  /* 0: faultless (Fig. 12.70); 1: leakage from tank 1 (Figs. 12.71-12.73); 2: partial blockage of valve 1 (Fig. 12.74); 3: leakage from tank 2 [-] */
     const double Flow = p[TWO_TANK_FDI_P_Flow];  /* volume flow of the pump [m^3/s] */
     const double Q_l = p[TWO_TANK_FDI_P_Q_l];  /* leakage flow [m^3/s] */
@@ -300,8 +306,8 @@ int two_tank_fdi_jacobian(double t, const double *x, const double *u, const doub
     (void)u;
     (void)modes;
     double bgc_c[TWO_TANK_FDI_N_CONSTANTS];
-    const double T1r__store__q = x[TWO_TANK_FDI_X_T1r__store__q];  /* displacement q of C element 'T1r.store' */
-    const double T2r__store__q = x[TWO_TANK_FDI_X_T2r__store__q];  /* displacement q of C element 'T2r.store' */
+    const double T1r__store__q = x[TWO_TANK_FDI_X_T1r__store__q];  /* displacement q of C element 'T1r.store' [m^3] */
+    const double T2r__store__q = x[TWO_TANK_FDI_X_T2r__store__q];  /* displacement q of C element 'T2r.store' [m^3] */
     const double scenario = p[TWO_TANK_FDI_P_scenario];  /* 0: faultless (Fig. 12.70); 1: leakage from tank 1 (Figs. 12.71-12.73); 2: partial blockage of valve 1 (Fig. 12.74); 3: leakage from tank 2 [-] */
     const double p0 = p[TWO_TANK_FDI_P_p0];  /* pressure of the environment [Pa] */
     const double t_fault0 = p[TWO_TANK_FDI_P_t_fault0];  /* start of the fault [s] */
@@ -375,10 +381,10 @@ int two_tank_fdi_output_jacobian(double t, const double *x, const double *u, con
     (void)u;
     (void)modes;
     double bgc_c[TWO_TANK_FDI_N_CONSTANTS];
-    const double T1__store__q = x[TWO_TANK_FDI_X_T1__store__q];  /* displacement q of C element 'T1.store' */
-    const double T2__store__q = x[TWO_TANK_FDI_X_T2__store__q];  /* displacement q of C element 'T2.store' */
-    const double T1r__store__q = x[TWO_TANK_FDI_X_T1r__store__q];  /* displacement q of C element 'T1r.store' */
-    const double T2r__store__q = x[TWO_TANK_FDI_X_T2r__store__q];  /* displacement q of C element 'T2r.store' */
+    const double T1__store__q = x[TWO_TANK_FDI_X_T1__store__q];  /* displacement q of C element 'T1.store' [m^3] */
+    const double T2__store__q = x[TWO_TANK_FDI_X_T2__store__q];  /* displacement q of C element 'T2.store' [m^3] */
+    const double T1r__store__q = x[TWO_TANK_FDI_X_T1r__store__q];  /* displacement q of C element 'T1r.store' [m^3] */
+    const double T2r__store__q = x[TWO_TANK_FDI_X_T2r__store__q];  /* displacement q of C element 'T2r.store' [m^3] */
     const double scenario = p[TWO_TANK_FDI_P_scenario];  /* 0: faultless (Fig. 12.70); 1: leakage from tank 1 (Figs. 12.71-12.73); 2: partial blockage of valve 1 (Fig. 12.74); 3: leakage from tank 2 [-] */
     const double p0 = p[TWO_TANK_FDI_P_p0];  /* pressure of the environment [Pa] */
     const double t_fault0 = p[TWO_TANK_FDI_P_t_fault0];  /* start of the fault [s] */
@@ -584,4 +590,10 @@ const char *two_tank_fdi_output_name(int index)
     case TWO_TANK_FDI_Y_tQR1: return "tQR1";
     default: return 0;
     }
+}
+
+const char *two_tank_fdi_block_description(int block)
+{
+    (void)block;
+    return 0;
 }

@@ -63,10 +63,10 @@ int unbalanced_rotor_rhs(double t, const double *x, const double *u, const doubl
     (void)t;
     (void)u;
     (void)modes;
-    const double armature_L__p = x[UNBALANCED_ROTOR_X_armature_L__p];  /* momentum p of I element 'armature_L' */
-    const double rotor__p = x[UNBALANCED_ROTOR_X_rotor__p];  /* momentum p of I element 'rotor' */
-    const double bed__p = x[UNBALANCED_ROTOR_X_bed__p];  /* momentum p of I element 'bed' */
-    const double spring__q = x[UNBALANCED_ROTOR_X_spring__q];  /* displacement q of C element 'spring' */
+    const double armature_L__p = x[UNBALANCED_ROTOR_X_armature_L__p];  /* momentum p of I element 'armature_L' [V*s] */
+    const double rotor__p = x[UNBALANCED_ROTOR_X_rotor__p];  /* momentum p of I element 'rotor' [N*m*s] */
+    const double bed__p = x[UNBALANCED_ROTOR_X_bed__p];  /* momentum p of I element 'bed' [N*s] */
+    const double spring__q = x[UNBALANCED_ROTOR_X_spring__q];  /* displacement q of C element 'spring' [m] */
     const double phi = x[UNBALANCED_ROTOR_X_phi];  /* rotor angle [rad] */
     const double m1 = p[UNBALANCED_ROTOR_P_m1];  /* mass of the bed and the rotor [kg] */
     const double m2 = p[UNBALANCED_ROTOR_P_m2];  /* unbalanced mass [kg] */
@@ -92,7 +92,7 @@ int unbalanced_rotor_rhs(double t, const double *x, const double *u, const doubl
     const double b5__e = b4__f*k_T;  /* gyrator 'motor': b5.e = b4.f*k_T */
     const double b7__f = b6__f;  /* 1-junction 'j_phi': b7.f = b6.f */
     const double b7__e = b7__f*r;  /* R element 'rotor_friction': b7.e = b7.f*r */
-    const double rate_m2_x__p_ = e*m2*(-1.0/2.0*pow(J, 2)*L_a*b*bed__p*e*m2*sin(2*phi) - 1.0/2.0*pow(J, 2)*L_a*e*k*m1*m2*spring__q*sin(2*phi) + pow(J, 2)*armature_L__p*k_T*pow(m1, 2)*cos(phi) + pow(J, 2)*armature_L__p*k_T*m1*m2*cos(phi) - J*L_a*pow(m1, 2)*r*rotor__p*cos(phi) - J*L_a*pow(m1, 2)*pow(rotor__p, 2)*sin(phi) - J*L_a*m1*m2*r*rotor__p*cos(phi) - J*L_a*m1*m2*pow(rotor__p, 2)*sin(phi) - L_a*pow(e, 2)*pow(m1, 2)*m2*pow(rotor__p, 2)*sin(phi))/(pow(J, 2)*L_a*m1*(J*m1 + J*m2 + pow(e, 2)*m1*m2 + pow(e, 2)*pow(m2, 2)*pow(cos(phi), 2)));  /* derivative causality / constraints: linear system in rate(m2_x.p), rate(m2_y.p) */
+    const double rate_m2_x__p_ = e*m2*(-pow(J, 2)*L_a*b*bed__p*e*m2*sin(phi)*cos(phi) - pow(J, 2)*L_a*e*k*m1*m2*spring__q*sin(phi)*cos(phi) + pow(J, 2)*armature_L__p*k_T*pow(m1, 2)*cos(phi) + pow(J, 2)*armature_L__p*k_T*m1*m2*cos(phi) - J*L_a*pow(m1, 2)*r*rotor__p*cos(phi) - J*L_a*pow(m1, 2)*pow(rotor__p, 2)*sin(phi) - J*L_a*m1*m2*r*rotor__p*cos(phi) - J*L_a*m1*m2*pow(rotor__p, 2)*sin(phi) - L_a*pow(e, 2)*pow(m1, 2)*m2*pow(rotor__p, 2)*pow(sin(phi), 3) - L_a*pow(e, 2)*pow(m1, 2)*m2*pow(rotor__p, 2)*sin(phi)*pow(cos(phi), 2))/(pow(J, 2)*L_a*m1*(J*m1 + J*m2 + pow(e, 2)*m1*m2 + pow(e, 2)*pow(m2, 2)*pow(cos(phi), 2)));  /* derivative causality / constraints: linear system in rate(m2_x.p), rate(m2_y.p) */
     const double b11__e = rate_m2_x__p_;  /* I element 'm2_x' (derivative causality): b11.e = dm2_x.p/dt */
     const double b10__e = b11__e;  /* 1-junction 'j_x2' (efforts sum to zero): b10.e = b11.e */
     const double b8__e = b10__e*e*cos(phi);  /* modulated transformer 'kx': b8.e = b10.e*e*cos(phi) */
@@ -125,10 +125,10 @@ int unbalanced_rotor_outputs(double t, const double *x, const double *u, const d
     (void)u;
     (void)modes;
     double bgc_c[UNBALANCED_ROTOR_N_CONSTANTS];
-    const double armature_L__p = x[UNBALANCED_ROTOR_X_armature_L__p];  /* momentum p of I element 'armature_L' */
-    const double rotor__p = x[UNBALANCED_ROTOR_X_rotor__p];  /* momentum p of I element 'rotor' */
-    const double bed__p = x[UNBALANCED_ROTOR_X_bed__p];  /* momentum p of I element 'bed' */
-    const double spring__q = x[UNBALANCED_ROTOR_X_spring__q];  /* displacement q of C element 'spring' */
+    const double armature_L__p = x[UNBALANCED_ROTOR_X_armature_L__p];  /* momentum p of I element 'armature_L' [V*s] */
+    const double rotor__p = x[UNBALANCED_ROTOR_X_rotor__p];  /* momentum p of I element 'rotor' [N*m*s] */
+    const double bed__p = x[UNBALANCED_ROTOR_X_bed__p];  /* momentum p of I element 'bed' [N*s] */
+    const double spring__q = x[UNBALANCED_ROTOR_X_spring__q];  /* displacement q of C element 'spring' [m] */
     const double phi = x[UNBALANCED_ROTOR_X_phi];  /* rotor angle [rad] */
     const double m1 = p[UNBALANCED_ROTOR_P_m1];  /* mass of the bed and the rotor [kg] */
     const double J = p[UNBALANCED_ROTOR_P_J];  /* moment of inertia of the rotor [N*m*s^2] */
@@ -157,10 +157,10 @@ int unbalanced_rotor_jacobian(double t, const double *x, const double *u, const 
     (void)t;
     (void)u;
     (void)modes;
-    const double armature_L__p = x[UNBALANCED_ROTOR_X_armature_L__p];  /* momentum p of I element 'armature_L' */
-    const double rotor__p = x[UNBALANCED_ROTOR_X_rotor__p];  /* momentum p of I element 'rotor' */
-    const double bed__p = x[UNBALANCED_ROTOR_X_bed__p];  /* momentum p of I element 'bed' */
-    const double spring__q = x[UNBALANCED_ROTOR_X_spring__q];  /* displacement q of C element 'spring' */
+    const double armature_L__p = x[UNBALANCED_ROTOR_X_armature_L__p];  /* momentum p of I element 'armature_L' [V*s] */
+    const double rotor__p = x[UNBALANCED_ROTOR_X_rotor__p];  /* momentum p of I element 'rotor' [N*m*s] */
+    const double bed__p = x[UNBALANCED_ROTOR_X_bed__p];  /* momentum p of I element 'bed' [N*s] */
+    const double spring__q = x[UNBALANCED_ROTOR_X_spring__q];  /* displacement q of C element 'spring' [m] */
     const double phi = x[UNBALANCED_ROTOR_X_phi];  /* rotor angle [rad] */
     const double m1 = p[UNBALANCED_ROTOR_P_m1];  /* mass of the bed and the rotor [kg] */
     const double m2 = p[UNBALANCED_ROTOR_P_m2];  /* unbalanced mass [kg] */
@@ -176,101 +176,103 @@ int unbalanced_rotor_jacobian(double t, const double *x, const double *u, const 
     const double cse_0 = 1.0/L_a;
     const double cse_1 = 1.0/J;
     const double cse_2 = sin(phi);
-    const double cse_3 = pow(e, 2);
-    const double cse_4 = m1*m2;
-    const double cse_5 = cse_3*cse_4;
-    const double cse_6 = J*m1;
-    const double cse_7 = pow(m2, 2);
-    const double cse_8 = cos(phi);
-    const double cse_9 = pow(cse_8, 2);
-    const double cse_10 = cse_3*cse_9;
-    const double cse_11 = cse_10*cse_7;
-    const double cse_12 = J*m2 + cse_11 + cse_5 + cse_6;
-    const double cse_13 = 1.0/cse_12;
-    const double cse_14 = cse_0*cse_13*k_T;
-    const double cse_15 = pow(J, 2);
-    const double cse_16 = cse_15*k_T;
-    const double cse_17 = cse_16*cse_4;
-    const double cse_18 = pow(m1, 2);
-    const double cse_19 = cse_18*cse_8;
-    const double cse_20 = 1.0/m1;
-    const double cse_21 = 1.0/cse_15;
-    const double cse_22 = cse_0*cse_20*cse_21;
-    const double cse_23 = cse_13*m2;
-    const double cse_24 = cse_22*cse_23;
-    const double cse_25 = cse_24*cse_3;
-    const double cse_26 = cse_25*cse_8;
-    const double cse_27 = cse_8*e;
-    const double cse_28 = J*L_a;
-    const double cse_29 = cse_18*cse_28;
-    const double cse_30 = cse_27*cse_29;
-    const double cse_31 = 2*rotor__p;
-    const double cse_32 = pow(e, 3);
-    const double cse_33 = L_a*m2;
-    const double cse_34 = cse_31*cse_33;
-    const double cse_35 = J*L_a*cse_18*cse_2*e*r - cse_19*cse_32*cse_34 - cse_30*cse_31;
-    const double cse_36 = cse_33*cse_6;
-    const double cse_37 = cse_36*cse_8;
-    const double cse_38 = cse_37*r;
-    const double cse_39 = cse_19*cse_28;
-    const double cse_40 = cse_39*r;
-    const double cse_41 = cse_2*cse_36;
-    const double cse_42 = cse_18*cse_2;
-    const double cse_43 = cse_28*cse_42;
-    const double cse_44 = b*cse_20;
-    const double cse_45 = 2*phi;
-    const double cse_46 = (1.0/2.0)*sin(cse_45);
-    const double cse_47 = cse_7*cse_8;
-    const double cse_48 = cse_13*cse_32*cse_47;
-    const double cse_49 = cse_2*e;
-    const double cse_50 = pow(J, 3)*L_a;
-    const double cse_51 = b*cse_50;
-    const double cse_52 = b*cse_15*cse_33;
-    const double cse_53 = cse_10*cse_52;
-    const double cse_54 = cse_24*(-cse_51 - cse_53);
-    const double cse_55 = cse_46*k;
-    const double cse_56 = cse_50*m1;
-    const double cse_57 = cse_56*k;
-    const double cse_58 = L_a*cse_15;
-    const double cse_59 = cse_58*k;
-    const double cse_60 = cse_5*cse_59;
-    const double cse_61 = cse_60*cse_9;
-    const double cse_62 = cse_24*(-cse_57 - cse_61);
-    const double cse_63 = pow(rotor__p, 2);
-    const double cse_64 = cse_33*cse_63;
-    const double cse_65 = cse_3*cse_64;
-    const double cse_66 = bed__p*cse_52;
-    const double cse_67 = cse_4*spring__q;
-    const double cse_68 = cse_2*(armature_L__p*cse_15*cse_18*cse_8*k_T + armature_L__p*cse_15*cse_8*k_T*m1*m2 - cse_38*rotor__p - cse_40*rotor__p - cse_41*cse_63 - cse_42*cse_65 - cse_43*cse_63 - cse_46*cse_66*e - cse_55*cse_58*cse_67*e);
-    const double cse_69 = armature_L__p*cse_16;
-    const double cse_70 = e*cos(cse_45);
-    const double cse_71 = pow(m2, 3)/pow(cse_12, 2);
-    const double cse_72 = g*m2;
-    const double cse_73 = cse_18*cse_69;
-    const double cse_74 = cse_3*cse_58;
-    const double cse_75 = cse_32*cse_64;
-    const double cse_76 = g*m1;
-    const double cse_77 = cse_22*(J*L_a*cse_18*cse_2*e*r*rotor__p - bed__p*cse_51 - bed__p*cse_53 - cse_11*cse_58*cse_76 - cse_18*cse_50*g - cse_18*cse_72*cse_74 - cse_19*cse_75 - cse_30*cse_63 - cse_49*cse_73 - cse_56*cse_72 - cse_57*spring__q - cse_61*spring__q);
-    const double cse_78 = 2*cse_2;
-    const double cse_79 = cse_78*cse_8;
-    const double cse_80 = cse_3*cse_79;
-    const double cse_81 = cse_24*(-cse_27*cse_73 + cse_29*cse_49*cse_63 + cse_30*r*rotor__p + cse_42*cse_75 + cse_47*cse_74*cse_76*cse_78 + cse_60*cse_79*spring__q + cse_66*cse_80) + cse_71*cse_77*cse_80;
+    const double cse_3 = pow(cse_2, 2);
+    const double cse_4 = pow(e, 2);
+    const double cse_5 = m1*m2;
+    const double cse_6 = cse_4*cse_5;
+    const double cse_7 = J*m1;
+    const double cse_8 = pow(m2, 2);
+    const double cse_9 = cos(phi);
+    const double cse_10 = pow(cse_9, 2);
+    const double cse_11 = cse_10*cse_4;
+    const double cse_12 = cse_11*cse_8;
+    const double cse_13 = J*m2 + cse_12 + cse_6 + cse_7;
+    const double cse_14 = 1.0/cse_13;
+    const double cse_15 = cse_0*cse_14*k_T;
+    const double cse_16 = pow(J, 2);
+    const double cse_17 = cse_16*k_T;
+    const double cse_18 = cse_17*cse_5;
+    const double cse_19 = pow(m1, 2);
+    const double cse_20 = cse_19*cse_9;
+    const double cse_21 = 1.0/m1;
+    const double cse_22 = 1.0/cse_16;
+    const double cse_23 = cse_0*cse_21*cse_22;
+    const double cse_24 = cse_23*m2;
+    const double cse_25 = cse_14*cse_24;
+    const double cse_26 = cse_4*cse_9;
+    const double cse_27 = cse_25*cse_26;
+    const double cse_28 = cse_9*e;
+    const double cse_29 = J*L_a;
+    const double cse_30 = cse_19*cse_29;
+    const double cse_31 = cse_28*cse_30;
+    const double cse_32 = 2*rotor__p;
+    const double cse_33 = pow(e, 3);
+    const double cse_34 = L_a*m2;
+    const double cse_35 = cse_32*cse_34;
+    const double cse_36 = J*L_a*cse_19*cse_2*e*r - cse_20*cse_33*cse_35 - cse_31*cse_32;
+    const double cse_37 = cse_34*cse_7;
+    const double cse_38 = cse_37*cse_9;
+    const double cse_39 = cse_38*r;
+    const double cse_40 = cse_20*cse_29;
+    const double cse_41 = cse_40*r;
+    const double cse_42 = cse_2*cse_37;
+    const double cse_43 = cse_19*cse_2;
+    const double cse_44 = cse_29*cse_43;
+    const double cse_45 = pow(cse_2, 3);
+    const double cse_46 = cse_19*cse_4;
+    const double cse_47 = cse_11*cse_34;
+    const double cse_48 = cse_43*cse_47;
+    const double cse_49 = b*cse_21;
+    const double cse_50 = cse_14*cse_2;
+    const double cse_51 = cse_33*cse_50*cse_8;
+    const double cse_52 = cse_2*e;
+    const double cse_53 = pow(J, 3)*L_a;
+    const double cse_54 = b*cse_53;
+    const double cse_55 = b*cse_16;
+    const double cse_56 = cse_47*cse_55;
+    const double cse_57 = cse_25*(-cse_54 - cse_56);
+    const double cse_58 = cse_10*k;
+    const double cse_59 = cse_53*m1;
+    const double cse_60 = cse_59*k;
+    const double cse_61 = L_a*cse_16;
+    const double cse_62 = cse_58*cse_61;
+    const double cse_63 = cse_6*cse_62;
+    const double cse_64 = cse_25*(-cse_60 - cse_63);
+    const double cse_65 = pow(rotor__p, 2);
+    const double cse_66 = bed__p*cse_34*cse_55;
+    const double cse_67 = cse_2*cse_66;
+    const double cse_68 = cse_5*spring__q;
+    const double cse_69 = cse_61*k;
+    const double cse_70 = cse_34*cse_65;
+    const double cse_71 = cse_46*cse_70;
+    const double cse_72 = armature_L__p*cse_16*cse_19*cse_9*k_T + armature_L__p*cse_16*cse_9*k_T*m1*m2 - cse_2*cse_28*cse_68*cse_69 - cse_28*cse_67 - cse_39*rotor__p - cse_41*rotor__p - cse_42*cse_65 - cse_44*cse_65 - cse_45*cse_71 - cse_48*cse_65;
+    const double cse_73 = 2*cse_2;
+    const double cse_74 = cse_23*pow(m2, 3)/pow(cse_13, 2);
+    const double cse_75 = g*m2;
+    const double cse_76 = armature_L__p*cse_17;
+    const double cse_77 = cse_19*cse_76;
+    const double cse_78 = cse_33*cse_70;
+    const double cse_79 = cse_61*g*m1;
+    const double cse_80 = J*L_a*cse_19*cse_2*e*r*rotor__p - bed__p*cse_54 - bed__p*cse_56 - cse_12*cse_79 - cse_19*cse_53*g - cse_20*cse_78 - cse_31*cse_65 - cse_46*cse_61*cse_75 - cse_52*cse_77 - cse_59*cse_75 - cse_60*spring__q - cse_63*spring__q;
+    const double cse_81 = 2*cse_26;
+    const double cse_82 = cse_2*cse_81;
+    const double cse_83 = cse_25*(-cse_28*cse_77 + cse_30*cse_52*cse_65 + cse_31*r*rotor__p + cse_43*cse_78 + cse_6*cse_69*cse_73*cse_9*spring__q + cse_67*cse_81 + cse_79*cse_8*cse_82) + cse_74*cse_80*cse_82;
     for (bgc_i = 0; bgc_i < UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_N_STATES; ++bgc_i) {
         out[bgc_i] = 0.0;
     }
     out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_X_armature_L__p + UNBALANCED_ROTOR_X_armature_L__p] = -R_a*cse_0;  /* d der(armature_L.p) / d armature_L.p */
     out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_X_armature_L__p + UNBALANCED_ROTOR_X_rotor__p] = -cse_1*k_T;  /* d der(armature_L.p) / d rotor.p */
-    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_X_rotor__p + UNBALANCED_ROTOR_X_armature_L__p] = cse_0*k_T - cse_14*pow(cse_2, 2)*cse_5 - cse_26*(cse_16*cse_19 + cse_17*cse_8);  /* d der(rotor.p) / d armature_L.p */
-    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_X_rotor__p + UNBALANCED_ROTOR_X_rotor__p] = cse_0*cse_13*cse_2*cse_20*cse_21*cse_35*e*m2 - cse_1*r - cse_26*(-cse_3*cse_34*cse_42 - cse_31*cse_41 - cse_38 - cse_40 - 2*cse_43*rotor__p);  /* d der(rotor.p) / d rotor.p */
-    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_X_rotor__p + UNBALANCED_ROTOR_X_bed__p] = cse_44*cse_46*cse_48 + cse_49*cse_54;  /* d der(rotor.p) / d bed.p */
-    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_X_rotor__p + UNBALANCED_ROTOR_X_spring__q] = cse_48*cse_55 + cse_49*cse_62;  /* d der(rotor.p) / d spring.q */
-    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_X_rotor__p + UNBALANCED_ROTOR_X_phi] = -2*cse_22*cse_68*cse_71*cse_9*pow(e, 4) + cse_25*cse_68 - cse_26*(J*L_a*cse_18*cse_2*r*rotor__p + J*L_a*cse_2*m1*m2*r*rotor__p - armature_L__p*cse_17*cse_2 - cse_19*cse_65 - cse_37*cse_63 - cse_39*cse_63 - cse_42*cse_69 - cse_59*cse_67*cse_70 - cse_66*cse_70) + cse_27*(cse_23*cse_77 + cse_72) + cse_49*cse_81;  /* d der(rotor.p) / d phi */
-    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_X_bed__p + UNBALANCED_ROTOR_X_armature_L__p] = cse_14*cse_4*cse_49;  /* d der(bed.p) / d armature_L.p */
-    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_X_bed__p + UNBALANCED_ROTOR_X_rotor__p] = -cse_24*cse_35;  /* d der(bed.p) / d rotor.p */
-    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_X_bed__p + UNBALANCED_ROTOR_X_bed__p] = -cse_44 - cse_54;  /* d der(bed.p) / d bed.p */
-    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_X_bed__p + UNBALANCED_ROTOR_X_spring__q] = -cse_62 - k;  /* d der(bed.p) / d spring.q */
-    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_X_bed__p + UNBALANCED_ROTOR_X_phi] = -cse_81;  /* d der(bed.p) / d phi */
-    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_X_spring__q + UNBALANCED_ROTOR_X_bed__p] = cse_20;  /* d der(spring.q) / d bed.p */
+    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_X_rotor__p + UNBALANCED_ROTOR_X_armature_L__p] = cse_0*k_T - cse_15*cse_3*cse_6 - cse_27*(cse_17*cse_20 + cse_18*cse_9);  /* d der(rotor.p) / d armature_L.p */
+    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_X_rotor__p + UNBALANCED_ROTOR_X_rotor__p] = cse_0*cse_14*cse_2*cse_21*cse_22*cse_36*e*m2 - cse_1*r - cse_27*(-cse_32*cse_42 - cse_32*cse_48 - cse_35*cse_45*cse_46 - cse_39 - cse_41 - 2*cse_44*rotor__p);  /* d der(rotor.p) / d rotor.p */
+    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_X_rotor__p + UNBALANCED_ROTOR_X_bed__p] = cse_10*cse_49*cse_51 + cse_52*cse_57;  /* d der(rotor.p) / d bed.p */
+    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_X_rotor__p + UNBALANCED_ROTOR_X_spring__q] = cse_51*cse_58 + cse_52*cse_64;  /* d der(rotor.p) / d spring.q */
+    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_X_rotor__p + UNBALANCED_ROTOR_X_phi] = -cse_10*cse_72*cse_73*cse_74*pow(e, 4) + cse_24*cse_4*cse_50*cse_72 - cse_27*(J*L_a*cse_19*cse_2*r*rotor__p + J*L_a*cse_2*m1*m2*r*rotor__p + L_a*b*bed__p*cse_16*cse_3*e*m2 + L_a*cse_16*cse_3*e*k*m1*m2*spring__q - armature_L__p*cse_18*cse_2 - cse_10*cse_66*e - cse_20*cse_3*cse_4*cse_70 - cse_38*cse_65 - cse_40*cse_65 - cse_43*cse_76 - cse_62*cse_68*e - cse_71*pow(cse_9, 3)) + cse_28*(cse_25*cse_80 + cse_75) + cse_52*cse_83;  /* d der(rotor.p) / d phi */
+    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_X_bed__p + UNBALANCED_ROTOR_X_armature_L__p] = cse_15*cse_5*cse_52;  /* d der(bed.p) / d armature_L.p */
+    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_X_bed__p + UNBALANCED_ROTOR_X_rotor__p] = -cse_25*cse_36;  /* d der(bed.p) / d rotor.p */
+    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_X_bed__p + UNBALANCED_ROTOR_X_bed__p] = -cse_49 - cse_57;  /* d der(bed.p) / d bed.p */
+    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_X_bed__p + UNBALANCED_ROTOR_X_spring__q] = -cse_64 - k;  /* d der(bed.p) / d spring.q */
+    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_X_bed__p + UNBALANCED_ROTOR_X_phi] = -cse_83;  /* d der(bed.p) / d phi */
+    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_X_spring__q + UNBALANCED_ROTOR_X_bed__p] = cse_21;  /* d der(spring.q) / d bed.p */
     out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_X_phi + UNBALANCED_ROTOR_X_rotor__p] = cse_1;  /* d der(phi) / d rotor.p */
     return UNBALANCED_ROTOR_OK;
 }
@@ -301,13 +303,13 @@ int unbalanced_rotor_output_jacobian(double t, const double *x, const double *u,
     const double J = p[UNBALANCED_ROTOR_P_J];  /* moment of inertia of the rotor [N*m*s^2] */
     const double L_a = p[UNBALANCED_ROTOR_P_L_a];  /* inductance of the armature winding [H] */
     const double k_T = p[UNBALANCED_ROTOR_P_k_T];  /* torque constant of the motor [N*m/A] */
-    const double cse_82 = 1.0/L_a;
+    const double cse_84 = 1.0/L_a;
     for (bgc_i = 0; bgc_i < UNBALANCED_ROTOR_N_OUTPUTS * UNBALANCED_ROTOR_N_STATES; ++bgc_i) {
         out[bgc_i] = 0.0;
     }
     out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_Y_omega + UNBALANCED_ROTOR_X_rotor__p] = 1.0/J;  /* d omega / d rotor.p */
-    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_Y_M_m + UNBALANCED_ROTOR_X_armature_L__p] = cse_82*k_T;  /* d M_m / d armature_L.p */
-    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_Y_i_a + UNBALANCED_ROTOR_X_armature_L__p] = cse_82;  /* d i_a / d armature_L.p */
+    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_Y_M_m + UNBALANCED_ROTOR_X_armature_L__p] = cse_84*k_T;  /* d M_m / d armature_L.p */
+    out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_Y_i_a + UNBALANCED_ROTOR_X_armature_L__p] = cse_84;  /* d i_a / d armature_L.p */
     out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_Y_y1 + UNBALANCED_ROTOR_X_spring__q] = 1;  /* d y1 / d spring.q */
     out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_Y_y1_dev + UNBALANCED_ROTOR_X_spring__q] = 1;  /* d y1_dev / d spring.q */
     out[UNBALANCED_ROTOR_N_STATES * UNBALANCED_ROTOR_Y_v1 + UNBALANCED_ROTOR_X_bed__p] = 1.0/m1;  /* d v1 / d bed.p */
@@ -436,4 +438,10 @@ const char *unbalanced_rotor_output_name(int index)
     case UNBALANCED_ROTOR_Y_phi_out: return "phi_out";
     default: return 0;
     }
+}
+
+const char *unbalanced_rotor_block_description(int block)
+{
+    (void)block;
+    return 0;
 }

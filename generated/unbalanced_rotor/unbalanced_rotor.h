@@ -15,7 +15,7 @@
 #define UNBALANCED_ROTOR_SOURCE_PATH "models/unbalanced_rotor.bg"
 #define UNBALANCED_ROTOR_SOURCE_SHA256 "e17a85a94e5c7323077a1f833a0f9bf5dcd8386a29f6b61deb1d0e55e3c6f9ee"
 #define UNBALANCED_ROTOR_BGC_VERSION "0.1.0"
-#define UNBALANCED_ROTOR_CONTRACT_VERSION 2  /* the bgc.contract this model implements */
+#define UNBALANCED_ROTOR_CONTRACT_VERSION 3  /* the bgc.contract this model implements */
 
 #define UNBALANCED_ROTOR_N_STATES 5
 #define UNBALANCED_ROTOR_N_INPUTS 0
@@ -30,17 +30,23 @@
 #define UNBALANCED_ROTOR_NEWTON_TOLERANCE 1e-12  /* algebraic loops: every |dz| <= tol * (1 + |z|) */
 #define UNBALANCED_ROTOR_NEWTON_MAX_ITERATIONS 50
 
-/* status codes */
+#define UNBALANCED_ROTOR_SINGULAR_PIVOT 1e-13  /* LU: a pivot at most this times its row's largest entry is singular */
+#define UNBALANCED_ROTOR_N_BLOCKS 0  /* linear and Newton blocks (algebraic loops, mass matrices) */
+
+/* status codes: the kind of failure; a block's failure adds 16 * (1 + the block's number) */
 #define UNBALANCED_ROTOR_OK 0  /* success */
 #define UNBALANCED_ROTOR_ERROR_SINGULAR 1  /* a linear system of the model is singular */
 #define UNBALANCED_ROTOR_ERROR_NEWTON 2  /* an algebraic loop's Newton iteration did not converge */
 #define UNBALANCED_ROTOR_ERROR_EVENT 3  /* no event with that number */
+#define UNBALANCED_ROTOR_BLOCK_STATUS(kind, block) ((kind) + 16 * ((block) + 1))
+#define UNBALANCED_ROTOR_STATUS_KIND(status) ((status) % 16)
+#define UNBALANCED_ROTOR_STATUS_BLOCK(status) ((status) / 16 - 1)  /* -1: no block */
 
 /* states: x[...] */
-#define UNBALANCED_ROTOR_X_armature_L__p 0  /* momentum p of I element 'armature_L' */
-#define UNBALANCED_ROTOR_X_rotor__p 1  /* momentum p of I element 'rotor' */
-#define UNBALANCED_ROTOR_X_bed__p 2  /* momentum p of I element 'bed' */
-#define UNBALANCED_ROTOR_X_spring__q 3  /* displacement q of C element 'spring' */
+#define UNBALANCED_ROTOR_X_armature_L__p 0  /* momentum p of I element 'armature_L' [V*s] */
+#define UNBALANCED_ROTOR_X_rotor__p 1  /* momentum p of I element 'rotor' [N*m*s] */
+#define UNBALANCED_ROTOR_X_bed__p 2  /* momentum p of I element 'bed' [N*s] */
+#define UNBALANCED_ROTOR_X_spring__q 3  /* displacement q of C element 'spring' [m] */
 #define UNBALANCED_ROTOR_X_phi 4  /* rotor angle [rad] */
 
 /* parameters: p[...] */
@@ -58,7 +64,7 @@
 #define UNBALANCED_ROTOR_P_g 11  /* gravitational acceleration (inferred, see CASES.md: not in Table 12.3) [m/s^2] */
 
 /* parameter-derived constants: out[...] of unbalanced_rotor_constants */
-#define UNBALANCED_ROTOR_C_y10 0  /* parameter y10 = g*(-m1 - m2)/k */
+#define UNBALANCED_ROTOR_C_y10 0  /* parameter y10 = g*(-m1 - m2)/k [m] */
 
 /* outputs: out[...] of unbalanced_rotor_outputs */
 #define UNBALANCED_ROTOR_Y_omega 0  /* angular velocity of the rotor [rad/s] */
@@ -123,6 +129,9 @@ void unbalanced_rotor_time_events(const double *p, double *out);
 
 /* Periodic discontinuities: out[2k] = period, out[2k + 1] = offset of the k-th. */
 void unbalanced_rotor_periodic_events(const double *p, double *out);
+
+/* The description of block number `block` (what a failure names), or a null pointer out of range. */
+const char *unbalanced_rotor_block_description(int block);
 
 /* The flat model name of the state with this index, or a null pointer out of range. */
 const char *unbalanced_rotor_state_name(int index);
