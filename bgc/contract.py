@@ -29,7 +29,8 @@ if TYPE_CHECKING:  # the only module of bgc this one uses, for a type: importing
 
 __all__ = [
     "CONTRACT_VERSION", "BLOCK_STATUS", "Status", "split_status", "Argument", "Function", "FUNCTIONS", "FUNCTION",
-    "PYTHON_FUNCTIONS",    "C_FUNCTIONS", "METADATA", "ARGUMENT_NAMES", "RESERVED_NAMES", "RESERVED_PREFIXES", "CompiledModel",
+    "PYTHON_FUNCTIONS", "C_FUNCTIONS", "METADATA", "ARGUMENT_NAMES", "RESERVED_NAMES", "RESERVED_PREFIXES",
+    "CompiledModel",
     "sizes", "missing_names", "c_parameter", "c_declaration", "python_signature",
 ]
 
