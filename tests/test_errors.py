@@ -10,37 +10,29 @@ and review the diff.
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
 
+from bgc import cli
+
 ROOT = Path(__file__).resolve().parent.parent
 ERRORS = ROOT / "tests" / "errors"
 CASES = sorted(ERRORS.glob("*.bg"))
-
-_pool = ThreadPoolExecutor(max_workers=os.cpu_count() or 2)
-_runs: dict[Path, Future] = {}
-
 
 def _command(case: Path) -> str:
     """``check``; ``equations`` for the errors of the equation stage (first line ``# bgc equations``)."""
     return "equations" if case.read_text(encoding="utf-8", errors="replace").startswith("# bgc equations") else "check"
 
 
-def _check(case: Path) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "bgc", _command(case), str(case.relative_to(ROOT))],
-                          cwd=ROOT, capture_output=True, text=True, timeout=120)
-
-
-def _result(case: Path) -> subprocess.CompletedProcess[str]:
-    """The run of ``bgc check`` on ``case``; all cases start together, as subprocesses in parallel."""
-    if not _runs:
-        _runs.update({c: _pool.submit(_check, c) for c in CASES})
-    return _runs[case].result()
+def _check(case: Path, capsys, monkeypatch) -> tuple[int, str, str]:
+    """``bgc check`` (or ``equations``) on ``case`` from the repository root, in this process (the
+    command line's own entry point; ``test_cli_promise`` runs ``python -m bgc`` as a program)."""
+    monkeypatch.chdir(ROOT)
+    capsys.readouterr()
+    code = cli.main([_command(case), str(case.relative_to(ROOT))])
+    out, err = capsys.readouterr()
+    return code, out, err
 
 
 def test_there_are_cases():
@@ -48,15 +40,15 @@ def test_there_are_cases():
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.stem for c in CASES])
-def test_error_message(case: Path):
+def test_error_message(case: Path, capsys, monkeypatch):
     golden = case.with_suffix(".stderr")
     assert golden.exists(), (f"no golden {golden.relative_to(ROOT)}: run 'python tests/errors/bless.py "
                              f"{case.stem}' and review what it writes")
-    result = _result(case)
-    assert "Traceback" not in result.stderr, result.stderr
-    assert result.returncode == 2, f"exit code {result.returncode}\n{result.stderr}"
-    assert result.stdout == ""
-    assert result.stderr == golden.read_text(encoding="utf-8"), (
+    code, stdout, stderr = _check(case, capsys, monkeypatch)
+    assert "Traceback" not in stderr, stderr
+    assert code == 2, f"exit code {code}\n{stderr}"
+    assert stdout == ""
+    assert stderr == golden.read_text(encoding="utf-8"), (
         f"stderr of 'bgc check {case.relative_to(ROOT)}' differs from {golden.name}; if the change is "
         f"intended, run 'python tests/errors/bless.py {case.stem}' and review the diff")
 
