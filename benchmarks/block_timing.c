@@ -30,8 +30,8 @@ static double now(void)
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
-static void call_torn(void) { (void)TORN_RHS(0.0, x, p_torn, modes, out_torn); }
-static void call_symbolic(void) { (void)SYMBOLIC_RHS(0.0, x, p_symbolic, modes, out_symbolic); }
+static void call_torn(void) { (void)TORN_RHS(0.0, x, modes, p_torn, modes, out_torn); }  /* no inputs: u unread */
+static void call_symbolic(void) { (void)SYMBOLIC_RHS(0.0, x, modes, p_symbolic, modes, out_symbolic); }
 
 static double per_call(void (*fn)(void), long calls)
 {

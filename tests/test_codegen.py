@@ -459,7 +459,8 @@ def test_cse_temporaries_only_in_jacobian_and_blocks():
     rhs = py[py.index("def rhs("):py.index("def rhs_vectorized(")]
     assert "        cse_" not in rhs and "    cse_0 = " in rhs  # inside the linear block only
     assert "def jacobian(" in py and "cse_" in py[py.index("def jacobian("):py.index("def events(")]
-    assert "LU with partial pivoting on the stack" in files["cart_pendulum.c"]
+    # the 2 x 2 mass matrix is within UNROLL_LIMIT: its LU is written out, in C as in the scalar Python
+    assert "(derivative causality): LU with partial pivoting, written out */" in files["cart_pendulum.c"]
     assert "Newton's method with the analytic Jacobian" in compile_system(systems.newton_loop(), "c")["newton_loop.c"]
 
 

@@ -78,8 +78,8 @@ def test_an_expression_at_the_nesting_limit_compiles_on_both_targets(tmp_path):
     python, c = (load_backend(system, b, cache_dir=tmp_path / "cache") for b in ("python", "c"))
     x = np.array([0.3])
     for function in ("rhs", "jacobian"):
-        a = getattr(python, function)(0.0, x, python.default_parameters(), python.initial_modes())
-        b = getattr(c, function)(0.0, x, c.default_parameters(), c.initial_modes())
+        a = getattr(python, function)(0.0, x, [], python.default_parameters(), python.initial_modes())
+        b = getattr(c, function)(0.0, x, [], c.default_parameters(), c.initial_modes())
         np.testing.assert_allclose(a, b, rtol=1e-13)  # the same libm calls, in the same order
     assert math.isfinite(float(a.ravel()[0]))
 

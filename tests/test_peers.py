@@ -88,16 +88,18 @@ def linear_response(A, B, x0, times, omega: float | None = None) -> np.ndarray:
 
 
 def jacobian_of(name: str, backend: str, x: np.ndarray) -> np.ndarray:
-    """The compiled model's analytic Jacobian at state x (t = 0, default parameters)."""
+    """The compiled model's analytic Jacobian at state x (t = 0, default parameters and inputs)."""
     model = compiled(name, backend)
     p, modes = model.default_parameters(), model.initial_modes()
-    return np.asarray(model.jacobian(0.0, np.asarray(x, dtype=float), [], p, modes), dtype=float)
+    u = model.default_inputs(0.0, p)
+    return np.asarray(model.jacobian(0.0, np.asarray(x, dtype=float), u, p, modes), dtype=float)
 
 
 def rhs_of(name: str, backend: str, x) -> np.ndarray:
     model = compiled(name, backend)
     p, modes = model.default_parameters(), model.initial_modes()
-    return np.asarray(model.rhs(0.0, np.asarray(x, dtype=float), [], p, modes), dtype=float)
+    u = model.default_inputs(0.0, p)
+    return np.asarray(model.rhs(0.0, np.asarray(x, dtype=float), u, p, modes), dtype=float)
 
 
 # ---- BondGraphTools -----------------------------------------------------------------------
