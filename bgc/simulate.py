@@ -156,9 +156,10 @@ def simulate(model: CompiledModel, t_end: float, *, t_start: float = 0.0,
     run.record(np.array([t]), x)
     recent: list[float] = []
     armed: dict[int, float] = {}
+    before: np.ndarray | None = None  # the event functions' signs just before a time event
     while t < t_end:
         stop = next(b for b in breaks if b > t)
-        t, x, event = _segment(run, t, stop, x, armed)
+        t, x, event, before = _segment(run, t, stop, x, armed, before)
         armed = {}
         if progress is not None:
             progress(t)
@@ -258,11 +259,16 @@ def _crossed(direction: int, before: float, after: float) -> bool:
     return direction == 0 or (direction > 0) == (after > 0)
 
 
-def _segment(run: _Run, t0: float, t1: float, x: np.ndarray, armed: dict[int, float]):
-    """Integrate from t0 towards t1 step by step; stop at the first state event whose guard holds.
+def _segment(run: _Run, t0: float, t1: float, x: np.ndarray, armed: dict[int, float],
+             before: np.ndarray | None):
+    """Integrate from t0 towards t1 step by step; stop at the first state event.
 
     Event functions are watched at every accepted step; a sign change is located by Brent's
-    method on the step's dense output."""
+    method on the step's dense output.  ``before`` are the event functions' signs just before t0
+    when t0 is a time event (a step of an input, a PWM edge): a function that jumps across zero
+    there crosses at t0, and its event happens at t0.  Returns (t, x, event or None, the signs just
+    before t1 when the segment ended there without an event, or the signs of the time event's other
+    jumps still to check when one fired at t0)."""
     model = run.model
     # Inside a segment no time event happens: evaluate just inside it, so that a switching
     # function of t (a PWM edge at t0) takes the value it has on the segment, not at its edge.
@@ -282,6 +288,12 @@ def _segment(run: _Run, t0: float, t1: float, x: np.ndarray, armed: dict[int, fl
     signs = _signs(events(t0, x)) if len(model.EVENT_DIRECTIONS) else np.zeros(0)
     for k, sign in armed.items():  # an event that just fired sits at zero: give it the side it
         signs[k] = sign  # must leave from to fire again, so a bounce at once is seen (Zeno)
+    if before is not None and len(signs):
+        jumped = [k for k, d in enumerate(model.EVENT_DIRECTIONS) if _crossed(d, before[k], signs[k])]
+        if jumped:  # the others may still fire at t0, after this one's actions
+            rest = np.array(before, dtype=float)
+            rest[jumped[0]] = signs[jumped[0]]
+            return t0, x, jumped[0], rest
     while solver.status == "running":
         message = solver.step()
         if solver.status == "failed":
@@ -297,12 +309,12 @@ def _segment(run: _Run, t0: float, t1: float, x: np.ndarray, armed: dict[int, fl
             _record_grid(run, dense, solver.t_old, t_event, include_end=False)
             x_event = dense(t_event)
             run.record(np.array([t_event]), x_event)
-            return t_event, x_event, k
+            return t_event, x_event, k, None
         _record_grid(run, dense, solver.t_old, solver.t, include_end=solver.status == "finished")
         if len(signs):
             new = _signs(events(solver.t, solver.y))
             signs = np.where(new != 0, new, signs)
-    return t1, np.array(solver.y, dtype=float), None
+    return t1, np.array(solver.y, dtype=float), None, signs
 
 
 def _solver(run: _Run, rhs, t0: float, x: np.ndarray, t1: float):
