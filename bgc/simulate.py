@@ -28,10 +28,21 @@ __all__ = ["SimResult", "EventRecord", "simulate", "SimulationError", "instants"
 
 
 class SimulationError(BgcError):
-    """The simulation cannot go on (chattering, solver failure); a user-facing message."""
+    """The simulation cannot go on (chattering, a non-finite derivative, a singular block, solver
+    failure); a user-facing message.  ``partial`` is what was computed up to the failure (a
+    ``SimResult``, or None when the run failed before it started)."""
 
-    def __init__(self, message: str):
+    def __init__(self, message: str, partial: SimResult | None = None):
         super().__init__([Diagnostic(message, None)])
+        self.partial = partial
+
+
+class _NonFinite(Exception):
+    """The model gave a NaN or an infinity: which function, where, what."""
+
+    def __init__(self, what: str, t: float, x: np.ndarray, values: np.ndarray):
+        super().__init__(what)
+        self.what, self.t, self.x, self.values = what, float(t), np.array(x, dtype=float), np.array(values)
 
 
 @dataclass(frozen=True)
@@ -157,9 +168,18 @@ def simulate(model: CompiledModel, t_end: float, *, t_start: float = 0.0,
     recent: list[float] = []
     armed: dict[int, float] = {}
     before: np.ndarray | None = None  # the event functions' signs just before a time event
+    if not np.all(np.isfinite(x)):
+        bad = [n for n, v in zip(model.STATE_NAMES, x, strict=True) if not math.isfinite(v)]
+        raise SimulationError(f"simulation failed at t = {t_start:.9g} s: the initial state of {', '.join(bad)} "
+                              "is not a finite number")
     while t < t_end:
         stop = next(b for b in breaks if b > t)
-        t, x, event, before = _segment(run, t, stop, x, armed, before)
+        try:
+            t, x, event, before = _segment(run, t, stop, x, armed, before)
+        except _NonFinite as failure:
+            raise SimulationError(_non_finite_message(model, failure), _result(run)) from None
+        except (ArithmeticError, np.linalg.LinAlgError) as error:  # a singular block, a Newton failure
+            raise SimulationError(f"simulation failed: {error}", _result(run)) from None
         armed = {}
         if progress is not None:
             progress(t)
@@ -277,7 +297,10 @@ def _segment(run: _Run, t0: float, t1: float, x: np.ndarray, armed: dict[int, fl
 
     def rhs(t, y):
         tc = min(max(t, low), high)
-        return model.rhs(tc, y, run.u(tc), run.p, run.modes)
+        out = model.rhs(tc, y, run.u(tc), run.p, run.modes)
+        if not np.all(np.isfinite(out)):  # a NaN never leaves an integrator: stop here, with names
+            raise _NonFinite("rhs", t, y, out)
+        return out
 
     def events(t, y):
         tc = min(max(t, low), high)
@@ -297,7 +320,8 @@ def _segment(run: _Run, t0: float, t1: float, x: np.ndarray, armed: dict[int, fl
     while solver.status == "running":
         message = solver.step()
         if solver.status == "failed":
-            raise SimulationError(f"the integrator failed at t = {solver.t:.9g} s: {message}")
+            raise SimulationError(f"simulation failed at t = {solver.t:.9g} s: the integrator stopped: {message}",
+                                  _result(run))
         dense = solver.dense_output()
         found = _first_event(run, events, dense, solver.t_old, solver.t, signs)
         span = run.grid[-1] - run.grid[0]
@@ -315,6 +339,22 @@ def _segment(run: _Run, t0: float, t1: float, x: np.ndarray, armed: dict[int, fl
             new = _signs(events(solver.t, solver.y))
             signs = np.where(new != 0, new, signs)
     return t1, np.array(solver.y, dtype=float), None, signs
+
+
+def _non_finite_message(model: CompiledModel, failure: _NonFinite) -> str:
+    """Which derivatives became NaN or infinite, of which elements' states, at which time and state."""
+    bad = [k for k, v in enumerate(failure.values) if not math.isfinite(v)]
+    described = "; ".join(f"der({model.STATE_NAMES[k]}) = {float(failure.values[k])!r} ({_description(model, k)})"
+                          for k in bad[:3])
+    more = f" and {len(bad) - 3} more" if len(bad) > 3 else ""
+    state = ", ".join(f"{n} = {v:.6g}" for n, v in zip(model.STATE_NAMES, failure.x, strict=True))
+    return (f"simulation failed at t = {failure.t:.9g} s: {described}{more}, at the state {state or '(none)'}; "
+            "a division by zero or a function outside its domain (sqrt, log, acos of a value it does not take)")
+
+
+def _description(model: CompiledModel, k: int) -> str:
+    descriptions = getattr(model, "STATE_DESCRIPTIONS", ())
+    return descriptions[k] if k < len(descriptions) and descriptions[k] else "a declared state"
 
 
 def _solver(run: _Run, rhs, t0: float, x: np.ndarray, t1: float):
