@@ -28,10 +28,21 @@ __all__ = ["SimResult", "EventRecord", "simulate", "SimulationError", "instants"
 
 
 class SimulationError(BgcError):
-    """The simulation cannot go on (chattering, solver failure); a user-facing message."""
+    """The simulation cannot go on (chattering, a non-finite derivative, a singular block, solver
+    failure); a user-facing message.  ``partial`` is what was computed up to the failure (a
+    ``SimResult``, or None when the run failed before it started)."""
 
-    def __init__(self, message: str):
+    def __init__(self, message: str, partial: SimResult | None = None):
         super().__init__([Diagnostic(message, None)])
+        self.partial = partial
+
+
+class _NonFinite(Exception):
+    """The model gave a NaN or an infinity: which function, where, what."""
+
+    def __init__(self, what: str, t: float, x: np.ndarray, values: np.ndarray):
+        super().__init__(what)
+        self.what, self.t, self.x, self.values = what, float(t), np.array(x, dtype=float), np.array(values)
 
 
 @dataclass(frozen=True)
@@ -156,9 +167,19 @@ def simulate(model: CompiledModel, t_end: float, *, t_start: float = 0.0,
     run.record(np.array([t]), x)
     recent: list[float] = []
     armed: dict[int, float] = {}
+    before: np.ndarray | None = None  # the event functions' signs just before a time event
+    if not np.all(np.isfinite(x)):
+        bad = [n for n, v in zip(model.STATE_NAMES, x, strict=True) if not math.isfinite(v)]
+        raise SimulationError(f"simulation failed at t = {t_start:.9g} s: the initial state of {', '.join(bad)} "
+                              "is not a finite number")
     while t < t_end:
         stop = next(b for b in breaks if b > t)
-        t, x, event = _segment(run, t, stop, x, armed)
+        try:
+            t, x, event, before = _segment(run, t, stop, x, armed, before)
+        except _NonFinite as failure:
+            raise SimulationError(_non_finite_message(model, failure), _result(run)) from None
+        except (ArithmeticError, np.linalg.LinAlgError) as error:  # a singular block, a Newton failure
+            raise SimulationError(f"simulation failed: {error}", _result(run)) from None
         armed = {}
         if progress is not None:
             progress(t)
@@ -258,11 +279,16 @@ def _crossed(direction: int, before: float, after: float) -> bool:
     return direction == 0 or (direction > 0) == (after > 0)
 
 
-def _segment(run: _Run, t0: float, t1: float, x: np.ndarray, armed: dict[int, float]):
-    """Integrate from t0 towards t1 step by step; stop at the first state event whose guard holds.
+def _segment(run: _Run, t0: float, t1: float, x: np.ndarray, armed: dict[int, float],
+             before: np.ndarray | None):
+    """Integrate from t0 towards t1 step by step; stop at the first state event.
 
     Event functions are watched at every accepted step; a sign change is located by Brent's
-    method on the step's dense output."""
+    method on the step's dense output.  ``before`` are the event functions' signs just before t0
+    when t0 is a time event (a step of an input, a PWM edge): a function that jumps across zero
+    there crosses at t0, and its event happens at t0.  Returns (t, x, event or None, the signs just
+    before t1 when the segment ended there without an event, or the signs of the time event's other
+    jumps still to check when one fired at t0)."""
     model = run.model
     # Inside a segment no time event happens: evaluate just inside it, so that a switching
     # function of t (a PWM edge at t0) takes the value it has on the segment, not at its edge.
@@ -271,7 +297,10 @@ def _segment(run: _Run, t0: float, t1: float, x: np.ndarray, armed: dict[int, fl
 
     def rhs(t, y):
         tc = min(max(t, low), high)
-        return model.rhs(tc, y, run.u(tc), run.p, run.modes)
+        out = model.rhs(tc, y, run.u(tc), run.p, run.modes)
+        if not np.all(np.isfinite(out)):  # a NaN never leaves an integrator: stop here, with names
+            raise _NonFinite("rhs", t, y, out)
+        return out
 
     def events(t, y):
         tc = min(max(t, low), high)
@@ -282,10 +311,17 @@ def _segment(run: _Run, t0: float, t1: float, x: np.ndarray, armed: dict[int, fl
     signs = _signs(events(t0, x)) if len(model.EVENT_DIRECTIONS) else np.zeros(0)
     for k, sign in armed.items():  # an event that just fired sits at zero: give it the side it
         signs[k] = sign  # must leave from to fire again, so a bounce at once is seen (Zeno)
+    if before is not None and len(signs):
+        jumped = [k for k, d in enumerate(model.EVENT_DIRECTIONS) if _crossed(d, before[k], signs[k])]
+        if jumped:  # the others may still fire at t0, after this one's actions
+            rest = np.array(before, dtype=float)
+            rest[jumped[0]] = signs[jumped[0]]
+            return t0, x, jumped[0], rest
     while solver.status == "running":
         message = solver.step()
         if solver.status == "failed":
-            raise SimulationError(f"the integrator failed at t = {solver.t:.9g} s: {message}")
+            raise SimulationError(f"simulation failed at t = {solver.t:.9g} s: the integrator stopped: {message}",
+                                  _result(run))
         dense = solver.dense_output()
         found = _first_event(run, events, dense, solver.t_old, solver.t, signs)
         span = run.grid[-1] - run.grid[0]
@@ -297,12 +333,28 @@ def _segment(run: _Run, t0: float, t1: float, x: np.ndarray, armed: dict[int, fl
             _record_grid(run, dense, solver.t_old, t_event, include_end=False)
             x_event = dense(t_event)
             run.record(np.array([t_event]), x_event)
-            return t_event, x_event, k
+            return t_event, x_event, k, None
         _record_grid(run, dense, solver.t_old, solver.t, include_end=solver.status == "finished")
         if len(signs):
             new = _signs(events(solver.t, solver.y))
             signs = np.where(new != 0, new, signs)
-    return t1, np.array(solver.y, dtype=float), None
+    return t1, np.array(solver.y, dtype=float), None, signs
+
+
+def _non_finite_message(model: CompiledModel, failure: _NonFinite) -> str:
+    """Which derivatives became NaN or infinite, of which elements' states, at which time and state."""
+    bad = [k for k, v in enumerate(failure.values) if not math.isfinite(v)]
+    described = "; ".join(f"der({model.STATE_NAMES[k]}) = {float(failure.values[k])!r} ({_description(model, k)})"
+                          for k in bad[:3])
+    more = f" and {len(bad) - 3} more" if len(bad) > 3 else ""
+    state = ", ".join(f"{n} = {v:.6g}" for n, v in zip(model.STATE_NAMES, failure.x, strict=True))
+    return (f"simulation failed at t = {failure.t:.9g} s: {described}{more}, at the state {state or '(none)'}; "
+            "a division by zero or a function outside its domain (sqrt, log, acos of a value it does not take)")
+
+
+def _description(model: CompiledModel, k: int) -> str:
+    descriptions = getattr(model, "STATE_DESCRIPTIONS", ())
+    return descriptions[k] if k < len(descriptions) and descriptions[k] else "a declared state"
 
 
 def _solver(run: _Run, rhs, t0: float, x: np.ndarray, t1: float):
