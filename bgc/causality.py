@@ -355,6 +355,8 @@ class _Choice:
     options: list[bool]  # node receives effort?
     mark: int
     decided: int
+    next_r: int  # where the scan for free bonds stood
+    next_any: int
 
 
 def _remaining(a: _Assigner) -> None:
@@ -363,7 +365,8 @@ def _remaining(a: _Assigner) -> None:
     choices: list[_Choice] = []
     first: _Conflict | None = None
     attempts = 0
-    while (choice := _next_choice(a)) is not None:
+    r_bonds = [b for b in a.model.bonds if a.elements[b.head].kind is K.R or a.elements[b.tail].kind is K.R]
+    while (choice := _next_choice(a, r_bonds, choices[-1] if choices else None)) is not None:
         choices.append(choice)
         while True:
             top = choices[-1]
@@ -382,14 +385,24 @@ def _remaining(a: _Assigner) -> None:
             first = first or conflict
 
 
-def _next_choice(a: _Assigner) -> _Choice | None:
-    free = [b for b in a.model.bonds if b.name not in a.strokes]
-    if not free:
+def _next_choice(a: _Assigner, r_bonds: list[ir.Bond], last: _Choice | None) -> _Choice | None:
+    """The first free bond at an R element (in bond order), else the first free bond.
+
+    Every bond before the previous choice's positions was stroked when it was made, and stays so
+    while that choice stands, so the scan resumes there: each list is walked once in all (a large
+    resistive network has hundreds of free bonds)."""
+    bonds = a.model.bonds
+    next_r, next_any = (last.next_r, last.next_any) if last else (0, 0)
+    while next_r < len(r_bonds) and r_bonds[next_r].name in a.strokes:
+        next_r += 1
+    while next_any < len(bonds) and bonds[next_any].name in a.strokes:
+        next_any += 1
+    if next_any == len(bonds):
         return None
-    r_bond = next((b for b in free if a.elements[b.head].kind is K.R or a.elements[b.tail].kind is K.R), None)
-    bond = r_bond or free[0]
+    r_bond = r_bonds[next_r] if next_r < len(r_bonds) else None
+    bond = r_bond or bonds[next_any]
     node = bond.head if a.elements[bond.head].kind is K.R else bond.tail if r_bond else bond.head
-    return _Choice(bond, node, [False, True], len(a.trail), len(a.decisions))
+    return _Choice(bond, node, [False, True], len(a.trail), len(a.decisions), next_r, next_any)
 
 
 def _decided(a: _Assigner, choice: _Choice, receives_effort: bool) -> None:

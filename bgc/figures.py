@@ -18,7 +18,7 @@ from pathlib import Path
 from .build import load_backend
 from .pipeline import compile_file
 from .plot import plot_run
-from .simulate import from_backend, simulate
+from .simulate import simulate
 
 __all__ = ["FIGURES", "BOND_GRAPHS", "bond_graph_path", "main"]
 
@@ -75,7 +75,7 @@ def draw_bond_graph(model: str, out: Path) -> Path:
 
 def draw(figure: Figure, out: Path) -> Path:
     system = compile_file(f"models/{figure.model}.bg")
-    run = simulate(from_backend(load_backend(system, "c")), figure.t_end, parameters=figure.parameters,
+    run = simulate(load_backend(system, "c"), figure.t_end, parameters=figure.parameters,
                    method=figure.method, points=figure.points)
     units = {o.target.name: o.unit for o in system.outputs if o.unit}
     path = out / f"{figure.name}.png"

@@ -1,7 +1,7 @@
 """Hybrid simulation of a compiled model: continuous integration between events.
 
-The model is anything with the interface of a generated module (or its C twin from
-``bgc.build``), seen through ``Simulatable``.  Between discontinuities the right-hand side is
+The model is a compiled model (``bgc.contract.CompiledModel``): a generated Python module or its C
+twin from ``bgc.build``, called through the contract's functions only.  Between discontinuities the right-hand side is
 integrated by ``scipy.integrate.solve_ivp``; time events (steps, pulse edges, PWM edges) end an
 integration segment exactly at their instant instead of being smeared by step-size control; state
 events are located by the solver's root finding on the model's event functions, their guard is
@@ -18,41 +18,31 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.integrate import BDF, DOP853, LSODA, RK23, RK45, Radau
-from scipy.optimize import brentq
 
+from .contract import CompiledModel
 from .diagnostics import BgcError, Diagnostic
+from .inputs import InputSignals, InputSource
+from .suggest import unknown
 
-__all__ = ["Simulatable", "SimResult", "EventRecord", "simulate", "SimulationError", "from_backend", "instants"]
+__all__ = ["SimResult", "EventRecord", "simulate", "SimulationError", "instants", "parameter_vector"]
 
 
 class SimulationError(BgcError):
-    """The simulation cannot go on (chattering, solver failure); a user-facing message."""
+    """The simulation cannot go on (chattering, a non-finite derivative, a singular block, solver
+    failure); a user-facing message.  ``partial`` is what was computed up to the failure (a
+    ``SimResult``, or None when the run failed before it started)."""
 
-    def __init__(self, message: str):
+    def __init__(self, message: str, partial: SimResult | None = None):
         super().__init__([Diagnostic(message, None)])
+        self.partial = partial
 
 
-@dataclass(frozen=True)
-class Simulatable:
-    """What the simulator needs of a compiled model, as plain callables and names."""
+class _NonFinite(Exception):
+    """The model gave a NaN or an infinity: which function, where, what."""
 
-    state_names: tuple[str, ...]
-    output_names: tuple[str, ...]
-    mode_names: tuple[str, ...]
-    parameter_names: tuple[str, ...]
-    default_parameters: Callable[[], np.ndarray]
-    initial_modes: Callable[[], np.ndarray]
-    x0: Callable[[np.ndarray], np.ndarray]
-    rhs: Callable[[float, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
-    outputs: Callable[[float, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
-    jacobian: Callable | None
-    events: Callable[[float, np.ndarray, np.ndarray, np.ndarray], np.ndarray]
-    event_directions: tuple[int, ...]
-    apply_event: Callable  # (k, t, x, p, modes) -> (x, modes, fired)
-    guards: Callable  # (t, x, p, modes) -> whether each event's condition holds
-    time_events: Callable[[np.ndarray, float, float], list[float]]  # (p, t0, t_end) -> instants
-    event_names: tuple[str, ...] = ()
+    def __init__(self, what: str, t: float, x: np.ndarray, values: np.ndarray):
+        super().__init__(what)
+        self.what, self.t, self.x, self.values = what, float(t), np.array(x, dtype=float), np.array(values)
 
 
 @dataclass(frozen=True)
@@ -66,7 +56,7 @@ class EventRecord:
 
 @dataclass
 class SimResult:
-    """Time, states and outputs at the reported instants; the mode history and event log."""
+    """Time, states and outputs at the reported instants; the mode history, the inputs and the event log."""
 
     t: np.ndarray
     x: np.ndarray  # (len(t), n_states)
@@ -76,16 +66,20 @@ class SimResult:
     output_names: tuple[str, ...]
     mode_names: tuple[str, ...]
     events: list[EventRecord] = field(default_factory=list)
+    u: np.ndarray | None = None  # (len(t), n_inputs): the inputs the model saw
+    input_names: tuple[str, ...] = ()
 
     @property
     def names(self) -> tuple[str, ...]:
-        return ("t",) + self.state_names + self.output_names + self.mode_names
+        return ("t",) + self.state_names + self.output_names + self.mode_names + self.input_names
 
     def __getitem__(self, name: str) -> np.ndarray:
-        """A column by name: ``'t'``, a state, an output or a mode."""
+        """A column by name: ``'t'``, a state, an output, a mode or an input."""
         if name == "t":
             return self.t
-        for names, data in ((self.state_names, self.x), (self.output_names, self.y), (self.mode_names, self.modes)):
+        tables = ((self.state_names, self.x), (self.output_names, self.y), (self.mode_names, self.modes),
+                  (self.input_names, self.u))
+        for names, data in tables:
             if name in names:
                 return data[:, names.index(name)]
         raise KeyError(f"no variable '{name}'; have {', '.join(self.names)}")
@@ -120,25 +114,6 @@ def instants(static: np.ndarray, periodic: np.ndarray, t0: float, t1: float) -> 
     return sorted(found)
 
 
-def from_backend(model) -> Simulatable:
-    """The simulator's view of a generated Python module or a ``bgc.build.CModel``."""
-
-    def apply(k, t, x, p, modes):
-        fired = bool(model.guards(t, x, p, modes)[k]) if len(model.EVENT_DIRECTIONS) else False
-        new_x, new_modes = model.apply_event(k, t, x, p, modes)
-        return new_x, new_modes, fired
-
-    return Simulatable(
-        state_names=tuple(model.STATE_NAMES), output_names=tuple(model.OUTPUT_NAMES),
-        mode_names=tuple(model.MODE_NAMES), parameter_names=tuple(model.PARAMETER_NAMES),
-        default_parameters=model.default_parameters, initial_modes=model.initial_modes, x0=model.x0,
-        rhs=model.rhs, outputs=model.outputs, jacobian=model.jacobian if model.JACOBIAN_IS_ANALYTIC else None,
-        events=model.events, event_directions=tuple(int(d) for d in model.EVENT_DIRECTIONS), apply_event=apply,
-        guards=model.guards,
-        time_events=lambda p, t0, t1: instants(model.time_events(p), model.periodic_events(p), t0, t1),
-        event_names=tuple(model.EVENT_DESCRIPTIONS))
-
-
 # ---- the simulation loop --------------------------------------------------------------------
 
 CHATTER_EVENTS = 10  # more events than this within CHATTER_WINDOW * (t_end - t_start) is chattering
@@ -148,8 +123,9 @@ ZENO_EVENTS = 15  # this many shrinking intervals in a row between firings of on
 
 @dataclass
 class _Run:
-    model: Simulatable
+    model: CompiledModel
     p: np.ndarray
+    u: InputSignals
     modes: np.ndarray
     t_end: float
     grid: np.ndarray
@@ -166,27 +142,44 @@ class _Run:
             self.mode_rows.append(self.modes.copy())
 
 
-def simulate(model: Simulatable, t_end: float, *, t_start: float = 0.0,
-             parameters: Mapping[str, float] | None = None, x0: Sequence[float] | None = None,
+def simulate(model: CompiledModel, t_end: float, *, t_start: float = 0.0,
+             parameters: Mapping[str, float] | None = None, inputs: Mapping[str, InputSource] | None = None,
+             initial: Mapping[str, float] | None = None, x0: Sequence[float] | None = None,
              method: str = "LSODA", rtol: float = 1e-8, atol: float = 1e-10, max_step: float = math.inf,
              points: int = 1001, progress: Callable[[float], None] | None = None) -> SimResult:
-    """Integrate ``model`` from ``t_start`` to ``t_end`` through its events.
+    """Integrate ``model`` (a compiled model, Python or C) from ``t_start`` to ``t_end`` through its events.
 
-    ``parameters`` overrides defaults by name; ``points`` evenly spaced instants are reported,
-    plus every event instant (before and after its actions)."""
+    ``parameters`` overrides defaults by name.  ``inputs`` drives inputs by name: each a constant,
+    a function of t, or a table of rows (time, value) (``bgc.inputs.InputTable``; linear
+    interpolation, the ends held); the others follow their declared defaults.  ``initial``
+    overrides initial states by name (``x0`` replaces the whole initial state).  ``points``
+    evenly spaced instants are reported, plus every event instant (before and after its actions)."""
+    _check_model(model)
     p = _parameters(model, parameters)
-    x = np.array(model.x0(p) if x0 is None else x0, dtype=float)
-    run = _Run(model, p, np.array(model.initial_modes(), dtype=float), t_end,
+    x = _initial_state(model, p, x0, initial)
+    u = InputSignals(model, inputs, p)
+    run = _Run(model, p, u, np.array(model.initial_modes(), dtype=float), t_end,
                np.linspace(t_start, t_end, max(points, 2)),
                dict(method=method, rtol=rtol, atol=atol, max_step=max_step))
-    breaks = sorted({b for b in model.time_events(p, t_start, t_end) if t_start < b < t_end} | {t_end})
+    known = instants(model.time_events(p), model.periodic_events(p), t_start, t_end) + u.breaks(t_start, t_end)
+    breaks = sorted({b for b in known if t_start < b < t_end} | {t_end})
     t = t_start
     run.record(np.array([t]), x)
     recent: list[float] = []
     armed: dict[int, float] = {}
+    before: np.ndarray | None = None  # the event functions' signs just before a time event
+    if not np.all(np.isfinite(x)):
+        bad = [n for n, v in zip(model.STATE_NAMES, x, strict=True) if not math.isfinite(v)]
+        raise SimulationError(f"simulation failed at t = {t_start:.9g} s: the initial state of {', '.join(bad)} "
+                              "is not a finite number")
     while t < t_end:
         stop = next(b for b in breaks if b > t)
-        t, x, event = _segment(run, t, stop, x, armed)
+        try:
+            t, x, event, before = _segment(run, t, stop, x, armed, before)
+        except _NonFinite as failure:
+            raise SimulationError(_non_finite_message(model, failure), _result(run)) from None
+        except (ArithmeticError, np.linalg.LinAlgError) as error:  # a singular block, a Newton failure
+            raise SimulationError(f"simulation failed: {error}", _result(run)) from None
         armed = {}
         if progress is not None:
             progress(t)
@@ -199,7 +192,7 @@ def simulate(model: Simulatable, t_end: float, *, t_start: float = 0.0,
     return _result(run)
 
 
-def _check_chattering(model: Simulatable, event: int, recent: list[float], log: list, t: float) -> None:
+def _check_chattering(model: CompiledModel, event: int, recent: list[float], log: list, t: float) -> None:
     """Many events in a vanishing interval, or the same event at geometrically shrinking intervals
     (a Zeno accumulation, like a ball bouncing ever lower), stop the run with an error."""
     name = _event_name(model, event)
@@ -216,13 +209,50 @@ def _check_chattering(model: Simulatable, event: int, recent: list[float], log: 
                               f"(Zeno behaviour)")
 
 
-def _parameters(model: Simulatable, overrides: Mapping[str, float] | None) -> np.ndarray:
+def _check_model(model) -> None:
+    if not isinstance(model, CompiledModel):
+        raise TypeError(f"bgc.simulate needs a compiled model (bgc.load_compiled(system, backend)), "
+                        f"not {type(model).__name__}")
+
+
+def parameter_vector(model: CompiledModel, overrides: Mapping[str, float] | None) -> np.ndarray:
+    """The default parameters of ``model`` with ``overrides`` by name; an unknown or derived name
+    is a SimulationError that says why (and what was meant)."""
+    return _parameters(model, overrides)
+
+
+def _parameters(model: CompiledModel, overrides: Mapping[str, float] | None) -> np.ndarray:
     p = np.array(model.default_parameters(), dtype=float)
+    names = tuple(model.PARAMETER_NAMES)
     for name, value in (overrides or {}).items():
-        if name not in model.parameter_names:
-            raise SimulationError(f"unknown parameter '{name}'; parameters: {', '.join(model.parameter_names)}")
-        p[model.parameter_names.index(name)] = float(value)
+        if name not in names:
+            raise SimulationError(_not_a_parameter(model, name))
+        p[names.index(name)] = float(value)
     return p
+
+
+def _not_a_parameter(model: CompiledModel, name: str) -> str:
+    """Why ``name`` cannot be set: a derived parameter (and its definition), or no parameter at all."""
+    derived = tuple(model.CONSTANT_NAMES)
+    if name in derived:
+        definition = model.CONSTANT_DEFINITIONS[derived.index(name)]
+        shown = definition if len(definition) <= 80 else definition[:77] + "..."
+        return (f"'{name}' is a derived parameter, {name} = {shown}: set the parameters it is computed "
+                f"from, or compile the model with it tunable (bgc.compile_model(path, tunable=['{name}']); "
+                f"bgc simulate --set does this itself)")
+    return unknown("parameter", name, model.PARAMETER_NAMES)
+
+
+def _initial_state(model: CompiledModel, p: np.ndarray, x0: Sequence[float] | None,
+                   initial: Mapping[str, float] | None) -> np.ndarray:
+    """x0(p), or the given x0, with the states of ``initial`` overridden by name."""
+    x = np.array(model.x0(p) if x0 is None else x0, dtype=float)
+    names = tuple(model.STATE_NAMES)
+    for name, value in (initial or {}).items():
+        if name not in names:
+            raise SimulationError(unknown("state", name, names))
+        x[names.index(name)] = float(value)
+    return x
 
 
 #: |g| below this counts as zero: a crossing needs a definite sign on both sides, so the noise of
@@ -235,7 +265,8 @@ STALL_STEPS = 100
 STALL_STEP = 1e-8
 #: ... and an event function this close to zero there counts as having reached zero.
 STALL_BAND = 1e-6
-_SOLVERS = {"RK45": RK45, "RK23": RK23, "DOP853": DOP853, "Radau": Radau, "BDF": BDF, "LSODA": LSODA}
+#: the scipy integrators by name (imported when a simulation starts: ``import bgc`` loads no scipy)
+_SOLVERS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
 
 
 def _signs(values: np.ndarray) -> np.ndarray:
@@ -248,11 +279,16 @@ def _crossed(direction: int, before: float, after: float) -> bool:
     return direction == 0 or (direction > 0) == (after > 0)
 
 
-def _segment(run: _Run, t0: float, t1: float, x: np.ndarray, armed: dict[int, float]):
-    """Integrate from t0 towards t1 step by step; stop at the first state event whose guard holds.
+def _segment(run: _Run, t0: float, t1: float, x: np.ndarray, armed: dict[int, float],
+             before: np.ndarray | None):
+    """Integrate from t0 towards t1 step by step; stop at the first state event.
 
     Event functions are watched at every accepted step; a sign change is located by Brent's
-    method on the step's dense output."""
+    method on the step's dense output.  ``before`` are the event functions' signs just before t0
+    when t0 is a time event (a step of an input, a PWM edge): a function that jumps across zero
+    there crosses at t0, and its event happens at t0.  Returns (t, x, event or None, the signs just
+    before t1 when the segment ended there without an event, or the signs of the time event's other
+    jumps still to check when one fired at t0)."""
     model = run.model
     # Inside a segment no time event happens: evaluate just inside it, so that a switching
     # function of t (a PWM edge at t0) takes the value it has on the segment, not at its edge.
@@ -260,20 +296,32 @@ def _segment(run: _Run, t0: float, t1: float, x: np.ndarray, armed: dict[int, fl
     low, high = t0 + margin, max(t0 + margin, t1 - margin)
 
     def rhs(t, y):
-        return model.rhs(min(max(t, low), high), y, run.p, run.modes)
+        tc = min(max(t, low), high)
+        out = model.rhs(tc, y, run.u(tc), run.p, run.modes)
+        if not np.all(np.isfinite(out)):  # a NaN never leaves an integrator: stop here, with names
+            raise _NonFinite("rhs", t, y, out)
+        return out
 
     def events(t, y):
-        return np.asarray(model.events(min(max(t, low), high), y, run.p, run.modes), dtype=float)
+        tc = min(max(t, low), high)
+        return np.asarray(model.events(tc, y, run.u(tc), run.p, run.modes), dtype=float)
 
     solver = _solver(run, rhs, t0, x, t1)
     collapsed = 0
-    signs = _signs(events(t0, x)) if model.event_directions else np.zeros(0)
+    signs = _signs(events(t0, x)) if len(model.EVENT_DIRECTIONS) else np.zeros(0)
     for k, sign in armed.items():  # an event that just fired sits at zero: give it the side it
         signs[k] = sign  # must leave from to fire again, so a bounce at once is seen (Zeno)
+    if before is not None and len(signs):
+        jumped = [k for k, d in enumerate(model.EVENT_DIRECTIONS) if _crossed(d, before[k], signs[k])]
+        if jumped:  # the others may still fire at t0, after this one's actions
+            rest = np.array(before, dtype=float)
+            rest[jumped[0]] = signs[jumped[0]]
+            return t0, x, jumped[0], rest
     while solver.status == "running":
         message = solver.step()
         if solver.status == "failed":
-            raise SimulationError(f"the integrator failed at t = {solver.t:.9g} s: {message}")
+            raise SimulationError(f"simulation failed at t = {solver.t:.9g} s: the integrator stopped: {message}",
+                                  _result(run))
         dense = solver.dense_output()
         found = _first_event(run, events, dense, solver.t_old, solver.t, signs)
         span = run.grid[-1] - run.grid[0]
@@ -285,12 +333,28 @@ def _segment(run: _Run, t0: float, t1: float, x: np.ndarray, armed: dict[int, fl
             _record_grid(run, dense, solver.t_old, t_event, include_end=False)
             x_event = dense(t_event)
             run.record(np.array([t_event]), x_event)
-            return t_event, x_event, k
+            return t_event, x_event, k, None
         _record_grid(run, dense, solver.t_old, solver.t, include_end=solver.status == "finished")
         if len(signs):
             new = _signs(events(solver.t, solver.y))
             signs = np.where(new != 0, new, signs)
-    return t1, np.array(solver.y, dtype=float), None
+    return t1, np.array(solver.y, dtype=float), None, signs
+
+
+def _non_finite_message(model: CompiledModel, failure: _NonFinite) -> str:
+    """Which derivatives became NaN or infinite, of which elements' states, at which time and state."""
+    bad = [k for k, v in enumerate(failure.values) if not math.isfinite(v)]
+    described = "; ".join(f"der({model.STATE_NAMES[k]}) = {float(failure.values[k])!r} ({_description(model, k)})"
+                          for k in bad[:3])
+    more = f" and {len(bad) - 3} more" if len(bad) > 3 else ""
+    state = ", ".join(f"{n} = {v:.6g}" for n, v in zip(model.STATE_NAMES, failure.x, strict=True))
+    return (f"simulation failed at t = {failure.t:.9g} s: {described}{more}, at the state {state or '(none)'}; "
+            "a division by zero or a function outside its domain (sqrt, log, acos of a value it does not take)")
+
+
+def _description(model: CompiledModel, k: int) -> str:
+    descriptions = getattr(model, "STATE_DESCRIPTIONS", ())
+    return descriptions[k] if k < len(descriptions) and descriptions[k] else "a declared state"
 
 
 def _solver(run: _Run, rhs, t0: float, x: np.ndarray, t1: float):
@@ -298,10 +362,12 @@ def _solver(run: _Run, rhs, t0: float, x: np.ndarray, t1: float):
     method = options.pop("method")
     if method not in _SOLVERS:
         raise SimulationError(f"unknown integration method '{method}'; methods: {', '.join(_SOLVERS)}")
-    if method in ("BDF", "Radau", "LSODA") and run.model.jacobian is not None:
+    if method in ("BDF", "Radau", "LSODA") and run.model.JACOBIAN_IS_ANALYTIC:
         jacobian = run.model.jacobian
-        options["jac"] = lambda t, y: jacobian(t, y, run.p, run.modes)
-    return _SOLVERS[method](rhs, t0, np.array(x, dtype=float), t1, **options)
+        options["jac"] = lambda t, y: jacobian(t, y, run.u(t), run.p, run.modes)
+    import scipy.integrate
+
+    return getattr(scipy.integrate, method)(rhs, t0, np.array(x, dtype=float), t1, **options)
 
 
 def _first_event(run: _Run, events, dense, t_old: float, t_new: float, signs: np.ndarray):
@@ -313,7 +379,7 @@ def _first_event(run: _Run, events, dense, t_old: float, t_new: float, signs: np
         return None
     after = _signs(events(t_new, dense(t_new)))
     hits = []
-    for k, direction in enumerate(run.model.event_directions):
+    for k, direction in enumerate(run.model.EVENT_DIRECTIONS):
         if not _crossed(direction, signs[k], after[k]):
             continue
         hits.append((_root(lambda t, k=k: events(t, dense(t))[k], t_old, t_new), k))
@@ -336,6 +402,8 @@ def _root(g, t_old: float, t_new: float) -> float:
     """Where g crosses zero in [t_old, t_new]; the step's ends when the dense output disagrees."""
     before, after = g(t_old), g(t_new)
     if before * after < 0:
+        from scipy.optimize import brentq
+
         return brentq(g, t_old, t_new, xtol=1e-15 * max(1.0, abs(t_new)), rtol=4 * np.finfo(float).eps)
     return t_old if abs(before) <= ZERO_BAND else t_new
 
@@ -353,16 +421,18 @@ def _heading(run: _Run, k: int, t: float, x: np.ndarray) -> dict[int, float]:
     its sign from now on -- a ball that bounces heads up and is armed to fall again at once."""
     model = run.model
     delta = 1e-9 * max(1.0, abs(t))
-    g0 = float(model.events(t, x, run.p, run.modes)[k])
-    ahead = x + delta * np.asarray(model.rhs(t, x, run.p, run.modes), dtype=float)
-    trend = float(model.events(t + delta, ahead, run.p, run.modes)[k]) - g0
+    g0 = float(model.events(t, x, run.u(t), run.p, run.modes)[k])
+    ahead = x + delta * np.asarray(model.rhs(t, x, run.u(t), run.p, run.modes), dtype=float)
+    trend = float(model.events(t + delta, ahead, run.u(t + delta), run.p, run.modes)[k]) - g0
     return {k: float(np.sign(trend))} if trend != 0 else {}
 
 
 def _apply(run: _Run, k: int, t: float, x: np.ndarray) -> np.ndarray:
     """The event's guard and actions; the state after the event is recorded at the same instant."""
     model = run.model
-    new_x, new_modes, fired = model.apply_event(k, t, x, run.p, run.modes)
+    u = run.u(t)
+    fired = bool(model.guards(t, x, u, run.p, run.modes)[k])
+    new_x, new_modes = model.apply_event(k, t, x, u, run.p, run.modes)
     run.modes = np.array(new_modes, dtype=float)
     x = np.array(new_x, dtype=float)
     run.log.append(EventRecord(t, k, _event_name(model, k), bool(fired), tuple(float(m) for m in run.modes)))
@@ -371,16 +441,18 @@ def _apply(run: _Run, k: int, t: float, x: np.ndarray) -> np.ndarray:
     return x
 
 
-def _event_name(model: Simulatable, k: int) -> str:
-    return model.event_names[k] if k < len(model.event_names) else f"event {k}"
+def _event_name(model: CompiledModel, k: int) -> str:
+    names = model.EVENT_DESCRIPTIONS
+    return names[k] if k < len(names) else f"event {k}"
 
 
 def _result(run: _Run) -> SimResult:
     model = run.model
     t = np.array(run.times)
-    x = np.array(run.states).reshape(len(t), len(model.state_names))
-    modes = np.array(run.mode_rows).reshape(len(t), len(model.mode_names))
-    y = np.array([model.outputs(tk, xk, run.p, mk) for tk, xk, mk in zip(t, x, modes, strict=True)])
-    y = y.reshape(len(t), len(model.output_names))
-    return SimResult(t, x, y, modes, tuple(model.state_names), tuple(model.output_names),
-                     tuple(model.mode_names), run.log)
+    x = np.array(run.states).reshape(len(t), len(model.STATE_NAMES))
+    modes = np.array(run.mode_rows).reshape(len(t), len(model.MODE_NAMES))
+    u = np.array([run.u(tk) for tk in t]).reshape(len(t), len(model.INPUT_NAMES))
+    y = np.array([model.outputs(tk, xk, uk, run.p, mk) for tk, xk, uk, mk in zip(t, x, u, modes, strict=True)])
+    y = y.reshape(len(t), len(model.OUTPUT_NAMES))
+    return SimResult(t, x, y, modes, tuple(model.STATE_NAMES), tuple(model.OUTPUT_NAMES),
+                     tuple(model.MODE_NAMES), run.log, u, tuple(model.INPUT_NAMES))

@@ -52,8 +52,9 @@ def poles(graph: Graph, directory: Path) -> numpy.ndarray:
     for e in graph.elements:  # constant sources: the poles do not depend on them
         if e.parameter is not None and e.waveform != "const":
             p[model.PARAMETER_NAMES.index(e.parameter)] = 0.0
-    free = numpy.asarray(model.rhs(0.0, numpy.zeros(n), p, modes))
-    a = numpy.array([numpy.asarray(model.rhs(0.0, u, p, modes)) - free for u in numpy.eye(n)]).T
+    u = model.default_inputs(0.0, p)
+    free = numpy.asarray(model.rhs(0.0, numpy.zeros(n), u, p, modes))
+    a = numpy.array([numpy.asarray(model.rhs(0.0, x, u, p, modes)) - free for x in numpy.eye(n)]).T
     return numpy.linalg.eigvals(a) if n else numpy.zeros(0)
 
 

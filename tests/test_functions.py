@@ -126,10 +126,10 @@ def _evaluate(backends):
         warnings.simplefilter("error")  # the scalar Python with Python floats: no warning, no exception
         for abc in _arguments():
             p = [EDGES[i] for i in abc]
-            scalar = python.outputs(0.0, x, p, modes)
+            scalar = python.outputs(0.0, x, [], p, modes)
             with np.errstate(all="ignore"):  # NumPy warns of what it computes: NaN and infinities
-                vector = python.outputs_vectorized(0.0, np.array([[1.0]]), np.array(p), np.array([]))[:, 0]
-            rows.append((abc, scalar, vector, c.outputs(0.0, np.array(x), np.array(p), np.array([]))))
+                vector = python.outputs_vectorized(0.0, np.array([[1.0]]), [], np.array(p), np.array([]))[:, 0]
+            rows.append((abc, scalar, vector, c.outputs(0.0, np.array(x), [], np.array(p), np.array([]))))
     return rows
 
 
@@ -161,7 +161,7 @@ def test_python_with_numpy_scalars_agrees_too(backends):
     with np.errstate(all="ignore"):
         for abc in itertools.product(EDGES, repeat=2):
             p = np.array([*abc, 0.5])
-            scalar, compiled = python.outputs(0.0, np.ones(1), p, np.zeros(0)), c.outputs(0.0, np.ones(1), p,
+            scalar, compiled = python.outputs(0.0, np.ones(1), [], p, np.zeros(0)), c.outputs(0.0, np.ones(1), [], p,
                                                                                         np.zeros(0))
             for k, name in enumerate(NAMES):
                 assert _same(scalar[k], compiled[k]), f"{name}{tuple(p)}: Python {scalar[k]!r}, C {compiled[k]!r}"
@@ -189,7 +189,7 @@ def test_python_with_numpy_scalars_agrees_too(backends):
 def test_the_values_the_table_defines(backends, name, a, b, c, expected):
     """A few edges as ``bgc.functions`` words them, on both backends."""
     for model in backends:
-        value = model.outputs(0.0, np.ones(1), np.array([a, b, c]), np.zeros(0))[NAMES.index(name)]
+        value = model.outputs(0.0, np.ones(1), [], np.array([a, b, c]), np.zeros(0))[NAMES.index(name)]
         assert _same(float(value), expected), f"{type(model).__name__} {name}({a}, {b}, {c}) = {value!r}"
 
 

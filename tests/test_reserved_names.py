@@ -78,8 +78,8 @@ def test_a_model_of_reserved_names_keeps_them_and_computes(tmp_path, backend):
     p = model.default_parameters()
     x = np.array([1.5])
     # der(q) = (x0 - q/C)/R = 3 - 0.75 exactly
-    np.testing.assert_allclose(model.rhs(0.0, x, p, model.initial_modes()), [2.25], rtol=1e-15)
-    assert model.outputs(0.0, x, p, model.initial_modes())[1] == len(names) - 1
+    np.testing.assert_allclose(model.rhs(0.0, x, [], p, model.initial_modes()), [2.25], rtol=1e-15)
+    assert model.outputs(0.0, x, [], p, model.initial_modes())[1] == len(names) - 1
 
 
 def test_every_reserved_name_says_why():
@@ -136,13 +136,13 @@ def test_a_system_of_reserved_names_builds_and_computes(tmp_path):
     plain = systems.newton_loop()
     reference = load_backend(plain, "python", cache_dir=tmp_path / "cache")
     x = np.array([0.7, -0.2])
-    expected = reference.rhs(0.0, x, reference.default_parameters(), reference.initial_modes())
+    expected = reference.rhs(0.0, x, [], reference.default_parameters(), reference.initial_modes())
     for backend in ("python", "c"):
         model = load_backend(system, backend, cache_dir=tmp_path / "cache")
         p, modes = model.default_parameters(), model.initial_modes()
         # the same Newton iteration on the same numbers: to the last few bits (1e-14 relative)
-        np.testing.assert_allclose(model.rhs(0.0, x, p, modes), expected, rtol=1e-14)
-        assert model.outputs(0.0, x, p, modes)[2] == len(p) - 2
+        np.testing.assert_allclose(model.rhs(0.0, x, [], p, modes), expected, rtol=1e-14)
+        assert model.outputs(0.0, x, [], p, modes)[2] == len(p) - 2
 
 
 def test_the_fmu_of_a_model_named_like_a_file_bgc_adds(tmp_path):

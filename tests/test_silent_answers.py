@@ -13,7 +13,7 @@ import pytest
 
 from bgc.build import load_backend
 from bgc.pipeline import compile_file
-from bgc.simulate import from_backend, simulate
+from bgc.simulate import simulate
 
 MODELS = Path(__file__).resolve().parent / "models" / "silent"
 BACKENDS = ["python", "c"]
@@ -23,7 +23,7 @@ RTOL = 1e-7  # integration at rtol 1e-10; a sign error would be off by a factor 
 def run(path: Path, backend: str, t_end: float, **options):
     """Compile ``path`` and simulate it on ``backend`` to ``t_end``."""
     system = compile_file(str(path))
-    return system, simulate(from_backend(load_backend(system, backend)), t_end, rtol=1e-10, atol=1e-12, **options)
+    return system, simulate(load_backend(system, backend), t_end, rtol=1e-10, atol=1e-12, **options)
 
 
 # ---- one-ports whose bond points out of them ---------------------------------------------------

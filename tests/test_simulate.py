@@ -18,14 +18,14 @@ import pytest
 from bgc.analysis import cycle_summary, frequency_response, linearize, transfer_function
 from bgc.build import load_backend
 from bgc.pipeline import compile_file
-from bgc.simulate import SimulationError, from_backend, simulate
+from bgc.simulate import SimulationError, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 BACKENDS = ["python", "c"]
 
 
 def model(name: str, backend: str):
-    return from_backend(load_backend(ROOT / "generated" / name, backend))
+    return load_backend(ROOT / "generated" / name, backend)
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -103,7 +103,7 @@ def test_pendulum_pole_from_the_jacobian_of_the_compiled_model(backend):
     p, modes = compiled.default_parameters(), compiled.initial_modes()
     x = compiled.x0(p)
     assert x[list(compiled.STATE_NAMES).index("phi")] == pytest.approx(np.pi / 2)
-    eigenvalues = np.linalg.eigvals(compiled.jacobian(0.0, x, p, modes))
+    eigenvalues = np.linalg.eigvals(compiled.jacobian(0.0, x, compiled.default_inputs(0.0, p), p, modes))
     assert eigenvalues.real.max() == pytest.approx(5.08353, rel=1e-5)
 
 
@@ -140,7 +140,7 @@ def test_simulate_command_writes_csv_and_a_png_of_the_requested_size(tmp_path):
 
 def test_zeno_bouncing_ball_is_reported_as_chattering():
     system = compile_file(str(ROOT / "tests" / "models" / "zeno.bg"))
-    ball = from_backend(load_backend(system, "python"))
+    ball = load_backend(system, "python")
     with pytest.raises(SimulationError, match=r"chattering: when falling\(h\) .*happened 16 times.* near t = 1\.354"):
         simulate(ball, 3.0, method="RK45")
 
@@ -207,7 +207,8 @@ def test_seismometer_amplifier_pole_in_the_compiled_jacobian(backend):
     """The lower corner 0.2 1/s is the charge amplifier's pole -1/tau, seen by both backends."""
     compiled = load_backend(ROOT / "generated" / "piezo_seismometer", backend)
     p, modes = compiled.default_parameters(), compiled.initial_modes()
-    eigenvalues = np.linalg.eigvals(compiled.jacobian(0.0, compiled.x0(p), p, modes))
+    x, u = compiled.x0(p), compiled.default_inputs(0.0, p)
+    eigenvalues = np.linalg.eigvals(compiled.jacobian(0.0, x, u, p, modes))
     pole = eigenvalues[np.argmin(np.abs(eigenvalues + 0.2))]
     # 1e-4: the finite op-amp gain shifts the ideal pole -1/tau by about 5e-6 relative
     assert pole.real == pytest.approx(-0.2, rel=1e-4) and abs(pole.imag) < 1e-9

@@ -105,7 +105,7 @@ def test_ladder_is_one_numeric_block_torn_at_a_few_variables(ladder):
     n, system, _ = ladder
     blocks = [s for s in system.steps if isinstance(s, ode.LinearBlock)]
     assert len(blocks) == 2  # the loop, and for the Jacobian its sensitivity to the one state
-    assert blocks[1].origin.text.endswith("its sensitivity to cap.q (implicit function theorem)")
+    assert blocks[1].origin.text.endswith("its sensitivities to cap.q (implicit function theorem)")
     assert blocks[1].matrix == blocks[0].matrix
     assert len(blocks[0].targets) < 4 * n  # torn: far fewer unknowns than the loop's equations
     decision = next(d for d in system.decisions if d.startswith("algebraic loop 1"))
@@ -121,7 +121,7 @@ def test_ladder_agrees_with_nodal_analysis_through_both_backends(ladder):
         results = {}
         for name, backend in backends.items():
             p = parameters(backend)
-            got = backend.rhs(0.3, np.array([q]), backend.default_parameters(), backend.initial_modes())
+            got = backend.rhs(0.3, np.array([q]), [], backend.default_parameters(), backend.initial_modes())
             assert got[0] == pytest.approx(ladder_reference(n, p, q), rel=1e-9, abs=1e-12)
             results[name] = got[0]
         assert results["python"] == pytest.approx(results["c"], rel=1e-12, abs=1e-15)
@@ -134,7 +134,7 @@ def test_ladder_with_other_parameter_values(ladder):
         p[backend.PARAMETER_NAMES.index("Rs1")] = 7.5
         p[backend.PARAMETER_NAMES.index(f"Rp{n}")] = 0.02
         values = dict(zip(backend.PARAMETER_NAMES, p, strict=True))
-        got = backend.rhs(0.0, np.array([0.4]), p, backend.initial_modes())
+        got = backend.rhs(0.0, np.array([0.4]), [], p, backend.initial_modes())
         assert got[0] == pytest.approx(ladder_reference(n, values, 0.4), rel=1e-9)
 
 
@@ -151,11 +151,11 @@ def test_grid_agrees_with_nodal_analysis_through_both_backends(n, tmp_path):
         x = rng.uniform(-1.0, 1.0, len(states))
         charges = {tuple(int(k) for k in s.split(".")[0][1:].split("_")): v for s, v in zip(states, x, strict=True)}
         expected = grid_reference(n, p, charges)
-        got = backend.rhs(0.0, x, backend.default_parameters(), backend.initial_modes())
+        got = backend.rhs(0.0, x, [], backend.default_parameters(), backend.initial_modes())
         for state, value in zip(states, got, strict=True):
             corner = tuple(int(k) for k in state.split(".")[0][1:].split("_"))
             assert value == pytest.approx(expected[corner], rel=1e-9, abs=1e-12)
-        outputs[name] = backend.rhs(0.0, np.linspace(-1, 1, len(states)), backend.default_parameters(),
+        outputs[name] = backend.rhs(0.0, np.linspace(-1, 1, len(states)), [], backend.default_parameters(),
                                     backend.initial_modes())
     np.testing.assert_allclose(outputs["python"], outputs["c"], rtol=1e-12, atol=1e-15)
 
@@ -245,7 +245,7 @@ def finite_differences(backend, t, x, p, modes, h=1e-6):
         up, down = x.copy(), x.copy()
         up[j] += h
         down[j] -= h
-        columns.append((backend.rhs(t, up, p, modes) - backend.rhs(t, down, p, modes)) / (2 * h))
+        columns.append((backend.rhs(t, up, [], p, modes) - backend.rhs(t, down, [], p, modes)) / (2 * h))
     return np.array(columns).T
 
 
@@ -262,7 +262,7 @@ def test_jacobian_with_blocks_is_analytic_and_matches_finite_differences(text, n
         p, modes = backend.default_parameters(), backend.initial_modes()
         for _ in range(3):
             x = rng.uniform(-1.0, 1.0, len(system.states))
-            analytic = backend.jacobian(0.1, x, p, modes)
+            analytic = backend.jacobian(0.1, x, [], p, modes)
             # 1e-6: the tolerance of the central differences (h = 1e-6, smooth right-hand sides)
             np.testing.assert_allclose(analytic, finite_differences(backend, 0.1, x, p, modes), rtol=1e-6, atol=1e-7)
 
@@ -277,9 +277,10 @@ def test_linearize_through_a_numeric_block_equals_the_nodal_analysis():
     p = {pr.name: pr.value for pr in system.parameters} | {"U": 0.0}
     slope = ladder_reference(4, p, 1.0) - ladder_reference(4, p, 0.0)  # d(dq/dt)/dq, the circuit is linear
     gain = ladder_reference(4, p | {"U": 1.0}, 0.0) - ladder_reference(4, p, 0.0)  # d(dq/dt)/dU
-    # 1e-12: both sides are exact up to rounding
+    # A: 1e-12, analytic through the block (implicit function theorem) and exact up to rounding; B: 1e-9,
+    # the generated code takes d rhs / d u through a block by central differences (error ~ eps^(2/3))
     assert lin.A[0, 0] == pytest.approx(slope, rel=1e-12)
-    assert lin.B[0, 0] == pytest.approx(gain, rel=1e-12)
+    assert lin.B[0, 0] == pytest.approx(gain, rel=1e-9)
     assert lin.C[0, 0] == pytest.approx(1 / p["Cl"], rel=1e-12) and lin.D[0, 0] == 0
 
 
@@ -312,7 +313,7 @@ def test_a_block_singular_for_some_parameters_raises_naming_it_and_the_time(ladd
         for name, value in SINGULAR_LADDER.items():
             p[backend.PARAMETER_NAMES.index(name)] = value
         with pytest.raises(np.linalg.LinAlgError) as caught:
-            backend.rhs(0.25, np.array([0.3]), p, backend.initial_modes())
+            backend.rhs(0.25, np.array([0.3]), [], p, backend.initial_modes())
         messages.add(str(caught.value))
     (message,) = messages
     assert message.startswith("algebraic loop 1 through p1, p2, p3, rp1, rp2, rp3, rs1, rs2 and 6 more (26 equations")
@@ -337,3 +338,81 @@ def test_the_c_driver_names_the_singular_block(tmp_path):
     run = subprocess.run([str(binary), "--t-end", "1", *settings], capture_output=True, text=True, timeout=60)
     assert run.returncode != 0
     assert "a linear system of the model is singular, in algebraic loop 1 through p1, p2, p3" in run.stderr
+
+
+# ---- index reduction through the same machinery -----------------------------------------------
+
+
+def rigid_masses(n: int) -> str:
+    """n masses on one 1-junction, pushed by a force and held by a spring: one momentum is the state,
+    the others are in derivative causality."""
+    lines = ["model rigid", "  param F = 3; param k = 2", "  Se push = F", "  1 v", "  C spring = 1/k",
+             "  bond push -> v", "  bond v -> spring"]
+    for i in range(1, n + 1):
+        lines += [f"  param m{i} = {1 + 0.25 * i}", f"  I mass{i} = m{i}", f"  bond v -> mass{i}"]
+    return "\n".join(lines + ["end", ""])
+
+
+@pytest.mark.parametrize("n", [3, 12])
+def test_dependent_storages_are_torn_and_solved_symbolically_or_by_a_mass_matrix_block(n, tmp_path):
+    system = compiled(rigid_masses(n), f"rigid{n}")
+    blocks = [s for s in system.steps if isinstance(s, ode.LinearBlock)]
+    decision = next(d for d in system.decisions if d.startswith("derivative causality"))
+    if n == 3:
+        assert not blocks and "solved symbolically" in decision
+    else:
+        assert blocks and "mass-matrix" in decision
+    total = sum(1 + 0.25 * i for i in range(1, n + 1))
+    for name in ("python", "c"):
+        backend = build.load_backend(system, name, cache_dir=tmp_path)
+        x = np.array([0.7, 0.4])  # the spring's q and the first mass's momentum (STATE_NAMES order)
+        assert list(backend.STATE_NAMES) == ["spring.q", "mass1.p"]
+        got = backend.rhs(0.0, x, [], backend.default_parameters(), backend.initial_modes())
+        # the whole rigid body: m1 dv/dt share of (F - k q), v = p1/m1
+        assert got[1] == pytest.approx(1.25 * (3 - 2 * 0.7) / total, rel=1e-12)
+        assert got[0] == pytest.approx(0.4 / 1.25, rel=1e-12)
+        p, modes = backend.default_parameters(), backend.initial_modes()
+        np.testing.assert_allclose(backend.jacobian(0.0, x, [], p, modes),
+                                   finite_differences(backend, 0.0, x, p, modes), rtol=1e-6, atol=1e-8)
+
+
+# ---- the generated LU itself ---------------------------------------------------------------------
+
+
+def _block_system(n: int):
+    """A linear block of n unknowns whose matrix and right-hand side are parameters (the rhs reads
+    the solution), to drive the written-out (n <= 3) and the banded (n > 3) LU with any numbers."""
+    from test_codegen_systems import S, _der, _param, _state, _system
+
+    a = [[S(f"a{i}{j}") for j in range(n)] for i in range(n)]
+    b = [S(f"b{i}") for i in range(n)]
+    z = tuple(S(f"loop.z{i}") for i in range(n))
+    block = ode.LinearBlock(z, tuple(tuple(row) for row in a), tuple(b), ode.Origin("a test block"))
+    params = [_param(f"a{i}{j}", 1.0 if i == j else 0.0) for i in range(n) for j in range(n)]
+    params += [_param(f"b{i}", 0.0) for i in range(n)]
+    return _system(f"block{n}", [_state(f"x{i}", None, f"x{i}") for i in range(n)], params, [block],
+                   [_der(f"x{i}", z[i], f"der(x{i}) = z{i}") for i in range(n)], [])
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 5])
+def test_the_generated_lu_solves_with_pivoting_and_flags_singular_matrices(n, tmp_path):
+    """Against numpy.linalg.solve (LAPACK's LU): 1e-12 relative, the rounding of two different
+    eliminations of well-conditioned matrices; zero diagonals need the row interchanges."""
+    rng = np.random.default_rng(n)
+    backends = {name: build.load_backend(_block_system(n), name, cache_dir=tmp_path) for name in ("python", "c")}
+    x = np.zeros(n)
+    for trial in range(6):
+        a = rng.uniform(-1, 1, (n, n))
+        if trial % 2 and n > 1:
+            np.fill_diagonal(a, 0.0)  # only pivoting finds the nonzero entries
+        b = rng.uniform(-1, 1, n)
+        expected = np.linalg.solve(a, b)
+        for backend in backends.values():
+            p = np.concatenate([a.ravel(), b])
+            np.testing.assert_allclose(backend.rhs(0.0, x, [], p, backend.initial_modes()), expected, rtol=1e-12,
+                                       atol=1e-12)
+    singular = np.ones((n, n)) if n > 1 else np.zeros((1, 1))
+    for backend in backends.values():
+        p = np.concatenate([singular.ravel(), np.ones(n)])
+        with pytest.raises(np.linalg.LinAlgError, match="a test block: singular linear system at t = 0.5"):
+            backend.rhs(0.5, x, [], p, backend.initial_modes())

@@ -22,14 +22,16 @@ import itertools
 import posixpath
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
+from types import MappingProxyType
 
 import sympy
 
-from .. import __version__
+from .. import __version__, contract
 from ..diagnostics import BgcError, Diagnostic
 from ..functions import helper_definitions
 from ..ir import Trigger
-from ..ode import SINGULAR_PIVOT, AssignKind, Assignment, Event, LinearBlock, NewtonBlock, OdeSystem, Origin
+from ..ode import SINGULAR_PIVOT, Assignment, Event, LinearBlock, NewtonBlock, OdeSystem
+from .lu import UNROLL_LIMIT, unrolled_solve
 from .names import TIME_NAME, NameTable
 from .parts import Statement, split_body, splittable, tabulated
 from .printers import (
@@ -47,6 +49,7 @@ from .records import (
     Entry,
     EventCode,
     EventInfo,
+    FunctionCode,
     Helpers,
     Line,
     LinearSolve,
@@ -55,8 +58,11 @@ from .records import (
     Read,
     RenderContext,
     Result,
+    Sparsity,
+    StatusCode,
     Step,
 )
+from .sensitivities import Entries, sensitivities
 
 __all__ = [
     "RenderContext", "Quantity", "Read", "Line", "Result", "Entry", "LinearSolve", "NewtonSolve",
@@ -67,11 +73,8 @@ __all__ = [
 TARGETS = ("python", "c")
 NEWTON_TOLERANCE = 1e-12  # stop when every Newton step |dz_i| <= tol * (1 + |z_i|); printed with repr
 NEWTON_ITERATIONS = 50
-#: a status of a block's failure is its kind plus this times (1 + the block's number), so that the
-#: caller can name the block (``<PREFIX>_STATUS_BLOCK``)
-BLOCK_STATUS = 16
-_STATE_ARGS = ("t", "x", "p", "modes", "out")  # arguments of rhs, outputs, jacobian, events, guards
-_PARAMETER_ARGS = ("p", "out")  # arguments of constants, x0, time_events
+_STATE_ARGS = contract.FUNCTION["rhs"].argument_names  # of rhs, outputs, jacobian, events, guards
+_PARAMETER_ARGS = contract.FUNCTION["x0"].argument_names  # of constants, x0, time_events
 _DIRECTIONS = {Trigger.RISING: 1, Trigger.FALLING: -1, Trigger.CROSSING: 0, Trigger.AT: 1}
 
 
@@ -93,15 +96,23 @@ class CommonSubexpressions:
     names: _CseNames  # the temporaries drawn, cse_0, cse_1, ...
     blocks: dict[int, tuple[list, list]]  # index in context steps -> (replacements, reduced)
     jacobian: tuple[list, list]  # (replacements, reduced entries in row-major order)
+    #: B, C, D: name -> (entries, (replacements, reduced entries)); None without an analytic Jacobian
+    sensitivities: dict[str, tuple[Entries, tuple[list, list]]] | None
 
 
 def common_subexpressions(system: OdeSystem, names: NameTable) -> CommonSubexpressions:
     """Run ``sympy.cse`` where the context needs it, in the order that numbers the temporaries."""
     cse_names = _CseNames(names)
-    steps = _input_steps(system) + tuple(system.steps)
+    steps = _runtime_steps(system)
     blocks = {i: _cse(_block_expressions(s), cse_names) for i, s in enumerate(steps) if not isinstance(s, Assignment)}
     jacobian = _cse([e for _, _, e in _jacobian_entries(system)], cse_names)
-    return CommonSubexpressions(cse_names, blocks, jacobian)
+    derivatives = _resolved_derivatives(system)
+    found = sensitivities(system, steps, [d.rhs for d in derivatives], _resolved_outputs(system, derivatives))
+    matrices = None if found is None else {
+        name: (entries, _cse([e for _, _, e in entries], cse_names))
+        for name, entries in (("input_jacobian", found.input_jacobian), ("output_jacobian", found.output_jacobian),
+                              ("output_input_jacobian", found.output_input_jacobian))}
+    return CommonSubexpressions(cse_names, blocks, jacobian, matrices)
 
 
 # ---- the builder ----------------------------------------------------------------------------
@@ -113,10 +124,11 @@ class _Builder:
     def __init__(self, system: OdeSystem, names: NameTable, target: str, common: CommonSubexpressions):
         self.system, self.names, self.target = system, names, target
         self.c = target == "c"
-        self.steps = _input_steps(system) + tuple(system.steps)
+        self.steps = _runtime_steps(system)
         self.cse = common.names
         self.blocks = common.blocks
         self.jacobian_cse = common.jacobian
+        self.sensitivities = common.sensitivities
         self.derivatives = _resolved_derivatives(system)
         self.identifiers = dict(names.identifiers) | self.cse.identifiers()  # after every cse call
         self.printer = BgcCPrinter(self.identifiers) if self.c else BgcPythonPrinter(self.identifiers)
@@ -124,9 +136,12 @@ class _Builder:
         self._printed_steps: dict[tuple[int, int], Step] = {}
         self._sorted_jacobian: list | None = None
         self.positions = {"states": {st.name: i for i, st in enumerate(system.states)},
+                          "inputs": {u.name: i for i, u in enumerate(system.inputs)},
                           "parameters": {p.name: i for i, p in enumerate(system.parameters)},
                           "constants": {a.target.name: i for i, a in enumerate(system.constants)},
                           "modes": {m.name: i for i, m in enumerate(system.modes)}}
+        self._kind_names = {"X": [x.name for x in system.states], "U": [u.name for u in system.inputs],
+                            "Y": [y.target.name for y in system.outputs]}  # the row and column names of _cell
         self.step_names = [_step_names(step) for step in self.steps]
         self.step_targets = [{t.name for t in _targets(step)} for step in self.steps]
         self.block_numbers = {i: k for k, i in enumerate(i for i, step in enumerate(self.steps)
@@ -137,25 +152,36 @@ class _Builder:
         s, n = self.system, self.names
         bodies = self._bodies()
         vector = None if self.c else self._vector_bodies()
+        functions = self._functions()
+        signature = {f.name: f.signature for f in functions}
+        if not self.c:
+            signature |= {twin: contract.python_signature(contract.FUNCTION[scalar], twin)
+                          for twin, scalar in contract.VECTORIZED.items()}
         return RenderContext(
             target=self.target, prefix=n.prefix, macro_prefix=n.macro_prefix,
-            header_lines=self._header_lines(),
-            n_states=len(s.states), n_parameters=len(s.parameters), n_modes=len(s.modes),
+            header_lines=self._header_lines(), contract_version=contract.CONTRACT_VERSION,
+            functions=functions, signature=MappingProxyType(signature),
+            exports=_exports(), block_status=contract.BLOCK_STATUS,
+            statuses=tuple(StatusCode(st.name, int(st.value), st.text) for st in contract.Status),
+            n_states=len(s.states), n_inputs=len(s.inputs), n_parameters=len(s.parameters), n_modes=len(s.modes),
             n_constants=len(s.constants), n_outputs=len(s.outputs), n_events=len(s.events),
             model_literal=self._literal(s.name), description_literal=self._literal(s.description),
             source_path_literal=self._literal(_relative(s.source_path)),
             sha256_literal=self._literal(s.source_sha256), version_literal=self._literal(__version__),
-            states=self._states(), parameters=self._parameters(), modes=self._modes(),
+            states=self._states(), inputs=self._inputs(), parameters=self._parameters(), modes=self._modes(),
             constants=self._constants(), outputs=self._outputs(), events=self._event_infos(),
             n_time_events=len(s.time_events), jacobian_analytic=s.jacobian is not None,
-            jacobian_sparsity=tuple(self._pair(i, j) for i, j, _ in self._jacobian_entries()),
-            fd_size=max(1, len(s.states)), newton_tolerance=repr(NEWTON_TOLERANCE),
+            sensitivities_analytic=self.sensitivities is not None,
+            jacobian_sparsity=tuple(self._cell(i, j, "X", "X") for i, j, _ in self._jacobian_entries()),
+            sparsity=self._sparsity(),
+            fd_size=max(1, len(s.states), len(s.inputs), len(s.outputs)), newton_tolerance=repr(NEWTON_TOLERANCE),
             newton_iterations=NEWTON_ITERATIONS, singular_pivot=repr(SINGULAR_PIVOT),
             blocks=tuple(self._literal(_comment(self.steps[i].origin.text, False)) for i in self.block_numbers),
             helpers=_helpers(self.printer.used_helpers, self.target, self._uses_solve()),
             vector_helpers=_helpers(self.vector_printer.used_helpers if vector else (), "numpy", self._uses_solve()),
             split=any(isinstance(b, Body) and b.parts for b in bodies.values()),
-            name_tables=self.c and tabulated(max(len(s.states), len(s.parameters), len(s.modes), len(s.outputs))),
+            name_tables=self.c and tabulated(max(len(s.states), len(s.inputs), len(s.parameters), len(s.modes),
+                                                 len(s.outputs))),
             **bodies, **(vector or {"rhs_vectorized": None, "outputs_vectorized": None}))
 
     def _bodies(self) -> dict:
@@ -163,10 +189,14 @@ class _Builder:
         apply_event, event_codes = self._apply_event()
         return dict(
             constants_body=self._constants_body(),
+            default_inputs=self._default_inputs_body(),
             x0=self._parameter_body([st.initial for st in s.states], self._state_results, "initial value"),
             rhs=self._body([d.rhs for d in self.derivatives], self._derivative_results(self.printer)),
             outputs_body=self._outputs_body(self.printer),
             jacobian=self._jacobian_body(),
+            input_jacobian=self._matrix_body("input_jacobian", "X", "U"),
+            output_jacobian=self._matrix_body("output_jacobian", "Y", "X"),
+            output_input_jacobian=self._matrix_body("output_input_jacobian", "Y", "U"),
             events_body=self._events_body(),
             guards=self._guards_body(),
             apply_event=apply_event, event_codes=event_codes,
@@ -182,6 +212,20 @@ class _Builder:
         return dict(rhs_vectorized=self._body(roots, self._derivative_results(p), printer=p),
                     outputs_vectorized=self._outputs_body(p))
 
+    # -- the contract --
+    def _functions(self) -> tuple[FunctionCode, ...]:
+        """The target's functions of the contract, with their signatures and summaries."""
+        functions = contract.C_FUNCTIONS if self.c else contract.PYTHON_FUNCTIONS
+        return tuple(FunctionCode(f.name, contract.c_declaration(f, self.names.prefix) if self.c
+                                  else contract.python_signature(f), self._summary(f)) for f in functions)
+
+    def _summary(self, function: contract.Function) -> str:
+        """The function's summary as a sentence for a comment."""
+        text = function.summary
+        if function.name == "jacobian" and self.system.jacobian is None:
+            text += " (central finite differences)"
+        return _comment(text[:1].upper() + text[1:] + ".", self.c)
+
     # -- tables --
     def _quantity(self, name: str, index: int, letter: str, unit, description: str, value: str = "") -> Quantity:
         ident = self.names[name]
@@ -192,6 +236,11 @@ class _Builder:
     def _states(self) -> tuple[Quantity, ...]:
         return tuple(self._quantity(s.name, i, "X", s.unit, s.description) for i, s in enumerate(self.system.states))
 
+    def _inputs(self) -> tuple[Quantity, ...]:
+        return tuple(replace(self._quantity(u.name, i, "U", u.unit, u.description),
+                             definition_literal=self._literal(sympy.sstr(u.default)))
+                     for i, u in enumerate(self.system.inputs))
+
     def _parameters(self) -> tuple[Quantity, ...]:
         return tuple(self._quantity(p.name, i, "P", p.unit, p.description, self._float(p.value))
                      for i, p in enumerate(self.system.parameters))
@@ -201,7 +250,8 @@ class _Builder:
                      for i, m in enumerate(self.system.modes))
 
     def _constants(self) -> tuple[Quantity, ...]:
-        return tuple(self._quantity(a.target.name, i, "C", a.unit, _origin_text(a))
+        return tuple(replace(self._quantity(a.target.name, i, "C", a.unit, _origin_text(a)),
+                             definition_literal=self._literal(sympy.sstr(a.rhs)))
                      for i, a in enumerate(self.system.constants))
 
     def _outputs(self) -> tuple[Quantity, ...]:
@@ -257,15 +307,16 @@ class _Builder:
     def _assemble(self, needed: set[str], steps, unused, temporaries, results,
                   args: Sequence[str] = _PARAMETER_ARGS, also_used: Sequence[str] = ()) -> Body:
         """The reads a body needs, and (for C) which of its ``args`` it never uses."""
-        states, params, consts, modes = self._reads(needed)
-        used = {"t": TIME_NAME in needed, "x": bool(states) or "x" in also_used, "p": bool(params or consts),
-                "modes": bool(modes) or "modes" in also_used, "out": bool(results), "event": "event" in also_used}
+        states, inputs, params, consts, modes = self._reads(needed)
+        used = {"t": TIME_NAME in needed, "x": bool(states) or "x" in also_used, "u": bool(inputs),
+                "p": bool(params or consts), "modes": bool(modes) or "modes" in also_used, "out": bool(results),
+                "event": "event" in also_used}
         void = tuple(a for a in args if not used[a])
         return Body(void, bool(consts), states, params, consts, modes, tuple(steps), tuple(unused),
-                    tuple(temporaries), tuple(results))
+                    tuple(temporaries), tuple(results), inputs=inputs)
 
     def _reads(self, needed: set[str]) -> tuple[tuple[Read, ...], ...]:
-        """The states, parameters, constants and modes among ``needed``, read at a function's top
+        """The states, inputs, parameters, constants and modes among ``needed``, read at a function's top
         in table order (each found through ``self.positions``: a part of a large model needs few)."""
         s, positions = self.system, self.positions
 
@@ -275,6 +326,9 @@ class _Builder:
         states = tuple(self._read(s.states[i].name, f"x[{self._x(i, s.states[i].name)}]",
                                   _with_unit(s.states[i].description or "state", s.states[i].unit))
                        for i in among("states"))
+        inputs = tuple(self._read(s.inputs[i].name, f"u[{self._index('U', i, s.inputs[i].name)}]",
+                                  _with_unit(s.inputs[i].description or "input", s.inputs[i].unit))
+                       for i in among("inputs"))
         params = tuple(self._read(s.parameters[i].name, f"p[{self._index('P', i, s.parameters[i].name)}]",
                                   _with_unit(s.parameters[i].description or "parameter", s.parameters[i].unit))
                        for i in among("parameters"))
@@ -285,14 +339,14 @@ class _Builder:
         modes = tuple(self._read(s.modes[i].name, f"modes[{self._index('M', i, s.modes[i].name)}]",
                                  s.modes[i].description or "mode")
                       for i in among("modes"))
-        return states, params, consts, modes
+        return states, inputs, params, consts, modes
 
     def _read(self, name: str, source: str, comment: str) -> Read:
         return Read(self.names[name], source, _comment(comment or name, self.c))
 
     def _available(self, kept: Sequence[int]) -> set[str]:
         s = self.system
-        names = {TIME_NAME} | {x.name for x in s.states} | {p.name for p in s.parameters}
+        names = {TIME_NAME} | {x.name for x in s.states} | {u.name for u in s.inputs} | {p.name for p in s.parameters}
         names |= {m.name for m in s.modes} | {a.target.name for a in s.constants} | set(self.cse.names)
         return names | {t.name for i in kept for t in _targets(self.steps[i])}
 
@@ -322,6 +376,20 @@ class _Builder:
         statements = [Statement(r, frozenset(), frozenset(_names_in([root])))
                       for r, root in zip(results, roots, strict=True)]
         return self._split(body, statements, _PARAMETER_ARGS, ())
+
+    def _default_inputs_body(self) -> Body:
+        """``default_inputs(t, p)``: every input's declared default, an expression of t and the parameters."""
+        s = self.system
+        roots = [u.default for u in s.inputs]
+        needed = _names_in(roots)
+        allowed = {TIME_NAME} | {p.name for p in s.parameters} | {a.target.name for a in s.constants}
+        if needed - allowed:
+            raise BgcError([Diagnostic(
+                f"model '{s.name}': an input's default depends on {', '.join(sorted(needed - allowed))}, "
+                "which are not parameters or the time", None)])
+        results = [Result(self._index("U", i, u.name), self._print(u.default, self.printer, f"the default of {u.name}"),
+                          _comment(f"input {u.name} = {u.default}", self.c)) for i, u in enumerate(s.inputs)]
+        return self._assemble(needed, (), (), (), results, contract.FUNCTION["default_inputs"].argument_names)
 
     def _constants_body(self) -> Body:
         """``constants(p)``: the parameter-derived constants in order, each from earlier ones."""
@@ -355,11 +423,39 @@ class _Builder:
         temporaries = [Line(self.identifiers[sym.name], self._print(expr, self.printer, "the Jacobian"), "")
                        for sym, expr in replacements]
         states = self.system.states
-        results = [Result(self._pair(i, j), self._print(e, self.printer, "the Jacobian"),
+        results = [Result(self._cell(i, j, "X", "X"), self._print(e, self.printer, "the Jacobian"),
                           _comment(f"d der({states[i].name}) / d {states[j].name}", self.c))
                    for (i, j, _), e in zip(self._jacobian_entries(), reduced, strict=True)]
         roots = [expr for _, expr in replacements] + list(reduced)
         return self._body(roots, results, temporaries, result_roots=list(reduced), temporary_roots=replacements)
+
+    def _matrix_body(self, name: str, rows: str, columns: str) -> Body:
+        """B, C or D (``name``), rows and columns of the kinds ``rows``/``columns`` ("X" states or
+        derivatives, "U" inputs, "Y" outputs); empty without an analytic Jacobian (then the
+        template takes finite differences)."""
+        if self.sensitivities is None:
+            return self._body([], [])
+        entries, (replacements, reduced) = self.sensitivities[name]
+        what = f"the {name.replace('_', ' ')}"
+        temporaries = [Line(self.identifiers[sym.name], self._print(expr, self.printer, what), "")
+                       for sym, expr in replacements]
+        results = [Result(self._cell(i, j, rows, columns), self._print(e, self.printer, what),
+                          _comment(f"d {self._row_name(rows, i)} / d {self._column_name(columns, j)}", self.c))
+                   for (i, j, _), e in zip(entries, reduced, strict=True)]
+        roots = [expr for _, expr in replacements] + list(reduced)
+        return self._body(roots, results, temporaries, result_roots=list(reduced), temporary_roots=replacements)
+
+    def _sparsity(self) -> Sparsity:
+        pairs = {name: tuple((i, j) for i, j, _ in entries)
+                 for name, (entries, _) in (self.sensitivities or {}).items()}
+        return Sparsity(tuple((i, j) for i, j, _ in self._jacobian_entries()), pairs.get("input_jacobian", ()),
+                        pairs.get("output_jacobian", ()), pairs.get("output_input_jacobian", ()))
+
+    def _row_name(self, kind: str, i: int) -> str:
+        return f"der({self.system.states[i].name})" if kind == "X" else self.system.outputs[i].target.name
+
+    def _column_name(self, kind: str, j: int) -> str:
+        return self.system.states[j].name if kind == "X" else self.system.inputs[j].name
 
     def _events_body(self) -> Body:
         roots = [_indicator(e) for e in self.system.events]
@@ -382,7 +478,8 @@ class _Builder:
             roots += ([e.guard] if e.guard is not None else []) + [a.value for a in e.actions]
             codes.append(EventCode(k, _comment(e.origin.text, self.c), guard, actions))
         also_used = sorted({a.array for c in codes for a in c.actions} | ({"event"} if codes else set()))
-        return self._body(roots, [], args=("event", "t", "x", "p", "modes"), also_used=also_used), tuple(codes)
+        return (self._body(roots, [], args=contract.FUNCTION["apply_event"].argument_names, also_used=also_used),
+                tuple(codes))
 
     def _action(self, action) -> ActionCode:
         name = action.target.name
@@ -451,8 +548,8 @@ class _Builder:
                           _comment(_origin_text(a), self.c))
 
     def _linear(self, block: LinearBlock, index: int, temporaries, reduced, printer) -> LinearSolve:
-        n = len(block.targets)
-        places = _matrix_places(block.matrix)
+        n = len(block.matrix)
+        places = block.places
         codes = [self._print(e, printer, block.origin.text) for e in reduced]
         lower, upper = _band(places, n)
         width = lower + upper + 1
@@ -462,9 +559,31 @@ class _Builder:
                                                          strict=True))
         comment = block.origin.text
         targets = tuple(self.names[t.name] for t in block.targets)
+        status = self._status("SINGULAR", index)
+        unrolled = ()
+        if n <= UNROLL_LIMIT and block.columns == 1 and printer is not self.vector_printer:
+            unrolled = self._unrolled(block, places, codes, targets, status)
         return LinearSolve(_comment(comment, self.c), n, targets, _unpack(targets), temporaries, lower, upper,
-                           n * width, matrix, vector, self._literal(block.origin.text),
-                           self._status("SINGULAR", index))
+                           n * width, matrix, vector, block.columns, n * block.columns,
+                           self._literal(block.origin.text), status, unrolled)
+
+    def _unrolled(self, block: LinearBlock, places, codes, targets, status: str) -> tuple[str, ...]:
+        """The LU of a small block written out (``lu.unrolled_solve``), on the printed entries."""
+        n = len(block.matrix)
+        zero = "0.0"
+        dense = [[zero] * n for _ in range(n)]
+        for (i, j), code in zip(places, codes, strict=False):
+            dense[i][j] = code
+        vector = [zero] * n
+        for i, code in zip(_nonzero_places(block.rhs), codes[len(places):], strict=True):
+            vector[i] = code
+        if self.c:
+            tolerance, fail = f"{self.names.macro_prefix}_SINGULAR_PIVOT", f"return {status}"
+        else:
+            tolerance = "SINGULAR_PIVOT"
+            fail = (f"raise numpy.linalg.LinAlgError({self._literal(block.origin.text)} + "
+                    "\": singular linear system at t = \" + repr(t))")
+        return unrolled_solve(dense, vector, targets, self.c, tolerance, fail)
 
     def _newton(self, block: NewtonBlock, index: int, temporaries, reduced, printer) -> NewtonSolve:
         n = len(block.targets)
@@ -496,6 +615,11 @@ class _Builder:
         return self._sorted_jacobian
 
     def _uses_solve(self) -> bool:
+        """Whether the LU helpers are needed: C only for blocks that are not written out (an unused
+        static function is a warning), Python for any block (the vectorised functions loop)."""
+        if self.c:
+            return any(isinstance(s, NewtonBlock) or (isinstance(s, LinearBlock) and (
+                len(s.matrix) > UNROLL_LIMIT or s.columns > 1)) for s in self.steps)
         return any(not isinstance(s, Assignment) for s in self.steps)
 
     # -- target-specific text --
@@ -512,12 +636,15 @@ class _Builder:
     def _x(self, i: int, name: str) -> str:
         return self._index("X", i, name)
 
-    def _pair(self, i: int, j: int) -> str:
+    def _cell(self, i: int, j: int, rows: str, columns: str) -> str:
+        """The index of entry (i, j) of a row-major matrix: "i, j" in Python; in C, of the rows and
+        columns of the kinds "X" (states), "U" (inputs) or "Y" (outputs), by their index names."""
         if not self.c:
             return f"{i}, {j}"
-        states = self.system.states
-        return (f"{self.names.macro_prefix}_N_STATES * {self._x(i, states[i].name)} + "
-                f"{self._x(j, states[j].name)}")
+        names = self._kind_names
+        width = "N_INPUTS" if columns == "U" else "N_STATES"
+        return (f"{self.names.macro_prefix}_{width} * {self._index(rows, i, names[rows][i])} + "
+                f"{self._index(columns, j, names[columns][j])}")
 
     def _state_index(self, name: str) -> int:
         for i, s in enumerate(self.system.states):
@@ -550,6 +677,12 @@ class _Builder:
 
 
 # ---- helpers --------------------------------------------------------------------------------
+
+
+def _exports() -> tuple[str, ...]:
+    """The generated Python module's ``__all__``: its metadata, functions and their twins."""
+    return (tuple(name for name, _ in contract.METADATA) + tuple(f.name for f in contract.PYTHON_FUNCTIONS)
+            + contract.PYTHON_EXTRAS)
 
 
 class _CseNames:
@@ -585,14 +718,8 @@ def _block_expressions(block) -> list:
     """What a block prints: a linear block's nonzero matrix entries (row-major) and right-hand side
     entries; a Newton block's residuals and Jacobian (row-major, zeros included: it is dense)."""
     if isinstance(block, LinearBlock):
-        places = _matrix_places(block.matrix)
-        return [block.matrix[i][j] for i, j in places] + [block.rhs[i] for i in _nonzero_places(block.rhs)]
+        return [block.matrix[i][j] for i, j in block.places] + [block.rhs[i] for i in _nonzero_places(block.rhs)]
     return list(block.residuals) + [e for row in block.jacobian for e in row]
-
-
-def _matrix_places(matrix) -> list[tuple[int, int]]:
-    """(row, column) of every nonzero entry, row-major."""
-    return [(i, j) for i, row in enumerate(matrix) for j, e in enumerate(row) if e is not sympy.S.Zero]
 
 
 def _nonzero_places(vector) -> list[int]:
@@ -621,12 +748,11 @@ def _jacobian_entries(system: OdeSystem) -> list[tuple[int, int, sympy.Expr]]:
     return sorted(entries, key=lambda e: (e[0], e[1]))
 
 
-def _input_steps(system: OdeSystem) -> tuple[Assignment, ...]:
-    """Inputs not computed by a step take their default value, before every step."""
-    computed = {t.name for step in system.steps for t in _targets(step)}
-    return tuple(Assignment(i.symbol, i.default, Origin(f"input {i.name}: {i.description or 'default'} "
-                                                         f"= {i.default}"), AssignKind.INPUT)
-                 for i in system.inputs if i.name not in computed)
+def _runtime_steps(system: OdeSystem) -> tuple:
+    """The steps the generated functions evaluate: the inputs are read from ``u``, not computed
+    (their defaults are ``default_inputs``)."""
+    inputs = {i.name for i in system.inputs}
+    return tuple(s for s in system.steps if not (isinstance(s, Assignment) and s.target.name in inputs))
 
 
 def _resolved_derivatives(system: OdeSystem) -> tuple[Assignment, ...]:

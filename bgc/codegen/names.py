@@ -24,6 +24,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
 
+from .. import contract
 from ..ode import Assignment, LinearBlock, NewtonBlock, OdeSystem
 
 __all__ = ["NameTable", "build_names", "identifier_candidate", "RESERVED", "RESERVED_NAMES", "INTERNAL_NAMES",
@@ -33,8 +34,9 @@ __all__ = ["NameTable", "build_names", "identifier_candidate", "RESERVED", "RESE
 #: The flat name of the time; it is printed as the ``t`` argument of every generated function.
 TIME_NAME = "t"
 
-#: Names the generated functions use for their own arguments and arrays.
-INTERNAL_NAMES = frozenset({"t", "x", "p", "modes", "event", "out", "index", "names"})
+#: Names the generated functions use for their own arguments and arrays (``bgc.contract``), and the
+#: C name tables.
+INTERNAL_NAMES = contract.ARGUMENT_NAMES | frozenset({"names"})
 
 _C_KEYWORDS = frozenset("""
     auto break case char const continue default do double else enum extern float for goto if inline
@@ -61,37 +63,23 @@ _PYTHON_NAMES = frozenset("""
     self cls print repr
 """.split())
 
-#: What the generated Python module defines for its users: its ``__all__``, constants and functions.
-PYTHON_MODULE_NAMES = frozenset("""
-    MODEL_NAME MODEL_DESCRIPTION SOURCE_PATH SOURCE_SHA256 BGC_VERSION
-    STATE_NAMES STATE_UNITS STATE_DESCRIPTIONS PARAMETER_NAMES PARAMETER_DEFAULTS PARAMETER_UNITS
-    PARAMETER_DESCRIPTIONS MODE_NAMES MODE_INITIAL MODE_DESCRIPTIONS CONSTANT_NAMES
-    OUTPUT_NAMES OUTPUT_UNITS OUTPUT_DESCRIPTIONS EVENT_DIRECTIONS EVENT_TRIGGERS EVENT_DESCRIPTIONS
-    JACOBIAN_IS_ANALYTIC JACOBIAN_SPARSITY NEWTON_TOLERANCE NEWTON_MAX_ITERATIONS SINGULAR_PIVOT BLOCK_DESCRIPTIONS
-    default_parameters initial_modes constants x0 rhs rhs_vectorized outputs outputs_vectorized
-    jacobian events guards apply_event time_events TIME_EVENTS periodic_events PERIODIC_EVENTS
-""".split())
+#: What the generated Python module defines for its users: its functions and metadata (``bgc.contract``).
+PYTHON_MODULE_NAMES = (frozenset(f.name for f in contract.PYTHON_FUNCTIONS) | frozenset(contract.PYTHON_EXTRAS)
+                       | frozenset(name for name, _ in contract.METADATA))
 
 #: The FMI 2.0 headers an FMU's C is built with (from FMPy): a model (the file stem of its C) of one
 #: of these names would replace the header.
 FMI_HEADER_NAMES = frozenset({"fmi2Functions", "fmi2FunctionTypes", "fmi2TypesPlatform"})
 
 #: The functions of the C target, each ``<model>_<name>`` (large models add ``<model>_<name>_part<k>``).
-C_FUNCTIONS = frozenset("""
-    default_parameters initial_modes constants x0 rhs outputs jacobian events guards apply_event
-    event_direction time_events periodic_events state_name parameter_name mode_name output_name
-    block_description
-""".split())
+C_FUNCTIONS = frozenset(f.name for f in contract.C_FUNCTIONS)
 
 #: Names the generated code and the FMU glue define for themselves (a user quantity of one is renamed).
-RESERVED_NAMES = frozenset().union(
-    PYTHON_MODULE_NAMES,
-    FMI_HEADER_NAMES,
-)
+RESERVED_NAMES = PYTHON_MODULE_NAMES | FMI_HEADER_NAMES
 
 #: Every name a user quantity's identifier must avoid: the languages' (renamed silently) and bgc's own.
 RESERVED = (frozenset(keyword.kwlist) | frozenset(keyword.softkwlist) | _C_KEYWORDS | _C_MATH
-            | _PYTHON_NAMES | INTERNAL_NAMES | RESERVED_NAMES)
+            | _PYTHON_NAMES | INTERNAL_NAMES | RESERVED_NAMES | contract.RESERVED_NAMES)
 
 # Prefixes of generated helpers (bgc_step, _bgc_solve), CSE temporaries (cse_0) and the C
 # implementation's reserved names (_X, __x).

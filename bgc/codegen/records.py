@@ -7,11 +7,13 @@ template lists the ones it uses in its opening comment.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 __all__ = [
     "Quantity", "Read", "Line", "Result", "Entry", "AssignStep", "LinearSolve", "NewtonSolve", "Step",
-    "Body", "EventInfo", "ActionCode", "EventCode", "Helpers", "RenderContext", "DriverContext",
+    "Body", "EventInfo", "ActionCode", "EventCode", "Helpers", "FunctionCode", "StatusCode", "Sparsity",
+    "RenderContext", "DriverContext",
     "FmiVariable", "FmiUnknown", "FmiCategory", "FmiContext",
 ]
 
@@ -29,6 +31,7 @@ class Quantity:
     description_literal: str
     value: str  # printed default value (parameters) or initial value (modes); "" otherwise
     comment: str
+    definition_literal: str = ""  # constants: their definition as a string literal
 
 
 @dataclass(frozen=True)
@@ -92,9 +95,12 @@ class LinearSolve:
     upper: int
     cells: int
     matrix: tuple[Entry, ...]  # the nonzero entries, at their place in the band
-    vector: tuple[Entry, ...]  # the nonzero entries of the right-hand side
+    vector: tuple[Entry, ...]  # the nonzero entries of the right-hand sides (column c, row i at c * size + i)
+    columns: int  # right-hand sides, one factorisation
+    vector_cells: int  # size * columns
     origin_literal: str  # the block, for the error raised where it is singular
     status: str  # C: what a function returns where the block is singular
+    unrolled: tuple[str, ...] = ()  # a small block: the LU written out (lines, indented relative to the block)
     kind: str = "linear"
 
 
@@ -148,6 +154,7 @@ class Body:
     call_arguments: str = ""  # the arguments the function passes to each of its parts
     loads: tuple[Read, ...] = ()  # a part: values of earlier parts, read from bgc_w[]
     stores: tuple[Line, ...] = ()  # a part: bgc_w[k] = value, for later parts
+    inputs: tuple[Read, ...] = ()  # the inputs it reads from u (after the states)
 
 
 @dataclass(frozen=True)
@@ -184,12 +191,47 @@ class Helpers:
 
 
 @dataclass(frozen=True)
+class FunctionCode:
+    """One function of the compiled-model contract (``bgc.contract``), printed for the target."""
+
+    name: str
+    signature: str  # C: the prototype without ';'; Python: "rhs(t, x, p, modes)"
+    summary: str  # one line for the comment above its declaration
+
+
+@dataclass(frozen=True)
+class StatusCode:
+    """A status code of the C functions: ``<PREFIX>_<name> value`` and what it means."""
+
+    name: str
+    value: int
+    text: str
+
+
+@dataclass(frozen=True)
+class Sparsity:
+    """The (row, column) entries each analytic Jacobian may make nonzero (empty without them)."""
+
+    jacobian: tuple[tuple[int, int], ...]  # A = d rhs / d x
+    input_jacobian: tuple[tuple[int, int], ...]  # B = d rhs / d u
+    output_jacobian: tuple[tuple[int, int], ...]  # C = d outputs / d x
+    output_input_jacobian: tuple[tuple[int, int], ...]  # D = d outputs / d u
+
+
+@dataclass(frozen=True)
 class RenderContext:
     target: str
     prefix: str
     macro_prefix: str
     header_lines: tuple[str, ...]
+    contract_version: int
+    functions: tuple[FunctionCode, ...]  # the target's functions, in the contract's order
+    signature: Mapping[str, str]  # function name -> FunctionCode.signature (read-only)
+    exports: tuple[str, ...]  # Python: the module's __all__
+    statuses: tuple[StatusCode, ...]
+    block_status: int  # a block's failure is its status kind plus this times (1 + the block's number)
     n_states: int
+    n_inputs: int
     n_parameters: int
     n_modes: int
     n_constants: int
@@ -201,6 +243,7 @@ class RenderContext:
     sha256_literal: str
     version_literal: str
     states: tuple[Quantity, ...]
+    inputs: tuple[Quantity, ...]  # definition_literal: the declared default
     parameters: tuple[Quantity, ...]
     modes: tuple[Quantity, ...]
     constants: tuple[Quantity, ...]
@@ -208,8 +251,10 @@ class RenderContext:
     events: tuple[EventInfo, ...]
     n_time_events: int
     jacobian_analytic: bool
+    sensitivities_analytic: bool  # B, C, D analytic (else central differences), as A for compiled systems
     jacobian_sparsity: tuple[str, ...]
-    fd_size: int  # C: size of the finite-difference work arrays (>= 1)
+    sparsity: Sparsity
+    fd_size: int  # C: size of the finite-difference work arrays (>= 1, states, inputs and outputs)
     newton_tolerance: str
     newton_iterations: int
     singular_pivot: str  # the LU's singularity test (relative to each row's largest entry)
@@ -217,10 +262,14 @@ class RenderContext:
     helpers: Helpers
     vector_helpers: Helpers  # Python: helpers of the vectorised functions
     constants_body: Body
+    default_inputs: Body
     x0: Body
     rhs: Body
     outputs_body: Body
     jacobian: Body
+    input_jacobian: Body  # B; these three: empty bodies without an analytic Jacobian
+    output_jacobian: Body  # C
+    output_input_jacobian: Body  # D
     events_body: Body
     guards: Body
     apply_event: Body
@@ -262,7 +311,7 @@ class FmiVariable:
     value_reference: int
     causality: str
     variability: str
-    initial: str
+    initial: str  # "" for none (inputs)
     description: str
     start: str  # printed float
     unit: str
@@ -314,6 +363,7 @@ class FmiContext:
     vr_constants: int
     vr_outputs: int
     vr_modes: int
+    vr_inputs: int
     vr_end: int
     zero_band: str  # |g| below this is zero for a model-exchange event indicator (as in bgc.simulate)
     rtol: str  # co-simulation: the relative tolerance if the importer gives none

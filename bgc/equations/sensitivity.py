@@ -9,10 +9,11 @@ its targets z stay symbols, functions of the states through
     dz/dx_j = -(dF/dz)^-1 dF/dx_j                  (Newton block, dF/dz its Newton Jacobian)
 
 where d/dx_j is the total derivative: the partial one plus, for every earlier block target w in the
-expression, d/dw times dw/dx_j.  Each column is one more linear block of the generated code, with
-the block's own matrix: its targets are the sensitivities ``d(z)/d(x)``, placed after every other
-step (only the Jacobian reads them).  The Jacobian entries are then ``d der_i / d x_j`` in the
-states, the block targets and their sensitivities.
+expression, d/dw times dw/dx_j.  All the columns are one more linear block of the generated code,
+with the block's own matrix and one right-hand side per state (one factorisation); its targets are
+the sensitivities ``d(z)/d(x)``, and it follows every other step (only the Jacobian reads them).
+The Jacobian entries are then ``d der_i / d x_j`` in the states, the block targets and their
+sensitivities.
 """
 
 from __future__ import annotations
@@ -20,7 +21,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import sympy
-from sympy import S
 
 from .. import ode
 from .derivative import derivative
@@ -85,8 +85,9 @@ class _Walk:
         return sympy.Add(*terms)
 
     def _linear(self, block: ode.LinearBlock) -> None:
-        matrix = [{k: substitute(e, self.full, self.memo) for k, e in enumerate(row) if e is not S.Zero}
-                  for row in block.matrix]
+        matrix: list[dict[int, sympy.Expr]] = [{} for _ in block.targets]
+        for i, k in block.places:
+            matrix[i][k] = substitute(block.matrix[i][k], self.full, self.memo)
         rhs = [substitute(e, self.full, self.memo) for e in block.rhs]
         z = block.targets
 
@@ -94,7 +95,7 @@ class _Walk:
             return [self.total(b, j) - sympy.Add(*[self.total(a, j) * z[k] for k, a in row.items()])
                     for row, b in zip(matrix, rhs, strict=True)]
 
-        self._columns(block, block.matrix, column)
+        self._columns(block, block.matrix, column, block.pattern)
 
     def _newton(self, block: ode.NewtonBlock) -> None:
         inner: dict[sympy.Symbol, sympy.Expr] = {}
@@ -105,18 +106,28 @@ class _Walk:
         def column(j: int) -> list[sympy.Expr]:
             return [-self.total(r, j) for r in residuals]
 
-        self._columns(block, block.jacobian, column)
+        self._columns(block, block.jacobian, column, None)
 
-    def _columns(self, block, matrix, column) -> None:
-        """One sensitivity block per state the block's solution depends on."""
+    def _columns(self, block, matrix, column, pattern) -> None:
+        """One sensitivity block, its right-hand sides the states the block's solution depends on."""
         for z in block.targets:
             self.sensitivities[z] = {}
+        targets, rhs, names = [], [], []
         for j, state in enumerate(self.states):
-            rhs = column(j)
-            if all(r == 0 for r in rhs):
+            values = column(j)
+            if all(r == 0 for r in values):
                 continue
-            targets = tuple(sensitivity_symbol(z, state) for z in block.targets)
-            origin = ode.Origin(f"{block.origin.text}: its sensitivity to {state.name} (implicit function theorem)")
-            self.extra.append(ode.LinearBlock(targets, matrix, tuple(rhs), origin))
-            for z, s in zip(block.targets, targets, strict=True):
+            column_targets = [sensitivity_symbol(z, state) for z in block.targets]
+            targets += column_targets
+            rhs += values
+            names.append(state.name)
+            for z, s in zip(block.targets, column_targets, strict=True):
                 self.sensitivities[z][j] = s
+        if names:
+            origin = ode.Origin(f"{block.origin.text}: its sensitivities to {_listed(names)} (implicit function "
+                                "theorem)")
+            self.extra.append(ode.LinearBlock(tuple(targets), matrix, tuple(rhs), origin, pattern, len(names)))
+
+
+def _listed(names: list[str], shown: int = 4) -> str:
+    return ", ".join(names) if len(names) <= shown else ", ".join(names[:shown]) + f" and {len(names) - shown} more"

@@ -35,7 +35,8 @@ from sympy import S
 from .derivative import derivative
 from .model import Equation
 
-__all__ = ["Tearing", "AffineSystem", "tear", "affine_system", "residual_jacobian", "expression_size"]
+__all__ = ["Tearing", "AffineSystem", "tear", "affine_system", "affine_residuals", "residual_jacobian",
+           "expression_size"]
 
 
 @dataclass(frozen=True)
@@ -66,6 +67,10 @@ class AffineSystem:
     def entries(self) -> list[sympy.Expr]:
         return [e for row in self.rows for e in row.values()]
 
+    def pattern(self) -> tuple[tuple[int, ...], ...]:
+        """The columns of each row's nonzero entries, in order."""
+        return tuple(tuple(sorted(row)) for row in self.rows)
+
     def dense(self) -> tuple[tuple[sympy.Expr, ...], ...]:
         """A as a tuple of rows (zeros included), as ``ode.LinearBlock`` holds it."""
         n = self.size
@@ -78,7 +83,15 @@ class AffineSystem:
         return tuple(out)
 
 
-def tear(equations: Sequence[Equation], preferred: Iterable[sympy.Symbol] = (), support_limit: int = 4) -> Tearing:
+#: an equation that would depend, through the forward substitution, on more tearing variables than
+#: this is torn itself: every residual then stays local and A sparse (a chain of substitutions
+#: accumulating every earlier tearing variable would make A dense, as the series currents of a
+#: resistor ladder do when its node voltages are computed from them)
+SUPPORT_LIMIT = 4
+
+
+def tear(equations: Sequence[Equation], preferred: Iterable[sympy.Symbol] = (),
+         support_limit: int = SUPPORT_LIMIT) -> Tearing:
     """Tearing variables and a forward-substitution order for one algebraic loop."""
     targets = [eq.target for eq in equations]
     index = {t: i for i, t in enumerate(targets)}
@@ -116,6 +129,32 @@ def affine_system(tearing: Tearing) -> AffineSystem | None:
         row[column[eq.target]] = S.One + row.get(column[eq.target], S.Zero)
         rows.append({j: e for j, e in sorted(row.items()) if e != 0})
         rhs.append(constant)
+    return AffineSystem(tuple(rows), tuple(rhs))
+
+
+def affine_residuals(variables: Sequence[sympy.Symbol], inner: Sequence[Equation],
+                     residuals: Sequence[sympy.Expr]) -> AffineSystem | None:
+    """``A z = b`` for residual expressions ``r(z) = 0`` through the forward substitution ``inner``
+    (None if something is not affine in z and the inner targets): the equations of index reduction,
+    where constraints are residuals with no target of their own."""
+    unknowns = set(variables) | {eq.target for eq in inner}
+    forms: dict = {v: (S.Zero, {v: S.One}) for v in variables}
+    memo: dict = {}
+    for eq in inner:
+        form = _affine(eq.rhs, unknowns, forms, memo)
+        if form is None:
+            return None
+        forms[eq.target] = form
+    column = {v: j for j, v in enumerate(variables)}
+    rows, rhs = [], []
+    for r in residuals:
+        form = _affine(r, unknowns, forms, memo)
+        if form is None:
+            return None
+        constant, coefficients = form
+        rows.append({column[u]: c for u, c in sorted(coefficients.items(), key=lambda item: column[item[0]])
+                     if c != 0})
+        rhs.append(-constant)
     return AffineSystem(tuple(rows), tuple(rhs))
 
 
@@ -172,14 +211,13 @@ def _greedy(uses: list[list[int]], users: list[list[int]], preferred: list[bool]
     heap = [(-live_out[i], -preferred[i], i) for i in range(n)]
     heapq.heapify(heap)
 
-    def learn(j: int) -> None:
-        """``j`` is torn; propagate what becomes computable."""
-        known[j] = True
-        queue = deque([j])
+    def learn(starts: list[int]) -> None:
+        """``starts`` are known (torn, or computable from the start); propagate what follows."""
+        queue = deque(starts)
+        for j in starts:
+            known[j] = True
         while queue:
             node = queue.popleft()
-            if node == j or support[node] is None:
-                pass
             for predecessor in uses[node]:
                 if not known[predecessor]:
                     live_out[predecessor] -= 1
@@ -196,6 +234,9 @@ def _greedy(uses: list[list[int]], users: list[list[int]], preferred: list[bool]
                         support[user] = reach
                     queue.append(user)
 
+    ready = [i for i in range(n) if missing[i] == 0]  # an equation of no other's target (not in a loop)
+    order.extend(ready)
+    learn(ready)
     while len(torn) + len(order) < n:
         while True:
             negative_live, _, i = heapq.heappop(heap)
@@ -207,7 +248,7 @@ def _greedy(uses: list[list[int]], users: list[list[int]], preferred: list[bool]
             break
         torn.append(i)
         support[i] = frozenset({i})
-        learn(i)
+        learn([i])
     return torn, order
 
 

@@ -28,6 +28,13 @@ void manipulator_initial_modes(double *out)
     (void)out;
 }
 
+void manipulator_default_inputs(double t, const double *p, double *out)
+{
+    (void)t;
+    (void)p;
+    (void)out;
+}
+
 void manipulator_constants(const double *p, double *out)
 {
     (void)p;
@@ -43,9 +50,10 @@ void manipulator_x0(const double *p, double *out)
     out[MANIPULATOR_X_af_theta2__f] = 0;  /* initial af_theta2.f = 0 */
 }
 
-int manipulator_rhs(double t, const double *x, const double *p, const double *modes, double *out)
+int manipulator_rhs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
+    (void)u;
     (void)modes;
     const double theta2 = x[MANIPULATOR_X_theta2];  /* joint angle Theta2 [rad] */
     const double af_theta1__f = x[MANIPULATOR_X_af_theta1__f];  /* generalised velocity imposed by source-sensor 'af_theta1' */
@@ -62,9 +70,9 @@ int manipulator_rhs(double t, const double *x, const double *p, const double *mo
     const double tau2 = p[MANIPULATOR_P_tau2];  /* torque acting on body 2 [N*m] */
     const double g = p[MANIPULATOR_P_g];  /* gravitational acceleration (inferred, see CASES.md: not in Table 12.11) [m/s^2] */
     const double b1__f = af_theta1__f;  /* source-sensor 'af_theta1': b1.f = af_theta1.f, the flow that keeps b1.e = 0 */
+    const double rate_af_theta1__f_ = (2*J_x2*af_theta1__f*af_theta2__f*sin(theta2)*cos(theta2) - 2*J_y2*af_theta1__f*af_theta2__f*sin(theta2)*cos(theta2) + R1*af_theta1__f - tau1)/(J_x2*pow(cos(theta2), 2) - J_x2 - J_y1 - J_y2*pow(cos(theta2), 2));  /* derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f) */
     const double b6__f = af_theta2__f;  /* source-sensor 'af_theta2': b6.f = af_theta2.f, the flow that keeps b6.e = 0 */
-    const double rate_af_theta1__f_ = (-J_x2*af_theta1__f*af_theta2__f*sin(2*theta2) + J_y2*af_theta1__f*af_theta2__f*sin(2*theta2) - R1*af_theta1__f + tau1)/(J_x2*pow(sin(theta2), 2) + J_y1 + J_y2*pow(cos(theta2), 2));  /* derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f) */
-    const double rate_af_theta2__f_ = ((1.0/2.0)*J_x2*pow(af_theta1__f, 2)*sin(2*theta2) - 1.0/2.0*J_y2*pow(af_theta1__f, 2)*sin(2*theta2) - R2*af_theta2__f - g*l2*m2*cos(theta2) + tau2)/J_z2;  /* derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f) */
+    const double rate_af_theta2__f_ = (J_x2*pow(af_theta1__f, 2)*sin(theta2)*cos(theta2) - J_y2*pow(af_theta1__f, 2)*sin(theta2)*cos(theta2) - R2*af_theta2__f - g*l2*m2*cos(theta2) + tau2)/J_z2;  /* derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f) */
     out[MANIPULATOR_X_theta1] = b1__f;  /* der(theta1) = j_theta1.f */
     out[MANIPULATOR_X_theta2] = b6__f;  /* der(theta2) = j_theta2.f */
     out[MANIPULATOR_X_af_theta1__f] = rate_af_theta1__f_;  /* generalised velocity af_theta1.f */
@@ -72,9 +80,10 @@ int manipulator_rhs(double t, const double *x, const double *p, const double *mo
     return MANIPULATOR_OK;
 }
 
-int manipulator_outputs(double t, const double *x, const double *p, const double *modes, double *out)
+int manipulator_outputs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
+    (void)u;
     (void)modes;
     const double theta1 = x[MANIPULATOR_X_theta1];  /* joint angle Theta1 [rad] */
     const double theta2 = x[MANIPULATOR_X_theta2];  /* joint angle Theta2 [rad] */
@@ -91,7 +100,8 @@ int manipulator_outputs(double t, const double *x, const double *p, const double
     const double tau2 = p[MANIPULATOR_P_tau2];  /* torque acting on body 2 [N*m] */
     const double b1__f = af_theta1__f;  /* source-sensor 'af_theta1': b1.f = af_theta1.f, the flow that keeps b1.e = 0 */
     const double b5__f = b1__f;  /* 1-junction 'j_theta1': b5.f = b1.f */
-    const double rate_body2__p_1_ = J_x2*(J_x2*af_theta1__f*af_theta2__f*pow(cos(theta2), 3) - J_x2*af_theta1__f*af_theta2__f*cos(theta2) + J_y1*af_theta1__f*af_theta2__f*cos(theta2) - J_y2*af_theta1__f*af_theta2__f*pow(cos(theta2), 3) + 2*J_y2*af_theta1__f*af_theta2__f*cos(theta2) - R1*af_theta1__f*sin(theta2) + tau1*sin(theta2))/(J_x2*pow(sin(theta2), 2) + J_y1 + J_y2*pow(cos(theta2), 2));  /* derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f) */
+    const double rate_af_theta1__f_ = (2*J_x2*af_theta1__f*af_theta2__f*sin(theta2)*cos(theta2) - 2*J_y2*af_theta1__f*af_theta2__f*sin(theta2)*cos(theta2) + R1*af_theta1__f - tau1)/(J_x2*pow(cos(theta2), 2) - J_x2 - J_y1 - J_y2*pow(cos(theta2), 2));  /* derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f) */
+    const double rate_body2__p_1_ = J_x2*af_theta1__f*af_theta2__f*cos(theta2) + J_x2*rate_af_theta1__f_*sin(theta2);  /* derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f) */
     const double b14__e_1 = rate_body2__p_1_;  /* I element 'body2' (derivative causality): b14.e_1 = dbody2.p_1/dt */
     const double b10__f_1 = 0;  /* transformer 'axis1': b10.f_1 = 0 */
     const double b11__f_1 = 0;  /* transformer 'axis2': b11.f_1 = 0 */
@@ -109,7 +119,7 @@ int manipulator_outputs(double t, const double *x, const double *p, const double
     const double b15__e_1 = b13__f_2*b13__f_3*(-J_y2 + J_z2);  /* modulated effort source 'ejs': b15.e_1 = b13.f_2*b13.f_3*(-J_y2 + J_z2) */
     const double b16__e_1 = 0;  /* transformer 'lever': b16.e_1 = 0 */
     const double b13__e_1 = b14__e_1 + b15__e_1 + b16__e_1;  /* 1-junction 'body2_w' (efforts sum to zero): b13.e_1 = b14.e_1 + b15.e_1 + b16.e_1 */
-    const double rate_body2__p_2_ = J_y2*(J_x2*af_theta1__f*af_theta2__f*pow(sin(theta2), 3) - 2*J_x2*af_theta1__f*af_theta2__f*sin(theta2) - J_y1*af_theta1__f*af_theta2__f*sin(theta2) - J_y2*af_theta1__f*af_theta2__f*pow(sin(theta2), 3) + J_y2*af_theta1__f*af_theta2__f*sin(theta2) - R1*af_theta1__f*cos(theta2) + tau1*cos(theta2))/(J_x2*pow(sin(theta2), 2) + J_y1 + J_y2*pow(cos(theta2), 2));  /* derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f) */
+    const double rate_body2__p_2_ = -J_y2*af_theta1__f*af_theta2__f*sin(theta2) + J_y2*rate_af_theta1__f_*cos(theta2);  /* derivative causality / constraints: linear system in rate(body1_y.p), rate(body2.p_1), rate(body2.p_2), rate(body2.p_3), rate(af_theta1.f), rate(af_theta2.f) */
     const double b14__e_2 = rate_body2__p_2_;  /* I element 'body2' (derivative causality): b14.e_2 = dbody2.p_2/dt */
     const double b13__f_1 = b12__f_1*cos(theta2) + b12__f_2*sin(theta2);  /* modulated transformer 'A21': b13.f_1 = b12.f_1*cos(theta2) + b12.f_2*sin(theta2) */
     const double b15__e_2 = b13__f_1*b13__f_3*(J_x2 - J_z2);  /* modulated effort source 'ejs': b15.e_2 = b13.f_1*b13.f_3*(J_x2 - J_z2) */
@@ -133,10 +143,11 @@ int manipulator_outputs(double t, const double *x, const double *p, const double
     return MANIPULATOR_OK;
 }
 
-int manipulator_jacobian(double t, const double *x, const double *p, const double *modes, double *out)
+int manipulator_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     int bgc_i;
     (void)t;
+    (void)u;
     (void)modes;
     const double theta2 = x[MANIPULATOR_X_theta2];  /* joint angle Theta2 [rad] */
     const double af_theta1__f = x[MANIPULATOR_X_af_theta1__f];  /* generalised velocity imposed by source-sensor 'af_theta1' */
@@ -151,57 +162,160 @@ int manipulator_jacobian(double t, const double *x, const double *p, const doubl
     const double R2 = p[MANIPULATOR_P_R2];  /* friction in pivot point A [N*m*s/rad] */
     const double tau1 = p[MANIPULATOR_P_tau1];  /* torque acting on body 1 [N*m] */
     const double g = p[MANIPULATOR_P_g];  /* gravitational acceleration (inferred, see CASES.md: not in Table 12.11) [m/s^2] */
-    const double cse_0 = sin(theta2);
-    const double cse_1 = cos(theta2);
-    const double cse_2 = J_x2*pow(cse_0, 2) + J_y1 + J_y2*pow(cse_1, 2);
-    const double cse_3 = 1.0/cse_2;
-    const double cse_4 = 2*J_x2;
-    const double cse_5 = 2*theta2;
-    const double cse_6 = cos(cse_5);
-    const double cse_7 = sin(cse_5);
-    const double cse_8 = J_x2*af_theta2__f*cse_7;
-    const double cse_9 = J_x2*af_theta1__f*cse_7 - J_y2*af_theta1__f*cse_7;
-    const double cse_10 = 1.0/J_z2;
-    const double cse_11 = pow(af_theta1__f, 2)*cse_6;
+    const double cse_0 = cos(theta2);
+    const double cse_1 = pow(cse_0, 2);
+    const double cse_2 = J_y2*cse_1;
+    const double cse_3 = J_x2*cse_1 - J_x2 - J_y1 - cse_2;
+    const double cse_4 = 1.0/cse_3;
+    const double cse_5 = 2*J_x2;
+    const double cse_6 = sin(theta2);
+    const double cse_7 = pow(cse_6, 2);
+    const double cse_8 = af_theta1__f*af_theta2__f;
+    const double cse_9 = cse_0*cse_6;
+    const double cse_10 = cse_5*cse_9;
+    const double cse_11 = 2*J_y2*cse_9;
+    const double cse_12 = af_theta1__f*cse_10 - af_theta1__f*cse_11;
+    const double cse_13 = 1.0/J_z2;
+    const double cse_14 = pow(af_theta1__f, 2);
+    const double cse_15 = cse_14*cse_7;
     for (bgc_i = 0; bgc_i < MANIPULATOR_N_STATES * MANIPULATOR_N_STATES; ++bgc_i) {
         out[bgc_i] = 0.0;
     }
     out[MANIPULATOR_N_STATES * MANIPULATOR_X_theta1 + MANIPULATOR_X_af_theta1__f] = 1;  /* d der(theta1) / d af_theta1.f */
     out[MANIPULATOR_N_STATES * MANIPULATOR_X_theta2 + MANIPULATOR_X_af_theta2__f] = 1;  /* d der(theta2) / d af_theta2.f */
-    out[MANIPULATOR_N_STATES * MANIPULATOR_X_af_theta1__f + MANIPULATOR_X_theta2] = cse_3*(2*J_y2*af_theta1__f*af_theta2__f*cse_6 - af_theta1__f*af_theta2__f*cse_4*cse_6) + (2*J_y2*cse_0*cse_1 - cse_0*cse_1*cse_4)*(J_y2*af_theta1__f*af_theta2__f*cse_7 - R1*af_theta1__f - af_theta1__f*cse_8 + tau1)/pow(cse_2, 2);  /* d der(af_theta1.f) / d theta2 */
-    out[MANIPULATOR_N_STATES * MANIPULATOR_X_af_theta1__f + MANIPULATOR_X_af_theta1__f] = cse_3*(J_y2*af_theta2__f*cse_7 - R1 - cse_8);  /* d der(af_theta1.f) / d af_theta1.f */
-    out[MANIPULATOR_N_STATES * MANIPULATOR_X_af_theta1__f + MANIPULATOR_X_af_theta2__f] = -cse_3*cse_9;  /* d der(af_theta1.f) / d af_theta2.f */
-    out[MANIPULATOR_N_STATES * MANIPULATOR_X_af_theta2__f + MANIPULATOR_X_theta2] = cse_10*(J_x2*cse_11 - J_y2*cse_11 + cse_0*g*l2*m2);  /* d der(af_theta2.f) / d theta2 */
-    out[MANIPULATOR_N_STATES * MANIPULATOR_X_af_theta2__f + MANIPULATOR_X_af_theta1__f] = cse_10*cse_9;  /* d der(af_theta2.f) / d af_theta1.f */
-    out[MANIPULATOR_N_STATES * MANIPULATOR_X_af_theta2__f + MANIPULATOR_X_af_theta2__f] = -R2*cse_10;  /* d der(af_theta2.f) / d af_theta2.f */
+    out[MANIPULATOR_N_STATES * MANIPULATOR_X_af_theta1__f + MANIPULATOR_X_theta2] = cse_4*(2*J_x2*af_theta1__f*af_theta2__f*cse_1 + 2*J_y2*af_theta1__f*af_theta2__f*cse_7 - 2*cse_2*cse_8 - cse_5*cse_7*cse_8) + (cse_10 - cse_11)*(R1*af_theta1__f + cse_10*cse_8 - cse_11*cse_8 - tau1)/pow(cse_3, 2);  /* d der(af_theta1.f) / d theta2 */
+    out[MANIPULATOR_N_STATES * MANIPULATOR_X_af_theta1__f + MANIPULATOR_X_af_theta1__f] = cse_4*(R1 + af_theta2__f*cse_10 - af_theta2__f*cse_11);  /* d der(af_theta1.f) / d af_theta1.f */
+    out[MANIPULATOR_N_STATES * MANIPULATOR_X_af_theta1__f + MANIPULATOR_X_af_theta2__f] = cse_12*cse_4;  /* d der(af_theta1.f) / d af_theta2.f */
+    out[MANIPULATOR_N_STATES * MANIPULATOR_X_af_theta2__f + MANIPULATOR_X_theta2] = cse_13*(J_x2*cse_1*cse_14 - J_x2*cse_15 + J_y2*cse_15 - cse_14*cse_2 + cse_6*g*l2*m2);  /* d der(af_theta2.f) / d theta2 */
+    out[MANIPULATOR_N_STATES * MANIPULATOR_X_af_theta2__f + MANIPULATOR_X_af_theta1__f] = cse_12*cse_13;  /* d der(af_theta2.f) / d af_theta1.f */
+    out[MANIPULATOR_N_STATES * MANIPULATOR_X_af_theta2__f + MANIPULATOR_X_af_theta2__f] = -R2*cse_13;  /* d der(af_theta2.f) / d af_theta2.f */
     return MANIPULATOR_OK;
 }
 
-int manipulator_events(double t, const double *x, const double *p, const double *modes, double *out)
+int manipulator_input_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    (void)out;
+    for (bgc_i = 0; bgc_i < MANIPULATOR_N_STATES * MANIPULATOR_N_INPUTS; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    return MANIPULATOR_OK;
+}
+
+int manipulator_output_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)u;
+    (void)modes;
+    const double theta2 = x[MANIPULATOR_X_theta2];  /* joint angle Theta2 [rad] */
+    const double af_theta1__f = x[MANIPULATOR_X_af_theta1__f];  /* generalised velocity imposed by source-sensor 'af_theta1' */
+    const double af_theta2__f = x[MANIPULATOR_X_af_theta2__f];  /* generalised velocity imposed by source-sensor 'af_theta2' */
+    const double J_y1 = p[MANIPULATOR_P_J_y1];  /* moment of inertia of body 1 with respect to c1 [kg*m^2] */
+    const double J_x2 = p[MANIPULATOR_P_J_x2];  /* moment of inertia of body 2 with respect to c2, x axis (inferred, see CASES.md: lost in Table 12.11) [kg*m^2] */
+    const double J_y2 = p[MANIPULATOR_P_J_y2];  /* moment of inertia of body 2 with respect to c2, y axis [kg*m^2] */
+    const double J_z2 = p[MANIPULATOR_P_J_z2];  /* moment of inertia of body 2 with respect to c2, z axis [kg*m^2] */
+    const double R1 = p[MANIPULATOR_P_R1];  /* friction between body 0 and body 1 [N*m*s/rad] */
+    const double R2 = p[MANIPULATOR_P_R2];  /* friction in pivot point A [N*m*s/rad] */
+    const double tau1 = p[MANIPULATOR_P_tau1];  /* torque acting on body 1 [N*m] */
+    const double cse_16 = cos(theta2);
+    const double cse_17 = af_theta2__f*cse_16;
+    const double cse_18 = J_x2*cse_17;
+    const double cse_19 = -J_z2;
+    const double cse_20 = -J_y2 - cse_19;
+    const double cse_21 = cse_17*cse_20;
+    const double cse_22 = sin(theta2);
+    const double cse_23 = J_x2*cse_22;
+    const double cse_24 = pow(cse_16, 2);
+    const double cse_25 = J_y2*cse_24;
+    const double cse_26 = J_x2*cse_24 - J_x2 - J_y1 - cse_25;
+    const double cse_27 = 1.0/cse_26;
+    const double cse_28 = af_theta1__f*cse_22;
+    const double cse_29 = J_y2*cse_28;
+    const double cse_30 = R1*af_theta1__f - 2*cse_17*cse_29 + 2*cse_18*cse_28 - tau1;
+    const double cse_31 = cse_27*cse_30;
+    const double cse_32 = af_theta2__f*cse_22;
+    const double cse_33 = J_y2*cse_32;
+    const double cse_34 = J_x2 + cse_19;
+    const double cse_35 = cse_32*cse_34;
+    const double cse_36 = cse_16*cse_31;
+    const double cse_37 = af_theta1__f*cse_32;
+    const double cse_38 = pow(cse_22, 2);
+    const double cse_39 = 2*af_theta1__f*af_theta2__f;
+    const double cse_40 = cse_27*(2*J_x2*af_theta1__f*af_theta2__f*cse_24 - J_x2*cse_38*cse_39 + 2*J_y2*af_theta1__f*af_theta2__f*cse_38 - cse_25*cse_39);
+    const double cse_41 = 2*cse_16;
+    const double cse_42 = J_y2*cse_22;
+    const double cse_43 = cse_30*(cse_23*cse_41 - cse_41*cse_42)/pow(cse_26, 2);
+    const double cse_44 = af_theta1__f*cse_17;
+    const double cse_45 = J_y2*cse_16;
+    const double cse_46 = 2*cse_22;
+    const double cse_47 = 2*cse_42;
+    const double cse_48 = cse_27*(R1 - cse_17*cse_47 + cse_18*cse_46);
+    const double cse_49 = af_theta1__f*cse_16;
+    const double cse_50 = J_x2*cse_49;
+    const double cse_51 = cse_27*(cse_46*cse_50 - cse_47*cse_49);
+    for (bgc_i = 0; bgc_i < MANIPULATOR_N_OUTPUTS * MANIPULATOR_N_STATES; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    out[MANIPULATOR_N_STATES * MANIPULATOR_Y_omega1 + MANIPULATOR_X_af_theta1__f] = 1;  /* d omega1 / d af_theta1.f */
+    out[MANIPULATOR_N_STATES * MANIPULATOR_Y_omega2 + MANIPULATOR_X_af_theta2__f] = 1;  /* d omega2 / d af_theta2.f */
+    out[MANIPULATOR_N_STATES * MANIPULATOR_Y_Theta1 + MANIPULATOR_X_theta1] = 1;  /* d Theta1 / d theta1 */
+    out[MANIPULATOR_N_STATES * MANIPULATOR_Y_Theta2 + MANIPULATOR_X_theta2] = 1;  /* d Theta2 / d theta2 */
+    out[MANIPULATOR_N_STATES * MANIPULATOR_Y_tau_y1 + MANIPULATOR_X_theta2] = cse_16*(af_theta1__f*cse_18 + af_theta1__f*cse_21 + cse_23*cse_31) + cse_16*(-J_y2*cse_44 - cse_31*cse_42 + cse_34*cse_44 + cse_40*cse_45 + cse_43*cse_45) - cse_22*(J_y2*cse_36 - af_theta1__f*cse_33 + af_theta1__f*cse_35) + cse_22*(J_x2*cse_36 - J_x2*cse_37 - cse_20*cse_37 + cse_23*cse_40 + cse_23*cse_43);  /* d tau_y1 / d theta2 */
+    out[MANIPULATOR_N_STATES * MANIPULATOR_Y_tau_y1 + MANIPULATOR_X_af_theta1__f] = cse_16*(-cse_33 + cse_35 + cse_45*cse_48) + cse_22*(cse_18 + cse_21 + cse_23*cse_48);  /* d tau_y1 / d af_theta1.f */
+    out[MANIPULATOR_N_STATES * MANIPULATOR_Y_tau_y1 + MANIPULATOR_X_af_theta2__f] = cse_16*(cse_28*cse_34 - cse_29 + cse_45*cse_51) + cse_22*(cse_20*cse_49 + cse_23*cse_51 + cse_50);  /* d tau_y1 / d af_theta2.f */
+    out[MANIPULATOR_N_STATES * MANIPULATOR_Y_tau_z1 + MANIPULATOR_X_af_theta2__f] = -R2;  /* d tau_z1 / d af_theta2.f */
+    return MANIPULATOR_OK;
+}
+
+int manipulator_output_input_jacobian(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
+{
+    int bgc_i;
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    (void)out;
+    for (bgc_i = 0; bgc_i < MANIPULATOR_N_OUTPUTS * MANIPULATOR_N_INPUTS; ++bgc_i) {
+        out[bgc_i] = 0.0;
+    }
+    return MANIPULATOR_OK;
+}
+
+int manipulator_events(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     (void)out;
     return MANIPULATOR_OK;
 }
 
-int manipulator_guards(double t, const double *x, const double *p, const double *modes, double *out)
+int manipulator_guards(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     (void)out;
     return MANIPULATOR_OK;
 }
 
-int manipulator_apply_event(int event, double t, double *x, const double *p, double *modes)
+int manipulator_apply_event(int event, double t, double *x, const double *u, const double *p, double *modes)
 {
     (void)event;
     (void)t;
     (void)x;
+    (void)u;
     (void)p;
     (void)modes;
     return MANIPULATOR_ERROR_EVENT;
@@ -234,6 +348,12 @@ const char *manipulator_state_name(int index)
     case MANIPULATOR_X_af_theta2__f: return "af_theta2.f";
     default: return 0;
     }
+}
+
+const char *manipulator_input_name(int index)
+{
+    (void)index;
+    return 0;
 }
 
 const char *manipulator_parameter_name(int index)

@@ -148,8 +148,9 @@ class _Checker:
     def matrix(self, t: float, p: numpy.ndarray) -> tuple[numpy.ndarray, numpy.ndarray]:
         """bgc's A and rhs(t, 0): its rhs is A x + rhs(t, 0)."""
         n = len(self.states)
-        free = numpy.asarray(self.model.rhs(t, numpy.zeros(n), p, self.modes), dtype=float)
-        columns = [numpy.asarray(self.model.rhs(t, unit, p, self.modes), dtype=float) - free
+        u = self.model.default_inputs(t, p)  # the sources' waveforms, at t
+        free = numpy.asarray(self.model.rhs(t, numpy.zeros(n), u, p, self.modes), dtype=float)
+        columns = [numpy.asarray(self.model.rhs(t, unit, u, p, self.modes), dtype=float) - free
                    for unit in numpy.eye(n)]
         return (numpy.array(columns).T if n else numpy.zeros((0, 0))), free
 
@@ -203,14 +204,15 @@ class _Checker:
 
     def _at(self, check: str, x, p, w, rate) -> list[Finding]:
         rows = [self.reference.index(s) for s in self.states]
-        derivative = numpy.asarray(self.model.rhs(T_STAR, x, p, self.modes), dtype=float)
+        u = self.model.default_inputs(T_STAR, p)
+        derivative = numpy.asarray(self.model.rhs(T_STAR, x, u, p, self.modes), dtype=float)
         error = _relative(derivative, rate[rows])
         found = [self.finding(check, error, f"state derivatives at t = {T_STAR}: bgc {derivative} vs "
                               f"reference {rate[rows]} ({', '.join(self.states)})")]
         return found + [self._outputs(check, T_STAR, x, p, self.reference.outputs @ w)]
 
     def _outputs(self, check: str, t: float, x, p, expected) -> Finding:
-        ours = numpy.asarray(self.model.outputs(t, x, p, self.modes), dtype=float)
+        ours = numpy.asarray(self.model.outputs(t, x, self.model.default_inputs(t, p), p, self.modes), dtype=float)
         theirs = expected[self.output_rows]
         error = _relative(ours, theirs)
         worst = int(numpy.argmax(numpy.abs(ours - theirs))) if len(ours) else 0
