@@ -1,16 +1,19 @@
 """End-to-end simulation of chapter models: bgc against scipy with a hand-written right-hand side.
 
-For each model, three simulations of the same scenario with the same method (Dormand-Prince
-5(4): scipy's RK45, and the standalone driver's embedded integrator) and the same rtol/atol:
+For each model, four simulations of the same scenario with the same method (Dormand-Prince
+5(4): scipy's RK45, and the embedded integrator of the C runtime and the driver) and the same rtol/atol:
 
-- bgc C: ``bgc.simulate`` on the model's generated C, loaded through ``bgc.build.load_backend``;
+- bgc native: ``bgc.simulate(..., method="native")`` on the C backend: the whole run in the C runtime
+  built into the model's library, called once (the default for a C model);
+- bgc C: ``bgc.simulate`` on the model's generated C, loaded through ``bgc.build.load_backend``, stepped
+  by scipy's RK45 from Python (one ctypes call per right-hand side);
 - bgc driver: the standalone C program ``<model>_main`` (``compile_system(..., main=True)``, built
   with ``cc -std=c99 -O2``), run as a process writing its CSV;
 - scipy by hand: ``scipy.integrate.solve_ivp`` on the equations written by hand in this module,
   integrated piecewise between the known switching instants and restarted at each mode event,
   with the mode logic written by hand (the quarter vehicle's stick-slip).
 
-The three must agree (states on a grid of sampled times and the final state, and the times of
+All must agree (states on a grid of sampled times and the final state, and the times of
 the mode changes) to ``AGREEMENT`` before any time counts; a row that does not is reported as
 failed and not timed.  Times are wall-clock medians, ratios are against scipy by hand.
 """
@@ -69,8 +72,8 @@ def run(config: Config) -> Section:
     section = Section("simulation", "End-to-end simulation of chapter models")
     table = Table(f"bgc against scipy solve_ivp with a hand-written rhs ({METHOD}, rtol {RTOL:g}, atol {ATOL:g}; "
                   "wall time per simulation)",
-                  ["model", "span", "agreement", "bgc C", "bgc driver", "scipy by hand", "bgc C / hand",
-                   "driver / hand"])
+                  ["model", "span", "agreement", "bgc native", "bgc C", "bgc driver", "scipy by hand",
+                   "native / hand", "bgc C / hand", "driver / hand"])
     for case in CASES:
         _measure(case, config, table)
     table.notes += _notes(table)
@@ -88,30 +91,35 @@ def _measure(case: Case, config: Config, table: Table) -> None:
     compiled, driver = _build(case.model, config.work)
     parameters = _parameter_values(compiled, case.parameters)
     simulations = {
+        "native": lambda: _bgc(compiled, case, t_end, "native"),
         "bgc": lambda: _bgc(compiled, case, t_end),
         "driver": lambda: _driver(driver, case, t_end),
         "hand": lambda: case.hand(parameters, t_end, grid),
     }
     hand = simulations["hand"]()
-    checks = {name: _agreement(_on_grid(simulations[name](), grid), hand) for name in ("bgc", "driver")}
+    checks = {name: _agreement(_on_grid(simulations[name](), grid), hand) for name in ("native", "bgc", "driver")}
     span = f"0..{t_end:g} s"
-    if not checks["bgc"].passed:
-        table.add([case.title, span, f"failed: bgc C {checks['bgc'].text}", "not timed", "not timed", "not timed",
-                   "", ""], model=case.model, t_end=t_end, check_passed=False,
+    failed = next((name for name in ("native", "bgc") if not checks[name].passed), None)
+    if failed is not None:
+        label = {"native": "bgc native", "bgc": "bgc C"}[failed]
+        table.add([case.title, span, f"failed: {label} {checks[failed].text}", "not timed", "not timed", "not timed",
+                   "not timed", "", "", ""], model=case.model, t_end=t_end, check_passed=False,
                   checks={k: vars(v) for k, v in checks.items()})
         return
-    timed = ["bgc", "hand"] + (["driver"] if checks["driver"].passed else [])
+    timed = ["native", "bgc", "hand"] + (["driver"] if checks["driver"].passed else [])
     runs = [{name: median_time(simulations[name], 1) for name in timed} for _ in range(config.times())]
     seconds = {name: statistics.median(r[name] for r in runs) for name in timed}
     bgc_ratio = statistics.median(ratio(r["bgc"], r["hand"]) for r in runs)  # each run's: the same load
+    native_ratio = statistics.median(ratio(r["native"], r["hand"]) for r in runs)
     driver_ratio = statistics.median(ratio(r["driver"], r["hand"]) for r in runs) if "driver" in seconds else math.nan
-    agreement = "; ".join(f"{label} {checks[k].text}" for k, label in (("bgc", "C"), ("driver", "driver")))
-    table.add([case.title, span, agreement, fmt_time(seconds["bgc"]),
+    agreement = "; ".join(f"{label} {checks[k].text}"
+                          for k, label in (("native", "native"), ("bgc", "C"), ("driver", "driver")))
+    table.add([case.title, span, agreement, fmt_time(seconds["native"]), fmt_time(seconds["bgc"]),
                fmt_time(seconds["driver"]) if "driver" in seconds else "failed, not timed", fmt_time(seconds["hand"]),
-               fmt_ratio(bgc_ratio), fmt_ratio(driver_ratio) if "driver" in seconds else ""],
+               fmt_ratio(native_ratio), fmt_ratio(bgc_ratio), fmt_ratio(driver_ratio) if "driver" in seconds else ""],
               model=case.model, t_end=t_end, check_passed=True, checks={k: vars(v) for k, v in checks.items()},
               **{f"{k}_seconds": v for k, v in seconds.items()}, bgc_over_hand=bgc_ratio,
-              driver_over_hand=driver_ratio)
+              native_over_hand=native_ratio, driver_over_hand=driver_ratio)
 
 
 @dataclass
@@ -179,10 +187,10 @@ def _parameter_values(compiled, overrides) -> dict[str, float]:
     return {name: float(v) for name, v in {**values, **dict(overrides)}.items()}
 
 
-def _bgc(compiled, case: Case, t_end: float):
+def _bgc(compiled, case: Case, t_end: float, method: str = METHOD):
     import bgc
 
-    result = bgc.simulate(compiled, t_end, parameters=dict(case.parameters), method=METHOD,
+    result = bgc.simulate(compiled, t_end, parameters=dict(case.parameters), method=method,
                           rtol=RTOL, atol=ATOL, points=SAMPLES + 1)
     changes = [(float(e.t), float(e.modes[0])) for e in result.events if e.fired]
     return result.t, result.x, changes
@@ -373,6 +381,10 @@ def _headlines(table: Table) -> dict[str, str]:
     timed = [d for d in table.data if d.get("check_passed")]
     out = {}
     if timed:
+        native = [d["native_over_hand"] for d in timed]
+        out["simulation bgc native / scipy hand (median over models)"] = (
+            f"{fmt_ratio(statistics.median(native))} (target <= 0.05, 20x faster: "
+            f"{'met' if statistics.median(native) <= 0.05 else 'missed'})")
         out["simulation bgc C / scipy hand (median over models)"] = (
             f"{fmt_ratio(statistics.median(d['bgc_over_hand'] for d in timed))} "
             f"({len(timed)} of {len(table.data)} models agree)")
@@ -388,7 +400,8 @@ def _notes(table: Table) -> list[str]:
         f"max |hand| (each state over the run) against the hand-written run, tolerance {AGREEMENT:g}; mode changes to "
         f"{EVENT_AGREEMENT:g} s. A model that does not agree is not timed.",
         "Times are medians of the runs, the three simulations taking turns; ratios are medians of each run's. "
-        "bgc C includes bgc.simulate's event handling and its outputs at the reported instants; the driver "
+        "bgc native and bgc C include bgc.simulate's event handling and its outputs at the reported instants "
+        "(native: the rows come back by a ctypes callback each); the driver "
         "time includes starting the process and writing its CSV; scipy by hand is solve_ivp alone.",
     ]
     slower = [d for d in table.data if d.get("check_passed") and d["bgc_over_hand"] > 1]

@@ -31,7 +31,7 @@ def load_compiled(system: ode.OdeSystem, backend: str = "python"):
 
 def simulate_file(path: str, t_end: float, *, model: str | None = None, backend: str = "python",
                   parameters: Mapping[str, float] | None = None, inputs: Mapping[str, InputSource] | None = None,
-                  initial: Mapping[str, float] | None = None, t_start: float = 0.0, method: str = "LSODA",
+                  initial: Mapping[str, float] | None = None, t_start: float = 0.0, method: str | None = None,
                   rtol: float = 1e-8, atol: float = 1e-10, points: int = 1001,
                   progress: Callable[[float], None] | None = None) -> SimResult:
     """Compile ``path`` and simulate it from ``t_start`` to ``t_end`` (see ``bgc.simulate``).

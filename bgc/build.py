@@ -15,12 +15,14 @@ import hashlib
 import importlib.util
 import math
 import os
+import re
 import shlex
 import shutil
 import subprocess
 import sys
 import tempfile
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
@@ -107,7 +109,18 @@ def load_backend(system_or_dir: OdeSystem | str | Path, backend: str = "python",
         return module
     stem = Path(_one(files, ".c")).stem
     sources = {name: text for name, text in files.items() if name.endswith((".c", ".h"))}
-    return CModel(build_shared_library(sources, cache_dir).path, module, stem)
+    sources.update(_runtime_sources(stem, sources[f"{stem}.h"]))
+    return CModel(build_shared_library(sources, cache_dir, name=stem).path, module, stem)
+
+
+def _runtime_sources(stem: str, header: str) -> dict[str, str]:
+    """The simulation runtime of the model (``<stem>_runtime.c``), for its macro prefix in the header."""
+    from .codegen.driver import runtime_sources
+
+    found = re.search(r"^#define (\w+)_N_STATES\b", header, re.M)
+    if found is None:
+        raise BgcError([Diagnostic(f"{stem}.h: no {stem.upper()}_N_STATES: not a header bgc generated", None)])
+    return runtime_sources(stem, found.group(1))
 
 
 def load_python_module(path: str | Path) -> ModuleType:
@@ -161,6 +174,49 @@ class CModel:
         self._results: dict[str, tuple] = {}
         self.TIME_EVENTS = self.time_events
         self.PERIODIC_EVENTS = self.periodic_events
+
+    # -- whole runs in C --
+    def run(self, t_start: float, t_end: float, x0, p, modes, rtol: float, atol: float, grid, inputs,
+            row: Callable[[float, numpy.ndarray, numpy.ndarray, int], bool],
+            event: Callable[[float, int, bool, numpy.ndarray], bool]) -> tuple[int, str, tuple[int, ...]]:
+        """Simulate in C (``<model>_runtime.c``): ``row(t, x, modes, kind)`` at every grid instant
+        (kind 0) and before (1) and after (2) every event instant, ``event(t, k, fired, modes)``
+        for every event whose function crossed; either returns True to stop.  ``inputs`` is
+        ``InputSignals.tables()``.  Returns (status: 0, or the runtime's exit code), the runtime's
+        message, and its counts (steps, rejected, aimed, breaks, events, rhs calls)."""
+        n_x, n_m = len(self.STATE_NAMES), len(self.MODE_NAMES)
+        simulate = self._simulate_function()
+
+        def on_row(t, x, m, kind):
+            return 1 if row(t, numpy.ctypeslib.as_array(x, (n_x,)).copy() if n_x else numpy.zeros(0),
+                            numpy.ctypeslib.as_array(m, (n_m,)).copy() if n_m else numpy.zeros(0), kind) else 0
+
+        def on_event(t, k, fired, m):
+            return 1 if event(t, k, bool(fired), numpy.ctypeslib.as_array(m, (n_m,)).copy() if n_m
+                              else numpy.zeros(0)) else 0
+
+        row_fn, event_fn = _ROW_FN(on_row), _EVENT_FN(on_event)
+        kinds, rows, offsets, times, values = inputs
+        arrays = [numpy.ascontiguousarray(a, dtype=numpy.float64) for a in (x0, p, modes, grid, times, values)]
+        integers = [numpy.ascontiguousarray(kinds, dtype=numpy.intc), numpy.ascontiguousarray(rows, dtype=numpy.int_),
+                    numpy.ascontiguousarray(offsets, dtype=numpy.int_)]
+        message = ctypes.create_string_buffer(2048)
+        counts = (ctypes.c_long * 6)()
+        x0_, p_, m_, grid_, times_, values_ = (_pointer(a) for a in arrays)
+        kinds_, rows_, offsets_ = (_pointer(a) for a in integers)
+        status = simulate(float(t_start), float(t_end), x0_, p_, m_, float(rtol), float(atol), grid_, len(arrays[3]),
+                          kinds_, rows_, offsets_, times_, values_, row_fn, event_fn, message, len(message), counts)
+        return int(status), message.value.decode("utf-8", "replace"), tuple(counts)
+
+    def _simulate_function(self):
+        function = self._fn("simulate")
+        if function.argtypes is None:
+            double, pointer, long = ctypes.c_double, ctypes.c_void_p, ctypes.c_long
+            function.restype = ctypes.c_int
+            function.argtypes = (double, double, pointer, pointer, pointer, double, double, pointer, long, pointer,
+                                 pointer, pointer, pointer, pointer, _ROW_FN, _EVENT_FN, ctypes.c_char_p, ctypes.c_int,
+                                 pointer)
+        return function
 
     # -- the Python twins of rhs and outputs --
     def rhs_vectorized(self, t, x, *arguments) -> numpy.ndarray:
@@ -300,6 +356,15 @@ def _method(function: contract.Function):
 
 for _function in contract.PYTHON_FUNCTIONS:
     setattr(CModel, _function.name, _method(_function))
+
+_ROW_FN = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_double, ctypes.POINTER(ctypes.c_double),
+                           ctypes.POINTER(ctypes.c_double), ctypes.c_int)
+_EVENT_FN = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_double, ctypes.c_int, ctypes.c_int, ctypes.POINTER(ctypes.c_double))
+
+
+def _pointer(array: numpy.ndarray) -> ctypes.c_void_p:
+    return ctypes.c_void_p(array.ctypes.data)
+
 
 _RESTYPES = {"void": None, "status": ctypes.c_int, "int": ctypes.c_int, "name": ctypes.c_char_p}
 _ARGTYPES = {"time": ctypes.c_double, "event": ctypes.c_int, "index": ctypes.c_int}  # arrays: void pointers

@@ -79,8 +79,10 @@ def _run_arguments(parser: argparse.ArgumentParser, default_t_end: float | None 
                             help=f"simulated time in seconds (default {default_t_end:g})")
     parser.add_argument("--backend", choices=("python", "c"), default="python",
                         help="generated Python module or compiled C (default: python)")
-    parser.add_argument("--method", default="LSODA", choices=("LSODA", "BDF", "Radau", "RK45", "DOP853"),
-                        help="scipy integrator (default: LSODA)")
+    parser.add_argument("--method", default=None, choices=("native", "LSODA", "BDF", "Radau", "RK45", "DOP853"),
+                        help="native: the whole run in C (Dormand-Prince 5(4), the driver's and the FMU's "
+                             "integrator; --backend c); or a scipy integrator stepped from Python (default: "
+                             "native with --backend c, else LSODA)")
     parser.add_argument("--rtol", type=float, default=1e-8, help="relative tolerance (default 1e-8)")
     parser.add_argument("--atol", type=float, default=1e-10, help="absolute tolerance (default 1e-10)")
     parser.add_argument("--points", type=int, default=1001, help="reported instants (default 1001)")

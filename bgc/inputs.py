@@ -108,6 +108,27 @@ class InputSignals:
             u[i] = source(t) if callable(source) else source
         return u
 
+    def tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+        """The sources as the C runtime reads them: per input its kind (0 default, 1 constant, 2
+        table), row count and offset, and all the tables' times and values; None when a source is
+        a Python function (only Python can evaluate it)."""
+        n = len(self.names)
+        kinds, rows, offsets = np.zeros(n, dtype=np.intc), np.zeros(n, dtype=np.int_), np.zeros(n, dtype=np.int_)
+        times: list[float] = []
+        values: list[float] = []
+        for i, source in self._sources.items():
+            if isinstance(source, InputTable):
+                kinds[i], rows[i], offsets[i] = 2, len(source.times), len(times)
+                times += [float(v) for v in source.times]
+                values += [float(v) for v in source.values]
+            elif callable(source):
+                return None
+            else:
+                kinds[i], rows[i], offsets[i] = 1, 1, len(times)
+                times.append(0.0)
+                values.append(float(source))
+        return kinds, rows, offsets, np.array(times + [0.0]), np.array(values + [0.0])
+
     def breaks(self, t0: float, t1: float) -> list[float]:
         """The rows of every table inside (t0, t1): where the signals have kinks."""
         found = {float(b) for s in self._sources.values() if isinstance(s, InputTable) for b in s.times}

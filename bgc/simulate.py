@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -145,7 +146,7 @@ class _Run:
 def simulate(model: CompiledModel, t_end: float, *, t_start: float = 0.0,
              parameters: Mapping[str, float] | None = None, inputs: Mapping[str, InputSource] | None = None,
              initial: Mapping[str, float] | None = None, x0: Sequence[float] | None = None,
-             method: str = "LSODA", rtol: float = 1e-8, atol: float = 1e-10, max_step: float = math.inf,
+             method: str | None = None, rtol: float = 1e-8, atol: float = 1e-10, max_step: float = math.inf,
              points: int = 1001, progress: Callable[[float], None] | None = None) -> SimResult:
     """Integrate ``model`` (a compiled model, Python or C) from ``t_start`` to ``t_end`` through its events.
 
@@ -153,7 +154,13 @@ def simulate(model: CompiledModel, t_end: float, *, t_start: float = 0.0,
     a function of t, or a table of rows (time, value) (``bgc.inputs.InputTable``; linear
     interpolation, the ends held); the others follow their declared defaults.  ``initial``
     overrides initial states by name (``x0`` replaces the whole initial state).  ``points``
-    evenly spaced instants are reported, plus every event instant (before and after its actions)."""
+    evenly spaced instants are reported, plus every event instant (before and after its actions).
+
+    ``method`` ``"native"`` runs the whole simulation in C, in the C backend's runtime (the
+    Dormand-Prince 5(4) integrator of the standalone driver and the FMU), calling back only to
+    report rows; any other is a ``scipy.integrate`` method stepped from Python.  By default a C
+    model runs natively, unless an input is a Python function or ``max_step`` is set (the
+    runtime cannot call the one or honour the other); a Python model uses LSODA."""
     _check_model(model)
     p = _parameters(model, parameters)
     x = _initial_state(model, p, x0, initial)
@@ -161,6 +168,17 @@ def simulate(model: CompiledModel, t_end: float, *, t_start: float = 0.0,
     run = _Run(model, p, u, np.array(model.initial_modes(), dtype=float), t_end,
                np.linspace(t_start, t_end, max(points, 2)),
                dict(method=method, rtol=rtol, atol=atol, max_step=max_step))
+    if not np.all(np.isfinite(x)):
+        bad = [n for n, v in zip(model.STATE_NAMES, x, strict=True) if not math.isfinite(v)]
+        raise SimulationError(f"simulation failed at t = {t_start:.9g} s: the initial state of {', '.join(bad)} "
+                              "is not a finite number")
+    tables = u.tables()
+    if method is None:
+        native = hasattr(model, "run") and tables is not None and max_step == math.inf
+        method = "native" if native else "LSODA"
+    run.options["method"] = method
+    if method == "native":
+        return _native(run, x, tables, t_start, progress)
     known = instants(model.time_events(p), model.periodic_events(p), t_start, t_end) + u.breaks(t_start, t_end)
     breaks = sorted({b for b in known if t_start < b < t_end} | {t_end})
     t = t_start
@@ -168,10 +186,6 @@ def simulate(model: CompiledModel, t_end: float, *, t_start: float = 0.0,
     recent: list[float] = []
     armed: dict[int, float] = {}
     before: np.ndarray | None = None  # the event functions' signs just before a time event
-    if not np.all(np.isfinite(x)):
-        bad = [n for n, v in zip(model.STATE_NAMES, x, strict=True) if not math.isfinite(v)]
-        raise SimulationError(f"simulation failed at t = {t_start:.9g} s: the initial state of {', '.join(bad)} "
-                              "is not a finite number")
     while t < t_end:
         stop = next(b for b in breaks if b > t)
         try:
@@ -190,6 +204,83 @@ def simulate(model: CompiledModel, t_end: float, *, t_start: float = 0.0,
         recent = [r for r in recent if t - r <= CHATTER_WINDOW * abs(t_end - t_start)] + [t]
         _check_chattering(model, event, recent, run.log, t)
     return _result(run)
+
+
+def _native(run: _Run, x: np.ndarray, tables, t_start: float, progress) -> SimResult:
+    """The whole run in the C runtime (``CModel.run``); rows and events come back through callbacks,
+    where the chattering and Zeno checks of the Python path run too."""
+    model = run.model
+    if not hasattr(model, "run"):
+        raise SimulationError("method 'native' runs in the C backend's runtime: load the model with backend 'c'")
+    if tables is None:
+        raise SimulationError("method 'native' cannot drive an input by a Python function: give a constant or a "
+                              "table (rows of time, value), or choose a scipy method")
+    if run.options["max_step"] != math.inf:
+        raise SimulationError("method 'native' has no max_step: its step is controlled by rtol and atol alone")
+    stopped: list[BaseException] = []
+    recent: list[float] = []
+    after: list = []  # the row after an event instant, kept only if an event fired there (as _apply does)
+
+    def row(t, state, modes, kind):
+        after.clear()
+        if kind == 2:
+            after.append((t, state, modes))
+            return False
+        run.modes = modes
+        run.record(np.array([t]), state)
+        if progress is not None and kind == 0:
+            progress(t)
+        return False
+
+    def event(t, k, fired, modes):
+        nonlocal recent
+        run.log.append(EventRecord(t, k, _event_name(model, k), fired, tuple(float(m) for m in modes)))
+        if fired and after:
+            t_after, state, modes_after = after.pop()
+            run.modes = modes_after
+            run.record(np.array([t_after]), state)
+        if fired:
+            recent = [r for r in recent if t - r <= CHATTER_WINDOW * abs(run.t_end - t_start)] + [t]
+        try:
+            _check_chattering(model, k, recent, run.log, t)
+        except SimulationError as error:
+            stopped.append(error)
+            return True
+        return False
+
+    def guarded(function):
+        def call(*arguments):
+            try:
+                return function(*arguments)
+            except BaseException as error:  # Ctrl-C, or a bug: stop the run, keep the rows
+                stopped.append(error)
+                return True
+        return call
+
+    status, message, _ = model.run(t_start, run.t_end, x, run.p, run.modes, run.options["rtol"], run.options["atol"],
+                                   run.grid, tables, guarded(row), guarded(event))
+    if after:  # the last instant's actions changed nothing: its modes are those before it
+        after.clear()
+    if stopped:
+        error = stopped[0]
+        if isinstance(error, SimulationError):
+            raise SimulationError(str(error), _result(run)) from None
+        if isinstance(error, KeyboardInterrupt):
+            raise SimulationError(f"simulation interrupted at t = {run.times[-1]:.9g} s", _result(run)) from None
+        raise error
+    if status != 0:
+        raise SimulationError(_native_message(model, message), _result(run))
+    return _result(run)
+
+
+def _native_message(model: CompiledModel, message: str) -> str:
+    """The runtime's message in the words of the Python path: a non-finite derivative names the
+    element of its state (the C side knows the state's name only)."""
+    found = re.match(r"simulation failed at t = \S+ s: der\((.+?)\) = \S+?(?=, at the state)", message)
+    if found and found.group(1) in model.STATE_NAMES:
+        described = f" ({_description(model, list(model.STATE_NAMES).index(found.group(1)))})"
+        return message[:found.end()] + described + message[found.end():]
+    return message if message.startswith(("simulation failed", "chattering")) else f"simulation failed: {message}"
 
 
 def _check_chattering(model: CompiledModel, event: int, recent: list[float], log: list, t: float) -> None:

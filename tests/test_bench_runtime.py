@@ -70,14 +70,16 @@ def test_simulation_section_checks_every_model_then_times_it(config):
     assert [row["model"] for row in table.data] == ["shunt_motor", "three_tank", "buck_converter", "quarter_vehicle"]
     for row in table.data:
         assert row["check_passed"], row
-        for name in ("bgc", "driver"):
+        for name in ("native", "bgc", "driver"):
             check = row["checks"][name]
             assert check["passed"] and check["state_difference"] <= end_to_end.AGREEMENT
-        assert all(row[f"{name}_seconds"] > 0 for name in ("bgc", "driver", "hand"))
-        assert row["bgc_over_hand"] > 0 and row["driver_over_hand"] > 0
+        assert all(row[f"{name}_seconds"] > 0 for name in ("native", "bgc", "driver", "hand"))
+        assert row["native_over_hand"] > 0 and row["bgc_over_hand"] > 0 and row["driver_over_hand"] > 0
     vehicle = table.data[-1]
     assert vehicle["checks"]["bgc"]["event_difference"] <= end_to_end.EVENT_AGREEMENT  # the first breakaway
-    assert set(section.headlines) == {"simulation bgc C / scipy hand (median over models)",
+    assert vehicle["checks"]["native"]["event_difference"] <= end_to_end.EVENT_AGREEMENT
+    assert set(section.headlines) == {"simulation bgc native / scipy hand (median over models)",
+                                      "simulation bgc C / scipy hand (median over models)",
                                       "simulation C driver / scipy hand (median over models)"}
 
 
@@ -92,6 +94,6 @@ def test_a_model_that_does_not_agree_is_reported_failed_and_not_timed(config, mo
     monkeypatch.setattr(end_to_end, "median_time", lambda fn, repeats, number=1: timed.append(fn) or 1.0)
     (table,) = end_to_end.run(config).tables
     (row,) = table.data
-    assert not row["check_passed"] and not row["checks"]["bgc"]["passed"]
-    assert table.rows[0][2].startswith("failed: bgc C") and table.rows[0][3] == "not timed"
-    assert timed == [] and not math.isnan(row["checks"]["bgc"]["state_difference"])
+    assert not row["check_passed"] and not row["checks"]["native"]["passed"] and not row["checks"]["bgc"]["passed"]
+    assert table.rows[0][2].startswith("failed: bgc native") and table.rows[0][3] == "not timed"
+    assert timed == [] and not math.isnan(row["checks"]["native"]["state_difference"])

@@ -19,35 +19,37 @@ from bgc.build import load_backend
 from bgc.simulate import SimulationError
 
 FAILURES = Path(__file__).resolve().parent / "models" / "failures"
-BACKENDS = ["python", "c"]
+#: (backend, method): the Python module and the C library stepped by scipy, and the C runtime
+RUNS = [("python", "LSODA"), ("c", "LSODA"), ("c", "native")]
+RUN_IDS = ["python", "c", "c-native"]
 
 
-def _fail(name: str, backend: str, tmp_path, **options) -> SimulationError:
+def _fail(name: str, backend: str, method: str, tmp_path, **options) -> SimulationError:
     model = load_backend(bgc.compile_model(str(FAILURES / f"{name}.bg")), backend, cache_dir=tmp_path)
     with pytest.raises(SimulationError) as caught:
-        bgc.simulate(model, 3.0, **options)
+        bgc.simulate(model, 3.0, method=method, **options)
     return caught.value
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_an_infinite_derivative_at_the_start_is_named(backend, tmp_path):
-    error = _fail("reciprocal", backend, tmp_path)
+@pytest.mark.parametrize(("backend", "method"), RUNS, ids=RUN_IDS)
+def test_an_infinite_derivative_at_the_start_is_named(backend, method, tmp_path):
+    error = _fail("reciprocal", backend, method, tmp_path)
     assert str(error).startswith("simulation failed at t = 0 s: der(x) = inf (")
     assert "at the state x = 0;" in str(error)
     assert error.partial is not None and list(error.partial.t) == [0.0]
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_a_division_by_a_parameter_set_to_zero_is_named(backend, tmp_path):
-    error = _fail("decay", backend, tmp_path, parameters={"k": 0.0})
+@pytest.mark.parametrize(("backend", "method"), RUNS, ids=RUN_IDS)
+def test_a_division_by_a_parameter_set_to_zero_is_named(backend, method, tmp_path):
+    error = _fail("decay", backend, method, tmp_path, parameters={"k": 0.0})
     assert str(error).startswith("simulation failed at t = 0 s: der(x) = -inf (")
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_leaving_the_domain_of_sqrt_stops_where_the_state_crosses_zero(backend, tmp_path):
+@pytest.mark.parametrize(("backend", "method"), RUNS, ids=RUN_IDS)
+def test_leaving_the_domain_of_sqrt_stops_where_the_state_crosses_zero(backend, method, tmp_path):
     """x reaches 0 at t* = 2 (1 - ln 2) = 0.6137; the first evaluation past it is NaN.  1e-4: the
     trial point of the step that crosses lies within one step of t* (rtol 1e-8)."""
-    error = _fail("sqrt_domain", backend, tmp_path)
+    error = _fail("sqrt_domain", backend, method, tmp_path)
     failed_at = float(str(error).split("t = ")[1].split(" s:")[0])
     assert failed_at == pytest.approx(2 * (1 - math.log(2)), abs=1e-4)
     assert "der(x) = nan (" in str(error)
@@ -56,9 +58,10 @@ def test_leaving_the_domain_of_sqrt_stops_where_the_state_crosses_zero(backend, 
     assert partial["y"][0] == 1.0 and 0.0 <= partial["y"][-1] < 0.1
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_the_command_line_reports_the_failure_in_one_line_and_exits_2(backend, capsys):
-    code = cli.main(["simulate", str(FAILURES / "decay.bg"), "--t-end", "1", "--set", "k=0", "--backend", backend])
+@pytest.mark.parametrize(("backend", "method"), RUNS, ids=RUN_IDS)
+def test_the_command_line_reports_the_failure_in_one_line_and_exits_2(backend, method, capsys):
+    code = cli.main(["simulate", str(FAILURES / "decay.bg"), "--t-end", "1", "--set", "k=0", "--backend", backend,
+                     "--method", method])
     err = capsys.readouterr().err
     assert code == 2 and "Traceback" not in err
     assert err.startswith("bgc: error: simulation failed at t = 0 s: der(x) = -inf (")

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 __all__ = [
     "Quantity", "Read", "Line", "Result", "Entry", "AssignStep", "LinearSolve", "NewtonSolve", "Step",
     "Body", "EventInfo", "ActionCode", "EventCode", "Helpers", "FunctionCode", "StatusCode", "Sparsity",
-    "RenderContext", "DriverContext",
+    "RenderContext", "RuntimeContext", "DriverContext",
     "FmiVariable", "FmiUnknown", "FmiCategory", "FmiContext",
 ]
 
@@ -281,6 +281,20 @@ class RenderContext:
     outputs_vectorized: Body | None
     split: bool = False  # C: some function bodies are split into parts (large models)
     name_tables: bool = False  # C: the name functions index arrays (a switch of 10^4 cases is slow to compile)
+
+
+@dataclass(frozen=True)
+class RuntimeContext:
+    """What ``c/runtime.c.j2`` needs (it includes the integrator, which reads the first three)."""
+
+    prefix: str
+    macro_prefix: str
+    statuses: tuple[StatusCode, ...]
+    chatter_events: int
+    chatter_window: str
+    exit_failure: int
+    exit_chatter: int
+    exit_stopped: int
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,8 @@ import jinja2
 from .context import RenderContext
 from .records import DriverContext, FmiContext
 
-__all__ = ["ENVIRONMENT", "TEMPLATES", "DRIVER_TEMPLATE", "FMU_TEMPLATES", "render", "render_driver", "render_fmu"]
+__all__ = ["ENVIRONMENT", "TEMPLATES", "DRIVER_TEMPLATE", "FMU_TEMPLATES", "render", "render_driver", "render_fmu",
+           "RUNTIME_TEMPLATE", "render_runtime"]
 
 ENVIRONMENT = jinja2.Environment(
     loader=jinja2.PackageLoader("bgc", "templates"),
@@ -32,6 +33,9 @@ TEMPLATES = {
 #: the standalone simulation driver of the C target (``bgc compile --main``): template, suffix
 DRIVER_TEMPLATE = ("c/main.c.j2", "_main.c")
 
+#: whole simulation runs in C for ``bgc.simulate`` (built into the C backend's library): template, suffix
+RUNTIME_TEMPLATE = ("c/runtime.c.j2", "_runtime.c")
+
 #: the FMI 2.0 export (``bgc compile --target fmu``): template -> path in the FMU, ``{prefix}`` the model's
 FMU_TEMPLATES = (("fmi/fmi2.c.j2", "sources/{prefix}_fmi2.c"), ("fmi/modelDescription.xml.j2", "modelDescription.xml"))
 
@@ -46,6 +50,14 @@ def render_driver(ctx: RenderContext, driver: DriverContext) -> dict[str, str]:
     """Render the C simulation driver of the model of ``ctx``: ``{"<prefix>_main.c": text}``."""
     name, suffix = DRIVER_TEMPLATE
     return {f"{ctx.prefix}{suffix}": ENVIRONMENT.get_template(name).render(ctx=ctx, driver=driver)}
+
+
+def render_runtime(runtime) -> dict[str, str]:
+    """Render the simulation runtime of a model: ``{"<prefix>_runtime.c": text}``; ``runtime`` is a
+    ``RuntimeContext`` (it stands for the model's context too: the integrator reads its prefix,
+    macro prefix and status codes only)."""
+    name, suffix = RUNTIME_TEMPLATE
+    return {f"{runtime.prefix}{suffix}": ENVIRONMENT.get_template(name).render(ctx=runtime, runtime=runtime)}
 
 
 def render_fmu(ctx: RenderContext, fmi: FmiContext) -> dict[str, str]:
