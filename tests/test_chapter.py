@@ -53,8 +53,11 @@ def test_the_check_table_has_one_row_per_cases_md_row():
 
 
 def _result_column(text: str) -> list[str]:
-    rows = [line for line in text.splitlines() if line.startswith("| ") and not line.startswith("| quantity |")]
-    return [[cell.strip() for cell in line.split(" | ")][7] for line in rows]
+    lines = text.splitlines()
+    header = next(line for line in lines if line.startswith("| quantity |"))
+    column = [cell.strip() for cell in header.split(" | ")].index("result")
+    rows = [line for line in lines if line.startswith("| ") and not line.startswith("| quantity |")]
+    return [[cell.strip() for cell in line.split(" | ")][column] for line in rows]
 
 
 def test_the_command_writes_the_table_and_the_checked_in_copy_is_current(tmp_path):

@@ -37,7 +37,8 @@ def jump_system():
 @pytest.mark.parametrize(("backend", "method"), RUNS, ids=RUN_IDS)
 def test_a_function_jumping_across_zero_at_a_time_event_fires_there(jump_system, backend, method, tmp_path):
     """p = t until t_s = 1, so mass.p + 2 step(t - 1) - 2.5 jumps from -1.5 to +0.5 at t = 1."""
-    run = bgc.simulate(load_backend(jump_system, backend, cache_dir=tmp_path), 2.0, method=method, rtol=1e-10, atol=1e-12)
+    model = load_backend(jump_system, backend, cache_dir=tmp_path)
+    run = bgc.simulate(model, 2.0, method=method, rtol=1e-10, atol=1e-12)
     (fired,) = _fired(run)
     assert fired[0] == 1.0  # the time event's instant itself, not a located root
     assert run.modes[-1, 0] == 1.0
