@@ -14,19 +14,19 @@ $(STAMP): pyproject.toml constraints.txt
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/python -m bgc.demo
+	$(BIN)/python -m tools.demo
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -n auto
 
 generate: $(STAMP)
-	$(BIN)/python -m bgc.regen
+	$(BIN)/python -m tools.regen
 
 figures: $(STAMP)
-	$(BIN)/python -m bgc.figures --out docs/figures
+	$(BIN)/python -m tools.figures --out docs/figures
 
 chapter: $(STAMP)
-	$(BIN)/python -m bgc.chapter --out docs/chapter-results.md --readme README.md
+	$(BIN)/python -m tools.chapter --out docs/chapter-results.md --readme README.md
 
 # benchmarks/results.md and results.json (about 15 minutes; installs the BondGraphTools peer
 # into build/peer-venv on first use).
@@ -34,7 +34,7 @@ bench: $(STAMP)
 	$(BIN)/python -m benchmarks.run
 
 lint: $(STAMP)
-	$(BIN)/ruff check bgc tests
+	$(BIN)/ruff check bgc tests tools benchmarks examples
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache

@@ -1,11 +1,11 @@
 """Every number of ../shared/CASES.md, reproduced by the compiled models through both backends.
 
-One test per row of CASES.md and backend (the table ``bgc.chapter.CHECKS``): bgc's value within the
+One test per row of CASES.md and backend (the table ``tools.chapter.CHECKS``): bgc's value within the
 row's tolerance of the chapter's value, or of the value the chapter's own equations give where
 CASES.md finds the chapter inconsistent with them.  A row bgc cannot reproduce carries the reason
 (``not_reproduced``); its test asserts that the documented reason still holds, so that it fails, and
 the row must become a real check, once the cause is fixed.  Each scenario is simulated once per
-backend (``bgc.chapter`` caches the runs for the whole session).  The last tests keep
+backend (``tools.chapter`` caches the runs for the whole session).  The last tests keep
 docs/chapter-results.md, written by ``make chapter``, identical to a fresh generation.
 """
 
@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from bgc import chapter
+from tools import chapter
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "chapter-results.md"
@@ -62,7 +62,7 @@ def _result_column(text: str) -> list[str]:
 
 def test_the_command_writes_the_table_and_the_checked_in_copy_is_current(tmp_path):
     out = tmp_path / "chapter-results.md"
-    result = subprocess.run([sys.executable, "-m", "bgc.chapter", "--out", str(out)], cwd=ROOT,
+    result = subprocess.run([sys.executable, "-m", "tools.chapter", "--out", str(out)], cwd=ROOT,
                             capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
     text = out.read_text(encoding="utf-8")

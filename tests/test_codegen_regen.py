@@ -1,4 +1,4 @@
-"""The golden-file machinery: write-on-change, compare_tree, and ``python -m bgc.regen``."""
+"""The golden-file machinery: write-on-change, compare_tree, and ``python -m tools.regen``."""
 
 from __future__ import annotations
 

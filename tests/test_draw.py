@@ -26,8 +26,8 @@ from bgc import draw, ode
 from bgc.causality import Causality, assign_causality
 from bgc.cli import main
 from bgc.diagnostics import BgcError
-from bgc.figures import BOND_GRAPHS, bond_graph_path
 from bgc.pipeline import compile_file
+from tools.figures import BOND_GRAPHS, bond_graph_path
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = sorted(p.stem for p in (ROOT / "models").glob("*.bg"))

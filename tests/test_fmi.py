@@ -5,7 +5,7 @@ bgc's build cache).  What is checked, and with which tolerances:
 
 - FMPy's validation (the FMI 2.0 schema and the model structure) for every model, and a run of
   every model as model exchange and as co-simulation with FMPy's defaults;
-- the chapter's numbers (../shared/CASES.md, the rows of ``bgc.chapter`` computed from a run) for
+- the chapter's numbers (../shared/CASES.md, the rows of ``tools.chapter`` computed from a run) for
   the shunt motor, the clutch, the buck converter, the three-tank system and the heated tank, and
   for the quarter vehicle as co-simulation, with the scenario run by FMPy instead of bgc.simulate
   and each row's own tolerance, the one the native backends meet;
@@ -35,13 +35,14 @@ fmpy = pytest.importorskip("fmpy", reason="the FMU tests need FMPy: pip install 
 from fmpy import simulate_fmu  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
 
-from bgc import chapter, cli  # noqa: E402
+from bgc import cli  # noqa: E402
 from bgc import fmi as bgc_fmi  # noqa: E402
 from bgc.build import find_compiler  # noqa: E402
 from bgc.codegen.fmi import ZERO_BAND, fmu_sources  # noqa: E402
 from bgc.pipeline import compile_file  # noqa: E402
 from bgc.simulate import ZERO_BAND as SIMULATE_ZERO_BAND  # noqa: E402
 from bgc.simulate import EventRecord, SimResult, instants  # noqa: E402
+from tools import chapter  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = sorted(p.stem for p in (ROOT / "models").glob("*.bg"))

@@ -23,7 +23,7 @@ import pytest
 from bgc.build import load_backend
 from bgc.codegen import compile_system
 from bgc.pipeline import compile_file
-from bgc.regen import HINT, compare_tree
+from tools.regen import HINT, compare_tree
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = sorted(p.stem for p in (ROOT / "models").glob("*.bg"))
@@ -70,7 +70,7 @@ def test_regression_check_catches_a_hand_edited_golden(tmp_path, compiled):
 
 def test_generation_is_identical_under_other_hash_seeds(tmp_path):
     env = dict(os.environ, PYTHONHASHSEED="987654")
-    result = subprocess.run([sys.executable, "-m", "bgc.regen", "--check"], cwd=ROOT, env=env,
+    result = subprocess.run([sys.executable, "-m", "tools.regen", "--check"], cwd=ROOT, env=env,
                             capture_output=True, text=True)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from bgc.chapter import update_readme
+from tools.chapter import update_readme
 
 ROOT = Path(__file__).resolve().parents[1]
 

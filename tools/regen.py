@@ -1,4 +1,4 @@
-"""Regenerate, or check, the golden generated code: ``python -m bgc.regen [--check]``.
+"""Regenerate, or check, the golden generated code: ``python -m tools.regen [--check]``.
 
 ``make generate`` runs this module: for every ``models/*.bg`` it compiles the model (through
 ``bgc.pipeline.compile_file``) and rewrites ``generated/<model>/`` (only files whose bytes
@@ -16,8 +16,8 @@ import sys
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
-from .codegen import compile_system, write_files
-from .diagnostics import BgcError, render_all
+from bgc.codegen import compile_system, write_files
+from bgc.diagnostics import BgcError, render_all
 
 __all__ = ["compare_tree", "regenerate", "main", "HINT", "DIFF_LINES"]
 
@@ -75,15 +75,15 @@ def regenerate(models_dir: str | Path, generated_dir: str | Path, check: bool,
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m bgc.regen", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m tools.regen", description=__doc__.splitlines()[0])
     parser.add_argument("--check", action="store_true", help="compare with generated/ instead of writing")
     parser.add_argument("--models", default="models", help="directory of the .bg models (default: models)")
     parser.add_argument("--out", default="generated", help="directory of the goldens (default: generated)")
     args = parser.parse_args(argv)
     try:
-        from .pipeline import compile_file  # the equations stage's entry point
+        from bgc.pipeline import compile_file  # the equations stage's entry point
     except ImportError as error:
-        print(f"bgc.regen: the pipeline is not available ({error})", file=sys.stderr)
+        print(f"tools.regen: the pipeline is not available ({error})", file=sys.stderr)
         return 2
     try:
         return regenerate(args.models, args.out, args.check, compile_file)

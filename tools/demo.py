@@ -10,15 +10,15 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from .analysis import substituted
-from .build import load_backend
-from .causality import assign_causality
-from .codegen import compile_system, write_files
-from .diagnostics import BgcError, render_all
-from .elaborate import load
-from .equations import derive
-from .simulate import simulate
-from .summary import summarise
+from bgc.analysis import substituted
+from bgc.build import load_backend
+from bgc.causality import assign_causality
+from bgc.codegen import compile_system, write_files
+from bgc.diagnostics import BgcError, render_all
+from bgc.elaborate import load
+from bgc.equations import derive
+from bgc.simulate import simulate
+from bgc.summary import summarise
 
 MODEL = "models/shunt_motor.bg"
 OUT = Path("build/demo")

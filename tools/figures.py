@@ -15,10 +15,10 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .build import load_backend
-from .pipeline import compile_file
-from .plot import plot_run
-from .simulate import simulate
+from bgc.build import load_backend
+from bgc.pipeline import compile_file
+from bgc.plot import plot_run
+from bgc.simulate import simulate
 
 __all__ = ["FIGURES", "BOND_GRAPHS", "bond_graph_path", "main"]
 
@@ -65,8 +65,8 @@ def bond_graph_path(model: str, out: Path = Path("docs/figures")) -> Path:
 
 
 def draw_bond_graph(model: str, out: Path) -> Path:
-    from . import draw as drawing
-    from .elaborate import load
+    from bgc import draw as drawing
+    from bgc.elaborate import load
 
     path = bond_graph_path(model, out)
     path.write_bytes(drawing.render(drawing.draw(load(f"models/{model}.bg")), "svg"))
@@ -84,7 +84,7 @@ def draw(figure: Figure, out: Path) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m bgc.figures", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m tools.figures", description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="docs/figures", help="output directory (default docs/figures)")
     parser.add_argument("--bond-graphs", action="store_true", help="only the bond graphs (no simulation)")
     parser.add_argument("names", nargs="*", help="only these figures or models (default: all)")
