@@ -177,23 +177,22 @@ class CModel:
 
     # -- whole runs in C --
     def run(self, t_start: float, t_end: float, x0, p, modes, rtol: float, atol: float, grid, inputs,
-            row: Callable[[float, numpy.ndarray, numpy.ndarray, int], bool],
-            event: Callable[[float, int, bool, numpy.ndarray], bool]) -> tuple[int, str, tuple[int, ...]]:
-        """Simulate in C (``<model>_runtime.c``): ``row(t, x, modes, kind)`` at every grid instant
-        (kind 0) and before (1) and after (2) every event instant, ``event(t, k, fired, modes)``
-        for every event whose function crossed; either returns True to stop.  ``inputs`` is
+            row: Callable[[float, list, list, list, list, int], bool],
+            event: Callable[[float, int, bool, list], bool]) -> tuple[int, str, tuple[int, ...]]:
+        """Simulate in C (``<model>_runtime.c``): ``row(t, x, u, y, modes, kind)`` (lists of floats) at
+        every grid instant (kind 0) and before (1) and after (2) every event instant, ``event(t, k,
+        fired, modes)`` for every event whose function crossed; either returns True to stop.  ``inputs`` is
         ``InputSignals.tables()``.  Returns (status: 0, or the runtime's exit code), the runtime's
         message, and its counts (steps, rejected, aimed, breaks, events, rhs calls)."""
-        n_x, n_m = len(self.STATE_NAMES), len(self.MODE_NAMES)
+        n_x, n_u, n_y, n_m = (len(self.STATE_NAMES), len(self.INPUT_NAMES), len(self.OUTPUT_NAMES),
+                              len(self.MODE_NAMES))
         simulate = self._simulate_function()
 
-        def on_row(t, x, m, kind):
-            return 1 if row(t, numpy.ctypeslib.as_array(x, (n_x,)).copy() if n_x else numpy.zeros(0),
-                            numpy.ctypeslib.as_array(m, (n_m,)).copy() if n_m else numpy.zeros(0), kind) else 0
+        def on_row(t, x, u, y, m, kind):
+            return 1 if row(t, _copied(x, n_x), _copied(u, n_u), _copied(y, n_y), _copied(m, n_m), kind) else 0
 
         def on_event(t, k, fired, m):
-            return 1 if event(t, k, bool(fired), numpy.ctypeslib.as_array(m, (n_m,)).copy() if n_m
-                              else numpy.zeros(0)) else 0
+            return 1 if event(t, k, bool(fired), _copied(m, n_m)) else 0
 
         row_fn, event_fn = _ROW_FN(on_row), _EVENT_FN(on_event)
         kinds, rows, offsets, times, values = inputs
@@ -357,9 +356,14 @@ def _method(function: contract.Function):
 for _function in contract.PYTHON_FUNCTIONS:
     setattr(CModel, _function.name, _method(_function))
 
-_ROW_FN = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_double, ctypes.POINTER(ctypes.c_double),
-                           ctypes.POINTER(ctypes.c_double), ctypes.c_int)
+_DOUBLES = ctypes.POINTER(ctypes.c_double)
+_ROW_FN = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_double, _DOUBLES, _DOUBLES, _DOUBLES, _DOUBLES, ctypes.c_int)
 _EVENT_FN = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_double, ctypes.c_int, ctypes.c_int, ctypes.POINTER(ctypes.c_double))
+
+
+def _copied(values, n: int) -> list[float]:
+    """n doubles the C runtime lends a callback, as a list of one's own (a slice: the cheapest copy)."""
+    return values[:n] if n else []
 
 
 def _pointer(array: numpy.ndarray) -> ctypes.c_void_p:

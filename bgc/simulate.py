@@ -135,6 +135,7 @@ class _Run:
     states: list = field(default_factory=list)
     mode_rows: list = field(default_factory=list)
     log: list = field(default_factory=list)
+    computed: list = field(default_factory=list)  # (u, y) of each row, where the C runtime gave them
 
     def record(self, t: np.ndarray, x: np.ndarray) -> None:
         for k, tk in enumerate(np.atleast_1d(t)):
@@ -221,13 +222,16 @@ def _native(run: _Run, x: np.ndarray, tables, t_start: float, progress) -> SimRe
     recent: list[float] = []
     after: list = []  # the row after an event instant, kept only if an event fired there (as _apply does)
 
-    def row(t, state, modes, kind):
+    def row(t, state, u, y, modes, kind):
         after.clear()
         if kind == 2:
-            after.append((t, state, modes))
+            after.append((t, state, u, y, modes))
             return False
         run.modes = modes
-        run.record(np.array([t]), state)
+        run.times.append(t)
+        run.states.append(state)
+        run.mode_rows.append(modes)
+        run.computed.append((u, y))
         if progress is not None and kind == 0:
             progress(t)
         return False
@@ -236,9 +240,12 @@ def _native(run: _Run, x: np.ndarray, tables, t_start: float, progress) -> SimRe
         nonlocal recent
         run.log.append(EventRecord(t, k, _event_name(model, k), fired, tuple(float(m) for m in modes)))
         if fired and after:
-            t_after, state, modes_after = after.pop()
+            t_after, state, u, y, modes_after = after.pop()
             run.modes = modes_after
-            run.record(np.array([t_after]), state)
+            run.times.append(t_after)
+            run.states.append(state)
+            run.mode_rows.append(modes_after)
+            run.computed.append((u, y))
         if fired:
             recent = [r for r in recent if t - r <= CHATTER_WINDOW * abs(run.t_end - t_start)] + [t]
         try:
@@ -257,10 +264,12 @@ def _native(run: _Run, x: np.ndarray, tables, t_start: float, progress) -> SimRe
                 return True
         return call
 
+    # the rows come back as lists, made arrays once at the end
     status, message, _ = model.run(t_start, run.t_end, x, run.p, run.modes, run.options["rtol"], run.options["atol"],
                                    run.grid, tables, guarded(row), guarded(event))
     if after:  # the last instant's actions changed nothing: its modes are those before it
         after.clear()
+    run.modes = np.array(run.modes, dtype=float)
     if stopped:
         error = stopped[0]
         if isinstance(error, SimulationError):
@@ -542,8 +551,12 @@ def _result(run: _Run) -> SimResult:
     t = np.array(run.times)
     x = np.array(run.states).reshape(len(t), len(model.STATE_NAMES))
     modes = np.array(run.mode_rows).reshape(len(t), len(model.MODE_NAMES))
-    u = np.array([run.u(tk) for tk in t]).reshape(len(t), len(model.INPUT_NAMES))
-    y = np.array([model.outputs(tk, xk, uk, run.p, mk) for tk, xk, uk, mk in zip(t, x, u, modes, strict=True)])
-    y = y.reshape(len(t), len(model.OUTPUT_NAMES))
+    if len(run.computed) == len(t):  # the C runtime's own inputs and outputs at each row
+        u = np.array([c[0] for c in run.computed]).reshape(len(t), len(model.INPUT_NAMES))
+        y = np.array([c[1] for c in run.computed]).reshape(len(t), len(model.OUTPUT_NAMES))
+    else:
+        u = np.array([run.u(tk) for tk in t]).reshape(len(t), len(model.INPUT_NAMES))
+        y = np.array([model.outputs(tk, xk, uk, run.p, mk) for tk, xk, uk, mk in zip(t, x, u, modes, strict=True)])
+        y = y.reshape(len(t), len(model.OUTPUT_NAMES))
     return SimResult(t, x, y, modes, tuple(model.STATE_NAMES), tuple(model.OUTPUT_NAMES),
                      tuple(model.MODE_NAMES), run.log, u, tuple(model.INPUT_NAMES))
