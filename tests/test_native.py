@@ -97,3 +97,21 @@ def test_ctrl_c_in_a_progress_callback_stops_the_run_and_keeps_the_rows(rc):
         bgc.simulate(c, 1.0, method="native", points=11, progress=progress)
     partial = caught.value.partial
     assert partial.t[-1] == pytest.approx(0.5) and len(partial.t) == 6
+
+
+def test_the_runtime_of_every_generated_model_compiles_strictly(tmp_path):
+    """C99, -Wall -Wextra -Werror -pedantic: the runtime is generated C like the model's."""
+    import subprocess
+
+    from bgc.build import _runtime_sources, find_compiler
+
+    generated = Path(__file__).resolve().parents[1] / "generated"
+    for folder in sorted(p for p in generated.iterdir() if p.is_dir()):
+        stem = folder.name
+        header = (folder / f"{stem}.h").read_text(encoding="utf-8")
+        ((name, text),) = _runtime_sources(stem, header).items()
+        (tmp_path / name).write_text(text, encoding="utf-8")
+        result = subprocess.run([*find_compiler(), "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2",
+                                 "-I", str(folder), "-c", str(tmp_path / name), "-o", str(tmp_path / f"{stem}.o")],
+                                capture_output=True, text=True)
+        assert result.returncode == 0, f"{name}:\n{result.stderr}"
