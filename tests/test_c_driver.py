@@ -345,3 +345,34 @@ def test_chattering_stops_with_exit_code_3(tmp_path):
                         r"the model switches modes without time passing\n", result.stderr), result.stderr
     names, data = _table(result.stdout)
     assert data[-1, 0] == pytest.approx(1.0, abs=1e-9)  # the rows up to the chattering are written
+
+
+#: AddressSanitizer and UndefinedBehaviorSanitizer, every report fatal (exit 1 with the report on stderr)
+SANITIZE = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer", "-g", "-O1"]
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_every_model_and_its_driver_run_clean_under_the_sanitizers(name, tmp_path):
+    """The generated C and the driver (its integrator, event location and input tables are the
+    runtime's and the FMU's too) of every chapter model, built with ASan and UBSan, simulate the
+    first second with an input table where the model has inputs: no out-of-bounds access, no use
+    of freed memory, no undefined arithmetic."""
+    golden = ROOT / "generated" / name
+    for suffix in (".c", ".h"):
+        (tmp_path / f"{name}{suffix}").write_text((golden / f"{name}{suffix}").read_text(encoding="utf-8"))
+    (tmp_path / f"{name}_main.c").write_text(_driver_source(name), encoding="utf-8")
+    binary = tmp_path / f"{name}_sanitized"
+    build = subprocess.run([_compiler(), "-std=c99", *SANITIZE, "-o", str(binary), str(tmp_path / f"{name}.c"),
+                            str(tmp_path / f"{name}_main.c"), "-lm"], capture_output=True, text=True)
+    assert build.returncode == 0, build.stderr
+    options = ["--t-end", "1", "--dt", "0.01"]
+    inputs = list(_python(name).INPUT_NAMES)
+    if inputs:  # a table of three rows for the first input: the interpolation and its breaks run too
+        table = tmp_path / "input.csv"
+        table.write_text("time,value\n0,0\n0.5,1e-3\n0.75,0\n", encoding="utf-8")
+        options += ["--input", f"{inputs[0]}={table}"]
+    result = subprocess.run([str(binary), *options], capture_output=True, text=True, timeout=TIMEOUT,
+                            env=dict(os.environ, ASAN_OPTIONS="detect_leaks=1", UBSAN_OPTIONS="print_stacktrace=1"))
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "runtime error" not in result.stderr and "AddressSanitizer" not in result.stderr
+    assert result.stdout.count("\n") >= 101  # the header and a row every 0.01 s

@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 import test_codegen_systems as systems
 
-from bgc import regen
 from bgc.codegen import compile_system, write_files
+from tools import regen
 
 
 def test_write_files_touches_only_changed_files(tmp_path):
