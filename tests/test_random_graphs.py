@@ -14,11 +14,10 @@ Tolerance: 1e-9 relative to the infinity norm of the reference's vector (see
 systems accepted only with condition numbers below 1e6, so rounding stays near 1e-10, while any
 wrong sign, factor or term gives an error of order one.
 
-The size of the graphs is capped per family by SIZE_CAP, chosen so the module stays within its
-time budget while bgc solves algebraic loops symbolically; FULL_SIZE_CAP is the size the
-generator is meant for (5 to 60 elements): set SIZE_CAP = FULL_SIZE_CAP to run it.  Graphs that
-bgc got wrong, minimised by ``acausal.minimise``, live in ``tests/regressions/`` and run here
-too, their reference computed now.
+The graphs have 5 to SIZE_CAP = 60 elements in every family (the size the generator is meant
+for; with loops torn, the largest compiles in about a second).  Graphs that bgc got wrong,
+minimised by ``acausal.minimise``, live in ``tests/regressions/`` and run here too, their
+reference computed now.
 """
 
 from __future__ import annotations
@@ -35,8 +34,7 @@ from acausal.reference import descriptor
 #: graphs drawn per family (seeds 0 .. GRAPHS_PER_FAMILY - 1)
 GRAPHS_PER_FAMILY = 100
 #: the most elements (junctions and two-ports included) of a graph of each family
-FULL_SIZE_CAP = {"integral": 60, "dependent": 60, "loops": 60}
-SIZE_CAP = {"integral": 24, "dependent": 20, "loops": 10}
+SIZE_CAP = {"integral": 60, "dependent": 60, "loops": 60}
 
 CASES = [(family, seed) for family in FAMILIES for seed in range(GRAPHS_PER_FAMILY)]
 

@@ -7,8 +7,8 @@ its disagreement with the reference; ``minimise`` shrinks a failing graph to a s
 still fails and keeps it in ``tests/regressions/``; ``blas`` keeps the small matrices of all this
 on one BLAS thread.
 
-The tests are ``tests/test_random_graphs.py``.  To run them at the generator's full sizes, set
-``SIZE_CAP = FULL_SIZE_CAP`` there.  To minimise a failing graph (from ``tests/``)::
+The tests are ``tests/test_random_graphs.py``, at the generator's full sizes (5 to 60 elements).
+To minimise a failing graph (from ``tests/``)::
 
     PYTHONPATH=..:. python -m acausal.minimise loops 3 10 scap_conflict_one_junction
 """

@@ -206,27 +206,37 @@ class _Checker:
         rows = [self.reference.index(s) for s in self.states]
         u = self.model.default_inputs(T_STAR, p)
         derivative = numpy.asarray(self.model.rhs(T_STAR, x, u, p, self.modes), dtype=float)
-        error = _relative(derivative, rate[rows])
+        error = _relative(derivative, rate[rows], _magnitude(w))
         found = [self.finding(check, error, f"state derivatives at t = {T_STAR}: bgc {derivative} vs "
                               f"reference {rate[rows]} ({', '.join(self.states)})")]
-        return found + [self._outputs(check, T_STAR, x, p, self.reference.outputs @ w)]
+        return found + [self._outputs(check, T_STAR, x, p, self.reference.outputs @ w, _magnitude(w))]
 
-    def _outputs(self, check: str, t: float, x, p, expected) -> Finding:
+    def _outputs(self, check: str, t: float, x, p, expected, floor: float = 0.0) -> Finding:
         ours = numpy.asarray(self.model.outputs(t, x, self.model.default_inputs(t, p), p, self.modes), dtype=float)
         theirs = expected[self.output_rows]
-        error = _relative(ours, theirs)
+        error = _relative(ours, theirs, floor)
         worst = int(numpy.argmax(numpy.abs(ours - theirs))) if len(ours) else 0
         wrong = [n for n, a, b in zip(self.model.OUTPUT_NAMES, ours, theirs, strict=True)
-                 if abs(a - b) > TOLERANCE * max(numpy.abs(theirs).max(), 1e-300)]
+                 if abs(a - b) > TOLERANCE * max(numpy.abs(theirs).max(), floor, 1e-300)]
         message = (f"outputs at t = {t}: worst {self.model.OUTPUT_NAMES[worst]} bgc {ours[worst]:.12g} vs reference "
                    f"{theirs[worst]:.12g}; wrong: {', '.join(wrong)}") if len(ours) else "no outputs"
         return self.finding(check, error, message)
 
 
-def _relative(ours: numpy.ndarray, theirs: numpy.ndarray) -> float:
-    """max |ours - theirs| / max |theirs| (the absolute error when the reference vector is zero)."""
+def _magnitude(w: numpy.ndarray) -> float:
+    """The size of a solution: the largest effort, flow or energy variable in it (sources included)."""
+    return float(numpy.abs(w).max()) if len(w) else 0.0
+
+
+def _relative(ours: numpy.ndarray, theirs: numpy.ndarray, floor: float = 0.0) -> float:
+    """max |ours - theirs| / max(max |theirs|, floor) (the absolute error when both are zero).
+
+    ``floor`` is the size of the solution the vectors come from: where the sources' effects cancel
+    at the states (a balanced bridge), the reference's derivatives are zero to 1e-21 and bgc's are
+    zero to rounding, 1e-17 of the sources' values; against the zero vector alone that would be an
+    error of 1e4, against the solution's size it is 1e-17, and a wrong term is still of order one."""
     if not len(theirs):
         return 0.0
-    scale = numpy.abs(theirs).max()
+    scale = max(numpy.abs(theirs).max(), floor)
     difference = numpy.abs(ours - theirs).max()
     return float(difference / scale) if scale > 0 else float(difference)
