@@ -136,6 +136,7 @@ class _Run:
     mode_rows: list = field(default_factory=list)
     log: list = field(default_factory=list)
     computed: list = field(default_factory=list)  # (u, y) of each row, where the C runtime gave them
+    progress: Callable[[float], None] | None = None  # called with the time after every accepted step
 
     def record(self, t: np.ndarray, x: np.ndarray) -> None:
         for k, tk in enumerate(np.atleast_1d(t)):
@@ -168,7 +169,7 @@ def simulate(model: CompiledModel, t_end: float, *, t_start: float = 0.0,
     u = InputSignals(model, inputs, p)
     run = _Run(model, p, u, np.array(model.initial_modes(), dtype=float), t_end,
                np.linspace(t_start, t_end, max(points, 2)),
-               dict(method=method, rtol=rtol, atol=atol, max_step=max_step))
+               dict(method=method, rtol=rtol, atol=atol, max_step=max_step), progress=progress)
     if not np.all(np.isfinite(x)):
         bad = [n for n, v in zip(model.STATE_NAMES, x, strict=True) if not math.isfinite(v)]
         raise SimulationError(f"simulation failed at t = {t_start:.9g} s: the initial state of {', '.join(bad)} "
@@ -195,9 +196,9 @@ def simulate(model: CompiledModel, t_end: float, *, t_start: float = 0.0,
             raise SimulationError(_non_finite_message(model, failure), _result(run)) from None
         except (ArithmeticError, np.linalg.LinAlgError) as error:  # a singular block, a Newton failure
             raise SimulationError(f"simulation failed: {error}", _result(run)) from None
+        except KeyboardInterrupt:  # Ctrl-C: what was computed is the answer so far
+            raise SimulationError(f"simulation interrupted at t = {run.times[-1]:.9g} s", _result(run)) from None
         armed = {}
-        if progress is not None:
-            progress(t)
         if event is None:
             continue
         x = _apply(run, event, t, x)
@@ -435,6 +436,8 @@ def _segment(run: _Run, t0: float, t1: float, x: np.ndarray, armed: dict[int, fl
             run.record(np.array([t_event]), x_event)
             return t_event, x_event, k, None
         _record_grid(run, dense, solver.t_old, solver.t, include_end=solver.status == "finished")
+        if run.progress is not None:
+            run.progress(solver.t)
         if len(signs):
             new = _signs(events(solver.t, solver.y))
             signs = np.where(new != 0, new, signs)
@@ -548,6 +551,8 @@ def _event_name(model: CompiledModel, k: int) -> str:
 
 def _result(run: _Run) -> SimResult:
     model = run.model
+    rows = min(len(run.times), len(run.states), len(run.mode_rows))  # an interrupt may cut a row short
+    del run.times[rows:], run.states[rows:], run.mode_rows[rows:], run.computed[rows:]
     t = np.array(run.times)
     x = np.array(run.states).reshape(len(t), len(model.STATE_NAMES))
     modes = np.array(run.mode_rows).reshape(len(t), len(model.MODE_NAMES))

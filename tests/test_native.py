@@ -11,12 +11,14 @@ what happens where it cannot run.
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 import bgc
+import bgc.cli
 from bgc.build import load_backend
 from bgc.inputs import InputTable
 from bgc.simulate import SimulationError
@@ -115,3 +117,15 @@ def test_the_runtime_of_every_generated_model_compiles_strictly(tmp_path):
                                  "-I", str(folder), "-c", str(tmp_path / name), "-o", str(tmp_path / f"{stem}.o")],
                                 capture_output=True, text=True)
         assert result.returncode == 0, f"{name}:\n{result.stderr}"
+
+
+@pytest.mark.parametrize("terminal", [True, False])
+def test_simulate_shows_its_progress_on_a_terminal_only(terminal, capsys, monkeypatch):
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: terminal)
+    code = bgc.cli.main(["simulate", str(RC), "--t-end", "2", "--backend", "c", "--points", "5"])
+    err = capsys.readouterr().err
+    assert code == 0
+    if terminal:  # one line rewritten in place (carriage returns), ending at t_end, then a newline
+        assert err.startswith("\r  t = ") and err.endswith("\r  t = 2 / 2 s\n") and err.count("\n") == 1
+    else:
+        assert err == ""

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import bgc
@@ -65,3 +66,34 @@ def test_the_command_line_reports_the_failure_in_one_line_and_exits_2(backend, m
     err = capsys.readouterr().err
     assert code == 2 and "Traceback" not in err
     assert err.startswith("bgc: error: simulation failed at t = 0 s: der(x) = -inf (")
+
+
+@pytest.mark.parametrize(("backend", "method"), RUNS, ids=RUN_IDS)
+def test_the_command_line_keeps_the_rows_of_a_failed_run_in_its_csv(backend, method, tmp_path, capsys):
+    """--out gets the rows computed before the failure, and the message says where it stopped."""
+    out = tmp_path / "run.csv"
+    code = cli.main(["simulate", str(FAILURES / "sqrt_domain.bg"), "--t-end", "3", "--backend", backend,
+                     "--method", method, "--out", str(out)])
+    captured = capsys.readouterr()
+    assert code == 2 and captured.err.startswith("bgc: error: simulation failed at t = 0.6137")
+    assert "wrote " + str(out) + " (up to t = " in captured.out
+    header, *rows = out.read_text().splitlines()
+    times = [float(r.split(",")[0]) for r in rows]
+    assert header.split(",")[0] == "t" and times[0] == 0.0 and 0.5 < times[-1] < 2 * (1 - math.log(2))
+
+
+@pytest.mark.parametrize(("backend", "method"), RUNS, ids=RUN_IDS)
+def test_ctrl_c_keeps_what_was_computed(backend, method, tmp_path):
+    """A KeyboardInterrupt (here from the progress callback, as Ctrl-C arrives in Python code) ends
+    the run with a SimulationError carrying the rows up to it, on every path."""
+    model = load_backend(bgc.compile_model(str(FAILURES / "decay.bg")), backend, cache_dir=tmp_path)
+
+    def progress(t):
+        if t >= 0.5:
+            raise KeyboardInterrupt
+
+    with pytest.raises(SimulationError, match=r"simulation interrupted at t = ") as caught:
+        bgc.simulate(model, 1.0, method=method, points=11, progress=progress)
+    partial = caught.value.partial
+    assert 0.5 <= partial.t[-1] < 1.0 and partial["y"][0] == 1.0
+    np.testing.assert_allclose(partial["y"], np.exp(-partial.t), rtol=1e-6)  # x = e^-t (k = 1) up to there
