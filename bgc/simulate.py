@@ -203,7 +203,7 @@ def simulate(model: CompiledModel, t_end: float, *, t_start: float = 0.0,
             continue
         x = _apply(run, event, t, x)
         armed = _heading(run, event, t, x)
-        recent = [r for r in recent if t - r <= CHATTER_WINDOW * abs(t_end - t_start)] + [t]
+        recent = _recent(recent, t, t_end - t_start)
         _check_chattering(model, event, recent, run.log, t)
     return _result(run)
 
@@ -223,16 +223,19 @@ def _native(run: _Run, x: np.ndarray, tables, t_start: float, progress) -> SimRe
     recent: list[float] = []
     after: list = []  # the row after an event instant, kept only if an event fired there (as _apply does)
 
-    def row(t, state, u, y, modes, kind):
-        after.clear()
-        if kind == 2:
-            after.append((t, state, u, y, modes))
-            return False
+    def keep(t, state, u, y, modes):
         run.modes = modes
         run.times.append(t)
         run.states.append(state)
         run.mode_rows.append(modes)
         run.computed.append((u, y))
+
+    def row(t, state, u, y, modes, kind):
+        after.clear()
+        if kind == 2:
+            after.append((t, state, u, y, modes))
+            return False
+        keep(t, state, u, y, modes)
         if progress is not None and kind == 0:
             progress(t)
         return False
@@ -241,14 +244,9 @@ def _native(run: _Run, x: np.ndarray, tables, t_start: float, progress) -> SimRe
         nonlocal recent
         run.log.append(EventRecord(t, k, _event_name(model, k), fired, tuple(float(m) for m in modes)))
         if fired and after:
-            t_after, state, u, y, modes_after = after.pop()
-            run.modes = modes_after
-            run.times.append(t_after)
-            run.states.append(state)
-            run.mode_rows.append(modes_after)
-            run.computed.append((u, y))
+            keep(*after.pop())
         if fired:
-            recent = [r for r in recent if t - r <= CHATTER_WINDOW * abs(run.t_end - t_start)] + [t]
+            recent = _recent(recent, t, run.t_end - t_start)
         try:
             _check_chattering(model, k, recent, run.log, t)
         except SimulationError as error:
@@ -268,8 +266,6 @@ def _native(run: _Run, x: np.ndarray, tables, t_start: float, progress) -> SimRe
     # the rows come back as lists, made arrays once at the end
     status, message, _ = model.run(t_start, run.t_end, x, run.p, run.modes, run.options["rtol"], run.options["atol"],
                                    run.grid, tables, guarded(row), guarded(event))
-    if after:  # the last instant's actions changed nothing: its modes are those before it
-        after.clear()
     run.modes = np.array(run.modes, dtype=float)
     if stopped:
         error = stopped[0]
@@ -291,6 +287,11 @@ def _native_message(model: CompiledModel, message: str) -> str:
         described = f" ({_description(model, list(model.STATE_NAMES).index(found.group(1)))})"
         return message[:found.end()] + described + message[found.end():]
     return message if message.startswith(("simulation failed", "chattering")) else f"simulation failed: {message}"
+
+
+def _recent(recent: list[float], t: float, span: float) -> list[float]:
+    """The event instants within the chattering window of t, t included."""
+    return [r for r in recent if t - r <= CHATTER_WINDOW * abs(span)] + [t]
 
 
 def _check_chattering(model: CompiledModel, event: int, recent: list[float], log: list, t: float) -> None:
