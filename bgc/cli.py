@@ -280,6 +280,7 @@ def _input_sources(items: Sequence[str]) -> dict:
 
 def _simulate(args: argparse.Namespace) -> int:
     from .api import compile_overridable, load_compiled
+    from .progress import ProgressBar
     from .report import print_run
     from .simulate import SimulationError, simulate
 
@@ -291,31 +292,24 @@ def _simulate(args: argparse.Namespace) -> int:
     parameters = _assignments(args.set)
     compiled = load_compiled(compile_overridable(args.model, args.model_name, parameters), args.backend)
     check_variables(compiled, args.vars or (), "--vars")
-    progress = None
-    if sys.stderr.isatty():  # on a terminal only, and at most ten times a second
-        import time
+    bar = ProgressBar()  # on a terminal only
+    span = args.t_end - args.t_start
 
-        shown = [-math.inf]
+    def progress(t: float) -> None:
+        bar.update((t - args.t_start) / span if span > 0 else 1.0, f"t = {t:.6g} / {args.t_end:g} s")
 
-        def progress(t: float) -> None:
-            now = time.monotonic()
-            if now - shown[0] >= 0.1 or t >= args.t_end:
-                shown[0] = now
-                sys.stderr.write(f"\r  t = {t:.6g} / {args.t_end:g} s")
-                sys.stderr.flush()
     try:
         result = simulate(compiled, args.t_end, parameters=parameters, inputs=_input_sources(args.input),
                           initial=_assignments(args.init, "--init"), t_start=args.t_start, method=args.method,
-                          rtol=args.rtol, atol=args.atol, points=args.points, progress=progress)
+                          rtol=args.rtol, atol=args.atol, points=args.points,
+                          progress=progress if bar.shown else None)
     except SimulationError as error:  # a failed or interrupted run: keep what it computed, then report
-        if progress is not None:
-            sys.stderr.write("\n")
+        bar.close()
         if args.out and error.partial is not None and len(error.partial.t):
             error.partial.to_csv(args.out, args.vars)
             print(f"wrote {args.out} (up to t = {error.partial.t[-1]:.9g} s, where the run stopped)")
         raise
-    if progress is not None:
-        sys.stderr.write("\n")
+    bar.close()
     print_run(result, args.vars)
     if args.out:
         result.to_csv(args.out, args.vars)

@@ -19,6 +19,7 @@ import pytest
 
 import bgc
 import bgc.cli
+from bgc import progress
 from bgc.build import load_backend
 from bgc.inputs import InputTable
 from bgc.simulate import SimulationError
@@ -125,7 +126,9 @@ def test_simulate_shows_its_progress_on_a_terminal_only(terminal, capsys, monkey
     code = bgc.cli.main(["simulate", str(RC), "--t-end", "2", "--backend", "c", "--points", "5"])
     err = capsys.readouterr().err
     assert code == 0
-    if terminal:  # one line rewritten in place (carriage returns), ending at t_end, then a newline
-        assert err.startswith("\r  t = ") and err.endswith("\r  t = 2 / 2 s\n") and err.count("\n") == 1
+    if terminal:  # a bar rewritten in place (carriage returns), full at t_end, then a newline
+        last = err.split("\r")[-1]
+        assert err.startswith("\r[") and err.count("\n") == 1 and last.endswith("\n")
+        assert last.startswith("[" + "#" * progress.WIDTH + "] 100%  t = 2 / 2 s  (") and "left" not in last
     else:
         assert err == ""
