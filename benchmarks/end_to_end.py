@@ -365,12 +365,47 @@ def quarter_vehicle(par: dict, t_end: float, grid: numpy.ndarray) -> HandRun:
     return HandRun(numpy.array([rows[i] for i in range(len(grid))]), changes)
 
 
+def heat_exchanger(par: dict, t_end: float, grid: numpy.ndarray) -> HandRun:
+    """Borutzky 12.13, eqs 12.90-12.91 with the PID of Fig. 12.81 (scenario 1, controlled).
+
+    States in bgc's order: the water's and the oil's enthalpy (c m T), the PID's integral xi and
+    derivative filter z, the valve lag's output (the water mass flow).  Integrated from step to
+    step of the set point, the oil mass flow and the oil inlet temperature."""
+    c_w, m_w, c_oil, m_oil, k, A = (par[n] for n in ("c_w", "m_w", "c_oil", "m_oil", "k", "A"))
+    K, T_i, T_d, N = par["K_c"], par["T_i"], par["T_d"], par["N_d"]
+    T_i_w, u_min, u_max, k_valve, tau = (par[n] for n in ("T_i_w", "u_min", "u_max", "k_valve", "tau_valve"))
+    assert par["controlled"] == 1  # so T_oil0 (a constant of the scenario) is 33.6 C
+
+    def rhs_on(start, stop):
+        t_set, t_flow, t_inlet = par["t_set"], 4000.0, 8000.0  # t_flow, t_inlet: constants of scenario 1
+        T_set = par["T_set1"] if start >= t_set else par["T_set0"]
+        mdot_oil = par["mdot_oil0"] * (1.1 if start >= t_flow else 1.0)
+        T_in_oil = par["T_i_oil0"] + (5.0 if start >= t_inlet else 0.0)
+
+        def rhs(t, x):
+            T_w, T_o, mdot_w = x[0] / (c_w * m_w), x[1] / (c_oil * m_oil), x[4]
+            hot, cold = T_in_oil - T_w, T_o - T_i_w
+            lmtd = (hot + cold) / 2 if abs(hot - cold) < 1e-9 else (hot - cold) / (math.log(hot) - math.log(cold))
+            Q = k * A * lmtd
+            error = T_set - T_o
+            command = min(max(K * (error + x[2] + N * (error - x[3])), u_min), u_max)
+            return [c_w * mdot_w * (T_i_w - T_w) + Q, c_oil * mdot_oil * (T_in_oil - T_o) - Q, error / T_i,
+                    (error - x[3]) * N / T_d, (k_valve * command - x[4]) / tau]
+        return rhs
+
+    x0 = [c_w * m_w * par["T_w0"], c_oil * m_oil * 33.6, par["u_I0"] / K, 0.0, k_valve * par["u_I0"]]
+    breaks = [t for t in (par["t_set"], 4000.0, 8000.0) if 0.0 < t < t_end] + [t_end]
+    return _segments(rhs_on, breaks, x0, grid)
+
+
 CASES = (
     Case("shunt_motor", "shunt motor 12.2 (run-up, load step at 2.5 s)", 10.0, 3.0, (), shunt_motor),
     Case("three_tank", "three tank 12.10 (PID level control, set point step)", 1000.0, 50.0, (("scenario", 1.0),),
          three_tank),
     Case("buck_converter", "buck converter 12.8 (20 switching periods)", 0.02, 0.002, (), buck_converter),
     Case("quarter_vehicle", "quarter vehicle 12.7 (stick-slip)", 2.0, 0.2, (), quarter_vehicle),
+    Case("heat_exchanger", "heat exchanger 12.13 (PID control of the oil outlet temperature)", 10000.0, 2000.0,
+         (("controlled", 1.0),), heat_exchanger),
 )
 
 
