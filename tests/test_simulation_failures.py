@@ -97,3 +97,22 @@ def test_ctrl_c_keeps_what_was_computed(backend, method, tmp_path):
     partial = caught.value.partial
     assert 0.5 <= partial.t[-1] < 1.0 and partial["y"][0] == 1.0
     np.testing.assert_allclose(partial["y"], np.exp(-partial.t), rtol=1e-6)  # x = e^-t (k = 1) up to there
+
+
+@pytest.mark.parametrize(("backend", "method"), RUNS, ids=RUN_IDS)
+@pytest.mark.parametrize(("name", "options", "value", "window"), [
+    ("log_zero", {}, "-inf", (0.0, 0.0)),  # log(0) at the initial state
+    ("acos_domain", {}, "nan", (0.0, 1e-5)),  # acos(1 + x) for the first x > 0, within the first step
+    ("blowup", {}, "inf", (0.999, 1.0)),  # x = 1/(1 - t) overflows just before t = 1
+    ("pwm_period", {"parameters": {"T": 0.0}}, "nan", (0.0, 0.0)),  # pwm with a period of 0
+])
+def test_a_domain_error_or_an_overflow_ends_the_run_with_the_state_named(name, options, value, window, backend,
+                                                                         method, tmp_path):
+    """The windows: where each run must stop, from the closed forms (the blow-up of 1/(1 - t) is
+    located by the step that overflows, within 1e-3 of t = 1 at rtol 1e-8)."""
+    error = _fail(name, backend, method, tmp_path, **options)
+    message = str(error)
+    failed_at = float(message.split("t = ")[1].split(" s:")[0])
+    assert window[0] <= failed_at <= window[1], message
+    assert f"s: der(x) = {value} (declared state der(x)), at the state x = " in message
+    assert error.partial is not None and error.partial.t[-1] <= failed_at

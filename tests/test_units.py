@@ -209,6 +209,26 @@ def test_strict_units_warns_about_every_open_quantity_and_bond():
         *(f"the units of bond 'b{k}' are not determined: effort, flow" for k in (1, 2, 3))]
 
 
+@pytest.mark.parametrize("rate", ["1 - x", "exp(x)", "log(x)", "acos(1 + x) + 1", "pwm(T, 0.5) - x"])
+def test_an_equation_model_without_units_is_not_checked_against_the_seconds_of_der(rate):
+    """``der(x) = 1 - x`` differs by 1/s whatever x's unit, and ``der(x) = exp(x)`` makes x a number
+    of seconds; with no unit declared, neither is an error (nor is x reported as seconds)."""
+    report = check(f"model ode\n  param T = 1e-3\n  der(x) = {rate}\n  output y = x\nend\n")
+    assert report.unit("x") is None and report.unit("y") is None
+
+
+def test_strict_units_reports_the_undeclared_mismatch_as_a_warning():
+    warnings = [w.message for w in check("model ode\n  der(x) = 1 - x\nend\n", strict=True).warnings]
+    assert warnings == ["the unit of state 'x' is not determined: declare it with [unit]",
+                        "unit mismatch in der(x), the rate of state 'x': its sides differ by a factor of 1/s, "
+                        "whatever the unit of state 'x' (no unit of it is declared, so this is not an error)"]
+
+
+def test_a_declared_unit_in_the_mismatch_makes_it_an_error_even_where_the_unknowns_cancel():
+    with pytest.raises(BgcError, match=r"its sides differ by a factor of 1/\(m\*s\), whatever the unit of state 'x'"):
+        check("model ode\n  param k = 2 [m]\n  der(x) = x * k\nend\n")
+
+
 def test_one_declared_voltage_determines_the_circuit():
     report = check(_UNIT_FREE.replace("Se source = 5", "param U = 5 [V]\n  Se source = U"))
     assert {(b.efforts[0].text, b.flows[0].text) for b in report.bonds} == {("V", "A")}

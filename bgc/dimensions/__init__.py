@@ -100,7 +100,7 @@ def infer_units(model: ir.Model, strict: bool = False) -> UnitReport:
     vocabulary = _Vocabulary(units.declared)
     errors = [_conflict_diagnostic(c, units, vocabulary) for c in _first_per_owner(solver.conflicts)]
     errors += _power_checks(units, vocabulary)
-    warnings = _warnings(units, vocabulary) if strict else []
+    warnings = _warnings(units, vocabulary) + _implied_warnings(units, vocabulary) if strict else []
     if errors:
         raise BgcError(errors + warnings)
     return _report(model, units, vocabulary, warnings)
@@ -232,10 +232,24 @@ def _conflict_diagnostic(conflict: Conflict, units: ModelUnits, vocabulary: _Voc
         unbalanced = _unbalanced_two_port(site, units, vocabulary)
         if unbalanced is not None:
             return unbalanced
-    message = f"unit mismatch in {site.what}: expected {vocabulary.show(conflict.expected)}, " \
-              f"got {vocabulary.show(conflict.got)}"
+    message = f"unit mismatch in {site.what}: {_mismatch(conflict, units, vocabulary)}"
     notes = [*site.notes, *_origin_notes(units, conflict.variables, site, vocabulary)]
     return Diagnostic(message, site.span, tuple(notes))
+
+
+def _mismatch(conflict: Conflict, units: ModelUnits, vocabulary: _Vocabulary) -> str:
+    """``expected V, got V*s``; or, where the unknowns cancel, by how much the sides differ."""
+    if conflict.expected is not None and conflict.got is not None:
+        return f"expected {vocabulary.show(conflict.expected)}, got {vocabulary.show(conflict.got)}"
+    labels = " and ".join(units.solver.labels[v] for v in conflict.unknown)
+    return f"its sides differ by a factor of {vocabulary.show(conflict.residual)}, whatever the unit of {labels}"
+
+
+def _implied_warnings(units: ModelUnits, vocabulary: _Vocabulary) -> list[Diagnostic]:
+    """With --strict-units: the mismatches between units that nothing declared (only the time's s)."""
+    return [_warning(f"unit mismatch in {c.site.what}: {_mismatch(c, units, vocabulary)} (no unit of it is "
+                     "declared, so this is not an error)", c.site.span)
+            for c in _first_per_owner(units.solver.implied)]
 
 
 def _unbalanced_two_port(site: Site, units: ModelUnits, vocabulary: _Vocabulary) -> Diagnostic | None:
@@ -404,13 +418,13 @@ def _report(model: ir.Model, units: ModelUnits, vocabulary: _Vocabulary, warning
     quantities = {}
     declared = dict(units.declared)
     for name in sorted(units.names):
-        unit = solver.unit_of(units.names[name])
+        unit = solver.settled_unit(units.names[name])
         if unit is not None and (name in declared or not _is_port_variable(name)):
             quantities[name] = declared[name] if name in declared else vocabulary.word(unit)
     bonds = []
     for bond in units.bond_variables():
-        efforts = tuple(_word(solver.unit_of(v), vocabulary) for v in bond.efforts)
-        flows = tuple(_word(solver.unit_of(v), vocabulary) for v in bond.flows)
+        efforts = tuple(_word(solver.settled_unit(v), vocabulary) for v in bond.efforts)
+        flows = tuple(_word(solver.settled_unit(v), vocabulary) for v in bond.flows)
         bonds.append(BondUnits(bond.bond.name, efforts, flows,
                                tuple(domain_of(e, f) for e, f in zip(efforts, flows, strict=True))))
     return UnitReport(model.name, MappingProxyType(quantities), frozenset(declared), tuple(bonds), tuple(warnings))
@@ -435,14 +449,14 @@ def _warnings(units: ModelUnits, vocabulary: _Vocabulary) -> list[Diagnostic]:
     for word, items in (("parameter", m.parameters), ("input", m.inputs), ("signal", m.signals),
                         ("state", m.states), ("output", m.outputs)):
         for item in items:
-            if solver.unit_of(units.names[item.name]) is None:
+            if solver.settled_unit(units.names[item.name]) is None:
                 found.append(_warning(f"the unit of {word} '{item.name}' is not determined: declare it with "
                                       f"[unit]", item.span))
     for bond in units.bond_variables():
         n = len(bond.efforts)
         open_ = [f"{word}{f' {k}' if n > 1 else ''}"
                  for word, variables in (("effort", bond.efforts), ("flow", bond.flows))
-                 for k, v in enumerate(variables, start=1) if solver.unit_of(v) is None]
+                 for k, v in enumerate(variables, start=1) if solver.settled_unit(v) is None]
         if open_:
             found.append(_warning(f"the units of bond '{bond.bond.name}' are not determined: {', '.join(open_)}",
                                   bond.bond.span))

@@ -125,9 +125,11 @@ class Conflict:
     """A requirement whose two sides have different dimensions once every unit in it is known."""
 
     site: Site
-    expected: Unit
-    got: Unit
+    expected: Unit | None  # None where the unknowns cancel: then the sides differ by ``residual``
+    got: Unit | None
     variables: tuple[int, ...]
+    residual: Unit = DIMENSIONLESS  # lhs / rhs
+    unknown: tuple[int, ...] = ()  # the classes (roots) in it that no requirement determines
 
 
 @dataclass(frozen=True)
@@ -151,6 +153,8 @@ class Solver:
         self.links: list[Link] = []
         self._requirements: list[_Requirement] = []
         self.conflicts: list[Conflict] = []
+        self.implied: list[Conflict] = []  # mismatches of nothing the model declares: see ``_check``
+        self.unsettled: set[int] = set()  # roots whose inferred unit such a mismatch makes meaningless
         self._poisoned: set[int] = set()
         self._derived: dict[int, list[int]] = {}  # root -> roots whose unit was solved from it
         self._parents: dict[int, list[int]] = {}  # root -> roots its unit was solved from
@@ -186,6 +190,11 @@ class Solver:
     # -- values --
     def unit_of(self, v: int) -> Unit | None:
         return self.value.get(self.find(v))
+
+    def settled_unit(self, v: int) -> Unit | None:
+        """The unit of ``v`` as a result: None if a mismatch of undeclared units made it meaningless."""
+        root = self.find(v)
+        return None if root in self.unsettled else self.value.get(root)
 
     def evaluate(self, form: Form) -> Unit | None:
         """The unit of ``form`` if every variable in it is known."""
@@ -324,11 +333,37 @@ class Solver:
         variables = tuple(v for v, _ in r.lhs.terms + r.rhs.terms)
         if self.poisoned(variables):
             return
+        unknown = tuple(dict.fromkeys(root for v in variables if (root := self.find(v)) not in self.value))
+        conflict = Conflict(r.site, self.evaluate(r.lhs), self.evaluate(r.rhs), variables, residual, unknown)
+        if not self._rests_on_a_declaration(variables):
+            self.implied.append(conflict)
+            self.unsettled |= self.poison(variables)
+            return
         self.poison(variables, also=r.lhs.terms[0][0] if r.site.kind in ("value", "parameter") and r.lhs.terms
                     else None)
-        self.conflicts.append(Conflict(r.site, self.evaluate(r.lhs), self.evaluate(r.rhs), variables))
+        self.conflicts.append(conflict)
 
-    def poison(self, variables: Iterable[int], also: int | None = None) -> None:
+    def _rests_on_a_declaration(self, variables: Iterable[int]) -> bool:
+        """Whether a unit the model declares takes part in a mismatch of these variables.
+
+        Without one, the mismatch is between units that only the time's second implies (in
+        ``der(x) = 1 - x`` the sides differ by 1/s whatever x's unit; ``der(x) = exp(x)`` makes x a
+        number of seconds, which exp cannot take): a model that declares no unit is not checked
+        (gradual checking, as Modelica tools treat a quantity without a unit), and ``--strict-units``
+        reports it as a warning."""
+        seen: set[int] = set()
+        stack = [self.find(v) for v in variables]
+        while stack:
+            root = stack.pop()
+            if root in seen:
+                continue
+            seen.add(root)
+            if self._declared(root):
+                return True
+            stack.extend(self._parents.get(root, ()))
+        return False
+
+    def poison(self, variables: Iterable[int], also: int | None = None) -> set[int]:
         """Report no more mismatches of these variables' inferred units: one mistake, one error.
 
         A declared unit is not suspect, so its variable stays checked -- unless it is ``also``, the
@@ -342,12 +377,14 @@ class Solver:
             if root not in ancestors:
                 ancestors.add(root)
                 stack.extend(p for p in self._parents.get(root, ()) if not self._declared(p))
-        stack = list(ancestors)
+        stack, poisoned = list(ancestors), set()
         while stack:  # and everything inferred from those
             root = stack.pop()
             if root not in self._poisoned:
                 self._poisoned.add(root)
+                poisoned.add(root)
                 stack.extend(self._derived.get(root, ()))
+        return poisoned
 
     def parents(self, root: int) -> list[int]:
         """The classes whose units the unit of ``root`` was solved from."""
