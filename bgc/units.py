@@ -23,7 +23,8 @@ from fractions import Fraction
 from functools import cache, lru_cache
 
 __all__ = ["Unit", "DIMENSIONLESS", "SECOND", "WATT", "UnitError", "parse_unit", "lookup_unit",
-           "is_known_unit", "unit_problem", "suggest_unit", "UNIT_FUNCTIONS"]
+           "is_known_unit", "unit_problem", "suggest_unit", "UNIT_FUNCTIONS", "BaseUnit", "BASE_UNITS",
+           "base_unit", "derivative_unit"]
 
 #: Functions allowed in unit text, e.g. the square root in ``[sqrt(kg*m)]``.
 UNIT_FUNCTIONS = {"sqrt"}
@@ -176,6 +177,64 @@ def suggest_unit(name: str) -> str | None:
 SECOND = Unit((("[time]", Fraction(1)),), 1.0, (("s", Fraction(1)),))
 WATT = Unit((("[length]", Fraction(2)), ("[mass]", Fraction(1)), ("[time]", Fraction(-3))), 1.0,
             (("W", Fraction(1)),))
+
+
+# ---- base units ------------------------------------------------------------------------------
+
+#: The exponents FMI 2.0 gives a unit (its ``<BaseUnit>``, section 2.2.2), in its order, by pint's name
+#: of each base unit; pint's other base units (``bit``, ``count``) have no place there and count as 1.
+BASE_UNITS = (("kg", "kilogram"), ("m", "meter"), ("s", "second"), ("A", "ampere"), ("K", "kelvin"),
+              ("mol", "mole"), ("cd", "candela"), ("rad", "radian"))
+
+
+@dataclass(frozen=True)
+class BaseUnit:
+    """A unit in SI base units: value in base units = ``factor`` * value in the unit + ``offset``.
+
+    ``exponents`` are the nonzero integer exponents of ``BASE_UNITS`` (FMI's names), in that order;
+    the radian is one of them, as in FMI, although pint counts it as dimensionless.
+    """
+
+    exponents: tuple[tuple[str, int], ...]
+    factor: float
+    offset: float
+
+
+def base_unit(text: str) -> BaseUnit | None:
+    """``text`` (bgc's unit syntax) in SI base units, from pint's conversion of each name it combines.
+
+    None if it cannot be written so: an exponent that is not an integer (``sqrt(kg*m)``; FMI 2.0
+    has integer exponents only) or a text bgc cannot parse.
+    """
+    try:
+        unit = parse_unit(text)
+    except UnitError:
+        return None
+    totals: dict[str, Fraction] = {}
+    for name, exponent in unit.names:
+        for base, power in _base_exponents(name):
+            totals[base] = totals.get(base, Fraction(0)) + power * exponent
+    if any(e.denominator != 1 for e in totals.values()):
+        return None
+    exponents = tuple((fmi, int(totals[pint_name])) for fmi, pint_name in BASE_UNITS if totals.get(pint_name))
+    return BaseUnit(exponents, unit.factor, unit.offset)
+
+
+def derivative_unit(text: str | None) -> str | None:
+    """The unit of the time derivative of a quantity in ``text``: ``V*s`` -> ``V``, ``m`` -> ``m/s``."""
+    if not text:
+        return None
+    try:
+        return (parse_unit(text) / SECOND).text
+    except UnitError:
+        return None
+
+
+@cache
+def _base_exponents(name: str) -> tuple[tuple[str, Fraction], ...]:
+    """pint's base units of one unit name and their exponents: ``rpm`` -> radian 1, second -1."""
+    quantity = _registry().Quantity(1, name).to_base_units()
+    return tuple(sorted((str(base), _fraction(power)) for base, power in quantity.unit_items() if power))
 
 
 # ---- pint ------------------------------------------------------------------------------------

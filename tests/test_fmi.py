@@ -483,5 +483,6 @@ def test_the_archive_holds_what_fmi_asks_for(fmus):
     assert [(v.name, v.variability, v.unit) for v in parameters][:2] == [("E", "tunable", "V"),
                                                                           ("R_on", "tunable", "Ohm")]
     assert all(v.description for v in parameters) and math.isclose(float(parameters[0].start), 100.0)
-    assert '<Unit name="Ohm"/>' in description and "<LogCategories>" in description
+    assert '<Unit name="Ohm">\n      <BaseUnit kg="1" m="2" s="-3" A="-2"/>' in description
+    assert "<LogCategories>" in description
     assert len(model.derivatives) == 2 and len(model.outputs) == 4

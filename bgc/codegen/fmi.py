@@ -23,6 +23,10 @@ decides what the FMU exposes:
 - outputs are ``output``/``continuous``, ``calculated``; the dependencies of the derivatives and
   outputs in ``ModelStructure`` come from the sparsity of the analytic Jacobians A, B, C, D (none
   listed without them);
+- every variable with a unit references a ``<Unit>`` of ``UnitDefinitions`` named by the unit's text
+  (``N*m*s``, as bgc prints it elsewhere), with its ``<BaseUnit>``: the exponents of the SI base
+  units and the radian, and the factor and offset to them, from pint (``degC``: offset 273.15,
+  ``rpm``: factor 2 pi / 60, ``percent``: 0.01); a derivative has its state's unit per second;
 - both interfaces get, set and serialise the FMU state (a copy of the instance: the simulation,
   the integrator's step and event bookkeeping, the phase) and provide directional derivatives of
   derivatives and outputs with respect to states and inputs, from the generated Jacobians A, B,
@@ -43,7 +47,8 @@ from ..ode import OdeSystem
 from .context import _c_string, build_context
 from .driver import CHATTER_EVENTS, CHATTER_WINDOW, DEFAULT_ATOL, DEFAULT_RTOL
 from .names import build_names
-from .records import FmiCategory, FmiContext, FmiUnknown, FmiVariable, RenderContext
+from ..units import base_unit, derivative_unit
+from .records import FmiCategory, FmiContext, FmiUnit, FmiUnknown, FmiVariable, RenderContext
 from .render import render, render_fmu
 
 __all__ = ["FMI_TYPES", "ZERO_BAND", "EXPERIMENT_TOLERANCE", "build_fmi_context", "fmu_sources", "guid"]
@@ -128,8 +133,8 @@ def _variables(system: OdeSystem, model_exchange: bool) -> tuple[FmiVariable, ..
     reinit = {a.target.name for e in system.events for a in e.actions if a.reinit} if model_exchange else set()
     rows = [(s.name, "local", "continuous", "calculated", s.description, None, s.unit, 0, s.name in reinit)
             for s in system.states]
-    rows += [(f"der({s.name})", "local", "continuous", "calculated", f"time derivative of {s.name}", None, None,
-              i + 1, False) for i, s in enumerate(system.states)]
+    rows += [(f"der({s.name})", "local", "continuous", "calculated", f"time derivative of {s.name}", None,
+              derivative_unit(s.unit), i + 1, False) for i, s in enumerate(system.states)]
     rows += [(p.name, "parameter", "tunable", "exact", p.description, p.value, p.unit, 0, False)
              for p in system.parameters]
     rows += [(c.target.name, "calculatedParameter", "tunable", "calculated", c.description or c.origin.text, None,
@@ -187,10 +192,27 @@ def _initial_unknowns(variables: tuple[FmiVariable, ...]) -> tuple[FmiUnknown, .
                  or (v.causality == "local" and v.variability == "continuous"))
 
 
-def _units(system: OdeSystem) -> tuple[str, ...]:
+def _units(system: OdeSystem) -> tuple[FmiUnit, ...]:
+    """The Unit of every unit a variable has (FMI 2.0, 2.2.2), sorted by name, each with its BaseUnit:
+    the integer exponents of kg, m, s, A, K, mol, cd, rad and the factor and offset to them, from
+    pint's conversion (``bgc.units.base_unit``); exponents of 0, a factor of 1 and an offset of 0 are
+    the schema's defaults and left out.  A unit with a fractional exponent has no BaseUnit."""
     units = {q.unit for q in (*system.states, *system.inputs, *system.parameters) if q.unit}
     units |= {a.unit for a in (*system.constants, *system.outputs) if a.unit}
-    return tuple(_attribute(u) for u in sorted(units))
+    units |= {derivative_unit(s.unit) for s in system.states if s.unit}
+    return tuple(_unit(text) for text in sorted(u for u in units if u))
+
+
+def _unit(text: str) -> FmiUnit:
+    base = base_unit(text)
+    if base is None:
+        return FmiUnit(_attribute(text), False, ())
+    attributes = tuple((name, str(exponent)) for name, exponent in base.exponents)
+    if base.factor != 1.0:
+        attributes += (("factor", repr(base.factor)),)
+    if base.offset != 0.0:
+        attributes += (("offset", repr(base.offset)),)
+    return FmiUnit(_attribute(text), True, attributes)
 
 
 def _attribute(text: str) -> str:

@@ -14,7 +14,7 @@ __all__ = [
     "Quantity", "Read", "Line", "Result", "Entry", "AssignStep", "LinearSolve", "NewtonSolve", "Step",
     "Body", "EventInfo", "ActionCode", "EventCode", "Helpers", "FunctionCode", "StatusCode", "Sparsity",
     "RenderContext", "RuntimeContext", "DriverContext",
-    "FmiVariable", "FmiUnknown", "FmiCategory", "FmiContext",
+    "FmiVariable", "FmiUnknown", "FmiCategory", "FmiUnit", "FmiContext",
 ]
 
 
@@ -343,6 +343,16 @@ class FmiUnknown:
 
 
 @dataclass(frozen=True)
+class FmiUnit:
+    """A Unit of UnitDefinitions: its name (XML attribute text) and its BaseUnit's attributes in order,
+    (attribute, printed number) pairs; ``has_base`` is false for a unit FMI cannot write in base units."""
+
+    name: str
+    has_base: bool
+    base: tuple[tuple[str, str], ...]
+
+
+@dataclass(frozen=True)
 class FmiCategory:
     name: str
     description: str
@@ -362,7 +372,7 @@ class FmiContext:
     co_simulation: bool
     n_event_indicators: int
     source_files: tuple[str, ...]
-    units: tuple[str, ...]
+    units: tuple[FmiUnit, ...]
     log_categories: tuple[FmiCategory, ...]
     start_time: str
     tolerance: str

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from fractions import Fraction
 from functools import lru_cache
 from itertools import combinations
@@ -69,6 +69,8 @@ class UnitReport:
     declared: frozenset[str]  # the quantities whose unit the model declares
     bonds: tuple[BondUnits, ...]
     warnings: tuple[Diagnostic, ...] = ()
+    #: bond variables by their port names (``af_phi.f``), for the states equations make of them
+    ports: Mapping[str, Unit] = field(default_factory=dict)
 
     def unit(self, name: str) -> Unit | None:
         return self.quantities.get(name)
@@ -77,9 +79,11 @@ class UnitReport:
         """``system`` with the inferred units on its states, parameters, inputs, constants and outputs.
 
         A unit the model declares stays as written; an inferred one is filled in where bgc left None.
+        A state that is a bond variable (the velocity a source-sensor imposes on storage elements in
+        derivative causality, ``af_phi.f``) has the unit of that variable.
         """
         def text(name: str, current: str | None) -> str | None:
-            unit = self.quantities.get(name)
+            unit = self.quantities.get(name, self.ports.get(name))
             return current if current is not None or unit is None else unit.text
 
         return replace(
@@ -401,19 +405,22 @@ def _product(factors) -> Unit:
 
 def _report(model: ir.Model, units: ModelUnits, vocabulary: _Vocabulary, warnings) -> UnitReport:
     solver = units.solver
-    quantities = {}
+    quantities, ports = {}, {}
     declared = dict(units.declared)
     for name in sorted(units.names):
         unit = solver.unit_of(units.names[name])
         if unit is not None and (name in declared or not _is_port_variable(name)):
             quantities[name] = declared[name] if name in declared else vocabulary.word(unit)
+        elif unit is not None:
+            ports[name] = vocabulary.word(unit)
     bonds = []
     for bond in units.bond_variables():
         efforts = tuple(_word(solver.unit_of(v), vocabulary) for v in bond.efforts)
         flows = tuple(_word(solver.unit_of(v), vocabulary) for v in bond.flows)
         bonds.append(BondUnits(bond.bond.name, efforts, flows,
                                tuple(domain_of(e, f) for e, f in zip(efforts, flows, strict=True))))
-    return UnitReport(model.name, MappingProxyType(quantities), frozenset(declared), tuple(bonds), tuple(warnings))
+    return UnitReport(model.name, MappingProxyType(quantities), frozenset(declared), tuple(bonds), tuple(warnings),
+                      MappingProxyType(ports))
 
 
 _PORT_VARIABLE = re.compile(r"\.[ef](\d+|_\d+)?$")

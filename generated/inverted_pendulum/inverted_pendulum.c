@@ -52,8 +52,8 @@ int inverted_pendulum_rhs(double t, const double *x, const double *u, const doub
     (void)modes;
     double bgc_c[INVERTED_PENDULUM_N_CONSTANTS];
     const double phi = x[INVERTED_PENDULUM_X_phi];  /* angle of the rod against the horizontal [rad] */
-    const double af_phi__f = x[INVERTED_PENDULUM_X_af_phi__f];  /* generalised velocity imposed by source-sensor 'af_phi' */
-    const double af_x1__f = x[INVERTED_PENDULUM_X_af_x1__f];  /* generalised velocity imposed by source-sensor 'af_x1' */
+    const double af_phi__f = x[INVERTED_PENDULUM_X_af_phi__f];  /* generalised velocity imposed by source-sensor 'af_phi' [rad/s] */
+    const double af_x1__f = x[INVERTED_PENDULUM_X_af_x1__f];  /* generalised velocity imposed by source-sensor 'af_x1' [m/s] */
     const double F = u[INVERTED_PENDULUM_U_F];  /* force F(t) pushing the cart [N] */
     const double M = p[INVERTED_PENDULUM_P_M];  /* cart mass [kg] */
     const double m = p[INVERTED_PENDULUM_P_m];  /* mass of the rigid rod [kg] */
@@ -81,8 +81,8 @@ int inverted_pendulum_outputs(double t, const double *x, const double *u, const 
     (void)modes;
     const double phi = x[INVERTED_PENDULUM_X_phi];  /* angle of the rod against the horizontal [rad] */
     const double x1 = x[INVERTED_PENDULUM_X_x1];  /* position of the cart [m] */
-    const double af_phi__f = x[INVERTED_PENDULUM_X_af_phi__f];  /* generalised velocity imposed by source-sensor 'af_phi' */
-    const double af_x1__f = x[INVERTED_PENDULUM_X_af_x1__f];  /* generalised velocity imposed by source-sensor 'af_x1' */
+    const double af_phi__f = x[INVERTED_PENDULUM_X_af_phi__f];  /* generalised velocity imposed by source-sensor 'af_phi' [rad/s] */
+    const double af_x1__f = x[INVERTED_PENDULUM_X_af_x1__f];  /* generalised velocity imposed by source-sensor 'af_x1' [m/s] */
     const double b1__f = af_phi__f;  /* source-sensor 'af_phi': b1.f = af_phi.f, the flow that keeps b1.e = 0 */
     const double b2__f = af_x1__f;  /* source-sensor 'af_x1': b2.f = af_x1.f, the flow that keeps b2.e = 0 */
     out[INVERTED_PENDULUM_Y_phi_out] = phi;  /* output phi_out = phi */
@@ -100,8 +100,8 @@ int inverted_pendulum_jacobian(double t, const double *x, const double *u, const
     (void)modes;
     double bgc_c[INVERTED_PENDULUM_N_CONSTANTS];
     const double phi = x[INVERTED_PENDULUM_X_phi];  /* angle of the rod against the horizontal [rad] */
-    const double af_phi__f = x[INVERTED_PENDULUM_X_af_phi__f];  /* generalised velocity imposed by source-sensor 'af_phi' */
-    const double af_x1__f = x[INVERTED_PENDULUM_X_af_x1__f];  /* generalised velocity imposed by source-sensor 'af_x1' */
+    const double af_phi__f = x[INVERTED_PENDULUM_X_af_phi__f];  /* generalised velocity imposed by source-sensor 'af_phi' [rad/s] */
+    const double af_x1__f = x[INVERTED_PENDULUM_X_af_x1__f];  /* generalised velocity imposed by source-sensor 'af_x1' [m/s] */
     const double F = u[INVERTED_PENDULUM_U_F];  /* force F(t) pushing the cart [N] */
     const double M = p[INVERTED_PENDULUM_P_M];  /* cart mass [kg] */
     const double m = p[INVERTED_PENDULUM_P_m];  /* mass of the rigid rod [kg] */

@@ -45,8 +45,8 @@
 /* states: x[...] */
 #define INVERTED_PENDULUM_X_phi 0  /* angle of the rod against the horizontal [rad] */
 #define INVERTED_PENDULUM_X_x1 1  /* position of the cart [m] */
-#define INVERTED_PENDULUM_X_af_phi__f 2  /* generalised velocity imposed by source-sensor 'af_phi' */
-#define INVERTED_PENDULUM_X_af_x1__f 3  /* generalised velocity imposed by source-sensor 'af_x1' */
+#define INVERTED_PENDULUM_X_af_phi__f 2  /* generalised velocity imposed by source-sensor 'af_phi' [rad/s] */
+#define INVERTED_PENDULUM_X_af_x1__f 3  /* generalised velocity imposed by source-sensor 'af_x1' [m/s] */
 
 /* inputs: u[...] (defaults: inverted_pendulum_default_inputs) */
 #define INVERTED_PENDULUM_U_F 0  /* force F(t) pushing the cart [N] */

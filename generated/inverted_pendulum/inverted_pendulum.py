@@ -105,8 +105,8 @@ STATE_NAMES = (
 STATE_UNITS = (
     'rad',
     'm',
-    None,
-    None,
+    'rad/s',
+    'm/s',
 )
 STATE_DESCRIPTIONS = (
     'angle of the rod against the horizontal',
@@ -306,8 +306,8 @@ def rhs(t, x, u, p, modes):
     """dx/dt at time t, in STATE_NAMES order: solve_ivp's fun(t, y, *args) with args=(u, p, modes)."""
     bgc_c = constants(p)
     phi = x[0]  # angle of the rod against the horizontal [rad]
-    af_phi__f = x[2]  # generalised velocity imposed by source-sensor 'af_phi'
-    af_x1__f = x[3]  # generalised velocity imposed by source-sensor 'af_x1'
+    af_phi__f = x[2]  # generalised velocity imposed by source-sensor 'af_phi' [rad/s]
+    af_x1__f = x[3]  # generalised velocity imposed by source-sensor 'af_x1' [m/s]
     F = u[0]  # force F(t) pushing the cart [N]
     M = p[0]  # cart mass [kg]
     m = p[1]  # mass of the rigid rod [kg]
@@ -333,8 +333,8 @@ def rhs_vectorized(t, x, u, p, modes):
     t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     bgc_c = constants(p)
     phi = x[0]  # angle of the rod against the horizontal [rad]
-    af_phi__f = x[2]  # generalised velocity imposed by source-sensor 'af_phi'
-    af_x1__f = x[3]  # generalised velocity imposed by source-sensor 'af_x1'
+    af_phi__f = x[2]  # generalised velocity imposed by source-sensor 'af_phi' [rad/s]
+    af_x1__f = x[3]  # generalised velocity imposed by source-sensor 'af_x1' [m/s]
     F = u[0]  # force F(t) pushing the cart [N]
     M = p[0]  # cart mass [kg]
     m = p[1]  # mass of the rigid rod [kg]
@@ -358,8 +358,8 @@ def outputs(t, x, u, p, modes):
     """The outputs at (t, x, u), in OUTPUT_NAMES order."""
     phi = x[0]  # angle of the rod against the horizontal [rad]
     x1 = x[1]  # position of the cart [m]
-    af_phi__f = x[2]  # generalised velocity imposed by source-sensor 'af_phi'
-    af_x1__f = x[3]  # generalised velocity imposed by source-sensor 'af_x1'
+    af_phi__f = x[2]  # generalised velocity imposed by source-sensor 'af_phi' [rad/s]
+    af_x1__f = x[3]  # generalised velocity imposed by source-sensor 'af_x1' [m/s]
     b1__f = af_phi__f  # source-sensor 'af_phi': b1.f = af_phi.f, the flow that keeps b1.e = 0
     b2__f = af_x1__f  # source-sensor 'af_x1': b2.f = af_x1.f, the flow that keeps b2.e = 0
     out = numpy.empty(5)
@@ -377,8 +377,8 @@ def outputs_vectorized(t, x, u, p, modes):
     t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     phi = x[0]  # angle of the rod against the horizontal [rad]
     x1 = x[1]  # position of the cart [m]
-    af_phi__f = x[2]  # generalised velocity imposed by source-sensor 'af_phi'
-    af_x1__f = x[3]  # generalised velocity imposed by source-sensor 'af_x1'
+    af_phi__f = x[2]  # generalised velocity imposed by source-sensor 'af_phi' [rad/s]
+    af_x1__f = x[3]  # generalised velocity imposed by source-sensor 'af_x1' [m/s]
     b1__f = af_phi__f  # source-sensor 'af_phi': b1.f = af_phi.f, the flow that keeps b1.e = 0
     b2__f = af_x1__f  # source-sensor 'af_x1': b2.f = af_x1.f, the flow that keeps b2.e = 0
     out = numpy.empty((5,) + numpy.broadcast_shapes(numpy.shape(t), x.shape[1:]))
@@ -394,8 +394,8 @@ def jacobian(t, x, u, p, modes):
     """d rhs / d x at (t, x, u), analytic (A): out[i, j] = d der(x_i) / d x_j, a dense (n, n) array."""
     bgc_c = constants(p)
     phi = x[0]  # angle of the rod against the horizontal [rad]
-    af_phi__f = x[2]  # generalised velocity imposed by source-sensor 'af_phi'
-    af_x1__f = x[3]  # generalised velocity imposed by source-sensor 'af_x1'
+    af_phi__f = x[2]  # generalised velocity imposed by source-sensor 'af_phi' [rad/s]
+    af_x1__f = x[3]  # generalised velocity imposed by source-sensor 'af_x1' [m/s]
     F = u[0]  # force F(t) pushing the cart [N]
     M = p[0]  # cart mass [kg]
     m = p[1]  # mass of the rigid rod [kg]

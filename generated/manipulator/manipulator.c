@@ -56,8 +56,8 @@ int manipulator_rhs(double t, const double *x, const double *u, const double *p,
     (void)u;
     (void)modes;
     const double theta2 = x[MANIPULATOR_X_theta2];  /* joint angle Theta2 [rad] */
-    const double af_theta1__f = x[MANIPULATOR_X_af_theta1__f];  /* generalised velocity imposed by source-sensor 'af_theta1' */
-    const double af_theta2__f = x[MANIPULATOR_X_af_theta2__f];  /* generalised velocity imposed by source-sensor 'af_theta2' */
+    const double af_theta1__f = x[MANIPULATOR_X_af_theta1__f];  /* generalised velocity imposed by source-sensor 'af_theta1' [rad/s] */
+    const double af_theta2__f = x[MANIPULATOR_X_af_theta2__f];  /* generalised velocity imposed by source-sensor 'af_theta2' [rad/s] */
     const double J_y1 = p[MANIPULATOR_P_J_y1];  /* moment of inertia of body 1 with respect to c1 [kg*m^2] */
     const double J_x2 = p[MANIPULATOR_P_J_x2];  /* moment of inertia of body 2 with respect to c2, x axis (inferred, see CASES.md: lost in Table 12.11) [kg*m^2] */
     const double J_y2 = p[MANIPULATOR_P_J_y2];  /* moment of inertia of body 2 with respect to c2, y axis [kg*m^2] */
@@ -87,8 +87,8 @@ int manipulator_outputs(double t, const double *x, const double *u, const double
     (void)modes;
     const double theta1 = x[MANIPULATOR_X_theta1];  /* joint angle Theta1 [rad] */
     const double theta2 = x[MANIPULATOR_X_theta2];  /* joint angle Theta2 [rad] */
-    const double af_theta1__f = x[MANIPULATOR_X_af_theta1__f];  /* generalised velocity imposed by source-sensor 'af_theta1' */
-    const double af_theta2__f = x[MANIPULATOR_X_af_theta2__f];  /* generalised velocity imposed by source-sensor 'af_theta2' */
+    const double af_theta1__f = x[MANIPULATOR_X_af_theta1__f];  /* generalised velocity imposed by source-sensor 'af_theta1' [rad/s] */
+    const double af_theta2__f = x[MANIPULATOR_X_af_theta2__f];  /* generalised velocity imposed by source-sensor 'af_theta2' [rad/s] */
     const double J_y1 = p[MANIPULATOR_P_J_y1];  /* moment of inertia of body 1 with respect to c1 [kg*m^2] */
     const double J_x2 = p[MANIPULATOR_P_J_x2];  /* moment of inertia of body 2 with respect to c2, x axis (inferred, see CASES.md: lost in Table 12.11) [kg*m^2] */
     const double J_y2 = p[MANIPULATOR_P_J_y2];  /* moment of inertia of body 2 with respect to c2, y axis [kg*m^2] */
@@ -150,8 +150,8 @@ int manipulator_jacobian(double t, const double *x, const double *u, const doubl
     (void)u;
     (void)modes;
     const double theta2 = x[MANIPULATOR_X_theta2];  /* joint angle Theta2 [rad] */
-    const double af_theta1__f = x[MANIPULATOR_X_af_theta1__f];  /* generalised velocity imposed by source-sensor 'af_theta1' */
-    const double af_theta2__f = x[MANIPULATOR_X_af_theta2__f];  /* generalised velocity imposed by source-sensor 'af_theta2' */
+    const double af_theta1__f = x[MANIPULATOR_X_af_theta1__f];  /* generalised velocity imposed by source-sensor 'af_theta1' [rad/s] */
+    const double af_theta2__f = x[MANIPULATOR_X_af_theta2__f];  /* generalised velocity imposed by source-sensor 'af_theta2' [rad/s] */
     const double J_y1 = p[MANIPULATOR_P_J_y1];  /* moment of inertia of body 1 with respect to c1 [kg*m^2] */
     const double J_x2 = p[MANIPULATOR_P_J_x2];  /* moment of inertia of body 2 with respect to c2, x axis (inferred, see CASES.md: lost in Table 12.11) [kg*m^2] */
     const double J_y2 = p[MANIPULATOR_P_J_y2];  /* moment of inertia of body 2 with respect to c2, y axis [kg*m^2] */
@@ -214,8 +214,8 @@ int manipulator_output_jacobian(double t, const double *x, const double *u, cons
     (void)u;
     (void)modes;
     const double theta2 = x[MANIPULATOR_X_theta2];  /* joint angle Theta2 [rad] */
-    const double af_theta1__f = x[MANIPULATOR_X_af_theta1__f];  /* generalised velocity imposed by source-sensor 'af_theta1' */
-    const double af_theta2__f = x[MANIPULATOR_X_af_theta2__f];  /* generalised velocity imposed by source-sensor 'af_theta2' */
+    const double af_theta1__f = x[MANIPULATOR_X_af_theta1__f];  /* generalised velocity imposed by source-sensor 'af_theta1' [rad/s] */
+    const double af_theta2__f = x[MANIPULATOR_X_af_theta2__f];  /* generalised velocity imposed by source-sensor 'af_theta2' [rad/s] */
     const double J_y1 = p[MANIPULATOR_P_J_y1];  /* moment of inertia of body 1 with respect to c1 [kg*m^2] */
     const double J_x2 = p[MANIPULATOR_P_J_x2];  /* moment of inertia of body 2 with respect to c2, x axis (inferred, see CASES.md: lost in Table 12.11) [kg*m^2] */
     const double J_y2 = p[MANIPULATOR_P_J_y2];  /* moment of inertia of body 2 with respect to c2, y axis [kg*m^2] */

@@ -45,8 +45,8 @@
 /* states: x[...] */
 #define MANIPULATOR_X_theta1 0  /* joint angle Theta1 [rad] */
 #define MANIPULATOR_X_theta2 1  /* joint angle Theta2 [rad] */
-#define MANIPULATOR_X_af_theta1__f 2  /* generalised velocity imposed by source-sensor 'af_theta1' */
-#define MANIPULATOR_X_af_theta2__f 3  /* generalised velocity imposed by source-sensor 'af_theta2' */
+#define MANIPULATOR_X_af_theta1__f 2  /* generalised velocity imposed by source-sensor 'af_theta1' [rad/s] */
+#define MANIPULATOR_X_af_theta2__f 3  /* generalised velocity imposed by source-sensor 'af_theta2' [rad/s] */
 
 /* parameters: p[...] */
 #define MANIPULATOR_P_J_y1 0  /* moment of inertia of body 1 with respect to c1 [kg*m^2] */

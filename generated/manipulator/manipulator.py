@@ -105,8 +105,8 @@ STATE_NAMES = (
 STATE_UNITS = (
     'rad',
     'rad',
-    None,
-    None,
+    'rad/s',
+    'rad/s',
 )
 STATE_DESCRIPTIONS = (
     'joint angle Theta1',
@@ -315,8 +315,8 @@ def x0(p):
 def rhs(t, x, u, p, modes):
     """dx/dt at time t, in STATE_NAMES order: solve_ivp's fun(t, y, *args) with args=(u, p, modes)."""
     theta2 = x[1]  # joint angle Theta2 [rad]
-    af_theta1__f = x[2]  # generalised velocity imposed by source-sensor 'af_theta1'
-    af_theta2__f = x[3]  # generalised velocity imposed by source-sensor 'af_theta2'
+    af_theta1__f = x[2]  # generalised velocity imposed by source-sensor 'af_theta1' [rad/s]
+    af_theta2__f = x[3]  # generalised velocity imposed by source-sensor 'af_theta2' [rad/s]
     J_y1 = p[0]  # moment of inertia of body 1 with respect to c1 [kg*m^2]
     J_x2 = p[1]  # moment of inertia of body 2 with respect to c2, x axis (inferred, see CASES.md: lost in Table 12.11) [kg*m^2]
     J_y2 = p[2]  # moment of inertia of body 2 with respect to c2, y axis [kg*m^2]
@@ -345,8 +345,8 @@ def rhs_vectorized(t, x, u, p, modes):
     x = numpy.asarray(x, dtype=float)
     t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     theta2 = x[1]  # joint angle Theta2 [rad]
-    af_theta1__f = x[2]  # generalised velocity imposed by source-sensor 'af_theta1'
-    af_theta2__f = x[3]  # generalised velocity imposed by source-sensor 'af_theta2'
+    af_theta1__f = x[2]  # generalised velocity imposed by source-sensor 'af_theta1' [rad/s]
+    af_theta2__f = x[3]  # generalised velocity imposed by source-sensor 'af_theta2' [rad/s]
     J_y1 = p[0]  # moment of inertia of body 1 with respect to c1 [kg*m^2]
     J_x2 = p[1]  # moment of inertia of body 2 with respect to c2, x axis (inferred, see CASES.md: lost in Table 12.11) [kg*m^2]
     J_y2 = p[2]  # moment of inertia of body 2 with respect to c2, y axis [kg*m^2]
@@ -374,8 +374,8 @@ def outputs(t, x, u, p, modes):
     """The outputs at (t, x, u), in OUTPUT_NAMES order."""
     theta1 = x[0]  # joint angle Theta1 [rad]
     theta2 = x[1]  # joint angle Theta2 [rad]
-    af_theta1__f = x[2]  # generalised velocity imposed by source-sensor 'af_theta1'
-    af_theta2__f = x[3]  # generalised velocity imposed by source-sensor 'af_theta2'
+    af_theta1__f = x[2]  # generalised velocity imposed by source-sensor 'af_theta1' [rad/s]
+    af_theta2__f = x[3]  # generalised velocity imposed by source-sensor 'af_theta2' [rad/s]
     J_y1 = p[0]  # moment of inertia of body 1 with respect to c1 [kg*m^2]
     J_x2 = p[1]  # moment of inertia of body 2 with respect to c2, x axis (inferred, see CASES.md: lost in Table 12.11) [kg*m^2]
     J_y2 = p[2]  # moment of inertia of body 2 with respect to c2, y axis [kg*m^2]
@@ -437,8 +437,8 @@ def outputs_vectorized(t, x, u, p, modes):
     t = numpy.asarray(t, dtype=float)  # numpy's arithmetic also for a time given as a Python float
     theta1 = x[0]  # joint angle Theta1 [rad]
     theta2 = x[1]  # joint angle Theta2 [rad]
-    af_theta1__f = x[2]  # generalised velocity imposed by source-sensor 'af_theta1'
-    af_theta2__f = x[3]  # generalised velocity imposed by source-sensor 'af_theta2'
+    af_theta1__f = x[2]  # generalised velocity imposed by source-sensor 'af_theta1' [rad/s]
+    af_theta2__f = x[3]  # generalised velocity imposed by source-sensor 'af_theta2' [rad/s]
     J_y1 = p[0]  # moment of inertia of body 1 with respect to c1 [kg*m^2]
     J_x2 = p[1]  # moment of inertia of body 2 with respect to c2, x axis (inferred, see CASES.md: lost in Table 12.11) [kg*m^2]
     J_y2 = p[2]  # moment of inertia of body 2 with respect to c2, y axis [kg*m^2]
@@ -497,8 +497,8 @@ def outputs_vectorized(t, x, u, p, modes):
 def jacobian(t, x, u, p, modes):
     """d rhs / d x at (t, x, u), analytic (A): out[i, j] = d der(x_i) / d x_j, a dense (n, n) array."""
     theta2 = x[1]  # joint angle Theta2 [rad]
-    af_theta1__f = x[2]  # generalised velocity imposed by source-sensor 'af_theta1'
-    af_theta2__f = x[3]  # generalised velocity imposed by source-sensor 'af_theta2'
+    af_theta1__f = x[2]  # generalised velocity imposed by source-sensor 'af_theta1' [rad/s]
+    af_theta2__f = x[3]  # generalised velocity imposed by source-sensor 'af_theta2' [rad/s]
     J_y1 = p[0]  # moment of inertia of body 1 with respect to c1 [kg*m^2]
     J_x2 = p[1]  # moment of inertia of body 2 with respect to c2, x axis (inferred, see CASES.md: lost in Table 12.11) [kg*m^2]
     J_y2 = p[2]  # moment of inertia of body 2 with respect to c2, y axis [kg*m^2]
@@ -546,8 +546,8 @@ def input_jacobian(t, x, u, p, modes):
 def output_jacobian(t, x, u, p, modes):
     """d outputs / d x at (t, x, u), analytic (C): out[i, j] = d y_i / d x_j, a dense (q, n) array."""
     theta2 = x[1]  # joint angle Theta2 [rad]
-    af_theta1__f = x[2]  # generalised velocity imposed by source-sensor 'af_theta1'
-    af_theta2__f = x[3]  # generalised velocity imposed by source-sensor 'af_theta2'
+    af_theta1__f = x[2]  # generalised velocity imposed by source-sensor 'af_theta1' [rad/s]
+    af_theta2__f = x[3]  # generalised velocity imposed by source-sensor 'af_theta2' [rad/s]
     J_y1 = p[0]  # moment of inertia of body 1 with respect to c1 [kg*m^2]
     J_x2 = p[1]  # moment of inertia of body 2 with respect to c2, x axis (inferred, see CASES.md: lost in Table 12.11) [kg*m^2]
     J_y2 = p[2]  # moment of inertia of body 2 with respect to c2, y axis [kg*m^2]
