@@ -323,9 +323,16 @@ def _simulate(args: argparse.Namespace) -> int:
     if args.plot:
         from .plot import plot_run
 
-        plot_run(result, args.plot, args.vars)
+        plot_run(result, args.plot, args.vars, _units(compiled))
         print(f"wrote {args.plot}")
     return 0
+
+
+def _units(compiled) -> dict[str, str]:
+    """The unit of each state, output and input that has one, by name: the axes of a plot."""
+    tables = ((compiled.STATE_NAMES, compiled.STATE_UNITS), (compiled.OUTPUT_NAMES, compiled.OUTPUT_UNITS),
+              (compiled.INPUT_NAMES, compiled.INPUT_UNITS))
+    return {name: unit for names, units in tables for name, unit in zip(names, units, strict=True) if unit}
 
 
 # ---- checks before any work: the command line keeps its promise ----------------------------------

@@ -307,3 +307,21 @@ def test_strict_units_prints_warnings_and_succeeds(tmp_path: Path):
     lines = result.stderr.splitlines()
     assert lines[0] == f"{path}:3:9: warning: the unit of parameter 'R1' is not determined: declare it with [unit]"
     assert lines[-1] == "5 warnings generated."
+
+
+def test_plot_axes_carry_the_units(tmp_path: Path, monkeypatch, capsys):
+    """``bgc simulate --plot``: each panel's axis says its variable's unit (a state's, an output's)."""
+    pytest.importorskip("matplotlib")
+    from matplotlib.figure import Figure
+
+    from bgc import cli
+
+    labels: list[list[str]] = []
+    save = Figure.savefig
+    monkeypatch.setattr(Figure, "savefig", lambda figure, *a, **k: (
+        labels.append([axis.get_ylabel() for axis in figure.axes] + [figure.axes[-1].get_xlabel()]),
+        save(figure, *a, **k))[1])
+    code = cli.main(["simulate", str(ROOT / "models" / "shunt_motor.bg"), "--t-end", "0.1", "--vars", "omega", "armature_L.p",
+                     "--plot", str(tmp_path / "run.png")])
+    assert code == 0, capsys.readouterr().err
+    assert labels == [["omega [rad/s]", "armature_L.p [V*s]", "t [s]"]]
