@@ -311,14 +311,14 @@ def _simulate(args: argparse.Namespace) -> int:
         if progress is not None:
             sys.stderr.write("\n")
         if args.out and error.partial is not None and len(error.partial.t):
-            error.partial.to_csv(args.out, args.vars)
+            error.partial.to_csv(args.out, args.vars, _units(compiled))
             print(f"wrote {args.out} (up to t = {error.partial.t[-1]:.9g} s, where the run stopped)")
         raise
     if progress is not None:
         sys.stderr.write("\n")
     print_run(result, args.vars)
     if args.out:
-        result.to_csv(args.out, args.vars)
+        result.to_csv(args.out, args.vars, _units(compiled))
         print(f"wrote {args.out}")
     if args.plot:
         from .plot import plot_run
@@ -329,7 +329,7 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 def _units(compiled) -> dict[str, str]:
-    """The unit of each state, output and input that has one, by name: the axes of a plot."""
+    """The unit of each state, output and input that has one, by name: the CSV header, the axes of a plot."""
     tables = ((compiled.STATE_NAMES, compiled.STATE_UNITS), (compiled.OUTPUT_NAMES, compiled.OUTPUT_UNITS),
               (compiled.INPUT_NAMES, compiled.INPUT_UNITS))
     return {name: unit for names, units in tables for name, unit in zip(names, units, strict=True) if unit}

@@ -24,6 +24,7 @@ from .contract import CompiledModel
 from .diagnostics import BgcError, Diagnostic
 from .inputs import InputSignals, InputSource
 from .suggest import unknown
+from .units import column_label
 
 __all__ = ["SimResult", "EventRecord", "simulate", "SimulationError", "instants", "parameter_vector"]
 
@@ -95,11 +96,17 @@ class SimResult:
         dtype = [(n, "f8") for n in self.names]
         return np.rec.fromarrays(columns, dtype=dtype)
 
-    def to_csv(self, path: str, variables: Sequence[str] | None = None) -> None:
+    def to_csv(self, path: str, variables: Sequence[str] | None = None, units: Mapping[str, str] | None = None
+               ) -> None:
+        """The run as CSV: a header, then a row per reported instant; with ``units`` (name -> unit)
+        the header gives each column's unit, ``t [s],omega [rad/s]``, as the C driver's does."""
         names = ["t"] + list(variables or self.names[1:])
         with open(path, "w", newline="", encoding="utf-8") as handle:
             writer = csv.writer(handle)
-            writer.writerow(names)
+            if units is None:
+                writer.writerow(names)
+            else:
+                writer.writerow([column_label(n, "s" if n == "t" else units.get(n)) for n in names])
             for row in zip(*(self[n] for n in names), strict=True):
                 writer.writerow([repr(float(v)) for v in row])
 

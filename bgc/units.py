@@ -24,7 +24,7 @@ from functools import cache, lru_cache
 
 __all__ = ["Unit", "DIMENSIONLESS", "SECOND", "WATT", "UnitError", "parse_unit", "lookup_unit",
            "is_known_unit", "unit_problem", "suggest_unit", "UNIT_FUNCTIONS", "BaseUnit", "BASE_UNITS",
-           "base_unit", "derivative_unit"]
+           "base_unit", "derivative_unit", "column_label"]
 
 #: Functions allowed in unit text, e.g. the square root in ``[sqrt(kg*m)]``.
 UNIT_FUNCTIONS = {"sqrt"}
@@ -228,6 +228,11 @@ def derivative_unit(text: str | None) -> str | None:
         return (parse_unit(text) / SECOND).text
     except UnitError:
         return None
+
+
+def column_label(name: str, unit: str | None) -> str:
+    """A column of a CSV table or an axis of a plot: ``omega [rad/s]``, or the name alone without a unit."""
+    return f"{name} [{unit}]" if unit else name
 
 
 @cache

@@ -113,9 +113,10 @@ def _run(binary: Path, *args: str) -> subprocess.CompletedProcess:
 
 
 def _table(stdout: str) -> tuple[list[str], np.ndarray]:
+    """The column names (their units, ``omega [rad/s]``, taken off) and the rows of the driver's CSV."""
     lines = stdout.splitlines()
     rows = [[float(v) for v in line.split(",")] for line in lines[1:]]
-    return lines[0].split(","), np.array(rows)
+    return [column.split(" [")[0] for column in lines[0].split(",")], np.array(rows)
 
 
 def _simulate(binary: Path, *args: str) -> tuple[list[str], np.ndarray, str]:
@@ -204,6 +205,19 @@ def test_every_model_builds_strictly_and_runs_with_the_defaults(name, driver):
     grid = np.delete(data[:, 0], [j for i in _event_rows(names, data) for j in (i, i + 1)])  # not the event rows
     np.testing.assert_allclose(grid, np.linspace(0.0, 10.0, 1001), rtol=0, atol=1e-12)  # t_end 10, dt t_end/1000
     assert data[-1, 0] == 10.0 and np.all(np.isfinite(data))
+
+
+@pytest.mark.parametrize("name", ["shunt_motor", "clutch"])
+def test_the_csv_header_gives_each_column_its_unit(name, driver):
+    """The header is the Python module's names and units (modes have none), as ``bgc simulate --out`` writes it."""
+    m = _python(name)
+    result = _run(driver(name), "--t-end", "0.01")
+    names = ("t", *m.STATE_NAMES, *m.OUTPUT_NAMES, *m.MODE_NAMES, *m.INPUT_NAMES)
+    units = ("s", *m.STATE_UNITS, *m.OUTPUT_UNITS, *(None for _ in m.MODE_NAMES), *m.INPUT_UNITS)
+    header = ",".join(f"{n} [{u}]" if u else n for n, u in zip(names, units, strict=True))
+    assert result.stdout.splitlines()[0] == header
+    if name == "shunt_motor":
+        assert result.stdout.startswith("t [s],armature_L.p [V*s],flywheel.p [N*m*s],omega [rad/s],i_a [A],")
 
 
 @pytest.mark.parametrize("name", systems.SYSTEMS)

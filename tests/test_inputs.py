@@ -196,7 +196,7 @@ def _drive(directory: Path, *args: str) -> subprocess.CompletedProcess:
 
 def _last_v(result: subprocess.CompletedProcess) -> float:
     header, *rows = result.stdout.splitlines()
-    return float(rows[-1].split(",")[header.split(",").index("v")])
+    return float(rows[-1].split(",")[[c.split(" [")[0] for c in header.split(",")].index("v")])
 
 
 def test_the_driver_takes_inputs_as_values_and_tables(rc_driver):

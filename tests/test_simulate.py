@@ -131,7 +131,7 @@ def test_simulate_command_writes_csv_and_a_png_of_the_requested_size(tmp_path):
     assert result.returncode == 0, result.stderr
     assert "final values at t = 5 s:" in result.stdout
     rows = csv_path.read_text().splitlines()
-    assert rows[0] == "t,omega,i_a" and len(rows) == 1002
+    assert rows[0] == "t [s],omega [rad/s],i_a [A]" and len(rows) == 1002
     data = png_path.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n"
     width, height = struct.unpack(">II", data[16:24])

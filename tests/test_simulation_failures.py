@@ -79,7 +79,7 @@ def test_the_command_line_keeps_the_rows_of_a_failed_run_in_its_csv(backend, met
     assert "wrote " + str(out) + " (up to t = " in captured.out
     header, *rows = out.read_text().splitlines()
     times = [float(r.split(",")[0]) for r in rows]
-    assert header.split(",")[0] == "t" and times[0] == 0.0 and 0.5 < times[-1] < 2 * (1 - math.log(2))
+    assert header.split(",")[0] == "t [s]" and times[0] == 0.0 and 0.5 < times[-1] < 2 * (1 - math.log(2))
 
 
 @pytest.mark.parametrize(("backend", "method"), RUNS, ids=RUN_IDS)

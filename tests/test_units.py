@@ -321,7 +321,7 @@ def test_plot_axes_carry_the_units(tmp_path: Path, monkeypatch, capsys):
     monkeypatch.setattr(Figure, "savefig", lambda figure, *a, **k: (
         labels.append([axis.get_ylabel() for axis in figure.axes] + [figure.axes[-1].get_xlabel()]),
         save(figure, *a, **k))[1])
-    code = cli.main(["simulate", str(ROOT / "models" / "shunt_motor.bg"), "--t-end", "0.1", "--vars", "omega", "armature_L.p",
-                     "--plot", str(tmp_path / "run.png")])
+    code = cli.main(["simulate", str(ROOT / "models" / "shunt_motor.bg"), "--t-end", "0.1",
+                     "--vars", "omega", "armature_L.p", "--plot", str(tmp_path / "run.png")])
     assert code == 0, capsys.readouterr().err
     assert labels == [["omega [rad/s]", "armature_L.p [V*s]", "t [s]"]]

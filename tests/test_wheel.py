@@ -69,7 +69,7 @@ def test_the_installed_wheel_compiles_and_simulates_a_model_of_the_shipped_libra
                 "--out", "run.csv"], work)
     assert "Traceback" not in run.stderr
     header, *rows = (work / "run.csv").read_text().splitlines()
-    columns = header.split(",")
+    columns = [column.split(" [")[0] for column in header.split(",")]  # 't [s]': the units taken off
     last = dict(zip(columns, (float(v) for v in rows[-1].split(",")), strict=True))
     # 1e-7: rtol 1e-10 over one second is far below it
     assert last["t"] == 1.0 and math.isclose(last["y"], 6.0 * (1 - math.exp(-2.0)), rel_tol=1e-7)

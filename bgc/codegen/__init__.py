@@ -49,7 +49,7 @@ def compile_system(system: OdeSystem, target: str = "all", main: bool = False) -
         ctx = build_context(system, names, t, common)
         files.update(render(ctx))
         if main and t == "c":
-            files.update(render_driver(ctx, build_driver_context(ctx)))
+            files.update(render_driver(ctx, build_driver_context(ctx, system)))
     return dict(sorted(files.items()))
 
 

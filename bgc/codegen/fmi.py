@@ -44,10 +44,10 @@ from xml.sax.saxutils import escape
 
 from .. import __version__
 from ..ode import OdeSystem
+from ..units import base_unit, derivative_unit
 from .context import _c_string, build_context
 from .driver import CHATTER_EVENTS, CHATTER_WINDOW, DEFAULT_ATOL, DEFAULT_RTOL
 from .names import build_names
-from ..units import base_unit, derivative_unit
 from .records import FmiCategory, FmiContext, FmiUnit, FmiUnknown, FmiVariable, RenderContext
 from .render import render, render_fmu
 

@@ -314,6 +314,7 @@ class DriverContext:
     exit_failure: int  # the model or the integrator failed
     exit_usage: int  # bad command line (also an unknown parameter)
     exit_chatter: int
+    csv_columns: tuple[str, ...] = ()  # C string literals: the CSV header's columns, "t [s]", "omega [rad/s]", ...
 
 
 @dataclass(frozen=True)
