@@ -229,6 +229,36 @@ def test_a_declared_unit_in_the_mismatch_makes_it_an_error_even_where_the_unknow
         check("model ode\n  param k = 2 [m]\n  der(x) = x * k\nend\n")
 
 
+_RPM = """
+model flywheel
+  param J = 0.1 [kg*m^2]
+  param L = 10 [mH]
+  param duty = 50 [percent]
+  param M0 = 2
+  Se drive = M0 * duty / 100
+  I rotor = J
+  R friction = 0.01
+  1 shaft
+  bond drive -> shaft
+  bond shaft -> rotor
+  bond shaft -> friction
+  output n = rotor.f * 60 / (2*pi) [rpm]
+  param i0 = 2 [A]
+  signal flux = L * i0
+end
+"""
+
+
+def test_a_scale_that_came_through_a_number_is_not_claimed():
+    """n = f * 60/(2 pi) [rpm] makes f's numbers rad/s, not rpm, and M0 * duty/100 with duty in
+    percent leaves M0 in N*m: a number may convert a scale, so an inferred unit whose scale is not
+    1 and came through one is left open (its dimension still checked); a product of declared
+    units keeps its scale (the flux of 10 mH at 2 A is 20 mH*A)."""
+    report = check(_RPM)
+    assert {b.flows[0] for b in report.bonds} == {None} and report.unit("M0") is None
+    assert report.unit("flux").text == "mH*A" and report.unit("rotor.p").text == "N*m*s"
+
+
 def test_one_declared_voltage_determines_the_circuit():
     report = check(_UNIT_FREE.replace("Se source = 5", "param U = 5 [V]\n  Se source = U"))
     assert {(b.efforts[0].text, b.flows[0].text) for b in report.bonds} == {("V", "A")}

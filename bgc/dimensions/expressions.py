@@ -44,6 +44,11 @@ _LOG_NOTE = Note("a logarithm needs a dimensionless argument; log(a) - log(b) of
 _LOGIC = (sympy.logic.boolalg.BooleanFunction,)
 
 
+def _is_number(node: sympy.Basic) -> bool:
+    """A number, or a number's power (``pi``, ``1/pi``, ``sqrt(2)``): it may convert a unit's scale."""
+    return bool(node.is_number) and not node.free_symbols
+
+
 class FormBuilder:
     """Builds the forms of the expressions of one model, adding their requirements to a solver."""
 
@@ -131,7 +136,7 @@ class _Walk:
         (first_arg, first), *others = fixed
         for arg, other in others:
             self.require(first.plain(), other.plain(), "a sum", arg, "sum")
-        return Form(first.const, first.terms, log=log)
+        return Form(first.const, first.terms, log=log, numeric=any(f.numeric for _, f in fixed))
 
     def _mul(self, node: sympy.Mul) -> Form:
         coefficient, factors = node.as_coeff_mul()
@@ -145,6 +150,8 @@ class _Walk:
         result = fixed[0]
         for f in fixed[1:]:
             result = result * f
+        if not result.numeric and (abs(coefficient) != 1 or any(_is_number(f) for f in factors)):
+            result = Form(result.const, result.terms, numeric=True)
         return result
 
     def _pow(self, node: sympy.Pow) -> Form:

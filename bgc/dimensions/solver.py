@@ -40,13 +40,16 @@ class Form:
     terms: tuple[tuple[int, Fraction], ...] = ()
     free: bool = False
     log: Form | None = None
+    numeric: bool = False  # a number other than 1 multiplies in it (60/(2*pi)): it may convert a scale
 
     def __mul__(self, other: Form) -> Form:
+        numeric = self.numeric or other.numeric
         if not other.terms and not other.const.names and not other.const.dims:
-            return self if not self.free else Form(self.const, self.terms)
+            return Form(self.const, self.terms, numeric=numeric) if self.free or numeric != self.numeric else self
         if not self.terms and not self.const.names and not self.const.dims:
-            return other if not other.free else Form(other.const, other.terms)
-        return Form(self.const * other.const, _merge(self.terms, other.terms))
+            return Form(other.const, other.terms, numeric=numeric) if other.free or numeric != other.numeric \
+                else other
+        return Form(self.const * other.const, _merge(self.terms, other.terms), numeric=numeric)
 
     def __truediv__(self, other: Form) -> Form:
         return self * other ** -1
@@ -55,11 +58,11 @@ class Form:
         k = exponent if isinstance(exponent, int) else Fraction(exponent)
         if k == 1 or self.free:
             return self
-        return Form(self.const ** k, tuple((v, e * k) for v, e in self.terms if e * k))
+        return Form(self.const ** k, tuple((v, e * k) for v, e in self.terms if e * k), numeric=self.numeric)
 
     def plain(self) -> Form:
         """The form without its logarithmic part."""
-        return Form(self.const, self.terms, self.free) if self.log is not None else self
+        return Form(self.const, self.terms, self.free, numeric=self.numeric) if self.log is not None else self
 
 
 FREE = Form(DIMENSIONLESS, (), free=True)
@@ -155,6 +158,9 @@ class Solver:
         self.conflicts: list[Conflict] = []
         self.implied: list[Conflict] = []  # mismatches of nothing the model declares: see ``_check``
         self.unsettled: set[int] = set()  # roots whose inferred unit such a mismatch makes meaningless
+        #: roots whose unit was solved through a number (or from such a unit): the dimension holds, but
+        #: the number may convert the scale (n = f * 60/(2*pi) in rpm makes f rad/s, not rpm)
+        self.unscaled: set[int] = set()
         self._poisoned: set[int] = set()
         self._derived: dict[int, list[int]] = {}  # root -> roots whose unit was solved from it
         self._parents: dict[int, list[int]] = {}  # root -> roots its unit was solved from
@@ -192,9 +198,15 @@ class Solver:
         return self.value.get(self.find(v))
 
     def settled_unit(self, v: int) -> Unit | None:
-        """The unit of ``v`` as a result: None if a mismatch of undeclared units made it meaningless."""
+        """The unit of ``v`` as a result: None if a mismatch of undeclared units made it meaningless,
+        or if its scale is not 1 and came through a number (its dimension is known, its scale not)."""
         root = self.find(v)
-        return None if root in self.unsettled else self.value.get(root)
+        unit = self.value.get(root)
+        if root in self.unsettled:
+            return None
+        if unit is not None and root in self.unscaled and not unit.same_scale(DIMENSIONLESS):
+            return None
+        return unit
 
     def evaluate(self, form: Form) -> Unit | None:
         """The unit of ``form`` if every variable in it is known."""
@@ -283,12 +295,16 @@ class Solver:
             v = unknown[0]
             value[v] = self._solve_for(r, v)
             self.origin[v] = (r.site, self._variable_in(r, v))
+            if r.lhs.numeric or r.rhs.numeric:
+                self.unscaled.add(v)
             self._known(v, [other for other in r.terms if other != v])
 
     def _known(self, root: int, sources: Iterable[int]) -> None:
         """``root`` has a unit now, solved from ``sources``: requeue its requirements, tell the hooks."""
         sources = list(sources)
         self._parents[root] = sources
+        if any(other in self.unscaled for other in sources):
+            self.unscaled.add(root)
         for other in sources:
             self._derived.setdefault(other, []).append(root)
         for fresh in self._fresh.values():
