@@ -7,6 +7,7 @@ The public API is small; each function runs the pipeline up to one stage::
     system = bgc.compile_model("models/shunt_motor.bg")  # ... -> causality -> sorted equations
     compiled = bgc.load_compiled(system, "c")            # generated C, built and loaded
     run = bgc.simulate(compiled, 30.0)                   # hybrid simulation -> bgc.SimResult
+    study = bgc.sweep("models/clutch.bg", {"F_c": [5e3, 8e3]}, ["t1=event(1)"], t_end=10)  # on Dask
 
 The other names are imported when first used (PEP 562), so that ``import bgc`` and ``bgc --version``
 do not load sympy, scipy, lark or jinja2.
@@ -24,11 +25,12 @@ __version__ = "0.1.0"
 from .simulate import SimResult, simulate  # noqa: E402
 
 __all__ = ["__version__", "load", "load_text", "compile_model", "load_compiled", "simulate_file", "simulate",
-           "SimResult", "BgcError", "Diagnostic", "Span"]
+           "sweep", "SimResult", "BgcError", "Diagnostic", "Span"]
 
 #: public name -> the module that defines it
 _HOMES = {"compile_model": "api", "load_compiled": "api", "simulate_file": "api", "BgcError": "diagnostics",
-          "Diagnostic": "diagnostics", "Span": "diagnostics", "load": "elaborate", "load_text": "elaborate"}
+          "Diagnostic": "diagnostics", "Span": "diagnostics", "load": "elaborate", "load_text": "elaborate",
+          "sweep": "sweeps"}
 
 
 def __getattr__(name: str):

@@ -34,8 +34,8 @@ from .codegen import compile_system, write_files
 from .diagnostics import BgcError, Diagnostic
 from .ode import OdeSystem
 
-__all__ = ["BuildResult", "CModel", "build_shared_library", "cache_directory", "find_compiler",
-           "load_backend", "load_python_module", "BUILD_FLAGS"]
+__all__ = ["Artifacts", "BuildResult", "CModel", "build_artifacts", "build_shared_library", "cache_directory",
+           "find_compiler", "load_backend", "load_python_module", "BUILD_FLAGS"]
 
 BUILD_FLAGS = ("-std=c99", "-O2", "-fPIC", "-shared")
 LINK_FLAGS = ("-lm",)
@@ -100,17 +100,37 @@ def load_backend(system_or_dir: OdeSystem | str | Path, backend: str = "python",
 
     ``system_or_dir`` is an ``OdeSystem`` (generated into the cache first) or a directory holding
     generated files (``generated/<model>/``)."""
+    built = build_artifacts(system_or_dir, backend, cache_dir)
+    module = load_python_module(built.module)
+    if built.library is None:
+        return module
+    return CModel(built.library, module, built.prefix)
+
+
+@dataclass(frozen=True)
+class Artifacts:
+    """The files a loaded model is made of: its generated Python module and, for the C backend, the
+    shared library (model and runtime) with its symbols' prefix."""
+
+    module: Path
+    library: Path | None
+    prefix: str
+
+
+def build_artifacts(system_or_dir: OdeSystem | str | Path, backend: str = "python",
+                    cache_dir: str | Path | None = None) -> Artifacts:
+    """Generate (into the cache) and, for ``backend`` 'c', build what ``load_backend`` loads."""
     if backend not in ("python", "c"):
         raise ValueError(f"unknown backend {backend!r}; expected 'python' or 'c'")
     files = _files_of(system_or_dir, cache_dir)
     directory = _materialise(system_or_dir, files, cache_dir)
-    module = load_python_module(directory / _one(files, ".py"))
+    module = directory / _one(files, ".py")
     if backend == "python":
-        return module
+        return Artifacts(module, None, module.stem)
     stem = Path(_one(files, ".c")).stem
     sources = {name: text for name, text in files.items() if name.endswith((".c", ".h"))}
     sources.update(_runtime_sources(stem, sources[f"{stem}.h"]))
-    return CModel(build_shared_library(sources, cache_dir, name=stem).path, module, stem)
+    return Artifacts(module, build_shared_library(sources, cache_dir, name=stem).path, stem)
 
 
 def _runtime_sources(stem: str, header: str) -> dict[str, str]:

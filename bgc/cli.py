@@ -67,6 +67,9 @@ def _parser() -> argparse.ArgumentParser:
     from .cli_analysis import add_analysis_commands
 
     add_analysis_commands(commands, _model_arguments, _run_arguments, _input_arguments)
+    from .cli_sweep import add_sweep_command
+
+    add_sweep_command(commands, _model_arguments, _run_arguments, _input_arguments)
     return parser
 
 
@@ -391,9 +394,10 @@ def check_variables(compiled, names: Sequence[str], option: str) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     from .cli_analysis import ANALYSIS_HANDLERS
+    from .cli_sweep import SWEEP_HANDLERS
 
     handlers = {"check": _check, "causality": _causality, "equations": _equations, "compile": _compile,
-                "simulate": _simulate, "draw": _draw, **ANALYSIS_HANDLERS}
+                "simulate": _simulate, "draw": _draw, **ANALYSIS_HANDLERS, **SWEEP_HANDLERS}
     try:
         if getattr(args, "t_end", None) is not None:
             _check_span(args)
