@@ -206,7 +206,7 @@ def run_study(model: ModelBytes, settings: Settings, runs: Sequence[Mapping[str,
                 client = Client(scheduler, timeout="30s")
             else:
                 cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                                       processes=True, dashboard_address=None)
+                                       processes=True, dashboard_address=":0")  # its HTTP server on a free port
                 owned.append(cluster)
                 client = Client(cluster)
             owned.insert(0, client)
