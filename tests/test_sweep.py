@@ -10,6 +10,7 @@ import os
 import pickle
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -203,6 +204,29 @@ def test_a_failed_run_is_an_outcome_with_its_message():
     assert outcomes[1].values == {}
     assert outcomes[1].error.startswith("simulation failed at t = 0 s: der(T1.store.q) = nan (displacement q of C "
                                         "element 'T1.store')")
+
+
+def test_the_python_backend_ships_its_module_alone():
+    model = ModelBytes.from_system(bgc.compile_model(CLUTCH), "python")
+    assert model.library is None and pickle.loads(pickle.dumps(model)).load().MODEL_NAME == "clutch"
+    settings = Settings(10.0, (EventTime("t1", 1),), points=11, rtol=1e-10, atol=1e-12)
+    [outcome] = run_batch(model, settings, [(0, {"F_c": 5000.0})])
+    assert outcome.values["t1"] == pytest.approx(200 / 28, rel=1e-8)  # LSODA with its events located by brentq
+
+
+def test_progress_bar_shows_done_failed_and_time_left():
+    import io
+
+    from bgc.cli_sweep import _Bar
+    from bgc.sweeps import Progress
+
+    stream = io.StringIO()
+    bar = _Bar(stream)
+    bar(Progress(40, 10, 2, started=time.monotonic() - 5.0))
+    bar.close()
+    text = stream.getvalue()
+    assert text.startswith("\r[#######.......................] 10/40 runs, 2 failed, ")
+    assert text.endswith(" s left   \n") and 14 <= int(text.split("failed, ")[1].split()[0]) <= 16  # 5 s for 10
 
 
 def test_dataset_layout_and_files(clutch_bytes, tmp_path):

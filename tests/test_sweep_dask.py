@@ -39,6 +39,13 @@ def local_cluster(workers: int):
 
 
 @pytest.fixture(scope="module")
+def one_worker():
+    """A LocalCluster of one worker process shared by the tests that need no other."""
+    with local_cluster(1) as client:
+        yield client
+
+
+@pytest.fixture(scope="module")
 def external_scheduler(tmp_path_factory):
     """A scheduler and one worker as programs of their own on localhost; the worker runs elsewhere
     (its own working directory, temporary directory and bgc cache): it gets the model as bytes."""
@@ -95,13 +102,12 @@ def clutch_t1(F_c: float, M1=200.0, M2=0.0, J1=1.0, J2=5.0, k=0.038, w10=200.0, 
     return t1 if t1 <= 10.0 else math.nan
 
 
-def test_clutch_engagement_time_over_a_grid_of_contact_force():
+def test_clutch_engagement_time_over_a_grid_of_contact_force(one_worker):
     """t1 over F_c = 3000 ... 8000 N against the closed form; below M_R = 166.7 N m (F_c = 4386 N)
     the clutch never engages.  The chapter's point, F_c = 5000 N, is 7.143 s."""
-    with local_cluster(1) as client:
-        study = bgc.sweep(CLUTCH, grid({"F_c": np.linspace(3000, 8000, 11)}),
-                          ["t1=event(1)", "w=at(omega1, 10)", "max(M_transmitted)"], t_end=10.0, rtol=1e-10,
-                          atol=1e-10, points=101, client=client)
+    study = bgc.sweep(CLUTCH, grid({"F_c": np.linspace(3000, 8000, 11)}),
+                      ["t1=event(1)", "w=at(omega1, 10)", "max(M_transmitted)"], t_end=10.0, rtol=1e-10,
+                      atol=1e-10, points=101, client=one_worker)
     expected = np.array([clutch_t1(F) for F in study["F_c"].values])
     assert np.isnan(study["t1"].values).tolist() == np.isnan(expected).tolist() == [True] * 4 + [False] * 7
     # the event is located by root finding on the runtime's dense output: far below the 1e-10 tolerance
@@ -111,15 +117,14 @@ def test_clutch_engagement_time_over_a_grid_of_contact_force():
     assert (study["status"] == 0).all() and study.attrs["run_set"] == "grid"
 
 
-def test_fdi_residual_signature_table():
+def test_fdi_residual_signature_table(one_worker):
     """12.11: which residuals a fault moves (|f| > 1e-6 m^3/s inside the fault window 50 < t < 60 s):
     none -> (0, 0), leakage from tank 1 -> (1, 0) with f1 = Q_l, blockage of valve 1 -> (1, 1) with
     f1 = -f2; and a run that fails (rho = 0: no tank capacitance) is recorded, the study goes on."""
     runs = cases({"scenario": [0, 1, 2, 0], "rho": [780, 780, 780, 0]}, labels=["none", "leak", "blockage", "broken"])
     keep = ["f1_max=absmax(f1, 50, 60)", "f2_max=absmax(f2, 50, 60)", "f1_min=absmin(f1, 50, 60)",
             "f2_min=absmin(f2, 50, 60)", "f1_after=absmax(f1, 60, 100)", "sum_max=absmax(f1, 0, 100)"]
-    with local_cluster(1) as client:
-        study = bgc.sweep(FDI, runs, keep, t_end=100.0, atol=1e-12, points=1001, client=client, batch_size=1)
+    study = bgc.sweep(FDI, runs, keep, t_end=100.0, atol=1e-12, points=1001, client=one_worker, batch_size=1)
     table = study.set_coords("case").swap_dims(run="case")
     signature = {case: (int(table["f1_max"].sel(case=case) > 1e-6), int(table["f2_max"].sel(case=case) > 1e-6))
                  for case in ("none", "leak", "blockage")}
@@ -138,6 +143,26 @@ def test_fdi_residual_signature_table():
     assert study["status"].values.tolist() == [0, 0, 0, 1]
 
 
+def test_ctrl_c_keeps_the_runs_that_finished(one_worker):
+    """An interrupt (here raised by the progress callback after the first batch) ends the study:
+    the finished runs are kept, the others are marked not run, and the Dataset says so."""
+    seen = []
+
+    def interrupt(progress):
+        seen.append((progress.done, progress.failed, progress.total))
+        raise KeyboardInterrupt
+
+    study = bgc.sweep(CLUTCH, grid({"F_c": np.linspace(5000, 8000, 6)}), ["t1=event(1)"], t_end=10.0, points=11,
+                      client=one_worker, batch_size=2, progress=interrupt)
+    assert seen == [(2, 0, 6)] and study.attrs["interrupted"] == 1
+    status = study["status"].values.tolist()
+    assert sorted(status) == [0, 0, 2, 2, 2, 2]
+    finished = study["status"].values == 0
+    assert np.allclose(study["t1"].values[finished], [clutch_t1(F) for F in study["F_c"].values[finished]], rtol=1e-7)
+    assert np.isnan(study["t1"].values[~finished]).all()
+    assert set(study["error"].values[~finished]) == {"not run: the study was interrupted"}
+
+
 # ---- the same table on every cluster -----------------------------------------------------------
 
 def _sampled_study():
@@ -146,10 +171,9 @@ def _sampled_study():
                               t_end=10.0, points=21)
 
 
-def test_same_results_on_one_two_and_separately_started_workers(external_scheduler):
+def test_same_results_on_one_two_and_separately_started_workers(one_worker, external_scheduler):
     study = _sampled_study()
-    with local_cluster(1) as client:
-        one = study.run(client=client)
+    one = study.run(client=one_worker)
     with local_cluster(2) as client:
         two = study.run(client=client, batch_size=1)  # twelve tasks finishing in any order
     apart = study.run(scheduler=external_scheduler, batch_size=5)
