@@ -326,3 +326,24 @@ def test_cli_without_the_sweep_extra_says_what_to_install(capsys, monkeypatch):
     stderr = _error(capsys, CLUTCH, "--t-end", "10", "--keep", "omega1", "--grid", "F_c=1,2")
     assert stderr == ("bgc: error: bgc sweep needs distributed (dask.distributed runs the study, xarray holds its "
                       "results): pip install 'bgc[sweep]'\n1 error generated.\n")
+
+
+def test_cli_interrupted_writes_what_finished_and_exits_130(capsys, monkeypatch, tmp_path):
+    """Ctrl-C during the study (here: the engine reports an interrupt after run 0): the finished run
+    is written, the others are marked not run, and the exit status is 130."""
+    from bgc.sweeps import engine
+
+    def interrupted(model, settings, runs, **_):
+        return {0: run_batch(model, settings, [(0, runs[0])])[0]}, True
+
+    monkeypatch.setattr(engine, "run_study", interrupted)
+    monkeypatch.setattr("bgc.sweeps.run_study", interrupted)
+    out = tmp_path / "part.nc"
+    code = cli.main(["sweep", CLUTCH, "--t-end", "10", "--grid", "F_c=5000,6000,7000", "--keep", "t1=event(1)",
+                     "--points", "11", "-o", str(out)])
+    assert code == 130
+    assert capsys.readouterr().err == (f"bgc: 1 of 3 runs, 0 failed: written to {out}\n"
+                                       "bgc: interrupted: the runs that finished are kept\n")
+    with xr.open_dataset(out, engine="scipy") as back:
+        assert back["status"].values.tolist() == [DONE, NOT_RUN, NOT_RUN] and back.attrs["interrupted"] == 1
+        assert float(back["t1"][0]) == pytest.approx(200 / 28, rel=1e-7)

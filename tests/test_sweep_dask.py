@@ -208,3 +208,37 @@ def test_cli_on_the_local_default_and_on_a_scheduler(external_scheduler, tmp_pat
         assert repr(float(stored["omega1"])) == repr(omega1)  # the same bits from both clusters
         assert np.isnan(t1) == np.isnan(float(stored["t1"])) and (np.isnan(t1) or float(stored["t1"]) == t1)
         assert np.isnan(t1) or t1 == pytest.approx(clutch_t1(F_c, J2=J2), rel=1e-7)
+
+
+# ---- the examples (examples/sweep_clutch.py, examples/fdi_cases.csv), on the scheduler started apart --
+
+def test_clutch_example_reproduces_the_closed_form(external_scheduler):
+    done = subprocess.run([sys.executable, "examples/sweep_clutch.py", "--count", "8", "--scheduler",
+                           external_scheduler], cwd=ROOT, capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert done.returncode == 0, done.stderr
+    header, *rows = done.stdout.splitlines()
+    assert header.split() == ["F_c", "[N]", "t1", "study", "[s]", "t1", "closed", "form", "[s]"]
+    forces = [float(row.split()[0]) for row in rows]
+    assert forces == pytest.approx(list(np.linspace(1000, 8000, 8)), abs=0.05)
+    for row in rows:
+        F_c, study, closed = row.split()
+        expected = clutch_t1(float(F_c))
+        assert closed == ("never" if math.isnan(expected) else f"{expected:.6f}")
+        assert study == closed  # six decimals: the event is located far more precisely than that
+    assert [row.split()[1] == "never" for row in rows] == [True] * 4 + [False] * 4  # 5000, 6000, 7000, 8000 N
+
+
+def test_fdi_example_cases_give_the_chapters_signature_table(external_scheduler):
+    command = [sys.executable, "-m", "bgc", "sweep", FDI, "--t-end", "100", "--cases", "examples/fdi_cases.csv",
+               "--keep", "f1=absmax(f1, 50, 60)", "--keep", "f2=absmax(f2, 50, 60)", "--atol", "1e-12",
+               "--scheduler", external_scheduler]
+    done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert done.returncode == 0, done.stderr
+    header, *rows = done.stdout.splitlines()
+    assert header == "run,scenario,case,f1,f2,status,error"
+    table = {row.split(",")[2]: [float(v) for v in row.split(",")[3:5]] for row in rows}
+    signature = {case: tuple(int(v > 1e-6) for v in values) for case, values in table.items()}
+    assert signature == {"none": (0, 0), "leak": (1, 0), "blockage": (1, 1)}  # Figs. 12.70-12.74
+    assert table["leak"][0] == pytest.approx(1e-3, rel=1e-9)  # f1 = Q_l

@@ -129,7 +129,14 @@ def _fixed_parameters(model, settings: Settings) -> np.ndarray:
 def scalar_table(dataset):
     """The per-run values (no trajectories) as a pandas DataFrame, one row per run."""
     scalars = [name for name, v in dataset.data_vars.items() if "time" not in v.dims]
-    return dataset[scalars].to_dataframe().reset_index()
+    return _ordered(dataset[scalars].to_dataframe().reset_index(), dataset)
+
+
+def _ordered(frame, dataset):
+    """Columns in the order of the study: dimensions, the parameters and labels along them, the values."""
+    first = [*dataset.dims, *(name for name in dataset.coords if name not in dataset.dims)]
+    columns = [c for c in first if c in frame.columns]
+    return frame[columns + [c for c in frame.columns if c not in columns]]
 
 
 def write(dataset, path: str | Path) -> None:
@@ -161,5 +168,5 @@ def check_output(path: str) -> None:
 
 def _table(dataset):
     if any("time" in v.dims for v in dataset.data_vars.values()):
-        return dataset.to_dataframe().reset_index()
+        return _ordered(dataset.to_dataframe().reset_index(), dataset)
     return scalar_table(dataset)
