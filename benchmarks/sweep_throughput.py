@@ -9,10 +9,10 @@ outputs, on the C backend's native runtime:
   is reported apart): the model shipped to the workers as bytes, the runs batched into tasks.
 
 The study's table must equal the loop's values bit for bit before any time counts.  Throughput is
-runs per second (median over the repeats); the engine's per-run overhead is the 1-worker time less
-the loop's time, per run, and is set against a 10 ms run.  On a machine whose cores are busy with
-other work, the 2-worker figure can only show what the free cores allow: the load average is printed
-with the results.
+runs per second (median over the repeats); the engine's per-run overhead is the 1-worker cost less
+the loop's, per run, in CPU time (the client's and the workers' processes), and is set against a
+10 ms run.  On a machine whose cores are busy with other work, the 2-worker figure can only show what
+the free cores allow: the load average is printed with the results.
 """
 
 from __future__ import annotations
@@ -62,8 +62,11 @@ def run(config: Config) -> Section:
     table.notes += [f"LocalCluster start (not in the times): {fmt_time(starts[1])} for 1 worker, "
                     f"{fmt_time(starts[2])} for 2; the model is compiled once, before the clock starts",
                     f"load average while measured: {_load()} on {os.cpu_count()} cores",
-                    "overhead per run: (Dask 1 worker time - loop time) / runs: shipping the model, "
-                    "scheduling the batches, pickling the parameters and results"]
+                    "overhead per run: the CPU time of a study on 1 worker (the client's and the worker "
+                    "process's, measured by time.process_time) less the loop's, per run: what the engine adds "
+                    "(scheduling the batches, pickling the parameters and results, the worker's event loop); "
+                    "CPU time, not wall time, so that other programs on the same cores do not inflate it. "
+                    "Throughput is wall time: the 2-worker figure can only show the cores that are free"]
     section.tables.append(table)
     for row in table.data:
         section.headlines[f"sweep throughput, 2 workers / loop ({row['model']})"] = fmt_ratio(row["speedup_2"])
@@ -98,16 +101,20 @@ def _measure(case, config: Config, table: Table, clients: dict) -> None:
         if not numpy.array_equal(kept, expected):
             raise AssertionError(f"{model}: the study on {workers} worker(s) differs from the loop")
     samples = {"loop": [], 1: [], 2: []}
+    cpu = {"loop": [], 1: []}
     for _ in range(min(config.times(), 3)):
         samples["loop"].append(_timed(loop))
+        cpu["loop"].append(_cpu(loop))
         for workers, client in clients.items():
             samples[workers].append(_timed(lambda c=client: study.run(client=c)))
+        cpu[1].append(_cpu(lambda: study.run(client=clients[1]), clients[1]))
     seconds = {k: statistics.median(v) for k, v in samples.items()}
     rates = {k: runs / v for k, v in seconds.items()}
-    overhead = (seconds[1] - seconds["loop"]) / runs
+    overhead = (statistics.median(cpu[1]) - statistics.median(cpu["loop"])) / runs
     table.add([title, fmt_time(seconds["loop"] / runs), f"{rates['loop']:.0f}", f"{rates[1]:.0f}", f"{rates[2]:.0f}",
                fmt_ratio(ratio(rates[2], rates["loop"])), _signed(overhead), f"{100 * overhead / REFERENCE_RUN:.1f}%"],
               model=model, runs=runs, loop_seconds=seconds["loop"], dask1_seconds=seconds[1], dask2_seconds=seconds[2],
+              loop_cpu_seconds=statistics.median(cpu["loop"]), dask1_cpu_seconds=statistics.median(cpu[1]),
               speedup_1=ratio(rates[1], rates["loop"]), speedup_2=ratio(rates[2], rates["loop"]),
               overhead_seconds=overhead, overhead_share=overhead / REFERENCE_RUN)
 
@@ -115,6 +122,18 @@ def _measure(case, config: Config, table: Table, clients: dict) -> None:
 def _signed(seconds: float) -> str:
     """A time that may be negative (the engine's overhead, when the workers ran faster than the loop)."""
     return f"-{fmt_time(-seconds)}" if seconds < 0 else fmt_time(seconds)
+
+
+def _cpu(fn, client=None) -> float:
+    """The CPU time ``fn`` costs this process and, with ``client``, every worker process of its
+    cluster: unlike wall time, not inflated by other programs running on the same cores."""
+    def used(c):
+        workers = sum(c.run(time.process_time).values()) if c is not None else 0.0
+        return time.process_time() + workers
+
+    before = used(client)
+    fn()
+    return used(client) - before
 
 
 def _timed(fn) -> float:

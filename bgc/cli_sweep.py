@@ -21,7 +21,9 @@ def add_sweep_command(commands, model_arguments, simulation_arguments, input_arg
     model_arguments(sweep)
     simulation_arguments(sweep)
     input_arguments(sweep)
-    sweep.set_defaults(backend="c")
+    for action in sweep._actions:  # a study runs natively in C unless told otherwise
+        if action.dest == "backend":
+            action.default, action.help = "c", "compiled C, run natively (default), or the generated Python module"
     sweep.add_argument("--t-start", type=float, default=0.0, metavar="T", help="start time (default 0)")
     runs = sweep.add_argument_group("runs (one kind)")
     runs.add_argument("--grid", action="append", default=[], metavar="NAME=START:STOP:COUNT|NAME=V1,V2,...",

@@ -347,3 +347,13 @@ def test_cli_interrupted_writes_what_finished_and_exits_130(capsys, monkeypatch,
     with xr.open_dataset(out, engine="scipy") as back:
         assert back["status"].values.tolist() == [DONE, NOT_RUN, NOT_RUN] and back.attrs["interrupted"] == 1
         assert float(back["t1"][0]) == pytest.approx(200 / 28, rel=1e-7)
+
+
+def test_cli_a_scheduler_that_is_not_there(capsys, monkeypatch):
+    from bgc.sweeps import engine
+
+    monkeypatch.setattr(engine, "CONNECT_TIMEOUT", "1s")
+    stderr = _error(capsys, CLUTCH, "--t-end", "10", "--keep", "omega1", "--grid", "F_c=1,2", "--scheduler",
+                    "tcp://127.0.0.1:9")
+    assert stderr.startswith("bgc: error: --scheduler tcp://127.0.0.1:9: cannot connect to a Dask scheduler there (")
+    assert stderr.endswith(")\n1 error generated.\n")

@@ -163,6 +163,25 @@ def test_ctrl_c_keeps_the_runs_that_finished(one_worker):
     assert set(study["error"].values[~finished]) == {"not run: the study was interrupted"}
 
 
+def test_a_task_that_fails_on_the_cluster_fails_its_runs_only(one_worker):
+    """A library that does not load on the worker (bytes that are no shared library) makes its tasks
+    raise there: each run of theirs is recorded as failed with the reason, none is lost."""
+    import dataclasses
+
+    from bgc.sweeps.engine import ModelBytes, Settings, run_study
+    from bgc.sweeps.quantities import Final
+
+    good = ModelBytes.from_system(bgc.compile_model(CLUTCH), "c")
+    broken = dataclasses.replace(good, library=b"not a shared library", digest="")
+    assert broken.digest != good.digest
+    outcomes, interrupted = run_study(broken, Settings(10.0, (Final("omega1", "omega1"),), points=11),
+                                      [{"F_c": 5000.0}, {"F_c": 6000.0}, {"F_c": 7000.0}], client=one_worker,
+                                      batch_size=2)
+    assert not interrupted and sorted(outcomes) == [0, 1, 2]
+    for outcome in outcomes.values():
+        assert outcome.values == {} and outcome.error.startswith("the task failed on the cluster: OSError: ")
+
+
 # ---- the same table on every cluster -----------------------------------------------------------
 
 def _sampled_study():

@@ -33,6 +33,8 @@ __all__ = ["ModelBytes", "Settings", "Outcome", "Progress", "run_batch", "run_st
            "INSTALL_HINT"]
 
 INSTALL_HINT = "pip install 'bgc[sweep]'"
+#: how long to try to reach a --scheduler before saying it is not there
+CONNECT_TIMEOUT = "10s"
 
 
 def require_dask() -> None:
@@ -59,17 +61,20 @@ class ModelBytes:
     library: bytes | None
     digest: str = field(default="")
 
+    def __post_init__(self):
+        if not self.digest:  # the key of the per-process cache: the content itself
+            library = self.library or b""
+            object.__setattr__(self, "digest", hashlib.sha256(self.module_source + b"\0" + library).hexdigest())
+
     @classmethod
     def from_system(cls, system, backend: str = "c", cache_dir: str | Path | None = None) -> ModelBytes:
         """Generate and (C) build ``system`` once, here, and read what a worker needs to load it."""
         from ..build import build_artifacts
 
         built = build_artifacts(system, backend, cache_dir)
-        source = built.module.read_bytes()
         library = built.library.read_bytes() if built.library is not None else None
-        digest = hashlib.sha256(source + b"\0" + (library or b"")).hexdigest()
-        return cls(built.module.stem, built.prefix, built.module.name,
-                   source, built.library.name if built.library is not None else None, library, digest)
+        return cls(built.module.stem, built.prefix, built.module.name, built.module.read_bytes(),
+                   built.library.name if built.library is not None else None, library)
 
     def load(self):
         """The model loaded in this process (once per process: later calls return the same object)."""
@@ -203,7 +208,7 @@ def run_study(model: ModelBytes, settings: Settings, runs: Sequence[Mapping[str,
     try:
         if client is None:
             if scheduler is not None:
-                client = Client(scheduler, timeout="30s")
+                client = _connect(Client, scheduler)
             else:
                 cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
                                        processes=True, dashboard_address=":0")  # its HTTP server on a free port
@@ -214,6 +219,13 @@ def run_study(model: ModelBytes, settings: Settings, runs: Sequence[Mapping[str,
     finally:
         for resource in owned:
             resource.close()
+
+
+def _connect(client_class, address: str):
+    try:
+        return client_class(address, timeout=CONNECT_TIMEOUT)
+    except (OSError, ValueError) as error:  # refused, timed out, or not an address
+        raise SweepError(f"--scheduler {address}: cannot connect to a Dask scheduler there ({error})") from None
 
 
 def _collect(client, model, settings, runs, batch_size, progress) -> tuple[dict[int, Outcome], bool]:
@@ -228,10 +240,10 @@ def _collect(client, model, settings, runs, batch_size, progress) -> tuple[dict[
         future = client.submit(run_batch, shared, settings, work, key=f"bgc-sweep-{token}-{k}", pure=False)
         futures[future] = batch
     state, outcomes = Progress(len(runs)), {}
-    pending = as_completed(list(futures))
+    pending = as_completed(list(futures), with_results=True, raise_errors=False)  # results fetched as they finish
     try:
-        for future in pending:
-            for outcome in _outcomes(future, futures[future]):
+        for future, result in pending:
+            for outcome in _outcomes(future, result, futures[future]):
                 outcomes[outcome.index] = outcome
                 state.done += 1
                 state.failed += bool(outcome.error)
@@ -243,10 +255,11 @@ def _collect(client, model, settings, runs, batch_size, progress) -> tuple[dict[
     return outcomes, False
 
 
-def _outcomes(future, batch: range) -> list[Outcome]:
-    """The batch's outcomes; if the task itself failed (a worker died), each run fails with its reason."""
-    try:
-        return future.result()
-    except Exception as error:  # noqa: BLE001 -- a lost worker or a crash in native code: recorded, not raised
+def _outcomes(future, result, batch: range) -> list[Outcome]:
+    """The batch's outcomes; if the task itself failed (a worker lost, a library that does not load
+    there), each run fails with the reason, and the study goes on."""
+    if future.status == "error" or isinstance(result, BaseException):
+        error = result[1] if isinstance(result, tuple) else result  # (type, exception, traceback) of an error
         message = f"the task failed on the cluster: {type(error).__name__}: {error}"
         return [Outcome(i, {}, message) for i in batch]
+    return result
