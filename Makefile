@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.bgc-installed
 
-.PHONY: demo test generate figures chapter bench lint clean
+.PHONY: demo test fuzz generate figures chapter bench lint clean
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -18,6 +18,16 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -n auto
+
+# A fuzzing campaign: the properties of tests/test_fuzz.py (front end) and tests/test_fuzz_backends.py
+# (check, compile, build, import, FMU) on FUZZ_EXAMPLES new random examples each (make test runs a
+# few, always the same); failing examples are kept in build/hypothesis and tried first next time.
+# About a second per back-end example.
+FUZZ_EXAMPLES ?= 1000
+
+fuzz: $(STAMP)
+	BGC_FUZZ_EXAMPLES=$(FUZZ_EXAMPLES) $(BIN)/python -m pytest -q -n auto --hypothesis-show-statistics \
+		tests/test_fuzz.py tests/test_fuzz_backends.py
 
 generate: $(STAMP)
 	$(BIN)/python -m tools.regen

@@ -147,6 +147,8 @@ def _draw(args: argparse.Namespace) -> int:
     if suffix not in FORMATS:
         raise BgcError([Diagnostic(f"cannot draw to '{args.output}': the file name must end in "
                                    + ", ".join(f".{f}" for f in FORMATS), None)])
+    if args.output:
+        check_writable(args.output, "-o")
     model = load(args.model, args.model_name)
     drawing = draw(model, causal=not args.acausal, flat=args.flat)
     data = render(drawing, suffix)

@@ -11,6 +11,7 @@ independent errors of a file at once. ``render`` prints them the way gcc and rus
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from enum import Enum
@@ -133,8 +134,15 @@ def _source_lines(span: Span, sources: Mapping[str, str]) -> list[str] | None:
     text = sources.get(span.path)
     if text is None:
         return None
-    lines = text.split("\n")  # as the parser counts lines (splitlines would also split at \f)
+    lines = _lines(text)
     return lines if 1 <= span.line <= len(lines) else None
+
+
+@functools.lru_cache(maxsize=8)
+def _lines(text: str) -> list[str]:
+    """The lines of a source text, split once for all the diagnostics of a file (a file of 100,000
+    mistakes is rendered in time linear in its length).  Callers only read the list."""
+    return text.split("\n")  # as the parser counts lines (splitlines would also split at \f)
 
 
 def _location(span: Span | None) -> str:

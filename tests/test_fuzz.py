@@ -13,7 +13,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from hypothesis import HealthCheck, given, settings
+from fuzz_strategies import check_located, expressions, fuzz_settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 import bgc
@@ -180,20 +181,7 @@ def _ref():
 
 def _expression():
     leaves = st.one_of(_ref(), st.sampled_from(["0", "1", "2.5", "1e-3", "t", "pi"]))
-
-    def extend(inner):
-        binary = st.tuples(inner, st.sampled_from(["+", "-", "*", "/", "^", "<", "==", "and", "or"]), inner)
-        call = st.tuples(st.sampled_from(_FUNCTIONS), st.lists(inner, max_size=3))
-        matrix = st.lists(st.lists(inner, min_size=1, max_size=2), min_size=1, max_size=2)
-        return st.one_of(
-            binary.map(lambda b: f"({b[0]} {b[1]} {b[2]})"),
-            call.map(lambda c: f"{c[0]}({', '.join(c[1])})"),
-            inner.map(lambda e: f"-{e}"),
-            inner.map(lambda e: f"not {e}"),
-            matrix.map(lambda rows: "[" + ", ".join("[" + ", ".join(r) + "]" for r in rows) + "]"),
-        )
-
-    return st.recursive(leaves, extend, max_leaves=6)
+    return expressions(leaves, _FUNCTIONS)
 
 
 def _statement(model_names: list[str]):
@@ -234,30 +222,13 @@ texts = st.one_of(token_soup, wrapped_soup, damaged_models(), damaged_models(), 
 # ---- the property ---------------------------------------------------------------------------
 
 
-def _check_located(error: BgcError, text: str) -> None:
-    """Every diagnostic points into a file bgc read, at a line of it, at a column >= 1."""
-    sources = dict(getattr(error, "sources", {}) or {PATH: text})
-    assert error.diagnostics, "a BgcError without diagnostics"
-    for diagnostic in error.diagnostics:
-        for span in [diagnostic.span, *(n.span for n in diagnostic.notes if n.span is not None)]:
-            assert span is not None, f"no location: {diagnostic.message}"
-            assert span.path in sources, (span, diagnostic.message)
-            lines = sources[span.path].split("\n")
-            assert 1 <= span.line <= len(lines) + 1, (span, diagnostic.message)
-            assert span.column >= 1, (span, diagnostic.message)
-            assert (span.end_line, span.end_column) >= (span.line, span.column), (span, diagnostic.message)
-        assert diagnostic.message and diagnostic.message == diagnostic.message.strip()
-        assert "Traceback" not in diagnostic.message
-
-
-@settings(max_examples=300, deadline=None, derandomize=True, database=None,
-          suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@fuzz_settings(300)
 @given(text=texts)
 def test_front_end_returns_a_model_or_raises_bgc_error(text: str):
     try:
         model = bgc.load_text(text, PATH)
     except BgcError as error:
-        _check_located(error, text)
+        check_located(error, text, PATH)
         rendered = render_all(error, {PATH: text})
         assert rendered.startswith(f"{error.diagnostics[0].span.path}:")
         assert rendered.endswith("generated.\n")

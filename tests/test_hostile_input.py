@@ -257,14 +257,81 @@ def test_constants_no_double_can_hold_are_refused_by_the_printers(value, words):
         assert message.startswith("cannot generate code for ") and words in message, message
 
 
-# ---- the command line: --set takes finite numbers only ---------------------------------------------
+# ---- the command line: paths checked before any work, --set takes finite numbers only --------------
+
+
+def _cli_error(capsys, argv: list[str]) -> str:
+    """The one error line of a command that fails with exit 2, no traceback, nothing on stdout."""
+    assert cli.main(argv) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err.endswith("\n1 error generated.\n"), captured
+    (line,) = captured.err.splitlines()[:-1]
+    return line
+
+
+def _no_compiling(monkeypatch):
+    """The paths are checked before the model is read: reading it fails the test."""
+    import bgc.elaborate
+    import bgc.pipeline
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the model was read before the command line was checked")
+
+    for module in (bgc.elaborate, bgc.pipeline):
+        monkeypatch.setattr(module, "load", refuse)
+    monkeypatch.setattr(bgc.pipeline, "compile_file", refuse)
+
+
+def test_outputs_into_a_missing_directory_are_refused(capsys, monkeypatch, tmp_path):
+    _no_compiling(monkeypatch)
+    missing = tmp_path / "nosuch"
+    motor = str(ROOT / "models" / "shunt_motor.bg")
+    for option, name in (("--out", "run.csv"), ("--plot", "run.png")):
+        assert _cli_error(capsys, ["simulate", motor, "--t-end", "1", option, str(missing / name)]) == (
+            f"bgc: error: {option} {missing / name}: cannot write there, '{missing.as_posix()}' is not a directory")
+    assert _cli_error(capsys, ["draw", motor, "-o", str(missing / "motor.svg")]) == (
+        f"bgc: error: -o {missing / 'motor.svg'}: cannot write there, '{missing.as_posix()}' is not a directory")
+
+
+def test_unwritable_outputs_are_refused(capsys, monkeypatch, tmp_path):
+    """A directory bgc may not write into (``os.access`` says so: the tests may run as root, which may
+    write anywhere), for each option that writes."""
+    _no_compiling(monkeypatch)
+    real = os.access
+    monkeypatch.setattr(os, "access", lambda path, mode, **kw: mode != os.W_OK and real(path, mode, **kw))
+    motor = str(ROOT / "models" / "shunt_motor.bg")
+    for argv, option, path in (
+            (["compile", motor, "-o"], "-o", tmp_path / "generated"),
+            (["compile", motor, "--target", "fmu", "-o"], "-o", tmp_path),
+            (["simulate", motor, "--t-end", "1", "--out"], "--out", tmp_path / "run.csv"),
+            (["draw", motor, "-o"], "-o", tmp_path / "motor.dot")):
+        assert _cli_error(capsys, [*argv, str(path)]) == f"bgc: error: {option} {path}: not writable"
+
+
+def test_an_existing_file_as_compile_directory_is_refused(capsys, monkeypatch, tmp_path):
+    _no_compiling(monkeypatch)
+    existing = tmp_path / "motor.c"
+    existing.write_text("int x;\n")
+    motor = str(ROOT / "models" / "shunt_motor.bg")
+    for target in ("all", "fmu"):
+        assert _cli_error(capsys, ["compile", motor, "--target", target, "-o", str(existing)]) == (
+            f"bgc: error: -o {existing}: cannot write there, '{existing.as_posix()}' is not a directory")
+    assert existing.read_text() == "int x;\n"
+
 
 
 @pytest.mark.parametrize("value", ["inf", "-inf", "nan", "1e999"])
-@pytest.mark.parametrize("command", [["simulate", "--t-end", "1"], ["steady", "--t-end", "1"]])
-def test_set_refuses_values_that_are_not_finite(capsys, monkeypatch, command, value):
+@pytest.mark.parametrize("command, name", [
+    (["simulate", "models/shunt_motor.bg", "--t-end", "1"], "R_f"),
+    (["steady", "models/shunt_motor.bg", "--t-end", "1"], "R_f"),
+    (["spectrum", "models/shunt_motor.bg", "--var", "omega", "--t-end", "1"], "R_f"),
+    (["linearize", "models/inverted_pendulum.bg", "--input", "F", "--output", "phi_dev"], "M"),
+    (["linearize", "models/inverted_pendulum.bg", "--input", "F", "--output", "phi_dev"], "y0"),
+    (["bode", "models/inverted_pendulum.bg", "--input", "F", "--output", "phi_dev", "--count", "2"], "M"),
+], ids=lambda c: c[0] if isinstance(c, list) else c)
+def test_set_refuses_values_that_are_not_finite(capsys, monkeypatch, command, name, value):
     monkeypatch.chdir(ROOT)
-    code = cli.main([command[0], "models/shunt_motor.bg", *command[1:], "--set", f"R_f={value}"])
+    code = cli.main([*command, "--set", f"{name}={value}"])
     assert code == 2
-    assert capsys.readouterr().err == (f"bgc: error: --set R_f={value}: the value of 'R_f' must be a finite "
+    assert capsys.readouterr().err == (f"bgc: error: --set {name}={value}: the value of '{name}' must be a finite "
                                        f"number\n1 error generated.\n")
