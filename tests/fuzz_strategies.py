@@ -13,7 +13,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from hypothesis import HealthCheck, settings
+from hypothesis import HealthCheck, Phase, settings
 from hypothesis import strategies as st
 from hypothesis.database import DirectoryBasedExampleDatabase
 
@@ -34,10 +34,11 @@ def examples(bounded: int) -> int:
 
 def fuzz_settings(bounded: int) -> settings:
     """The settings of a fuzzing property: in the test suite ``bounded`` examples, derandomized (the
-    same examples on every run, no database); in a campaign new random examples, with the database
-    under ``build/``."""
+    same examples on every run, no database, a failure shown as found); in a campaign new random
+    examples, failures shrunk, with the database under ``build/``."""
     campaign = FUZZ_EXAMPLES > 0
-    return settings(max_examples=examples(bounded), deadline=None, derandomize=not campaign,
+    phases = tuple(Phase) if campaign else (Phase.explicit, Phase.reuse, Phase.generate)  # shrink in a campaign
+    return settings(max_examples=examples(bounded), deadline=None, derandomize=not campaign, phases=phases,
                     database=DirectoryBasedExampleDatabase(str(DATABASE)) if campaign else None,
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much,
                                            HealthCheck.data_too_large])

@@ -28,7 +28,6 @@ import re
 import shutil
 import subprocess
 import tempfile
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -152,12 +151,11 @@ _RIGHT_HAND = re.compile(r"^(\s*(?:param|signal|output|[A-Z][A-Za-z]*)\s.*?=\s*)
 _JUNCTION = re.compile(r"^\s*[01]\s+(\w+)\s*(?:#.*)?$", re.M)
 
 
-@dataclass(frozen=True)
 class Mutant:
     """A chapter model with mutations; shown as the diff from the original (a failing example's report)."""
 
-    name: str
-    text: str
+    def __init__(self, name: str, text: str):
+        self.name, self.text = name, text
 
     def diff(self) -> str:
         return "".join(difflib.unified_diff(CHAPTER[self.name].splitlines(True), self.text.splitlines(True),
@@ -165,6 +163,9 @@ class Mutant:
 
     def __repr__(self) -> str:
         return f"Mutant({self.name!r}, diff:\n{self.diff()})"
+
+    def _repr_pretty_(self, printer, cycle) -> None:  # how hypothesis shows a failing example
+        printer.text(repr(self))
 
 
 @st.composite

@@ -20,7 +20,7 @@ from __future__ import annotations
 import sympy
 
 from .. import ir
-from ..diagnostics import BgcError, Diagnostic
+from ..diagnostics import BgcError, Diagnostic, Note
 from ..elaborate import describe
 from ..expr import TIME_SYMBOL, symbol
 from .model import short
@@ -57,6 +57,8 @@ def consistent_initial_values(model: ir.Model, full: dict, state_derivatives: di
         return {}
     solved = _solve(jumps, states, given, energies, declared)
     changed = {x.name: value for x, value in solved.items() if sympy.simplify(value - x0[x]) != 0}
+    if any(value.has(*placeholders) for value in changed.values()):
+        _refuse_chained(model, relation, dependent)
     for name in sorted(energies):
         q = energies[name]
         what = _storage(model, q)
@@ -111,6 +113,33 @@ def _unsupported(init: ir.Init | None, why: str) -> None:
     raise BgcError([Diagnostic(f"{where}: the initial value of a storage element in derivative causality "
                                f"cannot be mapped onto the states {why}; give the init to a storage element "
                                f"in integral causality", init.span if init is not None else None)])
+
+
+def _refuse_chained(model: ir.Model, relation: dict, dependent: dict) -> None:
+    """A dependent energy variable that follows from the rate of another one (a C in derivative causality
+    whose effort comes from an I in derivative causality, and that I's flow from the C's rate): the jump
+    of the states would need the rates at t = 0 before they are known, so no initial value is consistent."""
+    for placeholder in sorted(dependent, key=str):
+        others = sorted((r for r in relation[placeholder].free_symbols if r in dependent and r != placeholder), key=str)
+        if others:
+            energy, other = dependent[placeholder], dependent[others[0]]
+            raise BgcError([Diagnostic(
+                f"{_storage(model, energy)} is in derivative causality and its {_variable(energy)} {energy} follows "
+                f"from the rate of {other}, of {_storage(model, other)}, itself in derivative causality: bgc cannot "
+                f"give such a chain of dependent storage elements consistent initial values",
+                _element(model, energy).span,
+                (Note(f"{_storage(model, other)} is here", _element(model, other).span),
+                 Note("give one of them integral causality (a state), e.g. with a small resistance or "
+                      "compliance between them"),))])
+
+
+def _variable(energy: sympy.Symbol) -> str:
+    return "charge" if energy.name.endswith(".q") else "momentum"
+
+
+def _element(model: ir.Model, energy: sympy.Symbol) -> ir.Element:
+    owner = energy.name.rsplit(".", 1)[0]
+    return next(e for e in model.elements if e.name == owner)
 
 
 def _storage(model: ir.Model, energy: sympy.Symbol) -> str:
