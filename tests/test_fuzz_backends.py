@@ -17,8 +17,9 @@ property is: either a ``BgcError`` whose diagnostics are located in the file and
 - the FMU builds and passes FMPy's validation (``bgc.fmi.fmu_archive`` validates every archive).
 
 ``make test`` runs a bounded, derandomized number of examples; ``make fuzz`` (``BGC_FUZZ_EXAMPLES``)
-a campaign with the example database under ``build/``.  Failures found are kept as error goldens
-in ``tests/errors/`` or as models in ``tests/regressions/fuzz/``, which run here too.
+a campaign with the example database under ``build/``.  A failure found is fixed in bgc and kept,
+minimised, as an error golden in ``tests/errors/`` (``dependent_storage_chain``) or as a test of
+the stage it was in.
 """
 
 from __future__ import annotations
@@ -31,7 +32,6 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-import pytest
 from fuzz_strategies import check_located, fuzz_settings
 from hypothesis import given
 from hypothesis import strategies as st
@@ -44,7 +44,6 @@ from bgc.pipeline import assign, checked_model, compile_file
 
 ROOT = Path(__file__).resolve().parent.parent
 CHAPTER = {p.stem: p.read_text(encoding="utf-8") for p in sorted((ROOT / "models").glob("*.bg"))}
-REGRESSIONS = sorted((ROOT / "tests" / "regressions" / "fuzz").glob("*.bg"))
 C_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror")
 #: The exceptions the generated Python documents (``bgc.contract.Status``), with their words.
 RUNTIME_FAILURES = ((np.linalg.LinAlgError, "singular linear system at t = "),
@@ -110,16 +109,25 @@ def _expression(leaves, hostile: bool):
 
 @st.composite
 def assembled_models(draw) -> str:
-    """A source, a junction and one to four elements on it, parameters and outputs; one model in three
-    is hostile (constants beyond double precision, control characters)."""
+    """A source, a junction and one to four elements on it, parameters, an input, a mode switched by an
+    event, and outputs; one model in three is hostile (constants beyond double precision, control
+    characters)."""
     hostile = draw(st.sampled_from([False, False, True]))
-    names = draw(st.lists(st.sampled_from(NAMES), min_size=8, max_size=8, unique=True))
-    model, params, (src, junction), elements = names[0], names[1:4], names[4:6], names[6:]
+    names = draw(st.lists(st.sampled_from(NAMES), min_size=10, max_size=10, unique=True))
+    model, params, (src, junction), elements, (drive, mode) = names[0], names[1:4], names[4:6], names[6:8], names[8:]
     constant = _constants(hostile)
     value = _expression(st.one_of(constant, st.sampled_from(params)), hostile)
     lines = [f'model {model} "{draw(_texts(hostile))}"']
     for name in params:
         lines.append(f'  param {name} = {draw(constant)}{draw(_units(hostile))} "{draw(_texts(hostile))}"')
+    extras = draw(st.sets(st.sampled_from(["input", "mode"])))
+    if "input" in extras:
+        lines.append(f'  input {drive} = {draw(constant)}{draw(_units(hostile))} "{draw(_texts(hostile))}"')
+        value = _expression(st.one_of(constant, st.sampled_from(params), st.just(drive)), hostile)
+    if "mode" in extras:
+        lines.append(f'  mode {mode} = 0 "{draw(_texts(hostile))}"')
+    modulated = value if "mode" not in extras else st.tuples(value, value).map(
+        lambda v: f"piecewise({mode} == 0, {v[0]}, {v[1]})")  # what a modulated source or a relation may use
     lines.append(f"  {draw(st.sampled_from(['Se', 'Sf']))} {src} = {draw(value)}")
     lines.append(f"  {draw(st.sampled_from(['0', '1']))} {junction}")
     lines.append(f"  bond {src} -> {junction}")
@@ -128,15 +136,19 @@ def assembled_models(draw) -> str:
     for kind, name in zip(kinds, elements, strict=False):
         port = "q" if kind.startswith("C") else "p" if kind == "I" else "f"
         relation = _expression(st.one_of(st.just(port), constant, st.sampled_from(params)), hostile)
-        if kind.endswith(":"):
-            lines.append(f"  {kind[0]} {name}: e = {draw(relation)}")
+        if kind == "R:":
+            lines.append(f"  R {name}: e = {draw(relation)} * {draw(modulated)}")
+        elif kind == "C:":
+            lines.append(f"  C {name}: e = {draw(relation)}")
         elif kind == "MSe":
-            lines.append(f"  MSe {name}: e = {draw(value)} * step(t - 1)")
+            lines.append(f"  MSe {name}: e = {draw(modulated)} * step(t - 1)")
         else:
             lines.append(f"  {kind} {name} = {draw(value)}")
         lines.append(f"  bond {junction} -> {name}")
         ports.append(f"{name}.{'e' if kind == 'MSe' else port}")
     outputs = st.sampled_from(ports).flatmap(lambda p: _expression(st.one_of(st.just(p), constant), hostile))
+    if "mode" in extras:
+        lines.append(f"  when rising({draw(outputs)} - {draw(constant)}): {mode} = 1")
     for i in range(draw(st.integers(0, 2))):
         lines.append(f'  output {draw(st.sampled_from(NAMES))}_{i} = {draw(outputs)}{draw(_units(hostile))} '
                      f'"{draw(_texts(hostile))}"')
@@ -287,13 +299,6 @@ def test_assembled_models_give_an_error_or_code_that_builds(text):
 def test_mutated_chapter_models_give_an_error_or_code_that_builds(model):
     with _workdir() as work:
         through_the_back_ends(model.text, Path(work))
-
-
-@pytest.mark.parametrize("path", REGRESSIONS, ids=[p.stem for p in REGRESSIONS])
-def test_regression(path, tmp_path):
-    """The models the fuzzing found bugs with, minimised: each now builds."""
-    (tmp_path / "lib").symlink_to(ROOT / "models" / "lib")
-    assert through_the_back_ends(path.read_text(encoding="utf-8"), tmp_path) == "built"
 
 
 def test_the_chapter_models_build_unchanged(tmp_path):

@@ -25,7 +25,8 @@ import sympy
 from .. import ir, ode
 from ..causality import CausalModel
 from ..collection import fewer_collections
-from ..expr import TIME_SYMBOL, pulse, pwm, ramp, step, symbol
+from ..diagnostics import BgcError, Diagnostic, Note
+from ..expr import TIME_SYMBOL, constant_problem_in, pulse, pwm, ramp, step, symbol
 from .derivative import derivative
 from .index import Reducer, drop_deltas
 from .initial import consistent_initial_values
@@ -68,7 +69,33 @@ def derive(causal: CausalModel) -> ode.OdeSystem:
     steps = sort_equations(_algebraic(equations), build.decisions, LoopContext(model, _open_resistor_inputs(causal)))
     if linear_block is not None:
         steps = _place_block(steps, linear_block)
-    return _assemble(model, causal, build, steps, initial)
+    system = _assemble(model, causal, build, steps, initial)
+    _refuse_unrepresentable_constants(model, system)
+    return system
+
+
+def _refuse_unrepresentable_constants(model: ir.Model, system: ode.OdeSystem) -> None:
+    """A constant the derivation folded that no double holds (the flow 1 / 5e-324 of an inertance at the
+    bottom of double precision, a product of two large moduli): an error at the element whose equation
+    holds it, not code that does not build.  The constants of the source are checked where they are read."""
+    assignments = [s for s in system.steps if isinstance(s, ode.Assignment)]
+    for item in (*system.constants, *assignments, *system.derivatives, *system.outputs):
+        problem = constant_problem_in(item.rhs)
+        if problem:
+            message = problem.replace("this constant", "a constant of the derived equations", 1).replace(
+                "this expression", "an expression of the derived equations", 1)
+            where = item.origin.text.split(":")[0]
+            raise BgcError([Diagnostic(message, _span_of(model, item),
+                                       (Note(f"in the equation for {item.target} ({where})"),))])
+
+
+def _span_of(model: ir.Model, item: ode.Assignment):
+    """Where the equation ``item`` comes from in the source: its element, output, parameter or bond."""
+    name = item.origin.element or item.target.name.rsplit(".", 1)[0]
+    for declared in (*model.elements, *model.outputs, *model.parameters, *model.signals, *model.bonds):
+        if declared.name in (name, item.target.name):
+            return declared.span
+    return None
 
 
 def _algebraic(equations: list[Equation]) -> list[Equation]:
