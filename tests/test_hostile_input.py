@@ -5,7 +5,8 @@ of ``bgc.limits`` (never a ``RecursionError``), files that are not regular files
 being waited on, constants generated code cannot hold are compile errors, and text that reaches
 generated Python, C or XML cannot break it.  The error messages of the front end are also tested
 as exact text in ``tests/errors`` (nesting_too_deep*, number_too_long, constant_not_a_double,
-description_control_character, import_device); here are the inputs too large for a golden file,
+derived_constant_out_of_range, description_control_character, import_device, capacitor_zero_inverse,
+signal_defined_through_itself, signal_loop_inconsistent); here are the inputs too large for a golden file,
 the files of special kinds, and the code generated from systems built by hand.  A subprocess that
 waits on a device or a pipe would hang: each runs under a timeout that only a hang reaches.
 """
