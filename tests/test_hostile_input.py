@@ -272,15 +272,19 @@ def _cli_error(capsys, argv: list[str]) -> str:
 
 def _no_compiling(monkeypatch):
     """The paths are checked before the model is read: reading it fails the test."""
+    import bgc.api  # imported before the patch: it binds compile_file at import, and would keep the refusal
     import bgc.elaborate
     import bgc.pipeline
 
-    def refuse(*args, **kwargs):
-        raise AssertionError("the model was read before the command line was checked")
+    monkeypatch.setattr(bgc.api, "compile_file", _refuse)
 
     for module in (bgc.elaborate, bgc.pipeline):
-        monkeypatch.setattr(module, "load", refuse)
-    monkeypatch.setattr(bgc.pipeline, "compile_file", refuse)
+        monkeypatch.setattr(module, "load", _refuse)
+    monkeypatch.setattr(bgc.pipeline, "compile_file", _refuse)
+
+
+def _refuse(*args, **kwargs):
+    raise AssertionError("the model was read before the command line was checked")
 
 
 def test_outputs_into_a_missing_directory_are_refused(capsys, monkeypatch, tmp_path):
