@@ -284,6 +284,8 @@ class CModel:
             self._raise_for(status, f"event {given['event']}" if "event" in given else function.name, given.get("t"))
         if function.python_result == "state_and_modes":
             return arrays["x"], arrays["modes"]
+        if function.python_result == "modes":
+            return arrays["modes"]
         return self._result(function, arrays["out"])
 
     def _state_call(self, function: contract.Function, values: tuple):

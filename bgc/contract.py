@@ -36,7 +36,7 @@ __all__ = [
 
 #: bumped whenever a function, an argument or a metadata name changes: a loader refuses a module
 #: generated for another version (``CONTRACT_VERSION`` in the module, ``<PREFIX>_CONTRACT_VERSION`` in C)
-CONTRACT_VERSION = 3
+CONTRACT_VERSION = 4
 
 
 #: a failure inside block number k (a linear or Newton block: an algebraic loop, a mass matrix) is
@@ -119,7 +119,8 @@ class Function:
     ``returns``: ``void``, ``status`` (a ``Status`` in C; the Python target raises instead), ``int``
     or ``name`` (a ``const char *`` in C).  ``python``/``c``: in which targets it exists.
     ``python_result``: how the Python side returns ``out`` (``array``, ``matrix`` of the two
-    counts of its size, ``tuple``, or ``state_and_modes`` for ``apply_event``)."""
+    counts of its size, ``tuple``, ``state_and_modes`` for ``apply_event``, ``modes`` for
+    ``update_branches``)."""
 
     name: str
     arguments: tuple[Argument, ...]
@@ -200,6 +201,13 @@ FUNCTIONS: tuple[Function, ...] = (
              python_result="state_and_modes"),
     Function("event_direction", (Argument("event", "event"),), "int",
              "+1 rising, -1 falling, 0 either direction (also for an unknown event)", python=False),
+    Function("event_branch", (Argument("event", "event"),), "int",
+             "the mode holding the side of event `event`'s switching surface (EVENT_BRANCHES), or -1: one of the "
+             "model's own events (also for an unknown event)", python=False),
+    Function("update_branches", STATE_ARGUMENTS[:-1] + (Argument("modes", "inout", ("modes",)),), "status",
+             "re-read every held branch from the state in place, after an event instant and at the start: the "
+             "side of each switching surface (EVENT_BRANCHES) farther than BRANCH_BAND from zero, until none changes",
+             python_result="modes"),
     _parameter_function("time_events", ("time_events",), "the instants of known discontinuities, in declaration "
                         "order"),
     _parameter_function("periodic_events", ("periodic_events",), "periodic discontinuities: out[2k] = period, "
@@ -252,6 +260,8 @@ METADATA: tuple[tuple[str, str], ...] = (
     ("EVENT_DIRECTIONS", "+1 rising, -1 falling, 0 either, per event"),
     ("EVENT_TRIGGERS", "the trigger of each event as written (rising, falling, crossing, at)"),
     ("EVENT_DESCRIPTIONS", "where each event comes from"),
+    ("EVENT_BRANCHES", "per event, the mode holding the side of the switching surface it is (a discontinuous "
+     "function of the state held on its branch: the simulator's, not one of the model's events), or -1"),
     ("JACOBIAN_IS_ANALYTIC", "whether jacobian() is analytic (else central finite differences); the input "
      "and output Jacobians are analytic with it in every model the compiler derives"),
     ("JACOBIAN_SPARSITY", "the (row, column) entries jacobian() may make nonzero, or None"),
@@ -311,6 +321,7 @@ class CompiledModel(Protocol):
     def events(self, t, x, u, p, modes) -> Any: ...
     def guards(self, t, x, u, p, modes) -> Any: ...
     def apply_event(self, event, t, x, u, p, modes) -> tuple[Any, Any]: ...
+    def update_branches(self, t, x, u, p, modes) -> Any: ...
     def time_events(self, p) -> Any: ...
     def periodic_events(self, p) -> Any: ...
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import sympy
 from sympy import S
 
-__all__ = ["symbol", "step", "ramp", "pulse", "pwm", "limit", "FUNCTIONS", "Function", "TIME_SYMBOL",
+__all__ = ["symbol", "step", "ramp", "pulse", "pwm", "limit", "noevent", "FUNCTIONS", "Function", "TIME_SYMBOL",
            "COMPARISONS", "SYMPY_ERRORS", "is_condition", "is_matrix", "what_is", "matrix_problem",
            "too_large_power", "is_undefined", "arity_problem", "constant_problem", "constant_problem_in"]
 
@@ -96,6 +96,23 @@ class limit(sympy.Function):
         if argindex == 2:
             return sympy.Piecewise((S.One, x <= lo), (S.Zero, True))
         return sympy.Piecewise((S.One, x >= hi), (S.Zero, True))
+
+
+class noevent(sympy.Function):
+    """``noevent(x)`` is x, evaluated directly: the discontinuous functions inside it are not held
+    on their branch within a step and their switching surfaces are no events
+    (``bgc.equations.branches``); Modelica's ``noEvent``.  The printers print x."""
+
+    nargs = 1
+
+    @classmethod
+    def eval(cls, x):
+        if x.is_number or x.is_Symbol:
+            return x
+        return None
+
+    def fdiff(self, argindex=1):
+        return S.One
 
 
 def _piecewise(args: Sequence[sympy.Basic]) -> sympy.Basic:
@@ -196,6 +213,7 @@ FUNCTIONS: dict[str, Function] = {
                       doc="pulse(t0, t1) or pulse(t, t0, t1): 1 for t0 <= t < t1", problem=_pulse_problem),
     "pwm": Function(2, 3, _timed(pwm), implicit_time=True,
                     doc="pwm(period, duty): 1 for the first duty*period of each period", problem=_pwm_problem),
+    "noevent": Function(1, 1, _one(noevent), doc="noevent(x): x, its discontinuities evaluated directly, no events"),
     "piecewise": Function(3, None, _piecewise, odd_arity=True,
                           doc="piecewise(c1, v1, ..., default)"),
     "diag": Function(1, None, _diag, doc="diagonal matrix"),

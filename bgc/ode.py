@@ -22,7 +22,8 @@ from .ir import Trigger
 
 __all__ = [
     "AssignKind", "Origin", "Assignment", "LinearBlock", "NewtonBlock", "Step", "State", "Parameter",
-    "Input", "Mode", "Action", "Event", "OdeSystem", "derivative_symbol", "SINGULAR_PIVOT",
+    "Input", "Mode", "Action", "Event", "OdeSystem", "derivative_symbol", "SINGULAR_PIVOT", "BRANCH_BAND",
+    "BRANCH_ITERATIONS",
 ]
 
 #: The generated LU's singularity test: a block is singular where partial pivoting meets a pivot of
@@ -30,6 +31,14 @@ __all__ = [
 #: machine epsilon times the size of the block there when a matrix is singular; a regular matrix of
 #: a physical model is far from it.
 SINGULAR_PIVOT = 1e-13
+
+
+#: A held branch (the side of a switching surface, a mode of the system) is re-read from the state
+#: after every event instant where its surface is farther than this from zero; nearer, the side it
+#: was held on (or switched to by its crossing) stays: a surface at zero gives no side of its own.
+BRANCH_BAND = 1e-12
+#: ... and re-read until no side changes (the surfaces may depend on the sides), at most this often.
+BRANCH_ITERATIONS = 10
 
 
 def derivative_symbol(state_name: str) -> sympy.Symbol:
@@ -144,6 +153,9 @@ class Mode:
     symbol: sympy.Symbol
     initial: float
     description: str
+    #: a held branch: the side (-1, +1; 0 while not held) of a switching surface of a discontinuous
+    #: function of the state, set by the simulator, not by the model's own events
+    branch: bool = False
 
 
 @dataclass(frozen=True)
@@ -164,6 +176,9 @@ class Event:
     guard: sympy.Expr | None
     actions: tuple[Action, ...]
     origin: Origin
+    #: a switching surface: the mode that holds the side of ``function`` (its crossing flips it);
+    #: None for an event of the model's own (``when``)
+    branch: sympy.Symbol | None = None
 
 
 @dataclass(frozen=True)

@@ -69,6 +69,9 @@ class SimResult:
     events: list[EventRecord] = field(default_factory=list)
     u: np.ndarray | None = None  # (len(t), n_inputs): the inputs the model saw
     input_names: tuple[str, ...] = ()
+    #: the crossings of the switching surfaces of the discontinuous functions held on their branch
+    #: (``sign(b13.f) in R element 'slip'``): the simulator's events, not the model's, kept apart
+    switches: list[EventRecord] = field(default_factory=list)
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -135,8 +138,17 @@ class _Run:
     states: list = field(default_factory=list)
     mode_rows: list = field(default_factory=list)
     log: list = field(default_factory=list)
+    switches: list = field(default_factory=list)  # the held branches' crossings (EVENT_BRANCHES)
     computed: list = field(default_factory=list)  # (u, y) of each row, where the C runtime gave them
     progress: Callable[[float], None] | None = None  # called with the time after every accepted step
+
+    def held(self, t: float, x: np.ndarray) -> None:
+        """Every held branch re-read from the state (at the start and after every event instant)."""
+        self.modes = np.array(self.model.update_branches(t, x, self.u(t), self.p, self.modes), dtype=float)
+
+    def log_event(self, record: EventRecord) -> None:
+        """The model's own events go to the event log, the held branches' crossings apart."""
+        (self.switches if _is_switch(self.model, record.index) else self.log).append(record)
 
     def record(self, t: np.ndarray, x: np.ndarray) -> None:
         for k, tk in enumerate(np.atleast_1d(t)):
@@ -184,6 +196,7 @@ def simulate(model: CompiledModel, t_end: float, *, t_start: float = 0.0,
     known = instants(model.time_events(p), model.periodic_events(p), t_start, t_end) + u.breaks(t_start, t_end)
     breaks = sorted({b for b in known if t_start < b < t_end} | {t_end})
     t = t_start
+    run.held(t, x)
     run.record(np.array([t]), x)
     recent: list[float] = []
     armed: dict[int, float] = {}
@@ -242,8 +255,8 @@ def _native(run: _Run, x: np.ndarray, tables, t_start: float, progress) -> SimRe
 
     def event(t, k, fired, modes):
         nonlocal recent
-        run.log.append(EventRecord(t, k, _event_name(model, k), fired, tuple(float(m) for m in modes)))
-        if fired and after:
+        run.log_event(EventRecord(t, k, _event_name(model, k), fired, tuple(float(m) for m in modes)))
+        if fired and after and not _is_switch(model, k):
             keep(*after.pop())
         if fired:
             recent = _recent(recent, t, run.t_end - t_start)
@@ -413,6 +426,9 @@ def _segment(run: _Run, t0: float, t1: float, x: np.ndarray, armed: dict[int, fl
     signs = _signs(events(t0, x)) if len(model.EVENT_DIRECTIONS) else np.zeros(0)
     for k, sign in armed.items():  # an event that just fired sits at zero: give it the side it
         signs[k] = sign  # must leave from to fire again, so a bounce at once is seen (Zeno)
+    for k, mode in enumerate(_branches(model)):  # a switching surface is on the side its branch is held on
+        if mode >= 0 and run.modes[mode] != 0:
+            signs[k] = run.modes[mode]
     if before is not None and len(signs):
         jumped = [k for k, d in enumerate(model.EVENT_DIRECTIONS) if _crossed(d, before[k], signs[k])]
         if jumped:  # the others may still fire at t0, after this one's actions
@@ -508,8 +524,19 @@ def _root(g, t_old: float, t_new: float) -> float:
     if before * after < 0:
         from scipy.optimize import brentq
 
-        return brentq(g, t_old, t_new, xtol=1e-15 * max(1.0, abs(t_new)), rtol=4 * np.finfo(float).eps)
+        tolerance = 1e-15 * max(1.0, abs(t_new))
+        root = brentq(g, t_old, t_new, xtol=tolerance, rtol=4 * np.finfo(float).eps)
+        return _past(g, root, before, t_new, tolerance)
     return t_old if abs(before) <= ZERO_BAND else t_new
+
+
+def _past(g, root: float, before: float, t_new: float, tolerance: float) -> float:
+    """The first instant at or after Brent's root where g has left the side it came from (at
+    most t_new): the event happens there, as the C runtime's does, so that what is evaluated
+    at the event (a held branch re-read from the state) sees the new side."""
+    while root < t_new and g(root) * before > 0:
+        root, tolerance = min(t_new, root + tolerance), 2 * tolerance
+    return float(root)
 
 
 def _record_grid(run: _Run, dense, t_old: float, t_new: float, include_end: bool) -> None:
@@ -531,16 +558,29 @@ def _heading(run: _Run, k: int, t: float, x: np.ndarray) -> dict[int, float]:
     return {k: float(np.sign(trend))} if trend != 0 else {}
 
 
+def _crossed_to(run: _Run, k: int, t: float, x: np.ndarray) -> float:
+    """The side of zero event k's function is on at its event (the root is past zero), or, at
+    zero, the side it heads to; 0 if neither is known."""
+    g = float(run.model.events(t, x, run.u(t), run.p, run.modes)[k])
+    if g != 0:
+        return float(np.sign(g))
+    return _heading(run, k, t, x).get(k, 0.0)
+
+
 def _apply(run: _Run, k: int, t: float, x: np.ndarray) -> np.ndarray:
     """The event's guard and actions; the state after the event is recorded at the same instant."""
     model = run.model
     u = run.u(t)
     fired = bool(model.guards(t, x, u, run.p, run.modes)[k])
-    new_x, new_modes = model.apply_event(k, t, x, u, run.p, run.modes)
+    new_x, new_modes = model.apply_event(k, t, x, u, run.p, run.modes)  # a held branch: its side flips
     run.modes = np.array(new_modes, dtype=float)
     x = np.array(new_x, dtype=float)
-    run.log.append(EventRecord(t, k, _event_name(model, k), bool(fired), tuple(float(m) for m in run.modes)))
-    if fired:
+    if _is_switch(model, k):  # ... to the side its surface crossed to (from 0 too: not held before)
+        side = _crossed_to(run, k, t, x)
+        run.modes[_branches(model)[k]] = side if side else run.modes[_branches(model)[k]]
+    run.held(t, x)
+    run.log_event(EventRecord(t, k, _event_name(model, k), bool(fired), tuple(float(m) for m in run.modes)))
+    if fired and not _is_switch(model, k):  # a switch changes no state: the row before it stands
         run.record(np.array([t]), x)
     return x
 
@@ -557,6 +597,7 @@ def _result(run: _Run) -> SimResult:
     t = np.array(run.times)
     x = np.array(run.states).reshape(len(t), len(model.STATE_NAMES))
     modes = np.array(run.mode_rows).reshape(len(t), len(model.MODE_NAMES))
+    own = _own_modes(model)
     if len(run.computed) == len(t):  # the C runtime's own inputs and outputs at each row
         u = np.array([c[0] for c in run.computed]).reshape(len(t), len(model.INPUT_NAMES))
         y = np.array([c[1] for c in run.computed]).reshape(len(t), len(model.OUTPUT_NAMES))
@@ -564,5 +605,26 @@ def _result(run: _Run) -> SimResult:
         u = np.array([run.u(tk) for tk in t]).reshape(len(t), len(model.INPUT_NAMES))
         y = np.array([model.outputs(tk, xk, uk, run.p, mk) for tk, xk, uk, mk in zip(t, x, u, modes, strict=True)])
         y = y.reshape(len(t), len(model.OUTPUT_NAMES))
-    return SimResult(t, x, y, modes, tuple(model.STATE_NAMES), tuple(model.OUTPUT_NAMES),
-                     tuple(model.MODE_NAMES), run.log, u, tuple(model.INPUT_NAMES))
+    return SimResult(t, x, y, modes[:, own], tuple(model.STATE_NAMES), tuple(model.OUTPUT_NAMES),
+                     tuple(model.MODE_NAMES[i] for i in own), [_own(e, own) for e in run.log], u,
+                     tuple(model.INPUT_NAMES), [_own(e, own) for e in run.switches])
+
+
+def _branches(model: CompiledModel) -> tuple[int, ...]:
+    """Per event, the mode holding its switching surface's side, or -1 (one of the model's events)."""
+    return tuple(getattr(model, "EVENT_BRANCHES", ()))
+
+
+def _is_switch(model: CompiledModel, k: int) -> bool:
+    branches = _branches(model)
+    return k < len(branches) and branches[k] >= 0
+
+
+def _own_modes(model: CompiledModel) -> list[int]:
+    """The model's own modes (the held branches' sides are the simulator's: not in the result)."""
+    held = set(_branches(model))
+    return [i for i in range(len(model.MODE_NAMES)) if i not in held]
+
+
+def _own(record: EventRecord, own: list[int]) -> EventRecord:
+    return EventRecord(record.t, record.index, record.name, record.fired, tuple(record.modes[i] for i in own))

@@ -442,7 +442,9 @@ def _vehicle_stuck_frequency(kind: str) -> float:
     compiled = backend("quarter_vehicle", kind)
     p = compiled.default_parameters()
     x, u = compiled.x0(p), compiled.default_inputs(1.0, p)
-    eigenvalues = np.linalg.eigvals(compiled.jacobian(1.0, x, u, p, np.array([1.0])))
+    modes = np.array(compiled.initial_modes(), dtype=float)  # b = 1 (then the held branch of the friction)
+    modes[compiled.MODE_NAMES.index("b")] = 1.0
+    eigenvalues = np.linalg.eigvals(compiled.jacobian(1.0, x, u, p, modes))
     return float(np.abs(eigenvalues).max() / (2 * math.pi))
 
 

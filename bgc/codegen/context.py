@@ -30,7 +30,7 @@ from .. import __version__, contract
 from ..diagnostics import BgcError, Diagnostic
 from ..functions import helper_definitions
 from ..ir import Trigger
-from ..ode import SINGULAR_PIVOT, Assignment, Event, LinearBlock, NewtonBlock, OdeSystem
+from ..ode import BRANCH_BAND, BRANCH_ITERATIONS, SINGULAR_PIVOT, Assignment, Event, LinearBlock, NewtonBlock, OdeSystem
 from .lu import UNROLL_LIMIT, unrolled_solve
 from .names import TIME_NAME, NameTable
 from .parts import Statement, split_body, splittable, tabulated
@@ -176,6 +176,7 @@ class _Builder:
             sparsity=self._sparsity(),
             fd_size=max(1, len(s.states), len(s.inputs), len(s.outputs)), newton_tolerance=repr(NEWTON_TOLERANCE),
             newton_iterations=NEWTON_ITERATIONS, singular_pivot=repr(SINGULAR_PIVOT),
+            branch_band=repr(BRANCH_BAND), branch_iterations=BRANCH_ITERATIONS,
             blocks=tuple(self._literal(_comment(self.steps[i].origin.text, False)) for i in self.block_numbers),
             helpers=_helpers(self.printer.used_helpers, self.target, self._uses_solve()),
             vector_helpers=_helpers(self.vector_printer.used_helpers if vector else (), "numpy", self._uses_solve()),
@@ -259,8 +260,10 @@ class _Builder:
                      for i, a in enumerate(self.system.outputs))
 
     def _event_infos(self) -> tuple[EventInfo, ...]:
+        modes = {m.symbol: i for i, m in enumerate(self.system.modes)}
         return tuple(EventInfo(k, _DIRECTIONS[e.trigger], self._literal(e.trigger.value),
-                               self._literal(e.origin.text), _comment(e.origin.text, self.c))
+                               self._literal(e.origin.text), _comment(e.origin.text, self.c),
+                               modes[e.branch] if e.branch is not None else -1)
                      for k, e in enumerate(self.system.events))
 
     # -- bodies --

@@ -27,7 +27,7 @@ from sympy.printing.precedence import PRECEDENCE, precedence
 from sympy.printing.pycode import PythonCodePrinter
 
 from ..diagnostics import BgcError, Diagnostic
-from ..expr import pulse, pwm, step
+from ..expr import noevent, pulse, pwm, step
 from ..functions import HELPER_PREFIX, MEANINGS, SYMPY_FUNCTIONS, Helper, Library, implementation
 from ..printing import OrderedTermsMixin, linear_text
 
@@ -73,6 +73,8 @@ class _BgcPrinting(OrderedTermsMixin):
         self.used_helpers: set[str] = set()
 
     def _print(self, expr, **kwargs):
+        if isinstance(expr, noevent):  # it only steers the equations stage: x itself
+            return self._print(expr.args[0], **kwargs)
         if isinstance(expr, sympy.Function) and type(expr).__name__ not in SYMPY_FUNCTIONS:
             return self._print_not_supported(expr)  # a function without a meaning in the table
         return super()._print(expr, **kwargs)

@@ -164,6 +164,7 @@ class EventInfo:
     trigger_literal: str
     description_literal: str
     comment: str
+    branch: int = -1  # a switching surface: the index of the mode holding its side (else -1)
 
 
 @dataclass(frozen=True)
@@ -258,6 +259,8 @@ class RenderContext:
     newton_tolerance: str
     newton_iterations: int
     singular_pivot: str  # the LU's singularity test (relative to each row's largest entry)
+    branch_band: str  # update_branches: a surface nearer zero than this keeps its held side
+    branch_iterations: int  # ... re-read at most this often
     blocks: tuple[str, ...]  # string literals: the description of each linear or Newton block
     helpers: Helpers
     vector_helpers: Helpers  # Python: helpers of the vectorised functions

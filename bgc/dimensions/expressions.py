@@ -23,7 +23,7 @@ import sympy
 
 from .. import ir
 from ..diagnostics import Note, Span
-from ..expr import TIME_SYMBOL, limit, pulse, pwm, ramp, step
+from ..expr import TIME_SYMBOL, limit, noevent, pulse, pwm, ramp, step
 from ..units import DIMENSIONLESS, SECOND
 from .solver import FREE, Form, Site, Solver, constant, variable
 
@@ -197,7 +197,7 @@ class _Walk:
             return FREE
         if func in _SAME_UNIT:
             return self._same(args, _SAME_UNIT[func])
-        if func in (sympy.Abs, ramp):
+        if func in (sympy.Abs, ramp, noevent):
             return args[0][1]
         if func is sympy.atan2:
             self._same(args, "atan2")

@@ -26,6 +26,7 @@ from .. import ir, ode
 from ..causality import CausalModel
 from ..collection import fewer_collections
 from ..expr import TIME_SYMBOL, pulse, pwm, ramp, step, symbol
+from .branches import hold_branches
 from .derivative import derivative
 from .index import Reducer, drop_deltas
 from .initial import consistent_initial_values
@@ -117,9 +118,10 @@ def _assemble(model: ir.Model, causal: CausalModel, build: Build, steps: list[od
                                    ode.Origin(f"output {o.name} = {short(o.expr.value)}"), ode.AssignKind.OUTPUT,
                                    o.unit, o.description)
                     for o in model.outputs)
-    full = _full_substitution(steps)
     signals = _signal_functions(steps)
     state_symbols = [s.symbol for s in states]
+    steps, derivatives, branches = hold_branches(steps, derivatives, _varying(steps, state_symbols, model))
+    full = _full_substitution(steps)
     if full is None:  # implicit blocks: their targets' sensitivities are further (linear) steps
         jacobian, sensitivities = implicit_jacobian(derivatives, state_symbols, steps)
         steps = steps + sensitivities
@@ -132,10 +134,11 @@ def _assemble(model: ir.Model, causal: CausalModel, build: Build, steps: list[od
         states=states, parameters=parameters,
         inputs=_declared_inputs(model, build),
         modes=tuple(ode.Mode(m.name, symbol(m.name), float(m.initial.value.xreplace(values)), m.description)
-                    for m in model.modes),
+                    for m in model.modes) + branches.modes(),
         constants=constants, steps=tuple(steps), derivatives=derivatives, outputs=outputs,
         jacobian=jacobian,
-        events=_events(model, build, full), time_events=_time_events(signals),
+        events=_events(model, build, full) + _branch_events(branches.events(), full),
+        time_events=_time_events(signals),
         decisions=tuple(build.decisions), periodic_events=_periodic_events(signals))
 
 
@@ -212,6 +215,26 @@ def _events(model: ir.Model, build: Build, full) -> tuple[ode.Event, ...]:
                                 actions, ode.Origin(f"when {ev.trigger.value}({short(ev.expr.value, 50)}) "
                                                     f"(line {ev.span.line})")))
     return tuple(events)
+
+
+def _varying(steps: Iterable[ode.Step], states: list[sympy.Symbol], model: ir.Model) -> set[sympy.Symbol]:
+    """What changes within an integration step: the states, the inputs, every computed quantity."""
+    found = set(states) | {symbol(i.name) for i in model.inputs}
+    for item in steps:
+        if isinstance(item, ode.Assignment):
+            found.add(item.target)
+        else:
+            found.update(item.targets)
+            found.update(a.target for a in getattr(item, "inner", ()))
+    return found
+
+
+def _branch_events(events: tuple[ode.Event, ...], full) -> tuple[ode.Event, ...]:
+    """The switching surfaces' events, in states, parameters, modes, inputs and t where there are no blocks."""
+    if full is None:
+        return events
+    return tuple(ode.Event(e.trigger, e.function.xreplace(full), e.guard, e.actions, e.origin, e.branch)
+                 for e in events)
 
 
 def _signal_functions(steps: Iterable[ode.Step]) -> set[sympy.Expr]:

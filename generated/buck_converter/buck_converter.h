@@ -15,7 +15,7 @@
 #define BUCK_CONVERTER_SOURCE_PATH "models/buck_converter.bg"
 #define BUCK_CONVERTER_SOURCE_SHA256 "cd1c34b9a18f8cfe51be66e30129965b212b020dbf5af2870003e9d954e2aa8e"
 #define BUCK_CONVERTER_BGC_VERSION "0.1.0"
-#define BUCK_CONVERTER_CONTRACT_VERSION 3  /* the bgc.contract this model implements */
+#define BUCK_CONVERTER_CONTRACT_VERSION 4  /* the bgc.contract this model implements */
 
 #define BUCK_CONVERTER_N_STATES 2
 #define BUCK_CONVERTER_N_INPUTS 0
@@ -109,6 +109,12 @@ int buck_converter_apply_event(int event, double t, double *x, const double *u, 
 
 /* +1 rising, -1 falling, 0 either direction (also for an unknown event). */
 int buck_converter_event_direction(int event);
+
+/* The mode holding the side of event `event`'s switching surface (EVENT_BRANCHES), or -1: one of the model's own events (also for an unknown event). */
+int buck_converter_event_branch(int event);
+
+/* Re-read every held branch from the state in place, after an event instant and at the start: the side of each switching surface (EVENT_BRANCHES) farther than BRANCH_BAND from zero, until none changes. */
+int buck_converter_update_branches(double t, const double *x, const double *u, const double *p, double *modes);
 
 /* The instants of known discontinuities, in declaration order. */
 void buck_converter_time_events(const double *p, double *out);

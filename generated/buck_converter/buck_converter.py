@@ -61,6 +61,7 @@ __all__ = [
     "EVENT_DIRECTIONS",
     "EVENT_TRIGGERS",
     "EVENT_DESCRIPTIONS",
+    "EVENT_BRANCHES",
     "JACOBIAN_IS_ANALYTIC",
     "JACOBIAN_SPARSITY",
     "NEWTON_TOLERANCE",
@@ -81,6 +82,7 @@ __all__ = [
     "events",
     "guards",
     "apply_event",
+    "update_branches",
     "time_events",
     "periodic_events",
     "rhs_vectorized",
@@ -89,7 +91,7 @@ __all__ = [
     "PERIODIC_EVENTS",
 ]
 
-CONTRACT_VERSION = 3  # the bgc.contract this module implements
+CONTRACT_VERSION = 4  # the bgc.contract this module implements
 MODEL_NAME = 'buck_converter'
 MODEL_DESCRIPTION = 'Borutzky 12.8: buck converter, PWM-switched unique bond graph'
 SOURCE_PATH = 'models/buck_converter.bg'
@@ -180,6 +182,7 @@ OUTPUT_DESCRIPTIONS = (
 EVENT_DIRECTIONS = ()
 EVENT_TRIGGERS = ()
 EVENT_DESCRIPTIONS = ()
+EVENT_BRANCHES = ()
 
 JACOBIAN_IS_ANALYTIC = True
 JACOBIAN_SPARSITY = (  # the (row, column) entries jacobian() may make nonzero
@@ -428,6 +431,17 @@ def apply_event(event, t, x, u, p, modes):
     values before the event, as if all happened at once.
     """
     raise IndexError(f"event {event} out of range: the model has no events")
+
+
+def update_branches(t, x, u, p, modes):
+    """The modes with every held branch re-read from the state at (t, x, u), as a new array.
+
+    The side (+1, -1) of each switching surface (EVENT_BRANCHES) whose event function is farther
+    than 1e-12 from zero; nearer, it keeps the side it has.  Again until no side changes (the
+    surfaces may depend on the sides), at most 10 times.
+    """
+    modes = numpy.array(modes, dtype=float)
+    return modes
 
 
 def time_events(p):

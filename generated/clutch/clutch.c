@@ -219,12 +219,31 @@ int clutch_apply_event(int event, double t, double *x, const double *u, const do
     }
 }
 
+/* Every held branch re-read from the state at (t, x, u), in place: the side (+1, -1) of each
+   switching surface whose event function is farther than 1e-12 from zero (nearer, it keeps
+   its side); again until no side changes, at most 10 times. */
+int clutch_update_branches(double t, const double *x, const double *u, const double *p, double *modes)
+{
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    return CLUTCH_OK;
+}
+
 int clutch_event_direction(int event)
 {
     switch (event) {
     case 0: return 1;  /* when rising(-J1_disk.f + J2_disk.f) (line 64) */
     default: return 0;
     }
+}
+
+int clutch_event_branch(int event)
+{
+    (void)event;
+    return -1;
 }
 
 void clutch_time_events(const double *p, double *out)

@@ -15,7 +15,7 @@
 #define CLUTCH_SOURCE_PATH "models/clutch.bg"
 #define CLUTCH_SOURCE_SHA256 "325f1dbb613514606fb2ca0792ce123fe1851ce855763017d56735cd9d6b658d"
 #define CLUTCH_BGC_VERSION "0.1.0"
-#define CLUTCH_CONTRACT_VERSION 3  /* the bgc.contract this model implements */
+#define CLUTCH_CONTRACT_VERSION 4  /* the bgc.contract this model implements */
 
 #define CLUTCH_N_STATES 2
 #define CLUTCH_N_INPUTS 0
@@ -117,6 +117,12 @@ int clutch_apply_event(int event, double t, double *x, const double *u, const do
 
 /* +1 rising, -1 falling, 0 either direction (also for an unknown event). */
 int clutch_event_direction(int event);
+
+/* The mode holding the side of event `event`'s switching surface (EVENT_BRANCHES), or -1: one of the model's own events (also for an unknown event). */
+int clutch_event_branch(int event);
+
+/* Re-read every held branch from the state in place, after an event instant and at the start: the side of each switching surface (EVENT_BRANCHES) farther than BRANCH_BAND from zero, until none changes. */
+int clutch_update_branches(double t, const double *x, const double *u, const double *p, double *modes);
 
 /* The instants of known discontinuities, in declaration order. */
 void clutch_time_events(const double *p, double *out);

@@ -49,7 +49,8 @@ void electronic_balance_default_parameters(double *out)
 
 void electronic_balance_initial_modes(double *out)
 {
-    (void)out;
+    out[ELECTRONIC_BALANCE_M_branch_1] = 0.0;  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+    out[ELECTRONIC_BALANCE_M_branch_2] = 0.0;  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
 }
 
 void electronic_balance_default_inputs(double t, const double *p, double *out)
@@ -98,7 +99,6 @@ void electronic_balance_x0(const double *p, double *out)
 int electronic_balance_rhs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)u;
-    (void)modes;
     double bgc_c[ELECTRONIC_BALANCE_N_CONSTANTS];
     const double coil_L__p = x[ELECTRONIC_BALANCE_X_coil_L__p];  /* momentum p of I element 'coil_L' [V*s] */
     const double pan__p = x[ELECTRONIC_BALANCE_X_pan__p];  /* momentum p of I element 'pan' [N*s] */
@@ -124,10 +124,12 @@ int electronic_balance_rhs(double t, const double *x, const double *u, const dou
     const double controller__N = bgc_c[ELECTRONIC_BALANCE_C_controller__N];  /* parameter controller.N = N_d */
     const double amp_limit__lo = bgc_c[ELECTRONIC_BALANCE_C_amp_limit__lo];  /* parameter amp_limit.lo = -E_max */
     const double amp_limit__hi = bgc_c[ELECTRONIC_BALANCE_C_amp_limit__hi];  /* parameter amp_limit.hi = E_max */
+    const double branch_1 = modes[ELECTRONIC_BALANCE_M_branch_1];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+    const double branch_2 = modes[ELECTRONIC_BALANCE_M_branch_2];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
     const double controller__u = -position__y;  /* signal controller.u = -position.y */
     const double controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi);  /* signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi) */
     const double amp_limit__u = A_amp*controller__y;  /* signal amp_limit.u = A_amp*controller.y */
-    const double amp_limit__y = bgc_limit(amp_limit__u, amp_limit__lo, amp_limit__hi);  /* signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+    const double amp_limit__y = ((branch_1 < 0) ? (amp_limit__lo) : ((branch_2 > 0) ? (amp_limit__hi) : ((branch_1 > 0 && branch_2 < 0) ? (amp_limit__u) : (bgc_limit(amp_limit__u, amp_limit__lo, amp_limit__hi)))));  /* signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
     const double b1__e = amp_limit__y;  /* modulated effort source 'amplifier': b1.e = amp_limit.y */
     const double b3__f = coil_L__p/L;  /* I element 'coil_L': b3.f = coil_L.p/L */
     const double b2__f = b3__f;  /* 1-junction 'j_coil': b2.f = b3.f */
@@ -159,7 +161,6 @@ int electronic_balance_rhs(double t, const double *x, const double *u, const dou
 int electronic_balance_outputs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)u;
-    (void)modes;
     double bgc_c[ELECTRONIC_BALANCE_N_CONSTANTS];
     const double coil_L__p = x[ELECTRONIC_BALANCE_X_coil_L__p];  /* momentum p of I element 'coil_L' [V*s] */
     const double pan__p = x[ELECTRONIC_BALANCE_X_pan__p];  /* momentum p of I element 'pan' [N*s] */
@@ -177,10 +178,12 @@ int electronic_balance_outputs(double t, const double *x, const double *u, const
     const double controller__N = bgc_c[ELECTRONIC_BALANCE_C_controller__N];  /* parameter controller.N = N_d */
     const double amp_limit__lo = bgc_c[ELECTRONIC_BALANCE_C_amp_limit__lo];  /* parameter amp_limit.lo = -E_max */
     const double amp_limit__hi = bgc_c[ELECTRONIC_BALANCE_C_amp_limit__hi];  /* parameter amp_limit.hi = E_max */
+    const double branch_1 = modes[ELECTRONIC_BALANCE_M_branch_1];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+    const double branch_2 = modes[ELECTRONIC_BALANCE_M_branch_2];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
     const double controller__u = -position__y;  /* signal controller.u = -position.y */
     const double controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi);  /* signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi) */
     const double amp_limit__u = A_amp*controller__y;  /* signal amp_limit.u = A_amp*controller.y */
-    const double amp_limit__y = bgc_limit(amp_limit__u, amp_limit__lo, amp_limit__hi);  /* signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+    const double amp_limit__y = ((branch_1 < 0) ? (amp_limit__lo) : ((branch_2 > 0) ? (amp_limit__hi) : ((branch_1 > 0 && branch_2 < 0) ? (amp_limit__u) : (bgc_limit(amp_limit__u, amp_limit__lo, amp_limit__hi)))));  /* signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
     const double b1__e = amp_limit__y;  /* modulated effort source 'amplifier': b1.e = amp_limit.y */
     const double b3__f = coil_L__p/L;  /* I element 'coil_L': b3.f = coil_L.p/L */
     const double b4__f = b3__f;  /* 1-junction 'j_coil': b4.f = b3.f */
@@ -199,7 +202,6 @@ int electronic_balance_jacobian(double t, const double *x, const double *u, cons
 {
     int bgc_i;
     (void)u;
-    (void)modes;
     double bgc_c[ELECTRONIC_BALANCE_N_CONSTANTS];
     const double position__y = x[ELECTRONIC_BALANCE_X_position__y];  /* integral of k u [m] */
     const double controller__xi = x[ELECTRONIC_BALANCE_X_controller__xi];  /* integral of the error divided by Ti [m] */
@@ -221,28 +223,34 @@ int electronic_balance_jacobian(double t, const double *x, const double *u, cons
     const double controller__N = bgc_c[ELECTRONIC_BALANCE_C_controller__N];  /* parameter controller.N = N_d */
     const double amp_limit__lo = bgc_c[ELECTRONIC_BALANCE_C_amp_limit__lo];  /* parameter amp_limit.lo = -E_max */
     const double amp_limit__hi = bgc_c[ELECTRONIC_BALANCE_C_amp_limit__hi];  /* parameter amp_limit.hi = E_max */
+    const double branch_1 = modes[ELECTRONIC_BALANCE_M_branch_1];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+    const double branch_2 = modes[ELECTRONIC_BALANCE_M_branch_2];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
     const double cse_0 = 1.0/L;
     const double cse_1 = 1.0/(m*bgc_step(t - t_load) + m_b);
-    const double cse_2 = A_amp*controller__K;
-    const double cse_3 = cse_2*(controller__N*(-controller__z - position__y) + controller__xi - position__y);
-    const double cse_4 = cse_2*((amp_limit__hi > cse_3 && amp_limit__lo < cse_3) ? (1) : (0));
-    const double cse_5 = -controller__N/controller__Td;
+    const double cse_2 = branch_2 > 0 || branch_1 < 0;
+    const double cse_3 = A_amp*controller__K;
+    const double cse_4 = cse_3*(-controller__N - 1);
+    const double cse_5 = branch_1 > 0 && branch_2 < 0;
+    const double cse_6 = cse_3*(controller__N*(-controller__z - position__y) + controller__xi - position__y);
+    const double cse_7 = ((amp_limit__hi > cse_6 && amp_limit__lo < cse_6) ? (1) : (0));
+    const double cse_8 = cse_3*cse_7;
+    const double cse_9 = -controller__N/controller__Td;
     for (bgc_i = 0; bgc_i < ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_N_STATES; ++bgc_i) {
         out[bgc_i] = 0.0;
     }
     out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_X_coil_L__p + ELECTRONIC_BALANCE_X_coil_L__p] = -R*cse_0;  /* d der(coil_L.p) / d coil_L.p */
     out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_X_coil_L__p + ELECTRONIC_BALANCE_X_pan__p] = -T*cse_1;  /* d der(coil_L.p) / d pan.p */
-    out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_X_coil_L__p + ELECTRONIC_BALANCE_X_position__y] = cse_4*(-controller__N - 1);  /* d der(coil_L.p) / d position.y */
-    out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_X_coil_L__p + ELECTRONIC_BALANCE_X_controller__xi] = cse_4;  /* d der(coil_L.p) / d controller.xi */
-    out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_X_coil_L__p + ELECTRONIC_BALANCE_X_controller__z] = -controller__N*cse_4;  /* d der(coil_L.p) / d controller.z */
+    out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_X_coil_L__p + ELECTRONIC_BALANCE_X_position__y] = ((cse_2) ? (0) : ((cse_5) ? (cse_4) : (cse_4*cse_7)));  /* d der(coil_L.p) / d position.y */
+    out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_X_coil_L__p + ELECTRONIC_BALANCE_X_controller__xi] = ((cse_2) ? (0) : ((cse_5) ? (cse_3) : (cse_8)));  /* d der(coil_L.p) / d controller.xi */
+    out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_X_coil_L__p + ELECTRONIC_BALANCE_X_controller__z] = ((cse_2) ? (0) : ((cse_5) ? (-controller__N*cse_3) : (-controller__N*cse_8)));  /* d der(coil_L.p) / d controller.z */
     out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_X_pan__p + ELECTRONIC_BALANCE_X_coil_L__p] = T*cse_0;  /* d der(pan.p) / d coil_L.p */
     out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_X_pan__p + ELECTRONIC_BALANCE_X_pan__p] = -cse_1*r;  /* d der(pan.p) / d pan.p */
     out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_X_pan__p + ELECTRONIC_BALANCE_X_spring__q] = -k;  /* d der(pan.p) / d spring.q */
     out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_X_spring__q + ELECTRONIC_BALANCE_X_pan__p] = cse_1;  /* d der(spring.q) / d pan.p */
     out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_X_position__y + ELECTRONIC_BALANCE_X_pan__p] = cse_1*position__k;  /* d der(position.y) / d pan.p */
     out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_X_controller__xi + ELECTRONIC_BALANCE_X_position__y] = -1/controller__Ti;  /* d der(controller.xi) / d position.y */
-    out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_X_controller__z + ELECTRONIC_BALANCE_X_position__y] = cse_5;  /* d der(controller.z) / d position.y */
-    out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_X_controller__z + ELECTRONIC_BALANCE_X_controller__z] = cse_5;  /* d der(controller.z) / d controller.z */
+    out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_X_controller__z + ELECTRONIC_BALANCE_X_position__y] = cse_9;  /* d der(controller.z) / d position.y */
+    out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_X_controller__z + ELECTRONIC_BALANCE_X_controller__z] = cse_9;  /* d der(controller.z) / d controller.z */
     return ELECTRONIC_BALANCE_OK;
 }
 
@@ -265,7 +273,6 @@ int electronic_balance_output_jacobian(double t, const double *x, const double *
 {
     int bgc_i;
     (void)u;
-    (void)modes;
     double bgc_c[ELECTRONIC_BALANCE_N_CONSTANTS];
     const double position__y = x[ELECTRONIC_BALANCE_X_position__y];  /* integral of k u [m] */
     const double controller__xi = x[ELECTRONIC_BALANCE_X_controller__xi];  /* integral of the error divided by Ti [m] */
@@ -281,19 +288,25 @@ int electronic_balance_output_jacobian(double t, const double *x, const double *
     const double controller__N = bgc_c[ELECTRONIC_BALANCE_C_controller__N];  /* parameter controller.N = N_d */
     const double amp_limit__lo = bgc_c[ELECTRONIC_BALANCE_C_amp_limit__lo];  /* parameter amp_limit.lo = -E_max */
     const double amp_limit__hi = bgc_c[ELECTRONIC_BALANCE_C_amp_limit__hi];  /* parameter amp_limit.hi = E_max */
-    const double cse_6 = 1.0/L;
-    const double cse_7 = A_amp*controller__K;
-    const double cse_8 = cse_7*(controller__N*(-controller__z - position__y) + controller__xi - position__y);
-    const double cse_9 = cse_7*((amp_limit__hi > cse_8 && amp_limit__lo < cse_8) ? (1) : (0));
+    const double branch_1 = modes[ELECTRONIC_BALANCE_M_branch_1];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+    const double branch_2 = modes[ELECTRONIC_BALANCE_M_branch_2];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+    const double cse_10 = 1.0/L;
+    const double cse_11 = branch_2 > 0 || branch_1 < 0;
+    const double cse_12 = A_amp*controller__K;
+    const double cse_13 = cse_12*(-controller__N - 1);
+    const double cse_14 = branch_1 > 0 && branch_2 < 0;
+    const double cse_15 = cse_12*(controller__N*(-controller__z - position__y) + controller__xi - position__y);
+    const double cse_16 = ((amp_limit__hi > cse_15 && amp_limit__lo < cse_15) ? (1) : (0));
+    const double cse_17 = cse_12*cse_16;
     for (bgc_i = 0; bgc_i < ELECTRONIC_BALANCE_N_OUTPUTS * ELECTRONIC_BALANCE_N_STATES; ++bgc_i) {
         out[bgc_i] = 0.0;
     }
     out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_Y_y + ELECTRONIC_BALANCE_X_position__y] = 1;  /* d y / d position.y */
-    out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_Y_i + ELECTRONIC_BALANCE_X_coil_L__p] = cse_6;  /* d i / d coil_L.p */
-    out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_Y_E_coil + ELECTRONIC_BALANCE_X_position__y] = cse_9*(-controller__N - 1);  /* d E_coil / d position.y */
-    out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_Y_E_coil + ELECTRONIC_BALANCE_X_controller__xi] = cse_9;  /* d E_coil / d controller.xi */
-    out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_Y_E_coil + ELECTRONIC_BALANCE_X_controller__z] = -controller__N*cse_9;  /* d E_coil / d controller.z */
-    out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_Y_F_coil + ELECTRONIC_BALANCE_X_coil_L__p] = T*cse_6;  /* d F_coil / d coil_L.p */
+    out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_Y_i + ELECTRONIC_BALANCE_X_coil_L__p] = cse_10;  /* d i / d coil_L.p */
+    out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_Y_E_coil + ELECTRONIC_BALANCE_X_position__y] = ((cse_11) ? (0) : ((cse_14) ? (cse_13) : (cse_13*cse_16)));  /* d E_coil / d position.y */
+    out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_Y_E_coil + ELECTRONIC_BALANCE_X_controller__xi] = ((cse_11) ? (0) : ((cse_14) ? (cse_12) : (cse_17)));  /* d E_coil / d controller.xi */
+    out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_Y_E_coil + ELECTRONIC_BALANCE_X_controller__z] = ((cse_11) ? (0) : ((cse_14) ? (-controller__N*cse_12) : (-controller__N*cse_17)));  /* d E_coil / d controller.z */
+    out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_Y_F_coil + ELECTRONIC_BALANCE_X_coil_L__p] = T*cse_10;  /* d F_coil / d coil_L.p */
     out[ELECTRONIC_BALANCE_N_STATES * ELECTRONIC_BALANCE_Y_v + ELECTRONIC_BALANCE_X_pan__p] = 1.0/(m*bgc_step(t - t_load) + m_b);  /* d v / d pan.p */
     return ELECTRONIC_BALANCE_OK;
 }
@@ -316,11 +329,20 @@ int electronic_balance_output_input_jacobian(double t, const double *x, const do
 int electronic_balance_events(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
-    (void)x;
     (void)u;
-    (void)p;
     (void)modes;
-    (void)out;
+    double bgc_c[ELECTRONIC_BALANCE_N_CONSTANTS];
+    const double position__y = x[ELECTRONIC_BALANCE_X_position__y];  /* integral of k u [m] */
+    const double controller__xi = x[ELECTRONIC_BALANCE_X_controller__xi];  /* integral of the error divided by Ti [m] */
+    const double controller__z = x[ELECTRONIC_BALANCE_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) [m] */
+    const double A_amp = p[ELECTRONIC_BALANCE_P_A_amp];  /* amplifier gain (inferred, see CASES.md: not given) [-] */
+    electronic_balance_constants(p, bgc_c);
+    const double controller__K = bgc_c[ELECTRONIC_BALANCE_C_controller__K];  /* parameter controller.K = K_c */
+    const double controller__N = bgc_c[ELECTRONIC_BALANCE_C_controller__N];  /* parameter controller.N = N_d */
+    const double amp_limit__lo = bgc_c[ELECTRONIC_BALANCE_C_amp_limit__lo];  /* parameter amp_limit.lo = -E_max */
+    const double amp_limit__hi = bgc_c[ELECTRONIC_BALANCE_C_amp_limit__hi];  /* parameter amp_limit.hi = E_max */
+    out[0] = A_amp*controller__K*(controller__N*(-controller__z - position__y) + controller__xi - position__y) - amp_limit__lo;  /* limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+    out[1] = A_amp*controller__K*(controller__N*(-controller__z - position__y) + controller__xi - position__y) - amp_limit__hi;  /* limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
     return ELECTRONIC_BALANCE_OK;
 }
 
@@ -331,25 +353,74 @@ int electronic_balance_guards(double t, const double *x, const double *u, const 
     (void)u;
     (void)p;
     (void)modes;
-    (void)out;
+    out[0] = 1.0;  /* guard of: limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+    out[1] = 1.0;  /* guard of: limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
     return ELECTRONIC_BALANCE_OK;
 }
 
 int electronic_balance_apply_event(int event, double t, double *x, const double *u, const double *p, double *modes)
 {
-    (void)event;
     (void)t;
     (void)x;
     (void)u;
     (void)p;
-    (void)modes;
-    return ELECTRONIC_BALANCE_ERROR_EVENT;
+    const double branch_1 = modes[ELECTRONIC_BALANCE_M_branch_1];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+    const double branch_2 = modes[ELECTRONIC_BALANCE_M_branch_2];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+    switch (event) {
+    case 0:  /* limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+        modes[ELECTRONIC_BALANCE_M_branch_1] = -branch_1;  /* branch#1 = -branch#1 */
+        return ELECTRONIC_BALANCE_OK;
+    case 1:  /* limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+        modes[ELECTRONIC_BALANCE_M_branch_2] = -branch_2;  /* branch#2 = -branch#2 */
+        return ELECTRONIC_BALANCE_OK;
+    default:
+        return ELECTRONIC_BALANCE_ERROR_EVENT;
+    }
+}
+
+/* Every held branch re-read from the state at (t, x, u), in place: the side (+1, -1) of each
+   switching surface whose event function is farther than 1e-12 from zero (nearer, it keeps
+   its side); again until no side changes, at most 10 times. */
+int electronic_balance_update_branches(double t, const double *x, const double *u, const double *p, double *modes)
+{
+    double bgc_g[ELECTRONIC_BALANCE_N_EVENTS];
+    int bgc_iteration, bgc_changed = 1, bgc_status = ELECTRONIC_BALANCE_OK;
+    for (bgc_iteration = 0; bgc_changed && bgc_iteration < 10; ++bgc_iteration) {
+        bgc_status = electronic_balance_events(t, x, u, p, modes, bgc_g);
+        if (bgc_status != ELECTRONIC_BALANCE_OK) {
+            return bgc_status;
+        }
+        bgc_changed = 0;
+        if (fabs(bgc_g[0]) > 1e-12) {  /* limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+            const double bgc_side = bgc_g[0] > 0.0 ? 1.0 : -1.0;
+            bgc_changed = bgc_changed || modes[0] != bgc_side;
+            modes[0] = bgc_side;
+        }
+        if (fabs(bgc_g[1]) > 1e-12) {  /* limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+            const double bgc_side = bgc_g[1] > 0.0 ? 1.0 : -1.0;
+            bgc_changed = bgc_changed || modes[1] != bgc_side;
+            modes[1] = bgc_side;
+        }
+    }
+    return bgc_status;
 }
 
 int electronic_balance_event_direction(int event)
 {
-    (void)event;
-    return 0;
+    switch (event) {
+    case 0: return 0;  /* limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+    case 1: return 0;  /* limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+    default: return 0;
+    }
+}
+
+int electronic_balance_event_branch(int event)
+{
+    switch (event) {
+    case 0: return 0;  /* limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+    case 1: return 1;  /* limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+    default: return -1;
+    }
 }
 
 void electronic_balance_time_events(const double *p, double *out)
@@ -410,8 +481,11 @@ const char *electronic_balance_parameter_name(int index)
 
 const char *electronic_balance_mode_name(int index)
 {
-    (void)index;
-    return 0;
+    switch (index) {
+    case ELECTRONIC_BALANCE_M_branch_1: return "branch#1";
+    case ELECTRONIC_BALANCE_M_branch_2: return "branch#2";
+    default: return 0;
+    }
 }
 
 const char *electronic_balance_output_name(int index)

@@ -15,15 +15,15 @@
 #define ELECTRONIC_BALANCE_SOURCE_PATH "models/electronic_balance.bg"
 #define ELECTRONIC_BALANCE_SOURCE_SHA256 "e471bd3f1e14ad4ee6ad817013e7cd38e6b8ebb6a9b23ba444b793af424f5f69"
 #define ELECTRONIC_BALANCE_BGC_VERSION "0.1.0"
-#define ELECTRONIC_BALANCE_CONTRACT_VERSION 3  /* the bgc.contract this model implements */
+#define ELECTRONIC_BALANCE_CONTRACT_VERSION 4  /* the bgc.contract this model implements */
 
 #define ELECTRONIC_BALANCE_N_STATES 6
 #define ELECTRONIC_BALANCE_N_INPUTS 0
 #define ELECTRONIC_BALANCE_N_PARAMETERS 18
-#define ELECTRONIC_BALANCE_N_MODES 0
+#define ELECTRONIC_BALANCE_N_MODES 2
 #define ELECTRONIC_BALANCE_N_CONSTANTS 6
 #define ELECTRONIC_BALANCE_N_OUTPUTS 5
-#define ELECTRONIC_BALANCE_N_EVENTS 0
+#define ELECTRONIC_BALANCE_N_EVENTS 2
 #define ELECTRONIC_BALANCE_N_TIME_EVENTS 1
 #define ELECTRONIC_BALANCE_N_PERIODIC_EVENTS 0
 #define ELECTRONIC_BALANCE_JACOBIAN_IS_ANALYTIC 1
@@ -69,6 +69,10 @@
 #define ELECTRONIC_BALANCE_P_position__k 15  /* gain [1] */
 #define ELECTRONIC_BALANCE_P_position__y0 16  /* initial output [m] */
 #define ELECTRONIC_BALANCE_P_controller__yI0 17  /* initial value K*xi(0) of the integral part of the output [V] */
+
+/* modes: modes[...] */
+#define ELECTRONIC_BALANCE_M_branch_1 0  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+#define ELECTRONIC_BALANCE_M_branch_2 1  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
 
 /* parameter-derived constants: out[...] of electronic_balance_constants */
 #define ELECTRONIC_BALANCE_C_controller__K 0  /* parameter controller.K = K_c [V/m] */
@@ -133,6 +137,12 @@ int electronic_balance_apply_event(int event, double t, double *x, const double 
 
 /* +1 rising, -1 falling, 0 either direction (also for an unknown event). */
 int electronic_balance_event_direction(int event);
+
+/* The mode holding the side of event `event`'s switching surface (EVENT_BRANCHES), or -1: one of the model's own events (also for an unknown event). */
+int electronic_balance_event_branch(int event);
+
+/* Re-read every held branch from the state in place, after an event instant and at the start: the side of each switching surface (EVENT_BRANCHES) farther than BRANCH_BAND from zero, until none changes. */
+int electronic_balance_update_branches(double t, const double *x, const double *u, const double *p, double *modes);
 
 /* The instants of known discontinuities, in declaration order. */
 void electronic_balance_time_events(const double *p, double *out);

@@ -61,6 +61,7 @@ __all__ = [
     "EVENT_DIRECTIONS",
     "EVENT_TRIGGERS",
     "EVENT_DESCRIPTIONS",
+    "EVENT_BRANCHES",
     "JACOBIAN_IS_ANALYTIC",
     "JACOBIAN_SPARSITY",
     "NEWTON_TOLERANCE",
@@ -81,6 +82,7 @@ __all__ = [
     "events",
     "guards",
     "apply_event",
+    "update_branches",
     "time_events",
     "periodic_events",
     "rhs_vectorized",
@@ -89,7 +91,7 @@ __all__ = [
     "PERIODIC_EVENTS",
 ]
 
-CONTRACT_VERSION = 3  # the bgc.contract this module implements
+CONTRACT_VERSION = 4  # the bgc.contract this module implements
 MODEL_NAME = 'electronic_balance'
 MODEL_DESCRIPTION = 'Borutzky 12.4: electronic balance with displacement compensation (PID)'
 SOURCE_PATH = 'models/electronic_balance.bg'
@@ -207,9 +209,18 @@ PARAMETER_DESCRIPTIONS = (
     'initial value K*xi(0) of the integral part of the output',
 )
 
-MODE_NAMES = ()
-MODE_INITIAL = ()
-MODE_DESCRIPTIONS = ()
+MODE_NAMES = (
+    'branch#1',
+    'branch#2',
+)
+MODE_INITIAL = (
+    0.0,
+    0.0,
+)
+MODE_DESCRIPTIONS = (
+    'held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)',
+    'held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)',
+)
 
 CONSTANT_NAMES = (
     'controller.K',
@@ -250,9 +261,22 @@ OUTPUT_DESCRIPTIONS = (
     'velocity of the scale pan',
 )
 
-EVENT_DIRECTIONS = ()
-EVENT_TRIGGERS = ()
-EVENT_DESCRIPTIONS = ()
+EVENT_DIRECTIONS = (
+    0,
+    0,
+)
+EVENT_TRIGGERS = (
+    'crossing',
+    'crossing',
+)
+EVENT_DESCRIPTIONS = (
+    'limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)',
+    'limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)',
+)
+EVENT_BRANCHES = (
+    0,
+    1,
+)
 
 JACOBIAN_IS_ANALYTIC = True
 JACOBIAN_SPARSITY = (  # the (row, column) entries jacobian() may make nonzero
@@ -407,10 +431,12 @@ def rhs(t, x, u, p, modes):
     controller__N = bgc_c[3]  # parameter controller.N = N_d
     amp_limit__lo = bgc_c[4]  # parameter amp_limit.lo = -E_max
     amp_limit__hi = bgc_c[5]  # parameter amp_limit.hi = E_max
+    branch_1 = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+    branch_2 = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
     controller__u = -position__y  # signal controller.u = -position.y
     controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi)  # signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi)
     amp_limit__u = A_amp*controller__y  # signal amp_limit.u = A_amp*controller.y
-    amp_limit__y = _bgc_limit(amp_limit__u, amp_limit__lo, amp_limit__hi)  # signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+    amp_limit__y = ((amp_limit__lo) if ((branch_1 < 0)) else (amp_limit__hi) if ((branch_2 > 0)) else (amp_limit__u) if ((branch_1 > 0) and (branch_2 < 0)) else (_bgc_limit(amp_limit__u, amp_limit__lo, amp_limit__hi)))  # signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
     b1__e = amp_limit__y  # modulated effort source 'amplifier': b1.e = amp_limit.y
     b3__f = _bgc_div(coil_L__p, L)  # I element 'coil_L': b3.f = coil_L.p/L
     b2__f = b3__f  # 1-junction 'j_coil': b2.f = b3.f
@@ -468,10 +494,12 @@ def rhs_vectorized(t, x, u, p, modes):
     controller__N = bgc_c[3]  # parameter controller.N = N_d
     amp_limit__lo = bgc_c[4]  # parameter amp_limit.lo = -E_max
     amp_limit__hi = bgc_c[5]  # parameter amp_limit.hi = E_max
+    branch_1 = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+    branch_2 = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
     controller__u = -position__y  # signal controller.u = -position.y
     controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi)  # signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi)
     amp_limit__u = A_amp*controller__y  # signal amp_limit.u = A_amp*controller.y
-    amp_limit__y = _bgc_vlimit(amp_limit__u, amp_limit__lo, amp_limit__hi)  # signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+    amp_limit__y = numpy.where(numpy.less(branch_1, 0), amp_limit__lo, numpy.where(numpy.greater(branch_2, 0), amp_limit__hi, numpy.where(numpy.logical_and(numpy.greater(branch_1, 0), numpy.less(branch_2, 0)), amp_limit__u, _bgc_vlimit(amp_limit__u, amp_limit__lo, amp_limit__hi))))  # signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
     b1__e = amp_limit__y  # modulated effort source 'amplifier': b1.e = amp_limit.y
     b3__f = coil_L__p/L  # I element 'coil_L': b3.f = coil_L.p/L
     b2__f = b3__f  # 1-junction 'j_coil': b2.f = b3.f
@@ -519,10 +547,12 @@ def outputs(t, x, u, p, modes):
     controller__N = bgc_c[3]  # parameter controller.N = N_d
     amp_limit__lo = bgc_c[4]  # parameter amp_limit.lo = -E_max
     amp_limit__hi = bgc_c[5]  # parameter amp_limit.hi = E_max
+    branch_1 = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+    branch_2 = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
     controller__u = -position__y  # signal controller.u = -position.y
     controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi)  # signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi)
     amp_limit__u = A_amp*controller__y  # signal amp_limit.u = A_amp*controller.y
-    amp_limit__y = _bgc_limit(amp_limit__u, amp_limit__lo, amp_limit__hi)  # signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+    amp_limit__y = ((amp_limit__lo) if ((branch_1 < 0)) else (amp_limit__hi) if ((branch_2 > 0)) else (amp_limit__u) if ((branch_1 > 0) and (branch_2 < 0)) else (_bgc_limit(amp_limit__u, amp_limit__lo, amp_limit__hi)))  # signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
     b1__e = amp_limit__y  # modulated effort source 'amplifier': b1.e = amp_limit.y
     b3__f = _bgc_div(coil_L__p, L)  # I element 'coil_L': b3.f = coil_L.p/L
     b4__f = b3__f  # 1-junction 'j_coil': b4.f = b3.f
@@ -558,10 +588,12 @@ def outputs_vectorized(t, x, u, p, modes):
     controller__N = bgc_c[3]  # parameter controller.N = N_d
     amp_limit__lo = bgc_c[4]  # parameter amp_limit.lo = -E_max
     amp_limit__hi = bgc_c[5]  # parameter amp_limit.hi = E_max
+    branch_1 = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+    branch_2 = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
     controller__u = -position__y  # signal controller.u = -position.y
     controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi)  # signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi)
     amp_limit__u = A_amp*controller__y  # signal amp_limit.u = A_amp*controller.y
-    amp_limit__y = _bgc_vlimit(amp_limit__u, amp_limit__lo, amp_limit__hi)  # signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+    amp_limit__y = numpy.where(numpy.less(branch_1, 0), amp_limit__lo, numpy.where(numpy.greater(branch_2, 0), amp_limit__hi, numpy.where(numpy.logical_and(numpy.greater(branch_1, 0), numpy.less(branch_2, 0)), amp_limit__u, _bgc_vlimit(amp_limit__u, amp_limit__lo, amp_limit__hi))))  # signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
     b1__e = amp_limit__y  # modulated effort source 'amplifier': b1.e = amp_limit.y
     b3__f = coil_L__p/L  # I element 'coil_L': b3.f = coil_L.p/L
     b4__f = b3__f  # 1-junction 'j_coil': b4.f = b3.f
@@ -599,26 +631,32 @@ def jacobian(t, x, u, p, modes):
     controller__N = bgc_c[3]  # parameter controller.N = N_d
     amp_limit__lo = bgc_c[4]  # parameter amp_limit.lo = -E_max
     amp_limit__hi = bgc_c[5]  # parameter amp_limit.hi = E_max
+    branch_1 = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+    branch_2 = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
     cse_0 = _bgc_div(1, L)
     cse_1 = _bgc_div(1, m*_bgc_step(t - t_load) + m_b)
-    cse_2 = A_amp*controller__K
-    cse_3 = cse_2*(controller__N*(-controller__z - position__y) + controller__xi - position__y)
-    cse_4 = cse_2*((1) if ((amp_limit__hi > cse_3) and (amp_limit__lo < cse_3)) else (0))
-    cse_5 = -_bgc_div(controller__N, controller__Td)
+    cse_2 = (branch_2 > 0) or (branch_1 < 0)
+    cse_3 = A_amp*controller__K
+    cse_4 = cse_3*(-controller__N - 1)
+    cse_5 = (branch_1 > 0) and (branch_2 < 0)
+    cse_6 = cse_3*(controller__N*(-controller__z - position__y) + controller__xi - position__y)
+    cse_7 = ((1) if ((amp_limit__hi > cse_6) and (amp_limit__lo < cse_6)) else (0))
+    cse_8 = cse_3*cse_7
+    cse_9 = -_bgc_div(controller__N, controller__Td)
     out = numpy.zeros((6, 6))
     out[0, 0] = -R*cse_0  # d der(coil_L.p) / d coil_L.p
     out[0, 1] = -T*cse_1  # d der(coil_L.p) / d pan.p
-    out[0, 3] = cse_4*(-controller__N - 1)  # d der(coil_L.p) / d position.y
-    out[0, 4] = cse_4  # d der(coil_L.p) / d controller.xi
-    out[0, 5] = -controller__N*cse_4  # d der(coil_L.p) / d controller.z
+    out[0, 3] = ((0) if (cse_2) else (cse_4) if (cse_5) else (cse_4*cse_7))  # d der(coil_L.p) / d position.y
+    out[0, 4] = ((0) if (cse_2) else (cse_3) if (cse_5) else (cse_8))  # d der(coil_L.p) / d controller.xi
+    out[0, 5] = ((0) if (cse_2) else (-controller__N*cse_3) if (cse_5) else (-controller__N*cse_8))  # d der(coil_L.p) / d controller.z
     out[1, 0] = T*cse_0  # d der(pan.p) / d coil_L.p
     out[1, 1] = -cse_1*r  # d der(pan.p) / d pan.p
     out[1, 2] = -k  # d der(pan.p) / d spring.q
     out[2, 1] = cse_1  # d der(spring.q) / d pan.p
     out[3, 1] = cse_1*position__k  # d der(position.y) / d pan.p
     out[4, 3] = -_bgc_div(1, controller__Ti)  # d der(controller.xi) / d position.y
-    out[5, 3] = cse_5  # d der(controller.z) / d position.y
-    out[5, 5] = cse_5  # d der(controller.z) / d controller.z
+    out[5, 3] = cse_9  # d der(controller.z) / d position.y
+    out[5, 5] = cse_9  # d der(controller.z) / d controller.z
     return out
 
 
@@ -644,17 +682,23 @@ def output_jacobian(t, x, u, p, modes):
     controller__N = bgc_c[3]  # parameter controller.N = N_d
     amp_limit__lo = bgc_c[4]  # parameter amp_limit.lo = -E_max
     amp_limit__hi = bgc_c[5]  # parameter amp_limit.hi = E_max
-    cse_6 = _bgc_div(1, L)
-    cse_7 = A_amp*controller__K
-    cse_8 = cse_7*(controller__N*(-controller__z - position__y) + controller__xi - position__y)
-    cse_9 = cse_7*((1) if ((amp_limit__hi > cse_8) and (amp_limit__lo < cse_8)) else (0))
+    branch_1 = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+    branch_2 = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+    cse_10 = _bgc_div(1, L)
+    cse_11 = (branch_2 > 0) or (branch_1 < 0)
+    cse_12 = A_amp*controller__K
+    cse_13 = cse_12*(-controller__N - 1)
+    cse_14 = (branch_1 > 0) and (branch_2 < 0)
+    cse_15 = cse_12*(controller__N*(-controller__z - position__y) + controller__xi - position__y)
+    cse_16 = ((1) if ((amp_limit__hi > cse_15) and (amp_limit__lo < cse_15)) else (0))
+    cse_17 = cse_12*cse_16
     out = numpy.zeros((5, 6))
     out[0, 3] = 1  # d y / d position.y
-    out[1, 0] = cse_6  # d i / d coil_L.p
-    out[2, 3] = cse_9*(-controller__N - 1)  # d E_coil / d position.y
-    out[2, 4] = cse_9  # d E_coil / d controller.xi
-    out[2, 5] = -controller__N*cse_9  # d E_coil / d controller.z
-    out[3, 0] = T*cse_6  # d F_coil / d coil_L.p
+    out[1, 0] = cse_10  # d i / d coil_L.p
+    out[2, 3] = ((0) if (cse_11) else (cse_13) if (cse_14) else (cse_13*cse_16))  # d E_coil / d position.y
+    out[2, 4] = ((0) if (cse_11) else (cse_12) if (cse_14) else (cse_17))  # d E_coil / d controller.xi
+    out[2, 5] = ((0) if (cse_11) else (-controller__N*cse_12) if (cse_14) else (-controller__N*cse_17))  # d E_coil / d controller.z
+    out[3, 0] = T*cse_10  # d F_coil / d coil_L.p
     out[4, 1] = _bgc_div(1, m*_bgc_step(t - t_load) + m_b)  # d v / d pan.p
     return out
 
@@ -667,13 +711,26 @@ def output_input_jacobian(t, x, u, p, modes):
 
 def events(t, x, u, p, modes):
     """The event indicator functions: event k happens where out[k] crosses zero (EVENT_DIRECTIONS)."""
-    out = numpy.empty(0)
+    bgc_c = constants(p)
+    position__y = x[3]  # integral of k u [m]
+    controller__xi = x[4]  # integral of the error divided by Ti [m]
+    controller__z = x[5]  # state of the derivative filter: z = u/(1 + Td/N s) [m]
+    A_amp = p[13]  # amplifier gain (inferred, see CASES.md: not given) [-]
+    controller__K = bgc_c[0]  # parameter controller.K = K_c
+    controller__N = bgc_c[3]  # parameter controller.N = N_d
+    amp_limit__lo = bgc_c[4]  # parameter amp_limit.lo = -E_max
+    amp_limit__hi = bgc_c[5]  # parameter amp_limit.hi = E_max
+    out = numpy.empty(2)
+    out[0] = A_amp*controller__K*(controller__N*(-controller__z - position__y) + controller__xi - position__y) - amp_limit__lo  # limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+    out[1] = A_amp*controller__K*(controller__N*(-controller__z - position__y) + controller__xi - position__y) - amp_limit__hi  # limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
     return out
 
 
 def guards(t, x, u, p, modes):
     """1.0 where an event's guard holds at (t, x, u), else 0.0 (1.0 for events without a guard)."""
-    out = numpy.empty(0)
+    out = numpy.empty(2)
+    out[0] = 1.0  # guard of: limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+    out[1] = 1.0  # guard of: limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
     return out
 
 
@@ -683,7 +740,38 @@ def apply_event(event, t, x, u, p, modes):
     If the event's guard does not hold, nothing changes.  Every action is computed from the
     values before the event, as if all happened at once.
     """
-    raise IndexError(f"event {event} out of range: the model has no events")
+    branch_1 = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+    branch_2 = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+    x = numpy.array(x, dtype=float)
+    modes = numpy.array(modes, dtype=float)
+    if event == 0:  # limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+        modes[0] = -branch_1  # branch#1 = -branch#1
+    elif event == 1:  # limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+        modes[1] = -branch_2  # branch#2 = -branch#2
+    else:
+        raise IndexError(f"event {event} out of range: the model has 2 events")
+    return x, modes
+
+
+def update_branches(t, x, u, p, modes):
+    """The modes with every held branch re-read from the state at (t, x, u), as a new array.
+
+    The side (+1, -1) of each switching surface (EVENT_BRANCHES) whose event function is farther
+    than 1e-12 from zero; nearer, it keeps the side it has.  Again until no side changes (the
+    surfaces may depend on the sides), at most 10 times.
+    """
+    modes = numpy.array(modes, dtype=float)
+    for _bgc_iteration in range(10):
+        g = events(t, x, u, p, modes)
+        sides = modes.copy()
+        if abs(g[0]) > 1e-12:  # limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+            sides[0] = 1.0 if g[0] > 0 else -1.0
+        if abs(g[1]) > 1e-12:  # limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+            sides[1] = 1.0 if g[1] > 0 else -1.0
+        if numpy.array_equal(sides, modes):
+            break
+        modes = sides
+    return modes
 
 
 def time_events(p):

@@ -56,7 +56,10 @@ void heat_exchanger_default_parameters(double *out)
 
 void heat_exchanger_initial_modes(double *out)
 {
-    (void)out;
+    out[HEAT_EXCHANGER_M_branch_1] = 0.0;  /* held side of Abs(dT_cold - dT_hot) in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
+    out[HEAT_EXCHANGER_M_branch_2] = 0.0;  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
+    out[HEAT_EXCHANGER_M_branch_3] = 0.0;  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+    out[HEAT_EXCHANGER_M_branch_4] = 0.0;  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
 }
 
 void heat_exchanger_default_inputs(double t, const double *p, double *out)
@@ -151,7 +154,6 @@ void heat_exchanger_x0(const double *p, double *out)
 int heat_exchanger_rhs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)u;
-    (void)modes;
     double bgc_c[HEAT_EXCHANGER_N_CONSTANTS];
     const double water__store__q = x[HEAT_EXCHANGER_X_water__store__q];  /* displacement q of C element 'water.store' [J] */
     const double oil__store__q = x[HEAT_EXCHANGER_X_oil__store__q];  /* displacement q of C element 'oil.store' [J] */
@@ -183,6 +185,9 @@ int heat_exchanger_rhs(double t, const double *x, const double *u, const double 
     const double valve_limit__hi = bgc_c[HEAT_EXCHANGER_C_valve_limit__hi];  /* parameter valve_limit.hi = u_max */
     const double valve_lag__k = bgc_c[HEAT_EXCHANGER_C_valve_lag__k];  /* parameter valve_lag.k = k_valve */
     const double valve_lag__tau = bgc_c[HEAT_EXCHANGER_C_valve_lag__tau];  /* parameter valve_lag.tau = tau_valve */
+    const double branch_2 = modes[HEAT_EXCHANGER_M_branch_2];  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
+    const double branch_3 = modes[HEAT_EXCHANGER_M_branch_3];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+    const double branch_4 = modes[HEAT_EXCHANGER_M_branch_4];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
     const double b1__f = ((controlled == 1) ? (valve_lag__y) : (mdot_w0));  /* modulated flow source 'water_valve': b1.f = Piecewise((valve_lag.y, Eq(controlled, 1)), (mdot_w0, True)) */
     const double water__b1__f = b1__f;  /* 1-junction 'water.hydraulic': water.b1.f = b1.f */
     const double water__T_in = T_i_w;  /* signal water.T_in = T_i_w */
@@ -197,7 +202,7 @@ int heat_exchanger_rhs(double t, const double *x, const double *u, const double 
     const double T_i_oil = T_i_oil0 + 5*bgc_step(t - t_inlet);  /* signal T_i_oil = T_i_oil0 + 5*step(t - t_inlet) */
     const double water__T = water__b5__e;  /* signal water.T = water.store.e */
     const double dT_hot = T_i_oil - water__T;  /* signal dT_hot = T_i_oil - water.T */
-    const double dT_lm = ((fabs(dT_cold - dT_hot) < 1.0/1000000000.0) ? ((1.0/2.0)*dT_cold + (1.0/2.0)*dT_hot) : ((-dT_cold + dT_hot)/(-log(dT_cold) + log(dT_hot))));  /* signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
+    const double dT_lm = ((branch_2 == 0) ? (((fabs(dT_cold - dT_hot) < 1.0/1000000000.0) ? ((1.0/2.0)*dT_cold + (1.0/2.0)*dT_hot) : ((-dT_cold + dT_hot)/(-log(dT_cold) + log(dT_hot))))) : ((branch_2 < 0) ? ((1.0/2.0)*dT_cold + (1.0/2.0)*dT_hot) : ((-dT_cold + dT_hot)/(-log(dT_cold) + log(dT_hot)))));  /* signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
     const double b4__f = A*dT_lm*k;  /* R element 'conduction': b4.f = A*dT_lm*k */
     const double b5__f = b4__f;  /* 1-junction 'wall': b5.f = b4.f */
     const double water__b6__f = water__b1__f*water__b6__e*water__c;  /* R element 'water.H_out': water.b6.f = water.b1.f*water.b6.e*water.c */
@@ -217,7 +222,7 @@ int heat_exchanger_rhs(double t, const double *x, const double *u, const double 
     const double controller__u = T_set - oil__T;  /* signal controller.u = T_set - oil.T */
     const double controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi);  /* signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi) */
     const double valve_limit__u = controller__y;  /* signal valve_limit.u = controller.y */
-    const double valve_limit__y = bgc_limit(valve_limit__u, valve_limit__lo, valve_limit__hi);  /* signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+    const double valve_limit__y = ((branch_3 < 0) ? (valve_limit__lo) : ((branch_4 > 0) ? (valve_limit__hi) : ((branch_3 > 0 && branch_4 < 0) ? (valve_limit__u) : (bgc_limit(valve_limit__u, valve_limit__lo, valve_limit__hi)))));  /* signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
     const double valve_lag__u = valve_limit__y;  /* signal valve_lag.u = valve_limit.y */
     out[HEAT_EXCHANGER_X_water__store__q] = water__b5__f;  /* C element 'water.store': dwater.store.q/dt = water.b5.f */
     out[HEAT_EXCHANGER_X_oil__store__q] = oil__b5__f;  /* C element 'oil.store': doil.store.q/dt = oil.b5.f */
@@ -230,7 +235,6 @@ int heat_exchanger_rhs(double t, const double *x, const double *u, const double 
 int heat_exchanger_outputs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)u;
-    (void)modes;
     double bgc_c[HEAT_EXCHANGER_N_CONSTANTS];
     const double water__store__q = x[HEAT_EXCHANGER_X_water__store__q];  /* displacement q of C element 'water.store' [J] */
     const double oil__store__q = x[HEAT_EXCHANGER_X_oil__store__q];  /* displacement q of C element 'oil.store' [J] */
@@ -258,6 +262,9 @@ int heat_exchanger_outputs(double t, const double *x, const double *u, const dou
     const double controller__N = bgc_c[HEAT_EXCHANGER_C_controller__N];  /* parameter controller.N = N_d */
     const double valve_limit__lo = bgc_c[HEAT_EXCHANGER_C_valve_limit__lo];  /* parameter valve_limit.lo = u_min */
     const double valve_limit__hi = bgc_c[HEAT_EXCHANGER_C_valve_limit__hi];  /* parameter valve_limit.hi = u_max */
+    const double branch_2 = modes[HEAT_EXCHANGER_M_branch_2];  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
+    const double branch_3 = modes[HEAT_EXCHANGER_M_branch_3];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+    const double branch_4 = modes[HEAT_EXCHANGER_M_branch_4];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
     const double b1__f = ((controlled == 1) ? (valve_lag__y) : (mdot_w0));  /* modulated flow source 'water_valve': b1.f = Piecewise((valve_lag.y, Eq(controlled, 1)), (mdot_w0, True)) */
     const double water__b1__f = b1__f;  /* 1-junction 'water.hydraulic': water.b1.f = b1.f */
     const double water__b5__e = water__store__q/(water__c*water__m);  /* C element 'water.store': water.b5.e = water.store.q/(water.c*water.m) */
@@ -267,7 +274,7 @@ int heat_exchanger_outputs(double t, const double *x, const double *u, const dou
     const double T_i_oil = T_i_oil0 + 5*bgc_step(t - t_inlet);  /* signal T_i_oil = T_i_oil0 + 5*step(t - t_inlet) */
     const double water__T = water__b5__e;  /* signal water.T = water.store.e */
     const double dT_hot = T_i_oil - water__T;  /* signal dT_hot = T_i_oil - water.T */
-    const double dT_lm = ((fabs(dT_cold - dT_hot) < 1.0/1000000000.0) ? ((1.0/2.0)*dT_cold + (1.0/2.0)*dT_hot) : ((-dT_cold + dT_hot)/(-log(dT_cold) + log(dT_hot))));  /* signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
+    const double dT_lm = ((branch_2 == 0) ? (((fabs(dT_cold - dT_hot) < 1.0/1000000000.0) ? ((1.0/2.0)*dT_cold + (1.0/2.0)*dT_hot) : ((-dT_cold + dT_hot)/(-log(dT_cold) + log(dT_hot))))) : ((branch_2 < 0) ? ((1.0/2.0)*dT_cold + (1.0/2.0)*dT_hot) : ((-dT_cold + dT_hot)/(-log(dT_cold) + log(dT_hot)))));  /* signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
     const double b4__f = A*dT_lm*k;  /* R element 'conduction': b4.f = A*dT_lm*k */
     const double mdot_oil = mdot_oil0*((1.0/10.0)*bgc_step(t - t_flow) + 1);  /* signal mdot_oil = mdot_oil0*(step(t - t_flow)/10 + 1) */
     const double b2__f = mdot_oil;  /* modulated flow source 'oil_pump': b2.f = mdot_oil */
@@ -278,7 +285,7 @@ int heat_exchanger_outputs(double t, const double *x, const double *u, const dou
     const double controller__u = T_set - oil__T;  /* signal controller.u = T_set - oil.T */
     const double controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi);  /* signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi) */
     const double valve_limit__u = controller__y;  /* signal valve_limit.u = controller.y */
-    const double valve_limit__y = bgc_limit(valve_limit__u, valve_limit__lo, valve_limit__hi);  /* signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+    const double valve_limit__y = ((branch_3 < 0) ? (valve_limit__lo) : ((branch_4 > 0) ? (valve_limit__hi) : ((branch_3 > 0 && branch_4 < 0) ? (valve_limit__u) : (bgc_limit(valve_limit__u, valve_limit__lo, valve_limit__hi)))));  /* signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
     out[HEAT_EXCHANGER_Y_T_oil] = oil__T;  /* output T_oil = oil.T */
     out[HEAT_EXCHANGER_Y_T_w] = water__T;  /* output T_w = water.T */
     out[HEAT_EXCHANGER_Y_mdot_w] = water__mdot;  /* output mdot_w = water.mdot */
@@ -293,7 +300,6 @@ int heat_exchanger_jacobian(double t, const double *x, const double *u, const do
 {
     int bgc_i;
     (void)u;
-    (void)modes;
     double bgc_c[HEAT_EXCHANGER_N_CONSTANTS];
     const double water__store__q = x[HEAT_EXCHANGER_X_water__store__q];  /* displacement q of C element 'water.store' [J] */
     const double oil__store__q = x[HEAT_EXCHANGER_X_oil__store__q];  /* displacement q of C element 'oil.store' [J] */
@@ -325,46 +331,60 @@ int heat_exchanger_jacobian(double t, const double *x, const double *u, const do
     const double valve_limit__hi = bgc_c[HEAT_EXCHANGER_C_valve_limit__hi];  /* parameter valve_limit.hi = u_max */
     const double valve_lag__k = bgc_c[HEAT_EXCHANGER_C_valve_lag__k];  /* parameter valve_lag.k = k_valve */
     const double valve_lag__tau = bgc_c[HEAT_EXCHANGER_C_valve_lag__tau];  /* parameter valve_lag.tau = tau_valve */
+    const double branch_2 = modes[HEAT_EXCHANGER_M_branch_2];  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
+    const double branch_3 = modes[HEAT_EXCHANGER_M_branch_3];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+    const double branch_4 = modes[HEAT_EXCHANGER_M_branch_4];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
     const double cse_0 = 1.0/water__m;
     const double cse_1 = controlled == 1;
     const double cse_2 = 1.0/water__c;
     const double cse_3 = cse_0*cse_2;
-    const double cse_4 = 1.0/oil__c;
-    const double cse_5 = 1.0/oil__m;
-    const double cse_6 = cse_4*cse_5;
-    const double cse_7 = -cse_6*oil__store__q;
-    const double cse_8 = T_i_w + cse_7;
-    const double cse_9 = T_i_oil0 - cse_3*water__store__q + 5*bgc_step(t - t_inlet);
-    const double cse_10 = cse_8 + cse_9;
-    const double cse_11 = fabs(cse_10) < 1.0/1000000000.0;
-    const double cse_12 = -cse_8;
-    const double cse_13 = -log(cse_12) + log(cse_9);
-    const double cse_14 = 1.0/cse_13;
-    const double cse_15 = pow(cse_13, -2);
-    const double cse_16 = A*k;
-    const double cse_17 = cse_16*((cse_11) ? (-1.0/2.0*cse_3) : (cse_0*cse_10*cse_15*cse_2/cse_9 - cse_14*cse_3));
-    const double cse_18 = cse_16*((cse_11) ? ((1.0/2.0)*cse_6) : (cse_10*cse_15*cse_4*cse_5/cse_12 - cse_14*cse_6));
-    const double cse_19 = ((cse_1) ? (1) : (0));
-    const double cse_20 = controller__N/controller__Td;
-    const double cse_21 = 1.0/valve_lag__tau;
-    const double cse_22 = T_set0 + cse_7 + (-T_set0 + T_set1)*bgc_step(t - t_set);
-    const double cse_23 = controller__K*(controller__N*(-controller__z + cse_22) + controller__xi + cse_22);
-    const double cse_24 = controller__K*cse_21*valve_lag__k*((cse_23 > valve_limit__lo && cse_23 < valve_limit__hi) ? (1) : (0));
+    const double cse_4 = -1.0/2.0*cse_3;
+    const double cse_5 = 1.0/oil__c;
+    const double cse_6 = 1.0/oil__m;
+    const double cse_7 = cse_5*cse_6;
+    const double cse_8 = -cse_7*oil__store__q;
+    const double cse_9 = T_i_w + cse_8;
+    const double cse_10 = T_i_oil0 - cse_3*water__store__q + 5*bgc_step(t - t_inlet);
+    const double cse_11 = cse_10 + cse_9;
+    const double cse_12 = fabs(cse_11) < 1.0/1000000000.0;
+    const double cse_13 = -cse_9;
+    const double cse_14 = log(cse_10) - log(cse_13);
+    const double cse_15 = 1.0/cse_14;
+    const double cse_16 = pow(cse_14, -2);
+    const double cse_17 = cse_0*cse_11*cse_16*cse_2/cse_10 - cse_15*cse_3;
+    const double cse_18 = branch_2 == 0;
+    const double cse_19 = branch_2 < 0;
+    const double cse_20 = A*k;
+    const double cse_21 = cse_20*((cse_18) ? (((cse_12) ? (cse_4) : (cse_17))) : ((cse_19) ? (cse_4) : (cse_17)));
+    const double cse_22 = (1.0/2.0)*cse_7;
+    const double cse_23 = cse_11*cse_16*cse_5*cse_6/cse_13 - cse_15*cse_7;
+    const double cse_24 = cse_20*((cse_18) ? (((cse_12) ? (cse_22) : (cse_23))) : ((cse_19) ? (cse_22) : (cse_23)));
+    const double cse_25 = ((cse_1) ? (1) : (0));
+    const double cse_26 = controller__N/controller__Td;
+    const double cse_27 = branch_4 > 0 || branch_3 < 0;
+    const double cse_28 = controller__K*(-controller__N*cse_7 - cse_7);
+    const double cse_29 = branch_3 > 0 && branch_4 < 0;
+    const double cse_30 = T_set0 + cse_8 + (-T_set0 + T_set1)*bgc_step(t - t_set);
+    const double cse_31 = controller__K*(controller__N*(-controller__z + cse_30) + controller__xi + cse_30);
+    const double cse_32 = ((cse_31 > valve_limit__lo && cse_31 < valve_limit__hi) ? (1) : (0));
+    const double cse_33 = 1.0/valve_lag__tau;
+    const double cse_34 = cse_33*valve_lag__k;
+    const double cse_35 = controller__K*cse_32;
     for (bgc_i = 0; bgc_i < HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_N_STATES; ++bgc_i) {
         out[bgc_i] = 0.0;
     }
-    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_X_water__store__q + HEAT_EXCHANGER_X_water__store__q] = -cse_0*((cse_1) ? (valve_lag__y) : (mdot_w0)) + cse_17;  /* d der(water.store.q) / d water.store.q */
-    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_X_water__store__q + HEAT_EXCHANGER_X_oil__store__q] = cse_18;  /* d der(water.store.q) / d oil.store.q */
-    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_X_water__store__q + HEAT_EXCHANGER_X_valve_lag__y] = T_i_w*cse_19*water__c - cse_0*cse_19*water__store__q;  /* d der(water.store.q) / d valve_lag.y */
-    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_X_oil__store__q + HEAT_EXCHANGER_X_water__store__q] = -cse_17;  /* d der(oil.store.q) / d water.store.q */
-    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_X_oil__store__q + HEAT_EXCHANGER_X_oil__store__q] = -cse_18 - cse_5*mdot_oil0*((1.0/10.0)*bgc_step(t - t_flow) + 1);  /* d der(oil.store.q) / d oil.store.q */
-    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_X_controller__xi + HEAT_EXCHANGER_X_oil__store__q] = -cse_6/controller__Ti;  /* d der(controller.xi) / d oil.store.q */
-    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_X_controller__z + HEAT_EXCHANGER_X_oil__store__q] = -cse_20*cse_6;  /* d der(controller.z) / d oil.store.q */
-    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_X_controller__z + HEAT_EXCHANGER_X_controller__z] = -cse_20;  /* d der(controller.z) / d controller.z */
-    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_X_valve_lag__y + HEAT_EXCHANGER_X_oil__store__q] = cse_24*(-controller__N*cse_6 - cse_6);  /* d der(valve_lag.y) / d oil.store.q */
-    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_X_valve_lag__y + HEAT_EXCHANGER_X_controller__xi] = cse_24;  /* d der(valve_lag.y) / d controller.xi */
-    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_X_valve_lag__y + HEAT_EXCHANGER_X_controller__z] = -controller__N*cse_24;  /* d der(valve_lag.y) / d controller.z */
-    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_X_valve_lag__y + HEAT_EXCHANGER_X_valve_lag__y] = -cse_21;  /* d der(valve_lag.y) / d valve_lag.y */
+    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_X_water__store__q + HEAT_EXCHANGER_X_water__store__q] = -cse_0*((cse_1) ? (valve_lag__y) : (mdot_w0)) + cse_21;  /* d der(water.store.q) / d water.store.q */
+    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_X_water__store__q + HEAT_EXCHANGER_X_oil__store__q] = cse_24;  /* d der(water.store.q) / d oil.store.q */
+    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_X_water__store__q + HEAT_EXCHANGER_X_valve_lag__y] = T_i_w*cse_25*water__c - cse_0*cse_25*water__store__q;  /* d der(water.store.q) / d valve_lag.y */
+    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_X_oil__store__q + HEAT_EXCHANGER_X_water__store__q] = -cse_21;  /* d der(oil.store.q) / d water.store.q */
+    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_X_oil__store__q + HEAT_EXCHANGER_X_oil__store__q] = -cse_24 - cse_6*mdot_oil0*((1.0/10.0)*bgc_step(t - t_flow) + 1);  /* d der(oil.store.q) / d oil.store.q */
+    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_X_controller__xi + HEAT_EXCHANGER_X_oil__store__q] = -cse_7/controller__Ti;  /* d der(controller.xi) / d oil.store.q */
+    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_X_controller__z + HEAT_EXCHANGER_X_oil__store__q] = -cse_26*cse_7;  /* d der(controller.z) / d oil.store.q */
+    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_X_controller__z + HEAT_EXCHANGER_X_controller__z] = -cse_26;  /* d der(controller.z) / d controller.z */
+    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_X_valve_lag__y + HEAT_EXCHANGER_X_oil__store__q] = cse_34*((cse_27) ? (0) : ((cse_29) ? (cse_28) : (cse_28*cse_32)));  /* d der(valve_lag.y) / d oil.store.q */
+    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_X_valve_lag__y + HEAT_EXCHANGER_X_controller__xi] = cse_34*((cse_27) ? (0) : ((cse_29) ? (controller__K) : (cse_35)));  /* d der(valve_lag.y) / d controller.xi */
+    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_X_valve_lag__y + HEAT_EXCHANGER_X_controller__z] = cse_34*((cse_27) ? (0) : ((cse_29) ? (-controller__K*controller__N) : (-controller__N*cse_35)));  /* d der(valve_lag.y) / d controller.z */
+    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_X_valve_lag__y + HEAT_EXCHANGER_X_valve_lag__y] = -cse_33;  /* d der(valve_lag.y) / d valve_lag.y */
     return HEAT_EXCHANGER_OK;
 }
 
@@ -387,7 +407,6 @@ int heat_exchanger_output_jacobian(double t, const double *x, const double *u, c
 {
     int bgc_i;
     (void)u;
-    (void)modes;
     double bgc_c[HEAT_EXCHANGER_N_CONSTANTS];
     const double water__store__q = x[HEAT_EXCHANGER_X_water__store__q];  /* displacement q of C element 'water.store' [J] */
     const double oil__store__q = x[HEAT_EXCHANGER_X_oil__store__q];  /* displacement q of C element 'oil.store' [J] */
@@ -411,36 +430,49 @@ int heat_exchanger_output_jacobian(double t, const double *x, const double *u, c
     const double controller__N = bgc_c[HEAT_EXCHANGER_C_controller__N];  /* parameter controller.N = N_d */
     const double valve_limit__lo = bgc_c[HEAT_EXCHANGER_C_valve_limit__lo];  /* parameter valve_limit.lo = u_min */
     const double valve_limit__hi = bgc_c[HEAT_EXCHANGER_C_valve_limit__hi];  /* parameter valve_limit.hi = u_max */
-    const double cse_25 = 1.0/oil__c;
-    const double cse_26 = 1.0/oil__m;
-    const double cse_27 = cse_25*cse_26;
-    const double cse_28 = 1.0/water__c;
-    const double cse_29 = 1.0/water__m;
-    const double cse_30 = cse_28*cse_29;
-    const double cse_31 = -cse_27*oil__store__q;
-    const double cse_32 = T_i_w + cse_31;
-    const double cse_33 = T_i_oil0 - cse_30*water__store__q + 5*bgc_step(t - t_inlet);
-    const double cse_34 = cse_32 + cse_33;
-    const double cse_35 = fabs(cse_34) < 1.0/1000000000.0;
-    const double cse_36 = -cse_32;
-    const double cse_37 = log(cse_33) - log(cse_36);
-    const double cse_38 = 1.0/cse_37;
-    const double cse_39 = pow(cse_37, -2);
-    const double cse_40 = A*k;
-    const double cse_41 = T_set0 + cse_31 + (-T_set0 + T_set1)*bgc_step(t - t_set);
-    const double cse_42 = controller__K*(controller__N*(-controller__z + cse_41) + controller__xi + cse_41);
-    const double cse_43 = controller__K*((cse_42 > valve_limit__lo && cse_42 < valve_limit__hi) ? (1) : (0));
+    const double branch_2 = modes[HEAT_EXCHANGER_M_branch_2];  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
+    const double branch_3 = modes[HEAT_EXCHANGER_M_branch_3];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+    const double branch_4 = modes[HEAT_EXCHANGER_M_branch_4];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+    const double cse_36 = 1.0/oil__c;
+    const double cse_37 = 1.0/oil__m;
+    const double cse_38 = cse_36*cse_37;
+    const double cse_39 = 1.0/water__c;
+    const double cse_40 = 1.0/water__m;
+    const double cse_41 = cse_39*cse_40;
+    const double cse_42 = -1.0/2.0*cse_41;
+    const double cse_43 = -cse_38*oil__store__q;
+    const double cse_44 = T_i_w + cse_43;
+    const double cse_45 = T_i_oil0 - cse_41*water__store__q + 5*bgc_step(t - t_inlet);
+    const double cse_46 = cse_44 + cse_45;
+    const double cse_47 = fabs(cse_46) < 1.0/1000000000.0;
+    const double cse_48 = -cse_44;
+    const double cse_49 = log(cse_45) - log(cse_48);
+    const double cse_50 = 1.0/cse_49;
+    const double cse_51 = pow(cse_49, -2);
+    const double cse_52 = cse_39*cse_40*cse_46*cse_51/cse_45 - cse_41*cse_50;
+    const double cse_53 = branch_2 == 0;
+    const double cse_54 = branch_2 < 0;
+    const double cse_55 = A*k;
+    const double cse_56 = (1.0/2.0)*cse_38;
+    const double cse_57 = cse_36*cse_37*cse_46*cse_51/cse_48 - cse_38*cse_50;
+    const double cse_58 = branch_4 > 0 || branch_3 < 0;
+    const double cse_59 = controller__K*(-controller__N*cse_38 - cse_38);
+    const double cse_60 = branch_3 > 0 && branch_4 < 0;
+    const double cse_61 = T_set0 + cse_43 + (-T_set0 + T_set1)*bgc_step(t - t_set);
+    const double cse_62 = controller__K*(controller__N*(-controller__z + cse_61) + controller__xi + cse_61);
+    const double cse_63 = ((cse_62 > valve_limit__lo && cse_62 < valve_limit__hi) ? (1) : (0));
+    const double cse_64 = controller__K*cse_63;
     for (bgc_i = 0; bgc_i < HEAT_EXCHANGER_N_OUTPUTS * HEAT_EXCHANGER_N_STATES; ++bgc_i) {
         out[bgc_i] = 0.0;
     }
-    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_Y_T_oil + HEAT_EXCHANGER_X_oil__store__q] = cse_27;  /* d T_oil / d oil.store.q */
-    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_Y_T_w + HEAT_EXCHANGER_X_water__store__q] = cse_30;  /* d T_w / d water.store.q */
+    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_Y_T_oil + HEAT_EXCHANGER_X_oil__store__q] = cse_38;  /* d T_oil / d oil.store.q */
+    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_Y_T_w + HEAT_EXCHANGER_X_water__store__q] = cse_41;  /* d T_w / d water.store.q */
     out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_Y_mdot_w + HEAT_EXCHANGER_X_valve_lag__y] = ((controlled == 1) ? (1) : (0));  /* d mdot_w / d valve_lag.y */
-    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_Y_Q_wall + HEAT_EXCHANGER_X_water__store__q] = cse_40*((cse_35) ? (-1.0/2.0*cse_30) : (cse_28*cse_29*cse_34*cse_39/cse_33 - cse_30*cse_38));  /* d Q_wall / d water.store.q */
-    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_Y_Q_wall + HEAT_EXCHANGER_X_oil__store__q] = cse_40*((cse_35) ? ((1.0/2.0)*cse_27) : (cse_25*cse_26*cse_34*cse_39/cse_36 - cse_27*cse_38));  /* d Q_wall / d oil.store.q */
-    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_Y_valve_command + HEAT_EXCHANGER_X_oil__store__q] = cse_43*(-controller__N*cse_27 - cse_27);  /* d valve_command / d oil.store.q */
-    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_Y_valve_command + HEAT_EXCHANGER_X_controller__xi] = cse_43;  /* d valve_command / d controller.xi */
-    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_Y_valve_command + HEAT_EXCHANGER_X_controller__z] = -controller__N*cse_43;  /* d valve_command / d controller.z */
+    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_Y_Q_wall + HEAT_EXCHANGER_X_water__store__q] = cse_55*((cse_53) ? (((cse_47) ? (cse_42) : (cse_52))) : ((cse_54) ? (cse_42) : (cse_52)));  /* d Q_wall / d water.store.q */
+    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_Y_Q_wall + HEAT_EXCHANGER_X_oil__store__q] = cse_55*((cse_53) ? (((cse_47) ? (cse_56) : (cse_57))) : ((cse_54) ? (cse_56) : (cse_57)));  /* d Q_wall / d oil.store.q */
+    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_Y_valve_command + HEAT_EXCHANGER_X_oil__store__q] = ((cse_58) ? (0) : ((cse_60) ? (cse_59) : (cse_59*cse_63)));  /* d valve_command / d oil.store.q */
+    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_Y_valve_command + HEAT_EXCHANGER_X_controller__xi] = ((cse_58) ? (0) : ((cse_60) ? (controller__K) : (cse_64)));  /* d valve_command / d controller.xi */
+    out[HEAT_EXCHANGER_N_STATES * HEAT_EXCHANGER_Y_valve_command + HEAT_EXCHANGER_X_controller__z] = ((cse_58) ? (0) : ((cse_60) ? (-controller__K*controller__N) : (-controller__N*cse_64)));  /* d valve_command / d controller.z */
     return HEAT_EXCHANGER_OK;
 }
 
@@ -461,12 +493,32 @@ int heat_exchanger_output_input_jacobian(double t, const double *x, const double
 
 int heat_exchanger_events(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
-    (void)t;
-    (void)x;
     (void)u;
-    (void)p;
     (void)modes;
-    (void)out;
+    double bgc_c[HEAT_EXCHANGER_N_CONSTANTS];
+    const double water__store__q = x[HEAT_EXCHANGER_X_water__store__q];  /* displacement q of C element 'water.store' [J] */
+    const double oil__store__q = x[HEAT_EXCHANGER_X_oil__store__q];  /* displacement q of C element 'oil.store' [J] */
+    const double controller__xi = x[HEAT_EXCHANGER_X_controller__xi];  /* integral of the error divided by Ti [degC] */
+    const double controller__z = x[HEAT_EXCHANGER_X_controller__z];  /* state of the derivative filter: z = u/(1 + Td/N s) [degC] */
+    const double T_i_oil0 = p[HEAT_EXCHANGER_P_T_i_oil0];  /* oil temperature at the inlet [degC] */
+    const double T_i_w = p[HEAT_EXCHANGER_P_T_i_w];  /* water temperature at the inlet [degC] */
+    const double T_set0 = p[HEAT_EXCHANGER_P_T_set0];  /* set point of the oil outlet temperature [degC] */
+    const double T_set1 = p[HEAT_EXCHANGER_P_T_set1];  /* set point after t_set [degC] */
+    const double t_set = p[HEAT_EXCHANGER_P_t_set];  /* time of the set point step [s] */
+    heat_exchanger_constants(p, bgc_c);
+    const double t_inlet = bgc_c[HEAT_EXCHANGER_C_t_inlet];  /* parameter t_inlet = Piecewise((8000, Eq(controlled, 1)), (5000, True)) */
+    const double water__c = bgc_c[HEAT_EXCHANGER_C_water__c];  /* parameter water.c = c_w */
+    const double water__m = bgc_c[HEAT_EXCHANGER_C_water__m];  /* parameter water.m = m_w */
+    const double oil__c = bgc_c[HEAT_EXCHANGER_C_oil__c];  /* parameter oil.c = c_oil */
+    const double oil__m = bgc_c[HEAT_EXCHANGER_C_oil__m];  /* parameter oil.m = m_oil */
+    const double controller__K = bgc_c[HEAT_EXCHANGER_C_controller__K];  /* parameter controller.K = K_c */
+    const double controller__N = bgc_c[HEAT_EXCHANGER_C_controller__N];  /* parameter controller.N = N_d */
+    const double valve_limit__lo = bgc_c[HEAT_EXCHANGER_C_valve_limit__lo];  /* parameter valve_limit.lo = u_min */
+    const double valve_limit__hi = bgc_c[HEAT_EXCHANGER_C_valve_limit__hi];  /* parameter valve_limit.hi = u_max */
+    out[0] = -T_i_oil0 - T_i_w - 5*bgc_step(t - t_inlet) + water__store__q/(water__c*water__m) + oil__store__q/(oil__c*oil__m);  /* Abs(dT_cold - dT_hot) in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
+    out[1] = fabs(T_i_oil0 + T_i_w + 5*bgc_step(t - t_inlet) - water__store__q/(water__c*water__m) - oil__store__q/(oil__c*oil__m)) - 1.0/1000000000.0;  /* Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
+    out[2] = controller__K*(T_set0 + controller__N*(T_set0 - controller__z + (-T_set0 + T_set1)*bgc_step(t - t_set) - oil__store__q/(oil__c*oil__m)) + controller__xi + (-T_set0 + T_set1)*bgc_step(t - t_set) - oil__store__q/(oil__c*oil__m)) - valve_limit__lo;  /* limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+    out[3] = controller__K*(T_set0 + controller__N*(T_set0 - controller__z + (-T_set0 + T_set1)*bgc_step(t - t_set) - oil__store__q/(oil__c*oil__m)) + controller__xi + (-T_set0 + T_set1)*bgc_step(t - t_set) - oil__store__q/(oil__c*oil__m)) - valve_limit__hi;  /* limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
     return HEAT_EXCHANGER_OK;
 }
 
@@ -477,25 +529,98 @@ int heat_exchanger_guards(double t, const double *x, const double *u, const doub
     (void)u;
     (void)p;
     (void)modes;
-    (void)out;
+    out[0] = 1.0;  /* guard of: Abs(dT_cold - dT_hot) in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
+    out[1] = 1.0;  /* guard of: Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
+    out[2] = 1.0;  /* guard of: limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+    out[3] = 1.0;  /* guard of: limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
     return HEAT_EXCHANGER_OK;
 }
 
 int heat_exchanger_apply_event(int event, double t, double *x, const double *u, const double *p, double *modes)
 {
-    (void)event;
     (void)t;
     (void)x;
     (void)u;
     (void)p;
-    (void)modes;
-    return HEAT_EXCHANGER_ERROR_EVENT;
+    const double branch_1 = modes[HEAT_EXCHANGER_M_branch_1];  /* held side of Abs(dT_cold - dT_hot) in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
+    const double branch_2 = modes[HEAT_EXCHANGER_M_branch_2];  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
+    const double branch_3 = modes[HEAT_EXCHANGER_M_branch_3];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+    const double branch_4 = modes[HEAT_EXCHANGER_M_branch_4];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+    switch (event) {
+    case 0:  /* Abs(dT_cold - dT_hot) in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
+        modes[HEAT_EXCHANGER_M_branch_1] = -branch_1;  /* branch#1 = -branch#1 */
+        return HEAT_EXCHANGER_OK;
+    case 1:  /* Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
+        modes[HEAT_EXCHANGER_M_branch_2] = -branch_2;  /* branch#2 = -branch#2 */
+        return HEAT_EXCHANGER_OK;
+    case 2:  /* limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+        modes[HEAT_EXCHANGER_M_branch_3] = -branch_3;  /* branch#3 = -branch#3 */
+        return HEAT_EXCHANGER_OK;
+    case 3:  /* limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+        modes[HEAT_EXCHANGER_M_branch_4] = -branch_4;  /* branch#4 = -branch#4 */
+        return HEAT_EXCHANGER_OK;
+    default:
+        return HEAT_EXCHANGER_ERROR_EVENT;
+    }
+}
+
+/* Every held branch re-read from the state at (t, x, u), in place: the side (+1, -1) of each
+   switching surface whose event function is farther than 1e-12 from zero (nearer, it keeps
+   its side); again until no side changes, at most 10 times. */
+int heat_exchanger_update_branches(double t, const double *x, const double *u, const double *p, double *modes)
+{
+    double bgc_g[HEAT_EXCHANGER_N_EVENTS];
+    int bgc_iteration, bgc_changed = 1, bgc_status = HEAT_EXCHANGER_OK;
+    for (bgc_iteration = 0; bgc_changed && bgc_iteration < 10; ++bgc_iteration) {
+        bgc_status = heat_exchanger_events(t, x, u, p, modes, bgc_g);
+        if (bgc_status != HEAT_EXCHANGER_OK) {
+            return bgc_status;
+        }
+        bgc_changed = 0;
+        if (fabs(bgc_g[0]) > 1e-12) {  /* Abs(dT_cold - dT_hot) in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
+            const double bgc_side = bgc_g[0] > 0.0 ? 1.0 : -1.0;
+            bgc_changed = bgc_changed || modes[0] != bgc_side;
+            modes[0] = bgc_side;
+        }
+        if (fabs(bgc_g[1]) > 1e-12) {  /* Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
+            const double bgc_side = bgc_g[1] > 0.0 ? 1.0 : -1.0;
+            bgc_changed = bgc_changed || modes[1] != bgc_side;
+            modes[1] = bgc_side;
+        }
+        if (fabs(bgc_g[2]) > 1e-12) {  /* limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+            const double bgc_side = bgc_g[2] > 0.0 ? 1.0 : -1.0;
+            bgc_changed = bgc_changed || modes[2] != bgc_side;
+            modes[2] = bgc_side;
+        }
+        if (fabs(bgc_g[3]) > 1e-12) {  /* limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+            const double bgc_side = bgc_g[3] > 0.0 ? 1.0 : -1.0;
+            bgc_changed = bgc_changed || modes[3] != bgc_side;
+            modes[3] = bgc_side;
+        }
+    }
+    return bgc_status;
 }
 
 int heat_exchanger_event_direction(int event)
 {
-    (void)event;
-    return 0;
+    switch (event) {
+    case 0: return 0;  /* Abs(dT_cold - dT_hot) in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
+    case 1: return 0;  /* Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
+    case 2: return 0;  /* limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+    case 3: return 0;  /* limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+    default: return 0;
+    }
+}
+
+int heat_exchanger_event_branch(int event)
+{
+    switch (event) {
+    case 0: return 0;  /* Abs(dT_cold - dT_hot) in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
+    case 1: return 1;  /* Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
+    case 2: return 2;  /* limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+    case 3: return 3;  /* limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+    default: return -1;
+    }
 }
 
 void heat_exchanger_time_events(const double *p, double *out)
@@ -568,8 +693,13 @@ const char *heat_exchanger_parameter_name(int index)
 
 const char *heat_exchanger_mode_name(int index)
 {
-    (void)index;
-    return 0;
+    switch (index) {
+    case HEAT_EXCHANGER_M_branch_1: return "branch#1";
+    case HEAT_EXCHANGER_M_branch_2: return "branch#2";
+    case HEAT_EXCHANGER_M_branch_3: return "branch#3";
+    case HEAT_EXCHANGER_M_branch_4: return "branch#4";
+    default: return 0;
+    }
 }
 
 const char *heat_exchanger_output_name(int index)

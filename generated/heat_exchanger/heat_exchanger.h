@@ -15,15 +15,15 @@
 #define HEAT_EXCHANGER_SOURCE_PATH "models/heat_exchanger.bg"
 #define HEAT_EXCHANGER_SOURCE_SHA256 "ce51cf5aa2267ccd296388aef9435e899300735cb3e2ddf80f0003261b3d1652"
 #define HEAT_EXCHANGER_BGC_VERSION "0.1.0"
-#define HEAT_EXCHANGER_CONTRACT_VERSION 3  /* the bgc.contract this model implements */
+#define HEAT_EXCHANGER_CONTRACT_VERSION 4  /* the bgc.contract this model implements */
 
 #define HEAT_EXCHANGER_N_STATES 5
 #define HEAT_EXCHANGER_N_INPUTS 0
 #define HEAT_EXCHANGER_N_PARAMETERS 25
-#define HEAT_EXCHANGER_N_MODES 0
+#define HEAT_EXCHANGER_N_MODES 4
 #define HEAT_EXCHANGER_N_CONSTANTS 21
 #define HEAT_EXCHANGER_N_OUTPUTS 7
-#define HEAT_EXCHANGER_N_EVENTS 0
+#define HEAT_EXCHANGER_N_EVENTS 4
 #define HEAT_EXCHANGER_N_TIME_EVENTS 3
 #define HEAT_EXCHANGER_N_PERIODIC_EVENTS 0
 #define HEAT_EXCHANGER_JACOBIAN_IS_ANALYTIC 1
@@ -75,6 +75,12 @@
 #define HEAT_EXCHANGER_P_u_max 22  /* upper bound of the saturation block (valve opening) [percent] */
 #define HEAT_EXCHANGER_P_k_valve 23  /* gain k of the valve's first-order lag [kg/s/percent] */
 #define HEAT_EXCHANGER_P_tau_valve 24  /* time constant of the valve's first-order lag [s] */
+
+/* modes: modes[...] */
+#define HEAT_EXCHANGER_M_branch_1 0  /* held side of Abs(dT_cold - dT_hot) in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
+#define HEAT_EXCHANGER_M_branch_2 1  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
+#define HEAT_EXCHANGER_M_branch_3 2  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+#define HEAT_EXCHANGER_M_branch_4 3  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
 
 /* parameter-derived constants: out[...] of heat_exchanger_constants */
 #define HEAT_EXCHANGER_C_T_oil0 0  /* parameter T_oil0 = Piecewise((168/5, Eq(controlled, 1)), (169/5, True)) [degC] */
@@ -156,6 +162,12 @@ int heat_exchanger_apply_event(int event, double t, double *x, const double *u, 
 
 /* +1 rising, -1 falling, 0 either direction (also for an unknown event). */
 int heat_exchanger_event_direction(int event);
+
+/* The mode holding the side of event `event`'s switching surface (EVENT_BRANCHES), or -1: one of the model's own events (also for an unknown event). */
+int heat_exchanger_event_branch(int event);
+
+/* Re-read every held branch from the state in place, after an event instant and at the start: the side of each switching surface (EVENT_BRANCHES) farther than BRANCH_BAND from zero, until none changes. */
+int heat_exchanger_update_branches(double t, const double *x, const double *u, const double *p, double *modes);
 
 /* The instants of known discontinuities, in declaration order. */
 void heat_exchanger_time_events(const double *p, double *out);

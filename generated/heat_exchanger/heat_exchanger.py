@@ -61,6 +61,7 @@ __all__ = [
     "EVENT_DIRECTIONS",
     "EVENT_TRIGGERS",
     "EVENT_DESCRIPTIONS",
+    "EVENT_BRANCHES",
     "JACOBIAN_IS_ANALYTIC",
     "JACOBIAN_SPARSITY",
     "NEWTON_TOLERANCE",
@@ -81,6 +82,7 @@ __all__ = [
     "events",
     "guards",
     "apply_event",
+    "update_branches",
     "time_events",
     "periodic_events",
     "rhs_vectorized",
@@ -89,7 +91,7 @@ __all__ = [
     "PERIODIC_EVENTS",
 ]
 
-CONTRACT_VERSION = 3  # the bgc.contract this module implements
+CONTRACT_VERSION = 4  # the bgc.contract this module implements
 MODEL_NAME = 'heat_exchanger'
 MODEL_DESCRIPTION = 'Borutzky 12.13: counterflow heat exchanger, uncontrolled and PID-controlled'
 SOURCE_PATH = 'models/heat_exchanger.bg'
@@ -232,9 +234,24 @@ PARAMETER_DESCRIPTIONS = (
     "time constant of the valve's first-order lag",
 )
 
-MODE_NAMES = ()
-MODE_INITIAL = ()
-MODE_DESCRIPTIONS = ()
+MODE_NAMES = (
+    'branch#1',
+    'branch#2',
+    'branch#3',
+    'branch#4',
+)
+MODE_INITIAL = (
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+)
+MODE_DESCRIPTIONS = (
+    'held side of Abs(dT_cold - dT_hot) in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...',
+    'held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...',
+    'held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)',
+    'held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)',
+)
 
 CONSTANT_NAMES = (
     'T_oil0',
@@ -311,9 +328,30 @@ OUTPUT_DESCRIPTIONS = (
     'set point of the oil outlet temperature',
 )
 
-EVENT_DIRECTIONS = ()
-EVENT_TRIGGERS = ()
-EVENT_DESCRIPTIONS = ()
+EVENT_DIRECTIONS = (
+    0,
+    0,
+    0,
+    0,
+)
+EVENT_TRIGGERS = (
+    'crossing',
+    'crossing',
+    'crossing',
+    'crossing',
+)
+EVENT_DESCRIPTIONS = (
+    'Abs(dT_cold - dT_hot) in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...',
+    'Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...',
+    'limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)',
+    'limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)',
+)
+EVENT_BRANCHES = (
+    0,
+    1,
+    2,
+    3,
+)
 
 JACOBIAN_IS_ANALYTIC = True
 JACOBIAN_SPARSITY = (  # the (row, column) entries jacobian() may make nonzero
@@ -547,6 +585,9 @@ def rhs(t, x, u, p, modes):
     valve_limit__hi = bgc_c[17]  # parameter valve_limit.hi = u_max
     valve_lag__k = bgc_c[18]  # parameter valve_lag.k = k_valve
     valve_lag__tau = bgc_c[19]  # parameter valve_lag.tau = tau_valve
+    branch_2 = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
+    branch_3 = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+    branch_4 = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
     b1__f = ((valve_lag__y) if ((controlled == 1)) else (mdot_w0))  # modulated flow source 'water_valve': b1.f = Piecewise((valve_lag.y, Eq(controlled, 1)), (mdot_w0, True))
     water__b1__f = b1__f  # 1-junction 'water.hydraulic': water.b1.f = b1.f
     water__T_in = T_i_w  # signal water.T_in = T_i_w
@@ -561,7 +602,7 @@ def rhs(t, x, u, p, modes):
     T_i_oil = T_i_oil0 + 5*_bgc_step(t - t_inlet)  # signal T_i_oil = T_i_oil0 + 5*step(t - t_inlet)
     water__T = water__b5__e  # signal water.T = water.store.e
     dT_hot = T_i_oil - water__T  # signal dT_hot = T_i_oil - water.T
-    dT_lm = (((1/2)*dT_cold + (1/2)*dT_hot) if ((abs(dT_cold - dT_hot) < 1/1000000000)) else (_bgc_div((-dT_cold + dT_hot), -_bgc_log(dT_cold) + _bgc_log(dT_hot))))  # signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
+    dT_lm = (((((1/2)*dT_cold + (1/2)*dT_hot) if ((abs(dT_cold - dT_hot) < 1/1000000000)) else (_bgc_div((-dT_cold + dT_hot), -_bgc_log(dT_cold) + _bgc_log(dT_hot))))) if ((branch_2 == 0)) else ((1/2)*dT_cold + (1/2)*dT_hot) if ((branch_2 < 0)) else (_bgc_div((-dT_cold + dT_hot), -_bgc_log(dT_cold) + _bgc_log(dT_hot))))  # signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
     b4__f = A*dT_lm*k  # R element 'conduction': b4.f = A*dT_lm*k
     b5__f = b4__f  # 1-junction 'wall': b5.f = b4.f
     water__b6__f = water__b1__f*water__b6__e*water__c  # R element 'water.H_out': water.b6.f = water.b1.f*water.b6.e*water.c
@@ -581,7 +622,7 @@ def rhs(t, x, u, p, modes):
     controller__u = T_set - oil__T  # signal controller.u = T_set - oil.T
     controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi)  # signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi)
     valve_limit__u = controller__y  # signal valve_limit.u = controller.y
-    valve_limit__y = _bgc_limit(valve_limit__u, valve_limit__lo, valve_limit__hi)  # signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+    valve_limit__y = ((valve_limit__lo) if ((branch_3 < 0)) else (valve_limit__hi) if ((branch_4 > 0)) else (valve_limit__u) if ((branch_3 > 0) and (branch_4 < 0)) else (_bgc_limit(valve_limit__u, valve_limit__lo, valve_limit__hi)))  # signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
     valve_lag__u = valve_limit__y  # signal valve_lag.u = valve_limit.y
     out = numpy.empty(5)
     out[0] = water__b5__f  # C element 'water.store': dwater.store.q/dt = water.b5.f
@@ -626,6 +667,9 @@ def rhs_vectorized(t, x, u, p, modes):
     valve_limit__hi = bgc_c[17]  # parameter valve_limit.hi = u_max
     valve_lag__k = bgc_c[18]  # parameter valve_lag.k = k_valve
     valve_lag__tau = bgc_c[19]  # parameter valve_lag.tau = tau_valve
+    branch_2 = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
+    branch_3 = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+    branch_4 = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
     b1__f = numpy.where(numpy.equal(controlled, 1), valve_lag__y, mdot_w0)  # modulated flow source 'water_valve': b1.f = Piecewise((valve_lag.y, Eq(controlled, 1)), (mdot_w0, True))
     water__b1__f = b1__f  # 1-junction 'water.hydraulic': water.b1.f = b1.f
     water__T_in = T_i_w  # signal water.T_in = T_i_w
@@ -640,7 +684,7 @@ def rhs_vectorized(t, x, u, p, modes):
     T_i_oil = T_i_oil0 + 5*_bgc_vstep(t - t_inlet)  # signal T_i_oil = T_i_oil0 + 5*step(t - t_inlet)
     water__T = water__b5__e  # signal water.T = water.store.e
     dT_hot = T_i_oil - water__T  # signal dT_hot = T_i_oil - water.T
-    dT_lm = numpy.where(numpy.less(abs(dT_cold - dT_hot), 1/1000000000), (1/2)*dT_cold + (1/2)*dT_hot, (-dT_cold + dT_hot)/(-numpy.log(dT_cold) + numpy.log(dT_hot)))  # signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
+    dT_lm = numpy.where(numpy.equal(branch_2, 0), numpy.where(numpy.less(abs(dT_cold - dT_hot), 1/1000000000), (1/2)*dT_cold + (1/2)*dT_hot, (-dT_cold + dT_hot)/(-numpy.log(dT_cold) + numpy.log(dT_hot))), numpy.where(numpy.less(branch_2, 0), (1/2)*dT_cold + (1/2)*dT_hot, (-dT_cold + dT_hot)/(-numpy.log(dT_cold) + numpy.log(dT_hot))))  # signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
     b4__f = A*dT_lm*k  # R element 'conduction': b4.f = A*dT_lm*k
     b5__f = b4__f  # 1-junction 'wall': b5.f = b4.f
     water__b6__f = water__b1__f*water__b6__e*water__c  # R element 'water.H_out': water.b6.f = water.b1.f*water.b6.e*water.c
@@ -660,7 +704,7 @@ def rhs_vectorized(t, x, u, p, modes):
     controller__u = T_set - oil__T  # signal controller.u = T_set - oil.T
     controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi)  # signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi)
     valve_limit__u = controller__y  # signal valve_limit.u = controller.y
-    valve_limit__y = _bgc_vlimit(valve_limit__u, valve_limit__lo, valve_limit__hi)  # signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+    valve_limit__y = numpy.where(numpy.less(branch_3, 0), valve_limit__lo, numpy.where(numpy.greater(branch_4, 0), valve_limit__hi, numpy.where(numpy.logical_and(numpy.greater(branch_3, 0), numpy.less(branch_4, 0)), valve_limit__u, _bgc_vlimit(valve_limit__u, valve_limit__lo, valve_limit__hi))))  # signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
     valve_lag__u = valve_limit__y  # signal valve_lag.u = valve_limit.y
     out = numpy.empty((5,) + numpy.broadcast_shapes(numpy.shape(t), x.shape[1:]))
     out[0] = water__b5__f  # C element 'water.store': dwater.store.q/dt = water.b5.f
@@ -699,6 +743,9 @@ def outputs(t, x, u, p, modes):
     controller__N = bgc_c[14]  # parameter controller.N = N_d
     valve_limit__lo = bgc_c[16]  # parameter valve_limit.lo = u_min
     valve_limit__hi = bgc_c[17]  # parameter valve_limit.hi = u_max
+    branch_2 = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
+    branch_3 = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+    branch_4 = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
     b1__f = ((valve_lag__y) if ((controlled == 1)) else (mdot_w0))  # modulated flow source 'water_valve': b1.f = Piecewise((valve_lag.y, Eq(controlled, 1)), (mdot_w0, True))
     water__b1__f = b1__f  # 1-junction 'water.hydraulic': water.b1.f = b1.f
     water__b5__e = _bgc_div(water__store__q, water__c*water__m)  # C element 'water.store': water.b5.e = water.store.q/(water.c*water.m)
@@ -708,7 +755,7 @@ def outputs(t, x, u, p, modes):
     T_i_oil = T_i_oil0 + 5*_bgc_step(t - t_inlet)  # signal T_i_oil = T_i_oil0 + 5*step(t - t_inlet)
     water__T = water__b5__e  # signal water.T = water.store.e
     dT_hot = T_i_oil - water__T  # signal dT_hot = T_i_oil - water.T
-    dT_lm = (((1/2)*dT_cold + (1/2)*dT_hot) if ((abs(dT_cold - dT_hot) < 1/1000000000)) else (_bgc_div((-dT_cold + dT_hot), -_bgc_log(dT_cold) + _bgc_log(dT_hot))))  # signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
+    dT_lm = (((((1/2)*dT_cold + (1/2)*dT_hot) if ((abs(dT_cold - dT_hot) < 1/1000000000)) else (_bgc_div((-dT_cold + dT_hot), -_bgc_log(dT_cold) + _bgc_log(dT_hot))))) if ((branch_2 == 0)) else ((1/2)*dT_cold + (1/2)*dT_hot) if ((branch_2 < 0)) else (_bgc_div((-dT_cold + dT_hot), -_bgc_log(dT_cold) + _bgc_log(dT_hot))))  # signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
     b4__f = A*dT_lm*k  # R element 'conduction': b4.f = A*dT_lm*k
     mdot_oil = mdot_oil0*((1/10)*_bgc_step(t - t_flow) + 1)  # signal mdot_oil = mdot_oil0*(step(t - t_flow)/10 + 1)
     b2__f = mdot_oil  # modulated flow source 'oil_pump': b2.f = mdot_oil
@@ -719,7 +766,7 @@ def outputs(t, x, u, p, modes):
     controller__u = T_set - oil__T  # signal controller.u = T_set - oil.T
     controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi)  # signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi)
     valve_limit__u = controller__y  # signal valve_limit.u = controller.y
-    valve_limit__y = _bgc_limit(valve_limit__u, valve_limit__lo, valve_limit__hi)  # signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+    valve_limit__y = ((valve_limit__lo) if ((branch_3 < 0)) else (valve_limit__hi) if ((branch_4 > 0)) else (valve_limit__u) if ((branch_3 > 0) and (branch_4 < 0)) else (_bgc_limit(valve_limit__u, valve_limit__lo, valve_limit__hi)))  # signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
     out = numpy.empty(7)
     out[0] = oil__T  # output T_oil = oil.T
     out[1] = water__T  # output T_w = water.T
@@ -761,6 +808,9 @@ def outputs_vectorized(t, x, u, p, modes):
     controller__N = bgc_c[14]  # parameter controller.N = N_d
     valve_limit__lo = bgc_c[16]  # parameter valve_limit.lo = u_min
     valve_limit__hi = bgc_c[17]  # parameter valve_limit.hi = u_max
+    branch_2 = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
+    branch_3 = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+    branch_4 = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
     b1__f = numpy.where(numpy.equal(controlled, 1), valve_lag__y, mdot_w0)  # modulated flow source 'water_valve': b1.f = Piecewise((valve_lag.y, Eq(controlled, 1)), (mdot_w0, True))
     water__b1__f = b1__f  # 1-junction 'water.hydraulic': water.b1.f = b1.f
     water__b5__e = water__store__q/(water__c*water__m)  # C element 'water.store': water.b5.e = water.store.q/(water.c*water.m)
@@ -770,7 +820,7 @@ def outputs_vectorized(t, x, u, p, modes):
     T_i_oil = T_i_oil0 + 5*_bgc_vstep(t - t_inlet)  # signal T_i_oil = T_i_oil0 + 5*step(t - t_inlet)
     water__T = water__b5__e  # signal water.T = water.store.e
     dT_hot = T_i_oil - water__T  # signal dT_hot = T_i_oil - water.T
-    dT_lm = numpy.where(numpy.less(abs(dT_cold - dT_hot), 1/1000000000), (1/2)*dT_cold + (1/2)*dT_hot, (-dT_cold + dT_hot)/(-numpy.log(dT_cold) + numpy.log(dT_hot)))  # signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
+    dT_lm = numpy.where(numpy.equal(branch_2, 0), numpy.where(numpy.less(abs(dT_cold - dT_hot), 1/1000000000), (1/2)*dT_cold + (1/2)*dT_hot, (-dT_cold + dT_hot)/(-numpy.log(dT_cold) + numpy.log(dT_hot))), numpy.where(numpy.less(branch_2, 0), (1/2)*dT_cold + (1/2)*dT_hot, (-dT_cold + dT_hot)/(-numpy.log(dT_cold) + numpy.log(dT_hot))))  # signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
     b4__f = A*dT_lm*k  # R element 'conduction': b4.f = A*dT_lm*k
     mdot_oil = mdot_oil0*((1/10)*_bgc_vstep(t - t_flow) + 1)  # signal mdot_oil = mdot_oil0*(step(t - t_flow)/10 + 1)
     b2__f = mdot_oil  # modulated flow source 'oil_pump': b2.f = mdot_oil
@@ -781,7 +831,7 @@ def outputs_vectorized(t, x, u, p, modes):
     controller__u = T_set - oil__T  # signal controller.u = T_set - oil.T
     controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi)  # signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi)
     valve_limit__u = controller__y  # signal valve_limit.u = controller.y
-    valve_limit__y = _bgc_vlimit(valve_limit__u, valve_limit__lo, valve_limit__hi)  # signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+    valve_limit__y = numpy.where(numpy.less(branch_3, 0), valve_limit__lo, numpy.where(numpy.greater(branch_4, 0), valve_limit__hi, numpy.where(numpy.logical_and(numpy.greater(branch_3, 0), numpy.less(branch_4, 0)), valve_limit__u, _bgc_vlimit(valve_limit__u, valve_limit__lo, valve_limit__hi))))  # signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
     out = numpy.empty((7,) + numpy.broadcast_shapes(numpy.shape(t), x.shape[1:]))
     out[0] = oil__T  # output T_oil = oil.T
     out[1] = water__T  # output T_w = water.T
@@ -825,44 +875,58 @@ def jacobian(t, x, u, p, modes):
     valve_limit__hi = bgc_c[17]  # parameter valve_limit.hi = u_max
     valve_lag__k = bgc_c[18]  # parameter valve_lag.k = k_valve
     valve_lag__tau = bgc_c[19]  # parameter valve_lag.tau = tau_valve
+    branch_2 = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
+    branch_3 = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+    branch_4 = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
     cse_0 = _bgc_div(1, water__m)
     cse_1 = (controlled == 1)
     cse_2 = _bgc_div(1, water__c)
     cse_3 = cse_0*cse_2
-    cse_4 = _bgc_div(1, oil__c)
-    cse_5 = _bgc_div(1, oil__m)
-    cse_6 = cse_4*cse_5
-    cse_7 = -cse_6*oil__store__q
-    cse_8 = T_i_w + cse_7
-    cse_9 = T_i_oil0 - cse_3*water__store__q + 5*_bgc_step(t - t_inlet)
-    cse_10 = cse_8 + cse_9
-    cse_11 = (abs(cse_10) < 1/1000000000)
-    cse_12 = -cse_8
-    cse_13 = -_bgc_log(cse_12) + _bgc_log(cse_9)
-    cse_14 = _bgc_div(1, cse_13)
-    cse_15 = _bgc_pow(cse_13, -2)
-    cse_16 = A*k
-    cse_17 = cse_16*((-1/2*cse_3) if (cse_11) else (_bgc_div(cse_0*cse_10*cse_15*cse_2, cse_9) - cse_14*cse_3))
-    cse_18 = cse_16*(((1/2)*cse_6) if (cse_11) else (_bgc_div(cse_10*cse_15*cse_4*cse_5, cse_12) - cse_14*cse_6))
-    cse_19 = ((1) if (cse_1) else (0))
-    cse_20 = _bgc_div(controller__N, controller__Td)
-    cse_21 = _bgc_div(1, valve_lag__tau)
-    cse_22 = T_set0 + cse_7 + (-T_set0 + T_set1)*_bgc_step(t - t_set)
-    cse_23 = controller__K*(controller__N*(-controller__z + cse_22) + controller__xi + cse_22)
-    cse_24 = controller__K*cse_21*valve_lag__k*((1) if ((cse_23 > valve_limit__lo) and (cse_23 < valve_limit__hi)) else (0))
+    cse_4 = -1/2*cse_3
+    cse_5 = _bgc_div(1, oil__c)
+    cse_6 = _bgc_div(1, oil__m)
+    cse_7 = cse_5*cse_6
+    cse_8 = -cse_7*oil__store__q
+    cse_9 = T_i_w + cse_8
+    cse_10 = T_i_oil0 - cse_3*water__store__q + 5*_bgc_step(t - t_inlet)
+    cse_11 = cse_10 + cse_9
+    cse_12 = (abs(cse_11) < 1/1000000000)
+    cse_13 = -cse_9
+    cse_14 = _bgc_log(cse_10) - _bgc_log(cse_13)
+    cse_15 = _bgc_div(1, cse_14)
+    cse_16 = _bgc_pow(cse_14, -2)
+    cse_17 = _bgc_div(cse_0*cse_11*cse_16*cse_2, cse_10) - cse_15*cse_3
+    cse_18 = (branch_2 == 0)
+    cse_19 = (branch_2 < 0)
+    cse_20 = A*k
+    cse_21 = cse_20*((((cse_4) if (cse_12) else (cse_17))) if (cse_18) else (cse_4) if (cse_19) else (cse_17))
+    cse_22 = (1/2)*cse_7
+    cse_23 = _bgc_div(cse_11*cse_16*cse_5*cse_6, cse_13) - cse_15*cse_7
+    cse_24 = cse_20*((((cse_22) if (cse_12) else (cse_23))) if (cse_18) else (cse_22) if (cse_19) else (cse_23))
+    cse_25 = ((1) if (cse_1) else (0))
+    cse_26 = _bgc_div(controller__N, controller__Td)
+    cse_27 = (branch_4 > 0) or (branch_3 < 0)
+    cse_28 = controller__K*(-controller__N*cse_7 - cse_7)
+    cse_29 = (branch_3 > 0) and (branch_4 < 0)
+    cse_30 = T_set0 + cse_8 + (-T_set0 + T_set1)*_bgc_step(t - t_set)
+    cse_31 = controller__K*(controller__N*(-controller__z + cse_30) + controller__xi + cse_30)
+    cse_32 = ((1) if ((cse_31 > valve_limit__lo) and (cse_31 < valve_limit__hi)) else (0))
+    cse_33 = _bgc_div(1, valve_lag__tau)
+    cse_34 = cse_33*valve_lag__k
+    cse_35 = controller__K*cse_32
     out = numpy.zeros((5, 5))
-    out[0, 0] = -cse_0*((valve_lag__y) if (cse_1) else (mdot_w0)) + cse_17  # d der(water.store.q) / d water.store.q
-    out[0, 1] = cse_18  # d der(water.store.q) / d oil.store.q
-    out[0, 4] = T_i_w*cse_19*water__c - cse_0*cse_19*water__store__q  # d der(water.store.q) / d valve_lag.y
-    out[1, 0] = -cse_17  # d der(oil.store.q) / d water.store.q
-    out[1, 1] = -cse_18 - cse_5*mdot_oil0*((1/10)*_bgc_step(t - t_flow) + 1)  # d der(oil.store.q) / d oil.store.q
-    out[2, 1] = -_bgc_div(cse_6, controller__Ti)  # d der(controller.xi) / d oil.store.q
-    out[3, 1] = -cse_20*cse_6  # d der(controller.z) / d oil.store.q
-    out[3, 3] = -cse_20  # d der(controller.z) / d controller.z
-    out[4, 1] = cse_24*(-controller__N*cse_6 - cse_6)  # d der(valve_lag.y) / d oil.store.q
-    out[4, 2] = cse_24  # d der(valve_lag.y) / d controller.xi
-    out[4, 3] = -controller__N*cse_24  # d der(valve_lag.y) / d controller.z
-    out[4, 4] = -cse_21  # d der(valve_lag.y) / d valve_lag.y
+    out[0, 0] = -cse_0*((valve_lag__y) if (cse_1) else (mdot_w0)) + cse_21  # d der(water.store.q) / d water.store.q
+    out[0, 1] = cse_24  # d der(water.store.q) / d oil.store.q
+    out[0, 4] = T_i_w*cse_25*water__c - cse_0*cse_25*water__store__q  # d der(water.store.q) / d valve_lag.y
+    out[1, 0] = -cse_21  # d der(oil.store.q) / d water.store.q
+    out[1, 1] = -cse_24 - cse_6*mdot_oil0*((1/10)*_bgc_step(t - t_flow) + 1)  # d der(oil.store.q) / d oil.store.q
+    out[2, 1] = -_bgc_div(cse_7, controller__Ti)  # d der(controller.xi) / d oil.store.q
+    out[3, 1] = -cse_26*cse_7  # d der(controller.z) / d oil.store.q
+    out[3, 3] = -cse_26  # d der(controller.z) / d controller.z
+    out[4, 1] = cse_34*((0) if (cse_27) else (cse_28) if (cse_29) else (cse_28*cse_32))  # d der(valve_lag.y) / d oil.store.q
+    out[4, 2] = cse_34*((0) if (cse_27) else (controller__K) if (cse_29) else (cse_35))  # d der(valve_lag.y) / d controller.xi
+    out[4, 3] = cse_34*((0) if (cse_27) else (-controller__K*controller__N) if (cse_29) else (-controller__N*cse_35))  # d der(valve_lag.y) / d controller.z
+    out[4, 4] = -cse_33  # d der(valve_lag.y) / d valve_lag.y
     return out
 
 
@@ -896,34 +960,47 @@ def output_jacobian(t, x, u, p, modes):
     controller__N = bgc_c[14]  # parameter controller.N = N_d
     valve_limit__lo = bgc_c[16]  # parameter valve_limit.lo = u_min
     valve_limit__hi = bgc_c[17]  # parameter valve_limit.hi = u_max
-    cse_25 = _bgc_div(1, oil__c)
-    cse_26 = _bgc_div(1, oil__m)
-    cse_27 = cse_25*cse_26
-    cse_28 = _bgc_div(1, water__c)
-    cse_29 = _bgc_div(1, water__m)
-    cse_30 = cse_28*cse_29
-    cse_31 = -cse_27*oil__store__q
-    cse_32 = T_i_w + cse_31
-    cse_33 = T_i_oil0 - cse_30*water__store__q + 5*_bgc_step(t - t_inlet)
-    cse_34 = cse_32 + cse_33
-    cse_35 = (abs(cse_34) < 1/1000000000)
-    cse_36 = -cse_32
-    cse_37 = _bgc_log(cse_33) - _bgc_log(cse_36)
-    cse_38 = _bgc_div(1, cse_37)
-    cse_39 = _bgc_pow(cse_37, -2)
-    cse_40 = A*k
-    cse_41 = T_set0 + cse_31 + (-T_set0 + T_set1)*_bgc_step(t - t_set)
-    cse_42 = controller__K*(controller__N*(-controller__z + cse_41) + controller__xi + cse_41)
-    cse_43 = controller__K*((1) if ((cse_42 > valve_limit__lo) and (cse_42 < valve_limit__hi)) else (0))
+    branch_2 = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
+    branch_3 = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+    branch_4 = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+    cse_36 = _bgc_div(1, oil__c)
+    cse_37 = _bgc_div(1, oil__m)
+    cse_38 = cse_36*cse_37
+    cse_39 = _bgc_div(1, water__c)
+    cse_40 = _bgc_div(1, water__m)
+    cse_41 = cse_39*cse_40
+    cse_42 = -1/2*cse_41
+    cse_43 = -cse_38*oil__store__q
+    cse_44 = T_i_w + cse_43
+    cse_45 = T_i_oil0 - cse_41*water__store__q + 5*_bgc_step(t - t_inlet)
+    cse_46 = cse_44 + cse_45
+    cse_47 = (abs(cse_46) < 1/1000000000)
+    cse_48 = -cse_44
+    cse_49 = _bgc_log(cse_45) - _bgc_log(cse_48)
+    cse_50 = _bgc_div(1, cse_49)
+    cse_51 = _bgc_pow(cse_49, -2)
+    cse_52 = _bgc_div(cse_39*cse_40*cse_46*cse_51, cse_45) - cse_41*cse_50
+    cse_53 = (branch_2 == 0)
+    cse_54 = (branch_2 < 0)
+    cse_55 = A*k
+    cse_56 = (1/2)*cse_38
+    cse_57 = _bgc_div(cse_36*cse_37*cse_46*cse_51, cse_48) - cse_38*cse_50
+    cse_58 = (branch_4 > 0) or (branch_3 < 0)
+    cse_59 = controller__K*(-controller__N*cse_38 - cse_38)
+    cse_60 = (branch_3 > 0) and (branch_4 < 0)
+    cse_61 = T_set0 + cse_43 + (-T_set0 + T_set1)*_bgc_step(t - t_set)
+    cse_62 = controller__K*(controller__N*(-controller__z + cse_61) + controller__xi + cse_61)
+    cse_63 = ((1) if ((cse_62 > valve_limit__lo) and (cse_62 < valve_limit__hi)) else (0))
+    cse_64 = controller__K*cse_63
     out = numpy.zeros((7, 5))
-    out[0, 1] = cse_27  # d T_oil / d oil.store.q
-    out[1, 0] = cse_30  # d T_w / d water.store.q
+    out[0, 1] = cse_38  # d T_oil / d oil.store.q
+    out[1, 0] = cse_41  # d T_w / d water.store.q
     out[2, 4] = ((1) if ((controlled == 1)) else (0))  # d mdot_w / d valve_lag.y
-    out[4, 0] = cse_40*((-1/2*cse_30) if (cse_35) else (_bgc_div(cse_28*cse_29*cse_34*cse_39, cse_33) - cse_30*cse_38))  # d Q_wall / d water.store.q
-    out[4, 1] = cse_40*(((1/2)*cse_27) if (cse_35) else (_bgc_div(cse_25*cse_26*cse_34*cse_39, cse_36) - cse_27*cse_38))  # d Q_wall / d oil.store.q
-    out[5, 1] = cse_43*(-controller__N*cse_27 - cse_27)  # d valve_command / d oil.store.q
-    out[5, 2] = cse_43  # d valve_command / d controller.xi
-    out[5, 3] = -controller__N*cse_43  # d valve_command / d controller.z
+    out[4, 0] = cse_55*((((cse_42) if (cse_47) else (cse_52))) if (cse_53) else (cse_42) if (cse_54) else (cse_52))  # d Q_wall / d water.store.q
+    out[4, 1] = cse_55*((((cse_56) if (cse_47) else (cse_57))) if (cse_53) else (cse_56) if (cse_54) else (cse_57))  # d Q_wall / d oil.store.q
+    out[5, 1] = ((0) if (cse_58) else (cse_59) if (cse_60) else (cse_59*cse_63))  # d valve_command / d oil.store.q
+    out[5, 2] = ((0) if (cse_58) else (controller__K) if (cse_60) else (cse_64))  # d valve_command / d controller.xi
+    out[5, 3] = ((0) if (cse_58) else (-controller__K*controller__N) if (cse_60) else (-controller__N*cse_64))  # d valve_command / d controller.z
     return out
 
 
@@ -935,13 +1012,40 @@ def output_input_jacobian(t, x, u, p, modes):
 
 def events(t, x, u, p, modes):
     """The event indicator functions: event k happens where out[k] crosses zero (EVENT_DIRECTIONS)."""
-    out = numpy.empty(0)
+    bgc_c = constants(p)
+    water__store__q = x[0]  # displacement q of C element 'water.store' [J]
+    oil__store__q = x[1]  # displacement q of C element 'oil.store' [J]
+    controller__xi = x[2]  # integral of the error divided by Ti [degC]
+    controller__z = x[3]  # state of the derivative filter: z = u/(1 + Td/N s) [degC]
+    T_i_oil0 = p[8]  # oil temperature at the inlet [degC]
+    T_i_w = p[9]  # water temperature at the inlet [degC]
+    T_set0 = p[13]  # set point of the oil outlet temperature [degC]
+    T_set1 = p[14]  # set point after t_set [degC]
+    t_set = p[15]  # time of the set point step [s]
+    t_inlet = bgc_c[2]  # parameter t_inlet = Piecewise((8000, Eq(controlled, 1)), (5000, True))
+    water__c = bgc_c[3]  # parameter water.c = c_w
+    water__m = bgc_c[4]  # parameter water.m = m_w
+    oil__c = bgc_c[7]  # parameter oil.c = c_oil
+    oil__m = bgc_c[8]  # parameter oil.m = m_oil
+    controller__K = bgc_c[11]  # parameter controller.K = K_c
+    controller__N = bgc_c[14]  # parameter controller.N = N_d
+    valve_limit__lo = bgc_c[16]  # parameter valve_limit.lo = u_min
+    valve_limit__hi = bgc_c[17]  # parameter valve_limit.hi = u_max
+    out = numpy.empty(4)
+    out[0] = -T_i_oil0 - T_i_w - 5*_bgc_step(t - t_inlet) + _bgc_div(water__store__q, water__c*water__m) + _bgc_div(oil__store__q, oil__c*oil__m)  # Abs(dT_cold - dT_hot) in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
+    out[1] = abs(T_i_oil0 + T_i_w + 5*_bgc_step(t - t_inlet) - _bgc_div(water__store__q, water__c*water__m) - _bgc_div(oil__store__q, oil__c*oil__m)) - 1/1000000000  # Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
+    out[2] = controller__K*(T_set0 + controller__N*(T_set0 - controller__z + (-T_set0 + T_set1)*_bgc_step(t - t_set) - _bgc_div(oil__store__q, oil__c*oil__m)) + controller__xi + (-T_set0 + T_set1)*_bgc_step(t - t_set) - _bgc_div(oil__store__q, oil__c*oil__m)) - valve_limit__lo  # limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+    out[3] = controller__K*(T_set0 + controller__N*(T_set0 - controller__z + (-T_set0 + T_set1)*_bgc_step(t - t_set) - _bgc_div(oil__store__q, oil__c*oil__m)) + controller__xi + (-T_set0 + T_set1)*_bgc_step(t - t_set) - _bgc_div(oil__store__q, oil__c*oil__m)) - valve_limit__hi  # limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
     return out
 
 
 def guards(t, x, u, p, modes):
     """1.0 where an event's guard holds at (t, x, u), else 0.0 (1.0 for events without a guard)."""
-    out = numpy.empty(0)
+    out = numpy.empty(4)
+    out[0] = 1.0  # guard of: Abs(dT_cold - dT_hot) in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
+    out[1] = 1.0  # guard of: Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
+    out[2] = 1.0  # guard of: limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+    out[3] = 1.0  # guard of: limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
     return out
 
 
@@ -951,7 +1055,48 @@ def apply_event(event, t, x, u, p, modes):
     If the event's guard does not hold, nothing changes.  Every action is computed from the
     values before the event, as if all happened at once.
     """
-    raise IndexError(f"event {event} out of range: the model has no events")
+    branch_1 = modes[0]  # held side of Abs(dT_cold - dT_hot) in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
+    branch_2 = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
+    branch_3 = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+    branch_4 = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+    x = numpy.array(x, dtype=float)
+    modes = numpy.array(modes, dtype=float)
+    if event == 0:  # Abs(dT_cold - dT_hot) in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
+        modes[0] = -branch_1  # branch#1 = -branch#1
+    elif event == 1:  # Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
+        modes[1] = -branch_2  # branch#2 = -branch#2
+    elif event == 2:  # limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+        modes[2] = -branch_3  # branch#3 = -branch#3
+    elif event == 3:  # limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+        modes[3] = -branch_4  # branch#4 = -branch#4
+    else:
+        raise IndexError(f"event {event} out of range: the model has 4 events")
+    return x, modes
+
+
+def update_branches(t, x, u, p, modes):
+    """The modes with every held branch re-read from the state at (t, x, u), as a new array.
+
+    The side (+1, -1) of each switching surface (EVENT_BRANCHES) whose event function is farther
+    than 1e-12 from zero; nearer, it keeps the side it has.  Again until no side changes (the
+    surfaces may depend on the sides), at most 10 times.
+    """
+    modes = numpy.array(modes, dtype=float)
+    for _bgc_iteration in range(10):
+        g = events(t, x, u, p, modes)
+        sides = modes.copy()
+        if abs(g[0]) > 1e-12:  # Abs(dT_cold - dT_hot) in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
+            sides[0] = 1.0 if g[0] > 0 else -1.0
+        if abs(g[1]) > 1e-12:  # Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
+            sides[1] = 1.0 if g[1] > 0 else -1.0
+        if abs(g[2]) > 1e-12:  # limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+            sides[2] = 1.0 if g[2] > 0 else -1.0
+        if abs(g[3]) > 1e-12:  # limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+            sides[3] = 1.0 if g[3] > 0 else -1.0
+        if numpy.array_equal(sides, modes):
+            break
+        modes = sides
+    return modes
 
 
 def time_events(p):

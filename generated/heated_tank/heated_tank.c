@@ -237,10 +237,29 @@ int heated_tank_apply_event(int event, double t, double *x, const double *u, con
     return HEATED_TANK_ERROR_EVENT;
 }
 
+/* Every held branch re-read from the state at (t, x, u), in place: the side (+1, -1) of each
+   switching surface whose event function is farther than 1e-12 from zero (nearer, it keeps
+   its side); again until no side changes, at most 10 times. */
+int heated_tank_update_branches(double t, const double *x, const double *u, const double *p, double *modes)
+{
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    return HEATED_TANK_OK;
+}
+
 int heated_tank_event_direction(int event)
 {
     (void)event;
     return 0;
+}
+
+int heated_tank_event_branch(int event)
+{
+    (void)event;
+    return -1;
 }
 
 void heated_tank_time_events(const double *p, double *out)

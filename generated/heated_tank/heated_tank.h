@@ -15,7 +15,7 @@
 #define HEATED_TANK_SOURCE_PATH "models/heated_tank.bg"
 #define HEATED_TANK_SOURCE_SHA256 "50c2c5f24274989c87f8c4ac00488c845085682fd7c57abfa8affa374bee240c"
 #define HEATED_TANK_BGC_VERSION "0.1.0"
-#define HEATED_TANK_CONTRACT_VERSION 3  /* the bgc.contract this model implements */
+#define HEATED_TANK_CONTRACT_VERSION 4  /* the bgc.contract this model implements */
 
 #define HEATED_TANK_N_STATES 2
 #define HEATED_TANK_N_INPUTS 0
@@ -118,6 +118,12 @@ int heated_tank_apply_event(int event, double t, double *x, const double *u, con
 
 /* +1 rising, -1 falling, 0 either direction (also for an unknown event). */
 int heated_tank_event_direction(int event);
+
+/* The mode holding the side of event `event`'s switching surface (EVENT_BRANCHES), or -1: one of the model's own events (also for an unknown event). */
+int heated_tank_event_branch(int event);
+
+/* Re-read every held branch from the state in place, after an event instant and at the start: the side of each switching surface (EVENT_BRANCHES) farther than BRANCH_BAND from zero, until none changes. */
+int heated_tank_update_branches(double t, const double *x, const double *u, const double *p, double *modes);
 
 /* The instants of known discontinuities, in declaration order. */
 void heated_tank_time_events(const double *p, double *out);

@@ -244,10 +244,29 @@ int inverted_pendulum_apply_event(int event, double t, double *x, const double *
     return INVERTED_PENDULUM_ERROR_EVENT;
 }
 
+/* Every held branch re-read from the state at (t, x, u), in place: the side (+1, -1) of each
+   switching surface whose event function is farther than 1e-12 from zero (nearer, it keeps
+   its side); again until no side changes, at most 10 times. */
+int inverted_pendulum_update_branches(double t, const double *x, const double *u, const double *p, double *modes)
+{
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    return INVERTED_PENDULUM_OK;
+}
+
 int inverted_pendulum_event_direction(int event)
 {
     (void)event;
     return 0;
+}
+
+int inverted_pendulum_event_branch(int event)
+{
+    (void)event;
+    return -1;
 }
 
 void inverted_pendulum_time_events(const double *p, double *out)

@@ -15,7 +15,7 @@
 #define INVERTED_PENDULUM_SOURCE_PATH "models/inverted_pendulum.bg"
 #define INVERTED_PENDULUM_SOURCE_SHA256 "6ce5c276b5209b38a5b95157313fa737b0d1dbe0d1c3575eb8e04216ab22718f"
 #define INVERTED_PENDULUM_BGC_VERSION "0.1.0"
-#define INVERTED_PENDULUM_CONTRACT_VERSION 3  /* the bgc.contract this model implements */
+#define INVERTED_PENDULUM_CONTRACT_VERSION 4  /* the bgc.contract this model implements */
 
 #define INVERTED_PENDULUM_N_STATES 4
 #define INVERTED_PENDULUM_N_INPUTS 1
@@ -116,6 +116,12 @@ int inverted_pendulum_apply_event(int event, double t, double *x, const double *
 
 /* +1 rising, -1 falling, 0 either direction (also for an unknown event). */
 int inverted_pendulum_event_direction(int event);
+
+/* The mode holding the side of event `event`'s switching surface (EVENT_BRANCHES), or -1: one of the model's own events (also for an unknown event). */
+int inverted_pendulum_event_branch(int event);
+
+/* Re-read every held branch from the state in place, after an event instant and at the start: the side of each switching surface (EVENT_BRANCHES) farther than BRANCH_BAND from zero, until none changes. */
+int inverted_pendulum_update_branches(double t, const double *x, const double *u, const double *p, double *modes);
 
 /* The instants of known discontinuities, in declaration order. */
 void inverted_pendulum_time_events(const double *p, double *out);

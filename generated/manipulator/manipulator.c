@@ -321,10 +321,29 @@ int manipulator_apply_event(int event, double t, double *x, const double *u, con
     return MANIPULATOR_ERROR_EVENT;
 }
 
+/* Every held branch re-read from the state at (t, x, u), in place: the side (+1, -1) of each
+   switching surface whose event function is farther than 1e-12 from zero (nearer, it keeps
+   its side); again until no side changes, at most 10 times. */
+int manipulator_update_branches(double t, const double *x, const double *u, const double *p, double *modes)
+{
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    return MANIPULATOR_OK;
+}
+
 int manipulator_event_direction(int event)
 {
     (void)event;
     return 0;
+}
+
+int manipulator_event_branch(int event)
+{
+    (void)event;
+    return -1;
 }
 
 void manipulator_time_events(const double *p, double *out)

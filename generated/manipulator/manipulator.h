@@ -15,7 +15,7 @@
 #define MANIPULATOR_SOURCE_PATH "models/manipulator.bg"
 #define MANIPULATOR_SOURCE_SHA256 "8048d9e5759b18d8f2883ac9206422d236dc62c8a75821355faf77f77c0271b3"
 #define MANIPULATOR_BGC_VERSION "0.1.0"
-#define MANIPULATOR_CONTRACT_VERSION 3  /* the bgc.contract this model implements */
+#define MANIPULATOR_CONTRACT_VERSION 4  /* the bgc.contract this model implements */
 
 #define MANIPULATOR_N_STATES 4
 #define MANIPULATOR_N_INPUTS 0
@@ -117,6 +117,12 @@ int manipulator_apply_event(int event, double t, double *x, const double *u, con
 
 /* +1 rising, -1 falling, 0 either direction (also for an unknown event). */
 int manipulator_event_direction(int event);
+
+/* The mode holding the side of event `event`'s switching surface (EVENT_BRANCHES), or -1: one of the model's own events (also for an unknown event). */
+int manipulator_event_branch(int event);
+
+/* Re-read every held branch from the state in place, after an event instant and at the start: the side of each switching surface (EVENT_BRANCHES) farther than BRANCH_BAND from zero, until none changes. */
+int manipulator_update_branches(double t, const double *x, const double *u, const double *p, double *modes);
 
 /* The instants of known discontinuities, in declaration order. */
 void manipulator_time_events(const double *p, double *out);

@@ -15,7 +15,7 @@
 #define PIEZO_SEISMOMETER_SOURCE_PATH "models/piezo_seismometer.bg"
 #define PIEZO_SEISMOMETER_SOURCE_SHA256 "4922dee4cfb0c5352c0bab18d2dd23647028dbf630d959014c218e44c61fc522"
 #define PIEZO_SEISMOMETER_BGC_VERSION "0.1.0"
-#define PIEZO_SEISMOMETER_CONTRACT_VERSION 3  /* the bgc.contract this model implements */
+#define PIEZO_SEISMOMETER_CONTRACT_VERSION 4  /* the bgc.contract this model implements */
 
 #define PIEZO_SEISMOMETER_N_STATES 5
 #define PIEZO_SEISMOMETER_N_INPUTS 1
@@ -127,6 +127,12 @@ int piezo_seismometer_apply_event(int event, double t, double *x, const double *
 
 /* +1 rising, -1 falling, 0 either direction (also for an unknown event). */
 int piezo_seismometer_event_direction(int event);
+
+/* The mode holding the side of event `event`'s switching surface (EVENT_BRANCHES), or -1: one of the model's own events (also for an unknown event). */
+int piezo_seismometer_event_branch(int event);
+
+/* Re-read every held branch from the state in place, after an event instant and at the start: the side of each switching surface (EVENT_BRANCHES) farther than BRANCH_BAND from zero, until none changes. */
+int piezo_seismometer_update_branches(double t, const double *x, const double *u, const double *p, double *modes);
 
 /* The instants of known discontinuities, in declaration order. */
 void piezo_seismometer_time_events(const double *p, double *out);

@@ -48,6 +48,7 @@ void quarter_vehicle_default_parameters(double *out)
 void quarter_vehicle_initial_modes(double *out)
 {
     out[QUARTER_VEHICLE_M_b] = 1.0;  /* 1: strut sticks (constraint force lambda); 0: strut slips (friction F_slip) */
+    out[QUARTER_VEHICLE_M_branch_1] = 0.0;  /* held side of sign(b13.f) in R element 'slip' */
 }
 
 void quarter_vehicle_default_inputs(double t, const double *p, double *out)
@@ -94,6 +95,7 @@ int quarter_vehicle_rhs(double t, const double *x, const double *u, const double
     const double t1 = p[QUARTER_VEHICLE_P_t1];  /* end of the road ramp (inferred, see CASES.md) [s] */
     const double u1 = p[QUARTER_VEHICLE_P_u1];  /* height of the road ramp (inferred, see CASES.md) [m] */
     const double b = modes[QUARTER_VEHICLE_M_b];  /* 1: strut sticks (constraint force lambda); 0: strut slips (friction F_slip) */
+    const double branch_1 = modes[QUARTER_VEHICLE_M_branch_1];  /* held side of sign(b13.f) in R element 'slip' */
     const double b1__f = u1*bgc_pulse(t, t0, t1)/(-t0 + t1);  /* modulated flow source 'road': b1.f = u1*pulse(t, t0, t1)/(-t0 + t1) */
     const double b4__e = k_w*tyre_k__q;  /* C element 'tyre_k': b4.e = k_w*tyre_k.q */
     const double b6__f = wheel__p/m_w;  /* I element 'wheel': b6.f = wheel.p/m_w */
@@ -113,7 +115,7 @@ int quarter_vehicle_rhs(double t, const double *x, const double *u, const double
     const double b11__e = b11__f*r_c;  /* R element 'strut_r': b11.e = b11.f*r_c */
     const double b12__f = b9__f;  /* 1-junction 'j_rel': b12.f = b9.f */
     const double b13__f = b12__f*(1 - b);  /* modulated transformer 'sw_slip': b13.f = b12.f*(1 - b) */
-    const double b13__e = F_s*bgc_sign(b13__f);  /* R element 'slip': b13.e = F_s*sign(b13.f) */
+    const double b13__e = F_s*((branch_1 > 0) ? (1) : ((branch_1 < 0) ? (-1) : (bgc_sign(b13__f))));  /* R element 'slip': b13.e = F_s*sign(b13.f) */
     const double b12__e = b13__e*(1 - b);  /* modulated transformer 'sw_slip': b12.e = b13.e*(1 - b) */
     const double stick__e = (-(-k_c*strut_k__q + k_w*tyre_k__q - r_c*(-chassis__p/m_c + wheel__p/m_w) + r_w*(u1*bgc_pulse(t, t0, t1)/(-t0 + t1) - wheel__p/m_w))/m_w + (k_c*strut_k__q + r_c*(-chassis__p/m_c + wheel__p/m_w))/m_c)/(-1/m_w - 1/m_c);  /* constraint force stick.e, derived in its active mode */
     const double b15__e = stick__e;  /* source-sensor 'stick': b15.e = stick.e, the effort that keeps b15.f = 0 */
@@ -292,7 +294,6 @@ int quarter_vehicle_output_input_jacobian(double t, const double *x, const doubl
 int quarter_vehicle_events(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)u;
-    (void)modes;
     double bgc_c[QUARTER_VEHICLE_N_CONSTANTS];
     const double tyre_k__q = x[QUARTER_VEHICLE_X_tyre_k__q];  /* displacement q of C element 'tyre_k' [m] */
     const double wheel__p = x[QUARTER_VEHICLE_X_wheel__p];  /* momentum p of I element 'wheel' [N*s] */
@@ -310,8 +311,10 @@ int quarter_vehicle_events(double t, const double *x, const double *u, const dou
     const double u1 = p[QUARTER_VEHICLE_P_u1];  /* height of the road ramp (inferred, see CASES.md) [m] */
     quarter_vehicle_constants(p, bgc_c);
     const double mu = bgc_c[QUARTER_VEHICLE_C_mu];  /* parameter mu = m_c/(m_c + m_w) */
+    const double b = modes[QUARTER_VEHICLE_M_b];  /* 1: strut sticks (constraint force lambda); 0: strut slips (friction F_slip) */
     out[0] = -F_H + fabs(k_c*strut_k__q - k_w*mu*tyre_k__q + mu*r_w*(u1*bgc_pulse(t, t0, t1)/(t0 - t1) + wheel__p/m_w) - r_c*(chassis__p/m_c - wheel__p/m_w));  /* when rising(-F_H + Abs(lambda_stick)) (line 94) */
     out[1] = -chassis__p/m_c + wheel__p/m_w;  /* when crossing(-chassis.f + wheel.f) (line 95) */
+    out[2] = (1 - b)*(-chassis__p/m_c + wheel__p/m_w);  /* sign(b13.f) in R element 'slip' */
     return QUARTER_VEHICLE_OK;
 }
 
@@ -338,6 +341,7 @@ int quarter_vehicle_guards(double t, const double *x, const double *u, const dou
     const double b = modes[QUARTER_VEHICLE_M_b];  /* 1: strut sticks (constraint force lambda); 0: strut slips (friction F_slip) */
     out[0] = ((b == 1) ? 1.0 : 0.0);  /* guard of: when rising(-F_H + Abs(lambda_stick)) (line 94) */
     out[1] = ((b == 0 && fabs(k_c*strut_k__q - k_w*mu*tyre_k__q + mu*r_w*(u1*bgc_pulse(t, t0, t1)/(t0 - t1) + wheel__p/m_w) - r_c*(chassis__p/m_c - wheel__p/m_w)) <= F_s) ? 1.0 : 0.0);  /* guard of: when crossing(-chassis.f + wheel.f) (line 95) */
+    out[2] = 1.0;  /* guard of: sign(b13.f) in R element 'slip' */
     return QUARTER_VEHICLE_OK;
 }
 
@@ -362,6 +366,7 @@ int quarter_vehicle_apply_event(int event, double t, double *x, const double *u,
     quarter_vehicle_constants(p, bgc_c);
     const double mu = bgc_c[QUARTER_VEHICLE_C_mu];  /* parameter mu = m_c/(m_c + m_w) */
     const double b = modes[QUARTER_VEHICLE_M_b];  /* 1: strut sticks (constraint force lambda); 0: strut slips (friction F_slip) */
+    const double branch_1 = modes[QUARTER_VEHICLE_M_branch_1];  /* held side of sign(b13.f) in R element 'slip' */
     switch (event) {
     case 0:  /* when rising(-F_H + Abs(lambda_stick)) (line 94) */
         if (b == 1) {
@@ -375,9 +380,34 @@ int quarter_vehicle_apply_event(int event, double t, double *x, const double *u,
             x[QUARTER_VEHICLE_X_chassis__p] = m_c*(chassis__p + wheel__p)/(m_c + m_w);  /* reinit chassis.p = m_c*(chassis.p + wheel.p)/(m_c + m_w) */
         }
         return QUARTER_VEHICLE_OK;
+    case 2:  /* sign(b13.f) in R element 'slip' */
+        modes[QUARTER_VEHICLE_M_branch_1] = -branch_1;  /* branch#1 = -branch#1 */
+        return QUARTER_VEHICLE_OK;
     default:
         return QUARTER_VEHICLE_ERROR_EVENT;
     }
+}
+
+/* Every held branch re-read from the state at (t, x, u), in place: the side (+1, -1) of each
+   switching surface whose event function is farther than 1e-12 from zero (nearer, it keeps
+   its side); again until no side changes, at most 10 times. */
+int quarter_vehicle_update_branches(double t, const double *x, const double *u, const double *p, double *modes)
+{
+    double bgc_g[QUARTER_VEHICLE_N_EVENTS];
+    int bgc_iteration, bgc_changed = 1, bgc_status = QUARTER_VEHICLE_OK;
+    for (bgc_iteration = 0; bgc_changed && bgc_iteration < 10; ++bgc_iteration) {
+        bgc_status = quarter_vehicle_events(t, x, u, p, modes, bgc_g);
+        if (bgc_status != QUARTER_VEHICLE_OK) {
+            return bgc_status;
+        }
+        bgc_changed = 0;
+        if (fabs(bgc_g[2]) > 1e-12) {  /* sign(b13.f) in R element 'slip' */
+            const double bgc_side = bgc_g[2] > 0.0 ? 1.0 : -1.0;
+            bgc_changed = bgc_changed || modes[1] != bgc_side;
+            modes[1] = bgc_side;
+        }
+    }
+    return bgc_status;
 }
 
 int quarter_vehicle_event_direction(int event)
@@ -385,7 +415,16 @@ int quarter_vehicle_event_direction(int event)
     switch (event) {
     case 0: return 1;  /* when rising(-F_H + Abs(lambda_stick)) (line 94) */
     case 1: return 0;  /* when crossing(-chassis.f + wheel.f) (line 95) */
+    case 2: return 0;  /* sign(b13.f) in R element 'slip' */
     default: return 0;
+    }
+}
+
+int quarter_vehicle_event_branch(int event)
+{
+    switch (event) {
+    case 2: return 1;  /* sign(b13.f) in R element 'slip' */
+    default: return -1;
     }
 }
 
@@ -444,6 +483,7 @@ const char *quarter_vehicle_mode_name(int index)
 {
     switch (index) {
     case QUARTER_VEHICLE_M_b: return "b";
+    case QUARTER_VEHICLE_M_branch_1: return "branch#1";
     default: return 0;
     }
 }

@@ -15,15 +15,15 @@
 #define QUARTER_VEHICLE_SOURCE_PATH "models/quarter_vehicle.bg"
 #define QUARTER_VEHICLE_SOURCE_SHA256 "12c5a3ad5086dbf8c94055308dc804846779125401a876cb799fca8de07c02a1"
 #define QUARTER_VEHICLE_BGC_VERSION "0.1.0"
-#define QUARTER_VEHICLE_CONTRACT_VERSION 3  /* the bgc.contract this model implements */
+#define QUARTER_VEHICLE_CONTRACT_VERSION 4  /* the bgc.contract this model implements */
 
 #define QUARTER_VEHICLE_N_STATES 6
 #define QUARTER_VEHICLE_N_INPUTS 0
 #define QUARTER_VEHICLE_N_PARAMETERS 11
-#define QUARTER_VEHICLE_N_MODES 1
+#define QUARTER_VEHICLE_N_MODES 2
 #define QUARTER_VEHICLE_N_CONSTANTS 1
 #define QUARTER_VEHICLE_N_OUTPUTS 10
-#define QUARTER_VEHICLE_N_EVENTS 2
+#define QUARTER_VEHICLE_N_EVENTS 3
 #define QUARTER_VEHICLE_N_TIME_EVENTS 2
 #define QUARTER_VEHICLE_N_PERIODIC_EVENTS 0
 #define QUARTER_VEHICLE_JACOBIAN_IS_ANALYTIC 1
@@ -65,6 +65,7 @@
 
 /* modes: modes[...] */
 #define QUARTER_VEHICLE_M_b 0  /* 1: strut sticks (constraint force lambda); 0: strut slips (friction F_slip) */
+#define QUARTER_VEHICLE_M_branch_1 1  /* held side of sign(b13.f) in R element 'slip' */
 
 /* parameter-derived constants: out[...] of quarter_vehicle_constants */
 #define QUARTER_VEHICLE_C_mu 0  /* parameter mu = m_c/(m_c + m_w) [1] */
@@ -129,6 +130,12 @@ int quarter_vehicle_apply_event(int event, double t, double *x, const double *u,
 
 /* +1 rising, -1 falling, 0 either direction (also for an unknown event). */
 int quarter_vehicle_event_direction(int event);
+
+/* The mode holding the side of event `event`'s switching surface (EVENT_BRANCHES), or -1: one of the model's own events (also for an unknown event). */
+int quarter_vehicle_event_branch(int event);
+
+/* Re-read every held branch from the state in place, after an event instant and at the start: the side of each switching surface (EVENT_BRANCHES) farther than BRANCH_BAND from zero, until none changes. */
+int quarter_vehicle_update_branches(double t, const double *x, const double *u, const double *p, double *modes);
 
 /* The instants of known discontinuities, in declaration order. */
 void quarter_vehicle_time_events(const double *p, double *out);

@@ -61,6 +61,7 @@ __all__ = [
     "EVENT_DIRECTIONS",
     "EVENT_TRIGGERS",
     "EVENT_DESCRIPTIONS",
+    "EVENT_BRANCHES",
     "JACOBIAN_IS_ANALYTIC",
     "JACOBIAN_SPARSITY",
     "NEWTON_TOLERANCE",
@@ -81,6 +82,7 @@ __all__ = [
     "events",
     "guards",
     "apply_event",
+    "update_branches",
     "time_events",
     "periodic_events",
     "rhs_vectorized",
@@ -89,7 +91,7 @@ __all__ = [
     "PERIODIC_EVENTS",
 ]
 
-CONTRACT_VERSION = 3  # the bgc.contract this module implements
+CONTRACT_VERSION = 4  # the bgc.contract this module implements
 MODEL_NAME = 'quarter_vehicle'
 MODEL_DESCRIPTION = 'Borutzky 12.7: quarter vehicle with stick-slip friction in the strut'
 SOURCE_PATH = 'models/quarter_vehicle.bg'
@@ -181,12 +183,15 @@ PARAMETER_DESCRIPTIONS = (
 
 MODE_NAMES = (
     'b',
+    'branch#1',
 )
 MODE_INITIAL = (
     1.0,
+    0.0,
 )
 MODE_DESCRIPTIONS = (
     '1: strut sticks (constraint force lambda); 0: strut slips (friction F_slip)',
+    "held side of sign(b13.f) in R element 'slip'",
 )
 
 CONSTANT_NAMES = (
@@ -236,14 +241,22 @@ OUTPUT_DESCRIPTIONS = (
 EVENT_DIRECTIONS = (
     1,
     0,
+    0,
 )
 EVENT_TRIGGERS = (
     'rising',
+    'crossing',
     'crossing',
 )
 EVENT_DESCRIPTIONS = (
     'when rising(-F_H + Abs(lambda_stick)) (line 94)',
     'when crossing(-chassis.f + wheel.f) (line 95)',
+    "sign(b13.f) in R element 'slip'",
+)
+EVENT_BRANCHES = (
+    -1,
+    -1,
+    1,
 )
 
 JACOBIAN_IS_ANALYTIC = True
@@ -398,6 +411,7 @@ def rhs(t, x, u, p, modes):
     t1 = p[9]  # end of the road ramp (inferred, see CASES.md) [s]
     u1 = p[10]  # height of the road ramp (inferred, see CASES.md) [m]
     b = modes[0]  # 1: strut sticks (constraint force lambda); 0: strut slips (friction F_slip)
+    branch_1 = modes[1]  # held side of sign(b13.f) in R element 'slip'
     b1__f = _bgc_div(u1*_bgc_pulse(t, t0, t1), -t0 + t1)  # modulated flow source 'road': b1.f = u1*pulse(t, t0, t1)/(-t0 + t1)
     b4__e = k_w*tyre_k__q  # C element 'tyre_k': b4.e = k_w*tyre_k.q
     b6__f = _bgc_div(wheel__p, m_w)  # I element 'wheel': b6.f = wheel.p/m_w
@@ -417,7 +431,7 @@ def rhs(t, x, u, p, modes):
     b11__e = b11__f*r_c  # R element 'strut_r': b11.e = b11.f*r_c
     b12__f = b9__f  # 1-junction 'j_rel': b12.f = b9.f
     b13__f = b12__f*(1 - b)  # modulated transformer 'sw_slip': b13.f = b12.f*(1 - b)
-    b13__e = F_s*_bgc_sign(b13__f)  # R element 'slip': b13.e = F_s*sign(b13.f)
+    b13__e = F_s*((1) if ((branch_1 > 0)) else (-1) if ((branch_1 < 0)) else (_bgc_sign(b13__f)))  # R element 'slip': b13.e = F_s*sign(b13.f)
     b12__e = b13__e*(1 - b)  # modulated transformer 'sw_slip': b12.e = b13.e*(1 - b)
     stick__e = _bgc_div((-_bgc_div((-k_c*strut_k__q + k_w*tyre_k__q - r_c*(-_bgc_div(chassis__p, m_c) + _bgc_div(wheel__p, m_w)) + r_w*(_bgc_div(u1*_bgc_pulse(t, t0, t1), -t0 + t1) - _bgc_div(wheel__p, m_w))), m_w) + _bgc_div((k_c*strut_k__q + r_c*(-_bgc_div(chassis__p, m_c) + _bgc_div(wheel__p, m_w))), m_c)), -_bgc_div(1, m_w) - _bgc_div(1, m_c))  # constraint force stick.e, derived in its active mode
     b15__e = stick__e  # source-sensor 'stick': b15.e = stick.e, the effort that keeps b15.f = 0
@@ -457,6 +471,7 @@ def rhs_vectorized(t, x, u, p, modes):
     t1 = p[9]  # end of the road ramp (inferred, see CASES.md) [s]
     u1 = p[10]  # height of the road ramp (inferred, see CASES.md) [m]
     b = modes[0]  # 1: strut sticks (constraint force lambda); 0: strut slips (friction F_slip)
+    branch_1 = modes[1]  # held side of sign(b13.f) in R element 'slip'
     b1__f = u1*_bgc_vpulse(t, t0, t1)/(-t0 + t1)  # modulated flow source 'road': b1.f = u1*pulse(t, t0, t1)/(-t0 + t1)
     b4__e = k_w*tyre_k__q  # C element 'tyre_k': b4.e = k_w*tyre_k.q
     b6__f = wheel__p/m_w  # I element 'wheel': b6.f = wheel.p/m_w
@@ -476,7 +491,7 @@ def rhs_vectorized(t, x, u, p, modes):
     b11__e = b11__f*r_c  # R element 'strut_r': b11.e = b11.f*r_c
     b12__f = b9__f  # 1-junction 'j_rel': b12.f = b9.f
     b13__f = b12__f*(1 - b)  # modulated transformer 'sw_slip': b13.f = b12.f*(1 - b)
-    b13__e = F_s*numpy.sign(b13__f)  # R element 'slip': b13.e = F_s*sign(b13.f)
+    b13__e = F_s*numpy.where(numpy.greater(branch_1, 0), 1, numpy.where(numpy.less(branch_1, 0), -1, numpy.sign(b13__f)))  # R element 'slip': b13.e = F_s*sign(b13.f)
     b12__e = b13__e*(1 - b)  # modulated transformer 'sw_slip': b12.e = b13.e*(1 - b)
     stick__e = (-(-k_c*strut_k__q + k_w*tyre_k__q - r_c*(-chassis__p/m_c + wheel__p/m_w) + r_w*(u1*_bgc_vpulse(t, t0, t1)/(-t0 + t1) - wheel__p/m_w))/m_w + (k_c*strut_k__q + r_c*(-chassis__p/m_c + wheel__p/m_w))/m_c)/(-1/m_w - 1/m_c)  # constraint force stick.e, derived in its active mode
     b15__e = stick__e  # source-sensor 'stick': b15.e = stick.e, the effort that keeps b15.f = 0
@@ -681,9 +696,11 @@ def events(t, x, u, p, modes):
     t1 = p[9]  # end of the road ramp (inferred, see CASES.md) [s]
     u1 = p[10]  # height of the road ramp (inferred, see CASES.md) [m]
     mu = bgc_c[0]  # parameter mu = m_c/(m_c + m_w)
-    out = numpy.empty(2)
+    b = modes[0]  # 1: strut sticks (constraint force lambda); 0: strut slips (friction F_slip)
+    out = numpy.empty(3)
     out[0] = -F_H + abs(k_c*strut_k__q - k_w*mu*tyre_k__q + mu*r_w*(_bgc_div(u1*_bgc_pulse(t, t0, t1), t0 - t1) + _bgc_div(wheel__p, m_w)) - r_c*(_bgc_div(chassis__p, m_c) - _bgc_div(wheel__p, m_w)))  # when rising(-F_H + Abs(lambda_stick)) (line 94)
     out[1] = -_bgc_div(chassis__p, m_c) + _bgc_div(wheel__p, m_w)  # when crossing(-chassis.f + wheel.f) (line 95)
+    out[2] = (1 - b)*(-_bgc_div(chassis__p, m_c) + _bgc_div(wheel__p, m_w))  # sign(b13.f) in R element 'slip'
     return out
 
 
@@ -706,9 +723,10 @@ def guards(t, x, u, p, modes):
     u1 = p[10]  # height of the road ramp (inferred, see CASES.md) [m]
     mu = bgc_c[0]  # parameter mu = m_c/(m_c + m_w)
     b = modes[0]  # 1: strut sticks (constraint force lambda); 0: strut slips (friction F_slip)
-    out = numpy.empty(2)
+    out = numpy.empty(3)
     out[0] = (1.0 if ((b == 1)) else 0.0)  # guard of: when rising(-F_H + Abs(lambda_stick)) (line 94)
     out[1] = (1.0 if ((b == 0) and (abs(k_c*strut_k__q - k_w*mu*tyre_k__q + mu*r_w*(_bgc_div(u1*_bgc_pulse(t, t0, t1), t0 - t1) + _bgc_div(wheel__p, m_w)) - r_c*(_bgc_div(chassis__p, m_c) - _bgc_div(wheel__p, m_w))) <= F_s)) else 0.0)  # guard of: when crossing(-chassis.f + wheel.f) (line 95)
+    out[2] = 1.0  # guard of: sign(b13.f) in R element 'slip'
     return out
 
 
@@ -735,6 +753,7 @@ def apply_event(event, t, x, u, p, modes):
     u1 = p[10]  # height of the road ramp (inferred, see CASES.md) [m]
     mu = bgc_c[0]  # parameter mu = m_c/(m_c + m_w)
     b = modes[0]  # 1: strut sticks (constraint force lambda); 0: strut slips (friction F_slip)
+    branch_1 = modes[1]  # held side of sign(b13.f) in R element 'slip'
     x = numpy.array(x, dtype=float)
     modes = numpy.array(modes, dtype=float)
     if event == 0:  # when rising(-F_H + Abs(lambda_stick)) (line 94)
@@ -745,9 +764,30 @@ def apply_event(event, t, x, u, p, modes):
             modes[0] = 1  # b = 1
             x[1] = _bgc_div(m_w*(chassis__p + wheel__p), m_c + m_w)  # reinit wheel.p = m_w*(chassis.p + wheel.p)/(m_c + m_w)
             x[3] = _bgc_div(m_c*(chassis__p + wheel__p), m_c + m_w)  # reinit chassis.p = m_c*(chassis.p + wheel.p)/(m_c + m_w)
+    elif event == 2:  # sign(b13.f) in R element 'slip'
+        modes[1] = -branch_1  # branch#1 = -branch#1
     else:
-        raise IndexError(f"event {event} out of range: the model has 2 events")
+        raise IndexError(f"event {event} out of range: the model has 3 events")
     return x, modes
+
+
+def update_branches(t, x, u, p, modes):
+    """The modes with every held branch re-read from the state at (t, x, u), as a new array.
+
+    The side (+1, -1) of each switching surface (EVENT_BRANCHES) whose event function is farther
+    than 1e-12 from zero; nearer, it keeps the side it has.  Again until no side changes (the
+    surfaces may depend on the sides), at most 10 times.
+    """
+    modes = numpy.array(modes, dtype=float)
+    for _bgc_iteration in range(10):
+        g = events(t, x, u, p, modes)
+        sides = modes.copy()
+        if abs(g[2]) > 1e-12:  # sign(b13.f) in R element 'slip'
+            sides[1] = 1.0 if g[2] > 0 else -1.0
+        if numpy.array_equal(sides, modes):
+            break
+        modes = sides
+    return modes
 
 
 def time_events(p):

@@ -15,7 +15,7 @@
 #define SHUNT_MOTOR_SOURCE_PATH "models/shunt_motor.bg"
 #define SHUNT_MOTOR_SOURCE_SHA256 "027192680b7c5720ca946951d91ed1311fd3a4b651478e10aa508737aa094ceb"
 #define SHUNT_MOTOR_BGC_VERSION "0.1.0"
-#define SHUNT_MOTOR_CONTRACT_VERSION 3  /* the bgc.contract this model implements */
+#define SHUNT_MOTOR_CONTRACT_VERSION 4  /* the bgc.contract this model implements */
 
 #define SHUNT_MOTOR_N_STATES 2
 #define SHUNT_MOTOR_N_INPUTS 0
@@ -112,6 +112,12 @@ int shunt_motor_apply_event(int event, double t, double *x, const double *u, con
 
 /* +1 rising, -1 falling, 0 either direction (also for an unknown event). */
 int shunt_motor_event_direction(int event);
+
+/* The mode holding the side of event `event`'s switching surface (EVENT_BRANCHES), or -1: one of the model's own events (also for an unknown event). */
+int shunt_motor_event_branch(int event);
+
+/* Re-read every held branch from the state in place, after an event instant and at the start: the side of each switching surface (EVENT_BRANCHES) farther than BRANCH_BAND from zero, until none changes. */
+int shunt_motor_update_branches(double t, const double *x, const double *u, const double *p, double *modes);
 
 /* The instants of known discontinuities, in declaration order. */
 void shunt_motor_time_events(const double *p, double *out);

@@ -15,15 +15,15 @@
 #define THREE_TANK_SOURCE_PATH "models/three_tank.bg"
 #define THREE_TANK_SOURCE_SHA256 "d12d60d3979a5cc45d39b0316409e8463bf0d0d93c3144bed03ba8da8da0080b"
 #define THREE_TANK_BGC_VERSION "0.1.0"
-#define THREE_TANK_CONTRACT_VERSION 3  /* the bgc.contract this model implements */
+#define THREE_TANK_CONTRACT_VERSION 4  /* the bgc.contract this model implements */
 
 #define THREE_TANK_N_STATES 6
 #define THREE_TANK_N_INPUTS 0
 #define THREE_TANK_N_PARAMETERS 22
-#define THREE_TANK_N_MODES 0
+#define THREE_TANK_N_MODES 6
 #define THREE_TANK_N_CONSTANTS 23
 #define THREE_TANK_N_OUTPUTS 8
-#define THREE_TANK_N_EVENTS 0
+#define THREE_TANK_N_EVENTS 6
 #define THREE_TANK_N_TIME_EVENTS 1
 #define THREE_TANK_N_PERIODIC_EVENTS 0
 #define THREE_TANK_JACOBIAN_IS_ANALYTIC 1
@@ -73,6 +73,14 @@
 #define THREE_TANK_P_V30__c_d 19  /* discharge coefficient [-] */
 #define THREE_TANK_P_controller__yI0 20  /* initial value K*xi(0) of the integral part of the output [m^3/s] */
 #define THREE_TANK_P_pump_lag__y0 21  /* initial output [m^3/s] */
+
+/* modes: modes[...] */
+#define THREE_TANK_M_branch_1 0  /* held side of Abs(V12.b1.e) in R element 'V12.valve' */
+#define THREE_TANK_M_branch_2 1  /* held side of Abs(V23.b1.e) in R element 'V23.valve' */
+#define THREE_TANK_M_branch_3 2  /* held side of Abs(V30.b1.e) in R element 'V30.valve' */
+#define THREE_TANK_M_branch_4 3  /* held side of Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True)) */
+#define THREE_TANK_M_branch_5 4  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi) */
+#define THREE_TANK_M_branch_6 5  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi) */
 
 /* parameter-derived constants: out[...] of three_tank_constants */
 #define THREE_TANK_C_T1__A 0  /* parameter T1.A = A_T [m^2] */
@@ -157,6 +165,12 @@ int three_tank_apply_event(int event, double t, double *x, const double *u, cons
 
 /* +1 rising, -1 falling, 0 either direction (also for an unknown event). */
 int three_tank_event_direction(int event);
+
+/* The mode holding the side of event `event`'s switching surface (EVENT_BRANCHES), or -1: one of the model's own events (also for an unknown event). */
+int three_tank_event_branch(int event);
+
+/* Re-read every held branch from the state in place, after an event instant and at the start: the side of each switching surface (EVENT_BRANCHES) farther than BRANCH_BAND from zero, until none changes. */
+int three_tank_update_branches(double t, const double *x, const double *u, const double *p, double *modes);
 
 /* The instants of known discontinuities, in declaration order. */
 void three_tank_time_events(const double *p, double *out);

@@ -61,6 +61,7 @@ __all__ = [
     "EVENT_DIRECTIONS",
     "EVENT_TRIGGERS",
     "EVENT_DESCRIPTIONS",
+    "EVENT_BRANCHES",
     "JACOBIAN_IS_ANALYTIC",
     "JACOBIAN_SPARSITY",
     "NEWTON_TOLERANCE",
@@ -81,6 +82,7 @@ __all__ = [
     "events",
     "guards",
     "apply_event",
+    "update_branches",
     "time_events",
     "periodic_events",
     "rhs_vectorized",
@@ -89,7 +91,7 @@ __all__ = [
     "PERIODIC_EVENTS",
 ]
 
-CONTRACT_VERSION = 3  # the bgc.contract this module implements
+CONTRACT_VERSION = 4  # the bgc.contract this module implements
 MODEL_NAME = 'three_tank'
 MODEL_DESCRIPTION = 'Borutzky 12.10: three tank system, uncontrolled and with PID level control'
 SOURCE_PATH = 'models/three_tank.bg'
@@ -223,9 +225,30 @@ PARAMETER_DESCRIPTIONS = (
     'initial output',
 )
 
-MODE_NAMES = ()
-MODE_INITIAL = ()
-MODE_DESCRIPTIONS = ()
+MODE_NAMES = (
+    'branch#1',
+    'branch#2',
+    'branch#3',
+    'branch#4',
+    'branch#5',
+    'branch#6',
+)
+MODE_INITIAL = (
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+)
+MODE_DESCRIPTIONS = (
+    "held side of Abs(V12.b1.e) in R element 'V12.valve'",
+    "held side of Abs(V23.b1.e) in R element 'V23.valve'",
+    "held side of Abs(V30.b1.e) in R element 'V30.valve'",
+    'held side of Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))',
+    'held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)',
+    'held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)',
+)
 
 CONSTANT_NAMES = (
     'T1.A',
@@ -309,9 +332,38 @@ OUTPUT_DESCRIPTIONS = (
     'set point of the level in tank 3',
 )
 
-EVENT_DIRECTIONS = ()
-EVENT_TRIGGERS = ()
-EVENT_DESCRIPTIONS = ()
+EVENT_DIRECTIONS = (
+    0,
+    0,
+    0,
+    0,
+    0,
+    0,
+)
+EVENT_TRIGGERS = (
+    'crossing',
+    'crossing',
+    'crossing',
+    'crossing',
+    'crossing',
+    'crossing',
+)
+EVENT_DESCRIPTIONS = (
+    "Abs(V12.b1.e) in R element 'V12.valve'",
+    "Abs(V23.b1.e) in R element 'V23.valve'",
+    "Abs(V30.b1.e) in R element 'V30.valve'",
+    'Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))',
+    'limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)',
+    'limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)',
+)
+EVENT_BRANCHES = (
+    0,
+    1,
+    2,
+    3,
+    4,
+    5,
+)
 
 JACOBIAN_IS_ANALYTIC = True
 JACOBIAN_SPARSITY = (  # the (row, column) entries jacobian() may make nonzero
@@ -347,23 +399,6 @@ def _bgc_div(a, b):
     if a != a or a == 0:  # NaN / 0 and 0 / 0
         return math.nan
     return math.copysign(math.inf, a) * math.copysign(1.0, b)
-
-
-def _bgc_pow(x, y):
-    """x to the power y, as C's pow.
-
-    NaN for a negative x and a y that is not whole (also y = 1/3); 0 ^ y for y < 0 is inf (a
-    pole), -inf for -0 and an odd y; an overflow is +-inf; x ^ 0 = 1 and 1 ^ y = 1 even for
-    NaN.
-    """
-    try:
-        return math.pow(x, y)
-    except ValueError:  # a negative x and a y that is not whole, or a pole at x = 0
-        if x != 0:
-            return math.nan
-        return -math.inf if y % 2 == 1 and math.copysign(1.0, x) < 0 else math.inf
-    except OverflowError:
-        return -math.inf if x < 0 and y % 2 == 1 else math.inf
 
 
 def _bgc_sqrt(x):
@@ -569,6 +604,12 @@ def rhs(t, x, u, p, modes):
     pump_limit__hi = bgc_c[20]  # parameter pump_limit.hi = Q_max
     pump_lag__k = bgc_c[21]  # parameter pump_lag.k = k_p
     pump_lag__tau = bgc_c[22]  # parameter pump_lag.tau = tau_p
+    branch_1 = modes[0]  # held side of Abs(V12.b1.e) in R element 'V12.valve'
+    branch_2 = modes[1]  # held side of Abs(V23.b1.e) in R element 'V23.valve'
+    branch_3 = modes[2]  # held side of Abs(V30.b1.e) in R element 'V30.valve'
+    branch_4 = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
+    branch_5 = modes[4]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
+    branch_6 = modes[5]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
     b1__f = ((Q_s0*_bgc_step(t)) if ((scenario == 0)) else (pump_lag__y))  # modulated flow source 'pump': b1.f = Piecewise((Q_s0*step(t), Eq(scenario, 0)), (pump_lag.y, True))
     T1__b1__e = _bgc_div(T1__g*T1__rho*T1__store__q, T1__A)  # C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A
     b2__e = T1__b1__e  # 0-junction 'T1.pressure': b2.e = T1.b1.e
@@ -576,7 +617,7 @@ def rhs(t, x, u, p, modes):
     b3__e = T2__b1__e  # 0-junction 'T2.pressure': b3.e = T2.b1.e
     V12__b1__e = b2__e - b3__e  # 1-junction 'V12.through' (efforts sum to zero): V12.b1.e = b2.e - b3.e
     V12__open = 1  # signal V12.open = 1
-    V12__b1__f = _bgc_sqrt(2)*V12__A*V12__c_d*V12__open*_bgc_sqrt(_bgc_div(1, V12__rho))*_bgc_sqrt(abs(V12__b1__e))*_bgc_sign(V12__b1__e)  # R element 'V12.valve': V12.b1.f = sqrt(2)*V12.A*V12.c_d*V12.open*sqrt(1/V12.rho)*sqrt(Abs(V12.b1.e))*sign(V12.b1.e)
+    V12__b1__f = _bgc_sqrt(2)*V12__A*V12__c_d*V12__open*_bgc_sqrt(_bgc_div(1, V12__rho))*((1) if ((branch_1 > 0)) else (-1) if ((branch_1 < 0)) else (_bgc_sign(V12__b1__e)))*_bgc_sqrt(abs(V12__b1__e))  # R element 'V12.valve': V12.b1.f = sqrt(2)*V12.A*V12.c_d*V12.open*sqrt(1/V12.rho)*sqrt(Abs(V12.b1.e))*sign(V12.b1.e)
     b2__f = V12__b1__f  # 1-junction 'V12.through': b2.f = V12.b1.f
     T1__b1__f = b1__f - b2__f  # 0-junction 'T1.pressure' (flows sum to zero): T1.b1.f = b1.f - b2.f
     b3__f = V12__b1__f  # 1-junction 'V12.through': b3.f = V12.b1.f
@@ -585,7 +626,7 @@ def rhs(t, x, u, p, modes):
     b5__e = T3__b1__e  # 0-junction 'T3.pressure': b5.e = T3.b1.e
     V23__b1__e = b4__e - b5__e  # 1-junction 'V23.through' (efforts sum to zero): V23.b1.e = b4.e - b5.e
     V23__open = 1  # signal V23.open = 1
-    V23__b1__f = _bgc_sqrt(2)*V23__A*V23__c_d*V23__open*_bgc_sqrt(_bgc_div(1, V23__rho))*_bgc_sqrt(abs(V23__b1__e))*_bgc_sign(V23__b1__e)  # R element 'V23.valve': V23.b1.f = sqrt(2)*V23.A*V23.c_d*V23.open*sqrt(1/V23.rho)*sqrt(Abs(V23.b1.e))*sign(V23.b1.e)
+    V23__b1__f = _bgc_sqrt(2)*V23__A*V23__c_d*V23__open*_bgc_sqrt(_bgc_div(1, V23__rho))*((1) if ((branch_2 > 0)) else (-1) if ((branch_2 < 0)) else (_bgc_sign(V23__b1__e)))*_bgc_sqrt(abs(V23__b1__e))  # R element 'V23.valve': V23.b1.f = sqrt(2)*V23.A*V23.c_d*V23.open*sqrt(1/V23.rho)*sqrt(Abs(V23.b1.e))*sign(V23.b1.e)
     b4__f = V23__b1__f  # 1-junction 'V23.through': b4.f = V23.b1.f
     T2__b1__f = b3__f - b4__f  # 0-junction 'T2.pressure' (flows sum to zero): T2.b1.f = b3.f - b4.f
     b5__f = V23__b1__f  # 1-junction 'V23.through': b5.f = V23.b1.f
@@ -594,16 +635,16 @@ def rhs(t, x, u, p, modes):
     b7__e = p0  # effort source 'environment': b7.e = p0
     V30__b1__e = b6__e - b7__e  # 1-junction 'V30.through' (efforts sum to zero): V30.b1.e = b6.e - b7.e
     V30__open = 1  # signal V30.open = 1
-    V30__b1__f = _bgc_sqrt(2)*V30__A*V30__c_d*V30__open*_bgc_sqrt(_bgc_div(1, V30__rho))*_bgc_sqrt(abs(V30__b1__e))*_bgc_sign(V30__b1__e)  # R element 'V30.valve': V30.b1.f = sqrt(2)*V30.A*V30.c_d*V30.open*sqrt(1/V30.rho)*sqrt(Abs(V30.b1.e))*sign(V30.b1.e)
+    V30__b1__f = _bgc_sqrt(2)*V30__A*V30__c_d*V30__open*_bgc_sqrt(_bgc_div(1, V30__rho))*((1) if ((branch_3 > 0)) else (-1) if ((branch_3 < 0)) else (_bgc_sign(V30__b1__e)))*_bgc_sqrt(abs(V30__b1__e))  # R element 'V30.valve': V30.b1.f = sqrt(2)*V30.A*V30.c_d*V30.open*sqrt(1/V30.rho)*sqrt(Abs(V30.b1.e))*sign(V30.b1.e)
     b6__f = V30__b1__f  # 1-junction 'V30.through': b6.f = V30.b1.f
     b8__f = 0  # effort detector 'level_sensor': b8.f = 0 (an ideal sensor draws no power)
     T3__b1__f = b5__f - b6__f - b8__f  # 0-junction 'T3.pressure' (flows sum to zero): T3.b1.f = b5.f - b6.f - b8.f
     h3_measured = _bgc_div(b8__e, g*rho)  # signal h3_measured = level_sensor.e/(g*rho)
-    h_ref = h_set*((_bgc_min(1, _bgc_div(t, t_ramp))) if ((scenario == 2)) else (1))  # signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
+    h_ref = h_set*((((_bgc_div(t, t_ramp)) if ((branch_4 > 0)) else (1) if ((branch_4 < 0)) else (_bgc_min(1, _bgc_div(t, t_ramp))))) if ((scenario == 2)) else (1))  # signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
     controller__u = -h3_measured + h_ref  # signal controller.u = -h3_measured + h_ref
     controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi)  # signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi)
     pump_limit__u = controller__y  # signal pump_limit.u = controller.y
-    pump_limit__y = _bgc_limit(pump_limit__u, pump_limit__lo, pump_limit__hi)  # signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
+    pump_limit__y = ((pump_limit__lo) if ((branch_5 < 0)) else (pump_limit__hi) if ((branch_6 > 0)) else (pump_limit__u) if ((branch_5 > 0) and (branch_6 < 0)) else (_bgc_limit(pump_limit__u, pump_limit__lo, pump_limit__hi)))  # signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
     pump_lag__u = pump_limit__y  # signal pump_lag.u = pump_limit.y
     out = numpy.empty(6)
     out[0] = T1__b1__f  # C element 'T1.store': dT1.store.q/dt = T1.b1.f
@@ -659,6 +700,12 @@ def rhs_vectorized(t, x, u, p, modes):
     pump_limit__hi = bgc_c[20]  # parameter pump_limit.hi = Q_max
     pump_lag__k = bgc_c[21]  # parameter pump_lag.k = k_p
     pump_lag__tau = bgc_c[22]  # parameter pump_lag.tau = tau_p
+    branch_1 = modes[0]  # held side of Abs(V12.b1.e) in R element 'V12.valve'
+    branch_2 = modes[1]  # held side of Abs(V23.b1.e) in R element 'V23.valve'
+    branch_3 = modes[2]  # held side of Abs(V30.b1.e) in R element 'V30.valve'
+    branch_4 = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
+    branch_5 = modes[4]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
+    branch_6 = modes[5]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
     b1__f = numpy.where(numpy.equal(scenario, 0), Q_s0*_bgc_vstep(t), pump_lag__y)  # modulated flow source 'pump': b1.f = Piecewise((Q_s0*step(t), Eq(scenario, 0)), (pump_lag.y, True))
     T1__b1__e = T1__g*T1__rho*T1__store__q/T1__A  # C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A
     b2__e = T1__b1__e  # 0-junction 'T1.pressure': b2.e = T1.b1.e
@@ -666,7 +713,7 @@ def rhs_vectorized(t, x, u, p, modes):
     b3__e = T2__b1__e  # 0-junction 'T2.pressure': b3.e = T2.b1.e
     V12__b1__e = b2__e - b3__e  # 1-junction 'V12.through' (efforts sum to zero): V12.b1.e = b2.e - b3.e
     V12__open = 1  # signal V12.open = 1
-    V12__b1__f = numpy.sqrt(2)*V12__A*V12__c_d*V12__open*numpy.sqrt(1/V12__rho)*numpy.sqrt(abs(V12__b1__e))*numpy.sign(V12__b1__e)  # R element 'V12.valve': V12.b1.f = sqrt(2)*V12.A*V12.c_d*V12.open*sqrt(1/V12.rho)*sqrt(Abs(V12.b1.e))*sign(V12.b1.e)
+    V12__b1__f = numpy.sqrt(2)*V12__A*V12__c_d*V12__open*numpy.sqrt(1/V12__rho)*numpy.where(numpy.greater(branch_1, 0), 1, numpy.where(numpy.less(branch_1, 0), -1, numpy.sign(V12__b1__e)))*numpy.sqrt(abs(V12__b1__e))  # R element 'V12.valve': V12.b1.f = sqrt(2)*V12.A*V12.c_d*V12.open*sqrt(1/V12.rho)*sqrt(Abs(V12.b1.e))*sign(V12.b1.e)
     b2__f = V12__b1__f  # 1-junction 'V12.through': b2.f = V12.b1.f
     T1__b1__f = b1__f - b2__f  # 0-junction 'T1.pressure' (flows sum to zero): T1.b1.f = b1.f - b2.f
     b3__f = V12__b1__f  # 1-junction 'V12.through': b3.f = V12.b1.f
@@ -675,7 +722,7 @@ def rhs_vectorized(t, x, u, p, modes):
     b5__e = T3__b1__e  # 0-junction 'T3.pressure': b5.e = T3.b1.e
     V23__b1__e = b4__e - b5__e  # 1-junction 'V23.through' (efforts sum to zero): V23.b1.e = b4.e - b5.e
     V23__open = 1  # signal V23.open = 1
-    V23__b1__f = numpy.sqrt(2)*V23__A*V23__c_d*V23__open*numpy.sqrt(1/V23__rho)*numpy.sqrt(abs(V23__b1__e))*numpy.sign(V23__b1__e)  # R element 'V23.valve': V23.b1.f = sqrt(2)*V23.A*V23.c_d*V23.open*sqrt(1/V23.rho)*sqrt(Abs(V23.b1.e))*sign(V23.b1.e)
+    V23__b1__f = numpy.sqrt(2)*V23__A*V23__c_d*V23__open*numpy.sqrt(1/V23__rho)*numpy.where(numpy.greater(branch_2, 0), 1, numpy.where(numpy.less(branch_2, 0), -1, numpy.sign(V23__b1__e)))*numpy.sqrt(abs(V23__b1__e))  # R element 'V23.valve': V23.b1.f = sqrt(2)*V23.A*V23.c_d*V23.open*sqrt(1/V23.rho)*sqrt(Abs(V23.b1.e))*sign(V23.b1.e)
     b4__f = V23__b1__f  # 1-junction 'V23.through': b4.f = V23.b1.f
     T2__b1__f = b3__f - b4__f  # 0-junction 'T2.pressure' (flows sum to zero): T2.b1.f = b3.f - b4.f
     b5__f = V23__b1__f  # 1-junction 'V23.through': b5.f = V23.b1.f
@@ -684,16 +731,16 @@ def rhs_vectorized(t, x, u, p, modes):
     b7__e = p0  # effort source 'environment': b7.e = p0
     V30__b1__e = b6__e - b7__e  # 1-junction 'V30.through' (efforts sum to zero): V30.b1.e = b6.e - b7.e
     V30__open = 1  # signal V30.open = 1
-    V30__b1__f = numpy.sqrt(2)*V30__A*V30__c_d*V30__open*numpy.sqrt(1/V30__rho)*numpy.sqrt(abs(V30__b1__e))*numpy.sign(V30__b1__e)  # R element 'V30.valve': V30.b1.f = sqrt(2)*V30.A*V30.c_d*V30.open*sqrt(1/V30.rho)*sqrt(Abs(V30.b1.e))*sign(V30.b1.e)
+    V30__b1__f = numpy.sqrt(2)*V30__A*V30__c_d*V30__open*numpy.sqrt(1/V30__rho)*numpy.where(numpy.greater(branch_3, 0), 1, numpy.where(numpy.less(branch_3, 0), -1, numpy.sign(V30__b1__e)))*numpy.sqrt(abs(V30__b1__e))  # R element 'V30.valve': V30.b1.f = sqrt(2)*V30.A*V30.c_d*V30.open*sqrt(1/V30.rho)*sqrt(Abs(V30.b1.e))*sign(V30.b1.e)
     b6__f = V30__b1__f  # 1-junction 'V30.through': b6.f = V30.b1.f
     b8__f = 0  # effort detector 'level_sensor': b8.f = 0 (an ideal sensor draws no power)
     T3__b1__f = b5__f - b6__f - b8__f  # 0-junction 'T3.pressure' (flows sum to zero): T3.b1.f = b5.f - b6.f - b8.f
     h3_measured = b8__e/(g*rho)  # signal h3_measured = level_sensor.e/(g*rho)
-    h_ref = h_set*numpy.where(numpy.equal(scenario, 2), numpy.minimum(1, t/t_ramp), 1)  # signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
+    h_ref = h_set*numpy.where(numpy.equal(scenario, 2), numpy.where(numpy.greater(branch_4, 0), t/t_ramp, numpy.where(numpy.less(branch_4, 0), 1, numpy.minimum(1, t/t_ramp))), 1)  # signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
     controller__u = -h3_measured + h_ref  # signal controller.u = -h3_measured + h_ref
     controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi)  # signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi)
     pump_limit__u = controller__y  # signal pump_limit.u = controller.y
-    pump_limit__y = _bgc_vlimit(pump_limit__u, pump_limit__lo, pump_limit__hi)  # signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
+    pump_limit__y = numpy.where(numpy.less(branch_5, 0), pump_limit__lo, numpy.where(numpy.greater(branch_6, 0), pump_limit__hi, numpy.where(numpy.logical_and(numpy.greater(branch_5, 0), numpy.less(branch_6, 0)), pump_limit__u, _bgc_vlimit(pump_limit__u, pump_limit__lo, pump_limit__hi))))  # signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
     pump_lag__u = pump_limit__y  # signal pump_lag.u = pump_limit.y
     out = numpy.empty((6,) + numpy.broadcast_shapes(numpy.shape(t), x.shape[1:]))
     out[0] = T1__b1__f  # C element 'T1.store': dT1.store.q/dt = T1.b1.f
@@ -735,6 +782,10 @@ def outputs(t, x, u, p, modes):
     T3__g = bgc_c[12]  # parameter T3.g = g
     V30__A = bgc_c[13]  # parameter V30.A = A_V
     V30__rho = bgc_c[14]  # parameter V30.rho = rho
+    branch_1 = modes[0]  # held side of Abs(V12.b1.e) in R element 'V12.valve'
+    branch_2 = modes[1]  # held side of Abs(V23.b1.e) in R element 'V23.valve'
+    branch_3 = modes[2]  # held side of Abs(V30.b1.e) in R element 'V30.valve'
+    branch_4 = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
     b1__f = ((Q_s0*_bgc_step(t)) if ((scenario == 0)) else (pump_lag__y))  # modulated flow source 'pump': b1.f = Piecewise((Q_s0*step(t), Eq(scenario, 0)), (pump_lag.y, True))
     T1__b1__e = _bgc_div(T1__g*T1__rho*T1__store__q, T1__A)  # C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A
     b2__e = T1__b1__e  # 0-junction 'T1.pressure': b2.e = T1.b1.e
@@ -742,25 +793,25 @@ def outputs(t, x, u, p, modes):
     b3__e = T2__b1__e  # 0-junction 'T2.pressure': b3.e = T2.b1.e
     V12__b1__e = b2__e - b3__e  # 1-junction 'V12.through' (efforts sum to zero): V12.b1.e = b2.e - b3.e
     V12__open = 1  # signal V12.open = 1
-    V12__b1__f = _bgc_sqrt(2)*V12__A*V12__c_d*V12__open*_bgc_sqrt(_bgc_div(1, V12__rho))*_bgc_sqrt(abs(V12__b1__e))*_bgc_sign(V12__b1__e)  # R element 'V12.valve': V12.b1.f = sqrt(2)*V12.A*V12.c_d*V12.open*sqrt(1/V12.rho)*sqrt(Abs(V12.b1.e))*sign(V12.b1.e)
+    V12__b1__f = _bgc_sqrt(2)*V12__A*V12__c_d*V12__open*_bgc_sqrt(_bgc_div(1, V12__rho))*((1) if ((branch_1 > 0)) else (-1) if ((branch_1 < 0)) else (_bgc_sign(V12__b1__e)))*_bgc_sqrt(abs(V12__b1__e))  # R element 'V12.valve': V12.b1.f = sqrt(2)*V12.A*V12.c_d*V12.open*sqrt(1/V12.rho)*sqrt(Abs(V12.b1.e))*sign(V12.b1.e)
     b4__e = T2__b1__e  # 0-junction 'T2.pressure': b4.e = T2.b1.e
     T3__b1__e = _bgc_div(T3__g*T3__rho*T3__store__q, T3__A)  # C element 'T3.store': T3.b1.e = T3.g*T3.rho*T3.store.q/T3.A
     b5__e = T3__b1__e  # 0-junction 'T3.pressure': b5.e = T3.b1.e
     V23__b1__e = b4__e - b5__e  # 1-junction 'V23.through' (efforts sum to zero): V23.b1.e = b4.e - b5.e
     V23__open = 1  # signal V23.open = 1
-    V23__b1__f = _bgc_sqrt(2)*V23__A*V23__c_d*V23__open*_bgc_sqrt(_bgc_div(1, V23__rho))*_bgc_sqrt(abs(V23__b1__e))*_bgc_sign(V23__b1__e)  # R element 'V23.valve': V23.b1.f = sqrt(2)*V23.A*V23.c_d*V23.open*sqrt(1/V23.rho)*sqrt(Abs(V23.b1.e))*sign(V23.b1.e)
+    V23__b1__f = _bgc_sqrt(2)*V23__A*V23__c_d*V23__open*_bgc_sqrt(_bgc_div(1, V23__rho))*((1) if ((branch_2 > 0)) else (-1) if ((branch_2 < 0)) else (_bgc_sign(V23__b1__e)))*_bgc_sqrt(abs(V23__b1__e))  # R element 'V23.valve': V23.b1.f = sqrt(2)*V23.A*V23.c_d*V23.open*sqrt(1/V23.rho)*sqrt(Abs(V23.b1.e))*sign(V23.b1.e)
     b6__e = T3__b1__e  # 0-junction 'T3.pressure': b6.e = T3.b1.e
     b7__e = p0  # effort source 'environment': b7.e = p0
     V30__b1__e = b6__e - b7__e  # 1-junction 'V30.through' (efforts sum to zero): V30.b1.e = b6.e - b7.e
     V30__open = 1  # signal V30.open = 1
-    V30__b1__f = _bgc_sqrt(2)*V30__A*V30__c_d*V30__open*_bgc_sqrt(_bgc_div(1, V30__rho))*_bgc_sqrt(abs(V30__b1__e))*_bgc_sign(V30__b1__e)  # R element 'V30.valve': V30.b1.f = sqrt(2)*V30.A*V30.c_d*V30.open*sqrt(1/V30.rho)*sqrt(Abs(V30.b1.e))*sign(V30.b1.e)
+    V30__b1__f = _bgc_sqrt(2)*V30__A*V30__c_d*V30__open*_bgc_sqrt(_bgc_div(1, V30__rho))*((1) if ((branch_3 > 0)) else (-1) if ((branch_3 < 0)) else (_bgc_sign(V30__b1__e)))*_bgc_sqrt(abs(V30__b1__e))  # R element 'V30.valve': V30.b1.f = sqrt(2)*V30.A*V30.c_d*V30.open*sqrt(1/V30.rho)*sqrt(Abs(V30.b1.e))*sign(V30.b1.e)
     T1__h = _bgc_div(T1__b1__e, T1__g*T1__rho)  # signal T1.h = T1.store.e/(T1.g*T1.rho)
     V12__Q = V12__b1__f  # signal V12.Q = V12.valve.f
     T2__h = _bgc_div(T2__b1__e, T2__g*T2__rho)  # signal T2.h = T2.store.e/(T2.g*T2.rho)
     V23__Q = V23__b1__f  # signal V23.Q = V23.valve.f
     T3__h = _bgc_div(T3__b1__e, T3__g*T3__rho)  # signal T3.h = T3.store.e/(T3.g*T3.rho)
     V30__Q = V30__b1__f  # signal V30.Q = V30.valve.f
-    h_ref = h_set*((_bgc_min(1, _bgc_div(t, t_ramp))) if ((scenario == 2)) else (1))  # signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
+    h_ref = h_set*((((_bgc_div(t, t_ramp)) if ((branch_4 > 0)) else (1) if ((branch_4 < 0)) else (_bgc_min(1, _bgc_div(t, t_ramp))))) if ((scenario == 2)) else (1))  # signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
     out = numpy.empty(8)
     out[0] = T1__h  # output h1 = T1.h
     out[1] = T2__h  # output h2 = T2.h
@@ -805,6 +856,10 @@ def outputs_vectorized(t, x, u, p, modes):
     T3__g = bgc_c[12]  # parameter T3.g = g
     V30__A = bgc_c[13]  # parameter V30.A = A_V
     V30__rho = bgc_c[14]  # parameter V30.rho = rho
+    branch_1 = modes[0]  # held side of Abs(V12.b1.e) in R element 'V12.valve'
+    branch_2 = modes[1]  # held side of Abs(V23.b1.e) in R element 'V23.valve'
+    branch_3 = modes[2]  # held side of Abs(V30.b1.e) in R element 'V30.valve'
+    branch_4 = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
     b1__f = numpy.where(numpy.equal(scenario, 0), Q_s0*_bgc_vstep(t), pump_lag__y)  # modulated flow source 'pump': b1.f = Piecewise((Q_s0*step(t), Eq(scenario, 0)), (pump_lag.y, True))
     T1__b1__e = T1__g*T1__rho*T1__store__q/T1__A  # C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A
     b2__e = T1__b1__e  # 0-junction 'T1.pressure': b2.e = T1.b1.e
@@ -812,25 +867,25 @@ def outputs_vectorized(t, x, u, p, modes):
     b3__e = T2__b1__e  # 0-junction 'T2.pressure': b3.e = T2.b1.e
     V12__b1__e = b2__e - b3__e  # 1-junction 'V12.through' (efforts sum to zero): V12.b1.e = b2.e - b3.e
     V12__open = 1  # signal V12.open = 1
-    V12__b1__f = numpy.sqrt(2)*V12__A*V12__c_d*V12__open*numpy.sqrt(1/V12__rho)*numpy.sqrt(abs(V12__b1__e))*numpy.sign(V12__b1__e)  # R element 'V12.valve': V12.b1.f = sqrt(2)*V12.A*V12.c_d*V12.open*sqrt(1/V12.rho)*sqrt(Abs(V12.b1.e))*sign(V12.b1.e)
+    V12__b1__f = numpy.sqrt(2)*V12__A*V12__c_d*V12__open*numpy.sqrt(1/V12__rho)*numpy.where(numpy.greater(branch_1, 0), 1, numpy.where(numpy.less(branch_1, 0), -1, numpy.sign(V12__b1__e)))*numpy.sqrt(abs(V12__b1__e))  # R element 'V12.valve': V12.b1.f = sqrt(2)*V12.A*V12.c_d*V12.open*sqrt(1/V12.rho)*sqrt(Abs(V12.b1.e))*sign(V12.b1.e)
     b4__e = T2__b1__e  # 0-junction 'T2.pressure': b4.e = T2.b1.e
     T3__b1__e = T3__g*T3__rho*T3__store__q/T3__A  # C element 'T3.store': T3.b1.e = T3.g*T3.rho*T3.store.q/T3.A
     b5__e = T3__b1__e  # 0-junction 'T3.pressure': b5.e = T3.b1.e
     V23__b1__e = b4__e - b5__e  # 1-junction 'V23.through' (efforts sum to zero): V23.b1.e = b4.e - b5.e
     V23__open = 1  # signal V23.open = 1
-    V23__b1__f = numpy.sqrt(2)*V23__A*V23__c_d*V23__open*numpy.sqrt(1/V23__rho)*numpy.sqrt(abs(V23__b1__e))*numpy.sign(V23__b1__e)  # R element 'V23.valve': V23.b1.f = sqrt(2)*V23.A*V23.c_d*V23.open*sqrt(1/V23.rho)*sqrt(Abs(V23.b1.e))*sign(V23.b1.e)
+    V23__b1__f = numpy.sqrt(2)*V23__A*V23__c_d*V23__open*numpy.sqrt(1/V23__rho)*numpy.where(numpy.greater(branch_2, 0), 1, numpy.where(numpy.less(branch_2, 0), -1, numpy.sign(V23__b1__e)))*numpy.sqrt(abs(V23__b1__e))  # R element 'V23.valve': V23.b1.f = sqrt(2)*V23.A*V23.c_d*V23.open*sqrt(1/V23.rho)*sqrt(Abs(V23.b1.e))*sign(V23.b1.e)
     b6__e = T3__b1__e  # 0-junction 'T3.pressure': b6.e = T3.b1.e
     b7__e = p0  # effort source 'environment': b7.e = p0
     V30__b1__e = b6__e - b7__e  # 1-junction 'V30.through' (efforts sum to zero): V30.b1.e = b6.e - b7.e
     V30__open = 1  # signal V30.open = 1
-    V30__b1__f = numpy.sqrt(2)*V30__A*V30__c_d*V30__open*numpy.sqrt(1/V30__rho)*numpy.sqrt(abs(V30__b1__e))*numpy.sign(V30__b1__e)  # R element 'V30.valve': V30.b1.f = sqrt(2)*V30.A*V30.c_d*V30.open*sqrt(1/V30.rho)*sqrt(Abs(V30.b1.e))*sign(V30.b1.e)
+    V30__b1__f = numpy.sqrt(2)*V30__A*V30__c_d*V30__open*numpy.sqrt(1/V30__rho)*numpy.where(numpy.greater(branch_3, 0), 1, numpy.where(numpy.less(branch_3, 0), -1, numpy.sign(V30__b1__e)))*numpy.sqrt(abs(V30__b1__e))  # R element 'V30.valve': V30.b1.f = sqrt(2)*V30.A*V30.c_d*V30.open*sqrt(1/V30.rho)*sqrt(Abs(V30.b1.e))*sign(V30.b1.e)
     T1__h = T1__b1__e/(T1__g*T1__rho)  # signal T1.h = T1.store.e/(T1.g*T1.rho)
     V12__Q = V12__b1__f  # signal V12.Q = V12.valve.f
     T2__h = T2__b1__e/(T2__g*T2__rho)  # signal T2.h = T2.store.e/(T2.g*T2.rho)
     V23__Q = V23__b1__f  # signal V23.Q = V23.valve.f
     T3__h = T3__b1__e/(T3__g*T3__rho)  # signal T3.h = T3.store.e/(T3.g*T3.rho)
     V30__Q = V30__b1__f  # signal V30.Q = V30.valve.f
-    h_ref = h_set*numpy.where(numpy.equal(scenario, 2), numpy.minimum(1, t/t_ramp), 1)  # signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
+    h_ref = h_set*numpy.where(numpy.equal(scenario, 2), numpy.where(numpy.greater(branch_4, 0), t/t_ramp, numpy.where(numpy.less(branch_4, 0), 1, numpy.minimum(1, t/t_ramp))), 1)  # signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
     out = numpy.empty((8,) + numpy.broadcast_shapes(numpy.shape(t), x.shape[1:]))
     out[0] = T1__h  # output h1 = T1.h
     out[1] = T2__h  # output h2 = T2.h
@@ -883,32 +938,52 @@ def jacobian(t, x, u, p, modes):
     pump_limit__hi = bgc_c[20]  # parameter pump_limit.hi = Q_max
     pump_lag__k = bgc_c[21]  # parameter pump_lag.k = k_p
     pump_lag__tau = bgc_c[22]  # parameter pump_lag.tau = tau_p
+    branch_1 = modes[0]  # held side of Abs(V12.b1.e) in R element 'V12.valve'
+    branch_2 = modes[1]  # held side of Abs(V23.b1.e) in R element 'V23.valve'
+    branch_3 = modes[2]  # held side of Abs(V30.b1.e) in R element 'V30.valve'
+    branch_4 = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
+    branch_5 = modes[4]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
+    branch_6 = modes[5]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
     cse_0 = _bgc_div(T1__g*T1__rho, T1__A)
     cse_1 = _bgc_div(T2__g*T2__rho, T2__A)
     cse_2 = T2__store__q*cse_1
     cse_3 = -T1__store__q*cse_0 + cse_2
     cse_4 = (1/2)*_bgc_sqrt(2)
-    cse_5 = -_bgc_div(V12__A*V12__c_d*cse_4*_bgc_sqrt(_bgc_div(1, V12__rho))*_bgc_pow(_bgc_sign(cse_3), 2), _bgc_sqrt(abs(cse_3)))
+    cse_5 = _bgc_div(V12__A*V12__c_d*cse_4*_bgc_sqrt(_bgc_div(1, V12__rho))*((1) if ((branch_1 > 0)) else (-1) if ((branch_1 < 0)) else (-_bgc_sign(cse_3)))*_bgc_sign(cse_3), _bgc_sqrt(abs(cse_3)))
     cse_6 = cse_0*cse_5
     cse_7 = cse_1*cse_5
     cse_8 = _bgc_div(T3__g*T3__rho, T3__A)
     cse_9 = T3__store__q*cse_8
     cse_10 = -cse_2 + cse_9
-    cse_11 = -_bgc_div(V23__A*V23__c_d*cse_4*_bgc_sqrt(_bgc_div(1, V23__rho))*_bgc_pow(_bgc_sign(cse_10), 2), _bgc_sqrt(abs(cse_10)))
+    cse_11 = _bgc_div(V23__A*V23__c_d*cse_4*_bgc_sqrt(_bgc_div(1, V23__rho))*((1) if ((branch_2 > 0)) else (-1) if ((branch_2 < 0)) else (-_bgc_sign(cse_10)))*_bgc_sign(cse_10), _bgc_sqrt(abs(cse_10)))
     cse_12 = cse_1*cse_11
     cse_13 = cse_11*cse_8
     cse_14 = -cse_9 + p0
     cse_15 = _bgc_div(1, g*rho)
     cse_16 = cse_15*cse_8
     cse_17 = _bgc_div(controller__N, controller__Td)
-    cse_18 = _bgc_div(1, pump_lag__tau)
-    cse_19 = _bgc_min(1, _bgc_div(t, t_ramp))
-    cse_20 = cse_15*cse_9
-    cse_21 = controller__z + cse_20
-    cse_22 = controller__xi - cse_20
-    cse_23 = controller__K*(controller__N*(cse_19*h_set - cse_21) + cse_19*h_set + cse_22)
-    cse_24 = controller__K*(controller__N*(-cse_21 + h_set) + cse_22 + h_set)
-    cse_25 = controller__K*cse_18*pump_lag__k*((1) if ((((cse_23 > pump_limit__lo) and (cse_23 < pump_limit__hi)) if ((scenario == 2)) else ((cse_24 > pump_limit__lo) and (cse_24 < pump_limit__hi)))) else (0))
+    cse_18 = (branch_6 > 0) or (branch_5 < 0)
+    cse_19 = controller__K*(-controller__N*cse_16 - cse_16)
+    cse_20 = (branch_5 > 0) and (branch_6 < 0)
+    cse_21 = (scenario == 2)
+    cse_22 = (branch_4 > 0)
+    cse_23 = _bgc_div(1, t_ramp)
+    cse_24 = cse_23*t
+    cse_25 = cse_15*cse_9
+    cse_26 = controller__z + cse_25
+    cse_27 = controller__xi - cse_25
+    cse_28 = controller__N*(cse_23*h_set*t - cse_26) + cse_27
+    cse_29 = controller__K*(cse_24*h_set + cse_28)
+    cse_30 = (pump_limit__lo < cse_29)
+    cse_31 = (branch_4 < 0)
+    cse_32 = controller__K*(controller__N*(-cse_26 + h_set) + cse_27 + h_set)
+    cse_33 = (pump_limit__hi > cse_32) and (pump_limit__lo < cse_32)
+    cse_34 = _bgc_min(1, cse_24)
+    cse_35 = controller__K*(controller__N*(-cse_26 + cse_34*h_set) + cse_27 + cse_34*h_set)
+    cse_36 = ((1) if (((cse_30 and (cse_29 < pump_limit__hi)) if (cse_21 and cse_22) else (((cse_30 and (pump_limit__hi > controller__K*(cse_28 + h_set))) if (cse_21 and cse_22 and cse_31) else (((cse_33) if (cse_21 and cse_31) else ((((cse_35 > pump_limit__lo) and (cse_35 < pump_limit__hi)) if (cse_21) else (cse_33))))))))) else (0))
+    cse_37 = _bgc_div(1, pump_lag__tau)
+    cse_38 = cse_37*pump_lag__k
+    cse_39 = controller__K*cse_36
     out = numpy.zeros((6, 6))
     out[0, 0] = cse_6  # d der(T1.store.q) / d T1.store.q
     out[0, 1] = -cse_7  # d der(T1.store.q) / d T2.store.q
@@ -917,14 +992,14 @@ def jacobian(t, x, u, p, modes):
     out[1, 1] = cse_12 + cse_7  # d der(T2.store.q) / d T2.store.q
     out[1, 2] = -cse_13  # d der(T2.store.q) / d T3.store.q
     out[2, 1] = -cse_12  # d der(T3.store.q) / d T2.store.q
-    out[2, 2] = -_bgc_div(V30__A*V30__c_d*cse_4*cse_8*_bgc_sqrt(_bgc_div(1, V30__rho))*_bgc_pow(_bgc_sign(cse_14), 2), _bgc_sqrt(abs(cse_14))) + cse_13  # d der(T3.store.q) / d T3.store.q
+    out[2, 2] = _bgc_div(V30__A*V30__c_d*cse_4*cse_8*_bgc_sqrt(_bgc_div(1, V30__rho))*((1) if ((branch_3 > 0)) else (-1) if ((branch_3 < 0)) else (-_bgc_sign(cse_14)))*_bgc_sign(cse_14), _bgc_sqrt(abs(cse_14))) + cse_13  # d der(T3.store.q) / d T3.store.q
     out[3, 2] = -_bgc_div(cse_16, controller__Ti)  # d der(controller.xi) / d T3.store.q
     out[4, 2] = -cse_16*cse_17  # d der(controller.z) / d T3.store.q
     out[4, 4] = -cse_17  # d der(controller.z) / d controller.z
-    out[5, 2] = cse_25*(-controller__N*cse_16 - cse_16)  # d der(pump_lag.y) / d T3.store.q
-    out[5, 3] = cse_25  # d der(pump_lag.y) / d controller.xi
-    out[5, 4] = -controller__N*cse_25  # d der(pump_lag.y) / d controller.z
-    out[5, 5] = -cse_18  # d der(pump_lag.y) / d pump_lag.y
+    out[5, 2] = cse_38*((0) if (cse_18) else (cse_19) if (cse_20) else (cse_19*cse_36))  # d der(pump_lag.y) / d T3.store.q
+    out[5, 3] = cse_38*((0) if (cse_18) else (controller__K) if (cse_20) else (cse_39))  # d der(pump_lag.y) / d controller.xi
+    out[5, 4] = cse_38*((0) if (cse_18) else (-controller__K*controller__N) if (cse_20) else (-controller__N*cse_39))  # d der(pump_lag.y) / d controller.z
+    out[5, 5] = -cse_37  # d der(pump_lag.y) / d pump_lag.y
     return out
 
 
@@ -960,30 +1035,33 @@ def output_jacobian(t, x, u, p, modes):
     T3__g = bgc_c[12]  # parameter T3.g = g
     V30__A = bgc_c[13]  # parameter V30.A = A_V
     V30__rho = bgc_c[14]  # parameter V30.rho = rho
-    cse_26 = _bgc_div(1, T1__A)
-    cse_27 = _bgc_div(1, T2__A)
-    cse_28 = _bgc_div(1, T3__A)
-    cse_29 = T1__g*T1__rho*cse_26
-    cse_30 = T2__g*T2__rho*cse_27
-    cse_31 = T2__store__q*cse_30
-    cse_32 = -T1__store__q*cse_29 + cse_31
-    cse_33 = (1/2)*_bgc_sqrt(2)
-    cse_34 = -_bgc_div(V12__A*V12__c_d*cse_33*_bgc_sqrt(_bgc_div(1, V12__rho))*_bgc_pow(_bgc_sign(cse_32), 2), _bgc_sqrt(abs(cse_32)))
-    cse_35 = T3__g*T3__rho*cse_28
-    cse_36 = T3__store__q*cse_35
-    cse_37 = -cse_31 + cse_36
-    cse_38 = -_bgc_div(V23__A*V23__c_d*cse_33*_bgc_sqrt(_bgc_div(1, V23__rho))*_bgc_pow(_bgc_sign(cse_37), 2), _bgc_sqrt(abs(cse_37)))
-    cse_39 = -cse_36 + p0
+    branch_1 = modes[0]  # held side of Abs(V12.b1.e) in R element 'V12.valve'
+    branch_2 = modes[1]  # held side of Abs(V23.b1.e) in R element 'V23.valve'
+    branch_3 = modes[2]  # held side of Abs(V30.b1.e) in R element 'V30.valve'
+    cse_40 = _bgc_div(1, T1__A)
+    cse_41 = _bgc_div(1, T2__A)
+    cse_42 = _bgc_div(1, T3__A)
+    cse_43 = T1__g*T1__rho*cse_40
+    cse_44 = T2__g*T2__rho*cse_41
+    cse_45 = T2__store__q*cse_44
+    cse_46 = -T1__store__q*cse_43 + cse_45
+    cse_47 = (1/2)*_bgc_sqrt(2)
+    cse_48 = _bgc_div(V12__A*V12__c_d*cse_47*_bgc_sqrt(_bgc_div(1, V12__rho))*((1) if ((branch_1 > 0)) else (-1) if ((branch_1 < 0)) else (-_bgc_sign(cse_46)))*_bgc_sign(cse_46), _bgc_sqrt(abs(cse_46)))
+    cse_49 = T3__g*T3__rho*cse_42
+    cse_50 = T3__store__q*cse_49
+    cse_51 = -cse_45 + cse_50
+    cse_52 = _bgc_div(V23__A*V23__c_d*cse_47*_bgc_sqrt(_bgc_div(1, V23__rho))*((1) if ((branch_2 > 0)) else (-1) if ((branch_2 < 0)) else (-_bgc_sign(cse_51)))*_bgc_sign(cse_51), _bgc_sqrt(abs(cse_51)))
+    cse_53 = -cse_50 + p0
     out = numpy.zeros((8, 6))
-    out[0, 0] = cse_26  # d h1 / d T1.store.q
-    out[1, 1] = cse_27  # d h2 / d T2.store.q
-    out[2, 2] = cse_28  # d h3 / d T3.store.q
+    out[0, 0] = cse_40  # d h1 / d T1.store.q
+    out[1, 1] = cse_41  # d h2 / d T2.store.q
+    out[2, 2] = cse_42  # d h3 / d T3.store.q
     out[3, 5] = ((0) if ((scenario == 0)) else (1))  # d Q_s / d pump_lag.y
-    out[4, 0] = -cse_29*cse_34  # d Q12 / d T1.store.q
-    out[4, 1] = cse_30*cse_34  # d Q12 / d T2.store.q
-    out[5, 1] = -cse_30*cse_38  # d Q23 / d T2.store.q
-    out[5, 2] = cse_35*cse_38  # d Q23 / d T3.store.q
-    out[6, 2] = _bgc_div(V30__A*V30__c_d*cse_33*cse_35*_bgc_sqrt(_bgc_div(1, V30__rho))*_bgc_pow(_bgc_sign(cse_39), 2), _bgc_sqrt(abs(cse_39)))  # d Q30 / d T3.store.q
+    out[4, 0] = -cse_43*cse_48  # d Q12 / d T1.store.q
+    out[4, 1] = cse_44*cse_48  # d Q12 / d T2.store.q
+    out[5, 1] = -cse_44*cse_52  # d Q23 / d T2.store.q
+    out[5, 2] = cse_49*cse_52  # d Q23 / d T3.store.q
+    out[6, 2] = -_bgc_div(V30__A*V30__c_d*cse_47*cse_49*_bgc_sqrt(_bgc_div(1, V30__rho))*((1) if ((branch_3 > 0)) else (-1) if ((branch_3 < 0)) else (-_bgc_sign(cse_53)))*_bgc_sign(cse_53), _bgc_sqrt(abs(cse_53)))  # d Q30 / d T3.store.q
     return out
 
 
@@ -995,13 +1073,51 @@ def output_input_jacobian(t, x, u, p, modes):
 
 def events(t, x, u, p, modes):
     """The event indicator functions: event k happens where out[k] crosses zero (EVENT_DIRECTIONS)."""
-    out = numpy.empty(0)
+    bgc_c = constants(p)
+    T1__store__q = x[0]  # displacement q of C element 'T1.store' [m^3]
+    T2__store__q = x[1]  # displacement q of C element 'T2.store' [m^3]
+    T3__store__q = x[2]  # displacement q of C element 'T3.store' [m^3]
+    controller__xi = x[3]  # integral of the error divided by Ti [m]
+    controller__z = x[4]  # state of the derivative filter: z = u/(1 + Td/N s) [m]
+    scenario = p[0]  # 0: uncontrolled step of Q_s (Figs. 12.62/12.63); 1: PID, set point step (Figs. 12.64/12.65); 2: PID, set point ramp (Fig. 12.66) [-]
+    g = p[1]  # gravitational acceleration [m/s^2]
+    rho = p[4]  # fluid density [kg/m^3]
+    p0 = p[5]  # pressure of the environment [Pa]
+    h_set = p[7]  # set point of the level in tank 3 [m]
+    t_ramp = p[8]  # rise time of the set point ramp (scenario 2) [s]
+    T1__A = bgc_c[0]  # parameter T1.A = A_T
+    T1__rho = bgc_c[1]  # parameter T1.rho = rho
+    T1__g = bgc_c[2]  # parameter T1.g = g
+    T2__A = bgc_c[5]  # parameter T2.A = A_T
+    T2__rho = bgc_c[6]  # parameter T2.rho = rho
+    T2__g = bgc_c[7]  # parameter T2.g = g
+    T3__A = bgc_c[10]  # parameter T3.A = A_T
+    T3__rho = bgc_c[11]  # parameter T3.rho = rho
+    T3__g = bgc_c[12]  # parameter T3.g = g
+    controller__K = bgc_c[15]  # parameter controller.K = K_c
+    controller__N = bgc_c[18]  # parameter controller.N = N_d
+    pump_limit__lo = bgc_c[19]  # parameter pump_limit.lo = Q_min
+    pump_limit__hi = bgc_c[20]  # parameter pump_limit.hi = Q_max
+    branch_4 = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
+    out = numpy.empty(6)
+    out[0] = -_bgc_div(T2__g*T2__rho*T2__store__q, T2__A) + _bgc_div(T1__g*T1__rho*T1__store__q, T1__A)  # Abs(V12.b1.e) in R element 'V12.valve'
+    out[1] = -_bgc_div(T3__g*T3__rho*T3__store__q, T3__A) + _bgc_div(T2__g*T2__rho*T2__store__q, T2__A)  # Abs(V23.b1.e) in R element 'V23.valve'
+    out[2] = -p0 + _bgc_div(T3__g*T3__rho*T3__store__q, T3__A)  # Abs(V30.b1.e) in R element 'V30.valve'
+    out[3] = -_bgc_div(t, t_ramp) + 1  # Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
+    out[4] = controller__K*(controller__N*(-controller__z + h_set*((((_bgc_div(t, t_ramp)) if ((branch_4 > 0)) else (1) if ((branch_4 < 0)) else (_bgc_min(1, _bgc_div(t, t_ramp))))) if ((scenario == 2)) else (1)) - _bgc_div(T3__g*T3__rho*T3__store__q, T3__A*g*rho)) + controller__xi + h_set*((((_bgc_div(t, t_ramp)) if ((branch_4 > 0)) else (1) if ((branch_4 < 0)) else (_bgc_min(1, _bgc_div(t, t_ramp))))) if ((scenario == 2)) else (1)) - _bgc_div(T3__g*T3__rho*T3__store__q, T3__A*g*rho)) - pump_limit__lo  # limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
+    out[5] = controller__K*(controller__N*(-controller__z + h_set*((((_bgc_div(t, t_ramp)) if ((branch_4 > 0)) else (1) if ((branch_4 < 0)) else (_bgc_min(1, _bgc_div(t, t_ramp))))) if ((scenario == 2)) else (1)) - _bgc_div(T3__g*T3__rho*T3__store__q, T3__A*g*rho)) + controller__xi + h_set*((((_bgc_div(t, t_ramp)) if ((branch_4 > 0)) else (1) if ((branch_4 < 0)) else (_bgc_min(1, _bgc_div(t, t_ramp))))) if ((scenario == 2)) else (1)) - _bgc_div(T3__g*T3__rho*T3__store__q, T3__A*g*rho)) - pump_limit__hi  # limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
     return out
 
 
 def guards(t, x, u, p, modes):
     """1.0 where an event's guard holds at (t, x, u), else 0.0 (1.0 for events without a guard)."""
-    out = numpy.empty(0)
+    out = numpy.empty(6)
+    out[0] = 1.0  # guard of: Abs(V12.b1.e) in R element 'V12.valve'
+    out[1] = 1.0  # guard of: Abs(V23.b1.e) in R element 'V23.valve'
+    out[2] = 1.0  # guard of: Abs(V30.b1.e) in R element 'V30.valve'
+    out[3] = 1.0  # guard of: Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
+    out[4] = 1.0  # guard of: limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
+    out[5] = 1.0  # guard of: limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
     return out
 
 
@@ -1011,7 +1127,58 @@ def apply_event(event, t, x, u, p, modes):
     If the event's guard does not hold, nothing changes.  Every action is computed from the
     values before the event, as if all happened at once.
     """
-    raise IndexError(f"event {event} out of range: the model has no events")
+    branch_1 = modes[0]  # held side of Abs(V12.b1.e) in R element 'V12.valve'
+    branch_2 = modes[1]  # held side of Abs(V23.b1.e) in R element 'V23.valve'
+    branch_3 = modes[2]  # held side of Abs(V30.b1.e) in R element 'V30.valve'
+    branch_4 = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
+    branch_5 = modes[4]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
+    branch_6 = modes[5]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
+    x = numpy.array(x, dtype=float)
+    modes = numpy.array(modes, dtype=float)
+    if event == 0:  # Abs(V12.b1.e) in R element 'V12.valve'
+        modes[0] = -branch_1  # branch#1 = -branch#1
+    elif event == 1:  # Abs(V23.b1.e) in R element 'V23.valve'
+        modes[1] = -branch_2  # branch#2 = -branch#2
+    elif event == 2:  # Abs(V30.b1.e) in R element 'V30.valve'
+        modes[2] = -branch_3  # branch#3 = -branch#3
+    elif event == 3:  # Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
+        modes[3] = -branch_4  # branch#4 = -branch#4
+    elif event == 4:  # limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
+        modes[4] = -branch_5  # branch#5 = -branch#5
+    elif event == 5:  # limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
+        modes[5] = -branch_6  # branch#6 = -branch#6
+    else:
+        raise IndexError(f"event {event} out of range: the model has 6 events")
+    return x, modes
+
+
+def update_branches(t, x, u, p, modes):
+    """The modes with every held branch re-read from the state at (t, x, u), as a new array.
+
+    The side (+1, -1) of each switching surface (EVENT_BRANCHES) whose event function is farther
+    than 1e-12 from zero; nearer, it keeps the side it has.  Again until no side changes (the
+    surfaces may depend on the sides), at most 10 times.
+    """
+    modes = numpy.array(modes, dtype=float)
+    for _bgc_iteration in range(10):
+        g = events(t, x, u, p, modes)
+        sides = modes.copy()
+        if abs(g[0]) > 1e-12:  # Abs(V12.b1.e) in R element 'V12.valve'
+            sides[0] = 1.0 if g[0] > 0 else -1.0
+        if abs(g[1]) > 1e-12:  # Abs(V23.b1.e) in R element 'V23.valve'
+            sides[1] = 1.0 if g[1] > 0 else -1.0
+        if abs(g[2]) > 1e-12:  # Abs(V30.b1.e) in R element 'V30.valve'
+            sides[2] = 1.0 if g[2] > 0 else -1.0
+        if abs(g[3]) > 1e-12:  # Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
+            sides[3] = 1.0 if g[3] > 0 else -1.0
+        if abs(g[4]) > 1e-12:  # limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
+            sides[4] = 1.0 if g[4] > 0 else -1.0
+        if abs(g[5]) > 1e-12:  # limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
+            sides[5] = 1.0 if g[5] > 0 else -1.0
+        if numpy.array_equal(sides, modes):
+            break
+        modes = sides
+    return modes
 
 
 def time_events(p):

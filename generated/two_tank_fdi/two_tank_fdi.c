@@ -45,7 +45,18 @@ void two_tank_fdi_default_parameters(double *out)
 
 void two_tank_fdi_initial_modes(double *out)
 {
-    (void)out;
+    out[TWO_TANK_FDI_M_branch_1] = 0.0;  /* held side of Abs(T2r.g*T2r.rho*T2r.store.q/T2r.A - T1r.g*T1r... in derivative causality / constraints */
+    out[TWO_TANK_FDI_M_branch_2] = 0.0;  /* held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints */
+    out[TWO_TANK_FDI_M_branch_3] = 0.0;  /* held side of Abs(T2.g*T2.rho*T2.store.q/T2.A - T1.g*T1.rho*T... in derivative causality / constraints */
+    out[TWO_TANK_FDI_M_branch_4] = 0.0;  /* held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints */
+    out[TWO_TANK_FDI_M_branch_5] = 0.0;  /* held side of Abs(V1.b1.e) in R element 'V1.valve' */
+    out[TWO_TANK_FDI_M_branch_6] = 0.0;  /* held side of Abs(p0 - T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+    out[TWO_TANK_FDI_M_branch_7] = 0.0;  /* held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+    out[TWO_TANK_FDI_M_branch_8] = 0.0;  /* held side of Abs(p0 - T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+    out[TWO_TANK_FDI_M_branch_9] = 0.0;  /* held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+    out[TWO_TANK_FDI_M_branch_10] = 0.0;  /* held side of Abs(V2.b1.e) in R element 'V2.valve' */
+    out[TWO_TANK_FDI_M_branch_11] = 0.0;  /* held side of Abs(V1r.b1.e) in R element 'V1r.valve' */
+    out[TWO_TANK_FDI_M_branch_12] = 0.0;  /* held side of Abs(V2r.b1.e) in R element 'V2r.valve' */
 }
 
 void two_tank_fdi_default_inputs(double t, const double *p, double *out)
@@ -127,7 +138,6 @@ void two_tank_fdi_x0(const double *p, double *out)
 int two_tank_fdi_rhs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)u;
-    (void)modes;
     double bgc_c[TWO_TANK_FDI_N_CONSTANTS];
     const double T1__store__q = x[TWO_TANK_FDI_X_T1__store__q];  /* displacement q of C element 'T1.store' [m^3] */
     const double T2__store__q = x[TWO_TANK_FDI_X_T2__store__q];  /* displacement q of C element 'T2.store' [m^3] */
@@ -167,28 +177,36 @@ int two_tank_fdi_rhs(double t, const double *x, const double *u, const double *p
     const double V2r__A = bgc_c[TWO_TANK_FDI_C_V2r__A];  /* parameter V2r.A = A_V2 */
     const double V2r__c_d = bgc_c[TWO_TANK_FDI_C_V2r__c_d];  /* parameter V2r.c_d = c_d */
     const double V2r__rho = bgc_c[TWO_TANK_FDI_C_V2r__rho];  /* parameter V2r.rho = rho */
+    const double branch_2 = modes[TWO_TANK_FDI_M_branch_2];  /* held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints */
+    const double branch_4 = modes[TWO_TANK_FDI_M_branch_4];  /* held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints */
+    const double branch_5 = modes[TWO_TANK_FDI_M_branch_5];  /* held side of Abs(V1.b1.e) in R element 'V1.valve' */
+    const double branch_7 = modes[TWO_TANK_FDI_M_branch_7];  /* held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+    const double branch_9 = modes[TWO_TANK_FDI_M_branch_9];  /* held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+    const double branch_10 = modes[TWO_TANK_FDI_M_branch_10];  /* held side of Abs(V2.b1.e) in R element 'V2.valve' */
+    const double branch_11 = modes[TWO_TANK_FDI_M_branch_11];  /* held side of Abs(V1r.b1.e) in R element 'V1r.valve' */
+    const double branch_12 = modes[TWO_TANK_FDI_M_branch_12];  /* held side of Abs(V2r.b1.e) in R element 'V2r.valve' */
     const double b1__f = Flow*bgc_pulse(t, t_start, t_stop);  /* modulated flow source 'pump': b1.f = Flow*pulse(t, t_start, t_stop) */
     const double T1__b1__e = T1__g*T1__rho*T1__store__q/T1__A;  /* C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A */
     const double b2__e = T1__b1__e;  /* 0-junction 'T1.pressure': b2.e = T1.b1.e */
-    const double res1__f = -T1__A*(T1r__g*T1r__rho*(Flow*bgc_pulse(t, t_start, t_stop) - Q_l*((scenario == 1) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) - sqrt(2)*V1r__A*V1r__c_d*(-blockage*((scenario == 2) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + 1)*sqrt(1.0/V1r__rho)*sqrt(fabs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A))*bgc_sign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A))/T1r__A - T1__g*T1__rho*(Flow*bgc_pulse(t, t_start, t_stop) - sqrt(2)*V1__A*V1__c_d*sqrt(1.0/V1__rho)*sqrt(fabs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A))*bgc_sign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A))/T1__A)/(T1__g*T1__rho);  /* derivative causality / constraints: linear system in res1.f, res2.f */
+    const double res1__f = -T1__A*(T1r__g*T1r__rho*(Flow*bgc_pulse(t, t_start, t_stop) - Q_l*((scenario == 1) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) - sqrt(2)*V1r__A*V1r__c_d*(-blockage*((scenario == 2) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + 1)*sqrt(1.0/V1r__rho)*((branch_2 > 0) ? (1) : ((branch_2 < 0) ? (-1) : (bgc_sign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A))))*sqrt(fabs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A)))/T1r__A - T1__g*T1__rho*(Flow*bgc_pulse(t, t_start, t_stop) - sqrt(2)*V1__A*V1__c_d*sqrt(1.0/V1__rho)*((branch_4 > 0) ? (1) : ((branch_4 < 0) ? (-1) : (bgc_sign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A))))*sqrt(fabs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A)))/T1__A)/(T1__g*T1__rho);  /* derivative causality / constraints: linear system in res1.f, res2.f */
     const double b17__f = res1__f;  /* source-sensor 'res1': b17.f = res1.f, the flow that keeps b17.e = 0 */
     const double b15__f = b17__f;  /* 1-junction 'j_r1': b15.f = b17.f */
     const double T2__b1__e = T2__g*T2__rho*T2__store__q/T2__A;  /* C element 'T2.store': T2.b1.e = T2.g*T2.rho*T2.store.q/T2.A */
     const double b3__e = T2__b1__e;  /* 0-junction 'T2.pressure': b3.e = T2.b1.e */
     const double V1__b1__e = b2__e - b3__e;  /* 1-junction 'V1.through' (efforts sum to zero): V1.b1.e = b2.e - b3.e */
     const double V1__open = 1;  /* signal V1.open = 1 */
-    const double V1__b1__f = sqrt(2)*V1__A*V1__c_d*V1__open*sqrt(1.0/V1__rho)*sqrt(fabs(V1__b1__e))*bgc_sign(V1__b1__e);  /* R element 'V1.valve': V1.b1.f = sqrt(2)*V1.A*V1.c_d*V1.open*sqrt(1/V1.rho)*sqrt(Abs(V1.b1.e))*sign(V1.b1.e) */
+    const double V1__b1__f = sqrt(2)*V1__A*V1__c_d*V1__open*sqrt(1.0/V1__rho)*((branch_5 > 0) ? (1) : ((branch_5 < 0) ? (-1) : (bgc_sign(V1__b1__e))))*sqrt(fabs(V1__b1__e));  /* R element 'V1.valve': V1.b1.f = sqrt(2)*V1.A*V1.c_d*V1.open*sqrt(1/V1.rho)*sqrt(Abs(V1.b1.e))*sign(V1.b1.e) */
     const double b2__f = V1__b1__f;  /* 1-junction 'V1.through': b2.f = V1.b1.f */
     const double T1__b1__f = b1__f - b15__f - b2__f;  /* 0-junction 'T1.pressure' (flows sum to zero): T1.b1.f = b1.f - b15.f - b2.f */
     const double b3__f = V1__b1__f;  /* 1-junction 'V1.through': b3.f = V1.b1.f */
     const double b4__e = T2__b1__e;  /* 0-junction 'T2.pressure': b4.e = T2.b1.e */
-    const double res2__f = -T2__A*(T2r__g*T2r__rho*(-Q_l*((scenario == 3) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + sqrt(2)*V1r__A*V1r__c_d*(-blockage*((scenario == 2) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + 1)*sqrt(1.0/V1r__rho)*sqrt(fabs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A))*bgc_sign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A) - sqrt(2)*V2r__A*V2r__c_d*sqrt(1.0/V2r__rho)*sqrt(fabs(p0 - T2r__g*T2r__rho*T2r__store__q/T2r__A))*bgc_sign(-p0 + T2r__g*T2r__rho*T2r__store__q/T2r__A))/T2r__A - T2__g*T2__rho*(sqrt(2)*V1__A*V1__c_d*sqrt(1.0/V1__rho)*sqrt(fabs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A))*bgc_sign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A) - sqrt(2)*V2__A*V2__c_d*sqrt(1.0/V2__rho)*sqrt(fabs(p0 - T2__g*T2__rho*T2__store__q/T2__A))*bgc_sign(-p0 + T2__g*T2__rho*T2__store__q/T2__A))/T2__A)/(T2__g*T2__rho);  /* derivative causality / constraints: linear system in res1.f, res2.f */
+    const double res2__f = -T2__A*(T2r__g*T2r__rho*(-Q_l*((scenario == 3) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + sqrt(2)*V1r__A*V1r__c_d*(-blockage*((scenario == 2) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + 1)*sqrt(1.0/V1r__rho)*((branch_2 > 0) ? (1) : ((branch_2 < 0) ? (-1) : (bgc_sign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A))))*sqrt(fabs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A)) - sqrt(2)*V2r__A*V2r__c_d*sqrt(1.0/V2r__rho)*((branch_7 > 0) ? (1) : ((branch_7 < 0) ? (-1) : (bgc_sign(-p0 + T2r__g*T2r__rho*T2r__store__q/T2r__A))))*sqrt(fabs(p0 - T2r__g*T2r__rho*T2r__store__q/T2r__A)))/T2r__A - T2__g*T2__rho*(sqrt(2)*V1__A*V1__c_d*sqrt(1.0/V1__rho)*((branch_4 > 0) ? (1) : ((branch_4 < 0) ? (-1) : (bgc_sign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A))))*sqrt(fabs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A)) - sqrt(2)*V2__A*V2__c_d*sqrt(1.0/V2__rho)*((branch_9 > 0) ? (1) : ((branch_9 < 0) ? (-1) : (bgc_sign(-p0 + T2__g*T2__rho*T2__store__q/T2__A))))*sqrt(fabs(p0 - T2__g*T2__rho*T2__store__q/T2__A)))/T2__A)/(T2__g*T2__rho);  /* derivative causality / constraints: linear system in res1.f, res2.f */
     const double b20__f = res2__f;  /* source-sensor 'res2': b20.f = res2.f, the flow that keeps b20.e = 0 */
     const double b18__f = b20__f;  /* 1-junction 'j_r2': b18.f = b20.f */
     const double b5__e = p0;  /* effort source 'environment': b5.e = p0 */
     const double V2__b1__e = b4__e - b5__e;  /* 1-junction 'V2.through' (efforts sum to zero): V2.b1.e = b4.e - b5.e */
     const double V2__open = 1;  /* signal V2.open = 1 */
-    const double V2__b1__f = sqrt(2)*V2__A*V2__c_d*V2__open*sqrt(1.0/V2__rho)*sqrt(fabs(V2__b1__e))*bgc_sign(V2__b1__e);  /* R element 'V2.valve': V2.b1.f = sqrt(2)*V2.A*V2.c_d*V2.open*sqrt(1/V2.rho)*sqrt(Abs(V2.b1.e))*sign(V2.b1.e) */
+    const double V2__b1__f = sqrt(2)*V2__A*V2__c_d*V2__open*sqrt(1.0/V2__rho)*((branch_10 > 0) ? (1) : ((branch_10 < 0) ? (-1) : (bgc_sign(V2__b1__e))))*sqrt(fabs(V2__b1__e));  /* R element 'V2.valve': V2.b1.f = sqrt(2)*V2.A*V2.c_d*V2.open*sqrt(1/V2.rho)*sqrt(Abs(V2.b1.e))*sign(V2.b1.e) */
     const double b4__f = V2__b1__f;  /* 1-junction 'V2.through': b4.f = V2.b1.f */
     const double T2__b1__f = -b18__f + b3__f - b4__f;  /* 0-junction 'T2.pressure' (flows sum to zero): T2.b1.f = -b18.f + b3.f - b4.f */
     const double b6__f = Flow*bgc_pulse(t, t_start, t_stop);  /* modulated flow source 'pump_real': b6.f = Flow*pulse(t, t_start, t_stop) */
@@ -200,7 +218,7 @@ int two_tank_fdi_rhs(double t, const double *x, const double *u, const double *p
     const double b8__e = T2r__b1__e;  /* 0-junction 'T2r.pressure': b8.e = T2r.b1.e */
     const double V1r__b1__e = b7__e - b8__e;  /* 1-junction 'V1r.through' (efforts sum to zero): V1r.b1.e = b7.e - b8.e */
     const double V1r__open = -blockage*((scenario == 2) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + 1;  /* signal V1r.open = -blockage*Piecewise((pulse(t, t_fault0, t_fault1), Eq(scenario, 2)), (0, True)) + 1 */
-    const double V1r__b1__f = sqrt(2)*V1r__A*V1r__c_d*V1r__open*sqrt(1.0/V1r__rho)*sqrt(fabs(V1r__b1__e))*bgc_sign(V1r__b1__e);  /* R element 'V1r.valve': V1r.b1.f = sqrt(2)*V1r.A*V1r.c_d*V1r.open*sqrt(1/V1r.rho)*sqrt(Abs(V1r.b1.e))*sign(V1r.b1.e) */
+    const double V1r__b1__f = sqrt(2)*V1r__A*V1r__c_d*V1r__open*sqrt(1.0/V1r__rho)*((branch_11 > 0) ? (1) : ((branch_11 < 0) ? (-1) : (bgc_sign(V1r__b1__e))))*sqrt(fabs(V1r__b1__e));  /* R element 'V1r.valve': V1r.b1.f = sqrt(2)*V1r.A*V1r.c_d*V1r.open*sqrt(1/V1r.rho)*sqrt(Abs(V1r.b1.e))*sign(V1r.b1.e) */
     const double b7__f = V1r__b1__f;  /* 1-junction 'V1r.through': b7.f = V1r.b1.f */
     const double T1r__b1__f = -b11__f - b13__f + b6__f - b7__f;  /* 0-junction 'T1r.pressure' (flows sum to zero): T1r.b1.f = -b11.f - b13.f + b6.f - b7.f */
     const double b8__f = V1r__b1__f;  /* 1-junction 'V1r.through': b8.f = V1r.b1.f */
@@ -210,7 +228,7 @@ int two_tank_fdi_rhs(double t, const double *x, const double *u, const double *p
     const double b10__e = p0;  /* effort source 'environment_real': b10.e = p0 */
     const double V2r__b1__e = -b10__e + b9__e;  /* 1-junction 'V2r.through' (efforts sum to zero): V2r.b1.e = -b10.e + b9.e */
     const double V2r__open = 1;  /* signal V2r.open = 1 */
-    const double V2r__b1__f = sqrt(2)*V2r__A*V2r__c_d*V2r__open*sqrt(1.0/V2r__rho)*sqrt(fabs(V2r__b1__e))*bgc_sign(V2r__b1__e);  /* R element 'V2r.valve': V2r.b1.f = sqrt(2)*V2r.A*V2r.c_d*V2r.open*sqrt(1/V2r.rho)*sqrt(Abs(V2r.b1.e))*sign(V2r.b1.e) */
+    const double V2r__b1__f = sqrt(2)*V2r__A*V2r__c_d*V2r__open*sqrt(1.0/V2r__rho)*((branch_12 > 0) ? (1) : ((branch_12 < 0) ? (-1) : (bgc_sign(V2r__b1__e))))*sqrt(fabs(V2r__b1__e));  /* R element 'V2r.valve': V2r.b1.f = sqrt(2)*V2r.A*V2r.c_d*V2r.open*sqrt(1/V2r.rho)*sqrt(Abs(V2r.b1.e))*sign(V2r.b1.e) */
     const double b9__f = V2r__b1__f;  /* 1-junction 'V2r.through': b9.f = V2r.b1.f */
     const double T2r__b1__f = -b12__f - b14__f + b8__f - b9__f;  /* 0-junction 'T2r.pressure' (flows sum to zero): T2r.b1.f = -b12.f - b14.f + b8.f - b9.f */
     out[TWO_TANK_FDI_X_T1__store__q] = T1__b1__f;  /* C element 'T1.store': dT1.store.q/dt = T1.b1.f */
@@ -223,7 +241,6 @@ int two_tank_fdi_rhs(double t, const double *x, const double *u, const double *p
 int two_tank_fdi_outputs(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)u;
-    (void)modes;
     double bgc_c[TWO_TANK_FDI_N_CONSTANTS];
     const double T1__store__q = x[TWO_TANK_FDI_X_T1__store__q];  /* displacement q of C element 'T1.store' [m^3] */
     const double T2__store__q = x[TWO_TANK_FDI_X_T2__store__q];  /* displacement q of C element 'T2.store' [m^3] */
@@ -263,17 +280,23 @@ int two_tank_fdi_outputs(double t, const double *x, const double *u, const doubl
     const double V2r__A = bgc_c[TWO_TANK_FDI_C_V2r__A];  /* parameter V2r.A = A_V2 */
     const double V2r__c_d = bgc_c[TWO_TANK_FDI_C_V2r__c_d];  /* parameter V2r.c_d = c_d */
     const double V2r__rho = bgc_c[TWO_TANK_FDI_C_V2r__rho];  /* parameter V2r.rho = rho */
+    const double branch_2 = modes[TWO_TANK_FDI_M_branch_2];  /* held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints */
+    const double branch_4 = modes[TWO_TANK_FDI_M_branch_4];  /* held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints */
+    const double branch_5 = modes[TWO_TANK_FDI_M_branch_5];  /* held side of Abs(V1.b1.e) in R element 'V1.valve' */
+    const double branch_7 = modes[TWO_TANK_FDI_M_branch_7];  /* held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+    const double branch_9 = modes[TWO_TANK_FDI_M_branch_9];  /* held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+    const double branch_11 = modes[TWO_TANK_FDI_M_branch_11];  /* held side of Abs(V1r.b1.e) in R element 'V1r.valve' */
     const double b1__f = Flow*bgc_pulse(t, t_start, t_stop);  /* modulated flow source 'pump': b1.f = Flow*pulse(t, t_start, t_stop) */
     const double T1__b1__e = T1__g*T1__rho*T1__store__q/T1__A;  /* C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A */
     const double b2__e = T1__b1__e;  /* 0-junction 'T1.pressure': b2.e = T1.b1.e */
-    const double res1__f = -T1__A*(T1r__g*T1r__rho*(Flow*bgc_pulse(t, t_start, t_stop) - Q_l*((scenario == 1) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) - sqrt(2)*V1r__A*V1r__c_d*(-blockage*((scenario == 2) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + 1)*sqrt(1.0/V1r__rho)*sqrt(fabs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A))*bgc_sign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A))/T1r__A - T1__g*T1__rho*(Flow*bgc_pulse(t, t_start, t_stop) - sqrt(2)*V1__A*V1__c_d*sqrt(1.0/V1__rho)*sqrt(fabs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A))*bgc_sign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A))/T1__A)/(T1__g*T1__rho);  /* derivative causality / constraints: linear system in res1.f, res2.f */
+    const double res1__f = -T1__A*(T1r__g*T1r__rho*(Flow*bgc_pulse(t, t_start, t_stop) - Q_l*((scenario == 1) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) - sqrt(2)*V1r__A*V1r__c_d*(-blockage*((scenario == 2) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + 1)*sqrt(1.0/V1r__rho)*((branch_2 > 0) ? (1) : ((branch_2 < 0) ? (-1) : (bgc_sign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A))))*sqrt(fabs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A)))/T1r__A - T1__g*T1__rho*(Flow*bgc_pulse(t, t_start, t_stop) - sqrt(2)*V1__A*V1__c_d*sqrt(1.0/V1__rho)*((branch_4 > 0) ? (1) : ((branch_4 < 0) ? (-1) : (bgc_sign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A))))*sqrt(fabs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A)))/T1__A)/(T1__g*T1__rho);  /* derivative causality / constraints: linear system in res1.f, res2.f */
     const double b17__f = res1__f;  /* source-sensor 'res1': b17.f = res1.f, the flow that keeps b17.e = 0 */
     const double T2__b1__e = T2__g*T2__rho*T2__store__q/T2__A;  /* C element 'T2.store': T2.b1.e = T2.g*T2.rho*T2.store.q/T2.A */
     const double b3__e = T2__b1__e;  /* 0-junction 'T2.pressure': b3.e = T2.b1.e */
     const double V1__b1__e = b2__e - b3__e;  /* 1-junction 'V1.through' (efforts sum to zero): V1.b1.e = b2.e - b3.e */
     const double V1__open = 1;  /* signal V1.open = 1 */
-    const double V1__b1__f = sqrt(2)*V1__A*V1__c_d*V1__open*sqrt(1.0/V1__rho)*sqrt(fabs(V1__b1__e))*bgc_sign(V1__b1__e);  /* R element 'V1.valve': V1.b1.f = sqrt(2)*V1.A*V1.c_d*V1.open*sqrt(1/V1.rho)*sqrt(Abs(V1.b1.e))*sign(V1.b1.e) */
-    const double res2__f = -T2__A*(T2r__g*T2r__rho*(-Q_l*((scenario == 3) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + sqrt(2)*V1r__A*V1r__c_d*(-blockage*((scenario == 2) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + 1)*sqrt(1.0/V1r__rho)*sqrt(fabs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A))*bgc_sign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A) - sqrt(2)*V2r__A*V2r__c_d*sqrt(1.0/V2r__rho)*sqrt(fabs(p0 - T2r__g*T2r__rho*T2r__store__q/T2r__A))*bgc_sign(-p0 + T2r__g*T2r__rho*T2r__store__q/T2r__A))/T2r__A - T2__g*T2__rho*(sqrt(2)*V1__A*V1__c_d*sqrt(1.0/V1__rho)*sqrt(fabs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A))*bgc_sign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A) - sqrt(2)*V2__A*V2__c_d*sqrt(1.0/V2__rho)*sqrt(fabs(p0 - T2__g*T2__rho*T2__store__q/T2__A))*bgc_sign(-p0 + T2__g*T2__rho*T2__store__q/T2__A))/T2__A)/(T2__g*T2__rho);  /* derivative causality / constraints: linear system in res1.f, res2.f */
+    const double V1__b1__f = sqrt(2)*V1__A*V1__c_d*V1__open*sqrt(1.0/V1__rho)*((branch_5 > 0) ? (1) : ((branch_5 < 0) ? (-1) : (bgc_sign(V1__b1__e))))*sqrt(fabs(V1__b1__e));  /* R element 'V1.valve': V1.b1.f = sqrt(2)*V1.A*V1.c_d*V1.open*sqrt(1/V1.rho)*sqrt(Abs(V1.b1.e))*sign(V1.b1.e) */
+    const double res2__f = -T2__A*(T2r__g*T2r__rho*(-Q_l*((scenario == 3) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + sqrt(2)*V1r__A*V1r__c_d*(-blockage*((scenario == 2) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + 1)*sqrt(1.0/V1r__rho)*((branch_2 > 0) ? (1) : ((branch_2 < 0) ? (-1) : (bgc_sign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A))))*sqrt(fabs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A)) - sqrt(2)*V2r__A*V2r__c_d*sqrt(1.0/V2r__rho)*((branch_7 > 0) ? (1) : ((branch_7 < 0) ? (-1) : (bgc_sign(-p0 + T2r__g*T2r__rho*T2r__store__q/T2r__A))))*sqrt(fabs(p0 - T2r__g*T2r__rho*T2r__store__q/T2r__A)))/T2r__A - T2__g*T2__rho*(sqrt(2)*V1__A*V1__c_d*sqrt(1.0/V1__rho)*((branch_4 > 0) ? (1) : ((branch_4 < 0) ? (-1) : (bgc_sign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A))))*sqrt(fabs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A)) - sqrt(2)*V2__A*V2__c_d*sqrt(1.0/V2__rho)*((branch_9 > 0) ? (1) : ((branch_9 < 0) ? (-1) : (bgc_sign(-p0 + T2__g*T2__rho*T2__store__q/T2__A))))*sqrt(fabs(p0 - T2__g*T2__rho*T2__store__q/T2__A)))/T2__A)/(T2__g*T2__rho);  /* derivative causality / constraints: linear system in res1.f, res2.f */
     const double b20__f = res2__f;  /* source-sensor 'res2': b20.f = res2.f, the flow that keeps b20.e = 0 */
     const double T1r__b1__e = T1r__g*T1r__rho*T1r__store__q/T1r__A;  /* C element 'T1r.store': T1r.b1.e = T1r.g*T1r.rho*T1r.store.q/T1r.A */
     const double b7__e = T1r__b1__e;  /* 0-junction 'T1r.pressure': b7.e = T1r.b1.e */
@@ -282,7 +305,7 @@ int two_tank_fdi_outputs(double t, const double *x, const double *u, const doubl
     const double b8__e = T2r__b1__e;  /* 0-junction 'T2r.pressure': b8.e = T2r.b1.e */
     const double V1r__b1__e = b7__e - b8__e;  /* 1-junction 'V1r.through' (efforts sum to zero): V1r.b1.e = b7.e - b8.e */
     const double V1r__open = -blockage*((scenario == 2) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + 1;  /* signal V1r.open = -blockage*Piecewise((pulse(t, t_fault0, t_fault1), Eq(scenario, 2)), (0, True)) + 1 */
-    const double V1r__b1__f = sqrt(2)*V1r__A*V1r__c_d*V1r__open*sqrt(1.0/V1r__rho)*sqrt(fabs(V1r__b1__e))*bgc_sign(V1r__b1__e);  /* R element 'V1r.valve': V1r.b1.f = sqrt(2)*V1r.A*V1r.c_d*V1r.open*sqrt(1/V1r.rho)*sqrt(Abs(V1r.b1.e))*sign(V1r.b1.e) */
+    const double V1r__b1__f = sqrt(2)*V1r__A*V1r__c_d*V1r__open*sqrt(1.0/V1r__rho)*((branch_11 > 0) ? (1) : ((branch_11 < 0) ? (-1) : (bgc_sign(V1r__b1__e))))*sqrt(fabs(V1r__b1__e));  /* R element 'V1r.valve': V1r.b1.f = sqrt(2)*V1r.A*V1r.c_d*V1r.open*sqrt(1/V1r.rho)*sqrt(Abs(V1r.b1.e))*sign(V1r.b1.e) */
     const double b14__e = T2r__b1__e;  /* 0-junction 'T2r.pressure': b14.e = T2r.b1.e */
     const double T1__p = T1__b1__e;  /* signal T1.p = T1.store.e */
     const double V1__Q = V1__b1__f;  /* signal V1.Q = V1.valve.f */
@@ -304,8 +327,9 @@ int two_tank_fdi_jacobian(double t, const double *x, const double *u, const doub
 {
     int bgc_i;
     (void)u;
-    (void)modes;
     double bgc_c[TWO_TANK_FDI_N_CONSTANTS];
+    const double T1__store__q = x[TWO_TANK_FDI_X_T1__store__q];  /* displacement q of C element 'T1.store' [m^3] */
+    const double T2__store__q = x[TWO_TANK_FDI_X_T2__store__q];  /* displacement q of C element 'T2.store' [m^3] */
     const double T1r__store__q = x[TWO_TANK_FDI_X_T1r__store__q];  /* displacement q of C element 'T1r.store' [m^3] */
     const double T2r__store__q = x[TWO_TANK_FDI_X_T2r__store__q];  /* displacement q of C element 'T2r.store' [m^3] */
     const double scenario = p[TWO_TANK_FDI_P_scenario];  /* 0: faultless (Fig. 12.70); 1: leakage from tank 1 (Figs. 12.71-12.73); 2: partial blockage of valve 1 (Fig. 12.74); 3: leakage from tank 2 [-] */
@@ -317,9 +341,15 @@ int two_tank_fdi_jacobian(double t, const double *x, const double *u, const doub
     const double T1__A = bgc_c[TWO_TANK_FDI_C_T1__A];  /* parameter T1.A = A_T */
     const double T1__rho = bgc_c[TWO_TANK_FDI_C_T1__rho];  /* parameter T1.rho = rho */
     const double T1__g = bgc_c[TWO_TANK_FDI_C_T1__g];  /* parameter T1.g = g */
+    const double V1__A = bgc_c[TWO_TANK_FDI_C_V1__A];  /* parameter V1.A = A_V1 */
+    const double V1__c_d = bgc_c[TWO_TANK_FDI_C_V1__c_d];  /* parameter V1.c_d = c_d */
+    const double V1__rho = bgc_c[TWO_TANK_FDI_C_V1__rho];  /* parameter V1.rho = rho */
     const double T2__A = bgc_c[TWO_TANK_FDI_C_T2__A];  /* parameter T2.A = A_T */
     const double T2__rho = bgc_c[TWO_TANK_FDI_C_T2__rho];  /* parameter T2.rho = rho */
     const double T2__g = bgc_c[TWO_TANK_FDI_C_T2__g];  /* parameter T2.g = g */
+    const double V2__A = bgc_c[TWO_TANK_FDI_C_V2__A];  /* parameter V2.A = A_V2 */
+    const double V2__c_d = bgc_c[TWO_TANK_FDI_C_V2__c_d];  /* parameter V2.c_d = c_d */
+    const double V2__rho = bgc_c[TWO_TANK_FDI_C_V2__rho];  /* parameter V2.rho = rho */
     const double T1r__A = bgc_c[TWO_TANK_FDI_C_T1r__A];  /* parameter T1r.A = A_T */
     const double T1r__rho = bgc_c[TWO_TANK_FDI_C_T1r__rho];  /* parameter T1r.rho = rho */
     const double T1r__g = bgc_c[TWO_TANK_FDI_C_T1r__g];  /* parameter T1r.g = g */
@@ -332,31 +362,72 @@ int two_tank_fdi_jacobian(double t, const double *x, const double *u, const doub
     const double V2r__A = bgc_c[TWO_TANK_FDI_C_V2r__A];  /* parameter V2r.A = A_V2 */
     const double V2r__c_d = bgc_c[TWO_TANK_FDI_C_V2r__c_d];  /* parameter V2r.c_d = c_d */
     const double V2r__rho = bgc_c[TWO_TANK_FDI_C_V2r__rho];  /* parameter V2r.rho = rho */
-    const double cse_0 = (1.0/2.0)*sqrt(2);
-    const double cse_1 = T2r__g*T2r__rho/T2r__A;
-    const double cse_2 = T2r__store__q*cse_1;
-    const double cse_3 = T1r__g*T1r__rho/T1r__A;
-    const double cse_4 = -T1r__store__q*cse_3 + cse_2;
-    const double cse_5 = -V1r__A*V1r__c_d*(-blockage*((scenario == 2) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + 1)*sqrt(1.0/V1r__rho)*pow(bgc_sign(cse_4), 2)/sqrt(fabs(cse_4));
-    const double cse_6 = cse_0*cse_5;
-    const double cse_7 = T1__A/(T1__g*T1__rho);
-    const double cse_8 = cse_0*cse_1;
-    const double cse_9 = cse_5*cse_8;
-    const double cse_10 = T2__A*cse_1/(T2__g*T2__rho);
-    const double cse_11 = cse_3*cse_6;
-    const double cse_12 = -cse_2 + p0;
-    const double cse_13 = -V2r__A*V2r__c_d*cse_8*sqrt(1.0/V2r__rho)*pow(bgc_sign(cse_12), 2)/sqrt(fabs(cse_12)) + cse_9;
+    const double branch_2 = modes[TWO_TANK_FDI_M_branch_2];  /* held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints */
+    const double branch_4 = modes[TWO_TANK_FDI_M_branch_4];  /* held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints */
+    const double branch_5 = modes[TWO_TANK_FDI_M_branch_5];  /* held side of Abs(V1.b1.e) in R element 'V1.valve' */
+    const double branch_7 = modes[TWO_TANK_FDI_M_branch_7];  /* held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+    const double branch_9 = modes[TWO_TANK_FDI_M_branch_9];  /* held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+    const double branch_10 = modes[TWO_TANK_FDI_M_branch_10];  /* held side of Abs(V2.b1.e) in R element 'V2.valve' */
+    const double branch_11 = modes[TWO_TANK_FDI_M_branch_11];  /* held side of Abs(V1r.b1.e) in R element 'V1r.valve' */
+    const double branch_12 = modes[TWO_TANK_FDI_M_branch_12];  /* held side of Abs(V2r.b1.e) in R element 'V2r.valve' */
+    const double cse_0 = 1.0/T2__A;
+    const double cse_1 = T2__g*T2__rho*cse_0;
+    const double cse_2 = T2__store__q*cse_1;
+    const double cse_3 = 1.0/T1__A;
+    const double cse_4 = T1__g*T1__rho*cse_3;
+    const double cse_5 = -T1__store__q*cse_4 + cse_2;
+    const double cse_6 = -bgc_sign(cse_5);
+    const double cse_7 = ((branch_4 > 0) ? (1) : ((branch_4 < 0) ? (-1) : (cse_6)));
+    const double cse_8 = sqrt(1.0/V1__rho);
+    const double cse_9 = 1.0/sqrt(fabs(cse_5));
+    const double cse_10 = bgc_sign(cse_5);
+    const double cse_11 = sqrt(2);
+    const double cse_12 = (1.0/2.0)*cse_11;
+    const double cse_13 = V1__A*V1__c_d*cse_10*cse_12*cse_8*cse_9;
+    const double cse_14 = ((branch_5 > 0) ? (1) : ((branch_5 < 0) ? (-1) : (cse_6)));
+    const double cse_15 = -1.0/2.0*T1__g*T1__rho*V1__A*V1__c_d*cse_10*cse_11*cse_14*cse_3*cse_8*cse_9 + cse_13*cse_4*cse_7;
+    const double cse_16 = cse_1*cse_13;
+    const double cse_17 = -cse_14*cse_16 + cse_16*cse_7;
+    const double cse_18 = T2r__g*T2r__rho/T2r__A;
+    const double cse_19 = T2r__store__q*cse_18;
+    const double cse_20 = T1r__g*T1r__rho/T1r__A;
+    const double cse_21 = -T1r__store__q*cse_20 + cse_19;
+    const double cse_22 = -bgc_sign(cse_21);
+    const double cse_23 = ((branch_2 > 0) ? (1) : ((branch_2 < 0) ? (-1) : (cse_22)));
+    const double cse_24 = V1r__A*V1r__c_d*(-blockage*((scenario == 2) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + 1)*sqrt(1.0/V1r__rho)*bgc_sign(cse_21)/sqrt(fabs(cse_21));
+    const double cse_25 = cse_12*cse_24;
+    const double cse_26 = T1__A/(T1__g*T1__rho);
+    const double cse_27 = cse_12*cse_18;
+    const double cse_28 = cse_24*cse_27;
+    const double cse_29 = cse_23*cse_28;
+    const double cse_30 = -cse_2 + p0;
+    const double cse_31 = -bgc_sign(cse_30);
+    const double cse_32 = sqrt(1.0/V2__rho);
+    const double cse_33 = 1.0/sqrt(fabs(cse_30));
+    const double cse_34 = bgc_sign(cse_30);
+    const double cse_35 = T2__A*cse_18/(T2__g*T2__rho);
+    const double cse_36 = cse_20*cse_25;
+    const double cse_37 = -cse_19 + p0;
+    const double cse_38 = -bgc_sign(cse_37);
+    const double cse_39 = V2r__A*V2r__c_d*cse_27*sqrt(1.0/V2r__rho)*bgc_sign(cse_37)/sqrt(fabs(cse_37));
+    const double cse_40 = ((branch_11 > 0) ? (1) : ((branch_11 < 0) ? (-1) : (cse_22)));
+    const double cse_41 = cse_36*cse_40;
+    const double cse_42 = cse_28*cse_40;
     for (bgc_i = 0; bgc_i < TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_N_STATES; ++bgc_i) {
         out[bgc_i] = 0.0;
     }
-    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T1__store__q + TWO_TANK_FDI_X_T1r__store__q] = pow(T1r__g, 2)*pow(T1r__rho, 2)*cse_6*cse_7/pow(T1r__A, 2);  /* d der(T1.store.q) / d T1r.store.q */
-    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T1__store__q + TWO_TANK_FDI_X_T2r__store__q] = -cse_3*cse_7*cse_9;  /* d der(T1.store.q) / d T2r.store.q */
-    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T2__store__q + TWO_TANK_FDI_X_T1r__store__q] = -cse_10*cse_11;  /* d der(T2.store.q) / d T1r.store.q */
-    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T2__store__q + TWO_TANK_FDI_X_T2r__store__q] = cse_10*cse_13;  /* d der(T2.store.q) / d T2r.store.q */
-    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T1r__store__q + TWO_TANK_FDI_X_T1r__store__q] = cse_11;  /* d der(T1r.store.q) / d T1r.store.q */
-    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T1r__store__q + TWO_TANK_FDI_X_T2r__store__q] = -cse_9;  /* d der(T1r.store.q) / d T2r.store.q */
-    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T2r__store__q + TWO_TANK_FDI_X_T1r__store__q] = -cse_11;  /* d der(T2r.store.q) / d T1r.store.q */
-    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T2r__store__q + TWO_TANK_FDI_X_T2r__store__q] = cse_13;  /* d der(T2r.store.q) / d T2r.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T1__store__q + TWO_TANK_FDI_X_T1__store__q] = -cse_15;  /* d der(T1.store.q) / d T1.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T1__store__q + TWO_TANK_FDI_X_T2__store__q] = cse_17;  /* d der(T1.store.q) / d T2.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T1__store__q + TWO_TANK_FDI_X_T1r__store__q] = pow(T1r__g, 2)*pow(T1r__rho, 2)*cse_23*cse_25*cse_26/pow(T1r__A, 2);  /* d der(T1.store.q) / d T1r.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T1__store__q + TWO_TANK_FDI_X_T2r__store__q] = -cse_20*cse_26*cse_29;  /* d der(T1.store.q) / d T2r.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T2__store__q + TWO_TANK_FDI_X_T1__store__q] = cse_15;  /* d der(T2.store.q) / d T1.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T2__store__q + TWO_TANK_FDI_X_T2__store__q] = (1.0/2.0)*T2__g*T2__rho*V2__A*V2__c_d*cse_0*cse_11*cse_32*cse_33*cse_34*((branch_10 > 0) ? (1) : ((branch_10 < 0) ? (-1) : (cse_31))) - V2__A*V2__c_d*cse_1*cse_12*cse_32*cse_33*cse_34*((branch_9 > 0) ? (1) : ((branch_9 < 0) ? (-1) : (cse_31))) - cse_17;  /* d der(T2.store.q) / d T2.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T2__store__q + TWO_TANK_FDI_X_T1r__store__q] = -cse_23*cse_35*cse_36;  /* d der(T2.store.q) / d T1r.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T2__store__q + TWO_TANK_FDI_X_T2r__store__q] = cse_35*(cse_29 + cse_39*((branch_7 > 0) ? (1) : ((branch_7 < 0) ? (-1) : (cse_38))));  /* d der(T2.store.q) / d T2r.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T1r__store__q + TWO_TANK_FDI_X_T1r__store__q] = cse_41;  /* d der(T1r.store.q) / d T1r.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T1r__store__q + TWO_TANK_FDI_X_T2r__store__q] = -cse_42;  /* d der(T1r.store.q) / d T2r.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T2r__store__q + TWO_TANK_FDI_X_T1r__store__q] = -cse_41;  /* d der(T2r.store.q) / d T1r.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T2r__store__q + TWO_TANK_FDI_X_T2r__store__q] = cse_39*((branch_12 > 0) ? (1) : ((branch_12 < 0) ? (-1) : (cse_38))) + cse_42;  /* d der(T2r.store.q) / d T2r.store.q */
     return TWO_TANK_FDI_OK;
 }
 
@@ -379,7 +450,6 @@ int two_tank_fdi_output_jacobian(double t, const double *x, const double *u, con
 {
     int bgc_i;
     (void)u;
-    (void)modes;
     double bgc_c[TWO_TANK_FDI_N_CONSTANTS];
     const double T1__store__q = x[TWO_TANK_FDI_X_T1__store__q];  /* displacement q of C element 'T1.store' [m^3] */
     const double T2__store__q = x[TWO_TANK_FDI_X_T2__store__q];  /* displacement q of C element 'T2.store' [m^3] */
@@ -415,47 +485,59 @@ int two_tank_fdi_output_jacobian(double t, const double *x, const double *u, con
     const double V2r__A = bgc_c[TWO_TANK_FDI_C_V2r__A];  /* parameter V2r.A = A_V2 */
     const double V2r__c_d = bgc_c[TWO_TANK_FDI_C_V2r__c_d];  /* parameter V2r.c_d = c_d */
     const double V2r__rho = bgc_c[TWO_TANK_FDI_C_V2r__rho];  /* parameter V2r.rho = rho */
-    const double cse_14 = T1__g*T1__rho/T1__A;
-    const double cse_15 = T2__g*T2__rho/T2__A;
-    const double cse_16 = T1r__g*T1r__rho/T1r__A;
-    const double cse_17 = T2r__g*T2r__rho/T2r__A;
-    const double cse_18 = T2__store__q*cse_15;
-    const double cse_19 = -T1__store__q*cse_14 + cse_18;
-    const double cse_20 = (1.0/2.0)*sqrt(2);
-    const double cse_21 = -V1__A*V1__c_d*cse_20*sqrt(1.0/V1__rho)*pow(bgc_sign(cse_19), 2)/sqrt(fabs(cse_19));
-    const double cse_22 = cse_14*cse_21;
-    const double cse_23 = cse_15*cse_21;
-    const double cse_24 = T2r__store__q*cse_17;
-    const double cse_25 = -T1r__store__q*cse_16 + cse_24;
-    const double cse_26 = -V1r__A*V1r__c_d*(-blockage*((scenario == 2) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + 1)*sqrt(1.0/V1r__rho)*pow(bgc_sign(cse_25), 2)/sqrt(fabs(cse_25));
-    const double cse_27 = cse_20*cse_26;
-    const double cse_28 = T1__A/(T1__g*T1__rho);
-    const double cse_29 = cse_17*cse_20;
-    const double cse_30 = cse_26*cse_29;
-    const double cse_31 = -cse_22;
-    const double cse_32 = -cse_18 + p0;
-    const double cse_33 = T2__A*cse_17/(T2__g*T2__rho);
-    const double cse_34 = cse_16*cse_27;
-    const double cse_35 = -cse_24 + p0;
+    const double branch_2 = modes[TWO_TANK_FDI_M_branch_2];  /* held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints */
+    const double branch_4 = modes[TWO_TANK_FDI_M_branch_4];  /* held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints */
+    const double branch_5 = modes[TWO_TANK_FDI_M_branch_5];  /* held side of Abs(V1.b1.e) in R element 'V1.valve' */
+    const double branch_7 = modes[TWO_TANK_FDI_M_branch_7];  /* held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+    const double branch_9 = modes[TWO_TANK_FDI_M_branch_9];  /* held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+    const double branch_11 = modes[TWO_TANK_FDI_M_branch_11];  /* held side of Abs(V1r.b1.e) in R element 'V1r.valve' */
+    const double cse_43 = T1__g*T1__rho/T1__A;
+    const double cse_44 = T2__g*T2__rho/T2__A;
+    const double cse_45 = T1r__g*T1r__rho/T1r__A;
+    const double cse_46 = T2r__g*T2r__rho/T2r__A;
+    const double cse_47 = T2__store__q*cse_44;
+    const double cse_48 = -T1__store__q*cse_43 + cse_47;
+    const double cse_49 = -bgc_sign(cse_48);
+    const double cse_50 = (1.0/2.0)*sqrt(2);
+    const double cse_51 = V1__A*V1__c_d*cse_50*sqrt(1.0/V1__rho)*bgc_sign(cse_48)/sqrt(fabs(cse_48));
+    const double cse_52 = cse_51*((branch_4 > 0) ? (1) : ((branch_4 < 0) ? (-1) : (cse_49)));
+    const double cse_53 = cse_43*cse_52;
+    const double cse_54 = cse_44*cse_52;
+    const double cse_55 = T2r__store__q*cse_46;
+    const double cse_56 = -T1r__store__q*cse_45 + cse_55;
+    const double cse_57 = -bgc_sign(cse_56);
+    const double cse_58 = ((branch_2 > 0) ? (1) : ((branch_2 < 0) ? (-1) : (cse_57)));
+    const double cse_59 = V1r__A*V1r__c_d*(-blockage*((scenario == 2) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + 1)*sqrt(1.0/V1r__rho)*bgc_sign(cse_56)/sqrt(fabs(cse_56));
+    const double cse_60 = cse_50*cse_59;
+    const double cse_61 = T1__A/(T1__g*T1__rho);
+    const double cse_62 = cse_46*cse_50;
+    const double cse_63 = cse_59*cse_62;
+    const double cse_64 = cse_58*cse_63;
+    const double cse_65 = -cse_47 + p0;
+    const double cse_66 = T2__A*cse_46/(T2__g*T2__rho);
+    const double cse_67 = cse_45*cse_60;
+    const double cse_68 = -cse_55 + p0;
+    const double cse_69 = cse_51*((branch_5 > 0) ? (1) : ((branch_5 < 0) ? (-1) : (cse_49)));
+    const double cse_70 = ((branch_11 > 0) ? (1) : ((branch_11 < 0) ? (-1) : (cse_57)));
     for (bgc_i = 0; bgc_i < TWO_TANK_FDI_N_OUTPUTS * TWO_TANK_FDI_N_STATES; ++bgc_i) {
         out[bgc_i] = 0.0;
     }
-    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_p1 + TWO_TANK_FDI_X_T1__store__q] = cse_14;  /* d p1 / d T1.store.q */
-    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_p2 + TWO_TANK_FDI_X_T2__store__q] = cse_15;  /* d p2 / d T2.store.q */
-    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_tp1 + TWO_TANK_FDI_X_T1r__store__q] = cse_16;  /* d tp1 / d T1r.store.q */
-    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_tp2 + TWO_TANK_FDI_X_T2r__store__q] = cse_17;  /* d tp2 / d T2r.store.q */
-    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_f1 + TWO_TANK_FDI_X_T1__store__q] = cse_22;  /* d f1 / d T1.store.q */
-    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_f1 + TWO_TANK_FDI_X_T2__store__q] = -cse_23;  /* d f1 / d T2.store.q */
-    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_f1 + TWO_TANK_FDI_X_T1r__store__q] = -pow(T1r__g, 2)*pow(T1r__rho, 2)*cse_27*cse_28/pow(T1r__A, 2);  /* d f1 / d T1r.store.q */
-    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_f1 + TWO_TANK_FDI_X_T2r__store__q] = cse_16*cse_28*cse_30;  /* d f1 / d T2r.store.q */
-    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_f2 + TWO_TANK_FDI_X_T1__store__q] = cse_31;  /* d f2 / d T1.store.q */
-    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_f2 + TWO_TANK_FDI_X_T2__store__q] = -V2__A*V2__c_d*cse_15*cse_20*sqrt(1.0/V2__rho)*pow(bgc_sign(cse_32), 2)/sqrt(fabs(cse_32)) + cse_23;  /* d f2 / d T2.store.q */
-    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_f2 + TWO_TANK_FDI_X_T1r__store__q] = cse_33*cse_34;  /* d f2 / d T1r.store.q */
-    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_f2 + TWO_TANK_FDI_X_T2r__store__q] = -cse_33*(-V2r__A*V2r__c_d*cse_29*sqrt(1.0/V2r__rho)*pow(bgc_sign(cse_35), 2)/sqrt(fabs(cse_35)) + cse_30);  /* d f2 / d T2r.store.q */
-    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_QR1 + TWO_TANK_FDI_X_T1__store__q] = cse_31;  /* d QR1 / d T1.store.q */
-    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_QR1 + TWO_TANK_FDI_X_T2__store__q] = cse_23;  /* d QR1 / d T2.store.q */
-    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_tQR1 + TWO_TANK_FDI_X_T1r__store__q] = -cse_34;  /* d tQR1 / d T1r.store.q */
-    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_tQR1 + TWO_TANK_FDI_X_T2r__store__q] = cse_30;  /* d tQR1 / d T2r.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_p1 + TWO_TANK_FDI_X_T1__store__q] = cse_43;  /* d p1 / d T1.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_p2 + TWO_TANK_FDI_X_T2__store__q] = cse_44;  /* d p2 / d T2.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_tp1 + TWO_TANK_FDI_X_T1r__store__q] = cse_45;  /* d tp1 / d T1r.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_tp2 + TWO_TANK_FDI_X_T2r__store__q] = cse_46;  /* d tp2 / d T2r.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_f1 + TWO_TANK_FDI_X_T1__store__q] = cse_53;  /* d f1 / d T1.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_f1 + TWO_TANK_FDI_X_T2__store__q] = -cse_54;  /* d f1 / d T2.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_f1 + TWO_TANK_FDI_X_T1r__store__q] = -pow(T1r__g, 2)*pow(T1r__rho, 2)*cse_58*cse_60*cse_61/pow(T1r__A, 2);  /* d f1 / d T1r.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_f1 + TWO_TANK_FDI_X_T2r__store__q] = cse_45*cse_61*cse_64;  /* d f1 / d T2r.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_f2 + TWO_TANK_FDI_X_T1__store__q] = -cse_53;  /* d f2 / d T1.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_f2 + TWO_TANK_FDI_X_T2__store__q] = V2__A*V2__c_d*cse_44*cse_50*sqrt(1.0/V2__rho)*((branch_9 > 0) ? (1) : ((branch_9 < 0) ? (-1) : (-bgc_sign(cse_65))))*bgc_sign(cse_65)/sqrt(fabs(cse_65)) + cse_54;  /* d f2 / d T2.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_f2 + TWO_TANK_FDI_X_T1r__store__q] = cse_58*cse_66*cse_67;  /* d f2 / d T1r.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_f2 + TWO_TANK_FDI_X_T2r__store__q] = -cse_66*(V2r__A*V2r__c_d*cse_62*sqrt(1.0/V2r__rho)*((branch_7 > 0) ? (1) : ((branch_7 < 0) ? (-1) : (-bgc_sign(cse_68))))*bgc_sign(cse_68)/sqrt(fabs(cse_68)) + cse_64);  /* d f2 / d T2r.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_QR1 + TWO_TANK_FDI_X_T1__store__q] = -cse_43*cse_69;  /* d QR1 / d T1.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_QR1 + TWO_TANK_FDI_X_T2__store__q] = cse_44*cse_69;  /* d QR1 / d T2.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_tQR1 + TWO_TANK_FDI_X_T1r__store__q] = -cse_67*cse_70;  /* d tQR1 / d T1r.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_tQR1 + TWO_TANK_FDI_X_T2r__store__q] = cse_63*cse_70;  /* d tQR1 / d T2r.store.q */
     return TWO_TANK_FDI_OK;
 }
 
@@ -477,11 +559,39 @@ int two_tank_fdi_output_input_jacobian(double t, const double *x, const double *
 int two_tank_fdi_events(double t, const double *x, const double *u, const double *p, const double *modes, double *out)
 {
     (void)t;
-    (void)x;
     (void)u;
-    (void)p;
     (void)modes;
-    (void)out;
+    double bgc_c[TWO_TANK_FDI_N_CONSTANTS];
+    const double T1__store__q = x[TWO_TANK_FDI_X_T1__store__q];  /* displacement q of C element 'T1.store' [m^3] */
+    const double T2__store__q = x[TWO_TANK_FDI_X_T2__store__q];  /* displacement q of C element 'T2.store' [m^3] */
+    const double T1r__store__q = x[TWO_TANK_FDI_X_T1r__store__q];  /* displacement q of C element 'T1r.store' [m^3] */
+    const double T2r__store__q = x[TWO_TANK_FDI_X_T2r__store__q];  /* displacement q of C element 'T2r.store' [m^3] */
+    const double p0 = p[TWO_TANK_FDI_P_p0];  /* pressure of the environment [Pa] */
+    two_tank_fdi_constants(p, bgc_c);
+    const double T1__A = bgc_c[TWO_TANK_FDI_C_T1__A];  /* parameter T1.A = A_T */
+    const double T1__rho = bgc_c[TWO_TANK_FDI_C_T1__rho];  /* parameter T1.rho = rho */
+    const double T1__g = bgc_c[TWO_TANK_FDI_C_T1__g];  /* parameter T1.g = g */
+    const double T2__A = bgc_c[TWO_TANK_FDI_C_T2__A];  /* parameter T2.A = A_T */
+    const double T2__rho = bgc_c[TWO_TANK_FDI_C_T2__rho];  /* parameter T2.rho = rho */
+    const double T2__g = bgc_c[TWO_TANK_FDI_C_T2__g];  /* parameter T2.g = g */
+    const double T1r__A = bgc_c[TWO_TANK_FDI_C_T1r__A];  /* parameter T1r.A = A_T */
+    const double T1r__rho = bgc_c[TWO_TANK_FDI_C_T1r__rho];  /* parameter T1r.rho = rho */
+    const double T1r__g = bgc_c[TWO_TANK_FDI_C_T1r__g];  /* parameter T1r.g = g */
+    const double T2r__A = bgc_c[TWO_TANK_FDI_C_T2r__A];  /* parameter T2r.A = A_T */
+    const double T2r__rho = bgc_c[TWO_TANK_FDI_C_T2r__rho];  /* parameter T2r.rho = rho */
+    const double T2r__g = bgc_c[TWO_TANK_FDI_C_T2r__g];  /* parameter T2r.g = g */
+    out[0] = T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A;  /* Abs(T2r.g*T2r.rho*T2r.store.q/T2r.A - T1r.g*T1r... in derivative causality / constraints */
+    out[1] = -T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A;  /* sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints */
+    out[2] = T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A;  /* Abs(T2.g*T2.rho*T2.store.q/T2.A - T1.g*T1.rho*T... in derivative causality / constraints */
+    out[3] = -T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A;  /* sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints */
+    out[4] = -T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A;  /* Abs(V1.b1.e) in R element 'V1.valve' */
+    out[5] = p0 - T2r__g*T2r__rho*T2r__store__q/T2r__A;  /* Abs(p0 - T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+    out[6] = -p0 + T2r__g*T2r__rho*T2r__store__q/T2r__A;  /* sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+    out[7] = p0 - T2__g*T2__rho*T2__store__q/T2__A;  /* Abs(p0 - T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+    out[8] = -p0 + T2__g*T2__rho*T2__store__q/T2__A;  /* sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+    out[9] = -p0 + T2__g*T2__rho*T2__store__q/T2__A;  /* Abs(V2.b1.e) in R element 'V2.valve' */
+    out[10] = -T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A;  /* Abs(V1r.b1.e) in R element 'V1r.valve' */
+    out[11] = -p0 + T2r__g*T2r__rho*T2r__store__q/T2r__A;  /* Abs(V2r.b1.e) in R element 'V2r.valve' */
     return TWO_TANK_FDI_OK;
 }
 
@@ -492,25 +602,194 @@ int two_tank_fdi_guards(double t, const double *x, const double *u, const double
     (void)u;
     (void)p;
     (void)modes;
-    (void)out;
+    out[0] = 1.0;  /* guard of: Abs(T2r.g*T2r.rho*T2r.store.q/T2r.A - T1r.g*T1r... in derivative causality / constraints */
+    out[1] = 1.0;  /* guard of: sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints */
+    out[2] = 1.0;  /* guard of: Abs(T2.g*T2.rho*T2.store.q/T2.A - T1.g*T1.rho*T... in derivative causality / constraints */
+    out[3] = 1.0;  /* guard of: sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints */
+    out[4] = 1.0;  /* guard of: Abs(V1.b1.e) in R element 'V1.valve' */
+    out[5] = 1.0;  /* guard of: Abs(p0 - T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+    out[6] = 1.0;  /* guard of: sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+    out[7] = 1.0;  /* guard of: Abs(p0 - T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+    out[8] = 1.0;  /* guard of: sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+    out[9] = 1.0;  /* guard of: Abs(V2.b1.e) in R element 'V2.valve' */
+    out[10] = 1.0;  /* guard of: Abs(V1r.b1.e) in R element 'V1r.valve' */
+    out[11] = 1.0;  /* guard of: Abs(V2r.b1.e) in R element 'V2r.valve' */
     return TWO_TANK_FDI_OK;
 }
 
 int two_tank_fdi_apply_event(int event, double t, double *x, const double *u, const double *p, double *modes)
 {
-    (void)event;
     (void)t;
     (void)x;
     (void)u;
     (void)p;
-    (void)modes;
-    return TWO_TANK_FDI_ERROR_EVENT;
+    const double branch_1 = modes[TWO_TANK_FDI_M_branch_1];  /* held side of Abs(T2r.g*T2r.rho*T2r.store.q/T2r.A - T1r.g*T1r... in derivative causality / constraints */
+    const double branch_2 = modes[TWO_TANK_FDI_M_branch_2];  /* held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints */
+    const double branch_3 = modes[TWO_TANK_FDI_M_branch_3];  /* held side of Abs(T2.g*T2.rho*T2.store.q/T2.A - T1.g*T1.rho*T... in derivative causality / constraints */
+    const double branch_4 = modes[TWO_TANK_FDI_M_branch_4];  /* held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints */
+    const double branch_5 = modes[TWO_TANK_FDI_M_branch_5];  /* held side of Abs(V1.b1.e) in R element 'V1.valve' */
+    const double branch_6 = modes[TWO_TANK_FDI_M_branch_6];  /* held side of Abs(p0 - T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+    const double branch_7 = modes[TWO_TANK_FDI_M_branch_7];  /* held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+    const double branch_8 = modes[TWO_TANK_FDI_M_branch_8];  /* held side of Abs(p0 - T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+    const double branch_9 = modes[TWO_TANK_FDI_M_branch_9];  /* held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+    const double branch_10 = modes[TWO_TANK_FDI_M_branch_10];  /* held side of Abs(V2.b1.e) in R element 'V2.valve' */
+    const double branch_11 = modes[TWO_TANK_FDI_M_branch_11];  /* held side of Abs(V1r.b1.e) in R element 'V1r.valve' */
+    const double branch_12 = modes[TWO_TANK_FDI_M_branch_12];  /* held side of Abs(V2r.b1.e) in R element 'V2r.valve' */
+    switch (event) {
+    case 0:  /* Abs(T2r.g*T2r.rho*T2r.store.q/T2r.A - T1r.g*T1r... in derivative causality / constraints */
+        modes[TWO_TANK_FDI_M_branch_1] = -branch_1;  /* branch#1 = -branch#1 */
+        return TWO_TANK_FDI_OK;
+    case 1:  /* sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints */
+        modes[TWO_TANK_FDI_M_branch_2] = -branch_2;  /* branch#2 = -branch#2 */
+        return TWO_TANK_FDI_OK;
+    case 2:  /* Abs(T2.g*T2.rho*T2.store.q/T2.A - T1.g*T1.rho*T... in derivative causality / constraints */
+        modes[TWO_TANK_FDI_M_branch_3] = -branch_3;  /* branch#3 = -branch#3 */
+        return TWO_TANK_FDI_OK;
+    case 3:  /* sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints */
+        modes[TWO_TANK_FDI_M_branch_4] = -branch_4;  /* branch#4 = -branch#4 */
+        return TWO_TANK_FDI_OK;
+    case 4:  /* Abs(V1.b1.e) in R element 'V1.valve' */
+        modes[TWO_TANK_FDI_M_branch_5] = -branch_5;  /* branch#5 = -branch#5 */
+        return TWO_TANK_FDI_OK;
+    case 5:  /* Abs(p0 - T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+        modes[TWO_TANK_FDI_M_branch_6] = -branch_6;  /* branch#6 = -branch#6 */
+        return TWO_TANK_FDI_OK;
+    case 6:  /* sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+        modes[TWO_TANK_FDI_M_branch_7] = -branch_7;  /* branch#7 = -branch#7 */
+        return TWO_TANK_FDI_OK;
+    case 7:  /* Abs(p0 - T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+        modes[TWO_TANK_FDI_M_branch_8] = -branch_8;  /* branch#8 = -branch#8 */
+        return TWO_TANK_FDI_OK;
+    case 8:  /* sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+        modes[TWO_TANK_FDI_M_branch_9] = -branch_9;  /* branch#9 = -branch#9 */
+        return TWO_TANK_FDI_OK;
+    case 9:  /* Abs(V2.b1.e) in R element 'V2.valve' */
+        modes[TWO_TANK_FDI_M_branch_10] = -branch_10;  /* branch#10 = -branch#10 */
+        return TWO_TANK_FDI_OK;
+    case 10:  /* Abs(V1r.b1.e) in R element 'V1r.valve' */
+        modes[TWO_TANK_FDI_M_branch_11] = -branch_11;  /* branch#11 = -branch#11 */
+        return TWO_TANK_FDI_OK;
+    case 11:  /* Abs(V2r.b1.e) in R element 'V2r.valve' */
+        modes[TWO_TANK_FDI_M_branch_12] = -branch_12;  /* branch#12 = -branch#12 */
+        return TWO_TANK_FDI_OK;
+    default:
+        return TWO_TANK_FDI_ERROR_EVENT;
+    }
+}
+
+/* Every held branch re-read from the state at (t, x, u), in place: the side (+1, -1) of each
+   switching surface whose event function is farther than 1e-12 from zero (nearer, it keeps
+   its side); again until no side changes, at most 10 times. */
+int two_tank_fdi_update_branches(double t, const double *x, const double *u, const double *p, double *modes)
+{
+    double bgc_g[TWO_TANK_FDI_N_EVENTS];
+    int bgc_iteration, bgc_changed = 1, bgc_status = TWO_TANK_FDI_OK;
+    for (bgc_iteration = 0; bgc_changed && bgc_iteration < 10; ++bgc_iteration) {
+        bgc_status = two_tank_fdi_events(t, x, u, p, modes, bgc_g);
+        if (bgc_status != TWO_TANK_FDI_OK) {
+            return bgc_status;
+        }
+        bgc_changed = 0;
+        if (fabs(bgc_g[0]) > 1e-12) {  /* Abs(T2r.g*T2r.rho*T2r.store.q/T2r.A - T1r.g*T1r... in derivative causality / constraints */
+            const double bgc_side = bgc_g[0] > 0.0 ? 1.0 : -1.0;
+            bgc_changed = bgc_changed || modes[0] != bgc_side;
+            modes[0] = bgc_side;
+        }
+        if (fabs(bgc_g[1]) > 1e-12) {  /* sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints */
+            const double bgc_side = bgc_g[1] > 0.0 ? 1.0 : -1.0;
+            bgc_changed = bgc_changed || modes[1] != bgc_side;
+            modes[1] = bgc_side;
+        }
+        if (fabs(bgc_g[2]) > 1e-12) {  /* Abs(T2.g*T2.rho*T2.store.q/T2.A - T1.g*T1.rho*T... in derivative causality / constraints */
+            const double bgc_side = bgc_g[2] > 0.0 ? 1.0 : -1.0;
+            bgc_changed = bgc_changed || modes[2] != bgc_side;
+            modes[2] = bgc_side;
+        }
+        if (fabs(bgc_g[3]) > 1e-12) {  /* sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints */
+            const double bgc_side = bgc_g[3] > 0.0 ? 1.0 : -1.0;
+            bgc_changed = bgc_changed || modes[3] != bgc_side;
+            modes[3] = bgc_side;
+        }
+        if (fabs(bgc_g[4]) > 1e-12) {  /* Abs(V1.b1.e) in R element 'V1.valve' */
+            const double bgc_side = bgc_g[4] > 0.0 ? 1.0 : -1.0;
+            bgc_changed = bgc_changed || modes[4] != bgc_side;
+            modes[4] = bgc_side;
+        }
+        if (fabs(bgc_g[5]) > 1e-12) {  /* Abs(p0 - T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+            const double bgc_side = bgc_g[5] > 0.0 ? 1.0 : -1.0;
+            bgc_changed = bgc_changed || modes[5] != bgc_side;
+            modes[5] = bgc_side;
+        }
+        if (fabs(bgc_g[6]) > 1e-12) {  /* sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+            const double bgc_side = bgc_g[6] > 0.0 ? 1.0 : -1.0;
+            bgc_changed = bgc_changed || modes[6] != bgc_side;
+            modes[6] = bgc_side;
+        }
+        if (fabs(bgc_g[7]) > 1e-12) {  /* Abs(p0 - T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+            const double bgc_side = bgc_g[7] > 0.0 ? 1.0 : -1.0;
+            bgc_changed = bgc_changed || modes[7] != bgc_side;
+            modes[7] = bgc_side;
+        }
+        if (fabs(bgc_g[8]) > 1e-12) {  /* sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+            const double bgc_side = bgc_g[8] > 0.0 ? 1.0 : -1.0;
+            bgc_changed = bgc_changed || modes[8] != bgc_side;
+            modes[8] = bgc_side;
+        }
+        if (fabs(bgc_g[9]) > 1e-12) {  /* Abs(V2.b1.e) in R element 'V2.valve' */
+            const double bgc_side = bgc_g[9] > 0.0 ? 1.0 : -1.0;
+            bgc_changed = bgc_changed || modes[9] != bgc_side;
+            modes[9] = bgc_side;
+        }
+        if (fabs(bgc_g[10]) > 1e-12) {  /* Abs(V1r.b1.e) in R element 'V1r.valve' */
+            const double bgc_side = bgc_g[10] > 0.0 ? 1.0 : -1.0;
+            bgc_changed = bgc_changed || modes[10] != bgc_side;
+            modes[10] = bgc_side;
+        }
+        if (fabs(bgc_g[11]) > 1e-12) {  /* Abs(V2r.b1.e) in R element 'V2r.valve' */
+            const double bgc_side = bgc_g[11] > 0.0 ? 1.0 : -1.0;
+            bgc_changed = bgc_changed || modes[11] != bgc_side;
+            modes[11] = bgc_side;
+        }
+    }
+    return bgc_status;
 }
 
 int two_tank_fdi_event_direction(int event)
 {
-    (void)event;
-    return 0;
+    switch (event) {
+    case 0: return 0;  /* Abs(T2r.g*T2r.rho*T2r.store.q/T2r.A - T1r.g*T1r... in derivative causality / constraints */
+    case 1: return 0;  /* sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints */
+    case 2: return 0;  /* Abs(T2.g*T2.rho*T2.store.q/T2.A - T1.g*T1.rho*T... in derivative causality / constraints */
+    case 3: return 0;  /* sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints */
+    case 4: return 0;  /* Abs(V1.b1.e) in R element 'V1.valve' */
+    case 5: return 0;  /* Abs(p0 - T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+    case 6: return 0;  /* sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+    case 7: return 0;  /* Abs(p0 - T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+    case 8: return 0;  /* sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+    case 9: return 0;  /* Abs(V2.b1.e) in R element 'V2.valve' */
+    case 10: return 0;  /* Abs(V1r.b1.e) in R element 'V1r.valve' */
+    case 11: return 0;  /* Abs(V2r.b1.e) in R element 'V2r.valve' */
+    default: return 0;
+    }
+}
+
+int two_tank_fdi_event_branch(int event)
+{
+    switch (event) {
+    case 0: return 0;  /* Abs(T2r.g*T2r.rho*T2r.store.q/T2r.A - T1r.g*T1r... in derivative causality / constraints */
+    case 1: return 1;  /* sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints */
+    case 2: return 2;  /* Abs(T2.g*T2.rho*T2.store.q/T2.A - T1.g*T1.rho*T... in derivative causality / constraints */
+    case 3: return 3;  /* sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints */
+    case 4: return 4;  /* Abs(V1.b1.e) in R element 'V1.valve' */
+    case 5: return 5;  /* Abs(p0 - T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+    case 6: return 6;  /* sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+    case 7: return 7;  /* Abs(p0 - T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+    case 8: return 8;  /* sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+    case 9: return 9;  /* Abs(V2.b1.e) in R element 'V2.valve' */
+    case 10: return 10;  /* Abs(V1r.b1.e) in R element 'V1r.valve' */
+    case 11: return 11;  /* Abs(V2r.b1.e) in R element 'V2r.valve' */
+    default: return -1;
+    }
 }
 
 void two_tank_fdi_time_events(const double *p, double *out)
@@ -572,8 +851,21 @@ const char *two_tank_fdi_parameter_name(int index)
 
 const char *two_tank_fdi_mode_name(int index)
 {
-    (void)index;
-    return 0;
+    switch (index) {
+    case TWO_TANK_FDI_M_branch_1: return "branch#1";
+    case TWO_TANK_FDI_M_branch_2: return "branch#2";
+    case TWO_TANK_FDI_M_branch_3: return "branch#3";
+    case TWO_TANK_FDI_M_branch_4: return "branch#4";
+    case TWO_TANK_FDI_M_branch_5: return "branch#5";
+    case TWO_TANK_FDI_M_branch_6: return "branch#6";
+    case TWO_TANK_FDI_M_branch_7: return "branch#7";
+    case TWO_TANK_FDI_M_branch_8: return "branch#8";
+    case TWO_TANK_FDI_M_branch_9: return "branch#9";
+    case TWO_TANK_FDI_M_branch_10: return "branch#10";
+    case TWO_TANK_FDI_M_branch_11: return "branch#11";
+    case TWO_TANK_FDI_M_branch_12: return "branch#12";
+    default: return 0;
+    }
 }
 
 const char *two_tank_fdi_output_name(int index)

@@ -15,15 +15,15 @@
 #define TWO_TANK_FDI_SOURCE_PATH "models/two_tank_fdi.bg"
 #define TWO_TANK_FDI_SOURCE_SHA256 "e296fe2e80e150f624806bbe3fe92c24ac2fe9b1122658e0a5c7758bbc876114"
 #define TWO_TANK_FDI_BGC_VERSION "0.1.0"
-#define TWO_TANK_FDI_CONTRACT_VERSION 3  /* the bgc.contract this model implements */
+#define TWO_TANK_FDI_CONTRACT_VERSION 4  /* the bgc.contract this model implements */
 
 #define TWO_TANK_FDI_N_STATES 4
 #define TWO_TANK_FDI_N_INPUTS 0
 #define TWO_TANK_FDI_N_PARAMETERS 15
-#define TWO_TANK_FDI_N_MODES 0
+#define TWO_TANK_FDI_N_MODES 12
 #define TWO_TANK_FDI_N_CONSTANTS 25
 #define TWO_TANK_FDI_N_OUTPUTS 9
-#define TWO_TANK_FDI_N_EVENTS 0
+#define TWO_TANK_FDI_N_EVENTS 12
 #define TWO_TANK_FDI_N_TIME_EVENTS 4
 #define TWO_TANK_FDI_N_PERIODIC_EVENTS 0
 #define TWO_TANK_FDI_JACOBIAN_IS_ANALYTIC 1
@@ -64,6 +64,20 @@
 #define TWO_TANK_FDI_P_t_fault0 12  /* start of the fault [s] */
 #define TWO_TANK_FDI_P_t_fault1 13  /* end of the fault [s] */
 #define TWO_TANK_FDI_P_blockage 14  /* blockage factor of valve 1: it passes (1 - blockage) of its flow (inferred, see CASES.md: pulse2(t, 50, 60, 0.8)) [-] */
+
+/* modes: modes[...] */
+#define TWO_TANK_FDI_M_branch_1 0  /* held side of Abs(T2r.g*T2r.rho*T2r.store.q/T2r.A - T1r.g*T1r... in derivative causality / constraints */
+#define TWO_TANK_FDI_M_branch_2 1  /* held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints */
+#define TWO_TANK_FDI_M_branch_3 2  /* held side of Abs(T2.g*T2.rho*T2.store.q/T2.A - T1.g*T1.rho*T... in derivative causality / constraints */
+#define TWO_TANK_FDI_M_branch_4 3  /* held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints */
+#define TWO_TANK_FDI_M_branch_5 4  /* held side of Abs(V1.b1.e) in R element 'V1.valve' */
+#define TWO_TANK_FDI_M_branch_6 5  /* held side of Abs(p0 - T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+#define TWO_TANK_FDI_M_branch_7 6  /* held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+#define TWO_TANK_FDI_M_branch_8 7  /* held side of Abs(p0 - T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+#define TWO_TANK_FDI_M_branch_9 8  /* held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+#define TWO_TANK_FDI_M_branch_10 9  /* held side of Abs(V2.b1.e) in R element 'V2.valve' */
+#define TWO_TANK_FDI_M_branch_11 10  /* held side of Abs(V1r.b1.e) in R element 'V1r.valve' */
+#define TWO_TANK_FDI_M_branch_12 11  /* held side of Abs(V2r.b1.e) in R element 'V2r.valve' */
 
 /* parameter-derived constants: out[...] of two_tank_fdi_constants */
 #define TWO_TANK_FDI_C_C_T 0  /* parameter C_T = A_T/(g*rho) [m^3/Pa] */
@@ -151,6 +165,12 @@ int two_tank_fdi_apply_event(int event, double t, double *x, const double *u, co
 
 /* +1 rising, -1 falling, 0 either direction (also for an unknown event). */
 int two_tank_fdi_event_direction(int event);
+
+/* The mode holding the side of event `event`'s switching surface (EVENT_BRANCHES), or -1: one of the model's own events (also for an unknown event). */
+int two_tank_fdi_event_branch(int event);
+
+/* Re-read every held branch from the state in place, after an event instant and at the start: the side of each switching surface (EVENT_BRANCHES) farther than BRANCH_BAND from zero, until none changes. */
+int two_tank_fdi_update_branches(double t, const double *x, const double *u, const double *p, double *modes);
 
 /* The instants of known discontinuities, in declaration order. */
 void two_tank_fdi_time_events(const double *p, double *out);

@@ -365,10 +365,29 @@ int unbalanced_rotor_apply_event(int event, double t, double *x, const double *u
     return UNBALANCED_ROTOR_ERROR_EVENT;
 }
 
+/* Every held branch re-read from the state at (t, x, u), in place: the side (+1, -1) of each
+   switching surface whose event function is farther than 1e-12 from zero (nearer, it keeps
+   its side); again until no side changes, at most 10 times. */
+int unbalanced_rotor_update_branches(double t, const double *x, const double *u, const double *p, double *modes)
+{
+    (void)t;
+    (void)x;
+    (void)u;
+    (void)p;
+    (void)modes;
+    return UNBALANCED_ROTOR_OK;
+}
+
 int unbalanced_rotor_event_direction(int event)
 {
     (void)event;
     return 0;
+}
+
+int unbalanced_rotor_event_branch(int event)
+{
+    (void)event;
+    return -1;
 }
 
 void unbalanced_rotor_time_events(const double *p, double *out)

@@ -15,7 +15,7 @@
 #define UNBALANCED_ROTOR_SOURCE_PATH "models/unbalanced_rotor.bg"
 #define UNBALANCED_ROTOR_SOURCE_SHA256 "e17a85a94e5c7323077a1f833a0f9bf5dcd8386a29f6b61deb1d0e55e3c6f9ee"
 #define UNBALANCED_ROTOR_BGC_VERSION "0.1.0"
-#define UNBALANCED_ROTOR_CONTRACT_VERSION 3  /* the bgc.contract this model implements */
+#define UNBALANCED_ROTOR_CONTRACT_VERSION 4  /* the bgc.contract this model implements */
 
 #define UNBALANCED_ROTOR_N_STATES 5
 #define UNBALANCED_ROTOR_N_INPUTS 0
@@ -123,6 +123,12 @@ int unbalanced_rotor_apply_event(int event, double t, double *x, const double *u
 
 /* +1 rising, -1 falling, 0 either direction (also for an unknown event). */
 int unbalanced_rotor_event_direction(int event);
+
+/* The mode holding the side of event `event`'s switching surface (EVENT_BRANCHES), or -1: one of the model's own events (also for an unknown event). */
+int unbalanced_rotor_event_branch(int event);
+
+/* Re-read every held branch from the state in place, after an event instant and at the start: the side of each switching surface (EVENT_BRANCHES) farther than BRANCH_BAND from zero, until none changes. */
+int unbalanced_rotor_update_branches(double t, const double *x, const double *u, const double *p, double *modes);
 
 /* The instants of known discontinuities, in declaration order. */
 void unbalanced_rotor_time_events(const double *p, double *out);
