@@ -216,6 +216,9 @@ def simulate(model: CompiledModel, t_end: float, *, t_start: float = 0.0,
             continue
         x = _apply(run, event, t, x)
         armed = _heading(run, event, t, x)
+        if _is_switch(model, event):
+            _release_chattering(run, event, t, t_end - t_start)
+            continue
         recent = _recent(recent, t, t_end - t_start)
         _check_chattering(model, event, recent, run.log, t)
     return _result(run)
@@ -256,7 +259,9 @@ def _native(run: _Run, x: np.ndarray, tables, t_start: float, progress) -> SimRe
     def event(t, k, fired, modes):
         nonlocal recent
         run.log_event(EventRecord(t, k, _event_name(model, k), fired, tuple(float(m) for m in modes)))
-        if fired and after and not _is_switch(model, k):
+        if _is_switch(model, k):  # the runtime releases a chattering surface itself
+            return False
+        if fired and after:
             keep(*after.pop())
         if fired:
             recent = _recent(recent, t, run.t_end - t_start)
@@ -322,6 +327,16 @@ def _check_chattering(model: CompiledModel, event: int, recent: list[float], log
         raise SimulationError(f"chattering: {name} happened {len(same)} times at ever shorter intervals "
                               f"(last {gaps[-1]:.3g} s); its times accumulate near t = {limit:.9g} s "
                               f"(Zeno behaviour)")
+
+
+def _release_chattering(run: _Run, event: int, t: float, span: float) -> None:
+    """A switching surface that crossed more than CHATTER_EVENTS times within the chattering window
+    (a sliding mode, a level held at zero) is released: its side becomes NaN, its function is
+    evaluated directly from then on and its crossings are no events (the C runtime's rule).  The
+    model's own events are what the chattering and Zeno checks count."""
+    recent = [e.t for e in run.switches if e.index == event and t - e.t <= CHATTER_WINDOW * abs(span)]
+    if len(recent) > CHATTER_EVENTS:
+        run.modes[_branches(run.model)[event]] = math.nan
 
 
 def _check_model(model) -> None:
@@ -427,7 +442,7 @@ def _segment(run: _Run, t0: float, t1: float, x: np.ndarray, armed: dict[int, fl
     for k, sign in armed.items():  # an event that just fired sits at zero: give it the side it
         signs[k] = sign  # must leave from to fire again, so a bounce at once is seen (Zeno)
     for k, mode in enumerate(_branches(model)):  # a switching surface is on the side its branch is held on
-        if mode >= 0 and run.modes[mode] != 0:
+        if mode >= 0 and run.modes[mode] != 0 and not math.isnan(run.modes[mode]):
             signs[k] = run.modes[mode]
     if before is not None and len(signs):
         jumped = [k for k, d in enumerate(model.EVENT_DIRECTIONS) if _crossed(d, before[k], signs[k])]
@@ -575,9 +590,10 @@ def _apply(run: _Run, k: int, t: float, x: np.ndarray) -> np.ndarray:
     new_x, new_modes = model.apply_event(k, t, x, u, run.p, run.modes)  # a held branch: its side flips
     run.modes = np.array(new_modes, dtype=float)
     x = np.array(new_x, dtype=float)
-    if _is_switch(model, k):  # ... to the side its surface crossed to (from 0 too: not held before)
+    mode = _branches(model)[k] if _is_switch(model, k) else -1
+    if mode >= 0 and not math.isnan(run.modes[mode]):  # ... to the side its surface crossed to (from 0 too)
         side = _crossed_to(run, k, t, x)
-        run.modes[_branches(model)[k]] = side if side else run.modes[_branches(model)[k]]
+        run.modes[mode] = side if side else run.modes[mode]
     run.held(t, x)
     run.log_event(EventRecord(t, k, _event_name(model, k), bool(fired), tuple(float(m) for m in run.modes)))
     if fired and not _is_switch(model, k):  # a switch changes no state: the row before it stands

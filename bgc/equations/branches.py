@@ -59,11 +59,12 @@ class Branches:
     def varies(self, expr: sympy.Basic) -> bool:
         return bool(expr.free_symbols & self.varying)
 
-    def side(self, surface: sympy.Expr, what: sympy.Basic) -> sympy.Symbol:
-        """The mode holding the side of ``surface``, made at its first occurrence."""
+    def side(self, surface: sympy.Expr, what: sympy.Basic, edge: str = "") -> sympy.Symbol:
+        """The mode holding the side of ``surface``, made at its first occurrence (``what`` and
+        ``edge`` say which function it switches, for the event log)."""
         if surface not in self.surfaces:
             self.surfaces[surface] = symbol(f"branch#{self.first + len(self.surfaces)}")
-            self.described[surface] = f"{short(what, 50)}{self.where}"
+            self.described[surface] = f"{short(what, 50)}{edge}{self.where}"
         return self.surfaces[surface]
 
     # -- the lowering --
@@ -91,7 +92,7 @@ class Branches:
             return self._extremum(e)
         if isinstance(e, limit) and self.varies(e):
             x, lo, hi = e.args
-            low, high = self.side(x - lo, e), self.side(x - hi, e)
+            low, high = self.side(x - lo, e, " at lo"), self.side(x - hi, e, " at hi")
             return sympy.Piecewise((lo, low < 0), (hi, high > 0), (x, sympy.And(low > 0, high < 0)), (e, True))
         if isinstance(e, sympy.Piecewise):
             return self._piecewise(e)
@@ -144,8 +145,8 @@ def _choose(s: sympy.Symbol, above: sympy.Expr, below: sympy.Expr, direct: sympy
 
 
 def _where(origin: ode.Origin) -> str:
-    """`` in R element 'slip'``: the relation an occurrence is in, as the event log names it."""
-    text = origin.text.split(":", 1)[0] if ":" in origin.text else origin.text
+    """`` in R element 'slip'``, `` in signal h_ref``: the relation an occurrence is in."""
+    text = origin.text.split(":", 1)[0] if ":" in origin.text else origin.text.split(" = ", 1)[0]
     return f" in {text}" if text else ""
 
 

@@ -49,8 +49,8 @@ void electronic_balance_default_parameters(double *out)
 
 void electronic_balance_initial_modes(double *out)
 {
-    out[ELECTRONIC_BALANCE_M_branch_1] = 0.0;  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
-    out[ELECTRONIC_BALANCE_M_branch_2] = 0.0;  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+    out[ELECTRONIC_BALANCE_M_branch_1] = 0.0;  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y */
+    out[ELECTRONIC_BALANCE_M_branch_2] = 0.0;  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y */
 }
 
 void electronic_balance_default_inputs(double t, const double *p, double *out)
@@ -124,8 +124,8 @@ int electronic_balance_rhs(double t, const double *x, const double *u, const dou
     const double controller__N = bgc_c[ELECTRONIC_BALANCE_C_controller__N];  /* parameter controller.N = N_d */
     const double amp_limit__lo = bgc_c[ELECTRONIC_BALANCE_C_amp_limit__lo];  /* parameter amp_limit.lo = -E_max */
     const double amp_limit__hi = bgc_c[ELECTRONIC_BALANCE_C_amp_limit__hi];  /* parameter amp_limit.hi = E_max */
-    const double branch_1 = modes[ELECTRONIC_BALANCE_M_branch_1];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
-    const double branch_2 = modes[ELECTRONIC_BALANCE_M_branch_2];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+    const double branch_1 = modes[ELECTRONIC_BALANCE_M_branch_1];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y */
+    const double branch_2 = modes[ELECTRONIC_BALANCE_M_branch_2];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y */
     const double controller__u = -position__y;  /* signal controller.u = -position.y */
     const double controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi);  /* signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi) */
     const double amp_limit__u = A_amp*controller__y;  /* signal amp_limit.u = A_amp*controller.y */
@@ -178,8 +178,8 @@ int electronic_balance_outputs(double t, const double *x, const double *u, const
     const double controller__N = bgc_c[ELECTRONIC_BALANCE_C_controller__N];  /* parameter controller.N = N_d */
     const double amp_limit__lo = bgc_c[ELECTRONIC_BALANCE_C_amp_limit__lo];  /* parameter amp_limit.lo = -E_max */
     const double amp_limit__hi = bgc_c[ELECTRONIC_BALANCE_C_amp_limit__hi];  /* parameter amp_limit.hi = E_max */
-    const double branch_1 = modes[ELECTRONIC_BALANCE_M_branch_1];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
-    const double branch_2 = modes[ELECTRONIC_BALANCE_M_branch_2];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+    const double branch_1 = modes[ELECTRONIC_BALANCE_M_branch_1];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y */
+    const double branch_2 = modes[ELECTRONIC_BALANCE_M_branch_2];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y */
     const double controller__u = -position__y;  /* signal controller.u = -position.y */
     const double controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi);  /* signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi) */
     const double amp_limit__u = A_amp*controller__y;  /* signal amp_limit.u = A_amp*controller.y */
@@ -223,8 +223,8 @@ int electronic_balance_jacobian(double t, const double *x, const double *u, cons
     const double controller__N = bgc_c[ELECTRONIC_BALANCE_C_controller__N];  /* parameter controller.N = N_d */
     const double amp_limit__lo = bgc_c[ELECTRONIC_BALANCE_C_amp_limit__lo];  /* parameter amp_limit.lo = -E_max */
     const double amp_limit__hi = bgc_c[ELECTRONIC_BALANCE_C_amp_limit__hi];  /* parameter amp_limit.hi = E_max */
-    const double branch_1 = modes[ELECTRONIC_BALANCE_M_branch_1];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
-    const double branch_2 = modes[ELECTRONIC_BALANCE_M_branch_2];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+    const double branch_1 = modes[ELECTRONIC_BALANCE_M_branch_1];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y */
+    const double branch_2 = modes[ELECTRONIC_BALANCE_M_branch_2];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y */
     const double cse_0 = 1.0/L;
     const double cse_1 = 1.0/(m*bgc_step(t - t_load) + m_b);
     const double cse_2 = branch_2 > 0 || branch_1 < 0;
@@ -288,8 +288,8 @@ int electronic_balance_output_jacobian(double t, const double *x, const double *
     const double controller__N = bgc_c[ELECTRONIC_BALANCE_C_controller__N];  /* parameter controller.N = N_d */
     const double amp_limit__lo = bgc_c[ELECTRONIC_BALANCE_C_amp_limit__lo];  /* parameter amp_limit.lo = -E_max */
     const double amp_limit__hi = bgc_c[ELECTRONIC_BALANCE_C_amp_limit__hi];  /* parameter amp_limit.hi = E_max */
-    const double branch_1 = modes[ELECTRONIC_BALANCE_M_branch_1];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
-    const double branch_2 = modes[ELECTRONIC_BALANCE_M_branch_2];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+    const double branch_1 = modes[ELECTRONIC_BALANCE_M_branch_1];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y */
+    const double branch_2 = modes[ELECTRONIC_BALANCE_M_branch_2];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y */
     const double cse_10 = 1.0/L;
     const double cse_11 = branch_2 > 0 || branch_1 < 0;
     const double cse_12 = A_amp*controller__K;
@@ -341,8 +341,14 @@ int electronic_balance_events(double t, const double *x, const double *u, const 
     const double controller__N = bgc_c[ELECTRONIC_BALANCE_C_controller__N];  /* parameter controller.N = N_d */
     const double amp_limit__lo = bgc_c[ELECTRONIC_BALANCE_C_amp_limit__lo];  /* parameter amp_limit.lo = -E_max */
     const double amp_limit__hi = bgc_c[ELECTRONIC_BALANCE_C_amp_limit__hi];  /* parameter amp_limit.hi = E_max */
-    out[0] = A_amp*controller__K*(controller__N*(-controller__z - position__y) + controller__xi - position__y) - amp_limit__lo;  /* limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
-    out[1] = A_amp*controller__K*(controller__N*(-controller__z - position__y) + controller__xi - position__y) - amp_limit__hi;  /* limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+    out[0] = A_amp*controller__K*(controller__N*(-controller__z - position__y) + controller__xi - position__y) - amp_limit__lo;  /* limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y */
+    out[1] = A_amp*controller__K*(controller__N*(-controller__z - position__y) + controller__xi - position__y) - amp_limit__hi;  /* limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y */
+    if (isnan(modes[0])) {  /* a released branch (chattering) crosses no more */
+        out[0] = 1.0;
+    }
+    if (isnan(modes[1])) {  /* a released branch (chattering) crosses no more */
+        out[1] = 1.0;
+    }
     return ELECTRONIC_BALANCE_OK;
 }
 
@@ -353,8 +359,8 @@ int electronic_balance_guards(double t, const double *x, const double *u, const 
     (void)u;
     (void)p;
     (void)modes;
-    out[0] = 1.0;  /* guard of: limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
-    out[1] = 1.0;  /* guard of: limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+    out[0] = 1.0;  /* guard of: limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y */
+    out[1] = 1.0;  /* guard of: limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y */
     return ELECTRONIC_BALANCE_OK;
 }
 
@@ -364,13 +370,13 @@ int electronic_balance_apply_event(int event, double t, double *x, const double 
     (void)x;
     (void)u;
     (void)p;
-    const double branch_1 = modes[ELECTRONIC_BALANCE_M_branch_1];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
-    const double branch_2 = modes[ELECTRONIC_BALANCE_M_branch_2];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+    const double branch_1 = modes[ELECTRONIC_BALANCE_M_branch_1];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y */
+    const double branch_2 = modes[ELECTRONIC_BALANCE_M_branch_2];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y */
     switch (event) {
-    case 0:  /* limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+    case 0:  /* limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y */
         modes[ELECTRONIC_BALANCE_M_branch_1] = -branch_1;  /* branch#1 = -branch#1 */
         return ELECTRONIC_BALANCE_OK;
-    case 1:  /* limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+    case 1:  /* limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y */
         modes[ELECTRONIC_BALANCE_M_branch_2] = -branch_2;  /* branch#2 = -branch#2 */
         return ELECTRONIC_BALANCE_OK;
     default:
@@ -380,7 +386,8 @@ int electronic_balance_apply_event(int event, double t, double *x, const double 
 
 /* Every held branch re-read from the state at (t, x, u), in place: the side (+1, -1) of each
    switching surface whose event function is farther than 1e-12 from zero (nearer, it keeps
-   its side); again until no side changes, at most 10 times. */
+   its side; a released one, NaN, stays released); again until no side changes, at most
+   10 times. */
 int electronic_balance_update_branches(double t, const double *x, const double *u, const double *p, double *modes)
 {
     double bgc_g[ELECTRONIC_BALANCE_N_EVENTS];
@@ -391,12 +398,12 @@ int electronic_balance_update_branches(double t, const double *x, const double *
             return bgc_status;
         }
         bgc_changed = 0;
-        if (fabs(bgc_g[0]) > 1e-12) {  /* limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+        if (fabs(bgc_g[0]) > 1e-12 && !isnan(modes[0])) {  /* limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y */
             const double bgc_side = bgc_g[0] > 0.0 ? 1.0 : -1.0;
             bgc_changed = bgc_changed || modes[0] != bgc_side;
             modes[0] = bgc_side;
         }
-        if (fabs(bgc_g[1]) > 1e-12) {  /* limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+        if (fabs(bgc_g[1]) > 1e-12 && !isnan(modes[1])) {  /* limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y */
             const double bgc_side = bgc_g[1] > 0.0 ? 1.0 : -1.0;
             bgc_changed = bgc_changed || modes[1] != bgc_side;
             modes[1] = bgc_side;
@@ -408,8 +415,8 @@ int electronic_balance_update_branches(double t, const double *x, const double *
 int electronic_balance_event_direction(int event)
 {
     switch (event) {
-    case 0: return 0;  /* limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
-    case 1: return 0;  /* limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+    case 0: return 0;  /* limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y */
+    case 1: return 0;  /* limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y */
     default: return 0;
     }
 }
@@ -417,8 +424,8 @@ int electronic_balance_event_direction(int event)
 int electronic_balance_event_branch(int event)
 {
     switch (event) {
-    case 0: return 0;  /* limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
-    case 1: return 1;  /* limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+    case 0: return 0;  /* limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y */
+    case 1: return 1;  /* limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y */
     default: return -1;
     }
 }

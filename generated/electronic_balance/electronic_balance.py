@@ -218,8 +218,8 @@ MODE_INITIAL = (
     0.0,
 )
 MODE_DESCRIPTIONS = (
-    'held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)',
-    'held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)',
+    'held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y',
+    'held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y',
 )
 
 CONSTANT_NAMES = (
@@ -270,8 +270,8 @@ EVENT_TRIGGERS = (
     'crossing',
 )
 EVENT_DESCRIPTIONS = (
-    'limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)',
-    'limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)',
+    'limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y',
+    'limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y',
 )
 EVENT_BRANCHES = (
     0,
@@ -431,8 +431,8 @@ def rhs(t, x, u, p, modes):
     controller__N = bgc_c[3]  # parameter controller.N = N_d
     amp_limit__lo = bgc_c[4]  # parameter amp_limit.lo = -E_max
     amp_limit__hi = bgc_c[5]  # parameter amp_limit.hi = E_max
-    branch_1 = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
-    branch_2 = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+    branch_1 = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y
+    branch_2 = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y
     controller__u = -position__y  # signal controller.u = -position.y
     controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi)  # signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi)
     amp_limit__u = A_amp*controller__y  # signal amp_limit.u = A_amp*controller.y
@@ -494,8 +494,8 @@ def rhs_vectorized(t, x, u, p, modes):
     controller__N = bgc_c[3]  # parameter controller.N = N_d
     amp_limit__lo = bgc_c[4]  # parameter amp_limit.lo = -E_max
     amp_limit__hi = bgc_c[5]  # parameter amp_limit.hi = E_max
-    branch_1 = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
-    branch_2 = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+    branch_1 = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y
+    branch_2 = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y
     controller__u = -position__y  # signal controller.u = -position.y
     controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi)  # signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi)
     amp_limit__u = A_amp*controller__y  # signal amp_limit.u = A_amp*controller.y
@@ -547,8 +547,8 @@ def outputs(t, x, u, p, modes):
     controller__N = bgc_c[3]  # parameter controller.N = N_d
     amp_limit__lo = bgc_c[4]  # parameter amp_limit.lo = -E_max
     amp_limit__hi = bgc_c[5]  # parameter amp_limit.hi = E_max
-    branch_1 = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
-    branch_2 = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+    branch_1 = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y
+    branch_2 = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y
     controller__u = -position__y  # signal controller.u = -position.y
     controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi)  # signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi)
     amp_limit__u = A_amp*controller__y  # signal amp_limit.u = A_amp*controller.y
@@ -588,8 +588,8 @@ def outputs_vectorized(t, x, u, p, modes):
     controller__N = bgc_c[3]  # parameter controller.N = N_d
     amp_limit__lo = bgc_c[4]  # parameter amp_limit.lo = -E_max
     amp_limit__hi = bgc_c[5]  # parameter amp_limit.hi = E_max
-    branch_1 = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
-    branch_2 = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+    branch_1 = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y
+    branch_2 = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y
     controller__u = -position__y  # signal controller.u = -position.y
     controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi)  # signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi)
     amp_limit__u = A_amp*controller__y  # signal amp_limit.u = A_amp*controller.y
@@ -631,8 +631,8 @@ def jacobian(t, x, u, p, modes):
     controller__N = bgc_c[3]  # parameter controller.N = N_d
     amp_limit__lo = bgc_c[4]  # parameter amp_limit.lo = -E_max
     amp_limit__hi = bgc_c[5]  # parameter amp_limit.hi = E_max
-    branch_1 = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
-    branch_2 = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+    branch_1 = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y
+    branch_2 = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y
     cse_0 = _bgc_div(1, L)
     cse_1 = _bgc_div(1, m*_bgc_step(t - t_load) + m_b)
     cse_2 = (branch_2 > 0) or (branch_1 < 0)
@@ -682,8 +682,8 @@ def output_jacobian(t, x, u, p, modes):
     controller__N = bgc_c[3]  # parameter controller.N = N_d
     amp_limit__lo = bgc_c[4]  # parameter amp_limit.lo = -E_max
     amp_limit__hi = bgc_c[5]  # parameter amp_limit.hi = E_max
-    branch_1 = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
-    branch_2 = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+    branch_1 = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y
+    branch_2 = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y
     cse_10 = _bgc_div(1, L)
     cse_11 = (branch_2 > 0) or (branch_1 < 0)
     cse_12 = A_amp*controller__K
@@ -721,16 +721,20 @@ def events(t, x, u, p, modes):
     amp_limit__lo = bgc_c[4]  # parameter amp_limit.lo = -E_max
     amp_limit__hi = bgc_c[5]  # parameter amp_limit.hi = E_max
     out = numpy.empty(2)
-    out[0] = A_amp*controller__K*(controller__N*(-controller__z - position__y) + controller__xi - position__y) - amp_limit__lo  # limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
-    out[1] = A_amp*controller__K*(controller__N*(-controller__z - position__y) + controller__xi - position__y) - amp_limit__hi  # limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+    out[0] = A_amp*controller__K*(controller__N*(-controller__z - position__y) + controller__xi - position__y) - amp_limit__lo  # limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y
+    out[1] = A_amp*controller__K*(controller__N*(-controller__z - position__y) + controller__xi - position__y) - amp_limit__hi  # limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y
+    if modes[0] != modes[0]:  # a released branch (NaN: chattering) crosses no more
+        out[0] = 1.0
+    if modes[1] != modes[1]:  # a released branch (NaN: chattering) crosses no more
+        out[1] = 1.0
     return out
 
 
 def guards(t, x, u, p, modes):
     """1.0 where an event's guard holds at (t, x, u), else 0.0 (1.0 for events without a guard)."""
     out = numpy.empty(2)
-    out[0] = 1.0  # guard of: limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
-    out[1] = 1.0  # guard of: limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+    out[0] = 1.0  # guard of: limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y
+    out[1] = 1.0  # guard of: limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y
     return out
 
 
@@ -740,13 +744,13 @@ def apply_event(event, t, x, u, p, modes):
     If the event's guard does not hold, nothing changes.  Every action is computed from the
     values before the event, as if all happened at once.
     """
-    branch_1 = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
-    branch_2 = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+    branch_1 = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y
+    branch_2 = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y
     x = numpy.array(x, dtype=float)
     modes = numpy.array(modes, dtype=float)
-    if event == 0:  # limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+    if event == 0:  # limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y
         modes[0] = -branch_1  # branch#1 = -branch#1
-    elif event == 1:  # limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+    elif event == 1:  # limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y
         modes[1] = -branch_2  # branch#2 = -branch#2
     else:
         raise IndexError(f"event {event} out of range: the model has 2 events")
@@ -757,16 +761,16 @@ def update_branches(t, x, u, p, modes):
     """The modes with every held branch re-read from the state at (t, x, u), as a new array.
 
     The side (+1, -1) of each switching surface (EVENT_BRANCHES) whose event function is farther
-    than 1e-12 from zero; nearer, it keeps the side it has.  Again until no side changes (the
+    than 1e-12 from zero; nearer, it keeps the side it has (a released one, NaN, stays released).  Again until no side changes (the
     surfaces may depend on the sides), at most 10 times.
     """
     modes = numpy.array(modes, dtype=float)
     for _bgc_iteration in range(10):
         g = events(t, x, u, p, modes)
         sides = modes.copy()
-        if abs(g[0]) > 1e-12:  # limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+        if abs(g[0]) > 1e-12 and modes[0] == modes[0]:  # limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y
             sides[0] = 1.0 if g[0] > 0 else -1.0
-        if abs(g[1]) > 1e-12:  # limit(amp_limit.u, amp_limit.lo, amp_limit.hi) in signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+        if abs(g[1]) > 1e-12 and modes[1] == modes[1]:  # limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y
             sides[1] = 1.0 if g[1] > 0 else -1.0
         if numpy.array_equal(sides, modes):
             break

@@ -56,10 +56,10 @@ void heat_exchanger_default_parameters(double *out)
 
 void heat_exchanger_initial_modes(double *out)
 {
-    out[HEAT_EXCHANGER_M_branch_1] = 0.0;  /* held side of Abs(dT_cold - dT_hot) in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
-    out[HEAT_EXCHANGER_M_branch_2] = 0.0;  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
-    out[HEAT_EXCHANGER_M_branch_3] = 0.0;  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
-    out[HEAT_EXCHANGER_M_branch_4] = 0.0;  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+    out[HEAT_EXCHANGER_M_branch_1] = 0.0;  /* held side of Abs(dT_cold - dT_hot) in signal dT_lm */
+    out[HEAT_EXCHANGER_M_branch_2] = 0.0;  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm */
+    out[HEAT_EXCHANGER_M_branch_3] = 0.0;  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y */
+    out[HEAT_EXCHANGER_M_branch_4] = 0.0;  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y */
 }
 
 void heat_exchanger_default_inputs(double t, const double *p, double *out)
@@ -185,9 +185,9 @@ int heat_exchanger_rhs(double t, const double *x, const double *u, const double 
     const double valve_limit__hi = bgc_c[HEAT_EXCHANGER_C_valve_limit__hi];  /* parameter valve_limit.hi = u_max */
     const double valve_lag__k = bgc_c[HEAT_EXCHANGER_C_valve_lag__k];  /* parameter valve_lag.k = k_valve */
     const double valve_lag__tau = bgc_c[HEAT_EXCHANGER_C_valve_lag__tau];  /* parameter valve_lag.tau = tau_valve */
-    const double branch_2 = modes[HEAT_EXCHANGER_M_branch_2];  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
-    const double branch_3 = modes[HEAT_EXCHANGER_M_branch_3];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
-    const double branch_4 = modes[HEAT_EXCHANGER_M_branch_4];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+    const double branch_2 = modes[HEAT_EXCHANGER_M_branch_2];  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm */
+    const double branch_3 = modes[HEAT_EXCHANGER_M_branch_3];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y */
+    const double branch_4 = modes[HEAT_EXCHANGER_M_branch_4];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y */
     const double b1__f = ((controlled == 1) ? (valve_lag__y) : (mdot_w0));  /* modulated flow source 'water_valve': b1.f = Piecewise((valve_lag.y, Eq(controlled, 1)), (mdot_w0, True)) */
     const double water__b1__f = b1__f;  /* 1-junction 'water.hydraulic': water.b1.f = b1.f */
     const double water__T_in = T_i_w;  /* signal water.T_in = T_i_w */
@@ -262,9 +262,9 @@ int heat_exchanger_outputs(double t, const double *x, const double *u, const dou
     const double controller__N = bgc_c[HEAT_EXCHANGER_C_controller__N];  /* parameter controller.N = N_d */
     const double valve_limit__lo = bgc_c[HEAT_EXCHANGER_C_valve_limit__lo];  /* parameter valve_limit.lo = u_min */
     const double valve_limit__hi = bgc_c[HEAT_EXCHANGER_C_valve_limit__hi];  /* parameter valve_limit.hi = u_max */
-    const double branch_2 = modes[HEAT_EXCHANGER_M_branch_2];  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
-    const double branch_3 = modes[HEAT_EXCHANGER_M_branch_3];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
-    const double branch_4 = modes[HEAT_EXCHANGER_M_branch_4];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+    const double branch_2 = modes[HEAT_EXCHANGER_M_branch_2];  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm */
+    const double branch_3 = modes[HEAT_EXCHANGER_M_branch_3];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y */
+    const double branch_4 = modes[HEAT_EXCHANGER_M_branch_4];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y */
     const double b1__f = ((controlled == 1) ? (valve_lag__y) : (mdot_w0));  /* modulated flow source 'water_valve': b1.f = Piecewise((valve_lag.y, Eq(controlled, 1)), (mdot_w0, True)) */
     const double water__b1__f = b1__f;  /* 1-junction 'water.hydraulic': water.b1.f = b1.f */
     const double water__b5__e = water__store__q/(water__c*water__m);  /* C element 'water.store': water.b5.e = water.store.q/(water.c*water.m) */
@@ -331,9 +331,9 @@ int heat_exchanger_jacobian(double t, const double *x, const double *u, const do
     const double valve_limit__hi = bgc_c[HEAT_EXCHANGER_C_valve_limit__hi];  /* parameter valve_limit.hi = u_max */
     const double valve_lag__k = bgc_c[HEAT_EXCHANGER_C_valve_lag__k];  /* parameter valve_lag.k = k_valve */
     const double valve_lag__tau = bgc_c[HEAT_EXCHANGER_C_valve_lag__tau];  /* parameter valve_lag.tau = tau_valve */
-    const double branch_2 = modes[HEAT_EXCHANGER_M_branch_2];  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
-    const double branch_3 = modes[HEAT_EXCHANGER_M_branch_3];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
-    const double branch_4 = modes[HEAT_EXCHANGER_M_branch_4];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+    const double branch_2 = modes[HEAT_EXCHANGER_M_branch_2];  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm */
+    const double branch_3 = modes[HEAT_EXCHANGER_M_branch_3];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y */
+    const double branch_4 = modes[HEAT_EXCHANGER_M_branch_4];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y */
     const double cse_0 = 1.0/water__m;
     const double cse_1 = controlled == 1;
     const double cse_2 = 1.0/water__c;
@@ -430,9 +430,9 @@ int heat_exchanger_output_jacobian(double t, const double *x, const double *u, c
     const double controller__N = bgc_c[HEAT_EXCHANGER_C_controller__N];  /* parameter controller.N = N_d */
     const double valve_limit__lo = bgc_c[HEAT_EXCHANGER_C_valve_limit__lo];  /* parameter valve_limit.lo = u_min */
     const double valve_limit__hi = bgc_c[HEAT_EXCHANGER_C_valve_limit__hi];  /* parameter valve_limit.hi = u_max */
-    const double branch_2 = modes[HEAT_EXCHANGER_M_branch_2];  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
-    const double branch_3 = modes[HEAT_EXCHANGER_M_branch_3];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
-    const double branch_4 = modes[HEAT_EXCHANGER_M_branch_4];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+    const double branch_2 = modes[HEAT_EXCHANGER_M_branch_2];  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm */
+    const double branch_3 = modes[HEAT_EXCHANGER_M_branch_3];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y */
+    const double branch_4 = modes[HEAT_EXCHANGER_M_branch_4];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y */
     const double cse_36 = 1.0/oil__c;
     const double cse_37 = 1.0/oil__m;
     const double cse_38 = cse_36*cse_37;
@@ -515,10 +515,22 @@ int heat_exchanger_events(double t, const double *x, const double *u, const doub
     const double controller__N = bgc_c[HEAT_EXCHANGER_C_controller__N];  /* parameter controller.N = N_d */
     const double valve_limit__lo = bgc_c[HEAT_EXCHANGER_C_valve_limit__lo];  /* parameter valve_limit.lo = u_min */
     const double valve_limit__hi = bgc_c[HEAT_EXCHANGER_C_valve_limit__hi];  /* parameter valve_limit.hi = u_max */
-    out[0] = -T_i_oil0 - T_i_w - 5*bgc_step(t - t_inlet) + water__store__q/(water__c*water__m) + oil__store__q/(oil__c*oil__m);  /* Abs(dT_cold - dT_hot) in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
-    out[1] = fabs(T_i_oil0 + T_i_w + 5*bgc_step(t - t_inlet) - water__store__q/(water__c*water__m) - oil__store__q/(oil__c*oil__m)) - 1.0/1000000000.0;  /* Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
-    out[2] = controller__K*(T_set0 + controller__N*(T_set0 - controller__z + (-T_set0 + T_set1)*bgc_step(t - t_set) - oil__store__q/(oil__c*oil__m)) + controller__xi + (-T_set0 + T_set1)*bgc_step(t - t_set) - oil__store__q/(oil__c*oil__m)) - valve_limit__lo;  /* limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
-    out[3] = controller__K*(T_set0 + controller__N*(T_set0 - controller__z + (-T_set0 + T_set1)*bgc_step(t - t_set) - oil__store__q/(oil__c*oil__m)) + controller__xi + (-T_set0 + T_set1)*bgc_step(t - t_set) - oil__store__q/(oil__c*oil__m)) - valve_limit__hi;  /* limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+    out[0] = -T_i_oil0 - T_i_w - 5*bgc_step(t - t_inlet) + water__store__q/(water__c*water__m) + oil__store__q/(oil__c*oil__m);  /* Abs(dT_cold - dT_hot) in signal dT_lm */
+    out[1] = fabs(T_i_oil0 + T_i_w + 5*bgc_step(t - t_inlet) - water__store__q/(water__c*water__m) - oil__store__q/(oil__c*oil__m)) - 1.0/1000000000.0;  /* Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm */
+    out[2] = controller__K*(T_set0 + controller__N*(T_set0 - controller__z + (-T_set0 + T_set1)*bgc_step(t - t_set) - oil__store__q/(oil__c*oil__m)) + controller__xi + (-T_set0 + T_set1)*bgc_step(t - t_set) - oil__store__q/(oil__c*oil__m)) - valve_limit__lo;  /* limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y */
+    out[3] = controller__K*(T_set0 + controller__N*(T_set0 - controller__z + (-T_set0 + T_set1)*bgc_step(t - t_set) - oil__store__q/(oil__c*oil__m)) + controller__xi + (-T_set0 + T_set1)*bgc_step(t - t_set) - oil__store__q/(oil__c*oil__m)) - valve_limit__hi;  /* limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y */
+    if (isnan(modes[0])) {  /* a released branch (chattering) crosses no more */
+        out[0] = 1.0;
+    }
+    if (isnan(modes[1])) {  /* a released branch (chattering) crosses no more */
+        out[1] = 1.0;
+    }
+    if (isnan(modes[2])) {  /* a released branch (chattering) crosses no more */
+        out[2] = 1.0;
+    }
+    if (isnan(modes[3])) {  /* a released branch (chattering) crosses no more */
+        out[3] = 1.0;
+    }
     return HEAT_EXCHANGER_OK;
 }
 
@@ -529,10 +541,10 @@ int heat_exchanger_guards(double t, const double *x, const double *u, const doub
     (void)u;
     (void)p;
     (void)modes;
-    out[0] = 1.0;  /* guard of: Abs(dT_cold - dT_hot) in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
-    out[1] = 1.0;  /* guard of: Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
-    out[2] = 1.0;  /* guard of: limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
-    out[3] = 1.0;  /* guard of: limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+    out[0] = 1.0;  /* guard of: Abs(dT_cold - dT_hot) in signal dT_lm */
+    out[1] = 1.0;  /* guard of: Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm */
+    out[2] = 1.0;  /* guard of: limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y */
+    out[3] = 1.0;  /* guard of: limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y */
     return HEAT_EXCHANGER_OK;
 }
 
@@ -542,21 +554,21 @@ int heat_exchanger_apply_event(int event, double t, double *x, const double *u, 
     (void)x;
     (void)u;
     (void)p;
-    const double branch_1 = modes[HEAT_EXCHANGER_M_branch_1];  /* held side of Abs(dT_cold - dT_hot) in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
-    const double branch_2 = modes[HEAT_EXCHANGER_M_branch_2];  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
-    const double branch_3 = modes[HEAT_EXCHANGER_M_branch_3];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
-    const double branch_4 = modes[HEAT_EXCHANGER_M_branch_4];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+    const double branch_1 = modes[HEAT_EXCHANGER_M_branch_1];  /* held side of Abs(dT_cold - dT_hot) in signal dT_lm */
+    const double branch_2 = modes[HEAT_EXCHANGER_M_branch_2];  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm */
+    const double branch_3 = modes[HEAT_EXCHANGER_M_branch_3];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y */
+    const double branch_4 = modes[HEAT_EXCHANGER_M_branch_4];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y */
     switch (event) {
-    case 0:  /* Abs(dT_cold - dT_hot) in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
+    case 0:  /* Abs(dT_cold - dT_hot) in signal dT_lm */
         modes[HEAT_EXCHANGER_M_branch_1] = -branch_1;  /* branch#1 = -branch#1 */
         return HEAT_EXCHANGER_OK;
-    case 1:  /* Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
+    case 1:  /* Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm */
         modes[HEAT_EXCHANGER_M_branch_2] = -branch_2;  /* branch#2 = -branch#2 */
         return HEAT_EXCHANGER_OK;
-    case 2:  /* limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+    case 2:  /* limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y */
         modes[HEAT_EXCHANGER_M_branch_3] = -branch_3;  /* branch#3 = -branch#3 */
         return HEAT_EXCHANGER_OK;
-    case 3:  /* limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+    case 3:  /* limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y */
         modes[HEAT_EXCHANGER_M_branch_4] = -branch_4;  /* branch#4 = -branch#4 */
         return HEAT_EXCHANGER_OK;
     default:
@@ -566,7 +578,8 @@ int heat_exchanger_apply_event(int event, double t, double *x, const double *u, 
 
 /* Every held branch re-read from the state at (t, x, u), in place: the side (+1, -1) of each
    switching surface whose event function is farther than 1e-12 from zero (nearer, it keeps
-   its side); again until no side changes, at most 10 times. */
+   its side; a released one, NaN, stays released); again until no side changes, at most
+   10 times. */
 int heat_exchanger_update_branches(double t, const double *x, const double *u, const double *p, double *modes)
 {
     double bgc_g[HEAT_EXCHANGER_N_EVENTS];
@@ -577,22 +590,22 @@ int heat_exchanger_update_branches(double t, const double *x, const double *u, c
             return bgc_status;
         }
         bgc_changed = 0;
-        if (fabs(bgc_g[0]) > 1e-12) {  /* Abs(dT_cold - dT_hot) in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
+        if (fabs(bgc_g[0]) > 1e-12 && !isnan(modes[0])) {  /* Abs(dT_cold - dT_hot) in signal dT_lm */
             const double bgc_side = bgc_g[0] > 0.0 ? 1.0 : -1.0;
             bgc_changed = bgc_changed || modes[0] != bgc_side;
             modes[0] = bgc_side;
         }
-        if (fabs(bgc_g[1]) > 1e-12) {  /* Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
+        if (fabs(bgc_g[1]) > 1e-12 && !isnan(modes[1])) {  /* Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm */
             const double bgc_side = bgc_g[1] > 0.0 ? 1.0 : -1.0;
             bgc_changed = bgc_changed || modes[1] != bgc_side;
             modes[1] = bgc_side;
         }
-        if (fabs(bgc_g[2]) > 1e-12) {  /* limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+        if (fabs(bgc_g[2]) > 1e-12 && !isnan(modes[2])) {  /* limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y */
             const double bgc_side = bgc_g[2] > 0.0 ? 1.0 : -1.0;
             bgc_changed = bgc_changed || modes[2] != bgc_side;
             modes[2] = bgc_side;
         }
-        if (fabs(bgc_g[3]) > 1e-12) {  /* limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+        if (fabs(bgc_g[3]) > 1e-12 && !isnan(modes[3])) {  /* limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y */
             const double bgc_side = bgc_g[3] > 0.0 ? 1.0 : -1.0;
             bgc_changed = bgc_changed || modes[3] != bgc_side;
             modes[3] = bgc_side;
@@ -604,10 +617,10 @@ int heat_exchanger_update_branches(double t, const double *x, const double *u, c
 int heat_exchanger_event_direction(int event)
 {
     switch (event) {
-    case 0: return 0;  /* Abs(dT_cold - dT_hot) in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
-    case 1: return 0;  /* Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
-    case 2: return 0;  /* limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
-    case 3: return 0;  /* limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+    case 0: return 0;  /* Abs(dT_cold - dT_hot) in signal dT_lm */
+    case 1: return 0;  /* Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm */
+    case 2: return 0;  /* limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y */
+    case 3: return 0;  /* limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y */
     default: return 0;
     }
 }
@@ -615,10 +628,10 @@ int heat_exchanger_event_direction(int event)
 int heat_exchanger_event_branch(int event)
 {
     switch (event) {
-    case 0: return 0;  /* Abs(dT_cold - dT_hot) in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
-    case 1: return 1;  /* Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
-    case 2: return 2;  /* limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
-    case 3: return 3;  /* limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+    case 0: return 0;  /* Abs(dT_cold - dT_hot) in signal dT_lm */
+    case 1: return 1;  /* Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm */
+    case 2: return 2;  /* limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y */
+    case 3: return 3;  /* limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y */
     default: return -1;
     }
 }

@@ -247,10 +247,10 @@ MODE_INITIAL = (
     0.0,
 )
 MODE_DESCRIPTIONS = (
-    'held side of Abs(dT_cold - dT_hot) in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...',
-    'held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...',
-    'held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)',
-    'held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)',
+    'held side of Abs(dT_cold - dT_hot) in signal dT_lm',
+    'held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm',
+    'held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y',
+    'held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y',
 )
 
 CONSTANT_NAMES = (
@@ -341,10 +341,10 @@ EVENT_TRIGGERS = (
     'crossing',
 )
 EVENT_DESCRIPTIONS = (
-    'Abs(dT_cold - dT_hot) in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...',
-    'Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...',
-    'limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)',
-    'limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)',
+    'Abs(dT_cold - dT_hot) in signal dT_lm',
+    'Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm',
+    'limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y',
+    'limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y',
 )
 EVENT_BRANCHES = (
     0,
@@ -585,9 +585,9 @@ def rhs(t, x, u, p, modes):
     valve_limit__hi = bgc_c[17]  # parameter valve_limit.hi = u_max
     valve_lag__k = bgc_c[18]  # parameter valve_lag.k = k_valve
     valve_lag__tau = bgc_c[19]  # parameter valve_lag.tau = tau_valve
-    branch_2 = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
-    branch_3 = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
-    branch_4 = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+    branch_2 = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm
+    branch_3 = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y
+    branch_4 = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y
     b1__f = ((valve_lag__y) if ((controlled == 1)) else (mdot_w0))  # modulated flow source 'water_valve': b1.f = Piecewise((valve_lag.y, Eq(controlled, 1)), (mdot_w0, True))
     water__b1__f = b1__f  # 1-junction 'water.hydraulic': water.b1.f = b1.f
     water__T_in = T_i_w  # signal water.T_in = T_i_w
@@ -667,9 +667,9 @@ def rhs_vectorized(t, x, u, p, modes):
     valve_limit__hi = bgc_c[17]  # parameter valve_limit.hi = u_max
     valve_lag__k = bgc_c[18]  # parameter valve_lag.k = k_valve
     valve_lag__tau = bgc_c[19]  # parameter valve_lag.tau = tau_valve
-    branch_2 = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
-    branch_3 = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
-    branch_4 = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+    branch_2 = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm
+    branch_3 = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y
+    branch_4 = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y
     b1__f = numpy.where(numpy.equal(controlled, 1), valve_lag__y, mdot_w0)  # modulated flow source 'water_valve': b1.f = Piecewise((valve_lag.y, Eq(controlled, 1)), (mdot_w0, True))
     water__b1__f = b1__f  # 1-junction 'water.hydraulic': water.b1.f = b1.f
     water__T_in = T_i_w  # signal water.T_in = T_i_w
@@ -743,9 +743,9 @@ def outputs(t, x, u, p, modes):
     controller__N = bgc_c[14]  # parameter controller.N = N_d
     valve_limit__lo = bgc_c[16]  # parameter valve_limit.lo = u_min
     valve_limit__hi = bgc_c[17]  # parameter valve_limit.hi = u_max
-    branch_2 = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
-    branch_3 = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
-    branch_4 = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+    branch_2 = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm
+    branch_3 = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y
+    branch_4 = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y
     b1__f = ((valve_lag__y) if ((controlled == 1)) else (mdot_w0))  # modulated flow source 'water_valve': b1.f = Piecewise((valve_lag.y, Eq(controlled, 1)), (mdot_w0, True))
     water__b1__f = b1__f  # 1-junction 'water.hydraulic': water.b1.f = b1.f
     water__b5__e = _bgc_div(water__store__q, water__c*water__m)  # C element 'water.store': water.b5.e = water.store.q/(water.c*water.m)
@@ -808,9 +808,9 @@ def outputs_vectorized(t, x, u, p, modes):
     controller__N = bgc_c[14]  # parameter controller.N = N_d
     valve_limit__lo = bgc_c[16]  # parameter valve_limit.lo = u_min
     valve_limit__hi = bgc_c[17]  # parameter valve_limit.hi = u_max
-    branch_2 = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
-    branch_3 = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
-    branch_4 = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+    branch_2 = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm
+    branch_3 = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y
+    branch_4 = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y
     b1__f = numpy.where(numpy.equal(controlled, 1), valve_lag__y, mdot_w0)  # modulated flow source 'water_valve': b1.f = Piecewise((valve_lag.y, Eq(controlled, 1)), (mdot_w0, True))
     water__b1__f = b1__f  # 1-junction 'water.hydraulic': water.b1.f = b1.f
     water__b5__e = water__store__q/(water__c*water__m)  # C element 'water.store': water.b5.e = water.store.q/(water.c*water.m)
@@ -875,9 +875,9 @@ def jacobian(t, x, u, p, modes):
     valve_limit__hi = bgc_c[17]  # parameter valve_limit.hi = u_max
     valve_lag__k = bgc_c[18]  # parameter valve_lag.k = k_valve
     valve_lag__tau = bgc_c[19]  # parameter valve_lag.tau = tau_valve
-    branch_2 = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
-    branch_3 = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
-    branch_4 = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+    branch_2 = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm
+    branch_3 = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y
+    branch_4 = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y
     cse_0 = _bgc_div(1, water__m)
     cse_1 = (controlled == 1)
     cse_2 = _bgc_div(1, water__c)
@@ -960,9 +960,9 @@ def output_jacobian(t, x, u, p, modes):
     controller__N = bgc_c[14]  # parameter controller.N = N_d
     valve_limit__lo = bgc_c[16]  # parameter valve_limit.lo = u_min
     valve_limit__hi = bgc_c[17]  # parameter valve_limit.hi = u_max
-    branch_2 = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
-    branch_3 = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
-    branch_4 = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+    branch_2 = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm
+    branch_3 = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y
+    branch_4 = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y
     cse_36 = _bgc_div(1, oil__c)
     cse_37 = _bgc_div(1, oil__m)
     cse_38 = cse_36*cse_37
@@ -1032,20 +1032,28 @@ def events(t, x, u, p, modes):
     valve_limit__lo = bgc_c[16]  # parameter valve_limit.lo = u_min
     valve_limit__hi = bgc_c[17]  # parameter valve_limit.hi = u_max
     out = numpy.empty(4)
-    out[0] = -T_i_oil0 - T_i_w - 5*_bgc_step(t - t_inlet) + _bgc_div(water__store__q, water__c*water__m) + _bgc_div(oil__store__q, oil__c*oil__m)  # Abs(dT_cold - dT_hot) in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
-    out[1] = abs(T_i_oil0 + T_i_w + 5*_bgc_step(t - t_inlet) - _bgc_div(water__store__q, water__c*water__m) - _bgc_div(oil__store__q, oil__c*oil__m)) - 1/1000000000  # Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
-    out[2] = controller__K*(T_set0 + controller__N*(T_set0 - controller__z + (-T_set0 + T_set1)*_bgc_step(t - t_set) - _bgc_div(oil__store__q, oil__c*oil__m)) + controller__xi + (-T_set0 + T_set1)*_bgc_step(t - t_set) - _bgc_div(oil__store__q, oil__c*oil__m)) - valve_limit__lo  # limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
-    out[3] = controller__K*(T_set0 + controller__N*(T_set0 - controller__z + (-T_set0 + T_set1)*_bgc_step(t - t_set) - _bgc_div(oil__store__q, oil__c*oil__m)) + controller__xi + (-T_set0 + T_set1)*_bgc_step(t - t_set) - _bgc_div(oil__store__q, oil__c*oil__m)) - valve_limit__hi  # limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+    out[0] = -T_i_oil0 - T_i_w - 5*_bgc_step(t - t_inlet) + _bgc_div(water__store__q, water__c*water__m) + _bgc_div(oil__store__q, oil__c*oil__m)  # Abs(dT_cold - dT_hot) in signal dT_lm
+    out[1] = abs(T_i_oil0 + T_i_w + 5*_bgc_step(t - t_inlet) - _bgc_div(water__store__q, water__c*water__m) - _bgc_div(oil__store__q, oil__c*oil__m)) - 1/1000000000  # Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm
+    out[2] = controller__K*(T_set0 + controller__N*(T_set0 - controller__z + (-T_set0 + T_set1)*_bgc_step(t - t_set) - _bgc_div(oil__store__q, oil__c*oil__m)) + controller__xi + (-T_set0 + T_set1)*_bgc_step(t - t_set) - _bgc_div(oil__store__q, oil__c*oil__m)) - valve_limit__lo  # limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y
+    out[3] = controller__K*(T_set0 + controller__N*(T_set0 - controller__z + (-T_set0 + T_set1)*_bgc_step(t - t_set) - _bgc_div(oil__store__q, oil__c*oil__m)) + controller__xi + (-T_set0 + T_set1)*_bgc_step(t - t_set) - _bgc_div(oil__store__q, oil__c*oil__m)) - valve_limit__hi  # limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y
+    if modes[0] != modes[0]:  # a released branch (NaN: chattering) crosses no more
+        out[0] = 1.0
+    if modes[1] != modes[1]:  # a released branch (NaN: chattering) crosses no more
+        out[1] = 1.0
+    if modes[2] != modes[2]:  # a released branch (NaN: chattering) crosses no more
+        out[2] = 1.0
+    if modes[3] != modes[3]:  # a released branch (NaN: chattering) crosses no more
+        out[3] = 1.0
     return out
 
 
 def guards(t, x, u, p, modes):
     """1.0 where an event's guard holds at (t, x, u), else 0.0 (1.0 for events without a guard)."""
     out = numpy.empty(4)
-    out[0] = 1.0  # guard of: Abs(dT_cold - dT_hot) in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
-    out[1] = 1.0  # guard of: Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
-    out[2] = 1.0  # guard of: limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
-    out[3] = 1.0  # guard of: limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+    out[0] = 1.0  # guard of: Abs(dT_cold - dT_hot) in signal dT_lm
+    out[1] = 1.0  # guard of: Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm
+    out[2] = 1.0  # guard of: limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y
+    out[3] = 1.0  # guard of: limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y
     return out
 
 
@@ -1055,19 +1063,19 @@ def apply_event(event, t, x, u, p, modes):
     If the event's guard does not hold, nothing changes.  Every action is computed from the
     values before the event, as if all happened at once.
     """
-    branch_1 = modes[0]  # held side of Abs(dT_cold - dT_hot) in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
-    branch_2 = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
-    branch_3 = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
-    branch_4 = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+    branch_1 = modes[0]  # held side of Abs(dT_cold - dT_hot) in signal dT_lm
+    branch_2 = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm
+    branch_3 = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y
+    branch_4 = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y
     x = numpy.array(x, dtype=float)
     modes = numpy.array(modes, dtype=float)
-    if event == 0:  # Abs(dT_cold - dT_hot) in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
+    if event == 0:  # Abs(dT_cold - dT_hot) in signal dT_lm
         modes[0] = -branch_1  # branch#1 = -branch#1
-    elif event == 1:  # Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
+    elif event == 1:  # Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm
         modes[1] = -branch_2  # branch#2 = -branch#2
-    elif event == 2:  # limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+    elif event == 2:  # limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y
         modes[2] = -branch_3  # branch#3 = -branch#3
-    elif event == 3:  # limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+    elif event == 3:  # limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y
         modes[3] = -branch_4  # branch#4 = -branch#4
     else:
         raise IndexError(f"event {event} out of range: the model has 4 events")
@@ -1078,20 +1086,20 @@ def update_branches(t, x, u, p, modes):
     """The modes with every held branch re-read from the state at (t, x, u), as a new array.
 
     The side (+1, -1) of each switching surface (EVENT_BRANCHES) whose event function is farther
-    than 1e-12 from zero; nearer, it keeps the side it has.  Again until no side changes (the
+    than 1e-12 from zero; nearer, it keeps the side it has (a released one, NaN, stays released).  Again until no side changes (the
     surfaces may depend on the sides), at most 10 times.
     """
     modes = numpy.array(modes, dtype=float)
     for _bgc_iteration in range(10):
         g = events(t, x, u, p, modes)
         sides = modes.copy()
-        if abs(g[0]) > 1e-12:  # Abs(dT_cold - dT_hot) in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
+        if abs(g[0]) > 1e-12 and modes[0] == modes[0]:  # Abs(dT_cold - dT_hot) in signal dT_lm
             sides[0] = 1.0 if g[0] > 0 else -1.0
-        if abs(g[1]) > 1e-12:  # Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
+        if abs(g[1]) > 1e-12 and modes[1] == modes[1]:  # Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm
             sides[1] = 1.0 if g[1] > 0 else -1.0
-        if abs(g[2]) > 1e-12:  # limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+        if abs(g[2]) > 1e-12 and modes[2] == modes[2]:  # limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y
             sides[2] = 1.0 if g[2] > 0 else -1.0
-        if abs(g[3]) > 1e-12:  # limit(valve_limit.u, valve_limit.lo, valve_limi... in signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+        if abs(g[3]) > 1e-12 and modes[3] == modes[3]:  # limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y
             sides[3] = 1.0 if g[3] > 0 else -1.0
         if numpy.array_equal(sides, modes):
             break

@@ -315,6 +315,9 @@ int quarter_vehicle_events(double t, const double *x, const double *u, const dou
     out[0] = -F_H + fabs(k_c*strut_k__q - k_w*mu*tyre_k__q + mu*r_w*(u1*bgc_pulse(t, t0, t1)/(t0 - t1) + wheel__p/m_w) - r_c*(chassis__p/m_c - wheel__p/m_w));  /* when rising(-F_H + Abs(lambda_stick)) (line 94) */
     out[1] = -chassis__p/m_c + wheel__p/m_w;  /* when crossing(-chassis.f + wheel.f) (line 95) */
     out[2] = (1 - b)*(-chassis__p/m_c + wheel__p/m_w);  /* sign(b13.f) in R element 'slip' */
+    if (isnan(modes[1])) {  /* a released branch (chattering) crosses no more */
+        out[2] = 1.0;
+    }
     return QUARTER_VEHICLE_OK;
 }
 
@@ -390,7 +393,8 @@ int quarter_vehicle_apply_event(int event, double t, double *x, const double *u,
 
 /* Every held branch re-read from the state at (t, x, u), in place: the side (+1, -1) of each
    switching surface whose event function is farther than 1e-12 from zero (nearer, it keeps
-   its side); again until no side changes, at most 10 times. */
+   its side; a released one, NaN, stays released); again until no side changes, at most
+   10 times. */
 int quarter_vehicle_update_branches(double t, const double *x, const double *u, const double *p, double *modes)
 {
     double bgc_g[QUARTER_VEHICLE_N_EVENTS];
@@ -401,7 +405,7 @@ int quarter_vehicle_update_branches(double t, const double *x, const double *u, 
             return bgc_status;
         }
         bgc_changed = 0;
-        if (fabs(bgc_g[2]) > 1e-12) {  /* sign(b13.f) in R element 'slip' */
+        if (fabs(bgc_g[2]) > 1e-12 && !isnan(modes[1])) {  /* sign(b13.f) in R element 'slip' */
             const double bgc_side = bgc_g[2] > 0.0 ? 1.0 : -1.0;
             bgc_changed = bgc_changed || modes[1] != bgc_side;
             modes[1] = bgc_side;

@@ -701,6 +701,8 @@ def events(t, x, u, p, modes):
     out[0] = -F_H + abs(k_c*strut_k__q - k_w*mu*tyre_k__q + mu*r_w*(_bgc_div(u1*_bgc_pulse(t, t0, t1), t0 - t1) + _bgc_div(wheel__p, m_w)) - r_c*(_bgc_div(chassis__p, m_c) - _bgc_div(wheel__p, m_w)))  # when rising(-F_H + Abs(lambda_stick)) (line 94)
     out[1] = -_bgc_div(chassis__p, m_c) + _bgc_div(wheel__p, m_w)  # when crossing(-chassis.f + wheel.f) (line 95)
     out[2] = (1 - b)*(-_bgc_div(chassis__p, m_c) + _bgc_div(wheel__p, m_w))  # sign(b13.f) in R element 'slip'
+    if modes[1] != modes[1]:  # a released branch (NaN: chattering) crosses no more
+        out[2] = 1.0
     return out
 
 
@@ -775,14 +777,14 @@ def update_branches(t, x, u, p, modes):
     """The modes with every held branch re-read from the state at (t, x, u), as a new array.
 
     The side (+1, -1) of each switching surface (EVENT_BRANCHES) whose event function is farther
-    than 1e-12 from zero; nearer, it keeps the side it has.  Again until no side changes (the
+    than 1e-12 from zero; nearer, it keeps the side it has (a released one, NaN, stays released).  Again until no side changes (the
     surfaces may depend on the sides), at most 10 times.
     """
     modes = numpy.array(modes, dtype=float)
     for _bgc_iteration in range(10):
         g = events(t, x, u, p, modes)
         sides = modes.copy()
-        if abs(g[2]) > 1e-12:  # sign(b13.f) in R element 'slip'
+        if abs(g[2]) > 1e-12 and modes[1] == modes[1]:  # sign(b13.f) in R element 'slip'
             sides[1] = 1.0 if g[2] > 0 else -1.0
         if numpy.array_equal(sides, modes):
             break

@@ -474,7 +474,7 @@ def update_branches(t, x, u, p, modes):
     """The modes with every held branch re-read from the state at (t, x, u), as a new array.
 
     The side (+1, -1) of each switching surface (EVENT_BRANCHES) whose event function is farther
-    than 1e-12 from zero; nearer, it keeps the side it has.  Again until no side changes (the
+    than 1e-12 from zero; nearer, it keeps the side it has (a released one, NaN, stays released).  Again until no side changes (the
     surfaces may depend on the sides), at most 10 times.
     """
     modes = numpy.array(modes, dtype=float)

@@ -69,9 +69,9 @@ void three_tank_initial_modes(double *out)
     out[THREE_TANK_M_branch_1] = 0.0;  /* held side of Abs(V12.b1.e) in R element 'V12.valve' */
     out[THREE_TANK_M_branch_2] = 0.0;  /* held side of Abs(V23.b1.e) in R element 'V23.valve' */
     out[THREE_TANK_M_branch_3] = 0.0;  /* held side of Abs(V30.b1.e) in R element 'V30.valve' */
-    out[THREE_TANK_M_branch_4] = 0.0;  /* held side of Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True)) */
-    out[THREE_TANK_M_branch_5] = 0.0;  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi) */
-    out[THREE_TANK_M_branch_6] = 0.0;  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi) */
+    out[THREE_TANK_M_branch_4] = 0.0;  /* held side of Min(1, t/t_ramp) in signal h_ref */
+    out[THREE_TANK_M_branch_5] = 0.0;  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y */
+    out[THREE_TANK_M_branch_6] = 0.0;  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y */
 }
 
 void three_tank_default_inputs(double t, const double *p, double *out)
@@ -205,9 +205,9 @@ int three_tank_rhs(double t, const double *x, const double *u, const double *p, 
     const double branch_1 = modes[THREE_TANK_M_branch_1];  /* held side of Abs(V12.b1.e) in R element 'V12.valve' */
     const double branch_2 = modes[THREE_TANK_M_branch_2];  /* held side of Abs(V23.b1.e) in R element 'V23.valve' */
     const double branch_3 = modes[THREE_TANK_M_branch_3];  /* held side of Abs(V30.b1.e) in R element 'V30.valve' */
-    const double branch_4 = modes[THREE_TANK_M_branch_4];  /* held side of Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True)) */
-    const double branch_5 = modes[THREE_TANK_M_branch_5];  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi) */
-    const double branch_6 = modes[THREE_TANK_M_branch_6];  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi) */
+    const double branch_4 = modes[THREE_TANK_M_branch_4];  /* held side of Min(1, t/t_ramp) in signal h_ref */
+    const double branch_5 = modes[THREE_TANK_M_branch_5];  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y */
+    const double branch_6 = modes[THREE_TANK_M_branch_6];  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y */
     const double b1__f = ((scenario == 0) ? (Q_s0*bgc_step(t)) : (pump_lag__y));  /* modulated flow source 'pump': b1.f = Piecewise((Q_s0*step(t), Eq(scenario, 0)), (pump_lag.y, True)) */
     const double T1__b1__e = T1__g*T1__rho*T1__store__q/T1__A;  /* C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A */
     const double b2__e = T1__b1__e;  /* 0-junction 'T1.pressure': b2.e = T1.b1.e */
@@ -288,7 +288,7 @@ int three_tank_outputs(double t, const double *x, const double *u, const double 
     const double branch_1 = modes[THREE_TANK_M_branch_1];  /* held side of Abs(V12.b1.e) in R element 'V12.valve' */
     const double branch_2 = modes[THREE_TANK_M_branch_2];  /* held side of Abs(V23.b1.e) in R element 'V23.valve' */
     const double branch_3 = modes[THREE_TANK_M_branch_3];  /* held side of Abs(V30.b1.e) in R element 'V30.valve' */
-    const double branch_4 = modes[THREE_TANK_M_branch_4];  /* held side of Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True)) */
+    const double branch_4 = modes[THREE_TANK_M_branch_4];  /* held side of Min(1, t/t_ramp) in signal h_ref */
     const double b1__f = ((scenario == 0) ? (Q_s0*bgc_step(t)) : (pump_lag__y));  /* modulated flow source 'pump': b1.f = Piecewise((Q_s0*step(t), Eq(scenario, 0)), (pump_lag.y, True)) */
     const double T1__b1__e = T1__g*T1__rho*T1__store__q/T1__A;  /* C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A */
     const double b2__e = T1__b1__e;  /* 0-junction 'T1.pressure': b2.e = T1.b1.e */
@@ -372,9 +372,9 @@ int three_tank_jacobian(double t, const double *x, const double *u, const double
     const double branch_1 = modes[THREE_TANK_M_branch_1];  /* held side of Abs(V12.b1.e) in R element 'V12.valve' */
     const double branch_2 = modes[THREE_TANK_M_branch_2];  /* held side of Abs(V23.b1.e) in R element 'V23.valve' */
     const double branch_3 = modes[THREE_TANK_M_branch_3];  /* held side of Abs(V30.b1.e) in R element 'V30.valve' */
-    const double branch_4 = modes[THREE_TANK_M_branch_4];  /* held side of Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True)) */
-    const double branch_5 = modes[THREE_TANK_M_branch_5];  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi) */
-    const double branch_6 = modes[THREE_TANK_M_branch_6];  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi) */
+    const double branch_4 = modes[THREE_TANK_M_branch_4];  /* held side of Min(1, t/t_ramp) in signal h_ref */
+    const double branch_5 = modes[THREE_TANK_M_branch_5];  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y */
+    const double branch_6 = modes[THREE_TANK_M_branch_6];  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y */
     const double cse_0 = T1__g*T1__rho/T1__A;
     const double cse_1 = T2__g*T2__rho/T2__A;
     const double cse_2 = T2__store__q*cse_1;
@@ -557,13 +557,31 @@ int three_tank_events(double t, const double *x, const double *u, const double *
     const double controller__N = bgc_c[THREE_TANK_C_controller__N];  /* parameter controller.N = N_d */
     const double pump_limit__lo = bgc_c[THREE_TANK_C_pump_limit__lo];  /* parameter pump_limit.lo = Q_min */
     const double pump_limit__hi = bgc_c[THREE_TANK_C_pump_limit__hi];  /* parameter pump_limit.hi = Q_max */
-    const double branch_4 = modes[THREE_TANK_M_branch_4];  /* held side of Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True)) */
+    const double branch_4 = modes[THREE_TANK_M_branch_4];  /* held side of Min(1, t/t_ramp) in signal h_ref */
     out[0] = -T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A;  /* Abs(V12.b1.e) in R element 'V12.valve' */
     out[1] = -T3__g*T3__rho*T3__store__q/T3__A + T2__g*T2__rho*T2__store__q/T2__A;  /* Abs(V23.b1.e) in R element 'V23.valve' */
     out[2] = -p0 + T3__g*T3__rho*T3__store__q/T3__A;  /* Abs(V30.b1.e) in R element 'V30.valve' */
-    out[3] = -t/t_ramp + 1;  /* Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True)) */
-    out[4] = controller__K*(controller__N*(-controller__z + h_set*((scenario == 2) ? (((branch_4 > 0) ? (t/t_ramp) : ((branch_4 < 0) ? (1) : (bgc_min(1, t/t_ramp))))) : (1)) - T3__g*T3__rho*T3__store__q/(T3__A*g*rho)) + controller__xi + h_set*((scenario == 2) ? (((branch_4 > 0) ? (t/t_ramp) : ((branch_4 < 0) ? (1) : (bgc_min(1, t/t_ramp))))) : (1)) - T3__g*T3__rho*T3__store__q/(T3__A*g*rho)) - pump_limit__lo;  /* limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi) */
-    out[5] = controller__K*(controller__N*(-controller__z + h_set*((scenario == 2) ? (((branch_4 > 0) ? (t/t_ramp) : ((branch_4 < 0) ? (1) : (bgc_min(1, t/t_ramp))))) : (1)) - T3__g*T3__rho*T3__store__q/(T3__A*g*rho)) + controller__xi + h_set*((scenario == 2) ? (((branch_4 > 0) ? (t/t_ramp) : ((branch_4 < 0) ? (1) : (bgc_min(1, t/t_ramp))))) : (1)) - T3__g*T3__rho*T3__store__q/(T3__A*g*rho)) - pump_limit__hi;  /* limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi) */
+    out[3] = -t/t_ramp + 1;  /* Min(1, t/t_ramp) in signal h_ref */
+    out[4] = controller__K*(controller__N*(-controller__z + h_set*((scenario == 2) ? (((branch_4 > 0) ? (t/t_ramp) : ((branch_4 < 0) ? (1) : (bgc_min(1, t/t_ramp))))) : (1)) - T3__g*T3__rho*T3__store__q/(T3__A*g*rho)) + controller__xi + h_set*((scenario == 2) ? (((branch_4 > 0) ? (t/t_ramp) : ((branch_4 < 0) ? (1) : (bgc_min(1, t/t_ramp))))) : (1)) - T3__g*T3__rho*T3__store__q/(T3__A*g*rho)) - pump_limit__lo;  /* limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y */
+    out[5] = controller__K*(controller__N*(-controller__z + h_set*((scenario == 2) ? (((branch_4 > 0) ? (t/t_ramp) : ((branch_4 < 0) ? (1) : (bgc_min(1, t/t_ramp))))) : (1)) - T3__g*T3__rho*T3__store__q/(T3__A*g*rho)) + controller__xi + h_set*((scenario == 2) ? (((branch_4 > 0) ? (t/t_ramp) : ((branch_4 < 0) ? (1) : (bgc_min(1, t/t_ramp))))) : (1)) - T3__g*T3__rho*T3__store__q/(T3__A*g*rho)) - pump_limit__hi;  /* limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y */
+    if (isnan(modes[0])) {  /* a released branch (chattering) crosses no more */
+        out[0] = 1.0;
+    }
+    if (isnan(modes[1])) {  /* a released branch (chattering) crosses no more */
+        out[1] = 1.0;
+    }
+    if (isnan(modes[2])) {  /* a released branch (chattering) crosses no more */
+        out[2] = 1.0;
+    }
+    if (isnan(modes[3])) {  /* a released branch (chattering) crosses no more */
+        out[3] = 1.0;
+    }
+    if (isnan(modes[4])) {  /* a released branch (chattering) crosses no more */
+        out[4] = 1.0;
+    }
+    if (isnan(modes[5])) {  /* a released branch (chattering) crosses no more */
+        out[5] = 1.0;
+    }
     return THREE_TANK_OK;
 }
 
@@ -577,9 +595,9 @@ int three_tank_guards(double t, const double *x, const double *u, const double *
     out[0] = 1.0;  /* guard of: Abs(V12.b1.e) in R element 'V12.valve' */
     out[1] = 1.0;  /* guard of: Abs(V23.b1.e) in R element 'V23.valve' */
     out[2] = 1.0;  /* guard of: Abs(V30.b1.e) in R element 'V30.valve' */
-    out[3] = 1.0;  /* guard of: Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True)) */
-    out[4] = 1.0;  /* guard of: limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi) */
-    out[5] = 1.0;  /* guard of: limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi) */
+    out[3] = 1.0;  /* guard of: Min(1, t/t_ramp) in signal h_ref */
+    out[4] = 1.0;  /* guard of: limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y */
+    out[5] = 1.0;  /* guard of: limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y */
     return THREE_TANK_OK;
 }
 
@@ -592,9 +610,9 @@ int three_tank_apply_event(int event, double t, double *x, const double *u, cons
     const double branch_1 = modes[THREE_TANK_M_branch_1];  /* held side of Abs(V12.b1.e) in R element 'V12.valve' */
     const double branch_2 = modes[THREE_TANK_M_branch_2];  /* held side of Abs(V23.b1.e) in R element 'V23.valve' */
     const double branch_3 = modes[THREE_TANK_M_branch_3];  /* held side of Abs(V30.b1.e) in R element 'V30.valve' */
-    const double branch_4 = modes[THREE_TANK_M_branch_4];  /* held side of Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True)) */
-    const double branch_5 = modes[THREE_TANK_M_branch_5];  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi) */
-    const double branch_6 = modes[THREE_TANK_M_branch_6];  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi) */
+    const double branch_4 = modes[THREE_TANK_M_branch_4];  /* held side of Min(1, t/t_ramp) in signal h_ref */
+    const double branch_5 = modes[THREE_TANK_M_branch_5];  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y */
+    const double branch_6 = modes[THREE_TANK_M_branch_6];  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y */
     switch (event) {
     case 0:  /* Abs(V12.b1.e) in R element 'V12.valve' */
         modes[THREE_TANK_M_branch_1] = -branch_1;  /* branch#1 = -branch#1 */
@@ -605,13 +623,13 @@ int three_tank_apply_event(int event, double t, double *x, const double *u, cons
     case 2:  /* Abs(V30.b1.e) in R element 'V30.valve' */
         modes[THREE_TANK_M_branch_3] = -branch_3;  /* branch#3 = -branch#3 */
         return THREE_TANK_OK;
-    case 3:  /* Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True)) */
+    case 3:  /* Min(1, t/t_ramp) in signal h_ref */
         modes[THREE_TANK_M_branch_4] = -branch_4;  /* branch#4 = -branch#4 */
         return THREE_TANK_OK;
-    case 4:  /* limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi) */
+    case 4:  /* limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y */
         modes[THREE_TANK_M_branch_5] = -branch_5;  /* branch#5 = -branch#5 */
         return THREE_TANK_OK;
-    case 5:  /* limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi) */
+    case 5:  /* limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y */
         modes[THREE_TANK_M_branch_6] = -branch_6;  /* branch#6 = -branch#6 */
         return THREE_TANK_OK;
     default:
@@ -621,7 +639,8 @@ int three_tank_apply_event(int event, double t, double *x, const double *u, cons
 
 /* Every held branch re-read from the state at (t, x, u), in place: the side (+1, -1) of each
    switching surface whose event function is farther than 1e-12 from zero (nearer, it keeps
-   its side); again until no side changes, at most 10 times. */
+   its side; a released one, NaN, stays released); again until no side changes, at most
+   10 times. */
 int three_tank_update_branches(double t, const double *x, const double *u, const double *p, double *modes)
 {
     double bgc_g[THREE_TANK_N_EVENTS];
@@ -632,32 +651,32 @@ int three_tank_update_branches(double t, const double *x, const double *u, const
             return bgc_status;
         }
         bgc_changed = 0;
-        if (fabs(bgc_g[0]) > 1e-12) {  /* Abs(V12.b1.e) in R element 'V12.valve' */
+        if (fabs(bgc_g[0]) > 1e-12 && !isnan(modes[0])) {  /* Abs(V12.b1.e) in R element 'V12.valve' */
             const double bgc_side = bgc_g[0] > 0.0 ? 1.0 : -1.0;
             bgc_changed = bgc_changed || modes[0] != bgc_side;
             modes[0] = bgc_side;
         }
-        if (fabs(bgc_g[1]) > 1e-12) {  /* Abs(V23.b1.e) in R element 'V23.valve' */
+        if (fabs(bgc_g[1]) > 1e-12 && !isnan(modes[1])) {  /* Abs(V23.b1.e) in R element 'V23.valve' */
             const double bgc_side = bgc_g[1] > 0.0 ? 1.0 : -1.0;
             bgc_changed = bgc_changed || modes[1] != bgc_side;
             modes[1] = bgc_side;
         }
-        if (fabs(bgc_g[2]) > 1e-12) {  /* Abs(V30.b1.e) in R element 'V30.valve' */
+        if (fabs(bgc_g[2]) > 1e-12 && !isnan(modes[2])) {  /* Abs(V30.b1.e) in R element 'V30.valve' */
             const double bgc_side = bgc_g[2] > 0.0 ? 1.0 : -1.0;
             bgc_changed = bgc_changed || modes[2] != bgc_side;
             modes[2] = bgc_side;
         }
-        if (fabs(bgc_g[3]) > 1e-12) {  /* Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True)) */
+        if (fabs(bgc_g[3]) > 1e-12 && !isnan(modes[3])) {  /* Min(1, t/t_ramp) in signal h_ref */
             const double bgc_side = bgc_g[3] > 0.0 ? 1.0 : -1.0;
             bgc_changed = bgc_changed || modes[3] != bgc_side;
             modes[3] = bgc_side;
         }
-        if (fabs(bgc_g[4]) > 1e-12) {  /* limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi) */
+        if (fabs(bgc_g[4]) > 1e-12 && !isnan(modes[4])) {  /* limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y */
             const double bgc_side = bgc_g[4] > 0.0 ? 1.0 : -1.0;
             bgc_changed = bgc_changed || modes[4] != bgc_side;
             modes[4] = bgc_side;
         }
-        if (fabs(bgc_g[5]) > 1e-12) {  /* limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi) */
+        if (fabs(bgc_g[5]) > 1e-12 && !isnan(modes[5])) {  /* limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y */
             const double bgc_side = bgc_g[5] > 0.0 ? 1.0 : -1.0;
             bgc_changed = bgc_changed || modes[5] != bgc_side;
             modes[5] = bgc_side;
@@ -672,9 +691,9 @@ int three_tank_event_direction(int event)
     case 0: return 0;  /* Abs(V12.b1.e) in R element 'V12.valve' */
     case 1: return 0;  /* Abs(V23.b1.e) in R element 'V23.valve' */
     case 2: return 0;  /* Abs(V30.b1.e) in R element 'V30.valve' */
-    case 3: return 0;  /* Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True)) */
-    case 4: return 0;  /* limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi) */
-    case 5: return 0;  /* limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi) */
+    case 3: return 0;  /* Min(1, t/t_ramp) in signal h_ref */
+    case 4: return 0;  /* limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y */
+    case 5: return 0;  /* limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y */
     default: return 0;
     }
 }
@@ -685,9 +704,9 @@ int three_tank_event_branch(int event)
     case 0: return 0;  /* Abs(V12.b1.e) in R element 'V12.valve' */
     case 1: return 1;  /* Abs(V23.b1.e) in R element 'V23.valve' */
     case 2: return 2;  /* Abs(V30.b1.e) in R element 'V30.valve' */
-    case 3: return 3;  /* Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True)) */
-    case 4: return 4;  /* limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi) */
-    case 5: return 5;  /* limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi) */
+    case 3: return 3;  /* Min(1, t/t_ramp) in signal h_ref */
+    case 4: return 4;  /* limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y */
+    case 5: return 5;  /* limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y */
     default: return -1;
     }
 }

@@ -245,9 +245,9 @@ MODE_DESCRIPTIONS = (
     "held side of Abs(V12.b1.e) in R element 'V12.valve'",
     "held side of Abs(V23.b1.e) in R element 'V23.valve'",
     "held side of Abs(V30.b1.e) in R element 'V30.valve'",
-    'held side of Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))',
-    'held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)',
-    'held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)',
+    'held side of Min(1, t/t_ramp) in signal h_ref',
+    'held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y',
+    'held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y',
 )
 
 CONSTANT_NAMES = (
@@ -352,9 +352,9 @@ EVENT_DESCRIPTIONS = (
     "Abs(V12.b1.e) in R element 'V12.valve'",
     "Abs(V23.b1.e) in R element 'V23.valve'",
     "Abs(V30.b1.e) in R element 'V30.valve'",
-    'Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))',
-    'limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)',
-    'limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)',
+    'Min(1, t/t_ramp) in signal h_ref',
+    'limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y',
+    'limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y',
 )
 EVENT_BRANCHES = (
     0,
@@ -607,9 +607,9 @@ def rhs(t, x, u, p, modes):
     branch_1 = modes[0]  # held side of Abs(V12.b1.e) in R element 'V12.valve'
     branch_2 = modes[1]  # held side of Abs(V23.b1.e) in R element 'V23.valve'
     branch_3 = modes[2]  # held side of Abs(V30.b1.e) in R element 'V30.valve'
-    branch_4 = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
-    branch_5 = modes[4]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
-    branch_6 = modes[5]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
+    branch_4 = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref
+    branch_5 = modes[4]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y
+    branch_6 = modes[5]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y
     b1__f = ((Q_s0*_bgc_step(t)) if ((scenario == 0)) else (pump_lag__y))  # modulated flow source 'pump': b1.f = Piecewise((Q_s0*step(t), Eq(scenario, 0)), (pump_lag.y, True))
     T1__b1__e = _bgc_div(T1__g*T1__rho*T1__store__q, T1__A)  # C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A
     b2__e = T1__b1__e  # 0-junction 'T1.pressure': b2.e = T1.b1.e
@@ -703,9 +703,9 @@ def rhs_vectorized(t, x, u, p, modes):
     branch_1 = modes[0]  # held side of Abs(V12.b1.e) in R element 'V12.valve'
     branch_2 = modes[1]  # held side of Abs(V23.b1.e) in R element 'V23.valve'
     branch_3 = modes[2]  # held side of Abs(V30.b1.e) in R element 'V30.valve'
-    branch_4 = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
-    branch_5 = modes[4]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
-    branch_6 = modes[5]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
+    branch_4 = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref
+    branch_5 = modes[4]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y
+    branch_6 = modes[5]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y
     b1__f = numpy.where(numpy.equal(scenario, 0), Q_s0*_bgc_vstep(t), pump_lag__y)  # modulated flow source 'pump': b1.f = Piecewise((Q_s0*step(t), Eq(scenario, 0)), (pump_lag.y, True))
     T1__b1__e = T1__g*T1__rho*T1__store__q/T1__A  # C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A
     b2__e = T1__b1__e  # 0-junction 'T1.pressure': b2.e = T1.b1.e
@@ -785,7 +785,7 @@ def outputs(t, x, u, p, modes):
     branch_1 = modes[0]  # held side of Abs(V12.b1.e) in R element 'V12.valve'
     branch_2 = modes[1]  # held side of Abs(V23.b1.e) in R element 'V23.valve'
     branch_3 = modes[2]  # held side of Abs(V30.b1.e) in R element 'V30.valve'
-    branch_4 = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
+    branch_4 = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref
     b1__f = ((Q_s0*_bgc_step(t)) if ((scenario == 0)) else (pump_lag__y))  # modulated flow source 'pump': b1.f = Piecewise((Q_s0*step(t), Eq(scenario, 0)), (pump_lag.y, True))
     T1__b1__e = _bgc_div(T1__g*T1__rho*T1__store__q, T1__A)  # C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A
     b2__e = T1__b1__e  # 0-junction 'T1.pressure': b2.e = T1.b1.e
@@ -859,7 +859,7 @@ def outputs_vectorized(t, x, u, p, modes):
     branch_1 = modes[0]  # held side of Abs(V12.b1.e) in R element 'V12.valve'
     branch_2 = modes[1]  # held side of Abs(V23.b1.e) in R element 'V23.valve'
     branch_3 = modes[2]  # held side of Abs(V30.b1.e) in R element 'V30.valve'
-    branch_4 = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
+    branch_4 = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref
     b1__f = numpy.where(numpy.equal(scenario, 0), Q_s0*_bgc_vstep(t), pump_lag__y)  # modulated flow source 'pump': b1.f = Piecewise((Q_s0*step(t), Eq(scenario, 0)), (pump_lag.y, True))
     T1__b1__e = T1__g*T1__rho*T1__store__q/T1__A  # C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A
     b2__e = T1__b1__e  # 0-junction 'T1.pressure': b2.e = T1.b1.e
@@ -941,9 +941,9 @@ def jacobian(t, x, u, p, modes):
     branch_1 = modes[0]  # held side of Abs(V12.b1.e) in R element 'V12.valve'
     branch_2 = modes[1]  # held side of Abs(V23.b1.e) in R element 'V23.valve'
     branch_3 = modes[2]  # held side of Abs(V30.b1.e) in R element 'V30.valve'
-    branch_4 = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
-    branch_5 = modes[4]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
-    branch_6 = modes[5]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
+    branch_4 = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref
+    branch_5 = modes[4]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y
+    branch_6 = modes[5]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y
     cse_0 = _bgc_div(T1__g*T1__rho, T1__A)
     cse_1 = _bgc_div(T2__g*T2__rho, T2__A)
     cse_2 = T2__store__q*cse_1
@@ -1098,14 +1098,26 @@ def events(t, x, u, p, modes):
     controller__N = bgc_c[18]  # parameter controller.N = N_d
     pump_limit__lo = bgc_c[19]  # parameter pump_limit.lo = Q_min
     pump_limit__hi = bgc_c[20]  # parameter pump_limit.hi = Q_max
-    branch_4 = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
+    branch_4 = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref
     out = numpy.empty(6)
     out[0] = -_bgc_div(T2__g*T2__rho*T2__store__q, T2__A) + _bgc_div(T1__g*T1__rho*T1__store__q, T1__A)  # Abs(V12.b1.e) in R element 'V12.valve'
     out[1] = -_bgc_div(T3__g*T3__rho*T3__store__q, T3__A) + _bgc_div(T2__g*T2__rho*T2__store__q, T2__A)  # Abs(V23.b1.e) in R element 'V23.valve'
     out[2] = -p0 + _bgc_div(T3__g*T3__rho*T3__store__q, T3__A)  # Abs(V30.b1.e) in R element 'V30.valve'
-    out[3] = -_bgc_div(t, t_ramp) + 1  # Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
-    out[4] = controller__K*(controller__N*(-controller__z + h_set*((((_bgc_div(t, t_ramp)) if ((branch_4 > 0)) else (1) if ((branch_4 < 0)) else (_bgc_min(1, _bgc_div(t, t_ramp))))) if ((scenario == 2)) else (1)) - _bgc_div(T3__g*T3__rho*T3__store__q, T3__A*g*rho)) + controller__xi + h_set*((((_bgc_div(t, t_ramp)) if ((branch_4 > 0)) else (1) if ((branch_4 < 0)) else (_bgc_min(1, _bgc_div(t, t_ramp))))) if ((scenario == 2)) else (1)) - _bgc_div(T3__g*T3__rho*T3__store__q, T3__A*g*rho)) - pump_limit__lo  # limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
-    out[5] = controller__K*(controller__N*(-controller__z + h_set*((((_bgc_div(t, t_ramp)) if ((branch_4 > 0)) else (1) if ((branch_4 < 0)) else (_bgc_min(1, _bgc_div(t, t_ramp))))) if ((scenario == 2)) else (1)) - _bgc_div(T3__g*T3__rho*T3__store__q, T3__A*g*rho)) + controller__xi + h_set*((((_bgc_div(t, t_ramp)) if ((branch_4 > 0)) else (1) if ((branch_4 < 0)) else (_bgc_min(1, _bgc_div(t, t_ramp))))) if ((scenario == 2)) else (1)) - _bgc_div(T3__g*T3__rho*T3__store__q, T3__A*g*rho)) - pump_limit__hi  # limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
+    out[3] = -_bgc_div(t, t_ramp) + 1  # Min(1, t/t_ramp) in signal h_ref
+    out[4] = controller__K*(controller__N*(-controller__z + h_set*((((_bgc_div(t, t_ramp)) if ((branch_4 > 0)) else (1) if ((branch_4 < 0)) else (_bgc_min(1, _bgc_div(t, t_ramp))))) if ((scenario == 2)) else (1)) - _bgc_div(T3__g*T3__rho*T3__store__q, T3__A*g*rho)) + controller__xi + h_set*((((_bgc_div(t, t_ramp)) if ((branch_4 > 0)) else (1) if ((branch_4 < 0)) else (_bgc_min(1, _bgc_div(t, t_ramp))))) if ((scenario == 2)) else (1)) - _bgc_div(T3__g*T3__rho*T3__store__q, T3__A*g*rho)) - pump_limit__lo  # limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y
+    out[5] = controller__K*(controller__N*(-controller__z + h_set*((((_bgc_div(t, t_ramp)) if ((branch_4 > 0)) else (1) if ((branch_4 < 0)) else (_bgc_min(1, _bgc_div(t, t_ramp))))) if ((scenario == 2)) else (1)) - _bgc_div(T3__g*T3__rho*T3__store__q, T3__A*g*rho)) + controller__xi + h_set*((((_bgc_div(t, t_ramp)) if ((branch_4 > 0)) else (1) if ((branch_4 < 0)) else (_bgc_min(1, _bgc_div(t, t_ramp))))) if ((scenario == 2)) else (1)) - _bgc_div(T3__g*T3__rho*T3__store__q, T3__A*g*rho)) - pump_limit__hi  # limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y
+    if modes[0] != modes[0]:  # a released branch (NaN: chattering) crosses no more
+        out[0] = 1.0
+    if modes[1] != modes[1]:  # a released branch (NaN: chattering) crosses no more
+        out[1] = 1.0
+    if modes[2] != modes[2]:  # a released branch (NaN: chattering) crosses no more
+        out[2] = 1.0
+    if modes[3] != modes[3]:  # a released branch (NaN: chattering) crosses no more
+        out[3] = 1.0
+    if modes[4] != modes[4]:  # a released branch (NaN: chattering) crosses no more
+        out[4] = 1.0
+    if modes[5] != modes[5]:  # a released branch (NaN: chattering) crosses no more
+        out[5] = 1.0
     return out
 
 
@@ -1115,9 +1127,9 @@ def guards(t, x, u, p, modes):
     out[0] = 1.0  # guard of: Abs(V12.b1.e) in R element 'V12.valve'
     out[1] = 1.0  # guard of: Abs(V23.b1.e) in R element 'V23.valve'
     out[2] = 1.0  # guard of: Abs(V30.b1.e) in R element 'V30.valve'
-    out[3] = 1.0  # guard of: Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
-    out[4] = 1.0  # guard of: limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
-    out[5] = 1.0  # guard of: limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
+    out[3] = 1.0  # guard of: Min(1, t/t_ramp) in signal h_ref
+    out[4] = 1.0  # guard of: limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y
+    out[5] = 1.0  # guard of: limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y
     return out
 
 
@@ -1130,9 +1142,9 @@ def apply_event(event, t, x, u, p, modes):
     branch_1 = modes[0]  # held side of Abs(V12.b1.e) in R element 'V12.valve'
     branch_2 = modes[1]  # held side of Abs(V23.b1.e) in R element 'V23.valve'
     branch_3 = modes[2]  # held side of Abs(V30.b1.e) in R element 'V30.valve'
-    branch_4 = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
-    branch_5 = modes[4]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
-    branch_6 = modes[5]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
+    branch_4 = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref
+    branch_5 = modes[4]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y
+    branch_6 = modes[5]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y
     x = numpy.array(x, dtype=float)
     modes = numpy.array(modes, dtype=float)
     if event == 0:  # Abs(V12.b1.e) in R element 'V12.valve'
@@ -1141,11 +1153,11 @@ def apply_event(event, t, x, u, p, modes):
         modes[1] = -branch_2  # branch#2 = -branch#2
     elif event == 2:  # Abs(V30.b1.e) in R element 'V30.valve'
         modes[2] = -branch_3  # branch#3 = -branch#3
-    elif event == 3:  # Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
+    elif event == 3:  # Min(1, t/t_ramp) in signal h_ref
         modes[3] = -branch_4  # branch#4 = -branch#4
-    elif event == 4:  # limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
+    elif event == 4:  # limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y
         modes[4] = -branch_5  # branch#5 = -branch#5
-    elif event == 5:  # limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
+    elif event == 5:  # limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y
         modes[5] = -branch_6  # branch#6 = -branch#6
     else:
         raise IndexError(f"event {event} out of range: the model has 6 events")
@@ -1156,24 +1168,24 @@ def update_branches(t, x, u, p, modes):
     """The modes with every held branch re-read from the state at (t, x, u), as a new array.
 
     The side (+1, -1) of each switching surface (EVENT_BRANCHES) whose event function is farther
-    than 1e-12 from zero; nearer, it keeps the side it has.  Again until no side changes (the
+    than 1e-12 from zero; nearer, it keeps the side it has (a released one, NaN, stays released).  Again until no side changes (the
     surfaces may depend on the sides), at most 10 times.
     """
     modes = numpy.array(modes, dtype=float)
     for _bgc_iteration in range(10):
         g = events(t, x, u, p, modes)
         sides = modes.copy()
-        if abs(g[0]) > 1e-12:  # Abs(V12.b1.e) in R element 'V12.valve'
+        if abs(g[0]) > 1e-12 and modes[0] == modes[0]:  # Abs(V12.b1.e) in R element 'V12.valve'
             sides[0] = 1.0 if g[0] > 0 else -1.0
-        if abs(g[1]) > 1e-12:  # Abs(V23.b1.e) in R element 'V23.valve'
+        if abs(g[1]) > 1e-12 and modes[1] == modes[1]:  # Abs(V23.b1.e) in R element 'V23.valve'
             sides[1] = 1.0 if g[1] > 0 else -1.0
-        if abs(g[2]) > 1e-12:  # Abs(V30.b1.e) in R element 'V30.valve'
+        if abs(g[2]) > 1e-12 and modes[2] == modes[2]:  # Abs(V30.b1.e) in R element 'V30.valve'
             sides[2] = 1.0 if g[2] > 0 else -1.0
-        if abs(g[3]) > 1e-12:  # Min(1, t/t_ramp) in signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
+        if abs(g[3]) > 1e-12 and modes[3] == modes[3]:  # Min(1, t/t_ramp) in signal h_ref
             sides[3] = 1.0 if g[3] > 0 else -1.0
-        if abs(g[4]) > 1e-12:  # limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
+        if abs(g[4]) > 1e-12 and modes[4] == modes[4]:  # limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y
             sides[4] = 1.0 if g[4] > 0 else -1.0
-        if abs(g[5]) > 1e-12:  # limit(pump_limit.u, pump_limit.lo, pump_limit.hi) in signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
+        if abs(g[5]) > 1e-12 and modes[5] == modes[5]:  # limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y
             sides[5] = 1.0 if g[5] > 0 else -1.0
         if numpy.array_equal(sides, modes):
             break

@@ -592,6 +592,42 @@ int two_tank_fdi_events(double t, const double *x, const double *u, const double
     out[9] = -p0 + T2__g*T2__rho*T2__store__q/T2__A;  /* Abs(V2.b1.e) in R element 'V2.valve' */
     out[10] = -T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A;  /* Abs(V1r.b1.e) in R element 'V1r.valve' */
     out[11] = -p0 + T2r__g*T2r__rho*T2r__store__q/T2r__A;  /* Abs(V2r.b1.e) in R element 'V2r.valve' */
+    if (isnan(modes[0])) {  /* a released branch (chattering) crosses no more */
+        out[0] = 1.0;
+    }
+    if (isnan(modes[1])) {  /* a released branch (chattering) crosses no more */
+        out[1] = 1.0;
+    }
+    if (isnan(modes[2])) {  /* a released branch (chattering) crosses no more */
+        out[2] = 1.0;
+    }
+    if (isnan(modes[3])) {  /* a released branch (chattering) crosses no more */
+        out[3] = 1.0;
+    }
+    if (isnan(modes[4])) {  /* a released branch (chattering) crosses no more */
+        out[4] = 1.0;
+    }
+    if (isnan(modes[5])) {  /* a released branch (chattering) crosses no more */
+        out[5] = 1.0;
+    }
+    if (isnan(modes[6])) {  /* a released branch (chattering) crosses no more */
+        out[6] = 1.0;
+    }
+    if (isnan(modes[7])) {  /* a released branch (chattering) crosses no more */
+        out[7] = 1.0;
+    }
+    if (isnan(modes[8])) {  /* a released branch (chattering) crosses no more */
+        out[8] = 1.0;
+    }
+    if (isnan(modes[9])) {  /* a released branch (chattering) crosses no more */
+        out[9] = 1.0;
+    }
+    if (isnan(modes[10])) {  /* a released branch (chattering) crosses no more */
+        out[10] = 1.0;
+    }
+    if (isnan(modes[11])) {  /* a released branch (chattering) crosses no more */
+        out[11] = 1.0;
+    }
     return TWO_TANK_FDI_OK;
 }
 
@@ -679,7 +715,8 @@ int two_tank_fdi_apply_event(int event, double t, double *x, const double *u, co
 
 /* Every held branch re-read from the state at (t, x, u), in place: the side (+1, -1) of each
    switching surface whose event function is farther than 1e-12 from zero (nearer, it keeps
-   its side); again until no side changes, at most 10 times. */
+   its side; a released one, NaN, stays released); again until no side changes, at most
+   10 times. */
 int two_tank_fdi_update_branches(double t, const double *x, const double *u, const double *p, double *modes)
 {
     double bgc_g[TWO_TANK_FDI_N_EVENTS];
@@ -690,62 +727,62 @@ int two_tank_fdi_update_branches(double t, const double *x, const double *u, con
             return bgc_status;
         }
         bgc_changed = 0;
-        if (fabs(bgc_g[0]) > 1e-12) {  /* Abs(T2r.g*T2r.rho*T2r.store.q/T2r.A - T1r.g*T1r... in derivative causality / constraints */
+        if (fabs(bgc_g[0]) > 1e-12 && !isnan(modes[0])) {  /* Abs(T2r.g*T2r.rho*T2r.store.q/T2r.A - T1r.g*T1r... in derivative causality / constraints */
             const double bgc_side = bgc_g[0] > 0.0 ? 1.0 : -1.0;
             bgc_changed = bgc_changed || modes[0] != bgc_side;
             modes[0] = bgc_side;
         }
-        if (fabs(bgc_g[1]) > 1e-12) {  /* sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints */
+        if (fabs(bgc_g[1]) > 1e-12 && !isnan(modes[1])) {  /* sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints */
             const double bgc_side = bgc_g[1] > 0.0 ? 1.0 : -1.0;
             bgc_changed = bgc_changed || modes[1] != bgc_side;
             modes[1] = bgc_side;
         }
-        if (fabs(bgc_g[2]) > 1e-12) {  /* Abs(T2.g*T2.rho*T2.store.q/T2.A - T1.g*T1.rho*T... in derivative causality / constraints */
+        if (fabs(bgc_g[2]) > 1e-12 && !isnan(modes[2])) {  /* Abs(T2.g*T2.rho*T2.store.q/T2.A - T1.g*T1.rho*T... in derivative causality / constraints */
             const double bgc_side = bgc_g[2] > 0.0 ? 1.0 : -1.0;
             bgc_changed = bgc_changed || modes[2] != bgc_side;
             modes[2] = bgc_side;
         }
-        if (fabs(bgc_g[3]) > 1e-12) {  /* sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints */
+        if (fabs(bgc_g[3]) > 1e-12 && !isnan(modes[3])) {  /* sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints */
             const double bgc_side = bgc_g[3] > 0.0 ? 1.0 : -1.0;
             bgc_changed = bgc_changed || modes[3] != bgc_side;
             modes[3] = bgc_side;
         }
-        if (fabs(bgc_g[4]) > 1e-12) {  /* Abs(V1.b1.e) in R element 'V1.valve' */
+        if (fabs(bgc_g[4]) > 1e-12 && !isnan(modes[4])) {  /* Abs(V1.b1.e) in R element 'V1.valve' */
             const double bgc_side = bgc_g[4] > 0.0 ? 1.0 : -1.0;
             bgc_changed = bgc_changed || modes[4] != bgc_side;
             modes[4] = bgc_side;
         }
-        if (fabs(bgc_g[5]) > 1e-12) {  /* Abs(p0 - T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+        if (fabs(bgc_g[5]) > 1e-12 && !isnan(modes[5])) {  /* Abs(p0 - T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
             const double bgc_side = bgc_g[5] > 0.0 ? 1.0 : -1.0;
             bgc_changed = bgc_changed || modes[5] != bgc_side;
             modes[5] = bgc_side;
         }
-        if (fabs(bgc_g[6]) > 1e-12) {  /* sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+        if (fabs(bgc_g[6]) > 1e-12 && !isnan(modes[6])) {  /* sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
             const double bgc_side = bgc_g[6] > 0.0 ? 1.0 : -1.0;
             bgc_changed = bgc_changed || modes[6] != bgc_side;
             modes[6] = bgc_side;
         }
-        if (fabs(bgc_g[7]) > 1e-12) {  /* Abs(p0 - T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+        if (fabs(bgc_g[7]) > 1e-12 && !isnan(modes[7])) {  /* Abs(p0 - T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
             const double bgc_side = bgc_g[7] > 0.0 ? 1.0 : -1.0;
             bgc_changed = bgc_changed || modes[7] != bgc_side;
             modes[7] = bgc_side;
         }
-        if (fabs(bgc_g[8]) > 1e-12) {  /* sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+        if (fabs(bgc_g[8]) > 1e-12 && !isnan(modes[8])) {  /* sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
             const double bgc_side = bgc_g[8] > 0.0 ? 1.0 : -1.0;
             bgc_changed = bgc_changed || modes[8] != bgc_side;
             modes[8] = bgc_side;
         }
-        if (fabs(bgc_g[9]) > 1e-12) {  /* Abs(V2.b1.e) in R element 'V2.valve' */
+        if (fabs(bgc_g[9]) > 1e-12 && !isnan(modes[9])) {  /* Abs(V2.b1.e) in R element 'V2.valve' */
             const double bgc_side = bgc_g[9] > 0.0 ? 1.0 : -1.0;
             bgc_changed = bgc_changed || modes[9] != bgc_side;
             modes[9] = bgc_side;
         }
-        if (fabs(bgc_g[10]) > 1e-12) {  /* Abs(V1r.b1.e) in R element 'V1r.valve' */
+        if (fabs(bgc_g[10]) > 1e-12 && !isnan(modes[10])) {  /* Abs(V1r.b1.e) in R element 'V1r.valve' */
             const double bgc_side = bgc_g[10] > 0.0 ? 1.0 : -1.0;
             bgc_changed = bgc_changed || modes[10] != bgc_side;
             modes[10] = bgc_side;
         }
-        if (fabs(bgc_g[11]) > 1e-12) {  /* Abs(V2r.b1.e) in R element 'V2r.valve' */
+        if (fabs(bgc_g[11]) > 1e-12 && !isnan(modes[11])) {  /* Abs(V2r.b1.e) in R element 'V2r.valve' */
             const double bgc_side = bgc_g[11] > 0.0 ? 1.0 : -1.0;
             bgc_changed = bgc_changed || modes[11] != bgc_side;
             modes[11] = bgc_side;

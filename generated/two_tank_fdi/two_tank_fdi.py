@@ -1173,6 +1173,30 @@ def events(t, x, u, p, modes):
     out[9] = -p0 + _bgc_div(T2__g*T2__rho*T2__store__q, T2__A)  # Abs(V2.b1.e) in R element 'V2.valve'
     out[10] = -_bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A) + _bgc_div(T1r__g*T1r__rho*T1r__store__q, T1r__A)  # Abs(V1r.b1.e) in R element 'V1r.valve'
     out[11] = -p0 + _bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A)  # Abs(V2r.b1.e) in R element 'V2r.valve'
+    if modes[0] != modes[0]:  # a released branch (NaN: chattering) crosses no more
+        out[0] = 1.0
+    if modes[1] != modes[1]:  # a released branch (NaN: chattering) crosses no more
+        out[1] = 1.0
+    if modes[2] != modes[2]:  # a released branch (NaN: chattering) crosses no more
+        out[2] = 1.0
+    if modes[3] != modes[3]:  # a released branch (NaN: chattering) crosses no more
+        out[3] = 1.0
+    if modes[4] != modes[4]:  # a released branch (NaN: chattering) crosses no more
+        out[4] = 1.0
+    if modes[5] != modes[5]:  # a released branch (NaN: chattering) crosses no more
+        out[5] = 1.0
+    if modes[6] != modes[6]:  # a released branch (NaN: chattering) crosses no more
+        out[6] = 1.0
+    if modes[7] != modes[7]:  # a released branch (NaN: chattering) crosses no more
+        out[7] = 1.0
+    if modes[8] != modes[8]:  # a released branch (NaN: chattering) crosses no more
+        out[8] = 1.0
+    if modes[9] != modes[9]:  # a released branch (NaN: chattering) crosses no more
+        out[9] = 1.0
+    if modes[10] != modes[10]:  # a released branch (NaN: chattering) crosses no more
+        out[10] = 1.0
+    if modes[11] != modes[11]:  # a released branch (NaN: chattering) crosses no more
+        out[11] = 1.0
     return out
 
 
@@ -1247,36 +1271,36 @@ def update_branches(t, x, u, p, modes):
     """The modes with every held branch re-read from the state at (t, x, u), as a new array.
 
     The side (+1, -1) of each switching surface (EVENT_BRANCHES) whose event function is farther
-    than 1e-12 from zero; nearer, it keeps the side it has.  Again until no side changes (the
+    than 1e-12 from zero; nearer, it keeps the side it has (a released one, NaN, stays released).  Again until no side changes (the
     surfaces may depend on the sides), at most 10 times.
     """
     modes = numpy.array(modes, dtype=float)
     for _bgc_iteration in range(10):
         g = events(t, x, u, p, modes)
         sides = modes.copy()
-        if abs(g[0]) > 1e-12:  # Abs(T2r.g*T2r.rho*T2r.store.q/T2r.A - T1r.g*T1r... in derivative causality / constraints
+        if abs(g[0]) > 1e-12 and modes[0] == modes[0]:  # Abs(T2r.g*T2r.rho*T2r.store.q/T2r.A - T1r.g*T1r... in derivative causality / constraints
             sides[0] = 1.0 if g[0] > 0 else -1.0
-        if abs(g[1]) > 1e-12:  # sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints
+        if abs(g[1]) > 1e-12 and modes[1] == modes[1]:  # sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints
             sides[1] = 1.0 if g[1] > 0 else -1.0
-        if abs(g[2]) > 1e-12:  # Abs(T2.g*T2.rho*T2.store.q/T2.A - T1.g*T1.rho*T... in derivative causality / constraints
+        if abs(g[2]) > 1e-12 and modes[2] == modes[2]:  # Abs(T2.g*T2.rho*T2.store.q/T2.A - T1.g*T1.rho*T... in derivative causality / constraints
             sides[2] = 1.0 if g[2] > 0 else -1.0
-        if abs(g[3]) > 1e-12:  # sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints
+        if abs(g[3]) > 1e-12 and modes[3] == modes[3]:  # sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints
             sides[3] = 1.0 if g[3] > 0 else -1.0
-        if abs(g[4]) > 1e-12:  # Abs(V1.b1.e) in R element 'V1.valve'
+        if abs(g[4]) > 1e-12 and modes[4] == modes[4]:  # Abs(V1.b1.e) in R element 'V1.valve'
             sides[4] = 1.0 if g[4] > 0 else -1.0
-        if abs(g[5]) > 1e-12:  # Abs(p0 - T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints
+        if abs(g[5]) > 1e-12 and modes[5] == modes[5]:  # Abs(p0 - T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints
             sides[5] = 1.0 if g[5] > 0 else -1.0
-        if abs(g[6]) > 1e-12:  # sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints
+        if abs(g[6]) > 1e-12 and modes[6] == modes[6]:  # sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints
             sides[6] = 1.0 if g[6] > 0 else -1.0
-        if abs(g[7]) > 1e-12:  # Abs(p0 - T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints
+        if abs(g[7]) > 1e-12 and modes[7] == modes[7]:  # Abs(p0 - T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints
             sides[7] = 1.0 if g[7] > 0 else -1.0
-        if abs(g[8]) > 1e-12:  # sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints
+        if abs(g[8]) > 1e-12 and modes[8] == modes[8]:  # sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints
             sides[8] = 1.0 if g[8] > 0 else -1.0
-        if abs(g[9]) > 1e-12:  # Abs(V2.b1.e) in R element 'V2.valve'
+        if abs(g[9]) > 1e-12 and modes[9] == modes[9]:  # Abs(V2.b1.e) in R element 'V2.valve'
             sides[9] = 1.0 if g[9] > 0 else -1.0
-        if abs(g[10]) > 1e-12:  # Abs(V1r.b1.e) in R element 'V1r.valve'
+        if abs(g[10]) > 1e-12 and modes[10] == modes[10]:  # Abs(V1r.b1.e) in R element 'V1r.valve'
             sides[10] = 1.0 if g[10] > 0 else -1.0
-        if abs(g[11]) > 1e-12:  # Abs(V2r.b1.e) in R element 'V2r.valve'
+        if abs(g[11]) > 1e-12 and modes[11] == modes[11]:  # Abs(V2r.b1.e) in R element 'V2r.valve'
             sides[11] = 1.0 if g[11] > 0 else -1.0
         if numpy.array_equal(sides, modes):
             break

@@ -367,7 +367,8 @@ int unbalanced_rotor_apply_event(int event, double t, double *x, const double *u
 
 /* Every held branch re-read from the state at (t, x, u), in place: the side (+1, -1) of each
    switching surface whose event function is farther than 1e-12 from zero (nearer, it keeps
-   its side); again until no side changes, at most 10 times. */
+   its side; a released one, NaN, stays released); again until no side changes, at most
+   10 times. */
 int unbalanced_rotor_update_branches(double t, const double *x, const double *u, const double *p, double *modes)
 {
     (void)t;
