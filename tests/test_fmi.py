@@ -167,7 +167,9 @@ def test_model_exchange_of_the_pid_tanks_agrees_when_integrated_by_scipy(fmus, f
     """FMPy's CVode (BDF, Newton on a difference-quotient Jacobian) integrates the start of the PID
     scenarios of the three tanks, from empty tanks where the orifice flows sqrt(dp) are not
     Lipschitz, to only about 1e-3 (the chapter's rows, at 1000 s, are unaffected).  The FMU's
-    model-exchange functions are right: integrated by scipy's RK45 through FMPy's FMU2Model they
+    model-exchange functions are right: integrated by scipy's RK45 through FMPy's FMU2Model, each
+    step ended where an event indicator crosses zero and the FMU's event update called there (the
+    orifices' sign(dp) is held on its branch, its switching surface dp an event indicator), they
     agree with bgc.simulate to the same 1e-6 as the other models."""
     from scipy.integrate import solve_ivp
 
@@ -178,31 +180,71 @@ def test_model_exchange_of_the_pid_tanks_agrees_when_integrated_by_scipy(fmus, f
     fmu = fmpy.fmi2.FMU2Model(guid=description.guid, unzipDirectory=unzipped, instanceName="tanks",
                               modelIdentifier=description.modelExchange.modelIdentifier)
     fmu.instantiate()
-    fmu.setupExperiment(startTime=0.0)
+    fmu.setupExperiment(startTime=0.0, stopTime=100.0)
     references = {v.name: v.valueReference for v in description.modelVariables}
     fmu.setReal([references["scenario"]], [1.0])
     fmu.enterInitializationMode()
     fmu.exitInitializationMode()
     assert fmu.newDiscreteStates()[4] is False  # no time event ahead: the model has none after t = 0
     fmu.enterContinuousTimeMode()
-    n = description.numberOfContinuousStates
+    n, m = description.numberOfContinuousStates, description.numberOfEventIndicators
+    run = _model_exchange_run(fmu, n, m, native.t[native.t <= 100.0], 100.0)
+    fmu.terminate()
+    fmu.freeInstance()
+    assert run["events"] >= 3  # the orifices' surfaces crossed (each tank fills from empty)
+    for i, name in enumerate(native.state_names):
+        # 1e-6 of the state's largest magnitude, as for the other models
+        assert np.abs(run["x"][:, i] - native[name][: len(run["x"])]).max() <= AGREEMENT * np.abs(native[name]).max(), name
 
-    def rhs(t, x):
+
+def _model_exchange_run(fmu, n: int, m: int, times: np.ndarray, t_end: float) -> dict:
+    """Model exchange driven by scipy's RK45: integrate to the first sign change of an event
+    indicator, call the FMU's event update there, go on; the states at ``times``."""
+    from scipy.integrate import solve_ivp
+
+    def load(t, x):
         fmu.setTime(t)
         fmu.setContinuousStates((ctypes.c_double * n)(*x), n)
+
+    def rhs(t, x):
+        load(t, x)
         dx = (ctypes.c_double * n)()
         fmu.getDerivatives(dx, n)
         return np.array(dx[:])
 
-    x0 = (ctypes.c_double * n)()
-    fmu.getContinuousStates(x0, n)
-    times = native.t[native.t <= 100.0]
-    run = solve_ivp(rhs, (0.0, 100.0), np.array(x0[:]), t_eval=times, method="RK45", rtol=1e-10, atol=1e-12)
-    fmu.terminate()
-    fmu.freeInstance()
-    for i, name in enumerate(native.state_names):
-        # 1e-6 of the state's largest magnitude, as for the other models
-        assert np.abs(run.y[i] - native[name][: len(times)]).max() <= AGREEMENT * np.abs(native[name]).max(), name
+    def indicator(k):
+        def g(t, x):
+            load(t, x)
+            z = (ctypes.c_double * m)()
+            fmu.getEventIndicators(z, m)
+            return z[k]
+        g.terminal = True
+        return g
+
+    state = (ctypes.c_double * n)()
+    fmu.getContinuousStates(state, n)
+    t, x, rows, events = 0.0, np.array(state[:]), [], 0
+    while t < t_end:
+        start = np.sign([indicator(k)(t, x) for k in range(m)])
+        segment = solve_ivp(rhs, (t, t_end), x, method="RK45", rtol=1e-10, atol=1e-12, dense_output=True,
+                            events=[indicator(k) for k in range(m)])
+        stop = segment.t[-1]
+        if segment.status == 1:  # the instant at or just past the root where an indicator has changed sign
+            past = 1e-15 * max(1.0, stop)
+            while past < 1e-6 and all(np.sign(indicator(k)(stop, segment.sol(stop))) == start[k] for k in range(m)):
+                stop, past = stop + past, 2 * past
+            segment.y[:, -1] = segment.sol(stop)
+        rows += [segment.sol(tk) for tk in times[(times >= t) & (times < stop)]]
+        t, x = stop, segment.y[:, -1]
+        if segment.status == 1:  # an indicator crossed: the event update at its instant
+            load(t, x)
+            fmu.enterEventMode()
+            fmu.newDiscreteStates()
+            fmu.enterContinuousTimeMode()
+            fmu.getContinuousStates(state, n)
+            x, events = np.array(state[:]), events + 1
+    rows += [x] if times[-1] == t_end else []
+    return {"x": np.array(rows), "events": events}
 
 
 def test_model_exchange_of_the_stick_slip_strut_runs_at_the_default_tolerance(fmus, fmpy_chapter):

@@ -63,7 +63,7 @@ class Branches:
         """The mode holding the side of ``surface``, made at its first occurrence (``what`` and
         ``edge`` say which function it switches, for the event log)."""
         if surface not in self.surfaces:
-            self.surfaces[surface] = symbol(f"branch#{self.first + len(self.surfaces)}")
+            self.surfaces[surface] = symbol(f"branch[{self.first + len(self.surfaces)}]")
             self.described[surface] = f"{short(what, 50)}{edge}{self.where}"
         return self.surfaces[surface]
 
@@ -113,8 +113,8 @@ class Branches:
             rest = self._held(rest) if self.varies(rest) else rest
         pair = e.func(first, rest, evaluate=False)
         s = self.side(first - rest, pair)
-        larger, smaller = (first, rest) if e.func is sympy.Max else (rest, first)
-        return _choose(s, larger, smaller, pair)  # s > 0: first is the larger
+        above, below = (first, rest) if e.func is sympy.Max else (rest, first)  # s > 0: first is the larger
+        return _choose(s, above, below, pair)
 
     def _piecewise(self, e: sympy.Piecewise) -> sympy.Basic:
         """Each comparison of varying quantities in the conditions reads its held side."""

@@ -49,8 +49,8 @@ void electronic_balance_default_parameters(double *out)
 
 void electronic_balance_initial_modes(double *out)
 {
-    out[ELECTRONIC_BALANCE_M_branch_1] = 0.0;  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y */
-    out[ELECTRONIC_BALANCE_M_branch_2] = 0.0;  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y */
+    out[ELECTRONIC_BALANCE_M_branch_1_] = 0.0;  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y */
+    out[ELECTRONIC_BALANCE_M_branch_2_] = 0.0;  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y */
 }
 
 void electronic_balance_default_inputs(double t, const double *p, double *out)
@@ -124,12 +124,12 @@ int electronic_balance_rhs(double t, const double *x, const double *u, const dou
     const double controller__N = bgc_c[ELECTRONIC_BALANCE_C_controller__N];  /* parameter controller.N = N_d */
     const double amp_limit__lo = bgc_c[ELECTRONIC_BALANCE_C_amp_limit__lo];  /* parameter amp_limit.lo = -E_max */
     const double amp_limit__hi = bgc_c[ELECTRONIC_BALANCE_C_amp_limit__hi];  /* parameter amp_limit.hi = E_max */
-    const double branch_1 = modes[ELECTRONIC_BALANCE_M_branch_1];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y */
-    const double branch_2 = modes[ELECTRONIC_BALANCE_M_branch_2];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y */
+    const double branch_1_ = modes[ELECTRONIC_BALANCE_M_branch_1_];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y */
+    const double branch_2_ = modes[ELECTRONIC_BALANCE_M_branch_2_];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y */
     const double controller__u = -position__y;  /* signal controller.u = -position.y */
     const double controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi);  /* signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi) */
     const double amp_limit__u = A_amp*controller__y;  /* signal amp_limit.u = A_amp*controller.y */
-    const double amp_limit__y = ((branch_1 < 0) ? (amp_limit__lo) : ((branch_2 > 0) ? (amp_limit__hi) : ((branch_1 > 0 && branch_2 < 0) ? (amp_limit__u) : (bgc_limit(amp_limit__u, amp_limit__lo, amp_limit__hi)))));  /* signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+    const double amp_limit__y = ((branch_1_ < 0) ? (amp_limit__lo) : ((branch_2_ > 0) ? (amp_limit__hi) : ((branch_1_ > 0 && branch_2_ < 0) ? (amp_limit__u) : (bgc_limit(amp_limit__u, amp_limit__lo, amp_limit__hi)))));  /* signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
     const double b1__e = amp_limit__y;  /* modulated effort source 'amplifier': b1.e = amp_limit.y */
     const double b3__f = coil_L__p/L;  /* I element 'coil_L': b3.f = coil_L.p/L */
     const double b2__f = b3__f;  /* 1-junction 'j_coil': b2.f = b3.f */
@@ -178,12 +178,12 @@ int electronic_balance_outputs(double t, const double *x, const double *u, const
     const double controller__N = bgc_c[ELECTRONIC_BALANCE_C_controller__N];  /* parameter controller.N = N_d */
     const double amp_limit__lo = bgc_c[ELECTRONIC_BALANCE_C_amp_limit__lo];  /* parameter amp_limit.lo = -E_max */
     const double amp_limit__hi = bgc_c[ELECTRONIC_BALANCE_C_amp_limit__hi];  /* parameter amp_limit.hi = E_max */
-    const double branch_1 = modes[ELECTRONIC_BALANCE_M_branch_1];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y */
-    const double branch_2 = modes[ELECTRONIC_BALANCE_M_branch_2];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y */
+    const double branch_1_ = modes[ELECTRONIC_BALANCE_M_branch_1_];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y */
+    const double branch_2_ = modes[ELECTRONIC_BALANCE_M_branch_2_];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y */
     const double controller__u = -position__y;  /* signal controller.u = -position.y */
     const double controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi);  /* signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi) */
     const double amp_limit__u = A_amp*controller__y;  /* signal amp_limit.u = A_amp*controller.y */
-    const double amp_limit__y = ((branch_1 < 0) ? (amp_limit__lo) : ((branch_2 > 0) ? (amp_limit__hi) : ((branch_1 > 0 && branch_2 < 0) ? (amp_limit__u) : (bgc_limit(amp_limit__u, amp_limit__lo, amp_limit__hi)))));  /* signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
+    const double amp_limit__y = ((branch_1_ < 0) ? (amp_limit__lo) : ((branch_2_ > 0) ? (amp_limit__hi) : ((branch_1_ > 0 && branch_2_ < 0) ? (amp_limit__u) : (bgc_limit(amp_limit__u, amp_limit__lo, amp_limit__hi)))));  /* signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi) */
     const double b1__e = amp_limit__y;  /* modulated effort source 'amplifier': b1.e = amp_limit.y */
     const double b3__f = coil_L__p/L;  /* I element 'coil_L': b3.f = coil_L.p/L */
     const double b4__f = b3__f;  /* 1-junction 'j_coil': b4.f = b3.f */
@@ -223,14 +223,14 @@ int electronic_balance_jacobian(double t, const double *x, const double *u, cons
     const double controller__N = bgc_c[ELECTRONIC_BALANCE_C_controller__N];  /* parameter controller.N = N_d */
     const double amp_limit__lo = bgc_c[ELECTRONIC_BALANCE_C_amp_limit__lo];  /* parameter amp_limit.lo = -E_max */
     const double amp_limit__hi = bgc_c[ELECTRONIC_BALANCE_C_amp_limit__hi];  /* parameter amp_limit.hi = E_max */
-    const double branch_1 = modes[ELECTRONIC_BALANCE_M_branch_1];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y */
-    const double branch_2 = modes[ELECTRONIC_BALANCE_M_branch_2];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y */
+    const double branch_1_ = modes[ELECTRONIC_BALANCE_M_branch_1_];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y */
+    const double branch_2_ = modes[ELECTRONIC_BALANCE_M_branch_2_];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y */
     const double cse_0 = 1.0/L;
     const double cse_1 = 1.0/(m*bgc_step(t - t_load) + m_b);
-    const double cse_2 = branch_2 > 0 || branch_1 < 0;
+    const double cse_2 = branch_2_ > 0 || branch_1_ < 0;
     const double cse_3 = A_amp*controller__K;
     const double cse_4 = cse_3*(-controller__N - 1);
-    const double cse_5 = branch_1 > 0 && branch_2 < 0;
+    const double cse_5 = branch_1_ > 0 && branch_2_ < 0;
     const double cse_6 = cse_3*(controller__N*(-controller__z - position__y) + controller__xi - position__y);
     const double cse_7 = ((amp_limit__hi > cse_6 && amp_limit__lo < cse_6) ? (1) : (0));
     const double cse_8 = cse_3*cse_7;
@@ -288,13 +288,13 @@ int electronic_balance_output_jacobian(double t, const double *x, const double *
     const double controller__N = bgc_c[ELECTRONIC_BALANCE_C_controller__N];  /* parameter controller.N = N_d */
     const double amp_limit__lo = bgc_c[ELECTRONIC_BALANCE_C_amp_limit__lo];  /* parameter amp_limit.lo = -E_max */
     const double amp_limit__hi = bgc_c[ELECTRONIC_BALANCE_C_amp_limit__hi];  /* parameter amp_limit.hi = E_max */
-    const double branch_1 = modes[ELECTRONIC_BALANCE_M_branch_1];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y */
-    const double branch_2 = modes[ELECTRONIC_BALANCE_M_branch_2];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y */
+    const double branch_1_ = modes[ELECTRONIC_BALANCE_M_branch_1_];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y */
+    const double branch_2_ = modes[ELECTRONIC_BALANCE_M_branch_2_];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y */
     const double cse_10 = 1.0/L;
-    const double cse_11 = branch_2 > 0 || branch_1 < 0;
+    const double cse_11 = branch_2_ > 0 || branch_1_ < 0;
     const double cse_12 = A_amp*controller__K;
     const double cse_13 = cse_12*(-controller__N - 1);
-    const double cse_14 = branch_1 > 0 && branch_2 < 0;
+    const double cse_14 = branch_1_ > 0 && branch_2_ < 0;
     const double cse_15 = cse_12*(controller__N*(-controller__z - position__y) + controller__xi - position__y);
     const double cse_16 = ((amp_limit__hi > cse_15 && amp_limit__lo < cse_15) ? (1) : (0));
     const double cse_17 = cse_12*cse_16;
@@ -370,14 +370,14 @@ int electronic_balance_apply_event(int event, double t, double *x, const double 
     (void)x;
     (void)u;
     (void)p;
-    const double branch_1 = modes[ELECTRONIC_BALANCE_M_branch_1];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y */
-    const double branch_2 = modes[ELECTRONIC_BALANCE_M_branch_2];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y */
+    const double branch_1_ = modes[ELECTRONIC_BALANCE_M_branch_1_];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y */
+    const double branch_2_ = modes[ELECTRONIC_BALANCE_M_branch_2_];  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y */
     switch (event) {
     case 0:  /* limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y */
-        modes[ELECTRONIC_BALANCE_M_branch_1] = -branch_1;  /* branch#1 = -branch#1 */
+        modes[ELECTRONIC_BALANCE_M_branch_1_] = -branch_1_;  /* branch[1] = -branch[1] */
         return ELECTRONIC_BALANCE_OK;
     case 1:  /* limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y */
-        modes[ELECTRONIC_BALANCE_M_branch_2] = -branch_2;  /* branch#2 = -branch#2 */
+        modes[ELECTRONIC_BALANCE_M_branch_2_] = -branch_2_;  /* branch[2] = -branch[2] */
         return ELECTRONIC_BALANCE_OK;
     default:
         return ELECTRONIC_BALANCE_ERROR_EVENT;
@@ -489,8 +489,8 @@ const char *electronic_balance_parameter_name(int index)
 const char *electronic_balance_mode_name(int index)
 {
     switch (index) {
-    case ELECTRONIC_BALANCE_M_branch_1: return "branch#1";
-    case ELECTRONIC_BALANCE_M_branch_2: return "branch#2";
+    case ELECTRONIC_BALANCE_M_branch_1_: return "branch[1]";
+    case ELECTRONIC_BALANCE_M_branch_2_: return "branch[2]";
     default: return 0;
     }
 }

@@ -71,8 +71,8 @@
 #define ELECTRONIC_BALANCE_P_controller__yI0 17  /* initial value K*xi(0) of the integral part of the output [V] */
 
 /* modes: modes[...] */
-#define ELECTRONIC_BALANCE_M_branch_1 0  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y */
-#define ELECTRONIC_BALANCE_M_branch_2 1  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y */
+#define ELECTRONIC_BALANCE_M_branch_1_ 0  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y */
+#define ELECTRONIC_BALANCE_M_branch_2_ 1  /* held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y */
 
 /* parameter-derived constants: out[...] of electronic_balance_constants */
 #define ELECTRONIC_BALANCE_C_controller__K 0  /* parameter controller.K = K_c [V/m] */

@@ -210,8 +210,8 @@ PARAMETER_DESCRIPTIONS = (
 )
 
 MODE_NAMES = (
-    'branch#1',
-    'branch#2',
+    'branch[1]',
+    'branch[2]',
 )
 MODE_INITIAL = (
     0.0,
@@ -431,12 +431,12 @@ def rhs(t, x, u, p, modes):
     controller__N = bgc_c[3]  # parameter controller.N = N_d
     amp_limit__lo = bgc_c[4]  # parameter amp_limit.lo = -E_max
     amp_limit__hi = bgc_c[5]  # parameter amp_limit.hi = E_max
-    branch_1 = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y
-    branch_2 = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y
+    branch_1_ = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y
+    branch_2_ = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y
     controller__u = -position__y  # signal controller.u = -position.y
     controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi)  # signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi)
     amp_limit__u = A_amp*controller__y  # signal amp_limit.u = A_amp*controller.y
-    amp_limit__y = ((amp_limit__lo) if ((branch_1 < 0)) else (amp_limit__hi) if ((branch_2 > 0)) else (amp_limit__u) if ((branch_1 > 0) and (branch_2 < 0)) else (_bgc_limit(amp_limit__u, amp_limit__lo, amp_limit__hi)))  # signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+    amp_limit__y = ((amp_limit__lo) if ((branch_1_ < 0)) else (amp_limit__hi) if ((branch_2_ > 0)) else (amp_limit__u) if ((branch_1_ > 0) and (branch_2_ < 0)) else (_bgc_limit(amp_limit__u, amp_limit__lo, amp_limit__hi)))  # signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
     b1__e = amp_limit__y  # modulated effort source 'amplifier': b1.e = amp_limit.y
     b3__f = _bgc_div(coil_L__p, L)  # I element 'coil_L': b3.f = coil_L.p/L
     b2__f = b3__f  # 1-junction 'j_coil': b2.f = b3.f
@@ -494,12 +494,12 @@ def rhs_vectorized(t, x, u, p, modes):
     controller__N = bgc_c[3]  # parameter controller.N = N_d
     amp_limit__lo = bgc_c[4]  # parameter amp_limit.lo = -E_max
     amp_limit__hi = bgc_c[5]  # parameter amp_limit.hi = E_max
-    branch_1 = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y
-    branch_2 = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y
+    branch_1_ = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y
+    branch_2_ = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y
     controller__u = -position__y  # signal controller.u = -position.y
     controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi)  # signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi)
     amp_limit__u = A_amp*controller__y  # signal amp_limit.u = A_amp*controller.y
-    amp_limit__y = numpy.where(numpy.less(branch_1, 0), amp_limit__lo, numpy.where(numpy.greater(branch_2, 0), amp_limit__hi, numpy.where(numpy.logical_and(numpy.greater(branch_1, 0), numpy.less(branch_2, 0)), amp_limit__u, _bgc_vlimit(amp_limit__u, amp_limit__lo, amp_limit__hi))))  # signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+    amp_limit__y = numpy.where(numpy.less(branch_1_, 0), amp_limit__lo, numpy.where(numpy.greater(branch_2_, 0), amp_limit__hi, numpy.where(numpy.logical_and(numpy.greater(branch_1_, 0), numpy.less(branch_2_, 0)), amp_limit__u, _bgc_vlimit(amp_limit__u, amp_limit__lo, amp_limit__hi))))  # signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
     b1__e = amp_limit__y  # modulated effort source 'amplifier': b1.e = amp_limit.y
     b3__f = coil_L__p/L  # I element 'coil_L': b3.f = coil_L.p/L
     b2__f = b3__f  # 1-junction 'j_coil': b2.f = b3.f
@@ -547,12 +547,12 @@ def outputs(t, x, u, p, modes):
     controller__N = bgc_c[3]  # parameter controller.N = N_d
     amp_limit__lo = bgc_c[4]  # parameter amp_limit.lo = -E_max
     amp_limit__hi = bgc_c[5]  # parameter amp_limit.hi = E_max
-    branch_1 = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y
-    branch_2 = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y
+    branch_1_ = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y
+    branch_2_ = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y
     controller__u = -position__y  # signal controller.u = -position.y
     controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi)  # signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi)
     amp_limit__u = A_amp*controller__y  # signal amp_limit.u = A_amp*controller.y
-    amp_limit__y = ((amp_limit__lo) if ((branch_1 < 0)) else (amp_limit__hi) if ((branch_2 > 0)) else (amp_limit__u) if ((branch_1 > 0) and (branch_2 < 0)) else (_bgc_limit(amp_limit__u, amp_limit__lo, amp_limit__hi)))  # signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+    amp_limit__y = ((amp_limit__lo) if ((branch_1_ < 0)) else (amp_limit__hi) if ((branch_2_ > 0)) else (amp_limit__u) if ((branch_1_ > 0) and (branch_2_ < 0)) else (_bgc_limit(amp_limit__u, amp_limit__lo, amp_limit__hi)))  # signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
     b1__e = amp_limit__y  # modulated effort source 'amplifier': b1.e = amp_limit.y
     b3__f = _bgc_div(coil_L__p, L)  # I element 'coil_L': b3.f = coil_L.p/L
     b4__f = b3__f  # 1-junction 'j_coil': b4.f = b3.f
@@ -588,12 +588,12 @@ def outputs_vectorized(t, x, u, p, modes):
     controller__N = bgc_c[3]  # parameter controller.N = N_d
     amp_limit__lo = bgc_c[4]  # parameter amp_limit.lo = -E_max
     amp_limit__hi = bgc_c[5]  # parameter amp_limit.hi = E_max
-    branch_1 = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y
-    branch_2 = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y
+    branch_1_ = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y
+    branch_2_ = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y
     controller__u = -position__y  # signal controller.u = -position.y
     controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi)  # signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi)
     amp_limit__u = A_amp*controller__y  # signal amp_limit.u = A_amp*controller.y
-    amp_limit__y = numpy.where(numpy.less(branch_1, 0), amp_limit__lo, numpy.where(numpy.greater(branch_2, 0), amp_limit__hi, numpy.where(numpy.logical_and(numpy.greater(branch_1, 0), numpy.less(branch_2, 0)), amp_limit__u, _bgc_vlimit(amp_limit__u, amp_limit__lo, amp_limit__hi))))  # signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
+    amp_limit__y = numpy.where(numpy.less(branch_1_, 0), amp_limit__lo, numpy.where(numpy.greater(branch_2_, 0), amp_limit__hi, numpy.where(numpy.logical_and(numpy.greater(branch_1_, 0), numpy.less(branch_2_, 0)), amp_limit__u, _bgc_vlimit(amp_limit__u, amp_limit__lo, amp_limit__hi))))  # signal amp_limit.y = limit(amp_limit.u, amp_limit.lo, amp_limit.hi)
     b1__e = amp_limit__y  # modulated effort source 'amplifier': b1.e = amp_limit.y
     b3__f = coil_L__p/L  # I element 'coil_L': b3.f = coil_L.p/L
     b4__f = b3__f  # 1-junction 'j_coil': b4.f = b3.f
@@ -631,14 +631,14 @@ def jacobian(t, x, u, p, modes):
     controller__N = bgc_c[3]  # parameter controller.N = N_d
     amp_limit__lo = bgc_c[4]  # parameter amp_limit.lo = -E_max
     amp_limit__hi = bgc_c[5]  # parameter amp_limit.hi = E_max
-    branch_1 = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y
-    branch_2 = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y
+    branch_1_ = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y
+    branch_2_ = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y
     cse_0 = _bgc_div(1, L)
     cse_1 = _bgc_div(1, m*_bgc_step(t - t_load) + m_b)
-    cse_2 = (branch_2 > 0) or (branch_1 < 0)
+    cse_2 = (branch_2_ > 0) or (branch_1_ < 0)
     cse_3 = A_amp*controller__K
     cse_4 = cse_3*(-controller__N - 1)
-    cse_5 = (branch_1 > 0) and (branch_2 < 0)
+    cse_5 = (branch_1_ > 0) and (branch_2_ < 0)
     cse_6 = cse_3*(controller__N*(-controller__z - position__y) + controller__xi - position__y)
     cse_7 = ((1) if ((amp_limit__hi > cse_6) and (amp_limit__lo < cse_6)) else (0))
     cse_8 = cse_3*cse_7
@@ -682,13 +682,13 @@ def output_jacobian(t, x, u, p, modes):
     controller__N = bgc_c[3]  # parameter controller.N = N_d
     amp_limit__lo = bgc_c[4]  # parameter amp_limit.lo = -E_max
     amp_limit__hi = bgc_c[5]  # parameter amp_limit.hi = E_max
-    branch_1 = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y
-    branch_2 = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y
+    branch_1_ = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y
+    branch_2_ = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y
     cse_10 = _bgc_div(1, L)
-    cse_11 = (branch_2 > 0) or (branch_1 < 0)
+    cse_11 = (branch_2_ > 0) or (branch_1_ < 0)
     cse_12 = A_amp*controller__K
     cse_13 = cse_12*(-controller__N - 1)
-    cse_14 = (branch_1 > 0) and (branch_2 < 0)
+    cse_14 = (branch_1_ > 0) and (branch_2_ < 0)
     cse_15 = cse_12*(controller__N*(-controller__z - position__y) + controller__xi - position__y)
     cse_16 = ((1) if ((amp_limit__hi > cse_15) and (amp_limit__lo < cse_15)) else (0))
     cse_17 = cse_12*cse_16
@@ -744,14 +744,14 @@ def apply_event(event, t, x, u, p, modes):
     If the event's guard does not hold, nothing changes.  Every action is computed from the
     values before the event, as if all happened at once.
     """
-    branch_1 = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y
-    branch_2 = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y
+    branch_1_ = modes[0]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y
+    branch_2_ = modes[1]  # held side of limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y
     x = numpy.array(x, dtype=float)
     modes = numpy.array(modes, dtype=float)
     if event == 0:  # limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at lo in signal amp_limit.y
-        modes[0] = -branch_1  # branch#1 = -branch#1
+        modes[0] = -branch_1_  # branch[1] = -branch[1]
     elif event == 1:  # limit(amp_limit.u, amp_limit.lo, amp_limit.hi) at hi in signal amp_limit.y
-        modes[1] = -branch_2  # branch#2 = -branch#2
+        modes[1] = -branch_2_  # branch[2] = -branch[2]
     else:
         raise IndexError(f"event {event} out of range: the model has 2 events")
     return x, modes

@@ -56,10 +56,10 @@ void heat_exchanger_default_parameters(double *out)
 
 void heat_exchanger_initial_modes(double *out)
 {
-    out[HEAT_EXCHANGER_M_branch_1] = 0.0;  /* held side of Abs(dT_cold - dT_hot) in signal dT_lm */
-    out[HEAT_EXCHANGER_M_branch_2] = 0.0;  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm */
-    out[HEAT_EXCHANGER_M_branch_3] = 0.0;  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y */
-    out[HEAT_EXCHANGER_M_branch_4] = 0.0;  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y */
+    out[HEAT_EXCHANGER_M_branch_1_] = 0.0;  /* held side of Abs(dT_cold - dT_hot) in signal dT_lm */
+    out[HEAT_EXCHANGER_M_branch_2_] = 0.0;  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm */
+    out[HEAT_EXCHANGER_M_branch_3_] = 0.0;  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y */
+    out[HEAT_EXCHANGER_M_branch_4_] = 0.0;  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y */
 }
 
 void heat_exchanger_default_inputs(double t, const double *p, double *out)
@@ -185,9 +185,9 @@ int heat_exchanger_rhs(double t, const double *x, const double *u, const double 
     const double valve_limit__hi = bgc_c[HEAT_EXCHANGER_C_valve_limit__hi];  /* parameter valve_limit.hi = u_max */
     const double valve_lag__k = bgc_c[HEAT_EXCHANGER_C_valve_lag__k];  /* parameter valve_lag.k = k_valve */
     const double valve_lag__tau = bgc_c[HEAT_EXCHANGER_C_valve_lag__tau];  /* parameter valve_lag.tau = tau_valve */
-    const double branch_2 = modes[HEAT_EXCHANGER_M_branch_2];  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm */
-    const double branch_3 = modes[HEAT_EXCHANGER_M_branch_3];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y */
-    const double branch_4 = modes[HEAT_EXCHANGER_M_branch_4];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y */
+    const double branch_2_ = modes[HEAT_EXCHANGER_M_branch_2_];  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm */
+    const double branch_3_ = modes[HEAT_EXCHANGER_M_branch_3_];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y */
+    const double branch_4_ = modes[HEAT_EXCHANGER_M_branch_4_];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y */
     const double b1__f = ((controlled == 1) ? (valve_lag__y) : (mdot_w0));  /* modulated flow source 'water_valve': b1.f = Piecewise((valve_lag.y, Eq(controlled, 1)), (mdot_w0, True)) */
     const double water__b1__f = b1__f;  /* 1-junction 'water.hydraulic': water.b1.f = b1.f */
     const double water__T_in = T_i_w;  /* signal water.T_in = T_i_w */
@@ -202,7 +202,7 @@ int heat_exchanger_rhs(double t, const double *x, const double *u, const double 
     const double T_i_oil = T_i_oil0 + 5*bgc_step(t - t_inlet);  /* signal T_i_oil = T_i_oil0 + 5*step(t - t_inlet) */
     const double water__T = water__b5__e;  /* signal water.T = water.store.e */
     const double dT_hot = T_i_oil - water__T;  /* signal dT_hot = T_i_oil - water.T */
-    const double dT_lm = ((branch_2 == 0) ? (((fabs(dT_cold - dT_hot) < 1.0/1000000000.0) ? ((1.0/2.0)*dT_cold + (1.0/2.0)*dT_hot) : ((-dT_cold + dT_hot)/(-log(dT_cold) + log(dT_hot))))) : ((branch_2 < 0) ? ((1.0/2.0)*dT_cold + (1.0/2.0)*dT_hot) : ((-dT_cold + dT_hot)/(-log(dT_cold) + log(dT_hot)))));  /* signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
+    const double dT_lm = ((branch_2_ == 0) ? (((fabs(dT_cold - dT_hot) < 1.0/1000000000.0) ? ((1.0/2.0)*dT_cold + (1.0/2.0)*dT_hot) : ((-dT_cold + dT_hot)/(-log(dT_cold) + log(dT_hot))))) : ((branch_2_ < 0) ? ((1.0/2.0)*dT_cold + (1.0/2.0)*dT_hot) : ((-dT_cold + dT_hot)/(-log(dT_cold) + log(dT_hot)))));  /* signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
     const double b4__f = A*dT_lm*k;  /* R element 'conduction': b4.f = A*dT_lm*k */
     const double b5__f = b4__f;  /* 1-junction 'wall': b5.f = b4.f */
     const double water__b6__f = water__b1__f*water__b6__e*water__c;  /* R element 'water.H_out': water.b6.f = water.b1.f*water.b6.e*water.c */
@@ -222,7 +222,7 @@ int heat_exchanger_rhs(double t, const double *x, const double *u, const double 
     const double controller__u = T_set - oil__T;  /* signal controller.u = T_set - oil.T */
     const double controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi);  /* signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi) */
     const double valve_limit__u = controller__y;  /* signal valve_limit.u = controller.y */
-    const double valve_limit__y = ((branch_3 < 0) ? (valve_limit__lo) : ((branch_4 > 0) ? (valve_limit__hi) : ((branch_3 > 0 && branch_4 < 0) ? (valve_limit__u) : (bgc_limit(valve_limit__u, valve_limit__lo, valve_limit__hi)))));  /* signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+    const double valve_limit__y = ((branch_3_ < 0) ? (valve_limit__lo) : ((branch_4_ > 0) ? (valve_limit__hi) : ((branch_3_ > 0 && branch_4_ < 0) ? (valve_limit__u) : (bgc_limit(valve_limit__u, valve_limit__lo, valve_limit__hi)))));  /* signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
     const double valve_lag__u = valve_limit__y;  /* signal valve_lag.u = valve_limit.y */
     out[HEAT_EXCHANGER_X_water__store__q] = water__b5__f;  /* C element 'water.store': dwater.store.q/dt = water.b5.f */
     out[HEAT_EXCHANGER_X_oil__store__q] = oil__b5__f;  /* C element 'oil.store': doil.store.q/dt = oil.b5.f */
@@ -262,9 +262,9 @@ int heat_exchanger_outputs(double t, const double *x, const double *u, const dou
     const double controller__N = bgc_c[HEAT_EXCHANGER_C_controller__N];  /* parameter controller.N = N_d */
     const double valve_limit__lo = bgc_c[HEAT_EXCHANGER_C_valve_limit__lo];  /* parameter valve_limit.lo = u_min */
     const double valve_limit__hi = bgc_c[HEAT_EXCHANGER_C_valve_limit__hi];  /* parameter valve_limit.hi = u_max */
-    const double branch_2 = modes[HEAT_EXCHANGER_M_branch_2];  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm */
-    const double branch_3 = modes[HEAT_EXCHANGER_M_branch_3];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y */
-    const double branch_4 = modes[HEAT_EXCHANGER_M_branch_4];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y */
+    const double branch_2_ = modes[HEAT_EXCHANGER_M_branch_2_];  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm */
+    const double branch_3_ = modes[HEAT_EXCHANGER_M_branch_3_];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y */
+    const double branch_4_ = modes[HEAT_EXCHANGER_M_branch_4_];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y */
     const double b1__f = ((controlled == 1) ? (valve_lag__y) : (mdot_w0));  /* modulated flow source 'water_valve': b1.f = Piecewise((valve_lag.y, Eq(controlled, 1)), (mdot_w0, True)) */
     const double water__b1__f = b1__f;  /* 1-junction 'water.hydraulic': water.b1.f = b1.f */
     const double water__b5__e = water__store__q/(water__c*water__m);  /* C element 'water.store': water.b5.e = water.store.q/(water.c*water.m) */
@@ -274,7 +274,7 @@ int heat_exchanger_outputs(double t, const double *x, const double *u, const dou
     const double T_i_oil = T_i_oil0 + 5*bgc_step(t - t_inlet);  /* signal T_i_oil = T_i_oil0 + 5*step(t - t_inlet) */
     const double water__T = water__b5__e;  /* signal water.T = water.store.e */
     const double dT_hot = T_i_oil - water__T;  /* signal dT_hot = T_i_oil - water.T */
-    const double dT_lm = ((branch_2 == 0) ? (((fabs(dT_cold - dT_hot) < 1.0/1000000000.0) ? ((1.0/2.0)*dT_cold + (1.0/2.0)*dT_hot) : ((-dT_cold + dT_hot)/(-log(dT_cold) + log(dT_hot))))) : ((branch_2 < 0) ? ((1.0/2.0)*dT_cold + (1.0/2.0)*dT_hot) : ((-dT_cold + dT_hot)/(-log(dT_cold) + log(dT_hot)))));  /* signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
+    const double dT_lm = ((branch_2_ == 0) ? (((fabs(dT_cold - dT_hot) < 1.0/1000000000.0) ? ((1.0/2.0)*dT_cold + (1.0/2.0)*dT_hot) : ((-dT_cold + dT_hot)/(-log(dT_cold) + log(dT_hot))))) : ((branch_2_ < 0) ? ((1.0/2.0)*dT_cold + (1.0/2.0)*dT_hot) : ((-dT_cold + dT_hot)/(-log(dT_cold) + log(dT_hot)))));  /* signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT... */
     const double b4__f = A*dT_lm*k;  /* R element 'conduction': b4.f = A*dT_lm*k */
     const double mdot_oil = mdot_oil0*((1.0/10.0)*bgc_step(t - t_flow) + 1);  /* signal mdot_oil = mdot_oil0*(step(t - t_flow)/10 + 1) */
     const double b2__f = mdot_oil;  /* modulated flow source 'oil_pump': b2.f = mdot_oil */
@@ -285,7 +285,7 @@ int heat_exchanger_outputs(double t, const double *x, const double *u, const dou
     const double controller__u = T_set - oil__T;  /* signal controller.u = T_set - oil.T */
     const double controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi);  /* signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi) */
     const double valve_limit__u = controller__y;  /* signal valve_limit.u = controller.y */
-    const double valve_limit__y = ((branch_3 < 0) ? (valve_limit__lo) : ((branch_4 > 0) ? (valve_limit__hi) : ((branch_3 > 0 && branch_4 < 0) ? (valve_limit__u) : (bgc_limit(valve_limit__u, valve_limit__lo, valve_limit__hi)))));  /* signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
+    const double valve_limit__y = ((branch_3_ < 0) ? (valve_limit__lo) : ((branch_4_ > 0) ? (valve_limit__hi) : ((branch_3_ > 0 && branch_4_ < 0) ? (valve_limit__u) : (bgc_limit(valve_limit__u, valve_limit__lo, valve_limit__hi)))));  /* signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi) */
     out[HEAT_EXCHANGER_Y_T_oil] = oil__T;  /* output T_oil = oil.T */
     out[HEAT_EXCHANGER_Y_T_w] = water__T;  /* output T_w = water.T */
     out[HEAT_EXCHANGER_Y_mdot_w] = water__mdot;  /* output mdot_w = water.mdot */
@@ -331,9 +331,9 @@ int heat_exchanger_jacobian(double t, const double *x, const double *u, const do
     const double valve_limit__hi = bgc_c[HEAT_EXCHANGER_C_valve_limit__hi];  /* parameter valve_limit.hi = u_max */
     const double valve_lag__k = bgc_c[HEAT_EXCHANGER_C_valve_lag__k];  /* parameter valve_lag.k = k_valve */
     const double valve_lag__tau = bgc_c[HEAT_EXCHANGER_C_valve_lag__tau];  /* parameter valve_lag.tau = tau_valve */
-    const double branch_2 = modes[HEAT_EXCHANGER_M_branch_2];  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm */
-    const double branch_3 = modes[HEAT_EXCHANGER_M_branch_3];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y */
-    const double branch_4 = modes[HEAT_EXCHANGER_M_branch_4];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y */
+    const double branch_2_ = modes[HEAT_EXCHANGER_M_branch_2_];  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm */
+    const double branch_3_ = modes[HEAT_EXCHANGER_M_branch_3_];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y */
+    const double branch_4_ = modes[HEAT_EXCHANGER_M_branch_4_];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y */
     const double cse_0 = 1.0/water__m;
     const double cse_1 = controlled == 1;
     const double cse_2 = 1.0/water__c;
@@ -352,8 +352,8 @@ int heat_exchanger_jacobian(double t, const double *x, const double *u, const do
     const double cse_15 = 1.0/cse_14;
     const double cse_16 = pow(cse_14, -2);
     const double cse_17 = cse_0*cse_11*cse_16*cse_2/cse_10 - cse_15*cse_3;
-    const double cse_18 = branch_2 == 0;
-    const double cse_19 = branch_2 < 0;
+    const double cse_18 = branch_2_ == 0;
+    const double cse_19 = branch_2_ < 0;
     const double cse_20 = A*k;
     const double cse_21 = cse_20*((cse_18) ? (((cse_12) ? (cse_4) : (cse_17))) : ((cse_19) ? (cse_4) : (cse_17)));
     const double cse_22 = (1.0/2.0)*cse_7;
@@ -361,9 +361,9 @@ int heat_exchanger_jacobian(double t, const double *x, const double *u, const do
     const double cse_24 = cse_20*((cse_18) ? (((cse_12) ? (cse_22) : (cse_23))) : ((cse_19) ? (cse_22) : (cse_23)));
     const double cse_25 = ((cse_1) ? (1) : (0));
     const double cse_26 = controller__N/controller__Td;
-    const double cse_27 = branch_4 > 0 || branch_3 < 0;
+    const double cse_27 = branch_4_ > 0 || branch_3_ < 0;
     const double cse_28 = controller__K*(-controller__N*cse_7 - cse_7);
-    const double cse_29 = branch_3 > 0 && branch_4 < 0;
+    const double cse_29 = branch_3_ > 0 && branch_4_ < 0;
     const double cse_30 = T_set0 + cse_8 + (-T_set0 + T_set1)*bgc_step(t - t_set);
     const double cse_31 = controller__K*(controller__N*(-controller__z + cse_30) + controller__xi + cse_30);
     const double cse_32 = ((cse_31 > valve_limit__lo && cse_31 < valve_limit__hi) ? (1) : (0));
@@ -430,9 +430,9 @@ int heat_exchanger_output_jacobian(double t, const double *x, const double *u, c
     const double controller__N = bgc_c[HEAT_EXCHANGER_C_controller__N];  /* parameter controller.N = N_d */
     const double valve_limit__lo = bgc_c[HEAT_EXCHANGER_C_valve_limit__lo];  /* parameter valve_limit.lo = u_min */
     const double valve_limit__hi = bgc_c[HEAT_EXCHANGER_C_valve_limit__hi];  /* parameter valve_limit.hi = u_max */
-    const double branch_2 = modes[HEAT_EXCHANGER_M_branch_2];  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm */
-    const double branch_3 = modes[HEAT_EXCHANGER_M_branch_3];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y */
-    const double branch_4 = modes[HEAT_EXCHANGER_M_branch_4];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y */
+    const double branch_2_ = modes[HEAT_EXCHANGER_M_branch_2_];  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm */
+    const double branch_3_ = modes[HEAT_EXCHANGER_M_branch_3_];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y */
+    const double branch_4_ = modes[HEAT_EXCHANGER_M_branch_4_];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y */
     const double cse_36 = 1.0/oil__c;
     const double cse_37 = 1.0/oil__m;
     const double cse_38 = cse_36*cse_37;
@@ -450,14 +450,14 @@ int heat_exchanger_output_jacobian(double t, const double *x, const double *u, c
     const double cse_50 = 1.0/cse_49;
     const double cse_51 = pow(cse_49, -2);
     const double cse_52 = cse_39*cse_40*cse_46*cse_51/cse_45 - cse_41*cse_50;
-    const double cse_53 = branch_2 == 0;
-    const double cse_54 = branch_2 < 0;
+    const double cse_53 = branch_2_ == 0;
+    const double cse_54 = branch_2_ < 0;
     const double cse_55 = A*k;
     const double cse_56 = (1.0/2.0)*cse_38;
     const double cse_57 = cse_36*cse_37*cse_46*cse_51/cse_48 - cse_38*cse_50;
-    const double cse_58 = branch_4 > 0 || branch_3 < 0;
+    const double cse_58 = branch_4_ > 0 || branch_3_ < 0;
     const double cse_59 = controller__K*(-controller__N*cse_38 - cse_38);
-    const double cse_60 = branch_3 > 0 && branch_4 < 0;
+    const double cse_60 = branch_3_ > 0 && branch_4_ < 0;
     const double cse_61 = T_set0 + cse_43 + (-T_set0 + T_set1)*bgc_step(t - t_set);
     const double cse_62 = controller__K*(controller__N*(-controller__z + cse_61) + controller__xi + cse_61);
     const double cse_63 = ((cse_62 > valve_limit__lo && cse_62 < valve_limit__hi) ? (1) : (0));
@@ -554,22 +554,22 @@ int heat_exchanger_apply_event(int event, double t, double *x, const double *u, 
     (void)x;
     (void)u;
     (void)p;
-    const double branch_1 = modes[HEAT_EXCHANGER_M_branch_1];  /* held side of Abs(dT_cold - dT_hot) in signal dT_lm */
-    const double branch_2 = modes[HEAT_EXCHANGER_M_branch_2];  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm */
-    const double branch_3 = modes[HEAT_EXCHANGER_M_branch_3];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y */
-    const double branch_4 = modes[HEAT_EXCHANGER_M_branch_4];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y */
+    const double branch_1_ = modes[HEAT_EXCHANGER_M_branch_1_];  /* held side of Abs(dT_cold - dT_hot) in signal dT_lm */
+    const double branch_2_ = modes[HEAT_EXCHANGER_M_branch_2_];  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm */
+    const double branch_3_ = modes[HEAT_EXCHANGER_M_branch_3_];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y */
+    const double branch_4_ = modes[HEAT_EXCHANGER_M_branch_4_];  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y */
     switch (event) {
     case 0:  /* Abs(dT_cold - dT_hot) in signal dT_lm */
-        modes[HEAT_EXCHANGER_M_branch_1] = -branch_1;  /* branch#1 = -branch#1 */
+        modes[HEAT_EXCHANGER_M_branch_1_] = -branch_1_;  /* branch[1] = -branch[1] */
         return HEAT_EXCHANGER_OK;
     case 1:  /* Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm */
-        modes[HEAT_EXCHANGER_M_branch_2] = -branch_2;  /* branch#2 = -branch#2 */
+        modes[HEAT_EXCHANGER_M_branch_2_] = -branch_2_;  /* branch[2] = -branch[2] */
         return HEAT_EXCHANGER_OK;
     case 2:  /* limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y */
-        modes[HEAT_EXCHANGER_M_branch_3] = -branch_3;  /* branch#3 = -branch#3 */
+        modes[HEAT_EXCHANGER_M_branch_3_] = -branch_3_;  /* branch[3] = -branch[3] */
         return HEAT_EXCHANGER_OK;
     case 3:  /* limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y */
-        modes[HEAT_EXCHANGER_M_branch_4] = -branch_4;  /* branch#4 = -branch#4 */
+        modes[HEAT_EXCHANGER_M_branch_4_] = -branch_4_;  /* branch[4] = -branch[4] */
         return HEAT_EXCHANGER_OK;
     default:
         return HEAT_EXCHANGER_ERROR_EVENT;
@@ -707,10 +707,10 @@ const char *heat_exchanger_parameter_name(int index)
 const char *heat_exchanger_mode_name(int index)
 {
     switch (index) {
-    case HEAT_EXCHANGER_M_branch_1: return "branch#1";
-    case HEAT_EXCHANGER_M_branch_2: return "branch#2";
-    case HEAT_EXCHANGER_M_branch_3: return "branch#3";
-    case HEAT_EXCHANGER_M_branch_4: return "branch#4";
+    case HEAT_EXCHANGER_M_branch_1_: return "branch[1]";
+    case HEAT_EXCHANGER_M_branch_2_: return "branch[2]";
+    case HEAT_EXCHANGER_M_branch_3_: return "branch[3]";
+    case HEAT_EXCHANGER_M_branch_4_: return "branch[4]";
     default: return 0;
     }
 }

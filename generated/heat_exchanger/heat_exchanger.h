@@ -77,10 +77,10 @@
 #define HEAT_EXCHANGER_P_tau_valve 24  /* time constant of the valve's first-order lag [s] */
 
 /* modes: modes[...] */
-#define HEAT_EXCHANGER_M_branch_1 0  /* held side of Abs(dT_cold - dT_hot) in signal dT_lm */
-#define HEAT_EXCHANGER_M_branch_2 1  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm */
-#define HEAT_EXCHANGER_M_branch_3 2  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y */
-#define HEAT_EXCHANGER_M_branch_4 3  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y */
+#define HEAT_EXCHANGER_M_branch_1_ 0  /* held side of Abs(dT_cold - dT_hot) in signal dT_lm */
+#define HEAT_EXCHANGER_M_branch_2_ 1  /* held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm */
+#define HEAT_EXCHANGER_M_branch_3_ 2  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y */
+#define HEAT_EXCHANGER_M_branch_4_ 3  /* held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y */
 
 /* parameter-derived constants: out[...] of heat_exchanger_constants */
 #define HEAT_EXCHANGER_C_T_oil0 0  /* parameter T_oil0 = Piecewise((168/5, Eq(controlled, 1)), (169/5, True)) [degC] */

@@ -235,10 +235,10 @@ PARAMETER_DESCRIPTIONS = (
 )
 
 MODE_NAMES = (
-    'branch#1',
-    'branch#2',
-    'branch#3',
-    'branch#4',
+    'branch[1]',
+    'branch[2]',
+    'branch[3]',
+    'branch[4]',
 )
 MODE_INITIAL = (
     0.0,
@@ -585,9 +585,9 @@ def rhs(t, x, u, p, modes):
     valve_limit__hi = bgc_c[17]  # parameter valve_limit.hi = u_max
     valve_lag__k = bgc_c[18]  # parameter valve_lag.k = k_valve
     valve_lag__tau = bgc_c[19]  # parameter valve_lag.tau = tau_valve
-    branch_2 = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm
-    branch_3 = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y
-    branch_4 = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y
+    branch_2_ = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm
+    branch_3_ = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y
+    branch_4_ = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y
     b1__f = ((valve_lag__y) if ((controlled == 1)) else (mdot_w0))  # modulated flow source 'water_valve': b1.f = Piecewise((valve_lag.y, Eq(controlled, 1)), (mdot_w0, True))
     water__b1__f = b1__f  # 1-junction 'water.hydraulic': water.b1.f = b1.f
     water__T_in = T_i_w  # signal water.T_in = T_i_w
@@ -602,7 +602,7 @@ def rhs(t, x, u, p, modes):
     T_i_oil = T_i_oil0 + 5*_bgc_step(t - t_inlet)  # signal T_i_oil = T_i_oil0 + 5*step(t - t_inlet)
     water__T = water__b5__e  # signal water.T = water.store.e
     dT_hot = T_i_oil - water__T  # signal dT_hot = T_i_oil - water.T
-    dT_lm = (((((1/2)*dT_cold + (1/2)*dT_hot) if ((abs(dT_cold - dT_hot) < 1/1000000000)) else (_bgc_div((-dT_cold + dT_hot), -_bgc_log(dT_cold) + _bgc_log(dT_hot))))) if ((branch_2 == 0)) else ((1/2)*dT_cold + (1/2)*dT_hot) if ((branch_2 < 0)) else (_bgc_div((-dT_cold + dT_hot), -_bgc_log(dT_cold) + _bgc_log(dT_hot))))  # signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
+    dT_lm = (((((1/2)*dT_cold + (1/2)*dT_hot) if ((abs(dT_cold - dT_hot) < 1/1000000000)) else (_bgc_div((-dT_cold + dT_hot), -_bgc_log(dT_cold) + _bgc_log(dT_hot))))) if ((branch_2_ == 0)) else ((1/2)*dT_cold + (1/2)*dT_hot) if ((branch_2_ < 0)) else (_bgc_div((-dT_cold + dT_hot), -_bgc_log(dT_cold) + _bgc_log(dT_hot))))  # signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
     b4__f = A*dT_lm*k  # R element 'conduction': b4.f = A*dT_lm*k
     b5__f = b4__f  # 1-junction 'wall': b5.f = b4.f
     water__b6__f = water__b1__f*water__b6__e*water__c  # R element 'water.H_out': water.b6.f = water.b1.f*water.b6.e*water.c
@@ -622,7 +622,7 @@ def rhs(t, x, u, p, modes):
     controller__u = T_set - oil__T  # signal controller.u = T_set - oil.T
     controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi)  # signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi)
     valve_limit__u = controller__y  # signal valve_limit.u = controller.y
-    valve_limit__y = ((valve_limit__lo) if ((branch_3 < 0)) else (valve_limit__hi) if ((branch_4 > 0)) else (valve_limit__u) if ((branch_3 > 0) and (branch_4 < 0)) else (_bgc_limit(valve_limit__u, valve_limit__lo, valve_limit__hi)))  # signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+    valve_limit__y = ((valve_limit__lo) if ((branch_3_ < 0)) else (valve_limit__hi) if ((branch_4_ > 0)) else (valve_limit__u) if ((branch_3_ > 0) and (branch_4_ < 0)) else (_bgc_limit(valve_limit__u, valve_limit__lo, valve_limit__hi)))  # signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
     valve_lag__u = valve_limit__y  # signal valve_lag.u = valve_limit.y
     out = numpy.empty(5)
     out[0] = water__b5__f  # C element 'water.store': dwater.store.q/dt = water.b5.f
@@ -667,9 +667,9 @@ def rhs_vectorized(t, x, u, p, modes):
     valve_limit__hi = bgc_c[17]  # parameter valve_limit.hi = u_max
     valve_lag__k = bgc_c[18]  # parameter valve_lag.k = k_valve
     valve_lag__tau = bgc_c[19]  # parameter valve_lag.tau = tau_valve
-    branch_2 = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm
-    branch_3 = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y
-    branch_4 = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y
+    branch_2_ = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm
+    branch_3_ = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y
+    branch_4_ = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y
     b1__f = numpy.where(numpy.equal(controlled, 1), valve_lag__y, mdot_w0)  # modulated flow source 'water_valve': b1.f = Piecewise((valve_lag.y, Eq(controlled, 1)), (mdot_w0, True))
     water__b1__f = b1__f  # 1-junction 'water.hydraulic': water.b1.f = b1.f
     water__T_in = T_i_w  # signal water.T_in = T_i_w
@@ -684,7 +684,7 @@ def rhs_vectorized(t, x, u, p, modes):
     T_i_oil = T_i_oil0 + 5*_bgc_vstep(t - t_inlet)  # signal T_i_oil = T_i_oil0 + 5*step(t - t_inlet)
     water__T = water__b5__e  # signal water.T = water.store.e
     dT_hot = T_i_oil - water__T  # signal dT_hot = T_i_oil - water.T
-    dT_lm = numpy.where(numpy.equal(branch_2, 0), numpy.where(numpy.less(abs(dT_cold - dT_hot), 1/1000000000), (1/2)*dT_cold + (1/2)*dT_hot, (-dT_cold + dT_hot)/(-numpy.log(dT_cold) + numpy.log(dT_hot))), numpy.where(numpy.less(branch_2, 0), (1/2)*dT_cold + (1/2)*dT_hot, (-dT_cold + dT_hot)/(-numpy.log(dT_cold) + numpy.log(dT_hot))))  # signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
+    dT_lm = numpy.where(numpy.equal(branch_2_, 0), numpy.where(numpy.less(abs(dT_cold - dT_hot), 1/1000000000), (1/2)*dT_cold + (1/2)*dT_hot, (-dT_cold + dT_hot)/(-numpy.log(dT_cold) + numpy.log(dT_hot))), numpy.where(numpy.less(branch_2_, 0), (1/2)*dT_cold + (1/2)*dT_hot, (-dT_cold + dT_hot)/(-numpy.log(dT_cold) + numpy.log(dT_hot))))  # signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
     b4__f = A*dT_lm*k  # R element 'conduction': b4.f = A*dT_lm*k
     b5__f = b4__f  # 1-junction 'wall': b5.f = b4.f
     water__b6__f = water__b1__f*water__b6__e*water__c  # R element 'water.H_out': water.b6.f = water.b1.f*water.b6.e*water.c
@@ -704,7 +704,7 @@ def rhs_vectorized(t, x, u, p, modes):
     controller__u = T_set - oil__T  # signal controller.u = T_set - oil.T
     controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi)  # signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi)
     valve_limit__u = controller__y  # signal valve_limit.u = controller.y
-    valve_limit__y = numpy.where(numpy.less(branch_3, 0), valve_limit__lo, numpy.where(numpy.greater(branch_4, 0), valve_limit__hi, numpy.where(numpy.logical_and(numpy.greater(branch_3, 0), numpy.less(branch_4, 0)), valve_limit__u, _bgc_vlimit(valve_limit__u, valve_limit__lo, valve_limit__hi))))  # signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+    valve_limit__y = numpy.where(numpy.less(branch_3_, 0), valve_limit__lo, numpy.where(numpy.greater(branch_4_, 0), valve_limit__hi, numpy.where(numpy.logical_and(numpy.greater(branch_3_, 0), numpy.less(branch_4_, 0)), valve_limit__u, _bgc_vlimit(valve_limit__u, valve_limit__lo, valve_limit__hi))))  # signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
     valve_lag__u = valve_limit__y  # signal valve_lag.u = valve_limit.y
     out = numpy.empty((5,) + numpy.broadcast_shapes(numpy.shape(t), x.shape[1:]))
     out[0] = water__b5__f  # C element 'water.store': dwater.store.q/dt = water.b5.f
@@ -743,9 +743,9 @@ def outputs(t, x, u, p, modes):
     controller__N = bgc_c[14]  # parameter controller.N = N_d
     valve_limit__lo = bgc_c[16]  # parameter valve_limit.lo = u_min
     valve_limit__hi = bgc_c[17]  # parameter valve_limit.hi = u_max
-    branch_2 = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm
-    branch_3 = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y
-    branch_4 = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y
+    branch_2_ = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm
+    branch_3_ = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y
+    branch_4_ = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y
     b1__f = ((valve_lag__y) if ((controlled == 1)) else (mdot_w0))  # modulated flow source 'water_valve': b1.f = Piecewise((valve_lag.y, Eq(controlled, 1)), (mdot_w0, True))
     water__b1__f = b1__f  # 1-junction 'water.hydraulic': water.b1.f = b1.f
     water__b5__e = _bgc_div(water__store__q, water__c*water__m)  # C element 'water.store': water.b5.e = water.store.q/(water.c*water.m)
@@ -755,7 +755,7 @@ def outputs(t, x, u, p, modes):
     T_i_oil = T_i_oil0 + 5*_bgc_step(t - t_inlet)  # signal T_i_oil = T_i_oil0 + 5*step(t - t_inlet)
     water__T = water__b5__e  # signal water.T = water.store.e
     dT_hot = T_i_oil - water__T  # signal dT_hot = T_i_oil - water.T
-    dT_lm = (((((1/2)*dT_cold + (1/2)*dT_hot) if ((abs(dT_cold - dT_hot) < 1/1000000000)) else (_bgc_div((-dT_cold + dT_hot), -_bgc_log(dT_cold) + _bgc_log(dT_hot))))) if ((branch_2 == 0)) else ((1/2)*dT_cold + (1/2)*dT_hot) if ((branch_2 < 0)) else (_bgc_div((-dT_cold + dT_hot), -_bgc_log(dT_cold) + _bgc_log(dT_hot))))  # signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
+    dT_lm = (((((1/2)*dT_cold + (1/2)*dT_hot) if ((abs(dT_cold - dT_hot) < 1/1000000000)) else (_bgc_div((-dT_cold + dT_hot), -_bgc_log(dT_cold) + _bgc_log(dT_hot))))) if ((branch_2_ == 0)) else ((1/2)*dT_cold + (1/2)*dT_hot) if ((branch_2_ < 0)) else (_bgc_div((-dT_cold + dT_hot), -_bgc_log(dT_cold) + _bgc_log(dT_hot))))  # signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
     b4__f = A*dT_lm*k  # R element 'conduction': b4.f = A*dT_lm*k
     mdot_oil = mdot_oil0*((1/10)*_bgc_step(t - t_flow) + 1)  # signal mdot_oil = mdot_oil0*(step(t - t_flow)/10 + 1)
     b2__f = mdot_oil  # modulated flow source 'oil_pump': b2.f = mdot_oil
@@ -766,7 +766,7 @@ def outputs(t, x, u, p, modes):
     controller__u = T_set - oil__T  # signal controller.u = T_set - oil.T
     controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi)  # signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi)
     valve_limit__u = controller__y  # signal valve_limit.u = controller.y
-    valve_limit__y = ((valve_limit__lo) if ((branch_3 < 0)) else (valve_limit__hi) if ((branch_4 > 0)) else (valve_limit__u) if ((branch_3 > 0) and (branch_4 < 0)) else (_bgc_limit(valve_limit__u, valve_limit__lo, valve_limit__hi)))  # signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+    valve_limit__y = ((valve_limit__lo) if ((branch_3_ < 0)) else (valve_limit__hi) if ((branch_4_ > 0)) else (valve_limit__u) if ((branch_3_ > 0) and (branch_4_ < 0)) else (_bgc_limit(valve_limit__u, valve_limit__lo, valve_limit__hi)))  # signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
     out = numpy.empty(7)
     out[0] = oil__T  # output T_oil = oil.T
     out[1] = water__T  # output T_w = water.T
@@ -808,9 +808,9 @@ def outputs_vectorized(t, x, u, p, modes):
     controller__N = bgc_c[14]  # parameter controller.N = N_d
     valve_limit__lo = bgc_c[16]  # parameter valve_limit.lo = u_min
     valve_limit__hi = bgc_c[17]  # parameter valve_limit.hi = u_max
-    branch_2 = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm
-    branch_3 = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y
-    branch_4 = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y
+    branch_2_ = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm
+    branch_3_ = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y
+    branch_4_ = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y
     b1__f = numpy.where(numpy.equal(controlled, 1), valve_lag__y, mdot_w0)  # modulated flow source 'water_valve': b1.f = Piecewise((valve_lag.y, Eq(controlled, 1)), (mdot_w0, True))
     water__b1__f = b1__f  # 1-junction 'water.hydraulic': water.b1.f = b1.f
     water__b5__e = water__store__q/(water__c*water__m)  # C element 'water.store': water.b5.e = water.store.q/(water.c*water.m)
@@ -820,7 +820,7 @@ def outputs_vectorized(t, x, u, p, modes):
     T_i_oil = T_i_oil0 + 5*_bgc_vstep(t - t_inlet)  # signal T_i_oil = T_i_oil0 + 5*step(t - t_inlet)
     water__T = water__b5__e  # signal water.T = water.store.e
     dT_hot = T_i_oil - water__T  # signal dT_hot = T_i_oil - water.T
-    dT_lm = numpy.where(numpy.equal(branch_2, 0), numpy.where(numpy.less(abs(dT_cold - dT_hot), 1/1000000000), (1/2)*dT_cold + (1/2)*dT_hot, (-dT_cold + dT_hot)/(-numpy.log(dT_cold) + numpy.log(dT_hot))), numpy.where(numpy.less(branch_2, 0), (1/2)*dT_cold + (1/2)*dT_hot, (-dT_cold + dT_hot)/(-numpy.log(dT_cold) + numpy.log(dT_hot))))  # signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
+    dT_lm = numpy.where(numpy.equal(branch_2_, 0), numpy.where(numpy.less(abs(dT_cold - dT_hot), 1/1000000000), (1/2)*dT_cold + (1/2)*dT_hot, (-dT_cold + dT_hot)/(-numpy.log(dT_cold) + numpy.log(dT_hot))), numpy.where(numpy.less(branch_2_, 0), (1/2)*dT_cold + (1/2)*dT_hot, (-dT_cold + dT_hot)/(-numpy.log(dT_cold) + numpy.log(dT_hot))))  # signal dT_lm = Piecewise((dT_cold/2 + dT_hot/2, Abs(dT_cold - dT_hot) < 1/1000000000), ((-dT_cold + dT...
     b4__f = A*dT_lm*k  # R element 'conduction': b4.f = A*dT_lm*k
     mdot_oil = mdot_oil0*((1/10)*_bgc_vstep(t - t_flow) + 1)  # signal mdot_oil = mdot_oil0*(step(t - t_flow)/10 + 1)
     b2__f = mdot_oil  # modulated flow source 'oil_pump': b2.f = mdot_oil
@@ -831,7 +831,7 @@ def outputs_vectorized(t, x, u, p, modes):
     controller__u = T_set - oil__T  # signal controller.u = T_set - oil.T
     controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi)  # signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi)
     valve_limit__u = controller__y  # signal valve_limit.u = controller.y
-    valve_limit__y = numpy.where(numpy.less(branch_3, 0), valve_limit__lo, numpy.where(numpy.greater(branch_4, 0), valve_limit__hi, numpy.where(numpy.logical_and(numpy.greater(branch_3, 0), numpy.less(branch_4, 0)), valve_limit__u, _bgc_vlimit(valve_limit__u, valve_limit__lo, valve_limit__hi))))  # signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
+    valve_limit__y = numpy.where(numpy.less(branch_3_, 0), valve_limit__lo, numpy.where(numpy.greater(branch_4_, 0), valve_limit__hi, numpy.where(numpy.logical_and(numpy.greater(branch_3_, 0), numpy.less(branch_4_, 0)), valve_limit__u, _bgc_vlimit(valve_limit__u, valve_limit__lo, valve_limit__hi))))  # signal valve_limit.y = limit(valve_limit.u, valve_limit.lo, valve_limit.hi)
     out = numpy.empty((7,) + numpy.broadcast_shapes(numpy.shape(t), x.shape[1:]))
     out[0] = oil__T  # output T_oil = oil.T
     out[1] = water__T  # output T_w = water.T
@@ -875,9 +875,9 @@ def jacobian(t, x, u, p, modes):
     valve_limit__hi = bgc_c[17]  # parameter valve_limit.hi = u_max
     valve_lag__k = bgc_c[18]  # parameter valve_lag.k = k_valve
     valve_lag__tau = bgc_c[19]  # parameter valve_lag.tau = tau_valve
-    branch_2 = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm
-    branch_3 = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y
-    branch_4 = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y
+    branch_2_ = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm
+    branch_3_ = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y
+    branch_4_ = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y
     cse_0 = _bgc_div(1, water__m)
     cse_1 = (controlled == 1)
     cse_2 = _bgc_div(1, water__c)
@@ -896,8 +896,8 @@ def jacobian(t, x, u, p, modes):
     cse_15 = _bgc_div(1, cse_14)
     cse_16 = _bgc_pow(cse_14, -2)
     cse_17 = _bgc_div(cse_0*cse_11*cse_16*cse_2, cse_10) - cse_15*cse_3
-    cse_18 = (branch_2 == 0)
-    cse_19 = (branch_2 < 0)
+    cse_18 = (branch_2_ == 0)
+    cse_19 = (branch_2_ < 0)
     cse_20 = A*k
     cse_21 = cse_20*((((cse_4) if (cse_12) else (cse_17))) if (cse_18) else (cse_4) if (cse_19) else (cse_17))
     cse_22 = (1/2)*cse_7
@@ -905,9 +905,9 @@ def jacobian(t, x, u, p, modes):
     cse_24 = cse_20*((((cse_22) if (cse_12) else (cse_23))) if (cse_18) else (cse_22) if (cse_19) else (cse_23))
     cse_25 = ((1) if (cse_1) else (0))
     cse_26 = _bgc_div(controller__N, controller__Td)
-    cse_27 = (branch_4 > 0) or (branch_3 < 0)
+    cse_27 = (branch_4_ > 0) or (branch_3_ < 0)
     cse_28 = controller__K*(-controller__N*cse_7 - cse_7)
-    cse_29 = (branch_3 > 0) and (branch_4 < 0)
+    cse_29 = (branch_3_ > 0) and (branch_4_ < 0)
     cse_30 = T_set0 + cse_8 + (-T_set0 + T_set1)*_bgc_step(t - t_set)
     cse_31 = controller__K*(controller__N*(-controller__z + cse_30) + controller__xi + cse_30)
     cse_32 = ((1) if ((cse_31 > valve_limit__lo) and (cse_31 < valve_limit__hi)) else (0))
@@ -960,9 +960,9 @@ def output_jacobian(t, x, u, p, modes):
     controller__N = bgc_c[14]  # parameter controller.N = N_d
     valve_limit__lo = bgc_c[16]  # parameter valve_limit.lo = u_min
     valve_limit__hi = bgc_c[17]  # parameter valve_limit.hi = u_max
-    branch_2 = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm
-    branch_3 = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y
-    branch_4 = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y
+    branch_2_ = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm
+    branch_3_ = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y
+    branch_4_ = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y
     cse_36 = _bgc_div(1, oil__c)
     cse_37 = _bgc_div(1, oil__m)
     cse_38 = cse_36*cse_37
@@ -980,14 +980,14 @@ def output_jacobian(t, x, u, p, modes):
     cse_50 = _bgc_div(1, cse_49)
     cse_51 = _bgc_pow(cse_49, -2)
     cse_52 = _bgc_div(cse_39*cse_40*cse_46*cse_51, cse_45) - cse_41*cse_50
-    cse_53 = (branch_2 == 0)
-    cse_54 = (branch_2 < 0)
+    cse_53 = (branch_2_ == 0)
+    cse_54 = (branch_2_ < 0)
     cse_55 = A*k
     cse_56 = (1/2)*cse_38
     cse_57 = _bgc_div(cse_36*cse_37*cse_46*cse_51, cse_48) - cse_38*cse_50
-    cse_58 = (branch_4 > 0) or (branch_3 < 0)
+    cse_58 = (branch_4_ > 0) or (branch_3_ < 0)
     cse_59 = controller__K*(-controller__N*cse_38 - cse_38)
-    cse_60 = (branch_3 > 0) and (branch_4 < 0)
+    cse_60 = (branch_3_ > 0) and (branch_4_ < 0)
     cse_61 = T_set0 + cse_43 + (-T_set0 + T_set1)*_bgc_step(t - t_set)
     cse_62 = controller__K*(controller__N*(-controller__z + cse_61) + controller__xi + cse_61)
     cse_63 = ((1) if ((cse_62 > valve_limit__lo) and (cse_62 < valve_limit__hi)) else (0))
@@ -1063,20 +1063,20 @@ def apply_event(event, t, x, u, p, modes):
     If the event's guard does not hold, nothing changes.  Every action is computed from the
     values before the event, as if all happened at once.
     """
-    branch_1 = modes[0]  # held side of Abs(dT_cold - dT_hot) in signal dT_lm
-    branch_2 = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm
-    branch_3 = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y
-    branch_4 = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y
+    branch_1_ = modes[0]  # held side of Abs(dT_cold - dT_hot) in signal dT_lm
+    branch_2_ = modes[1]  # held side of Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm
+    branch_3_ = modes[2]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y
+    branch_4_ = modes[3]  # held side of limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y
     x = numpy.array(x, dtype=float)
     modes = numpy.array(modes, dtype=float)
     if event == 0:  # Abs(dT_cold - dT_hot) in signal dT_lm
-        modes[0] = -branch_1  # branch#1 = -branch#1
+        modes[0] = -branch_1_  # branch[1] = -branch[1]
     elif event == 1:  # Abs(dT_cold - dT_hot) < 1/1000000000 in signal dT_lm
-        modes[1] = -branch_2  # branch#2 = -branch#2
+        modes[1] = -branch_2_  # branch[2] = -branch[2]
     elif event == 2:  # limit(valve_limit.u, valve_limit.lo, valve_limi... at lo in signal valve_limit.y
-        modes[2] = -branch_3  # branch#3 = -branch#3
+        modes[2] = -branch_3_  # branch[3] = -branch[3]
     elif event == 3:  # limit(valve_limit.u, valve_limit.lo, valve_limi... at hi in signal valve_limit.y
-        modes[3] = -branch_4  # branch#4 = -branch#4
+        modes[3] = -branch_4_  # branch[4] = -branch[4]
     else:
         raise IndexError(f"event {event} out of range: the model has 4 events")
     return x, modes

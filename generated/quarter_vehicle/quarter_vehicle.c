@@ -48,7 +48,7 @@ void quarter_vehicle_default_parameters(double *out)
 void quarter_vehicle_initial_modes(double *out)
 {
     out[QUARTER_VEHICLE_M_b] = 1.0;  /* 1: strut sticks (constraint force lambda); 0: strut slips (friction F_slip) */
-    out[QUARTER_VEHICLE_M_branch_1] = 0.0;  /* held side of sign(b13.f) in R element 'slip' */
+    out[QUARTER_VEHICLE_M_branch_1_] = 0.0;  /* held side of sign(b13.f) in R element 'slip' */
 }
 
 void quarter_vehicle_default_inputs(double t, const double *p, double *out)
@@ -95,7 +95,7 @@ int quarter_vehicle_rhs(double t, const double *x, const double *u, const double
     const double t1 = p[QUARTER_VEHICLE_P_t1];  /* end of the road ramp (inferred, see CASES.md) [s] */
     const double u1 = p[QUARTER_VEHICLE_P_u1];  /* height of the road ramp (inferred, see CASES.md) [m] */
     const double b = modes[QUARTER_VEHICLE_M_b];  /* 1: strut sticks (constraint force lambda); 0: strut slips (friction F_slip) */
-    const double branch_1 = modes[QUARTER_VEHICLE_M_branch_1];  /* held side of sign(b13.f) in R element 'slip' */
+    const double branch_1_ = modes[QUARTER_VEHICLE_M_branch_1_];  /* held side of sign(b13.f) in R element 'slip' */
     const double b1__f = u1*bgc_pulse(t, t0, t1)/(-t0 + t1);  /* modulated flow source 'road': b1.f = u1*pulse(t, t0, t1)/(-t0 + t1) */
     const double b4__e = k_w*tyre_k__q;  /* C element 'tyre_k': b4.e = k_w*tyre_k.q */
     const double b6__f = wheel__p/m_w;  /* I element 'wheel': b6.f = wheel.p/m_w */
@@ -115,7 +115,7 @@ int quarter_vehicle_rhs(double t, const double *x, const double *u, const double
     const double b11__e = b11__f*r_c;  /* R element 'strut_r': b11.e = b11.f*r_c */
     const double b12__f = b9__f;  /* 1-junction 'j_rel': b12.f = b9.f */
     const double b13__f = b12__f*(1 - b);  /* modulated transformer 'sw_slip': b13.f = b12.f*(1 - b) */
-    const double b13__e = F_s*((branch_1 > 0) ? (1) : ((branch_1 < 0) ? (-1) : (bgc_sign(b13__f))));  /* R element 'slip': b13.e = F_s*sign(b13.f) */
+    const double b13__e = F_s*((branch_1_ > 0) ? (1) : ((branch_1_ < 0) ? (-1) : (bgc_sign(b13__f))));  /* R element 'slip': b13.e = F_s*sign(b13.f) */
     const double b12__e = b13__e*(1 - b);  /* modulated transformer 'sw_slip': b12.e = b13.e*(1 - b) */
     const double stick__e = (-(-k_c*strut_k__q + k_w*tyre_k__q - r_c*(-chassis__p/m_c + wheel__p/m_w) + r_w*(u1*bgc_pulse(t, t0, t1)/(-t0 + t1) - wheel__p/m_w))/m_w + (k_c*strut_k__q + r_c*(-chassis__p/m_c + wheel__p/m_w))/m_c)/(-1/m_w - 1/m_c);  /* constraint force stick.e, derived in its active mode */
     const double b15__e = stick__e;  /* source-sensor 'stick': b15.e = stick.e, the effort that keeps b15.f = 0 */
@@ -369,7 +369,7 @@ int quarter_vehicle_apply_event(int event, double t, double *x, const double *u,
     quarter_vehicle_constants(p, bgc_c);
     const double mu = bgc_c[QUARTER_VEHICLE_C_mu];  /* parameter mu = m_c/(m_c + m_w) */
     const double b = modes[QUARTER_VEHICLE_M_b];  /* 1: strut sticks (constraint force lambda); 0: strut slips (friction F_slip) */
-    const double branch_1 = modes[QUARTER_VEHICLE_M_branch_1];  /* held side of sign(b13.f) in R element 'slip' */
+    const double branch_1_ = modes[QUARTER_VEHICLE_M_branch_1_];  /* held side of sign(b13.f) in R element 'slip' */
     switch (event) {
     case 0:  /* when rising(-F_H + Abs(lambda_stick)) (line 94) */
         if (b == 1) {
@@ -384,7 +384,7 @@ int quarter_vehicle_apply_event(int event, double t, double *x, const double *u,
         }
         return QUARTER_VEHICLE_OK;
     case 2:  /* sign(b13.f) in R element 'slip' */
-        modes[QUARTER_VEHICLE_M_branch_1] = -branch_1;  /* branch#1 = -branch#1 */
+        modes[QUARTER_VEHICLE_M_branch_1_] = -branch_1_;  /* branch[1] = -branch[1] */
         return QUARTER_VEHICLE_OK;
     default:
         return QUARTER_VEHICLE_ERROR_EVENT;
@@ -487,7 +487,7 @@ const char *quarter_vehicle_mode_name(int index)
 {
     switch (index) {
     case QUARTER_VEHICLE_M_b: return "b";
-    case QUARTER_VEHICLE_M_branch_1: return "branch#1";
+    case QUARTER_VEHICLE_M_branch_1_: return "branch[1]";
     default: return 0;
     }
 }

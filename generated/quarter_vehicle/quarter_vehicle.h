@@ -65,7 +65,7 @@
 
 /* modes: modes[...] */
 #define QUARTER_VEHICLE_M_b 0  /* 1: strut sticks (constraint force lambda); 0: strut slips (friction F_slip) */
-#define QUARTER_VEHICLE_M_branch_1 1  /* held side of sign(b13.f) in R element 'slip' */
+#define QUARTER_VEHICLE_M_branch_1_ 1  /* held side of sign(b13.f) in R element 'slip' */
 
 /* parameter-derived constants: out[...] of quarter_vehicle_constants */
 #define QUARTER_VEHICLE_C_mu 0  /* parameter mu = m_c/(m_c + m_w) [1] */

@@ -183,7 +183,7 @@ PARAMETER_DESCRIPTIONS = (
 
 MODE_NAMES = (
     'b',
-    'branch#1',
+    'branch[1]',
 )
 MODE_INITIAL = (
     1.0,
@@ -411,7 +411,7 @@ def rhs(t, x, u, p, modes):
     t1 = p[9]  # end of the road ramp (inferred, see CASES.md) [s]
     u1 = p[10]  # height of the road ramp (inferred, see CASES.md) [m]
     b = modes[0]  # 1: strut sticks (constraint force lambda); 0: strut slips (friction F_slip)
-    branch_1 = modes[1]  # held side of sign(b13.f) in R element 'slip'
+    branch_1_ = modes[1]  # held side of sign(b13.f) in R element 'slip'
     b1__f = _bgc_div(u1*_bgc_pulse(t, t0, t1), -t0 + t1)  # modulated flow source 'road': b1.f = u1*pulse(t, t0, t1)/(-t0 + t1)
     b4__e = k_w*tyre_k__q  # C element 'tyre_k': b4.e = k_w*tyre_k.q
     b6__f = _bgc_div(wheel__p, m_w)  # I element 'wheel': b6.f = wheel.p/m_w
@@ -431,7 +431,7 @@ def rhs(t, x, u, p, modes):
     b11__e = b11__f*r_c  # R element 'strut_r': b11.e = b11.f*r_c
     b12__f = b9__f  # 1-junction 'j_rel': b12.f = b9.f
     b13__f = b12__f*(1 - b)  # modulated transformer 'sw_slip': b13.f = b12.f*(1 - b)
-    b13__e = F_s*((1) if ((branch_1 > 0)) else (-1) if ((branch_1 < 0)) else (_bgc_sign(b13__f)))  # R element 'slip': b13.e = F_s*sign(b13.f)
+    b13__e = F_s*((1) if ((branch_1_ > 0)) else (-1) if ((branch_1_ < 0)) else (_bgc_sign(b13__f)))  # R element 'slip': b13.e = F_s*sign(b13.f)
     b12__e = b13__e*(1 - b)  # modulated transformer 'sw_slip': b12.e = b13.e*(1 - b)
     stick__e = _bgc_div((-_bgc_div((-k_c*strut_k__q + k_w*tyre_k__q - r_c*(-_bgc_div(chassis__p, m_c) + _bgc_div(wheel__p, m_w)) + r_w*(_bgc_div(u1*_bgc_pulse(t, t0, t1), -t0 + t1) - _bgc_div(wheel__p, m_w))), m_w) + _bgc_div((k_c*strut_k__q + r_c*(-_bgc_div(chassis__p, m_c) + _bgc_div(wheel__p, m_w))), m_c)), -_bgc_div(1, m_w) - _bgc_div(1, m_c))  # constraint force stick.e, derived in its active mode
     b15__e = stick__e  # source-sensor 'stick': b15.e = stick.e, the effort that keeps b15.f = 0
@@ -471,7 +471,7 @@ def rhs_vectorized(t, x, u, p, modes):
     t1 = p[9]  # end of the road ramp (inferred, see CASES.md) [s]
     u1 = p[10]  # height of the road ramp (inferred, see CASES.md) [m]
     b = modes[0]  # 1: strut sticks (constraint force lambda); 0: strut slips (friction F_slip)
-    branch_1 = modes[1]  # held side of sign(b13.f) in R element 'slip'
+    branch_1_ = modes[1]  # held side of sign(b13.f) in R element 'slip'
     b1__f = u1*_bgc_vpulse(t, t0, t1)/(-t0 + t1)  # modulated flow source 'road': b1.f = u1*pulse(t, t0, t1)/(-t0 + t1)
     b4__e = k_w*tyre_k__q  # C element 'tyre_k': b4.e = k_w*tyre_k.q
     b6__f = wheel__p/m_w  # I element 'wheel': b6.f = wheel.p/m_w
@@ -491,7 +491,7 @@ def rhs_vectorized(t, x, u, p, modes):
     b11__e = b11__f*r_c  # R element 'strut_r': b11.e = b11.f*r_c
     b12__f = b9__f  # 1-junction 'j_rel': b12.f = b9.f
     b13__f = b12__f*(1 - b)  # modulated transformer 'sw_slip': b13.f = b12.f*(1 - b)
-    b13__e = F_s*numpy.where(numpy.greater(branch_1, 0), 1, numpy.where(numpy.less(branch_1, 0), -1, numpy.sign(b13__f)))  # R element 'slip': b13.e = F_s*sign(b13.f)
+    b13__e = F_s*numpy.where(numpy.greater(branch_1_, 0), 1, numpy.where(numpy.less(branch_1_, 0), -1, numpy.sign(b13__f)))  # R element 'slip': b13.e = F_s*sign(b13.f)
     b12__e = b13__e*(1 - b)  # modulated transformer 'sw_slip': b12.e = b13.e*(1 - b)
     stick__e = (-(-k_c*strut_k__q + k_w*tyre_k__q - r_c*(-chassis__p/m_c + wheel__p/m_w) + r_w*(u1*_bgc_vpulse(t, t0, t1)/(-t0 + t1) - wheel__p/m_w))/m_w + (k_c*strut_k__q + r_c*(-chassis__p/m_c + wheel__p/m_w))/m_c)/(-1/m_w - 1/m_c)  # constraint force stick.e, derived in its active mode
     b15__e = stick__e  # source-sensor 'stick': b15.e = stick.e, the effort that keeps b15.f = 0
@@ -755,7 +755,7 @@ def apply_event(event, t, x, u, p, modes):
     u1 = p[10]  # height of the road ramp (inferred, see CASES.md) [m]
     mu = bgc_c[0]  # parameter mu = m_c/(m_c + m_w)
     b = modes[0]  # 1: strut sticks (constraint force lambda); 0: strut slips (friction F_slip)
-    branch_1 = modes[1]  # held side of sign(b13.f) in R element 'slip'
+    branch_1_ = modes[1]  # held side of sign(b13.f) in R element 'slip'
     x = numpy.array(x, dtype=float)
     modes = numpy.array(modes, dtype=float)
     if event == 0:  # when rising(-F_H + Abs(lambda_stick)) (line 94)
@@ -767,7 +767,7 @@ def apply_event(event, t, x, u, p, modes):
             x[1] = _bgc_div(m_w*(chassis__p + wheel__p), m_c + m_w)  # reinit wheel.p = m_w*(chassis.p + wheel.p)/(m_c + m_w)
             x[3] = _bgc_div(m_c*(chassis__p + wheel__p), m_c + m_w)  # reinit chassis.p = m_c*(chassis.p + wheel.p)/(m_c + m_w)
     elif event == 2:  # sign(b13.f) in R element 'slip'
-        modes[1] = -branch_1  # branch#1 = -branch#1
+        modes[1] = -branch_1_  # branch[1] = -branch[1]
     else:
         raise IndexError(f"event {event} out of range: the model has 3 events")
     return x, modes

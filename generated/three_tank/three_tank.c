@@ -66,12 +66,12 @@ void three_tank_default_parameters(double *out)
 
 void three_tank_initial_modes(double *out)
 {
-    out[THREE_TANK_M_branch_1] = 0.0;  /* held side of Abs(V12.b1.e) in R element 'V12.valve' */
-    out[THREE_TANK_M_branch_2] = 0.0;  /* held side of Abs(V23.b1.e) in R element 'V23.valve' */
-    out[THREE_TANK_M_branch_3] = 0.0;  /* held side of Abs(V30.b1.e) in R element 'V30.valve' */
-    out[THREE_TANK_M_branch_4] = 0.0;  /* held side of Min(1, t/t_ramp) in signal h_ref */
-    out[THREE_TANK_M_branch_5] = 0.0;  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y */
-    out[THREE_TANK_M_branch_6] = 0.0;  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y */
+    out[THREE_TANK_M_branch_1_] = 0.0;  /* held side of Abs(V12.b1.e) in R element 'V12.valve' */
+    out[THREE_TANK_M_branch_2_] = 0.0;  /* held side of Abs(V23.b1.e) in R element 'V23.valve' */
+    out[THREE_TANK_M_branch_3_] = 0.0;  /* held side of Abs(V30.b1.e) in R element 'V30.valve' */
+    out[THREE_TANK_M_branch_4_] = 0.0;  /* held side of Min(1, t/t_ramp) in signal h_ref */
+    out[THREE_TANK_M_branch_5_] = 0.0;  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y */
+    out[THREE_TANK_M_branch_6_] = 0.0;  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y */
 }
 
 void three_tank_default_inputs(double t, const double *p, double *out)
@@ -202,12 +202,12 @@ int three_tank_rhs(double t, const double *x, const double *u, const double *p, 
     const double pump_limit__hi = bgc_c[THREE_TANK_C_pump_limit__hi];  /* parameter pump_limit.hi = Q_max */
     const double pump_lag__k = bgc_c[THREE_TANK_C_pump_lag__k];  /* parameter pump_lag.k = k_p */
     const double pump_lag__tau = bgc_c[THREE_TANK_C_pump_lag__tau];  /* parameter pump_lag.tau = tau_p */
-    const double branch_1 = modes[THREE_TANK_M_branch_1];  /* held side of Abs(V12.b1.e) in R element 'V12.valve' */
-    const double branch_2 = modes[THREE_TANK_M_branch_2];  /* held side of Abs(V23.b1.e) in R element 'V23.valve' */
-    const double branch_3 = modes[THREE_TANK_M_branch_3];  /* held side of Abs(V30.b1.e) in R element 'V30.valve' */
-    const double branch_4 = modes[THREE_TANK_M_branch_4];  /* held side of Min(1, t/t_ramp) in signal h_ref */
-    const double branch_5 = modes[THREE_TANK_M_branch_5];  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y */
-    const double branch_6 = modes[THREE_TANK_M_branch_6];  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y */
+    const double branch_1_ = modes[THREE_TANK_M_branch_1_];  /* held side of Abs(V12.b1.e) in R element 'V12.valve' */
+    const double branch_2_ = modes[THREE_TANK_M_branch_2_];  /* held side of Abs(V23.b1.e) in R element 'V23.valve' */
+    const double branch_3_ = modes[THREE_TANK_M_branch_3_];  /* held side of Abs(V30.b1.e) in R element 'V30.valve' */
+    const double branch_4_ = modes[THREE_TANK_M_branch_4_];  /* held side of Min(1, t/t_ramp) in signal h_ref */
+    const double branch_5_ = modes[THREE_TANK_M_branch_5_];  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y */
+    const double branch_6_ = modes[THREE_TANK_M_branch_6_];  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y */
     const double b1__f = ((scenario == 0) ? (Q_s0*bgc_step(t)) : (pump_lag__y));  /* modulated flow source 'pump': b1.f = Piecewise((Q_s0*step(t), Eq(scenario, 0)), (pump_lag.y, True)) */
     const double T1__b1__e = T1__g*T1__rho*T1__store__q/T1__A;  /* C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A */
     const double b2__e = T1__b1__e;  /* 0-junction 'T1.pressure': b2.e = T1.b1.e */
@@ -215,7 +215,7 @@ int three_tank_rhs(double t, const double *x, const double *u, const double *p, 
     const double b3__e = T2__b1__e;  /* 0-junction 'T2.pressure': b3.e = T2.b1.e */
     const double V12__b1__e = b2__e - b3__e;  /* 1-junction 'V12.through' (efforts sum to zero): V12.b1.e = b2.e - b3.e */
     const double V12__open = 1;  /* signal V12.open = 1 */
-    const double V12__b1__f = sqrt(2)*V12__A*V12__c_d*V12__open*sqrt(1.0/V12__rho)*((branch_1 > 0) ? (1) : ((branch_1 < 0) ? (-1) : (bgc_sign(V12__b1__e))))*sqrt(fabs(V12__b1__e));  /* R element 'V12.valve': V12.b1.f = sqrt(2)*V12.A*V12.c_d*V12.open*sqrt(1/V12.rho)*sqrt(Abs(V12.b1.e))*sign(V12.b1.e) */
+    const double V12__b1__f = sqrt(2)*V12__A*V12__c_d*V12__open*sqrt(1.0/V12__rho)*((branch_1_ > 0) ? (1) : ((branch_1_ < 0) ? (-1) : (bgc_sign(V12__b1__e))))*sqrt(fabs(V12__b1__e));  /* R element 'V12.valve': V12.b1.f = sqrt(2)*V12.A*V12.c_d*V12.open*sqrt(1/V12.rho)*sqrt(Abs(V12.b1.e))*sign(V12.b1.e) */
     const double b2__f = V12__b1__f;  /* 1-junction 'V12.through': b2.f = V12.b1.f */
     const double T1__b1__f = b1__f - b2__f;  /* 0-junction 'T1.pressure' (flows sum to zero): T1.b1.f = b1.f - b2.f */
     const double b3__f = V12__b1__f;  /* 1-junction 'V12.through': b3.f = V12.b1.f */
@@ -224,7 +224,7 @@ int three_tank_rhs(double t, const double *x, const double *u, const double *p, 
     const double b5__e = T3__b1__e;  /* 0-junction 'T3.pressure': b5.e = T3.b1.e */
     const double V23__b1__e = b4__e - b5__e;  /* 1-junction 'V23.through' (efforts sum to zero): V23.b1.e = b4.e - b5.e */
     const double V23__open = 1;  /* signal V23.open = 1 */
-    const double V23__b1__f = sqrt(2)*V23__A*V23__c_d*V23__open*sqrt(1.0/V23__rho)*((branch_2 > 0) ? (1) : ((branch_2 < 0) ? (-1) : (bgc_sign(V23__b1__e))))*sqrt(fabs(V23__b1__e));  /* R element 'V23.valve': V23.b1.f = sqrt(2)*V23.A*V23.c_d*V23.open*sqrt(1/V23.rho)*sqrt(Abs(V23.b1.e))*sign(V23.b1.e) */
+    const double V23__b1__f = sqrt(2)*V23__A*V23__c_d*V23__open*sqrt(1.0/V23__rho)*((branch_2_ > 0) ? (1) : ((branch_2_ < 0) ? (-1) : (bgc_sign(V23__b1__e))))*sqrt(fabs(V23__b1__e));  /* R element 'V23.valve': V23.b1.f = sqrt(2)*V23.A*V23.c_d*V23.open*sqrt(1/V23.rho)*sqrt(Abs(V23.b1.e))*sign(V23.b1.e) */
     const double b4__f = V23__b1__f;  /* 1-junction 'V23.through': b4.f = V23.b1.f */
     const double T2__b1__f = b3__f - b4__f;  /* 0-junction 'T2.pressure' (flows sum to zero): T2.b1.f = b3.f - b4.f */
     const double b5__f = V23__b1__f;  /* 1-junction 'V23.through': b5.f = V23.b1.f */
@@ -233,16 +233,16 @@ int three_tank_rhs(double t, const double *x, const double *u, const double *p, 
     const double b7__e = p0;  /* effort source 'environment': b7.e = p0 */
     const double V30__b1__e = b6__e - b7__e;  /* 1-junction 'V30.through' (efforts sum to zero): V30.b1.e = b6.e - b7.e */
     const double V30__open = 1;  /* signal V30.open = 1 */
-    const double V30__b1__f = sqrt(2)*V30__A*V30__c_d*V30__open*sqrt(1.0/V30__rho)*((branch_3 > 0) ? (1) : ((branch_3 < 0) ? (-1) : (bgc_sign(V30__b1__e))))*sqrt(fabs(V30__b1__e));  /* R element 'V30.valve': V30.b1.f = sqrt(2)*V30.A*V30.c_d*V30.open*sqrt(1/V30.rho)*sqrt(Abs(V30.b1.e))*sign(V30.b1.e) */
+    const double V30__b1__f = sqrt(2)*V30__A*V30__c_d*V30__open*sqrt(1.0/V30__rho)*((branch_3_ > 0) ? (1) : ((branch_3_ < 0) ? (-1) : (bgc_sign(V30__b1__e))))*sqrt(fabs(V30__b1__e));  /* R element 'V30.valve': V30.b1.f = sqrt(2)*V30.A*V30.c_d*V30.open*sqrt(1/V30.rho)*sqrt(Abs(V30.b1.e))*sign(V30.b1.e) */
     const double b6__f = V30__b1__f;  /* 1-junction 'V30.through': b6.f = V30.b1.f */
     const double b8__f = 0;  /* effort detector 'level_sensor': b8.f = 0 (an ideal sensor draws no power) */
     const double T3__b1__f = b5__f - b6__f - b8__f;  /* 0-junction 'T3.pressure' (flows sum to zero): T3.b1.f = b5.f - b6.f - b8.f */
     const double h3_measured = b8__e/(g*rho);  /* signal h3_measured = level_sensor.e/(g*rho) */
-    const double h_ref = h_set*((scenario == 2) ? (((branch_4 > 0) ? (t/t_ramp) : ((branch_4 < 0) ? (1) : (bgc_min(1, t/t_ramp))))) : (1));  /* signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True)) */
+    const double h_ref = h_set*((scenario == 2) ? (((branch_4_ > 0) ? (t/t_ramp) : ((branch_4_ < 0) ? (1) : (bgc_min(1, t/t_ramp))))) : (1));  /* signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True)) */
     const double controller__u = -h3_measured + h_ref;  /* signal controller.u = -h3_measured + h_ref */
     const double controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi);  /* signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi) */
     const double pump_limit__u = controller__y;  /* signal pump_limit.u = controller.y */
-    const double pump_limit__y = ((branch_5 < 0) ? (pump_limit__lo) : ((branch_6 > 0) ? (pump_limit__hi) : ((branch_5 > 0 && branch_6 < 0) ? (pump_limit__u) : (bgc_limit(pump_limit__u, pump_limit__lo, pump_limit__hi)))));  /* signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi) */
+    const double pump_limit__y = ((branch_5_ < 0) ? (pump_limit__lo) : ((branch_6_ > 0) ? (pump_limit__hi) : ((branch_5_ > 0 && branch_6_ < 0) ? (pump_limit__u) : (bgc_limit(pump_limit__u, pump_limit__lo, pump_limit__hi)))));  /* signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi) */
     const double pump_lag__u = pump_limit__y;  /* signal pump_lag.u = pump_limit.y */
     out[THREE_TANK_X_T1__store__q] = T1__b1__f;  /* C element 'T1.store': dT1.store.q/dt = T1.b1.f */
     out[THREE_TANK_X_T2__store__q] = T2__b1__f;  /* C element 'T2.store': dT2.store.q/dt = T2.b1.f */
@@ -285,10 +285,10 @@ int three_tank_outputs(double t, const double *x, const double *u, const double 
     const double T3__g = bgc_c[THREE_TANK_C_T3__g];  /* parameter T3.g = g */
     const double V30__A = bgc_c[THREE_TANK_C_V30__A];  /* parameter V30.A = A_V */
     const double V30__rho = bgc_c[THREE_TANK_C_V30__rho];  /* parameter V30.rho = rho */
-    const double branch_1 = modes[THREE_TANK_M_branch_1];  /* held side of Abs(V12.b1.e) in R element 'V12.valve' */
-    const double branch_2 = modes[THREE_TANK_M_branch_2];  /* held side of Abs(V23.b1.e) in R element 'V23.valve' */
-    const double branch_3 = modes[THREE_TANK_M_branch_3];  /* held side of Abs(V30.b1.e) in R element 'V30.valve' */
-    const double branch_4 = modes[THREE_TANK_M_branch_4];  /* held side of Min(1, t/t_ramp) in signal h_ref */
+    const double branch_1_ = modes[THREE_TANK_M_branch_1_];  /* held side of Abs(V12.b1.e) in R element 'V12.valve' */
+    const double branch_2_ = modes[THREE_TANK_M_branch_2_];  /* held side of Abs(V23.b1.e) in R element 'V23.valve' */
+    const double branch_3_ = modes[THREE_TANK_M_branch_3_];  /* held side of Abs(V30.b1.e) in R element 'V30.valve' */
+    const double branch_4_ = modes[THREE_TANK_M_branch_4_];  /* held side of Min(1, t/t_ramp) in signal h_ref */
     const double b1__f = ((scenario == 0) ? (Q_s0*bgc_step(t)) : (pump_lag__y));  /* modulated flow source 'pump': b1.f = Piecewise((Q_s0*step(t), Eq(scenario, 0)), (pump_lag.y, True)) */
     const double T1__b1__e = T1__g*T1__rho*T1__store__q/T1__A;  /* C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A */
     const double b2__e = T1__b1__e;  /* 0-junction 'T1.pressure': b2.e = T1.b1.e */
@@ -296,25 +296,25 @@ int three_tank_outputs(double t, const double *x, const double *u, const double 
     const double b3__e = T2__b1__e;  /* 0-junction 'T2.pressure': b3.e = T2.b1.e */
     const double V12__b1__e = b2__e - b3__e;  /* 1-junction 'V12.through' (efforts sum to zero): V12.b1.e = b2.e - b3.e */
     const double V12__open = 1;  /* signal V12.open = 1 */
-    const double V12__b1__f = sqrt(2)*V12__A*V12__c_d*V12__open*sqrt(1.0/V12__rho)*((branch_1 > 0) ? (1) : ((branch_1 < 0) ? (-1) : (bgc_sign(V12__b1__e))))*sqrt(fabs(V12__b1__e));  /* R element 'V12.valve': V12.b1.f = sqrt(2)*V12.A*V12.c_d*V12.open*sqrt(1/V12.rho)*sqrt(Abs(V12.b1.e))*sign(V12.b1.e) */
+    const double V12__b1__f = sqrt(2)*V12__A*V12__c_d*V12__open*sqrt(1.0/V12__rho)*((branch_1_ > 0) ? (1) : ((branch_1_ < 0) ? (-1) : (bgc_sign(V12__b1__e))))*sqrt(fabs(V12__b1__e));  /* R element 'V12.valve': V12.b1.f = sqrt(2)*V12.A*V12.c_d*V12.open*sqrt(1/V12.rho)*sqrt(Abs(V12.b1.e))*sign(V12.b1.e) */
     const double b4__e = T2__b1__e;  /* 0-junction 'T2.pressure': b4.e = T2.b1.e */
     const double T3__b1__e = T3__g*T3__rho*T3__store__q/T3__A;  /* C element 'T3.store': T3.b1.e = T3.g*T3.rho*T3.store.q/T3.A */
     const double b5__e = T3__b1__e;  /* 0-junction 'T3.pressure': b5.e = T3.b1.e */
     const double V23__b1__e = b4__e - b5__e;  /* 1-junction 'V23.through' (efforts sum to zero): V23.b1.e = b4.e - b5.e */
     const double V23__open = 1;  /* signal V23.open = 1 */
-    const double V23__b1__f = sqrt(2)*V23__A*V23__c_d*V23__open*sqrt(1.0/V23__rho)*((branch_2 > 0) ? (1) : ((branch_2 < 0) ? (-1) : (bgc_sign(V23__b1__e))))*sqrt(fabs(V23__b1__e));  /* R element 'V23.valve': V23.b1.f = sqrt(2)*V23.A*V23.c_d*V23.open*sqrt(1/V23.rho)*sqrt(Abs(V23.b1.e))*sign(V23.b1.e) */
+    const double V23__b1__f = sqrt(2)*V23__A*V23__c_d*V23__open*sqrt(1.0/V23__rho)*((branch_2_ > 0) ? (1) : ((branch_2_ < 0) ? (-1) : (bgc_sign(V23__b1__e))))*sqrt(fabs(V23__b1__e));  /* R element 'V23.valve': V23.b1.f = sqrt(2)*V23.A*V23.c_d*V23.open*sqrt(1/V23.rho)*sqrt(Abs(V23.b1.e))*sign(V23.b1.e) */
     const double b6__e = T3__b1__e;  /* 0-junction 'T3.pressure': b6.e = T3.b1.e */
     const double b7__e = p0;  /* effort source 'environment': b7.e = p0 */
     const double V30__b1__e = b6__e - b7__e;  /* 1-junction 'V30.through' (efforts sum to zero): V30.b1.e = b6.e - b7.e */
     const double V30__open = 1;  /* signal V30.open = 1 */
-    const double V30__b1__f = sqrt(2)*V30__A*V30__c_d*V30__open*sqrt(1.0/V30__rho)*((branch_3 > 0) ? (1) : ((branch_3 < 0) ? (-1) : (bgc_sign(V30__b1__e))))*sqrt(fabs(V30__b1__e));  /* R element 'V30.valve': V30.b1.f = sqrt(2)*V30.A*V30.c_d*V30.open*sqrt(1/V30.rho)*sqrt(Abs(V30.b1.e))*sign(V30.b1.e) */
+    const double V30__b1__f = sqrt(2)*V30__A*V30__c_d*V30__open*sqrt(1.0/V30__rho)*((branch_3_ > 0) ? (1) : ((branch_3_ < 0) ? (-1) : (bgc_sign(V30__b1__e))))*sqrt(fabs(V30__b1__e));  /* R element 'V30.valve': V30.b1.f = sqrt(2)*V30.A*V30.c_d*V30.open*sqrt(1/V30.rho)*sqrt(Abs(V30.b1.e))*sign(V30.b1.e) */
     const double T1__h = T1__b1__e/(T1__g*T1__rho);  /* signal T1.h = T1.store.e/(T1.g*T1.rho) */
     const double V12__Q = V12__b1__f;  /* signal V12.Q = V12.valve.f */
     const double T2__h = T2__b1__e/(T2__g*T2__rho);  /* signal T2.h = T2.store.e/(T2.g*T2.rho) */
     const double V23__Q = V23__b1__f;  /* signal V23.Q = V23.valve.f */
     const double T3__h = T3__b1__e/(T3__g*T3__rho);  /* signal T3.h = T3.store.e/(T3.g*T3.rho) */
     const double V30__Q = V30__b1__f;  /* signal V30.Q = V30.valve.f */
-    const double h_ref = h_set*((scenario == 2) ? (((branch_4 > 0) ? (t/t_ramp) : ((branch_4 < 0) ? (1) : (bgc_min(1, t/t_ramp))))) : (1));  /* signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True)) */
+    const double h_ref = h_set*((scenario == 2) ? (((branch_4_ > 0) ? (t/t_ramp) : ((branch_4_ < 0) ? (1) : (bgc_min(1, t/t_ramp))))) : (1));  /* signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True)) */
     out[THREE_TANK_Y_h1] = T1__h;  /* output h1 = T1.h */
     out[THREE_TANK_Y_h2] = T2__h;  /* output h2 = T2.h */
     out[THREE_TANK_Y_h3] = T3__h;  /* output h3 = T3.h */
@@ -369,35 +369,35 @@ int three_tank_jacobian(double t, const double *x, const double *u, const double
     const double pump_limit__hi = bgc_c[THREE_TANK_C_pump_limit__hi];  /* parameter pump_limit.hi = Q_max */
     const double pump_lag__k = bgc_c[THREE_TANK_C_pump_lag__k];  /* parameter pump_lag.k = k_p */
     const double pump_lag__tau = bgc_c[THREE_TANK_C_pump_lag__tau];  /* parameter pump_lag.tau = tau_p */
-    const double branch_1 = modes[THREE_TANK_M_branch_1];  /* held side of Abs(V12.b1.e) in R element 'V12.valve' */
-    const double branch_2 = modes[THREE_TANK_M_branch_2];  /* held side of Abs(V23.b1.e) in R element 'V23.valve' */
-    const double branch_3 = modes[THREE_TANK_M_branch_3];  /* held side of Abs(V30.b1.e) in R element 'V30.valve' */
-    const double branch_4 = modes[THREE_TANK_M_branch_4];  /* held side of Min(1, t/t_ramp) in signal h_ref */
-    const double branch_5 = modes[THREE_TANK_M_branch_5];  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y */
-    const double branch_6 = modes[THREE_TANK_M_branch_6];  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y */
+    const double branch_1_ = modes[THREE_TANK_M_branch_1_];  /* held side of Abs(V12.b1.e) in R element 'V12.valve' */
+    const double branch_2_ = modes[THREE_TANK_M_branch_2_];  /* held side of Abs(V23.b1.e) in R element 'V23.valve' */
+    const double branch_3_ = modes[THREE_TANK_M_branch_3_];  /* held side of Abs(V30.b1.e) in R element 'V30.valve' */
+    const double branch_4_ = modes[THREE_TANK_M_branch_4_];  /* held side of Min(1, t/t_ramp) in signal h_ref */
+    const double branch_5_ = modes[THREE_TANK_M_branch_5_];  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y */
+    const double branch_6_ = modes[THREE_TANK_M_branch_6_];  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y */
     const double cse_0 = T1__g*T1__rho/T1__A;
     const double cse_1 = T2__g*T2__rho/T2__A;
     const double cse_2 = T2__store__q*cse_1;
     const double cse_3 = -T1__store__q*cse_0 + cse_2;
     const double cse_4 = (1.0/2.0)*sqrt(2);
-    const double cse_5 = V12__A*V12__c_d*cse_4*sqrt(1.0/V12__rho)*((branch_1 > 0) ? (1) : ((branch_1 < 0) ? (-1) : (-bgc_sign(cse_3))))*bgc_sign(cse_3)/sqrt(fabs(cse_3));
+    const double cse_5 = V12__A*V12__c_d*cse_4*sqrt(1.0/V12__rho)*((branch_1_ > 0) ? (1) : ((branch_1_ < 0) ? (-1) : (-bgc_sign(cse_3))))*bgc_sign(cse_3)/sqrt(fabs(cse_3));
     const double cse_6 = cse_0*cse_5;
     const double cse_7 = cse_1*cse_5;
     const double cse_8 = T3__g*T3__rho/T3__A;
     const double cse_9 = T3__store__q*cse_8;
     const double cse_10 = -cse_2 + cse_9;
-    const double cse_11 = V23__A*V23__c_d*cse_4*sqrt(1.0/V23__rho)*((branch_2 > 0) ? (1) : ((branch_2 < 0) ? (-1) : (-bgc_sign(cse_10))))*bgc_sign(cse_10)/sqrt(fabs(cse_10));
+    const double cse_11 = V23__A*V23__c_d*cse_4*sqrt(1.0/V23__rho)*((branch_2_ > 0) ? (1) : ((branch_2_ < 0) ? (-1) : (-bgc_sign(cse_10))))*bgc_sign(cse_10)/sqrt(fabs(cse_10));
     const double cse_12 = cse_1*cse_11;
     const double cse_13 = cse_11*cse_8;
     const double cse_14 = -cse_9 + p0;
     const double cse_15 = 1/(g*rho);
     const double cse_16 = cse_15*cse_8;
     const double cse_17 = controller__N/controller__Td;
-    const double cse_18 = branch_6 > 0 || branch_5 < 0;
+    const double cse_18 = branch_6_ > 0 || branch_5_ < 0;
     const double cse_19 = controller__K*(-controller__N*cse_16 - cse_16);
-    const double cse_20 = branch_5 > 0 && branch_6 < 0;
+    const double cse_20 = branch_5_ > 0 && branch_6_ < 0;
     const double cse_21 = scenario == 2;
-    const double cse_22 = branch_4 > 0;
+    const double cse_22 = branch_4_ > 0;
     const double cse_23 = 1.0/t_ramp;
     const double cse_24 = cse_23*t;
     const double cse_25 = cse_15*cse_9;
@@ -406,7 +406,7 @@ int three_tank_jacobian(double t, const double *x, const double *u, const double
     const double cse_28 = controller__N*(cse_23*h_set*t - cse_26) + cse_27;
     const double cse_29 = controller__K*(cse_24*h_set + cse_28);
     const double cse_30 = pump_limit__lo < cse_29;
-    const double cse_31 = branch_4 < 0;
+    const double cse_31 = branch_4_ < 0;
     const double cse_32 = controller__K*(controller__N*(-cse_26 + h_set) + cse_27 + h_set);
     const double cse_33 = pump_limit__hi > cse_32 && pump_limit__lo < cse_32;
     const double cse_34 = bgc_min(1, cse_24);
@@ -425,7 +425,7 @@ int three_tank_jacobian(double t, const double *x, const double *u, const double
     out[THREE_TANK_N_STATES * THREE_TANK_X_T2__store__q + THREE_TANK_X_T2__store__q] = cse_12 + cse_7;  /* d der(T2.store.q) / d T2.store.q */
     out[THREE_TANK_N_STATES * THREE_TANK_X_T2__store__q + THREE_TANK_X_T3__store__q] = -cse_13;  /* d der(T2.store.q) / d T3.store.q */
     out[THREE_TANK_N_STATES * THREE_TANK_X_T3__store__q + THREE_TANK_X_T2__store__q] = -cse_12;  /* d der(T3.store.q) / d T2.store.q */
-    out[THREE_TANK_N_STATES * THREE_TANK_X_T3__store__q + THREE_TANK_X_T3__store__q] = V30__A*V30__c_d*cse_4*cse_8*sqrt(1.0/V30__rho)*((branch_3 > 0) ? (1) : ((branch_3 < 0) ? (-1) : (-bgc_sign(cse_14))))*bgc_sign(cse_14)/sqrt(fabs(cse_14)) + cse_13;  /* d der(T3.store.q) / d T3.store.q */
+    out[THREE_TANK_N_STATES * THREE_TANK_X_T3__store__q + THREE_TANK_X_T3__store__q] = V30__A*V30__c_d*cse_4*cse_8*sqrt(1.0/V30__rho)*((branch_3_ > 0) ? (1) : ((branch_3_ < 0) ? (-1) : (-bgc_sign(cse_14))))*bgc_sign(cse_14)/sqrt(fabs(cse_14)) + cse_13;  /* d der(T3.store.q) / d T3.store.q */
     out[THREE_TANK_N_STATES * THREE_TANK_X_controller__xi + THREE_TANK_X_T3__store__q] = -cse_16/controller__Ti;  /* d der(controller.xi) / d T3.store.q */
     out[THREE_TANK_N_STATES * THREE_TANK_X_controller__z + THREE_TANK_X_T3__store__q] = -cse_16*cse_17;  /* d der(controller.z) / d T3.store.q */
     out[THREE_TANK_N_STATES * THREE_TANK_X_controller__z + THREE_TANK_X_controller__z] = -cse_17;  /* d der(controller.z) / d controller.z */
@@ -481,9 +481,9 @@ int three_tank_output_jacobian(double t, const double *x, const double *u, const
     const double T3__g = bgc_c[THREE_TANK_C_T3__g];  /* parameter T3.g = g */
     const double V30__A = bgc_c[THREE_TANK_C_V30__A];  /* parameter V30.A = A_V */
     const double V30__rho = bgc_c[THREE_TANK_C_V30__rho];  /* parameter V30.rho = rho */
-    const double branch_1 = modes[THREE_TANK_M_branch_1];  /* held side of Abs(V12.b1.e) in R element 'V12.valve' */
-    const double branch_2 = modes[THREE_TANK_M_branch_2];  /* held side of Abs(V23.b1.e) in R element 'V23.valve' */
-    const double branch_3 = modes[THREE_TANK_M_branch_3];  /* held side of Abs(V30.b1.e) in R element 'V30.valve' */
+    const double branch_1_ = modes[THREE_TANK_M_branch_1_];  /* held side of Abs(V12.b1.e) in R element 'V12.valve' */
+    const double branch_2_ = modes[THREE_TANK_M_branch_2_];  /* held side of Abs(V23.b1.e) in R element 'V23.valve' */
+    const double branch_3_ = modes[THREE_TANK_M_branch_3_];  /* held side of Abs(V30.b1.e) in R element 'V30.valve' */
     const double cse_40 = 1.0/T1__A;
     const double cse_41 = 1.0/T2__A;
     const double cse_42 = 1.0/T3__A;
@@ -492,11 +492,11 @@ int three_tank_output_jacobian(double t, const double *x, const double *u, const
     const double cse_45 = T2__store__q*cse_44;
     const double cse_46 = -T1__store__q*cse_43 + cse_45;
     const double cse_47 = (1.0/2.0)*sqrt(2);
-    const double cse_48 = V12__A*V12__c_d*cse_47*sqrt(1.0/V12__rho)*((branch_1 > 0) ? (1) : ((branch_1 < 0) ? (-1) : (-bgc_sign(cse_46))))*bgc_sign(cse_46)/sqrt(fabs(cse_46));
+    const double cse_48 = V12__A*V12__c_d*cse_47*sqrt(1.0/V12__rho)*((branch_1_ > 0) ? (1) : ((branch_1_ < 0) ? (-1) : (-bgc_sign(cse_46))))*bgc_sign(cse_46)/sqrt(fabs(cse_46));
     const double cse_49 = T3__g*T3__rho*cse_42;
     const double cse_50 = T3__store__q*cse_49;
     const double cse_51 = -cse_45 + cse_50;
-    const double cse_52 = V23__A*V23__c_d*cse_47*sqrt(1.0/V23__rho)*((branch_2 > 0) ? (1) : ((branch_2 < 0) ? (-1) : (-bgc_sign(cse_51))))*bgc_sign(cse_51)/sqrt(fabs(cse_51));
+    const double cse_52 = V23__A*V23__c_d*cse_47*sqrt(1.0/V23__rho)*((branch_2_ > 0) ? (1) : ((branch_2_ < 0) ? (-1) : (-bgc_sign(cse_51))))*bgc_sign(cse_51)/sqrt(fabs(cse_51));
     const double cse_53 = -cse_50 + p0;
     for (bgc_i = 0; bgc_i < THREE_TANK_N_OUTPUTS * THREE_TANK_N_STATES; ++bgc_i) {
         out[bgc_i] = 0.0;
@@ -509,7 +509,7 @@ int three_tank_output_jacobian(double t, const double *x, const double *u, const
     out[THREE_TANK_N_STATES * THREE_TANK_Y_Q12 + THREE_TANK_X_T2__store__q] = cse_44*cse_48;  /* d Q12 / d T2.store.q */
     out[THREE_TANK_N_STATES * THREE_TANK_Y_Q23 + THREE_TANK_X_T2__store__q] = -cse_44*cse_52;  /* d Q23 / d T2.store.q */
     out[THREE_TANK_N_STATES * THREE_TANK_Y_Q23 + THREE_TANK_X_T3__store__q] = cse_49*cse_52;  /* d Q23 / d T3.store.q */
-    out[THREE_TANK_N_STATES * THREE_TANK_Y_Q30 + THREE_TANK_X_T3__store__q] = -V30__A*V30__c_d*cse_47*cse_49*sqrt(1.0/V30__rho)*((branch_3 > 0) ? (1) : ((branch_3 < 0) ? (-1) : (-bgc_sign(cse_53))))*bgc_sign(cse_53)/sqrt(fabs(cse_53));  /* d Q30 / d T3.store.q */
+    out[THREE_TANK_N_STATES * THREE_TANK_Y_Q30 + THREE_TANK_X_T3__store__q] = -V30__A*V30__c_d*cse_47*cse_49*sqrt(1.0/V30__rho)*((branch_3_ > 0) ? (1) : ((branch_3_ < 0) ? (-1) : (-bgc_sign(cse_53))))*bgc_sign(cse_53)/sqrt(fabs(cse_53));  /* d Q30 / d T3.store.q */
     return THREE_TANK_OK;
 }
 
@@ -557,13 +557,13 @@ int three_tank_events(double t, const double *x, const double *u, const double *
     const double controller__N = bgc_c[THREE_TANK_C_controller__N];  /* parameter controller.N = N_d */
     const double pump_limit__lo = bgc_c[THREE_TANK_C_pump_limit__lo];  /* parameter pump_limit.lo = Q_min */
     const double pump_limit__hi = bgc_c[THREE_TANK_C_pump_limit__hi];  /* parameter pump_limit.hi = Q_max */
-    const double branch_4 = modes[THREE_TANK_M_branch_4];  /* held side of Min(1, t/t_ramp) in signal h_ref */
+    const double branch_4_ = modes[THREE_TANK_M_branch_4_];  /* held side of Min(1, t/t_ramp) in signal h_ref */
     out[0] = -T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A;  /* Abs(V12.b1.e) in R element 'V12.valve' */
     out[1] = -T3__g*T3__rho*T3__store__q/T3__A + T2__g*T2__rho*T2__store__q/T2__A;  /* Abs(V23.b1.e) in R element 'V23.valve' */
     out[2] = -p0 + T3__g*T3__rho*T3__store__q/T3__A;  /* Abs(V30.b1.e) in R element 'V30.valve' */
     out[3] = -t/t_ramp + 1;  /* Min(1, t/t_ramp) in signal h_ref */
-    out[4] = controller__K*(controller__N*(-controller__z + h_set*((scenario == 2) ? (((branch_4 > 0) ? (t/t_ramp) : ((branch_4 < 0) ? (1) : (bgc_min(1, t/t_ramp))))) : (1)) - T3__g*T3__rho*T3__store__q/(T3__A*g*rho)) + controller__xi + h_set*((scenario == 2) ? (((branch_4 > 0) ? (t/t_ramp) : ((branch_4 < 0) ? (1) : (bgc_min(1, t/t_ramp))))) : (1)) - T3__g*T3__rho*T3__store__q/(T3__A*g*rho)) - pump_limit__lo;  /* limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y */
-    out[5] = controller__K*(controller__N*(-controller__z + h_set*((scenario == 2) ? (((branch_4 > 0) ? (t/t_ramp) : ((branch_4 < 0) ? (1) : (bgc_min(1, t/t_ramp))))) : (1)) - T3__g*T3__rho*T3__store__q/(T3__A*g*rho)) + controller__xi + h_set*((scenario == 2) ? (((branch_4 > 0) ? (t/t_ramp) : ((branch_4 < 0) ? (1) : (bgc_min(1, t/t_ramp))))) : (1)) - T3__g*T3__rho*T3__store__q/(T3__A*g*rho)) - pump_limit__hi;  /* limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y */
+    out[4] = controller__K*(controller__N*(-controller__z + h_set*((scenario == 2) ? (((branch_4_ > 0) ? (t/t_ramp) : ((branch_4_ < 0) ? (1) : (bgc_min(1, t/t_ramp))))) : (1)) - T3__g*T3__rho*T3__store__q/(T3__A*g*rho)) + controller__xi + h_set*((scenario == 2) ? (((branch_4_ > 0) ? (t/t_ramp) : ((branch_4_ < 0) ? (1) : (bgc_min(1, t/t_ramp))))) : (1)) - T3__g*T3__rho*T3__store__q/(T3__A*g*rho)) - pump_limit__lo;  /* limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y */
+    out[5] = controller__K*(controller__N*(-controller__z + h_set*((scenario == 2) ? (((branch_4_ > 0) ? (t/t_ramp) : ((branch_4_ < 0) ? (1) : (bgc_min(1, t/t_ramp))))) : (1)) - T3__g*T3__rho*T3__store__q/(T3__A*g*rho)) + controller__xi + h_set*((scenario == 2) ? (((branch_4_ > 0) ? (t/t_ramp) : ((branch_4_ < 0) ? (1) : (bgc_min(1, t/t_ramp))))) : (1)) - T3__g*T3__rho*T3__store__q/(T3__A*g*rho)) - pump_limit__hi;  /* limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y */
     if (isnan(modes[0])) {  /* a released branch (chattering) crosses no more */
         out[0] = 1.0;
     }
@@ -607,30 +607,30 @@ int three_tank_apply_event(int event, double t, double *x, const double *u, cons
     (void)x;
     (void)u;
     (void)p;
-    const double branch_1 = modes[THREE_TANK_M_branch_1];  /* held side of Abs(V12.b1.e) in R element 'V12.valve' */
-    const double branch_2 = modes[THREE_TANK_M_branch_2];  /* held side of Abs(V23.b1.e) in R element 'V23.valve' */
-    const double branch_3 = modes[THREE_TANK_M_branch_3];  /* held side of Abs(V30.b1.e) in R element 'V30.valve' */
-    const double branch_4 = modes[THREE_TANK_M_branch_4];  /* held side of Min(1, t/t_ramp) in signal h_ref */
-    const double branch_5 = modes[THREE_TANK_M_branch_5];  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y */
-    const double branch_6 = modes[THREE_TANK_M_branch_6];  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y */
+    const double branch_1_ = modes[THREE_TANK_M_branch_1_];  /* held side of Abs(V12.b1.e) in R element 'V12.valve' */
+    const double branch_2_ = modes[THREE_TANK_M_branch_2_];  /* held side of Abs(V23.b1.e) in R element 'V23.valve' */
+    const double branch_3_ = modes[THREE_TANK_M_branch_3_];  /* held side of Abs(V30.b1.e) in R element 'V30.valve' */
+    const double branch_4_ = modes[THREE_TANK_M_branch_4_];  /* held side of Min(1, t/t_ramp) in signal h_ref */
+    const double branch_5_ = modes[THREE_TANK_M_branch_5_];  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y */
+    const double branch_6_ = modes[THREE_TANK_M_branch_6_];  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y */
     switch (event) {
     case 0:  /* Abs(V12.b1.e) in R element 'V12.valve' */
-        modes[THREE_TANK_M_branch_1] = -branch_1;  /* branch#1 = -branch#1 */
+        modes[THREE_TANK_M_branch_1_] = -branch_1_;  /* branch[1] = -branch[1] */
         return THREE_TANK_OK;
     case 1:  /* Abs(V23.b1.e) in R element 'V23.valve' */
-        modes[THREE_TANK_M_branch_2] = -branch_2;  /* branch#2 = -branch#2 */
+        modes[THREE_TANK_M_branch_2_] = -branch_2_;  /* branch[2] = -branch[2] */
         return THREE_TANK_OK;
     case 2:  /* Abs(V30.b1.e) in R element 'V30.valve' */
-        modes[THREE_TANK_M_branch_3] = -branch_3;  /* branch#3 = -branch#3 */
+        modes[THREE_TANK_M_branch_3_] = -branch_3_;  /* branch[3] = -branch[3] */
         return THREE_TANK_OK;
     case 3:  /* Min(1, t/t_ramp) in signal h_ref */
-        modes[THREE_TANK_M_branch_4] = -branch_4;  /* branch#4 = -branch#4 */
+        modes[THREE_TANK_M_branch_4_] = -branch_4_;  /* branch[4] = -branch[4] */
         return THREE_TANK_OK;
     case 4:  /* limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y */
-        modes[THREE_TANK_M_branch_5] = -branch_5;  /* branch#5 = -branch#5 */
+        modes[THREE_TANK_M_branch_5_] = -branch_5_;  /* branch[5] = -branch[5] */
         return THREE_TANK_OK;
     case 5:  /* limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y */
-        modes[THREE_TANK_M_branch_6] = -branch_6;  /* branch#6 = -branch#6 */
+        modes[THREE_TANK_M_branch_6_] = -branch_6_;  /* branch[6] = -branch[6] */
         return THREE_TANK_OK;
     default:
         return THREE_TANK_ERROR_EVENT;
@@ -774,12 +774,12 @@ const char *three_tank_parameter_name(int index)
 const char *three_tank_mode_name(int index)
 {
     switch (index) {
-    case THREE_TANK_M_branch_1: return "branch#1";
-    case THREE_TANK_M_branch_2: return "branch#2";
-    case THREE_TANK_M_branch_3: return "branch#3";
-    case THREE_TANK_M_branch_4: return "branch#4";
-    case THREE_TANK_M_branch_5: return "branch#5";
-    case THREE_TANK_M_branch_6: return "branch#6";
+    case THREE_TANK_M_branch_1_: return "branch[1]";
+    case THREE_TANK_M_branch_2_: return "branch[2]";
+    case THREE_TANK_M_branch_3_: return "branch[3]";
+    case THREE_TANK_M_branch_4_: return "branch[4]";
+    case THREE_TANK_M_branch_5_: return "branch[5]";
+    case THREE_TANK_M_branch_6_: return "branch[6]";
     default: return 0;
     }
 }

@@ -75,12 +75,12 @@
 #define THREE_TANK_P_pump_lag__y0 21  /* initial output [m^3/s] */
 
 /* modes: modes[...] */
-#define THREE_TANK_M_branch_1 0  /* held side of Abs(V12.b1.e) in R element 'V12.valve' */
-#define THREE_TANK_M_branch_2 1  /* held side of Abs(V23.b1.e) in R element 'V23.valve' */
-#define THREE_TANK_M_branch_3 2  /* held side of Abs(V30.b1.e) in R element 'V30.valve' */
-#define THREE_TANK_M_branch_4 3  /* held side of Min(1, t/t_ramp) in signal h_ref */
-#define THREE_TANK_M_branch_5 4  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y */
-#define THREE_TANK_M_branch_6 5  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y */
+#define THREE_TANK_M_branch_1_ 0  /* held side of Abs(V12.b1.e) in R element 'V12.valve' */
+#define THREE_TANK_M_branch_2_ 1  /* held side of Abs(V23.b1.e) in R element 'V23.valve' */
+#define THREE_TANK_M_branch_3_ 2  /* held side of Abs(V30.b1.e) in R element 'V30.valve' */
+#define THREE_TANK_M_branch_4_ 3  /* held side of Min(1, t/t_ramp) in signal h_ref */
+#define THREE_TANK_M_branch_5_ 4  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y */
+#define THREE_TANK_M_branch_6_ 5  /* held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y */
 
 /* parameter-derived constants: out[...] of three_tank_constants */
 #define THREE_TANK_C_T1__A 0  /* parameter T1.A = A_T [m^2] */

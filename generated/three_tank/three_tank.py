@@ -226,12 +226,12 @@ PARAMETER_DESCRIPTIONS = (
 )
 
 MODE_NAMES = (
-    'branch#1',
-    'branch#2',
-    'branch#3',
-    'branch#4',
-    'branch#5',
-    'branch#6',
+    'branch[1]',
+    'branch[2]',
+    'branch[3]',
+    'branch[4]',
+    'branch[5]',
+    'branch[6]',
 )
 MODE_INITIAL = (
     0.0,
@@ -604,12 +604,12 @@ def rhs(t, x, u, p, modes):
     pump_limit__hi = bgc_c[20]  # parameter pump_limit.hi = Q_max
     pump_lag__k = bgc_c[21]  # parameter pump_lag.k = k_p
     pump_lag__tau = bgc_c[22]  # parameter pump_lag.tau = tau_p
-    branch_1 = modes[0]  # held side of Abs(V12.b1.e) in R element 'V12.valve'
-    branch_2 = modes[1]  # held side of Abs(V23.b1.e) in R element 'V23.valve'
-    branch_3 = modes[2]  # held side of Abs(V30.b1.e) in R element 'V30.valve'
-    branch_4 = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref
-    branch_5 = modes[4]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y
-    branch_6 = modes[5]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y
+    branch_1_ = modes[0]  # held side of Abs(V12.b1.e) in R element 'V12.valve'
+    branch_2_ = modes[1]  # held side of Abs(V23.b1.e) in R element 'V23.valve'
+    branch_3_ = modes[2]  # held side of Abs(V30.b1.e) in R element 'V30.valve'
+    branch_4_ = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref
+    branch_5_ = modes[4]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y
+    branch_6_ = modes[5]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y
     b1__f = ((Q_s0*_bgc_step(t)) if ((scenario == 0)) else (pump_lag__y))  # modulated flow source 'pump': b1.f = Piecewise((Q_s0*step(t), Eq(scenario, 0)), (pump_lag.y, True))
     T1__b1__e = _bgc_div(T1__g*T1__rho*T1__store__q, T1__A)  # C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A
     b2__e = T1__b1__e  # 0-junction 'T1.pressure': b2.e = T1.b1.e
@@ -617,7 +617,7 @@ def rhs(t, x, u, p, modes):
     b3__e = T2__b1__e  # 0-junction 'T2.pressure': b3.e = T2.b1.e
     V12__b1__e = b2__e - b3__e  # 1-junction 'V12.through' (efforts sum to zero): V12.b1.e = b2.e - b3.e
     V12__open = 1  # signal V12.open = 1
-    V12__b1__f = _bgc_sqrt(2)*V12__A*V12__c_d*V12__open*_bgc_sqrt(_bgc_div(1, V12__rho))*((1) if ((branch_1 > 0)) else (-1) if ((branch_1 < 0)) else (_bgc_sign(V12__b1__e)))*_bgc_sqrt(abs(V12__b1__e))  # R element 'V12.valve': V12.b1.f = sqrt(2)*V12.A*V12.c_d*V12.open*sqrt(1/V12.rho)*sqrt(Abs(V12.b1.e))*sign(V12.b1.e)
+    V12__b1__f = _bgc_sqrt(2)*V12__A*V12__c_d*V12__open*_bgc_sqrt(_bgc_div(1, V12__rho))*((1) if ((branch_1_ > 0)) else (-1) if ((branch_1_ < 0)) else (_bgc_sign(V12__b1__e)))*_bgc_sqrt(abs(V12__b1__e))  # R element 'V12.valve': V12.b1.f = sqrt(2)*V12.A*V12.c_d*V12.open*sqrt(1/V12.rho)*sqrt(Abs(V12.b1.e))*sign(V12.b1.e)
     b2__f = V12__b1__f  # 1-junction 'V12.through': b2.f = V12.b1.f
     T1__b1__f = b1__f - b2__f  # 0-junction 'T1.pressure' (flows sum to zero): T1.b1.f = b1.f - b2.f
     b3__f = V12__b1__f  # 1-junction 'V12.through': b3.f = V12.b1.f
@@ -626,7 +626,7 @@ def rhs(t, x, u, p, modes):
     b5__e = T3__b1__e  # 0-junction 'T3.pressure': b5.e = T3.b1.e
     V23__b1__e = b4__e - b5__e  # 1-junction 'V23.through' (efforts sum to zero): V23.b1.e = b4.e - b5.e
     V23__open = 1  # signal V23.open = 1
-    V23__b1__f = _bgc_sqrt(2)*V23__A*V23__c_d*V23__open*_bgc_sqrt(_bgc_div(1, V23__rho))*((1) if ((branch_2 > 0)) else (-1) if ((branch_2 < 0)) else (_bgc_sign(V23__b1__e)))*_bgc_sqrt(abs(V23__b1__e))  # R element 'V23.valve': V23.b1.f = sqrt(2)*V23.A*V23.c_d*V23.open*sqrt(1/V23.rho)*sqrt(Abs(V23.b1.e))*sign(V23.b1.e)
+    V23__b1__f = _bgc_sqrt(2)*V23__A*V23__c_d*V23__open*_bgc_sqrt(_bgc_div(1, V23__rho))*((1) if ((branch_2_ > 0)) else (-1) if ((branch_2_ < 0)) else (_bgc_sign(V23__b1__e)))*_bgc_sqrt(abs(V23__b1__e))  # R element 'V23.valve': V23.b1.f = sqrt(2)*V23.A*V23.c_d*V23.open*sqrt(1/V23.rho)*sqrt(Abs(V23.b1.e))*sign(V23.b1.e)
     b4__f = V23__b1__f  # 1-junction 'V23.through': b4.f = V23.b1.f
     T2__b1__f = b3__f - b4__f  # 0-junction 'T2.pressure' (flows sum to zero): T2.b1.f = b3.f - b4.f
     b5__f = V23__b1__f  # 1-junction 'V23.through': b5.f = V23.b1.f
@@ -635,16 +635,16 @@ def rhs(t, x, u, p, modes):
     b7__e = p0  # effort source 'environment': b7.e = p0
     V30__b1__e = b6__e - b7__e  # 1-junction 'V30.through' (efforts sum to zero): V30.b1.e = b6.e - b7.e
     V30__open = 1  # signal V30.open = 1
-    V30__b1__f = _bgc_sqrt(2)*V30__A*V30__c_d*V30__open*_bgc_sqrt(_bgc_div(1, V30__rho))*((1) if ((branch_3 > 0)) else (-1) if ((branch_3 < 0)) else (_bgc_sign(V30__b1__e)))*_bgc_sqrt(abs(V30__b1__e))  # R element 'V30.valve': V30.b1.f = sqrt(2)*V30.A*V30.c_d*V30.open*sqrt(1/V30.rho)*sqrt(Abs(V30.b1.e))*sign(V30.b1.e)
+    V30__b1__f = _bgc_sqrt(2)*V30__A*V30__c_d*V30__open*_bgc_sqrt(_bgc_div(1, V30__rho))*((1) if ((branch_3_ > 0)) else (-1) if ((branch_3_ < 0)) else (_bgc_sign(V30__b1__e)))*_bgc_sqrt(abs(V30__b1__e))  # R element 'V30.valve': V30.b1.f = sqrt(2)*V30.A*V30.c_d*V30.open*sqrt(1/V30.rho)*sqrt(Abs(V30.b1.e))*sign(V30.b1.e)
     b6__f = V30__b1__f  # 1-junction 'V30.through': b6.f = V30.b1.f
     b8__f = 0  # effort detector 'level_sensor': b8.f = 0 (an ideal sensor draws no power)
     T3__b1__f = b5__f - b6__f - b8__f  # 0-junction 'T3.pressure' (flows sum to zero): T3.b1.f = b5.f - b6.f - b8.f
     h3_measured = _bgc_div(b8__e, g*rho)  # signal h3_measured = level_sensor.e/(g*rho)
-    h_ref = h_set*((((_bgc_div(t, t_ramp)) if ((branch_4 > 0)) else (1) if ((branch_4 < 0)) else (_bgc_min(1, _bgc_div(t, t_ramp))))) if ((scenario == 2)) else (1))  # signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
+    h_ref = h_set*((((_bgc_div(t, t_ramp)) if ((branch_4_ > 0)) else (1) if ((branch_4_ < 0)) else (_bgc_min(1, _bgc_div(t, t_ramp))))) if ((scenario == 2)) else (1))  # signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
     controller__u = -h3_measured + h_ref  # signal controller.u = -h3_measured + h_ref
     controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi)  # signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi)
     pump_limit__u = controller__y  # signal pump_limit.u = controller.y
-    pump_limit__y = ((pump_limit__lo) if ((branch_5 < 0)) else (pump_limit__hi) if ((branch_6 > 0)) else (pump_limit__u) if ((branch_5 > 0) and (branch_6 < 0)) else (_bgc_limit(pump_limit__u, pump_limit__lo, pump_limit__hi)))  # signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
+    pump_limit__y = ((pump_limit__lo) if ((branch_5_ < 0)) else (pump_limit__hi) if ((branch_6_ > 0)) else (pump_limit__u) if ((branch_5_ > 0) and (branch_6_ < 0)) else (_bgc_limit(pump_limit__u, pump_limit__lo, pump_limit__hi)))  # signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
     pump_lag__u = pump_limit__y  # signal pump_lag.u = pump_limit.y
     out = numpy.empty(6)
     out[0] = T1__b1__f  # C element 'T1.store': dT1.store.q/dt = T1.b1.f
@@ -700,12 +700,12 @@ def rhs_vectorized(t, x, u, p, modes):
     pump_limit__hi = bgc_c[20]  # parameter pump_limit.hi = Q_max
     pump_lag__k = bgc_c[21]  # parameter pump_lag.k = k_p
     pump_lag__tau = bgc_c[22]  # parameter pump_lag.tau = tau_p
-    branch_1 = modes[0]  # held side of Abs(V12.b1.e) in R element 'V12.valve'
-    branch_2 = modes[1]  # held side of Abs(V23.b1.e) in R element 'V23.valve'
-    branch_3 = modes[2]  # held side of Abs(V30.b1.e) in R element 'V30.valve'
-    branch_4 = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref
-    branch_5 = modes[4]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y
-    branch_6 = modes[5]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y
+    branch_1_ = modes[0]  # held side of Abs(V12.b1.e) in R element 'V12.valve'
+    branch_2_ = modes[1]  # held side of Abs(V23.b1.e) in R element 'V23.valve'
+    branch_3_ = modes[2]  # held side of Abs(V30.b1.e) in R element 'V30.valve'
+    branch_4_ = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref
+    branch_5_ = modes[4]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y
+    branch_6_ = modes[5]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y
     b1__f = numpy.where(numpy.equal(scenario, 0), Q_s0*_bgc_vstep(t), pump_lag__y)  # modulated flow source 'pump': b1.f = Piecewise((Q_s0*step(t), Eq(scenario, 0)), (pump_lag.y, True))
     T1__b1__e = T1__g*T1__rho*T1__store__q/T1__A  # C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A
     b2__e = T1__b1__e  # 0-junction 'T1.pressure': b2.e = T1.b1.e
@@ -713,7 +713,7 @@ def rhs_vectorized(t, x, u, p, modes):
     b3__e = T2__b1__e  # 0-junction 'T2.pressure': b3.e = T2.b1.e
     V12__b1__e = b2__e - b3__e  # 1-junction 'V12.through' (efforts sum to zero): V12.b1.e = b2.e - b3.e
     V12__open = 1  # signal V12.open = 1
-    V12__b1__f = numpy.sqrt(2)*V12__A*V12__c_d*V12__open*numpy.sqrt(1/V12__rho)*numpy.where(numpy.greater(branch_1, 0), 1, numpy.where(numpy.less(branch_1, 0), -1, numpy.sign(V12__b1__e)))*numpy.sqrt(abs(V12__b1__e))  # R element 'V12.valve': V12.b1.f = sqrt(2)*V12.A*V12.c_d*V12.open*sqrt(1/V12.rho)*sqrt(Abs(V12.b1.e))*sign(V12.b1.e)
+    V12__b1__f = numpy.sqrt(2)*V12__A*V12__c_d*V12__open*numpy.sqrt(1/V12__rho)*numpy.where(numpy.greater(branch_1_, 0), 1, numpy.where(numpy.less(branch_1_, 0), -1, numpy.sign(V12__b1__e)))*numpy.sqrt(abs(V12__b1__e))  # R element 'V12.valve': V12.b1.f = sqrt(2)*V12.A*V12.c_d*V12.open*sqrt(1/V12.rho)*sqrt(Abs(V12.b1.e))*sign(V12.b1.e)
     b2__f = V12__b1__f  # 1-junction 'V12.through': b2.f = V12.b1.f
     T1__b1__f = b1__f - b2__f  # 0-junction 'T1.pressure' (flows sum to zero): T1.b1.f = b1.f - b2.f
     b3__f = V12__b1__f  # 1-junction 'V12.through': b3.f = V12.b1.f
@@ -722,7 +722,7 @@ def rhs_vectorized(t, x, u, p, modes):
     b5__e = T3__b1__e  # 0-junction 'T3.pressure': b5.e = T3.b1.e
     V23__b1__e = b4__e - b5__e  # 1-junction 'V23.through' (efforts sum to zero): V23.b1.e = b4.e - b5.e
     V23__open = 1  # signal V23.open = 1
-    V23__b1__f = numpy.sqrt(2)*V23__A*V23__c_d*V23__open*numpy.sqrt(1/V23__rho)*numpy.where(numpy.greater(branch_2, 0), 1, numpy.where(numpy.less(branch_2, 0), -1, numpy.sign(V23__b1__e)))*numpy.sqrt(abs(V23__b1__e))  # R element 'V23.valve': V23.b1.f = sqrt(2)*V23.A*V23.c_d*V23.open*sqrt(1/V23.rho)*sqrt(Abs(V23.b1.e))*sign(V23.b1.e)
+    V23__b1__f = numpy.sqrt(2)*V23__A*V23__c_d*V23__open*numpy.sqrt(1/V23__rho)*numpy.where(numpy.greater(branch_2_, 0), 1, numpy.where(numpy.less(branch_2_, 0), -1, numpy.sign(V23__b1__e)))*numpy.sqrt(abs(V23__b1__e))  # R element 'V23.valve': V23.b1.f = sqrt(2)*V23.A*V23.c_d*V23.open*sqrt(1/V23.rho)*sqrt(Abs(V23.b1.e))*sign(V23.b1.e)
     b4__f = V23__b1__f  # 1-junction 'V23.through': b4.f = V23.b1.f
     T2__b1__f = b3__f - b4__f  # 0-junction 'T2.pressure' (flows sum to zero): T2.b1.f = b3.f - b4.f
     b5__f = V23__b1__f  # 1-junction 'V23.through': b5.f = V23.b1.f
@@ -731,16 +731,16 @@ def rhs_vectorized(t, x, u, p, modes):
     b7__e = p0  # effort source 'environment': b7.e = p0
     V30__b1__e = b6__e - b7__e  # 1-junction 'V30.through' (efforts sum to zero): V30.b1.e = b6.e - b7.e
     V30__open = 1  # signal V30.open = 1
-    V30__b1__f = numpy.sqrt(2)*V30__A*V30__c_d*V30__open*numpy.sqrt(1/V30__rho)*numpy.where(numpy.greater(branch_3, 0), 1, numpy.where(numpy.less(branch_3, 0), -1, numpy.sign(V30__b1__e)))*numpy.sqrt(abs(V30__b1__e))  # R element 'V30.valve': V30.b1.f = sqrt(2)*V30.A*V30.c_d*V30.open*sqrt(1/V30.rho)*sqrt(Abs(V30.b1.e))*sign(V30.b1.e)
+    V30__b1__f = numpy.sqrt(2)*V30__A*V30__c_d*V30__open*numpy.sqrt(1/V30__rho)*numpy.where(numpy.greater(branch_3_, 0), 1, numpy.where(numpy.less(branch_3_, 0), -1, numpy.sign(V30__b1__e)))*numpy.sqrt(abs(V30__b1__e))  # R element 'V30.valve': V30.b1.f = sqrt(2)*V30.A*V30.c_d*V30.open*sqrt(1/V30.rho)*sqrt(Abs(V30.b1.e))*sign(V30.b1.e)
     b6__f = V30__b1__f  # 1-junction 'V30.through': b6.f = V30.b1.f
     b8__f = 0  # effort detector 'level_sensor': b8.f = 0 (an ideal sensor draws no power)
     T3__b1__f = b5__f - b6__f - b8__f  # 0-junction 'T3.pressure' (flows sum to zero): T3.b1.f = b5.f - b6.f - b8.f
     h3_measured = b8__e/(g*rho)  # signal h3_measured = level_sensor.e/(g*rho)
-    h_ref = h_set*numpy.where(numpy.equal(scenario, 2), numpy.where(numpy.greater(branch_4, 0), t/t_ramp, numpy.where(numpy.less(branch_4, 0), 1, numpy.minimum(1, t/t_ramp))), 1)  # signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
+    h_ref = h_set*numpy.where(numpy.equal(scenario, 2), numpy.where(numpy.greater(branch_4_, 0), t/t_ramp, numpy.where(numpy.less(branch_4_, 0), 1, numpy.minimum(1, t/t_ramp))), 1)  # signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
     controller__u = -h3_measured + h_ref  # signal controller.u = -h3_measured + h_ref
     controller__y = controller__K*(controller__N*(controller__u - controller__z) + controller__u + controller__xi)  # signal controller.y = controller.K*(controller.N*(controller.u - controller.z) + controller.u + controller.xi)
     pump_limit__u = controller__y  # signal pump_limit.u = controller.y
-    pump_limit__y = numpy.where(numpy.less(branch_5, 0), pump_limit__lo, numpy.where(numpy.greater(branch_6, 0), pump_limit__hi, numpy.where(numpy.logical_and(numpy.greater(branch_5, 0), numpy.less(branch_6, 0)), pump_limit__u, _bgc_vlimit(pump_limit__u, pump_limit__lo, pump_limit__hi))))  # signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
+    pump_limit__y = numpy.where(numpy.less(branch_5_, 0), pump_limit__lo, numpy.where(numpy.greater(branch_6_, 0), pump_limit__hi, numpy.where(numpy.logical_and(numpy.greater(branch_5_, 0), numpy.less(branch_6_, 0)), pump_limit__u, _bgc_vlimit(pump_limit__u, pump_limit__lo, pump_limit__hi))))  # signal pump_limit.y = limit(pump_limit.u, pump_limit.lo, pump_limit.hi)
     pump_lag__u = pump_limit__y  # signal pump_lag.u = pump_limit.y
     out = numpy.empty((6,) + numpy.broadcast_shapes(numpy.shape(t), x.shape[1:]))
     out[0] = T1__b1__f  # C element 'T1.store': dT1.store.q/dt = T1.b1.f
@@ -782,10 +782,10 @@ def outputs(t, x, u, p, modes):
     T3__g = bgc_c[12]  # parameter T3.g = g
     V30__A = bgc_c[13]  # parameter V30.A = A_V
     V30__rho = bgc_c[14]  # parameter V30.rho = rho
-    branch_1 = modes[0]  # held side of Abs(V12.b1.e) in R element 'V12.valve'
-    branch_2 = modes[1]  # held side of Abs(V23.b1.e) in R element 'V23.valve'
-    branch_3 = modes[2]  # held side of Abs(V30.b1.e) in R element 'V30.valve'
-    branch_4 = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref
+    branch_1_ = modes[0]  # held side of Abs(V12.b1.e) in R element 'V12.valve'
+    branch_2_ = modes[1]  # held side of Abs(V23.b1.e) in R element 'V23.valve'
+    branch_3_ = modes[2]  # held side of Abs(V30.b1.e) in R element 'V30.valve'
+    branch_4_ = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref
     b1__f = ((Q_s0*_bgc_step(t)) if ((scenario == 0)) else (pump_lag__y))  # modulated flow source 'pump': b1.f = Piecewise((Q_s0*step(t), Eq(scenario, 0)), (pump_lag.y, True))
     T1__b1__e = _bgc_div(T1__g*T1__rho*T1__store__q, T1__A)  # C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A
     b2__e = T1__b1__e  # 0-junction 'T1.pressure': b2.e = T1.b1.e
@@ -793,25 +793,25 @@ def outputs(t, x, u, p, modes):
     b3__e = T2__b1__e  # 0-junction 'T2.pressure': b3.e = T2.b1.e
     V12__b1__e = b2__e - b3__e  # 1-junction 'V12.through' (efforts sum to zero): V12.b1.e = b2.e - b3.e
     V12__open = 1  # signal V12.open = 1
-    V12__b1__f = _bgc_sqrt(2)*V12__A*V12__c_d*V12__open*_bgc_sqrt(_bgc_div(1, V12__rho))*((1) if ((branch_1 > 0)) else (-1) if ((branch_1 < 0)) else (_bgc_sign(V12__b1__e)))*_bgc_sqrt(abs(V12__b1__e))  # R element 'V12.valve': V12.b1.f = sqrt(2)*V12.A*V12.c_d*V12.open*sqrt(1/V12.rho)*sqrt(Abs(V12.b1.e))*sign(V12.b1.e)
+    V12__b1__f = _bgc_sqrt(2)*V12__A*V12__c_d*V12__open*_bgc_sqrt(_bgc_div(1, V12__rho))*((1) if ((branch_1_ > 0)) else (-1) if ((branch_1_ < 0)) else (_bgc_sign(V12__b1__e)))*_bgc_sqrt(abs(V12__b1__e))  # R element 'V12.valve': V12.b1.f = sqrt(2)*V12.A*V12.c_d*V12.open*sqrt(1/V12.rho)*sqrt(Abs(V12.b1.e))*sign(V12.b1.e)
     b4__e = T2__b1__e  # 0-junction 'T2.pressure': b4.e = T2.b1.e
     T3__b1__e = _bgc_div(T3__g*T3__rho*T3__store__q, T3__A)  # C element 'T3.store': T3.b1.e = T3.g*T3.rho*T3.store.q/T3.A
     b5__e = T3__b1__e  # 0-junction 'T3.pressure': b5.e = T3.b1.e
     V23__b1__e = b4__e - b5__e  # 1-junction 'V23.through' (efforts sum to zero): V23.b1.e = b4.e - b5.e
     V23__open = 1  # signal V23.open = 1
-    V23__b1__f = _bgc_sqrt(2)*V23__A*V23__c_d*V23__open*_bgc_sqrt(_bgc_div(1, V23__rho))*((1) if ((branch_2 > 0)) else (-1) if ((branch_2 < 0)) else (_bgc_sign(V23__b1__e)))*_bgc_sqrt(abs(V23__b1__e))  # R element 'V23.valve': V23.b1.f = sqrt(2)*V23.A*V23.c_d*V23.open*sqrt(1/V23.rho)*sqrt(Abs(V23.b1.e))*sign(V23.b1.e)
+    V23__b1__f = _bgc_sqrt(2)*V23__A*V23__c_d*V23__open*_bgc_sqrt(_bgc_div(1, V23__rho))*((1) if ((branch_2_ > 0)) else (-1) if ((branch_2_ < 0)) else (_bgc_sign(V23__b1__e)))*_bgc_sqrt(abs(V23__b1__e))  # R element 'V23.valve': V23.b1.f = sqrt(2)*V23.A*V23.c_d*V23.open*sqrt(1/V23.rho)*sqrt(Abs(V23.b1.e))*sign(V23.b1.e)
     b6__e = T3__b1__e  # 0-junction 'T3.pressure': b6.e = T3.b1.e
     b7__e = p0  # effort source 'environment': b7.e = p0
     V30__b1__e = b6__e - b7__e  # 1-junction 'V30.through' (efforts sum to zero): V30.b1.e = b6.e - b7.e
     V30__open = 1  # signal V30.open = 1
-    V30__b1__f = _bgc_sqrt(2)*V30__A*V30__c_d*V30__open*_bgc_sqrt(_bgc_div(1, V30__rho))*((1) if ((branch_3 > 0)) else (-1) if ((branch_3 < 0)) else (_bgc_sign(V30__b1__e)))*_bgc_sqrt(abs(V30__b1__e))  # R element 'V30.valve': V30.b1.f = sqrt(2)*V30.A*V30.c_d*V30.open*sqrt(1/V30.rho)*sqrt(Abs(V30.b1.e))*sign(V30.b1.e)
+    V30__b1__f = _bgc_sqrt(2)*V30__A*V30__c_d*V30__open*_bgc_sqrt(_bgc_div(1, V30__rho))*((1) if ((branch_3_ > 0)) else (-1) if ((branch_3_ < 0)) else (_bgc_sign(V30__b1__e)))*_bgc_sqrt(abs(V30__b1__e))  # R element 'V30.valve': V30.b1.f = sqrt(2)*V30.A*V30.c_d*V30.open*sqrt(1/V30.rho)*sqrt(Abs(V30.b1.e))*sign(V30.b1.e)
     T1__h = _bgc_div(T1__b1__e, T1__g*T1__rho)  # signal T1.h = T1.store.e/(T1.g*T1.rho)
     V12__Q = V12__b1__f  # signal V12.Q = V12.valve.f
     T2__h = _bgc_div(T2__b1__e, T2__g*T2__rho)  # signal T2.h = T2.store.e/(T2.g*T2.rho)
     V23__Q = V23__b1__f  # signal V23.Q = V23.valve.f
     T3__h = _bgc_div(T3__b1__e, T3__g*T3__rho)  # signal T3.h = T3.store.e/(T3.g*T3.rho)
     V30__Q = V30__b1__f  # signal V30.Q = V30.valve.f
-    h_ref = h_set*((((_bgc_div(t, t_ramp)) if ((branch_4 > 0)) else (1) if ((branch_4 < 0)) else (_bgc_min(1, _bgc_div(t, t_ramp))))) if ((scenario == 2)) else (1))  # signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
+    h_ref = h_set*((((_bgc_div(t, t_ramp)) if ((branch_4_ > 0)) else (1) if ((branch_4_ < 0)) else (_bgc_min(1, _bgc_div(t, t_ramp))))) if ((scenario == 2)) else (1))  # signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
     out = numpy.empty(8)
     out[0] = T1__h  # output h1 = T1.h
     out[1] = T2__h  # output h2 = T2.h
@@ -856,10 +856,10 @@ def outputs_vectorized(t, x, u, p, modes):
     T3__g = bgc_c[12]  # parameter T3.g = g
     V30__A = bgc_c[13]  # parameter V30.A = A_V
     V30__rho = bgc_c[14]  # parameter V30.rho = rho
-    branch_1 = modes[0]  # held side of Abs(V12.b1.e) in R element 'V12.valve'
-    branch_2 = modes[1]  # held side of Abs(V23.b1.e) in R element 'V23.valve'
-    branch_3 = modes[2]  # held side of Abs(V30.b1.e) in R element 'V30.valve'
-    branch_4 = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref
+    branch_1_ = modes[0]  # held side of Abs(V12.b1.e) in R element 'V12.valve'
+    branch_2_ = modes[1]  # held side of Abs(V23.b1.e) in R element 'V23.valve'
+    branch_3_ = modes[2]  # held side of Abs(V30.b1.e) in R element 'V30.valve'
+    branch_4_ = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref
     b1__f = numpy.where(numpy.equal(scenario, 0), Q_s0*_bgc_vstep(t), pump_lag__y)  # modulated flow source 'pump': b1.f = Piecewise((Q_s0*step(t), Eq(scenario, 0)), (pump_lag.y, True))
     T1__b1__e = T1__g*T1__rho*T1__store__q/T1__A  # C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A
     b2__e = T1__b1__e  # 0-junction 'T1.pressure': b2.e = T1.b1.e
@@ -867,25 +867,25 @@ def outputs_vectorized(t, x, u, p, modes):
     b3__e = T2__b1__e  # 0-junction 'T2.pressure': b3.e = T2.b1.e
     V12__b1__e = b2__e - b3__e  # 1-junction 'V12.through' (efforts sum to zero): V12.b1.e = b2.e - b3.e
     V12__open = 1  # signal V12.open = 1
-    V12__b1__f = numpy.sqrt(2)*V12__A*V12__c_d*V12__open*numpy.sqrt(1/V12__rho)*numpy.where(numpy.greater(branch_1, 0), 1, numpy.where(numpy.less(branch_1, 0), -1, numpy.sign(V12__b1__e)))*numpy.sqrt(abs(V12__b1__e))  # R element 'V12.valve': V12.b1.f = sqrt(2)*V12.A*V12.c_d*V12.open*sqrt(1/V12.rho)*sqrt(Abs(V12.b1.e))*sign(V12.b1.e)
+    V12__b1__f = numpy.sqrt(2)*V12__A*V12__c_d*V12__open*numpy.sqrt(1/V12__rho)*numpy.where(numpy.greater(branch_1_, 0), 1, numpy.where(numpy.less(branch_1_, 0), -1, numpy.sign(V12__b1__e)))*numpy.sqrt(abs(V12__b1__e))  # R element 'V12.valve': V12.b1.f = sqrt(2)*V12.A*V12.c_d*V12.open*sqrt(1/V12.rho)*sqrt(Abs(V12.b1.e))*sign(V12.b1.e)
     b4__e = T2__b1__e  # 0-junction 'T2.pressure': b4.e = T2.b1.e
     T3__b1__e = T3__g*T3__rho*T3__store__q/T3__A  # C element 'T3.store': T3.b1.e = T3.g*T3.rho*T3.store.q/T3.A
     b5__e = T3__b1__e  # 0-junction 'T3.pressure': b5.e = T3.b1.e
     V23__b1__e = b4__e - b5__e  # 1-junction 'V23.through' (efforts sum to zero): V23.b1.e = b4.e - b5.e
     V23__open = 1  # signal V23.open = 1
-    V23__b1__f = numpy.sqrt(2)*V23__A*V23__c_d*V23__open*numpy.sqrt(1/V23__rho)*numpy.where(numpy.greater(branch_2, 0), 1, numpy.where(numpy.less(branch_2, 0), -1, numpy.sign(V23__b1__e)))*numpy.sqrt(abs(V23__b1__e))  # R element 'V23.valve': V23.b1.f = sqrt(2)*V23.A*V23.c_d*V23.open*sqrt(1/V23.rho)*sqrt(Abs(V23.b1.e))*sign(V23.b1.e)
+    V23__b1__f = numpy.sqrt(2)*V23__A*V23__c_d*V23__open*numpy.sqrt(1/V23__rho)*numpy.where(numpy.greater(branch_2_, 0), 1, numpy.where(numpy.less(branch_2_, 0), -1, numpy.sign(V23__b1__e)))*numpy.sqrt(abs(V23__b1__e))  # R element 'V23.valve': V23.b1.f = sqrt(2)*V23.A*V23.c_d*V23.open*sqrt(1/V23.rho)*sqrt(Abs(V23.b1.e))*sign(V23.b1.e)
     b6__e = T3__b1__e  # 0-junction 'T3.pressure': b6.e = T3.b1.e
     b7__e = p0  # effort source 'environment': b7.e = p0
     V30__b1__e = b6__e - b7__e  # 1-junction 'V30.through' (efforts sum to zero): V30.b1.e = b6.e - b7.e
     V30__open = 1  # signal V30.open = 1
-    V30__b1__f = numpy.sqrt(2)*V30__A*V30__c_d*V30__open*numpy.sqrt(1/V30__rho)*numpy.where(numpy.greater(branch_3, 0), 1, numpy.where(numpy.less(branch_3, 0), -1, numpy.sign(V30__b1__e)))*numpy.sqrt(abs(V30__b1__e))  # R element 'V30.valve': V30.b1.f = sqrt(2)*V30.A*V30.c_d*V30.open*sqrt(1/V30.rho)*sqrt(Abs(V30.b1.e))*sign(V30.b1.e)
+    V30__b1__f = numpy.sqrt(2)*V30__A*V30__c_d*V30__open*numpy.sqrt(1/V30__rho)*numpy.where(numpy.greater(branch_3_, 0), 1, numpy.where(numpy.less(branch_3_, 0), -1, numpy.sign(V30__b1__e)))*numpy.sqrt(abs(V30__b1__e))  # R element 'V30.valve': V30.b1.f = sqrt(2)*V30.A*V30.c_d*V30.open*sqrt(1/V30.rho)*sqrt(Abs(V30.b1.e))*sign(V30.b1.e)
     T1__h = T1__b1__e/(T1__g*T1__rho)  # signal T1.h = T1.store.e/(T1.g*T1.rho)
     V12__Q = V12__b1__f  # signal V12.Q = V12.valve.f
     T2__h = T2__b1__e/(T2__g*T2__rho)  # signal T2.h = T2.store.e/(T2.g*T2.rho)
     V23__Q = V23__b1__f  # signal V23.Q = V23.valve.f
     T3__h = T3__b1__e/(T3__g*T3__rho)  # signal T3.h = T3.store.e/(T3.g*T3.rho)
     V30__Q = V30__b1__f  # signal V30.Q = V30.valve.f
-    h_ref = h_set*numpy.where(numpy.equal(scenario, 2), numpy.where(numpy.greater(branch_4, 0), t/t_ramp, numpy.where(numpy.less(branch_4, 0), 1, numpy.minimum(1, t/t_ramp))), 1)  # signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
+    h_ref = h_set*numpy.where(numpy.equal(scenario, 2), numpy.where(numpy.greater(branch_4_, 0), t/t_ramp, numpy.where(numpy.less(branch_4_, 0), 1, numpy.minimum(1, t/t_ramp))), 1)  # signal h_ref = h_set*Piecewise((Min(1, t/t_ramp), Eq(scenario, 2)), (1, True))
     out = numpy.empty((8,) + numpy.broadcast_shapes(numpy.shape(t), x.shape[1:]))
     out[0] = T1__h  # output h1 = T1.h
     out[1] = T2__h  # output h2 = T2.h
@@ -938,35 +938,35 @@ def jacobian(t, x, u, p, modes):
     pump_limit__hi = bgc_c[20]  # parameter pump_limit.hi = Q_max
     pump_lag__k = bgc_c[21]  # parameter pump_lag.k = k_p
     pump_lag__tau = bgc_c[22]  # parameter pump_lag.tau = tau_p
-    branch_1 = modes[0]  # held side of Abs(V12.b1.e) in R element 'V12.valve'
-    branch_2 = modes[1]  # held side of Abs(V23.b1.e) in R element 'V23.valve'
-    branch_3 = modes[2]  # held side of Abs(V30.b1.e) in R element 'V30.valve'
-    branch_4 = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref
-    branch_5 = modes[4]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y
-    branch_6 = modes[5]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y
+    branch_1_ = modes[0]  # held side of Abs(V12.b1.e) in R element 'V12.valve'
+    branch_2_ = modes[1]  # held side of Abs(V23.b1.e) in R element 'V23.valve'
+    branch_3_ = modes[2]  # held side of Abs(V30.b1.e) in R element 'V30.valve'
+    branch_4_ = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref
+    branch_5_ = modes[4]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y
+    branch_6_ = modes[5]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y
     cse_0 = _bgc_div(T1__g*T1__rho, T1__A)
     cse_1 = _bgc_div(T2__g*T2__rho, T2__A)
     cse_2 = T2__store__q*cse_1
     cse_3 = -T1__store__q*cse_0 + cse_2
     cse_4 = (1/2)*_bgc_sqrt(2)
-    cse_5 = _bgc_div(V12__A*V12__c_d*cse_4*_bgc_sqrt(_bgc_div(1, V12__rho))*((1) if ((branch_1 > 0)) else (-1) if ((branch_1 < 0)) else (-_bgc_sign(cse_3)))*_bgc_sign(cse_3), _bgc_sqrt(abs(cse_3)))
+    cse_5 = _bgc_div(V12__A*V12__c_d*cse_4*_bgc_sqrt(_bgc_div(1, V12__rho))*((1) if ((branch_1_ > 0)) else (-1) if ((branch_1_ < 0)) else (-_bgc_sign(cse_3)))*_bgc_sign(cse_3), _bgc_sqrt(abs(cse_3)))
     cse_6 = cse_0*cse_5
     cse_7 = cse_1*cse_5
     cse_8 = _bgc_div(T3__g*T3__rho, T3__A)
     cse_9 = T3__store__q*cse_8
     cse_10 = -cse_2 + cse_9
-    cse_11 = _bgc_div(V23__A*V23__c_d*cse_4*_bgc_sqrt(_bgc_div(1, V23__rho))*((1) if ((branch_2 > 0)) else (-1) if ((branch_2 < 0)) else (-_bgc_sign(cse_10)))*_bgc_sign(cse_10), _bgc_sqrt(abs(cse_10)))
+    cse_11 = _bgc_div(V23__A*V23__c_d*cse_4*_bgc_sqrt(_bgc_div(1, V23__rho))*((1) if ((branch_2_ > 0)) else (-1) if ((branch_2_ < 0)) else (-_bgc_sign(cse_10)))*_bgc_sign(cse_10), _bgc_sqrt(abs(cse_10)))
     cse_12 = cse_1*cse_11
     cse_13 = cse_11*cse_8
     cse_14 = -cse_9 + p0
     cse_15 = _bgc_div(1, g*rho)
     cse_16 = cse_15*cse_8
     cse_17 = _bgc_div(controller__N, controller__Td)
-    cse_18 = (branch_6 > 0) or (branch_5 < 0)
+    cse_18 = (branch_6_ > 0) or (branch_5_ < 0)
     cse_19 = controller__K*(-controller__N*cse_16 - cse_16)
-    cse_20 = (branch_5 > 0) and (branch_6 < 0)
+    cse_20 = (branch_5_ > 0) and (branch_6_ < 0)
     cse_21 = (scenario == 2)
-    cse_22 = (branch_4 > 0)
+    cse_22 = (branch_4_ > 0)
     cse_23 = _bgc_div(1, t_ramp)
     cse_24 = cse_23*t
     cse_25 = cse_15*cse_9
@@ -975,7 +975,7 @@ def jacobian(t, x, u, p, modes):
     cse_28 = controller__N*(cse_23*h_set*t - cse_26) + cse_27
     cse_29 = controller__K*(cse_24*h_set + cse_28)
     cse_30 = (pump_limit__lo < cse_29)
-    cse_31 = (branch_4 < 0)
+    cse_31 = (branch_4_ < 0)
     cse_32 = controller__K*(controller__N*(-cse_26 + h_set) + cse_27 + h_set)
     cse_33 = (pump_limit__hi > cse_32) and (pump_limit__lo < cse_32)
     cse_34 = _bgc_min(1, cse_24)
@@ -992,7 +992,7 @@ def jacobian(t, x, u, p, modes):
     out[1, 1] = cse_12 + cse_7  # d der(T2.store.q) / d T2.store.q
     out[1, 2] = -cse_13  # d der(T2.store.q) / d T3.store.q
     out[2, 1] = -cse_12  # d der(T3.store.q) / d T2.store.q
-    out[2, 2] = _bgc_div(V30__A*V30__c_d*cse_4*cse_8*_bgc_sqrt(_bgc_div(1, V30__rho))*((1) if ((branch_3 > 0)) else (-1) if ((branch_3 < 0)) else (-_bgc_sign(cse_14)))*_bgc_sign(cse_14), _bgc_sqrt(abs(cse_14))) + cse_13  # d der(T3.store.q) / d T3.store.q
+    out[2, 2] = _bgc_div(V30__A*V30__c_d*cse_4*cse_8*_bgc_sqrt(_bgc_div(1, V30__rho))*((1) if ((branch_3_ > 0)) else (-1) if ((branch_3_ < 0)) else (-_bgc_sign(cse_14)))*_bgc_sign(cse_14), _bgc_sqrt(abs(cse_14))) + cse_13  # d der(T3.store.q) / d T3.store.q
     out[3, 2] = -_bgc_div(cse_16, controller__Ti)  # d der(controller.xi) / d T3.store.q
     out[4, 2] = -cse_16*cse_17  # d der(controller.z) / d T3.store.q
     out[4, 4] = -cse_17  # d der(controller.z) / d controller.z
@@ -1035,9 +1035,9 @@ def output_jacobian(t, x, u, p, modes):
     T3__g = bgc_c[12]  # parameter T3.g = g
     V30__A = bgc_c[13]  # parameter V30.A = A_V
     V30__rho = bgc_c[14]  # parameter V30.rho = rho
-    branch_1 = modes[0]  # held side of Abs(V12.b1.e) in R element 'V12.valve'
-    branch_2 = modes[1]  # held side of Abs(V23.b1.e) in R element 'V23.valve'
-    branch_3 = modes[2]  # held side of Abs(V30.b1.e) in R element 'V30.valve'
+    branch_1_ = modes[0]  # held side of Abs(V12.b1.e) in R element 'V12.valve'
+    branch_2_ = modes[1]  # held side of Abs(V23.b1.e) in R element 'V23.valve'
+    branch_3_ = modes[2]  # held side of Abs(V30.b1.e) in R element 'V30.valve'
     cse_40 = _bgc_div(1, T1__A)
     cse_41 = _bgc_div(1, T2__A)
     cse_42 = _bgc_div(1, T3__A)
@@ -1046,11 +1046,11 @@ def output_jacobian(t, x, u, p, modes):
     cse_45 = T2__store__q*cse_44
     cse_46 = -T1__store__q*cse_43 + cse_45
     cse_47 = (1/2)*_bgc_sqrt(2)
-    cse_48 = _bgc_div(V12__A*V12__c_d*cse_47*_bgc_sqrt(_bgc_div(1, V12__rho))*((1) if ((branch_1 > 0)) else (-1) if ((branch_1 < 0)) else (-_bgc_sign(cse_46)))*_bgc_sign(cse_46), _bgc_sqrt(abs(cse_46)))
+    cse_48 = _bgc_div(V12__A*V12__c_d*cse_47*_bgc_sqrt(_bgc_div(1, V12__rho))*((1) if ((branch_1_ > 0)) else (-1) if ((branch_1_ < 0)) else (-_bgc_sign(cse_46)))*_bgc_sign(cse_46), _bgc_sqrt(abs(cse_46)))
     cse_49 = T3__g*T3__rho*cse_42
     cse_50 = T3__store__q*cse_49
     cse_51 = -cse_45 + cse_50
-    cse_52 = _bgc_div(V23__A*V23__c_d*cse_47*_bgc_sqrt(_bgc_div(1, V23__rho))*((1) if ((branch_2 > 0)) else (-1) if ((branch_2 < 0)) else (-_bgc_sign(cse_51)))*_bgc_sign(cse_51), _bgc_sqrt(abs(cse_51)))
+    cse_52 = _bgc_div(V23__A*V23__c_d*cse_47*_bgc_sqrt(_bgc_div(1, V23__rho))*((1) if ((branch_2_ > 0)) else (-1) if ((branch_2_ < 0)) else (-_bgc_sign(cse_51)))*_bgc_sign(cse_51), _bgc_sqrt(abs(cse_51)))
     cse_53 = -cse_50 + p0
     out = numpy.zeros((8, 6))
     out[0, 0] = cse_40  # d h1 / d T1.store.q
@@ -1061,7 +1061,7 @@ def output_jacobian(t, x, u, p, modes):
     out[4, 1] = cse_44*cse_48  # d Q12 / d T2.store.q
     out[5, 1] = -cse_44*cse_52  # d Q23 / d T2.store.q
     out[5, 2] = cse_49*cse_52  # d Q23 / d T3.store.q
-    out[6, 2] = -_bgc_div(V30__A*V30__c_d*cse_47*cse_49*_bgc_sqrt(_bgc_div(1, V30__rho))*((1) if ((branch_3 > 0)) else (-1) if ((branch_3 < 0)) else (-_bgc_sign(cse_53)))*_bgc_sign(cse_53), _bgc_sqrt(abs(cse_53)))  # d Q30 / d T3.store.q
+    out[6, 2] = -_bgc_div(V30__A*V30__c_d*cse_47*cse_49*_bgc_sqrt(_bgc_div(1, V30__rho))*((1) if ((branch_3_ > 0)) else (-1) if ((branch_3_ < 0)) else (-_bgc_sign(cse_53)))*_bgc_sign(cse_53), _bgc_sqrt(abs(cse_53)))  # d Q30 / d T3.store.q
     return out
 
 
@@ -1098,14 +1098,14 @@ def events(t, x, u, p, modes):
     controller__N = bgc_c[18]  # parameter controller.N = N_d
     pump_limit__lo = bgc_c[19]  # parameter pump_limit.lo = Q_min
     pump_limit__hi = bgc_c[20]  # parameter pump_limit.hi = Q_max
-    branch_4 = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref
+    branch_4_ = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref
     out = numpy.empty(6)
     out[0] = -_bgc_div(T2__g*T2__rho*T2__store__q, T2__A) + _bgc_div(T1__g*T1__rho*T1__store__q, T1__A)  # Abs(V12.b1.e) in R element 'V12.valve'
     out[1] = -_bgc_div(T3__g*T3__rho*T3__store__q, T3__A) + _bgc_div(T2__g*T2__rho*T2__store__q, T2__A)  # Abs(V23.b1.e) in R element 'V23.valve'
     out[2] = -p0 + _bgc_div(T3__g*T3__rho*T3__store__q, T3__A)  # Abs(V30.b1.e) in R element 'V30.valve'
     out[3] = -_bgc_div(t, t_ramp) + 1  # Min(1, t/t_ramp) in signal h_ref
-    out[4] = controller__K*(controller__N*(-controller__z + h_set*((((_bgc_div(t, t_ramp)) if ((branch_4 > 0)) else (1) if ((branch_4 < 0)) else (_bgc_min(1, _bgc_div(t, t_ramp))))) if ((scenario == 2)) else (1)) - _bgc_div(T3__g*T3__rho*T3__store__q, T3__A*g*rho)) + controller__xi + h_set*((((_bgc_div(t, t_ramp)) if ((branch_4 > 0)) else (1) if ((branch_4 < 0)) else (_bgc_min(1, _bgc_div(t, t_ramp))))) if ((scenario == 2)) else (1)) - _bgc_div(T3__g*T3__rho*T3__store__q, T3__A*g*rho)) - pump_limit__lo  # limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y
-    out[5] = controller__K*(controller__N*(-controller__z + h_set*((((_bgc_div(t, t_ramp)) if ((branch_4 > 0)) else (1) if ((branch_4 < 0)) else (_bgc_min(1, _bgc_div(t, t_ramp))))) if ((scenario == 2)) else (1)) - _bgc_div(T3__g*T3__rho*T3__store__q, T3__A*g*rho)) + controller__xi + h_set*((((_bgc_div(t, t_ramp)) if ((branch_4 > 0)) else (1) if ((branch_4 < 0)) else (_bgc_min(1, _bgc_div(t, t_ramp))))) if ((scenario == 2)) else (1)) - _bgc_div(T3__g*T3__rho*T3__store__q, T3__A*g*rho)) - pump_limit__hi  # limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y
+    out[4] = controller__K*(controller__N*(-controller__z + h_set*((((_bgc_div(t, t_ramp)) if ((branch_4_ > 0)) else (1) if ((branch_4_ < 0)) else (_bgc_min(1, _bgc_div(t, t_ramp))))) if ((scenario == 2)) else (1)) - _bgc_div(T3__g*T3__rho*T3__store__q, T3__A*g*rho)) + controller__xi + h_set*((((_bgc_div(t, t_ramp)) if ((branch_4_ > 0)) else (1) if ((branch_4_ < 0)) else (_bgc_min(1, _bgc_div(t, t_ramp))))) if ((scenario == 2)) else (1)) - _bgc_div(T3__g*T3__rho*T3__store__q, T3__A*g*rho)) - pump_limit__lo  # limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y
+    out[5] = controller__K*(controller__N*(-controller__z + h_set*((((_bgc_div(t, t_ramp)) if ((branch_4_ > 0)) else (1) if ((branch_4_ < 0)) else (_bgc_min(1, _bgc_div(t, t_ramp))))) if ((scenario == 2)) else (1)) - _bgc_div(T3__g*T3__rho*T3__store__q, T3__A*g*rho)) + controller__xi + h_set*((((_bgc_div(t, t_ramp)) if ((branch_4_ > 0)) else (1) if ((branch_4_ < 0)) else (_bgc_min(1, _bgc_div(t, t_ramp))))) if ((scenario == 2)) else (1)) - _bgc_div(T3__g*T3__rho*T3__store__q, T3__A*g*rho)) - pump_limit__hi  # limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y
     if modes[0] != modes[0]:  # a released branch (NaN: chattering) crosses no more
         out[0] = 1.0
     if modes[1] != modes[1]:  # a released branch (NaN: chattering) crosses no more
@@ -1139,26 +1139,26 @@ def apply_event(event, t, x, u, p, modes):
     If the event's guard does not hold, nothing changes.  Every action is computed from the
     values before the event, as if all happened at once.
     """
-    branch_1 = modes[0]  # held side of Abs(V12.b1.e) in R element 'V12.valve'
-    branch_2 = modes[1]  # held side of Abs(V23.b1.e) in R element 'V23.valve'
-    branch_3 = modes[2]  # held side of Abs(V30.b1.e) in R element 'V30.valve'
-    branch_4 = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref
-    branch_5 = modes[4]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y
-    branch_6 = modes[5]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y
+    branch_1_ = modes[0]  # held side of Abs(V12.b1.e) in R element 'V12.valve'
+    branch_2_ = modes[1]  # held side of Abs(V23.b1.e) in R element 'V23.valve'
+    branch_3_ = modes[2]  # held side of Abs(V30.b1.e) in R element 'V30.valve'
+    branch_4_ = modes[3]  # held side of Min(1, t/t_ramp) in signal h_ref
+    branch_5_ = modes[4]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y
+    branch_6_ = modes[5]  # held side of limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y
     x = numpy.array(x, dtype=float)
     modes = numpy.array(modes, dtype=float)
     if event == 0:  # Abs(V12.b1.e) in R element 'V12.valve'
-        modes[0] = -branch_1  # branch#1 = -branch#1
+        modes[0] = -branch_1_  # branch[1] = -branch[1]
     elif event == 1:  # Abs(V23.b1.e) in R element 'V23.valve'
-        modes[1] = -branch_2  # branch#2 = -branch#2
+        modes[1] = -branch_2_  # branch[2] = -branch[2]
     elif event == 2:  # Abs(V30.b1.e) in R element 'V30.valve'
-        modes[2] = -branch_3  # branch#3 = -branch#3
+        modes[2] = -branch_3_  # branch[3] = -branch[3]
     elif event == 3:  # Min(1, t/t_ramp) in signal h_ref
-        modes[3] = -branch_4  # branch#4 = -branch#4
+        modes[3] = -branch_4_  # branch[4] = -branch[4]
     elif event == 4:  # limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at lo in signal pump_limit.y
-        modes[4] = -branch_5  # branch#5 = -branch#5
+        modes[4] = -branch_5_  # branch[5] = -branch[5]
     elif event == 5:  # limit(pump_limit.u, pump_limit.lo, pump_limit.hi) at hi in signal pump_limit.y
-        modes[5] = -branch_6  # branch#6 = -branch#6
+        modes[5] = -branch_6_  # branch[6] = -branch[6]
     else:
         raise IndexError(f"event {event} out of range: the model has 6 events")
     return x, modes

@@ -45,18 +45,18 @@ void two_tank_fdi_default_parameters(double *out)
 
 void two_tank_fdi_initial_modes(double *out)
 {
-    out[TWO_TANK_FDI_M_branch_1] = 0.0;  /* held side of Abs(T2r.g*T2r.rho*T2r.store.q/T2r.A - T1r.g*T1r... in derivative causality / constraints */
-    out[TWO_TANK_FDI_M_branch_2] = 0.0;  /* held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints */
-    out[TWO_TANK_FDI_M_branch_3] = 0.0;  /* held side of Abs(T2.g*T2.rho*T2.store.q/T2.A - T1.g*T1.rho*T... in derivative causality / constraints */
-    out[TWO_TANK_FDI_M_branch_4] = 0.0;  /* held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints */
-    out[TWO_TANK_FDI_M_branch_5] = 0.0;  /* held side of Abs(V1.b1.e) in R element 'V1.valve' */
-    out[TWO_TANK_FDI_M_branch_6] = 0.0;  /* held side of Abs(p0 - T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
-    out[TWO_TANK_FDI_M_branch_7] = 0.0;  /* held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
-    out[TWO_TANK_FDI_M_branch_8] = 0.0;  /* held side of Abs(p0 - T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
-    out[TWO_TANK_FDI_M_branch_9] = 0.0;  /* held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
-    out[TWO_TANK_FDI_M_branch_10] = 0.0;  /* held side of Abs(V2.b1.e) in R element 'V2.valve' */
-    out[TWO_TANK_FDI_M_branch_11] = 0.0;  /* held side of Abs(V1r.b1.e) in R element 'V1r.valve' */
-    out[TWO_TANK_FDI_M_branch_12] = 0.0;  /* held side of Abs(V2r.b1.e) in R element 'V2r.valve' */
+    out[TWO_TANK_FDI_M_branch_1_] = 0.0;  /* held side of Abs(T2r.g*T2r.rho*T2r.store.q/T2r.A - T1r.g*T1r... in derivative causality / constraints */
+    out[TWO_TANK_FDI_M_branch_2_] = 0.0;  /* held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints */
+    out[TWO_TANK_FDI_M_branch_3_] = 0.0;  /* held side of Abs(T2.g*T2.rho*T2.store.q/T2.A - T1.g*T1.rho*T... in derivative causality / constraints */
+    out[TWO_TANK_FDI_M_branch_4_] = 0.0;  /* held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints */
+    out[TWO_TANK_FDI_M_branch_5_] = 0.0;  /* held side of Abs(V1.b1.e) in R element 'V1.valve' */
+    out[TWO_TANK_FDI_M_branch_6_] = 0.0;  /* held side of Abs(p0 - T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+    out[TWO_TANK_FDI_M_branch_7_] = 0.0;  /* held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+    out[TWO_TANK_FDI_M_branch_8_] = 0.0;  /* held side of Abs(p0 - T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+    out[TWO_TANK_FDI_M_branch_9_] = 0.0;  /* held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+    out[TWO_TANK_FDI_M_branch_10_] = 0.0;  /* held side of Abs(V2.b1.e) in R element 'V2.valve' */
+    out[TWO_TANK_FDI_M_branch_11_] = 0.0;  /* held side of Abs(V1r.b1.e) in R element 'V1r.valve' */
+    out[TWO_TANK_FDI_M_branch_12_] = 0.0;  /* held side of Abs(V2r.b1.e) in R element 'V2r.valve' */
 }
 
 void two_tank_fdi_default_inputs(double t, const double *p, double *out)
@@ -177,36 +177,36 @@ int two_tank_fdi_rhs(double t, const double *x, const double *u, const double *p
     const double V2r__A = bgc_c[TWO_TANK_FDI_C_V2r__A];  /* parameter V2r.A = A_V2 */
     const double V2r__c_d = bgc_c[TWO_TANK_FDI_C_V2r__c_d];  /* parameter V2r.c_d = c_d */
     const double V2r__rho = bgc_c[TWO_TANK_FDI_C_V2r__rho];  /* parameter V2r.rho = rho */
-    const double branch_2 = modes[TWO_TANK_FDI_M_branch_2];  /* held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints */
-    const double branch_4 = modes[TWO_TANK_FDI_M_branch_4];  /* held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints */
-    const double branch_5 = modes[TWO_TANK_FDI_M_branch_5];  /* held side of Abs(V1.b1.e) in R element 'V1.valve' */
-    const double branch_7 = modes[TWO_TANK_FDI_M_branch_7];  /* held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
-    const double branch_9 = modes[TWO_TANK_FDI_M_branch_9];  /* held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
-    const double branch_10 = modes[TWO_TANK_FDI_M_branch_10];  /* held side of Abs(V2.b1.e) in R element 'V2.valve' */
-    const double branch_11 = modes[TWO_TANK_FDI_M_branch_11];  /* held side of Abs(V1r.b1.e) in R element 'V1r.valve' */
-    const double branch_12 = modes[TWO_TANK_FDI_M_branch_12];  /* held side of Abs(V2r.b1.e) in R element 'V2r.valve' */
+    const double branch_2_ = modes[TWO_TANK_FDI_M_branch_2_];  /* held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints */
+    const double branch_4_ = modes[TWO_TANK_FDI_M_branch_4_];  /* held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints */
+    const double branch_5_ = modes[TWO_TANK_FDI_M_branch_5_];  /* held side of Abs(V1.b1.e) in R element 'V1.valve' */
+    const double branch_7_ = modes[TWO_TANK_FDI_M_branch_7_];  /* held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+    const double branch_9_ = modes[TWO_TANK_FDI_M_branch_9_];  /* held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+    const double branch_10_ = modes[TWO_TANK_FDI_M_branch_10_];  /* held side of Abs(V2.b1.e) in R element 'V2.valve' */
+    const double branch_11_ = modes[TWO_TANK_FDI_M_branch_11_];  /* held side of Abs(V1r.b1.e) in R element 'V1r.valve' */
+    const double branch_12_ = modes[TWO_TANK_FDI_M_branch_12_];  /* held side of Abs(V2r.b1.e) in R element 'V2r.valve' */
     const double b1__f = Flow*bgc_pulse(t, t_start, t_stop);  /* modulated flow source 'pump': b1.f = Flow*pulse(t, t_start, t_stop) */
     const double T1__b1__e = T1__g*T1__rho*T1__store__q/T1__A;  /* C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A */
     const double b2__e = T1__b1__e;  /* 0-junction 'T1.pressure': b2.e = T1.b1.e */
-    const double res1__f = -T1__A*(T1r__g*T1r__rho*(Flow*bgc_pulse(t, t_start, t_stop) - Q_l*((scenario == 1) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) - sqrt(2)*V1r__A*V1r__c_d*(-blockage*((scenario == 2) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + 1)*sqrt(1.0/V1r__rho)*((branch_2 > 0) ? (1) : ((branch_2 < 0) ? (-1) : (bgc_sign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A))))*sqrt(fabs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A)))/T1r__A - T1__g*T1__rho*(Flow*bgc_pulse(t, t_start, t_stop) - sqrt(2)*V1__A*V1__c_d*sqrt(1.0/V1__rho)*((branch_4 > 0) ? (1) : ((branch_4 < 0) ? (-1) : (bgc_sign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A))))*sqrt(fabs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A)))/T1__A)/(T1__g*T1__rho);  /* derivative causality / constraints: linear system in res1.f, res2.f */
+    const double res1__f = -T1__A*(T1r__g*T1r__rho*(Flow*bgc_pulse(t, t_start, t_stop) - Q_l*((scenario == 1) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) - sqrt(2)*V1r__A*V1r__c_d*(-blockage*((scenario == 2) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + 1)*sqrt(1.0/V1r__rho)*((branch_2_ > 0) ? (1) : ((branch_2_ < 0) ? (-1) : (bgc_sign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A))))*sqrt(fabs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A)))/T1r__A - T1__g*T1__rho*(Flow*bgc_pulse(t, t_start, t_stop) - sqrt(2)*V1__A*V1__c_d*sqrt(1.0/V1__rho)*((branch_4_ > 0) ? (1) : ((branch_4_ < 0) ? (-1) : (bgc_sign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A))))*sqrt(fabs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A)))/T1__A)/(T1__g*T1__rho);  /* derivative causality / constraints: linear system in res1.f, res2.f */
     const double b17__f = res1__f;  /* source-sensor 'res1': b17.f = res1.f, the flow that keeps b17.e = 0 */
     const double b15__f = b17__f;  /* 1-junction 'j_r1': b15.f = b17.f */
     const double T2__b1__e = T2__g*T2__rho*T2__store__q/T2__A;  /* C element 'T2.store': T2.b1.e = T2.g*T2.rho*T2.store.q/T2.A */
     const double b3__e = T2__b1__e;  /* 0-junction 'T2.pressure': b3.e = T2.b1.e */
     const double V1__b1__e = b2__e - b3__e;  /* 1-junction 'V1.through' (efforts sum to zero): V1.b1.e = b2.e - b3.e */
     const double V1__open = 1;  /* signal V1.open = 1 */
-    const double V1__b1__f = sqrt(2)*V1__A*V1__c_d*V1__open*sqrt(1.0/V1__rho)*((branch_5 > 0) ? (1) : ((branch_5 < 0) ? (-1) : (bgc_sign(V1__b1__e))))*sqrt(fabs(V1__b1__e));  /* R element 'V1.valve': V1.b1.f = sqrt(2)*V1.A*V1.c_d*V1.open*sqrt(1/V1.rho)*sqrt(Abs(V1.b1.e))*sign(V1.b1.e) */
+    const double V1__b1__f = sqrt(2)*V1__A*V1__c_d*V1__open*sqrt(1.0/V1__rho)*((branch_5_ > 0) ? (1) : ((branch_5_ < 0) ? (-1) : (bgc_sign(V1__b1__e))))*sqrt(fabs(V1__b1__e));  /* R element 'V1.valve': V1.b1.f = sqrt(2)*V1.A*V1.c_d*V1.open*sqrt(1/V1.rho)*sqrt(Abs(V1.b1.e))*sign(V1.b1.e) */
     const double b2__f = V1__b1__f;  /* 1-junction 'V1.through': b2.f = V1.b1.f */
     const double T1__b1__f = b1__f - b15__f - b2__f;  /* 0-junction 'T1.pressure' (flows sum to zero): T1.b1.f = b1.f - b15.f - b2.f */
     const double b3__f = V1__b1__f;  /* 1-junction 'V1.through': b3.f = V1.b1.f */
     const double b4__e = T2__b1__e;  /* 0-junction 'T2.pressure': b4.e = T2.b1.e */
-    const double res2__f = -T2__A*(T2r__g*T2r__rho*(-Q_l*((scenario == 3) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + sqrt(2)*V1r__A*V1r__c_d*(-blockage*((scenario == 2) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + 1)*sqrt(1.0/V1r__rho)*((branch_2 > 0) ? (1) : ((branch_2 < 0) ? (-1) : (bgc_sign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A))))*sqrt(fabs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A)) - sqrt(2)*V2r__A*V2r__c_d*sqrt(1.0/V2r__rho)*((branch_7 > 0) ? (1) : ((branch_7 < 0) ? (-1) : (bgc_sign(-p0 + T2r__g*T2r__rho*T2r__store__q/T2r__A))))*sqrt(fabs(p0 - T2r__g*T2r__rho*T2r__store__q/T2r__A)))/T2r__A - T2__g*T2__rho*(sqrt(2)*V1__A*V1__c_d*sqrt(1.0/V1__rho)*((branch_4 > 0) ? (1) : ((branch_4 < 0) ? (-1) : (bgc_sign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A))))*sqrt(fabs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A)) - sqrt(2)*V2__A*V2__c_d*sqrt(1.0/V2__rho)*((branch_9 > 0) ? (1) : ((branch_9 < 0) ? (-1) : (bgc_sign(-p0 + T2__g*T2__rho*T2__store__q/T2__A))))*sqrt(fabs(p0 - T2__g*T2__rho*T2__store__q/T2__A)))/T2__A)/(T2__g*T2__rho);  /* derivative causality / constraints: linear system in res1.f, res2.f */
+    const double res2__f = -T2__A*(T2r__g*T2r__rho*(-Q_l*((scenario == 3) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + sqrt(2)*V1r__A*V1r__c_d*(-blockage*((scenario == 2) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + 1)*sqrt(1.0/V1r__rho)*((branch_2_ > 0) ? (1) : ((branch_2_ < 0) ? (-1) : (bgc_sign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A))))*sqrt(fabs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A)) - sqrt(2)*V2r__A*V2r__c_d*sqrt(1.0/V2r__rho)*((branch_7_ > 0) ? (1) : ((branch_7_ < 0) ? (-1) : (bgc_sign(-p0 + T2r__g*T2r__rho*T2r__store__q/T2r__A))))*sqrt(fabs(p0 - T2r__g*T2r__rho*T2r__store__q/T2r__A)))/T2r__A - T2__g*T2__rho*(sqrt(2)*V1__A*V1__c_d*sqrt(1.0/V1__rho)*((branch_4_ > 0) ? (1) : ((branch_4_ < 0) ? (-1) : (bgc_sign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A))))*sqrt(fabs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A)) - sqrt(2)*V2__A*V2__c_d*sqrt(1.0/V2__rho)*((branch_9_ > 0) ? (1) : ((branch_9_ < 0) ? (-1) : (bgc_sign(-p0 + T2__g*T2__rho*T2__store__q/T2__A))))*sqrt(fabs(p0 - T2__g*T2__rho*T2__store__q/T2__A)))/T2__A)/(T2__g*T2__rho);  /* derivative causality / constraints: linear system in res1.f, res2.f */
     const double b20__f = res2__f;  /* source-sensor 'res2': b20.f = res2.f, the flow that keeps b20.e = 0 */
     const double b18__f = b20__f;  /* 1-junction 'j_r2': b18.f = b20.f */
     const double b5__e = p0;  /* effort source 'environment': b5.e = p0 */
     const double V2__b1__e = b4__e - b5__e;  /* 1-junction 'V2.through' (efforts sum to zero): V2.b1.e = b4.e - b5.e */
     const double V2__open = 1;  /* signal V2.open = 1 */
-    const double V2__b1__f = sqrt(2)*V2__A*V2__c_d*V2__open*sqrt(1.0/V2__rho)*((branch_10 > 0) ? (1) : ((branch_10 < 0) ? (-1) : (bgc_sign(V2__b1__e))))*sqrt(fabs(V2__b1__e));  /* R element 'V2.valve': V2.b1.f = sqrt(2)*V2.A*V2.c_d*V2.open*sqrt(1/V2.rho)*sqrt(Abs(V2.b1.e))*sign(V2.b1.e) */
+    const double V2__b1__f = sqrt(2)*V2__A*V2__c_d*V2__open*sqrt(1.0/V2__rho)*((branch_10_ > 0) ? (1) : ((branch_10_ < 0) ? (-1) : (bgc_sign(V2__b1__e))))*sqrt(fabs(V2__b1__e));  /* R element 'V2.valve': V2.b1.f = sqrt(2)*V2.A*V2.c_d*V2.open*sqrt(1/V2.rho)*sqrt(Abs(V2.b1.e))*sign(V2.b1.e) */
     const double b4__f = V2__b1__f;  /* 1-junction 'V2.through': b4.f = V2.b1.f */
     const double T2__b1__f = -b18__f + b3__f - b4__f;  /* 0-junction 'T2.pressure' (flows sum to zero): T2.b1.f = -b18.f + b3.f - b4.f */
     const double b6__f = Flow*bgc_pulse(t, t_start, t_stop);  /* modulated flow source 'pump_real': b6.f = Flow*pulse(t, t_start, t_stop) */
@@ -218,7 +218,7 @@ int two_tank_fdi_rhs(double t, const double *x, const double *u, const double *p
     const double b8__e = T2r__b1__e;  /* 0-junction 'T2r.pressure': b8.e = T2r.b1.e */
     const double V1r__b1__e = b7__e - b8__e;  /* 1-junction 'V1r.through' (efforts sum to zero): V1r.b1.e = b7.e - b8.e */
     const double V1r__open = -blockage*((scenario == 2) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + 1;  /* signal V1r.open = -blockage*Piecewise((pulse(t, t_fault0, t_fault1), Eq(scenario, 2)), (0, True)) + 1 */
-    const double V1r__b1__f = sqrt(2)*V1r__A*V1r__c_d*V1r__open*sqrt(1.0/V1r__rho)*((branch_11 > 0) ? (1) : ((branch_11 < 0) ? (-1) : (bgc_sign(V1r__b1__e))))*sqrt(fabs(V1r__b1__e));  /* R element 'V1r.valve': V1r.b1.f = sqrt(2)*V1r.A*V1r.c_d*V1r.open*sqrt(1/V1r.rho)*sqrt(Abs(V1r.b1.e))*sign(V1r.b1.e) */
+    const double V1r__b1__f = sqrt(2)*V1r__A*V1r__c_d*V1r__open*sqrt(1.0/V1r__rho)*((branch_11_ > 0) ? (1) : ((branch_11_ < 0) ? (-1) : (bgc_sign(V1r__b1__e))))*sqrt(fabs(V1r__b1__e));  /* R element 'V1r.valve': V1r.b1.f = sqrt(2)*V1r.A*V1r.c_d*V1r.open*sqrt(1/V1r.rho)*sqrt(Abs(V1r.b1.e))*sign(V1r.b1.e) */
     const double b7__f = V1r__b1__f;  /* 1-junction 'V1r.through': b7.f = V1r.b1.f */
     const double T1r__b1__f = -b11__f - b13__f + b6__f - b7__f;  /* 0-junction 'T1r.pressure' (flows sum to zero): T1r.b1.f = -b11.f - b13.f + b6.f - b7.f */
     const double b8__f = V1r__b1__f;  /* 1-junction 'V1r.through': b8.f = V1r.b1.f */
@@ -228,7 +228,7 @@ int two_tank_fdi_rhs(double t, const double *x, const double *u, const double *p
     const double b10__e = p0;  /* effort source 'environment_real': b10.e = p0 */
     const double V2r__b1__e = -b10__e + b9__e;  /* 1-junction 'V2r.through' (efforts sum to zero): V2r.b1.e = -b10.e + b9.e */
     const double V2r__open = 1;  /* signal V2r.open = 1 */
-    const double V2r__b1__f = sqrt(2)*V2r__A*V2r__c_d*V2r__open*sqrt(1.0/V2r__rho)*((branch_12 > 0) ? (1) : ((branch_12 < 0) ? (-1) : (bgc_sign(V2r__b1__e))))*sqrt(fabs(V2r__b1__e));  /* R element 'V2r.valve': V2r.b1.f = sqrt(2)*V2r.A*V2r.c_d*V2r.open*sqrt(1/V2r.rho)*sqrt(Abs(V2r.b1.e))*sign(V2r.b1.e) */
+    const double V2r__b1__f = sqrt(2)*V2r__A*V2r__c_d*V2r__open*sqrt(1.0/V2r__rho)*((branch_12_ > 0) ? (1) : ((branch_12_ < 0) ? (-1) : (bgc_sign(V2r__b1__e))))*sqrt(fabs(V2r__b1__e));  /* R element 'V2r.valve': V2r.b1.f = sqrt(2)*V2r.A*V2r.c_d*V2r.open*sqrt(1/V2r.rho)*sqrt(Abs(V2r.b1.e))*sign(V2r.b1.e) */
     const double b9__f = V2r__b1__f;  /* 1-junction 'V2r.through': b9.f = V2r.b1.f */
     const double T2r__b1__f = -b12__f - b14__f + b8__f - b9__f;  /* 0-junction 'T2r.pressure' (flows sum to zero): T2r.b1.f = -b12.f - b14.f + b8.f - b9.f */
     out[TWO_TANK_FDI_X_T1__store__q] = T1__b1__f;  /* C element 'T1.store': dT1.store.q/dt = T1.b1.f */
@@ -280,23 +280,23 @@ int two_tank_fdi_outputs(double t, const double *x, const double *u, const doubl
     const double V2r__A = bgc_c[TWO_TANK_FDI_C_V2r__A];  /* parameter V2r.A = A_V2 */
     const double V2r__c_d = bgc_c[TWO_TANK_FDI_C_V2r__c_d];  /* parameter V2r.c_d = c_d */
     const double V2r__rho = bgc_c[TWO_TANK_FDI_C_V2r__rho];  /* parameter V2r.rho = rho */
-    const double branch_2 = modes[TWO_TANK_FDI_M_branch_2];  /* held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints */
-    const double branch_4 = modes[TWO_TANK_FDI_M_branch_4];  /* held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints */
-    const double branch_5 = modes[TWO_TANK_FDI_M_branch_5];  /* held side of Abs(V1.b1.e) in R element 'V1.valve' */
-    const double branch_7 = modes[TWO_TANK_FDI_M_branch_7];  /* held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
-    const double branch_9 = modes[TWO_TANK_FDI_M_branch_9];  /* held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
-    const double branch_11 = modes[TWO_TANK_FDI_M_branch_11];  /* held side of Abs(V1r.b1.e) in R element 'V1r.valve' */
+    const double branch_2_ = modes[TWO_TANK_FDI_M_branch_2_];  /* held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints */
+    const double branch_4_ = modes[TWO_TANK_FDI_M_branch_4_];  /* held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints */
+    const double branch_5_ = modes[TWO_TANK_FDI_M_branch_5_];  /* held side of Abs(V1.b1.e) in R element 'V1.valve' */
+    const double branch_7_ = modes[TWO_TANK_FDI_M_branch_7_];  /* held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+    const double branch_9_ = modes[TWO_TANK_FDI_M_branch_9_];  /* held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+    const double branch_11_ = modes[TWO_TANK_FDI_M_branch_11_];  /* held side of Abs(V1r.b1.e) in R element 'V1r.valve' */
     const double b1__f = Flow*bgc_pulse(t, t_start, t_stop);  /* modulated flow source 'pump': b1.f = Flow*pulse(t, t_start, t_stop) */
     const double T1__b1__e = T1__g*T1__rho*T1__store__q/T1__A;  /* C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A */
     const double b2__e = T1__b1__e;  /* 0-junction 'T1.pressure': b2.e = T1.b1.e */
-    const double res1__f = -T1__A*(T1r__g*T1r__rho*(Flow*bgc_pulse(t, t_start, t_stop) - Q_l*((scenario == 1) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) - sqrt(2)*V1r__A*V1r__c_d*(-blockage*((scenario == 2) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + 1)*sqrt(1.0/V1r__rho)*((branch_2 > 0) ? (1) : ((branch_2 < 0) ? (-1) : (bgc_sign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A))))*sqrt(fabs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A)))/T1r__A - T1__g*T1__rho*(Flow*bgc_pulse(t, t_start, t_stop) - sqrt(2)*V1__A*V1__c_d*sqrt(1.0/V1__rho)*((branch_4 > 0) ? (1) : ((branch_4 < 0) ? (-1) : (bgc_sign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A))))*sqrt(fabs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A)))/T1__A)/(T1__g*T1__rho);  /* derivative causality / constraints: linear system in res1.f, res2.f */
+    const double res1__f = -T1__A*(T1r__g*T1r__rho*(Flow*bgc_pulse(t, t_start, t_stop) - Q_l*((scenario == 1) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) - sqrt(2)*V1r__A*V1r__c_d*(-blockage*((scenario == 2) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + 1)*sqrt(1.0/V1r__rho)*((branch_2_ > 0) ? (1) : ((branch_2_ < 0) ? (-1) : (bgc_sign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A))))*sqrt(fabs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A)))/T1r__A - T1__g*T1__rho*(Flow*bgc_pulse(t, t_start, t_stop) - sqrt(2)*V1__A*V1__c_d*sqrt(1.0/V1__rho)*((branch_4_ > 0) ? (1) : ((branch_4_ < 0) ? (-1) : (bgc_sign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A))))*sqrt(fabs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A)))/T1__A)/(T1__g*T1__rho);  /* derivative causality / constraints: linear system in res1.f, res2.f */
     const double b17__f = res1__f;  /* source-sensor 'res1': b17.f = res1.f, the flow that keeps b17.e = 0 */
     const double T2__b1__e = T2__g*T2__rho*T2__store__q/T2__A;  /* C element 'T2.store': T2.b1.e = T2.g*T2.rho*T2.store.q/T2.A */
     const double b3__e = T2__b1__e;  /* 0-junction 'T2.pressure': b3.e = T2.b1.e */
     const double V1__b1__e = b2__e - b3__e;  /* 1-junction 'V1.through' (efforts sum to zero): V1.b1.e = b2.e - b3.e */
     const double V1__open = 1;  /* signal V1.open = 1 */
-    const double V1__b1__f = sqrt(2)*V1__A*V1__c_d*V1__open*sqrt(1.0/V1__rho)*((branch_5 > 0) ? (1) : ((branch_5 < 0) ? (-1) : (bgc_sign(V1__b1__e))))*sqrt(fabs(V1__b1__e));  /* R element 'V1.valve': V1.b1.f = sqrt(2)*V1.A*V1.c_d*V1.open*sqrt(1/V1.rho)*sqrt(Abs(V1.b1.e))*sign(V1.b1.e) */
-    const double res2__f = -T2__A*(T2r__g*T2r__rho*(-Q_l*((scenario == 3) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + sqrt(2)*V1r__A*V1r__c_d*(-blockage*((scenario == 2) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + 1)*sqrt(1.0/V1r__rho)*((branch_2 > 0) ? (1) : ((branch_2 < 0) ? (-1) : (bgc_sign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A))))*sqrt(fabs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A)) - sqrt(2)*V2r__A*V2r__c_d*sqrt(1.0/V2r__rho)*((branch_7 > 0) ? (1) : ((branch_7 < 0) ? (-1) : (bgc_sign(-p0 + T2r__g*T2r__rho*T2r__store__q/T2r__A))))*sqrt(fabs(p0 - T2r__g*T2r__rho*T2r__store__q/T2r__A)))/T2r__A - T2__g*T2__rho*(sqrt(2)*V1__A*V1__c_d*sqrt(1.0/V1__rho)*((branch_4 > 0) ? (1) : ((branch_4 < 0) ? (-1) : (bgc_sign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A))))*sqrt(fabs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A)) - sqrt(2)*V2__A*V2__c_d*sqrt(1.0/V2__rho)*((branch_9 > 0) ? (1) : ((branch_9 < 0) ? (-1) : (bgc_sign(-p0 + T2__g*T2__rho*T2__store__q/T2__A))))*sqrt(fabs(p0 - T2__g*T2__rho*T2__store__q/T2__A)))/T2__A)/(T2__g*T2__rho);  /* derivative causality / constraints: linear system in res1.f, res2.f */
+    const double V1__b1__f = sqrt(2)*V1__A*V1__c_d*V1__open*sqrt(1.0/V1__rho)*((branch_5_ > 0) ? (1) : ((branch_5_ < 0) ? (-1) : (bgc_sign(V1__b1__e))))*sqrt(fabs(V1__b1__e));  /* R element 'V1.valve': V1.b1.f = sqrt(2)*V1.A*V1.c_d*V1.open*sqrt(1/V1.rho)*sqrt(Abs(V1.b1.e))*sign(V1.b1.e) */
+    const double res2__f = -T2__A*(T2r__g*T2r__rho*(-Q_l*((scenario == 3) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + sqrt(2)*V1r__A*V1r__c_d*(-blockage*((scenario == 2) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + 1)*sqrt(1.0/V1r__rho)*((branch_2_ > 0) ? (1) : ((branch_2_ < 0) ? (-1) : (bgc_sign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A))))*sqrt(fabs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A)) - sqrt(2)*V2r__A*V2r__c_d*sqrt(1.0/V2r__rho)*((branch_7_ > 0) ? (1) : ((branch_7_ < 0) ? (-1) : (bgc_sign(-p0 + T2r__g*T2r__rho*T2r__store__q/T2r__A))))*sqrt(fabs(p0 - T2r__g*T2r__rho*T2r__store__q/T2r__A)))/T2r__A - T2__g*T2__rho*(sqrt(2)*V1__A*V1__c_d*sqrt(1.0/V1__rho)*((branch_4_ > 0) ? (1) : ((branch_4_ < 0) ? (-1) : (bgc_sign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A))))*sqrt(fabs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A)) - sqrt(2)*V2__A*V2__c_d*sqrt(1.0/V2__rho)*((branch_9_ > 0) ? (1) : ((branch_9_ < 0) ? (-1) : (bgc_sign(-p0 + T2__g*T2__rho*T2__store__q/T2__A))))*sqrt(fabs(p0 - T2__g*T2__rho*T2__store__q/T2__A)))/T2__A)/(T2__g*T2__rho);  /* derivative causality / constraints: linear system in res1.f, res2.f */
     const double b20__f = res2__f;  /* source-sensor 'res2': b20.f = res2.f, the flow that keeps b20.e = 0 */
     const double T1r__b1__e = T1r__g*T1r__rho*T1r__store__q/T1r__A;  /* C element 'T1r.store': T1r.b1.e = T1r.g*T1r.rho*T1r.store.q/T1r.A */
     const double b7__e = T1r__b1__e;  /* 0-junction 'T1r.pressure': b7.e = T1r.b1.e */
@@ -305,7 +305,7 @@ int two_tank_fdi_outputs(double t, const double *x, const double *u, const doubl
     const double b8__e = T2r__b1__e;  /* 0-junction 'T2r.pressure': b8.e = T2r.b1.e */
     const double V1r__b1__e = b7__e - b8__e;  /* 1-junction 'V1r.through' (efforts sum to zero): V1r.b1.e = b7.e - b8.e */
     const double V1r__open = -blockage*((scenario == 2) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + 1;  /* signal V1r.open = -blockage*Piecewise((pulse(t, t_fault0, t_fault1), Eq(scenario, 2)), (0, True)) + 1 */
-    const double V1r__b1__f = sqrt(2)*V1r__A*V1r__c_d*V1r__open*sqrt(1.0/V1r__rho)*((branch_11 > 0) ? (1) : ((branch_11 < 0) ? (-1) : (bgc_sign(V1r__b1__e))))*sqrt(fabs(V1r__b1__e));  /* R element 'V1r.valve': V1r.b1.f = sqrt(2)*V1r.A*V1r.c_d*V1r.open*sqrt(1/V1r.rho)*sqrt(Abs(V1r.b1.e))*sign(V1r.b1.e) */
+    const double V1r__b1__f = sqrt(2)*V1r__A*V1r__c_d*V1r__open*sqrt(1.0/V1r__rho)*((branch_11_ > 0) ? (1) : ((branch_11_ < 0) ? (-1) : (bgc_sign(V1r__b1__e))))*sqrt(fabs(V1r__b1__e));  /* R element 'V1r.valve': V1r.b1.f = sqrt(2)*V1r.A*V1r.c_d*V1r.open*sqrt(1/V1r.rho)*sqrt(Abs(V1r.b1.e))*sign(V1r.b1.e) */
     const double b14__e = T2r__b1__e;  /* 0-junction 'T2r.pressure': b14.e = T2r.b1.e */
     const double T1__p = T1__b1__e;  /* signal T1.p = T1.store.e */
     const double V1__Q = V1__b1__f;  /* signal V1.Q = V1.valve.f */
@@ -362,14 +362,14 @@ int two_tank_fdi_jacobian(double t, const double *x, const double *u, const doub
     const double V2r__A = bgc_c[TWO_TANK_FDI_C_V2r__A];  /* parameter V2r.A = A_V2 */
     const double V2r__c_d = bgc_c[TWO_TANK_FDI_C_V2r__c_d];  /* parameter V2r.c_d = c_d */
     const double V2r__rho = bgc_c[TWO_TANK_FDI_C_V2r__rho];  /* parameter V2r.rho = rho */
-    const double branch_2 = modes[TWO_TANK_FDI_M_branch_2];  /* held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints */
-    const double branch_4 = modes[TWO_TANK_FDI_M_branch_4];  /* held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints */
-    const double branch_5 = modes[TWO_TANK_FDI_M_branch_5];  /* held side of Abs(V1.b1.e) in R element 'V1.valve' */
-    const double branch_7 = modes[TWO_TANK_FDI_M_branch_7];  /* held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
-    const double branch_9 = modes[TWO_TANK_FDI_M_branch_9];  /* held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
-    const double branch_10 = modes[TWO_TANK_FDI_M_branch_10];  /* held side of Abs(V2.b1.e) in R element 'V2.valve' */
-    const double branch_11 = modes[TWO_TANK_FDI_M_branch_11];  /* held side of Abs(V1r.b1.e) in R element 'V1r.valve' */
-    const double branch_12 = modes[TWO_TANK_FDI_M_branch_12];  /* held side of Abs(V2r.b1.e) in R element 'V2r.valve' */
+    const double branch_2_ = modes[TWO_TANK_FDI_M_branch_2_];  /* held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints */
+    const double branch_4_ = modes[TWO_TANK_FDI_M_branch_4_];  /* held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints */
+    const double branch_5_ = modes[TWO_TANK_FDI_M_branch_5_];  /* held side of Abs(V1.b1.e) in R element 'V1.valve' */
+    const double branch_7_ = modes[TWO_TANK_FDI_M_branch_7_];  /* held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+    const double branch_9_ = modes[TWO_TANK_FDI_M_branch_9_];  /* held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+    const double branch_10_ = modes[TWO_TANK_FDI_M_branch_10_];  /* held side of Abs(V2.b1.e) in R element 'V2.valve' */
+    const double branch_11_ = modes[TWO_TANK_FDI_M_branch_11_];  /* held side of Abs(V1r.b1.e) in R element 'V1r.valve' */
+    const double branch_12_ = modes[TWO_TANK_FDI_M_branch_12_];  /* held side of Abs(V2r.b1.e) in R element 'V2r.valve' */
     const double cse_0 = 1.0/T2__A;
     const double cse_1 = T2__g*T2__rho*cse_0;
     const double cse_2 = T2__store__q*cse_1;
@@ -377,14 +377,14 @@ int two_tank_fdi_jacobian(double t, const double *x, const double *u, const doub
     const double cse_4 = T1__g*T1__rho*cse_3;
     const double cse_5 = -T1__store__q*cse_4 + cse_2;
     const double cse_6 = -bgc_sign(cse_5);
-    const double cse_7 = ((branch_4 > 0) ? (1) : ((branch_4 < 0) ? (-1) : (cse_6)));
+    const double cse_7 = ((branch_4_ > 0) ? (1) : ((branch_4_ < 0) ? (-1) : (cse_6)));
     const double cse_8 = sqrt(1.0/V1__rho);
     const double cse_9 = 1.0/sqrt(fabs(cse_5));
     const double cse_10 = bgc_sign(cse_5);
     const double cse_11 = sqrt(2);
     const double cse_12 = (1.0/2.0)*cse_11;
     const double cse_13 = V1__A*V1__c_d*cse_10*cse_12*cse_8*cse_9;
-    const double cse_14 = ((branch_5 > 0) ? (1) : ((branch_5 < 0) ? (-1) : (cse_6)));
+    const double cse_14 = ((branch_5_ > 0) ? (1) : ((branch_5_ < 0) ? (-1) : (cse_6)));
     const double cse_15 = -1.0/2.0*T1__g*T1__rho*V1__A*V1__c_d*cse_10*cse_11*cse_14*cse_3*cse_8*cse_9 + cse_13*cse_4*cse_7;
     const double cse_16 = cse_1*cse_13;
     const double cse_17 = -cse_14*cse_16 + cse_16*cse_7;
@@ -393,7 +393,7 @@ int two_tank_fdi_jacobian(double t, const double *x, const double *u, const doub
     const double cse_20 = T1r__g*T1r__rho/T1r__A;
     const double cse_21 = -T1r__store__q*cse_20 + cse_19;
     const double cse_22 = -bgc_sign(cse_21);
-    const double cse_23 = ((branch_2 > 0) ? (1) : ((branch_2 < 0) ? (-1) : (cse_22)));
+    const double cse_23 = ((branch_2_ > 0) ? (1) : ((branch_2_ < 0) ? (-1) : (cse_22)));
     const double cse_24 = V1r__A*V1r__c_d*(-blockage*((scenario == 2) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + 1)*sqrt(1.0/V1r__rho)*bgc_sign(cse_21)/sqrt(fabs(cse_21));
     const double cse_25 = cse_12*cse_24;
     const double cse_26 = T1__A/(T1__g*T1__rho);
@@ -410,7 +410,7 @@ int two_tank_fdi_jacobian(double t, const double *x, const double *u, const doub
     const double cse_37 = -cse_19 + p0;
     const double cse_38 = -bgc_sign(cse_37);
     const double cse_39 = V2r__A*V2r__c_d*cse_27*sqrt(1.0/V2r__rho)*bgc_sign(cse_37)/sqrt(fabs(cse_37));
-    const double cse_40 = ((branch_11 > 0) ? (1) : ((branch_11 < 0) ? (-1) : (cse_22)));
+    const double cse_40 = ((branch_11_ > 0) ? (1) : ((branch_11_ < 0) ? (-1) : (cse_22)));
     const double cse_41 = cse_36*cse_40;
     const double cse_42 = cse_28*cse_40;
     for (bgc_i = 0; bgc_i < TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_N_STATES; ++bgc_i) {
@@ -421,13 +421,13 @@ int two_tank_fdi_jacobian(double t, const double *x, const double *u, const doub
     out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T1__store__q + TWO_TANK_FDI_X_T1r__store__q] = pow(T1r__g, 2)*pow(T1r__rho, 2)*cse_23*cse_25*cse_26/pow(T1r__A, 2);  /* d der(T1.store.q) / d T1r.store.q */
     out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T1__store__q + TWO_TANK_FDI_X_T2r__store__q] = -cse_20*cse_26*cse_29;  /* d der(T1.store.q) / d T2r.store.q */
     out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T2__store__q + TWO_TANK_FDI_X_T1__store__q] = cse_15;  /* d der(T2.store.q) / d T1.store.q */
-    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T2__store__q + TWO_TANK_FDI_X_T2__store__q] = (1.0/2.0)*T2__g*T2__rho*V2__A*V2__c_d*cse_0*cse_11*cse_32*cse_33*cse_34*((branch_10 > 0) ? (1) : ((branch_10 < 0) ? (-1) : (cse_31))) - V2__A*V2__c_d*cse_1*cse_12*cse_32*cse_33*cse_34*((branch_9 > 0) ? (1) : ((branch_9 < 0) ? (-1) : (cse_31))) - cse_17;  /* d der(T2.store.q) / d T2.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T2__store__q + TWO_TANK_FDI_X_T2__store__q] = (1.0/2.0)*T2__g*T2__rho*V2__A*V2__c_d*cse_0*cse_11*cse_32*cse_33*cse_34*((branch_10_ > 0) ? (1) : ((branch_10_ < 0) ? (-1) : (cse_31))) - V2__A*V2__c_d*cse_1*cse_12*cse_32*cse_33*cse_34*((branch_9_ > 0) ? (1) : ((branch_9_ < 0) ? (-1) : (cse_31))) - cse_17;  /* d der(T2.store.q) / d T2.store.q */
     out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T2__store__q + TWO_TANK_FDI_X_T1r__store__q] = -cse_23*cse_35*cse_36;  /* d der(T2.store.q) / d T1r.store.q */
-    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T2__store__q + TWO_TANK_FDI_X_T2r__store__q] = cse_35*(cse_29 + cse_39*((branch_7 > 0) ? (1) : ((branch_7 < 0) ? (-1) : (cse_38))));  /* d der(T2.store.q) / d T2r.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T2__store__q + TWO_TANK_FDI_X_T2r__store__q] = cse_35*(cse_29 + cse_39*((branch_7_ > 0) ? (1) : ((branch_7_ < 0) ? (-1) : (cse_38))));  /* d der(T2.store.q) / d T2r.store.q */
     out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T1r__store__q + TWO_TANK_FDI_X_T1r__store__q] = cse_41;  /* d der(T1r.store.q) / d T1r.store.q */
     out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T1r__store__q + TWO_TANK_FDI_X_T2r__store__q] = -cse_42;  /* d der(T1r.store.q) / d T2r.store.q */
     out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T2r__store__q + TWO_TANK_FDI_X_T1r__store__q] = -cse_41;  /* d der(T2r.store.q) / d T1r.store.q */
-    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T2r__store__q + TWO_TANK_FDI_X_T2r__store__q] = cse_39*((branch_12 > 0) ? (1) : ((branch_12 < 0) ? (-1) : (cse_38))) + cse_42;  /* d der(T2r.store.q) / d T2r.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_X_T2r__store__q + TWO_TANK_FDI_X_T2r__store__q] = cse_39*((branch_12_ > 0) ? (1) : ((branch_12_ < 0) ? (-1) : (cse_38))) + cse_42;  /* d der(T2r.store.q) / d T2r.store.q */
     return TWO_TANK_FDI_OK;
 }
 
@@ -485,12 +485,12 @@ int two_tank_fdi_output_jacobian(double t, const double *x, const double *u, con
     const double V2r__A = bgc_c[TWO_TANK_FDI_C_V2r__A];  /* parameter V2r.A = A_V2 */
     const double V2r__c_d = bgc_c[TWO_TANK_FDI_C_V2r__c_d];  /* parameter V2r.c_d = c_d */
     const double V2r__rho = bgc_c[TWO_TANK_FDI_C_V2r__rho];  /* parameter V2r.rho = rho */
-    const double branch_2 = modes[TWO_TANK_FDI_M_branch_2];  /* held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints */
-    const double branch_4 = modes[TWO_TANK_FDI_M_branch_4];  /* held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints */
-    const double branch_5 = modes[TWO_TANK_FDI_M_branch_5];  /* held side of Abs(V1.b1.e) in R element 'V1.valve' */
-    const double branch_7 = modes[TWO_TANK_FDI_M_branch_7];  /* held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
-    const double branch_9 = modes[TWO_TANK_FDI_M_branch_9];  /* held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
-    const double branch_11 = modes[TWO_TANK_FDI_M_branch_11];  /* held side of Abs(V1r.b1.e) in R element 'V1r.valve' */
+    const double branch_2_ = modes[TWO_TANK_FDI_M_branch_2_];  /* held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints */
+    const double branch_4_ = modes[TWO_TANK_FDI_M_branch_4_];  /* held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints */
+    const double branch_5_ = modes[TWO_TANK_FDI_M_branch_5_];  /* held side of Abs(V1.b1.e) in R element 'V1.valve' */
+    const double branch_7_ = modes[TWO_TANK_FDI_M_branch_7_];  /* held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+    const double branch_9_ = modes[TWO_TANK_FDI_M_branch_9_];  /* held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+    const double branch_11_ = modes[TWO_TANK_FDI_M_branch_11_];  /* held side of Abs(V1r.b1.e) in R element 'V1r.valve' */
     const double cse_43 = T1__g*T1__rho/T1__A;
     const double cse_44 = T2__g*T2__rho/T2__A;
     const double cse_45 = T1r__g*T1r__rho/T1r__A;
@@ -500,13 +500,13 @@ int two_tank_fdi_output_jacobian(double t, const double *x, const double *u, con
     const double cse_49 = -bgc_sign(cse_48);
     const double cse_50 = (1.0/2.0)*sqrt(2);
     const double cse_51 = V1__A*V1__c_d*cse_50*sqrt(1.0/V1__rho)*bgc_sign(cse_48)/sqrt(fabs(cse_48));
-    const double cse_52 = cse_51*((branch_4 > 0) ? (1) : ((branch_4 < 0) ? (-1) : (cse_49)));
+    const double cse_52 = cse_51*((branch_4_ > 0) ? (1) : ((branch_4_ < 0) ? (-1) : (cse_49)));
     const double cse_53 = cse_43*cse_52;
     const double cse_54 = cse_44*cse_52;
     const double cse_55 = T2r__store__q*cse_46;
     const double cse_56 = -T1r__store__q*cse_45 + cse_55;
     const double cse_57 = -bgc_sign(cse_56);
-    const double cse_58 = ((branch_2 > 0) ? (1) : ((branch_2 < 0) ? (-1) : (cse_57)));
+    const double cse_58 = ((branch_2_ > 0) ? (1) : ((branch_2_ < 0) ? (-1) : (cse_57)));
     const double cse_59 = V1r__A*V1r__c_d*(-blockage*((scenario == 2) ? (bgc_pulse(t, t_fault0, t_fault1)) : (0)) + 1)*sqrt(1.0/V1r__rho)*bgc_sign(cse_56)/sqrt(fabs(cse_56));
     const double cse_60 = cse_50*cse_59;
     const double cse_61 = T1__A/(T1__g*T1__rho);
@@ -517,8 +517,8 @@ int two_tank_fdi_output_jacobian(double t, const double *x, const double *u, con
     const double cse_66 = T2__A*cse_46/(T2__g*T2__rho);
     const double cse_67 = cse_45*cse_60;
     const double cse_68 = -cse_55 + p0;
-    const double cse_69 = cse_51*((branch_5 > 0) ? (1) : ((branch_5 < 0) ? (-1) : (cse_49)));
-    const double cse_70 = ((branch_11 > 0) ? (1) : ((branch_11 < 0) ? (-1) : (cse_57)));
+    const double cse_69 = cse_51*((branch_5_ > 0) ? (1) : ((branch_5_ < 0) ? (-1) : (cse_49)));
+    const double cse_70 = ((branch_11_ > 0) ? (1) : ((branch_11_ < 0) ? (-1) : (cse_57)));
     for (bgc_i = 0; bgc_i < TWO_TANK_FDI_N_OUTPUTS * TWO_TANK_FDI_N_STATES; ++bgc_i) {
         out[bgc_i] = 0.0;
     }
@@ -531,9 +531,9 @@ int two_tank_fdi_output_jacobian(double t, const double *x, const double *u, con
     out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_f1 + TWO_TANK_FDI_X_T1r__store__q] = -pow(T1r__g, 2)*pow(T1r__rho, 2)*cse_58*cse_60*cse_61/pow(T1r__A, 2);  /* d f1 / d T1r.store.q */
     out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_f1 + TWO_TANK_FDI_X_T2r__store__q] = cse_45*cse_61*cse_64;  /* d f1 / d T2r.store.q */
     out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_f2 + TWO_TANK_FDI_X_T1__store__q] = -cse_53;  /* d f2 / d T1.store.q */
-    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_f2 + TWO_TANK_FDI_X_T2__store__q] = V2__A*V2__c_d*cse_44*cse_50*sqrt(1.0/V2__rho)*((branch_9 > 0) ? (1) : ((branch_9 < 0) ? (-1) : (-bgc_sign(cse_65))))*bgc_sign(cse_65)/sqrt(fabs(cse_65)) + cse_54;  /* d f2 / d T2.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_f2 + TWO_TANK_FDI_X_T2__store__q] = V2__A*V2__c_d*cse_44*cse_50*sqrt(1.0/V2__rho)*((branch_9_ > 0) ? (1) : ((branch_9_ < 0) ? (-1) : (-bgc_sign(cse_65))))*bgc_sign(cse_65)/sqrt(fabs(cse_65)) + cse_54;  /* d f2 / d T2.store.q */
     out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_f2 + TWO_TANK_FDI_X_T1r__store__q] = cse_58*cse_66*cse_67;  /* d f2 / d T1r.store.q */
-    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_f2 + TWO_TANK_FDI_X_T2r__store__q] = -cse_66*(V2r__A*V2r__c_d*cse_62*sqrt(1.0/V2r__rho)*((branch_7 > 0) ? (1) : ((branch_7 < 0) ? (-1) : (-bgc_sign(cse_68))))*bgc_sign(cse_68)/sqrt(fabs(cse_68)) + cse_64);  /* d f2 / d T2r.store.q */
+    out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_f2 + TWO_TANK_FDI_X_T2r__store__q] = -cse_66*(V2r__A*V2r__c_d*cse_62*sqrt(1.0/V2r__rho)*((branch_7_ > 0) ? (1) : ((branch_7_ < 0) ? (-1) : (-bgc_sign(cse_68))))*bgc_sign(cse_68)/sqrt(fabs(cse_68)) + cse_64);  /* d f2 / d T2r.store.q */
     out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_QR1 + TWO_TANK_FDI_X_T1__store__q] = -cse_43*cse_69;  /* d QR1 / d T1.store.q */
     out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_QR1 + TWO_TANK_FDI_X_T2__store__q] = cse_44*cse_69;  /* d QR1 / d T2.store.q */
     out[TWO_TANK_FDI_N_STATES * TWO_TANK_FDI_Y_tQR1 + TWO_TANK_FDI_X_T1r__store__q] = -cse_67*cse_70;  /* d tQR1 / d T1r.store.q */
@@ -659,54 +659,54 @@ int two_tank_fdi_apply_event(int event, double t, double *x, const double *u, co
     (void)x;
     (void)u;
     (void)p;
-    const double branch_1 = modes[TWO_TANK_FDI_M_branch_1];  /* held side of Abs(T2r.g*T2r.rho*T2r.store.q/T2r.A - T1r.g*T1r... in derivative causality / constraints */
-    const double branch_2 = modes[TWO_TANK_FDI_M_branch_2];  /* held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints */
-    const double branch_3 = modes[TWO_TANK_FDI_M_branch_3];  /* held side of Abs(T2.g*T2.rho*T2.store.q/T2.A - T1.g*T1.rho*T... in derivative causality / constraints */
-    const double branch_4 = modes[TWO_TANK_FDI_M_branch_4];  /* held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints */
-    const double branch_5 = modes[TWO_TANK_FDI_M_branch_5];  /* held side of Abs(V1.b1.e) in R element 'V1.valve' */
-    const double branch_6 = modes[TWO_TANK_FDI_M_branch_6];  /* held side of Abs(p0 - T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
-    const double branch_7 = modes[TWO_TANK_FDI_M_branch_7];  /* held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
-    const double branch_8 = modes[TWO_TANK_FDI_M_branch_8];  /* held side of Abs(p0 - T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
-    const double branch_9 = modes[TWO_TANK_FDI_M_branch_9];  /* held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
-    const double branch_10 = modes[TWO_TANK_FDI_M_branch_10];  /* held side of Abs(V2.b1.e) in R element 'V2.valve' */
-    const double branch_11 = modes[TWO_TANK_FDI_M_branch_11];  /* held side of Abs(V1r.b1.e) in R element 'V1r.valve' */
-    const double branch_12 = modes[TWO_TANK_FDI_M_branch_12];  /* held side of Abs(V2r.b1.e) in R element 'V2r.valve' */
+    const double branch_1_ = modes[TWO_TANK_FDI_M_branch_1_];  /* held side of Abs(T2r.g*T2r.rho*T2r.store.q/T2r.A - T1r.g*T1r... in derivative causality / constraints */
+    const double branch_2_ = modes[TWO_TANK_FDI_M_branch_2_];  /* held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints */
+    const double branch_3_ = modes[TWO_TANK_FDI_M_branch_3_];  /* held side of Abs(T2.g*T2.rho*T2.store.q/T2.A - T1.g*T1.rho*T... in derivative causality / constraints */
+    const double branch_4_ = modes[TWO_TANK_FDI_M_branch_4_];  /* held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints */
+    const double branch_5_ = modes[TWO_TANK_FDI_M_branch_5_];  /* held side of Abs(V1.b1.e) in R element 'V1.valve' */
+    const double branch_6_ = modes[TWO_TANK_FDI_M_branch_6_];  /* held side of Abs(p0 - T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+    const double branch_7_ = modes[TWO_TANK_FDI_M_branch_7_];  /* held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+    const double branch_8_ = modes[TWO_TANK_FDI_M_branch_8_];  /* held side of Abs(p0 - T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+    const double branch_9_ = modes[TWO_TANK_FDI_M_branch_9_];  /* held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+    const double branch_10_ = modes[TWO_TANK_FDI_M_branch_10_];  /* held side of Abs(V2.b1.e) in R element 'V2.valve' */
+    const double branch_11_ = modes[TWO_TANK_FDI_M_branch_11_];  /* held side of Abs(V1r.b1.e) in R element 'V1r.valve' */
+    const double branch_12_ = modes[TWO_TANK_FDI_M_branch_12_];  /* held side of Abs(V2r.b1.e) in R element 'V2r.valve' */
     switch (event) {
     case 0:  /* Abs(T2r.g*T2r.rho*T2r.store.q/T2r.A - T1r.g*T1r... in derivative causality / constraints */
-        modes[TWO_TANK_FDI_M_branch_1] = -branch_1;  /* branch#1 = -branch#1 */
+        modes[TWO_TANK_FDI_M_branch_1_] = -branch_1_;  /* branch[1] = -branch[1] */
         return TWO_TANK_FDI_OK;
     case 1:  /* sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints */
-        modes[TWO_TANK_FDI_M_branch_2] = -branch_2;  /* branch#2 = -branch#2 */
+        modes[TWO_TANK_FDI_M_branch_2_] = -branch_2_;  /* branch[2] = -branch[2] */
         return TWO_TANK_FDI_OK;
     case 2:  /* Abs(T2.g*T2.rho*T2.store.q/T2.A - T1.g*T1.rho*T... in derivative causality / constraints */
-        modes[TWO_TANK_FDI_M_branch_3] = -branch_3;  /* branch#3 = -branch#3 */
+        modes[TWO_TANK_FDI_M_branch_3_] = -branch_3_;  /* branch[3] = -branch[3] */
         return TWO_TANK_FDI_OK;
     case 3:  /* sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints */
-        modes[TWO_TANK_FDI_M_branch_4] = -branch_4;  /* branch#4 = -branch#4 */
+        modes[TWO_TANK_FDI_M_branch_4_] = -branch_4_;  /* branch[4] = -branch[4] */
         return TWO_TANK_FDI_OK;
     case 4:  /* Abs(V1.b1.e) in R element 'V1.valve' */
-        modes[TWO_TANK_FDI_M_branch_5] = -branch_5;  /* branch#5 = -branch#5 */
+        modes[TWO_TANK_FDI_M_branch_5_] = -branch_5_;  /* branch[5] = -branch[5] */
         return TWO_TANK_FDI_OK;
     case 5:  /* Abs(p0 - T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
-        modes[TWO_TANK_FDI_M_branch_6] = -branch_6;  /* branch#6 = -branch#6 */
+        modes[TWO_TANK_FDI_M_branch_6_] = -branch_6_;  /* branch[6] = -branch[6] */
         return TWO_TANK_FDI_OK;
     case 6:  /* sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
-        modes[TWO_TANK_FDI_M_branch_7] = -branch_7;  /* branch#7 = -branch#7 */
+        modes[TWO_TANK_FDI_M_branch_7_] = -branch_7_;  /* branch[7] = -branch[7] */
         return TWO_TANK_FDI_OK;
     case 7:  /* Abs(p0 - T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
-        modes[TWO_TANK_FDI_M_branch_8] = -branch_8;  /* branch#8 = -branch#8 */
+        modes[TWO_TANK_FDI_M_branch_8_] = -branch_8_;  /* branch[8] = -branch[8] */
         return TWO_TANK_FDI_OK;
     case 8:  /* sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
-        modes[TWO_TANK_FDI_M_branch_9] = -branch_9;  /* branch#9 = -branch#9 */
+        modes[TWO_TANK_FDI_M_branch_9_] = -branch_9_;  /* branch[9] = -branch[9] */
         return TWO_TANK_FDI_OK;
     case 9:  /* Abs(V2.b1.e) in R element 'V2.valve' */
-        modes[TWO_TANK_FDI_M_branch_10] = -branch_10;  /* branch#10 = -branch#10 */
+        modes[TWO_TANK_FDI_M_branch_10_] = -branch_10_;  /* branch[10] = -branch[10] */
         return TWO_TANK_FDI_OK;
     case 10:  /* Abs(V1r.b1.e) in R element 'V1r.valve' */
-        modes[TWO_TANK_FDI_M_branch_11] = -branch_11;  /* branch#11 = -branch#11 */
+        modes[TWO_TANK_FDI_M_branch_11_] = -branch_11_;  /* branch[11] = -branch[11] */
         return TWO_TANK_FDI_OK;
     case 11:  /* Abs(V2r.b1.e) in R element 'V2r.valve' */
-        modes[TWO_TANK_FDI_M_branch_12] = -branch_12;  /* branch#12 = -branch#12 */
+        modes[TWO_TANK_FDI_M_branch_12_] = -branch_12_;  /* branch[12] = -branch[12] */
         return TWO_TANK_FDI_OK;
     default:
         return TWO_TANK_FDI_ERROR_EVENT;
@@ -889,18 +889,18 @@ const char *two_tank_fdi_parameter_name(int index)
 const char *two_tank_fdi_mode_name(int index)
 {
     switch (index) {
-    case TWO_TANK_FDI_M_branch_1: return "branch#1";
-    case TWO_TANK_FDI_M_branch_2: return "branch#2";
-    case TWO_TANK_FDI_M_branch_3: return "branch#3";
-    case TWO_TANK_FDI_M_branch_4: return "branch#4";
-    case TWO_TANK_FDI_M_branch_5: return "branch#5";
-    case TWO_TANK_FDI_M_branch_6: return "branch#6";
-    case TWO_TANK_FDI_M_branch_7: return "branch#7";
-    case TWO_TANK_FDI_M_branch_8: return "branch#8";
-    case TWO_TANK_FDI_M_branch_9: return "branch#9";
-    case TWO_TANK_FDI_M_branch_10: return "branch#10";
-    case TWO_TANK_FDI_M_branch_11: return "branch#11";
-    case TWO_TANK_FDI_M_branch_12: return "branch#12";
+    case TWO_TANK_FDI_M_branch_1_: return "branch[1]";
+    case TWO_TANK_FDI_M_branch_2_: return "branch[2]";
+    case TWO_TANK_FDI_M_branch_3_: return "branch[3]";
+    case TWO_TANK_FDI_M_branch_4_: return "branch[4]";
+    case TWO_TANK_FDI_M_branch_5_: return "branch[5]";
+    case TWO_TANK_FDI_M_branch_6_: return "branch[6]";
+    case TWO_TANK_FDI_M_branch_7_: return "branch[7]";
+    case TWO_TANK_FDI_M_branch_8_: return "branch[8]";
+    case TWO_TANK_FDI_M_branch_9_: return "branch[9]";
+    case TWO_TANK_FDI_M_branch_10_: return "branch[10]";
+    case TWO_TANK_FDI_M_branch_11_: return "branch[11]";
+    case TWO_TANK_FDI_M_branch_12_: return "branch[12]";
     default: return 0;
     }
 }

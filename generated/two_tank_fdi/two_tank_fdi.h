@@ -66,18 +66,18 @@
 #define TWO_TANK_FDI_P_blockage 14  /* blockage factor of valve 1: it passes (1 - blockage) of its flow (inferred, see CASES.md: pulse2(t, 50, 60, 0.8)) [-] */
 
 /* modes: modes[...] */
-#define TWO_TANK_FDI_M_branch_1 0  /* held side of Abs(T2r.g*T2r.rho*T2r.store.q/T2r.A - T1r.g*T1r... in derivative causality / constraints */
-#define TWO_TANK_FDI_M_branch_2 1  /* held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints */
-#define TWO_TANK_FDI_M_branch_3 2  /* held side of Abs(T2.g*T2.rho*T2.store.q/T2.A - T1.g*T1.rho*T... in derivative causality / constraints */
-#define TWO_TANK_FDI_M_branch_4 3  /* held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints */
-#define TWO_TANK_FDI_M_branch_5 4  /* held side of Abs(V1.b1.e) in R element 'V1.valve' */
-#define TWO_TANK_FDI_M_branch_6 5  /* held side of Abs(p0 - T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
-#define TWO_TANK_FDI_M_branch_7 6  /* held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
-#define TWO_TANK_FDI_M_branch_8 7  /* held side of Abs(p0 - T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
-#define TWO_TANK_FDI_M_branch_9 8  /* held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
-#define TWO_TANK_FDI_M_branch_10 9  /* held side of Abs(V2.b1.e) in R element 'V2.valve' */
-#define TWO_TANK_FDI_M_branch_11 10  /* held side of Abs(V1r.b1.e) in R element 'V1r.valve' */
-#define TWO_TANK_FDI_M_branch_12 11  /* held side of Abs(V2r.b1.e) in R element 'V2r.valve' */
+#define TWO_TANK_FDI_M_branch_1_ 0  /* held side of Abs(T2r.g*T2r.rho*T2r.store.q/T2r.A - T1r.g*T1r... in derivative causality / constraints */
+#define TWO_TANK_FDI_M_branch_2_ 1  /* held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints */
+#define TWO_TANK_FDI_M_branch_3_ 2  /* held side of Abs(T2.g*T2.rho*T2.store.q/T2.A - T1.g*T1.rho*T... in derivative causality / constraints */
+#define TWO_TANK_FDI_M_branch_4_ 3  /* held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints */
+#define TWO_TANK_FDI_M_branch_5_ 4  /* held side of Abs(V1.b1.e) in R element 'V1.valve' */
+#define TWO_TANK_FDI_M_branch_6_ 5  /* held side of Abs(p0 - T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+#define TWO_TANK_FDI_M_branch_7_ 6  /* held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints */
+#define TWO_TANK_FDI_M_branch_8_ 7  /* held side of Abs(p0 - T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+#define TWO_TANK_FDI_M_branch_9_ 8  /* held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints */
+#define TWO_TANK_FDI_M_branch_10_ 9  /* held side of Abs(V2.b1.e) in R element 'V2.valve' */
+#define TWO_TANK_FDI_M_branch_11_ 10  /* held side of Abs(V1r.b1.e) in R element 'V1r.valve' */
+#define TWO_TANK_FDI_M_branch_12_ 11  /* held side of Abs(V2r.b1.e) in R element 'V2r.valve' */
 
 /* parameter-derived constants: out[...] of two_tank_fdi_constants */
 #define TWO_TANK_FDI_C_C_T 0  /* parameter C_T = A_T/(g*rho) [m^3/Pa] */

@@ -192,18 +192,18 @@ PARAMETER_DESCRIPTIONS = (
 )
 
 MODE_NAMES = (
-    'branch#1',
-    'branch#2',
-    'branch#3',
-    'branch#4',
-    'branch#5',
-    'branch#6',
-    'branch#7',
-    'branch#8',
-    'branch#9',
-    'branch#10',
-    'branch#11',
-    'branch#12',
+    'branch[1]',
+    'branch[2]',
+    'branch[3]',
+    'branch[4]',
+    'branch[5]',
+    'branch[6]',
+    'branch[7]',
+    'branch[8]',
+    'branch[9]',
+    'branch[10]',
+    'branch[11]',
+    'branch[12]',
 )
 MODE_INITIAL = (
     0.0,
@@ -599,36 +599,36 @@ def rhs(t, x, u, p, modes):
     V2r__A = bgc_c[22]  # parameter V2r.A = A_V2
     V2r__c_d = bgc_c[23]  # parameter V2r.c_d = c_d
     V2r__rho = bgc_c[24]  # parameter V2r.rho = rho
-    branch_2 = modes[1]  # held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints
-    branch_4 = modes[3]  # held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints
-    branch_5 = modes[4]  # held side of Abs(V1.b1.e) in R element 'V1.valve'
-    branch_7 = modes[6]  # held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints
-    branch_9 = modes[8]  # held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints
-    branch_10 = modes[9]  # held side of Abs(V2.b1.e) in R element 'V2.valve'
-    branch_11 = modes[10]  # held side of Abs(V1r.b1.e) in R element 'V1r.valve'
-    branch_12 = modes[11]  # held side of Abs(V2r.b1.e) in R element 'V2r.valve'
+    branch_2_ = modes[1]  # held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints
+    branch_4_ = modes[3]  # held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints
+    branch_5_ = modes[4]  # held side of Abs(V1.b1.e) in R element 'V1.valve'
+    branch_7_ = modes[6]  # held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints
+    branch_9_ = modes[8]  # held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints
+    branch_10_ = modes[9]  # held side of Abs(V2.b1.e) in R element 'V2.valve'
+    branch_11_ = modes[10]  # held side of Abs(V1r.b1.e) in R element 'V1r.valve'
+    branch_12_ = modes[11]  # held side of Abs(V2r.b1.e) in R element 'V2r.valve'
     b1__f = Flow*_bgc_pulse(t, t_start, t_stop)  # modulated flow source 'pump': b1.f = Flow*pulse(t, t_start, t_stop)
     T1__b1__e = _bgc_div(T1__g*T1__rho*T1__store__q, T1__A)  # C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A
     b2__e = T1__b1__e  # 0-junction 'T1.pressure': b2.e = T1.b1.e
-    res1__f = -_bgc_div(T1__A*(_bgc_div(T1r__g*T1r__rho*(Flow*_bgc_pulse(t, t_start, t_stop) - Q_l*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 1)) else (0)) - _bgc_sqrt(2)*V1r__A*V1r__c_d*(-blockage*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 2)) else (0)) + 1)*_bgc_sqrt(_bgc_div(1, V1r__rho))*((1) if ((branch_2 > 0)) else (-1) if ((branch_2 < 0)) else (_bgc_sign(-_bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A) + _bgc_div(T1r__g*T1r__rho*T1r__store__q, T1r__A))))*_bgc_sqrt(abs(_bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A) - _bgc_div(T1r__g*T1r__rho*T1r__store__q, T1r__A)))), T1r__A) - _bgc_div(T1__g*T1__rho*(Flow*_bgc_pulse(t, t_start, t_stop) - _bgc_sqrt(2)*V1__A*V1__c_d*_bgc_sqrt(_bgc_div(1, V1__rho))*((1) if ((branch_4 > 0)) else (-1) if ((branch_4 < 0)) else (_bgc_sign(-_bgc_div(T2__g*T2__rho*T2__store__q, T2__A) + _bgc_div(T1__g*T1__rho*T1__store__q, T1__A))))*_bgc_sqrt(abs(_bgc_div(T2__g*T2__rho*T2__store__q, T2__A) - _bgc_div(T1__g*T1__rho*T1__store__q, T1__A)))), T1__A)), T1__g*T1__rho)  # derivative causality / constraints: linear system in res1.f, res2.f
+    res1__f = -_bgc_div(T1__A*(_bgc_div(T1r__g*T1r__rho*(Flow*_bgc_pulse(t, t_start, t_stop) - Q_l*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 1)) else (0)) - _bgc_sqrt(2)*V1r__A*V1r__c_d*(-blockage*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 2)) else (0)) + 1)*_bgc_sqrt(_bgc_div(1, V1r__rho))*((1) if ((branch_2_ > 0)) else (-1) if ((branch_2_ < 0)) else (_bgc_sign(-_bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A) + _bgc_div(T1r__g*T1r__rho*T1r__store__q, T1r__A))))*_bgc_sqrt(abs(_bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A) - _bgc_div(T1r__g*T1r__rho*T1r__store__q, T1r__A)))), T1r__A) - _bgc_div(T1__g*T1__rho*(Flow*_bgc_pulse(t, t_start, t_stop) - _bgc_sqrt(2)*V1__A*V1__c_d*_bgc_sqrt(_bgc_div(1, V1__rho))*((1) if ((branch_4_ > 0)) else (-1) if ((branch_4_ < 0)) else (_bgc_sign(-_bgc_div(T2__g*T2__rho*T2__store__q, T2__A) + _bgc_div(T1__g*T1__rho*T1__store__q, T1__A))))*_bgc_sqrt(abs(_bgc_div(T2__g*T2__rho*T2__store__q, T2__A) - _bgc_div(T1__g*T1__rho*T1__store__q, T1__A)))), T1__A)), T1__g*T1__rho)  # derivative causality / constraints: linear system in res1.f, res2.f
     b17__f = res1__f  # source-sensor 'res1': b17.f = res1.f, the flow that keeps b17.e = 0
     b15__f = b17__f  # 1-junction 'j_r1': b15.f = b17.f
     T2__b1__e = _bgc_div(T2__g*T2__rho*T2__store__q, T2__A)  # C element 'T2.store': T2.b1.e = T2.g*T2.rho*T2.store.q/T2.A
     b3__e = T2__b1__e  # 0-junction 'T2.pressure': b3.e = T2.b1.e
     V1__b1__e = b2__e - b3__e  # 1-junction 'V1.through' (efforts sum to zero): V1.b1.e = b2.e - b3.e
     V1__open = 1  # signal V1.open = 1
-    V1__b1__f = _bgc_sqrt(2)*V1__A*V1__c_d*V1__open*_bgc_sqrt(_bgc_div(1, V1__rho))*((1) if ((branch_5 > 0)) else (-1) if ((branch_5 < 0)) else (_bgc_sign(V1__b1__e)))*_bgc_sqrt(abs(V1__b1__e))  # R element 'V1.valve': V1.b1.f = sqrt(2)*V1.A*V1.c_d*V1.open*sqrt(1/V1.rho)*sqrt(Abs(V1.b1.e))*sign(V1.b1.e)
+    V1__b1__f = _bgc_sqrt(2)*V1__A*V1__c_d*V1__open*_bgc_sqrt(_bgc_div(1, V1__rho))*((1) if ((branch_5_ > 0)) else (-1) if ((branch_5_ < 0)) else (_bgc_sign(V1__b1__e)))*_bgc_sqrt(abs(V1__b1__e))  # R element 'V1.valve': V1.b1.f = sqrt(2)*V1.A*V1.c_d*V1.open*sqrt(1/V1.rho)*sqrt(Abs(V1.b1.e))*sign(V1.b1.e)
     b2__f = V1__b1__f  # 1-junction 'V1.through': b2.f = V1.b1.f
     T1__b1__f = b1__f - b15__f - b2__f  # 0-junction 'T1.pressure' (flows sum to zero): T1.b1.f = b1.f - b15.f - b2.f
     b3__f = V1__b1__f  # 1-junction 'V1.through': b3.f = V1.b1.f
     b4__e = T2__b1__e  # 0-junction 'T2.pressure': b4.e = T2.b1.e
-    res2__f = -_bgc_div(T2__A*(_bgc_div(T2r__g*T2r__rho*(-Q_l*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 3)) else (0)) + _bgc_sqrt(2)*V1r__A*V1r__c_d*(-blockage*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 2)) else (0)) + 1)*_bgc_sqrt(_bgc_div(1, V1r__rho))*((1) if ((branch_2 > 0)) else (-1) if ((branch_2 < 0)) else (_bgc_sign(-_bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A) + _bgc_div(T1r__g*T1r__rho*T1r__store__q, T1r__A))))*_bgc_sqrt(abs(_bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A) - _bgc_div(T1r__g*T1r__rho*T1r__store__q, T1r__A))) - _bgc_sqrt(2)*V2r__A*V2r__c_d*_bgc_sqrt(_bgc_div(1, V2r__rho))*((1) if ((branch_7 > 0)) else (-1) if ((branch_7 < 0)) else (_bgc_sign(-p0 + _bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A))))*_bgc_sqrt(abs(p0 - _bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A)))), T2r__A) - _bgc_div(T2__g*T2__rho*(_bgc_sqrt(2)*V1__A*V1__c_d*_bgc_sqrt(_bgc_div(1, V1__rho))*((1) if ((branch_4 > 0)) else (-1) if ((branch_4 < 0)) else (_bgc_sign(-_bgc_div(T2__g*T2__rho*T2__store__q, T2__A) + _bgc_div(T1__g*T1__rho*T1__store__q, T1__A))))*_bgc_sqrt(abs(_bgc_div(T2__g*T2__rho*T2__store__q, T2__A) - _bgc_div(T1__g*T1__rho*T1__store__q, T1__A))) - _bgc_sqrt(2)*V2__A*V2__c_d*_bgc_sqrt(_bgc_div(1, V2__rho))*((1) if ((branch_9 > 0)) else (-1) if ((branch_9 < 0)) else (_bgc_sign(-p0 + _bgc_div(T2__g*T2__rho*T2__store__q, T2__A))))*_bgc_sqrt(abs(p0 - _bgc_div(T2__g*T2__rho*T2__store__q, T2__A)))), T2__A)), T2__g*T2__rho)  # derivative causality / constraints: linear system in res1.f, res2.f
+    res2__f = -_bgc_div(T2__A*(_bgc_div(T2r__g*T2r__rho*(-Q_l*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 3)) else (0)) + _bgc_sqrt(2)*V1r__A*V1r__c_d*(-blockage*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 2)) else (0)) + 1)*_bgc_sqrt(_bgc_div(1, V1r__rho))*((1) if ((branch_2_ > 0)) else (-1) if ((branch_2_ < 0)) else (_bgc_sign(-_bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A) + _bgc_div(T1r__g*T1r__rho*T1r__store__q, T1r__A))))*_bgc_sqrt(abs(_bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A) - _bgc_div(T1r__g*T1r__rho*T1r__store__q, T1r__A))) - _bgc_sqrt(2)*V2r__A*V2r__c_d*_bgc_sqrt(_bgc_div(1, V2r__rho))*((1) if ((branch_7_ > 0)) else (-1) if ((branch_7_ < 0)) else (_bgc_sign(-p0 + _bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A))))*_bgc_sqrt(abs(p0 - _bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A)))), T2r__A) - _bgc_div(T2__g*T2__rho*(_bgc_sqrt(2)*V1__A*V1__c_d*_bgc_sqrt(_bgc_div(1, V1__rho))*((1) if ((branch_4_ > 0)) else (-1) if ((branch_4_ < 0)) else (_bgc_sign(-_bgc_div(T2__g*T2__rho*T2__store__q, T2__A) + _bgc_div(T1__g*T1__rho*T1__store__q, T1__A))))*_bgc_sqrt(abs(_bgc_div(T2__g*T2__rho*T2__store__q, T2__A) - _bgc_div(T1__g*T1__rho*T1__store__q, T1__A))) - _bgc_sqrt(2)*V2__A*V2__c_d*_bgc_sqrt(_bgc_div(1, V2__rho))*((1) if ((branch_9_ > 0)) else (-1) if ((branch_9_ < 0)) else (_bgc_sign(-p0 + _bgc_div(T2__g*T2__rho*T2__store__q, T2__A))))*_bgc_sqrt(abs(p0 - _bgc_div(T2__g*T2__rho*T2__store__q, T2__A)))), T2__A)), T2__g*T2__rho)  # derivative causality / constraints: linear system in res1.f, res2.f
     b20__f = res2__f  # source-sensor 'res2': b20.f = res2.f, the flow that keeps b20.e = 0
     b18__f = b20__f  # 1-junction 'j_r2': b18.f = b20.f
     b5__e = p0  # effort source 'environment': b5.e = p0
     V2__b1__e = b4__e - b5__e  # 1-junction 'V2.through' (efforts sum to zero): V2.b1.e = b4.e - b5.e
     V2__open = 1  # signal V2.open = 1
-    V2__b1__f = _bgc_sqrt(2)*V2__A*V2__c_d*V2__open*_bgc_sqrt(_bgc_div(1, V2__rho))*((1) if ((branch_10 > 0)) else (-1) if ((branch_10 < 0)) else (_bgc_sign(V2__b1__e)))*_bgc_sqrt(abs(V2__b1__e))  # R element 'V2.valve': V2.b1.f = sqrt(2)*V2.A*V2.c_d*V2.open*sqrt(1/V2.rho)*sqrt(Abs(V2.b1.e))*sign(V2.b1.e)
+    V2__b1__f = _bgc_sqrt(2)*V2__A*V2__c_d*V2__open*_bgc_sqrt(_bgc_div(1, V2__rho))*((1) if ((branch_10_ > 0)) else (-1) if ((branch_10_ < 0)) else (_bgc_sign(V2__b1__e)))*_bgc_sqrt(abs(V2__b1__e))  # R element 'V2.valve': V2.b1.f = sqrt(2)*V2.A*V2.c_d*V2.open*sqrt(1/V2.rho)*sqrt(Abs(V2.b1.e))*sign(V2.b1.e)
     b4__f = V2__b1__f  # 1-junction 'V2.through': b4.f = V2.b1.f
     T2__b1__f = -b18__f + b3__f - b4__f  # 0-junction 'T2.pressure' (flows sum to zero): T2.b1.f = -b18.f + b3.f - b4.f
     b6__f = Flow*_bgc_pulse(t, t_start, t_stop)  # modulated flow source 'pump_real': b6.f = Flow*pulse(t, t_start, t_stop)
@@ -640,7 +640,7 @@ def rhs(t, x, u, p, modes):
     b8__e = T2r__b1__e  # 0-junction 'T2r.pressure': b8.e = T2r.b1.e
     V1r__b1__e = b7__e - b8__e  # 1-junction 'V1r.through' (efforts sum to zero): V1r.b1.e = b7.e - b8.e
     V1r__open = -blockage*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 2)) else (0)) + 1  # signal V1r.open = -blockage*Piecewise((pulse(t, t_fault0, t_fault1), Eq(scenario, 2)), (0, True)) + 1
-    V1r__b1__f = _bgc_sqrt(2)*V1r__A*V1r__c_d*V1r__open*_bgc_sqrt(_bgc_div(1, V1r__rho))*((1) if ((branch_11 > 0)) else (-1) if ((branch_11 < 0)) else (_bgc_sign(V1r__b1__e)))*_bgc_sqrt(abs(V1r__b1__e))  # R element 'V1r.valve': V1r.b1.f = sqrt(2)*V1r.A*V1r.c_d*V1r.open*sqrt(1/V1r.rho)*sqrt(Abs(V1r.b1.e))*sign(V1r.b1.e)
+    V1r__b1__f = _bgc_sqrt(2)*V1r__A*V1r__c_d*V1r__open*_bgc_sqrt(_bgc_div(1, V1r__rho))*((1) if ((branch_11_ > 0)) else (-1) if ((branch_11_ < 0)) else (_bgc_sign(V1r__b1__e)))*_bgc_sqrt(abs(V1r__b1__e))  # R element 'V1r.valve': V1r.b1.f = sqrt(2)*V1r.A*V1r.c_d*V1r.open*sqrt(1/V1r.rho)*sqrt(Abs(V1r.b1.e))*sign(V1r.b1.e)
     b7__f = V1r__b1__f  # 1-junction 'V1r.through': b7.f = V1r.b1.f
     T1r__b1__f = -b11__f - b13__f + b6__f - b7__f  # 0-junction 'T1r.pressure' (flows sum to zero): T1r.b1.f = -b11.f - b13.f + b6.f - b7.f
     b8__f = V1r__b1__f  # 1-junction 'V1r.through': b8.f = V1r.b1.f
@@ -650,7 +650,7 @@ def rhs(t, x, u, p, modes):
     b10__e = p0  # effort source 'environment_real': b10.e = p0
     V2r__b1__e = -b10__e + b9__e  # 1-junction 'V2r.through' (efforts sum to zero): V2r.b1.e = -b10.e + b9.e
     V2r__open = 1  # signal V2r.open = 1
-    V2r__b1__f = _bgc_sqrt(2)*V2r__A*V2r__c_d*V2r__open*_bgc_sqrt(_bgc_div(1, V2r__rho))*((1) if ((branch_12 > 0)) else (-1) if ((branch_12 < 0)) else (_bgc_sign(V2r__b1__e)))*_bgc_sqrt(abs(V2r__b1__e))  # R element 'V2r.valve': V2r.b1.f = sqrt(2)*V2r.A*V2r.c_d*V2r.open*sqrt(1/V2r.rho)*sqrt(Abs(V2r.b1.e))*sign(V2r.b1.e)
+    V2r__b1__f = _bgc_sqrt(2)*V2r__A*V2r__c_d*V2r__open*_bgc_sqrt(_bgc_div(1, V2r__rho))*((1) if ((branch_12_ > 0)) else (-1) if ((branch_12_ < 0)) else (_bgc_sign(V2r__b1__e)))*_bgc_sqrt(abs(V2r__b1__e))  # R element 'V2r.valve': V2r.b1.f = sqrt(2)*V2r.A*V2r.c_d*V2r.open*sqrt(1/V2r.rho)*sqrt(Abs(V2r.b1.e))*sign(V2r.b1.e)
     b9__f = V2r__b1__f  # 1-junction 'V2r.through': b9.f = V2r.b1.f
     T2r__b1__f = -b12__f - b14__f + b8__f - b9__f  # 0-junction 'T2r.pressure' (flows sum to zero): T2r.b1.f = -b12.f - b14.f + b8.f - b9.f
     out = numpy.empty(4)
@@ -703,36 +703,36 @@ def rhs_vectorized(t, x, u, p, modes):
     V2r__A = bgc_c[22]  # parameter V2r.A = A_V2
     V2r__c_d = bgc_c[23]  # parameter V2r.c_d = c_d
     V2r__rho = bgc_c[24]  # parameter V2r.rho = rho
-    branch_2 = modes[1]  # held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints
-    branch_4 = modes[3]  # held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints
-    branch_5 = modes[4]  # held side of Abs(V1.b1.e) in R element 'V1.valve'
-    branch_7 = modes[6]  # held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints
-    branch_9 = modes[8]  # held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints
-    branch_10 = modes[9]  # held side of Abs(V2.b1.e) in R element 'V2.valve'
-    branch_11 = modes[10]  # held side of Abs(V1r.b1.e) in R element 'V1r.valve'
-    branch_12 = modes[11]  # held side of Abs(V2r.b1.e) in R element 'V2r.valve'
+    branch_2_ = modes[1]  # held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints
+    branch_4_ = modes[3]  # held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints
+    branch_5_ = modes[4]  # held side of Abs(V1.b1.e) in R element 'V1.valve'
+    branch_7_ = modes[6]  # held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints
+    branch_9_ = modes[8]  # held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints
+    branch_10_ = modes[9]  # held side of Abs(V2.b1.e) in R element 'V2.valve'
+    branch_11_ = modes[10]  # held side of Abs(V1r.b1.e) in R element 'V1r.valve'
+    branch_12_ = modes[11]  # held side of Abs(V2r.b1.e) in R element 'V2r.valve'
     b1__f = Flow*_bgc_vpulse(t, t_start, t_stop)  # modulated flow source 'pump': b1.f = Flow*pulse(t, t_start, t_stop)
     T1__b1__e = T1__g*T1__rho*T1__store__q/T1__A  # C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A
     b2__e = T1__b1__e  # 0-junction 'T1.pressure': b2.e = T1.b1.e
-    res1__f = -T1__A*(T1r__g*T1r__rho*(Flow*_bgc_vpulse(t, t_start, t_stop) - Q_l*numpy.where(numpy.equal(scenario, 1), _bgc_vpulse(t, t_fault0, t_fault1), 0) - numpy.sqrt(2)*V1r__A*V1r__c_d*(-blockage*numpy.where(numpy.equal(scenario, 2), _bgc_vpulse(t, t_fault0, t_fault1), 0) + 1)*numpy.sqrt(1/V1r__rho)*numpy.where(numpy.greater(branch_2, 0), 1, numpy.where(numpy.less(branch_2, 0), -1, numpy.sign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A)))*numpy.sqrt(abs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A)))/T1r__A - T1__g*T1__rho*(Flow*_bgc_vpulse(t, t_start, t_stop) - numpy.sqrt(2)*V1__A*V1__c_d*numpy.sqrt(1/V1__rho)*numpy.where(numpy.greater(branch_4, 0), 1, numpy.where(numpy.less(branch_4, 0), -1, numpy.sign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A)))*numpy.sqrt(abs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A)))/T1__A)/(T1__g*T1__rho)  # derivative causality / constraints: linear system in res1.f, res2.f
+    res1__f = -T1__A*(T1r__g*T1r__rho*(Flow*_bgc_vpulse(t, t_start, t_stop) - Q_l*numpy.where(numpy.equal(scenario, 1), _bgc_vpulse(t, t_fault0, t_fault1), 0) - numpy.sqrt(2)*V1r__A*V1r__c_d*(-blockage*numpy.where(numpy.equal(scenario, 2), _bgc_vpulse(t, t_fault0, t_fault1), 0) + 1)*numpy.sqrt(1/V1r__rho)*numpy.where(numpy.greater(branch_2_, 0), 1, numpy.where(numpy.less(branch_2_, 0), -1, numpy.sign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A)))*numpy.sqrt(abs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A)))/T1r__A - T1__g*T1__rho*(Flow*_bgc_vpulse(t, t_start, t_stop) - numpy.sqrt(2)*V1__A*V1__c_d*numpy.sqrt(1/V1__rho)*numpy.where(numpy.greater(branch_4_, 0), 1, numpy.where(numpy.less(branch_4_, 0), -1, numpy.sign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A)))*numpy.sqrt(abs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A)))/T1__A)/(T1__g*T1__rho)  # derivative causality / constraints: linear system in res1.f, res2.f
     b17__f = res1__f  # source-sensor 'res1': b17.f = res1.f, the flow that keeps b17.e = 0
     b15__f = b17__f  # 1-junction 'j_r1': b15.f = b17.f
     T2__b1__e = T2__g*T2__rho*T2__store__q/T2__A  # C element 'T2.store': T2.b1.e = T2.g*T2.rho*T2.store.q/T2.A
     b3__e = T2__b1__e  # 0-junction 'T2.pressure': b3.e = T2.b1.e
     V1__b1__e = b2__e - b3__e  # 1-junction 'V1.through' (efforts sum to zero): V1.b1.e = b2.e - b3.e
     V1__open = 1  # signal V1.open = 1
-    V1__b1__f = numpy.sqrt(2)*V1__A*V1__c_d*V1__open*numpy.sqrt(1/V1__rho)*numpy.where(numpy.greater(branch_5, 0), 1, numpy.where(numpy.less(branch_5, 0), -1, numpy.sign(V1__b1__e)))*numpy.sqrt(abs(V1__b1__e))  # R element 'V1.valve': V1.b1.f = sqrt(2)*V1.A*V1.c_d*V1.open*sqrt(1/V1.rho)*sqrt(Abs(V1.b1.e))*sign(V1.b1.e)
+    V1__b1__f = numpy.sqrt(2)*V1__A*V1__c_d*V1__open*numpy.sqrt(1/V1__rho)*numpy.where(numpy.greater(branch_5_, 0), 1, numpy.where(numpy.less(branch_5_, 0), -1, numpy.sign(V1__b1__e)))*numpy.sqrt(abs(V1__b1__e))  # R element 'V1.valve': V1.b1.f = sqrt(2)*V1.A*V1.c_d*V1.open*sqrt(1/V1.rho)*sqrt(Abs(V1.b1.e))*sign(V1.b1.e)
     b2__f = V1__b1__f  # 1-junction 'V1.through': b2.f = V1.b1.f
     T1__b1__f = b1__f - b15__f - b2__f  # 0-junction 'T1.pressure' (flows sum to zero): T1.b1.f = b1.f - b15.f - b2.f
     b3__f = V1__b1__f  # 1-junction 'V1.through': b3.f = V1.b1.f
     b4__e = T2__b1__e  # 0-junction 'T2.pressure': b4.e = T2.b1.e
-    res2__f = -T2__A*(T2r__g*T2r__rho*(-Q_l*numpy.where(numpy.equal(scenario, 3), _bgc_vpulse(t, t_fault0, t_fault1), 0) + numpy.sqrt(2)*V1r__A*V1r__c_d*(-blockage*numpy.where(numpy.equal(scenario, 2), _bgc_vpulse(t, t_fault0, t_fault1), 0) + 1)*numpy.sqrt(1/V1r__rho)*numpy.where(numpy.greater(branch_2, 0), 1, numpy.where(numpy.less(branch_2, 0), -1, numpy.sign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A)))*numpy.sqrt(abs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A)) - numpy.sqrt(2)*V2r__A*V2r__c_d*numpy.sqrt(1/V2r__rho)*numpy.where(numpy.greater(branch_7, 0), 1, numpy.where(numpy.less(branch_7, 0), -1, numpy.sign(-p0 + T2r__g*T2r__rho*T2r__store__q/T2r__A)))*numpy.sqrt(abs(p0 - T2r__g*T2r__rho*T2r__store__q/T2r__A)))/T2r__A - T2__g*T2__rho*(numpy.sqrt(2)*V1__A*V1__c_d*numpy.sqrt(1/V1__rho)*numpy.where(numpy.greater(branch_4, 0), 1, numpy.where(numpy.less(branch_4, 0), -1, numpy.sign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A)))*numpy.sqrt(abs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A)) - numpy.sqrt(2)*V2__A*V2__c_d*numpy.sqrt(1/V2__rho)*numpy.where(numpy.greater(branch_9, 0), 1, numpy.where(numpy.less(branch_9, 0), -1, numpy.sign(-p0 + T2__g*T2__rho*T2__store__q/T2__A)))*numpy.sqrt(abs(p0 - T2__g*T2__rho*T2__store__q/T2__A)))/T2__A)/(T2__g*T2__rho)  # derivative causality / constraints: linear system in res1.f, res2.f
+    res2__f = -T2__A*(T2r__g*T2r__rho*(-Q_l*numpy.where(numpy.equal(scenario, 3), _bgc_vpulse(t, t_fault0, t_fault1), 0) + numpy.sqrt(2)*V1r__A*V1r__c_d*(-blockage*numpy.where(numpy.equal(scenario, 2), _bgc_vpulse(t, t_fault0, t_fault1), 0) + 1)*numpy.sqrt(1/V1r__rho)*numpy.where(numpy.greater(branch_2_, 0), 1, numpy.where(numpy.less(branch_2_, 0), -1, numpy.sign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A)))*numpy.sqrt(abs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A)) - numpy.sqrt(2)*V2r__A*V2r__c_d*numpy.sqrt(1/V2r__rho)*numpy.where(numpy.greater(branch_7_, 0), 1, numpy.where(numpy.less(branch_7_, 0), -1, numpy.sign(-p0 + T2r__g*T2r__rho*T2r__store__q/T2r__A)))*numpy.sqrt(abs(p0 - T2r__g*T2r__rho*T2r__store__q/T2r__A)))/T2r__A - T2__g*T2__rho*(numpy.sqrt(2)*V1__A*V1__c_d*numpy.sqrt(1/V1__rho)*numpy.where(numpy.greater(branch_4_, 0), 1, numpy.where(numpy.less(branch_4_, 0), -1, numpy.sign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A)))*numpy.sqrt(abs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A)) - numpy.sqrt(2)*V2__A*V2__c_d*numpy.sqrt(1/V2__rho)*numpy.where(numpy.greater(branch_9_, 0), 1, numpy.where(numpy.less(branch_9_, 0), -1, numpy.sign(-p0 + T2__g*T2__rho*T2__store__q/T2__A)))*numpy.sqrt(abs(p0 - T2__g*T2__rho*T2__store__q/T2__A)))/T2__A)/(T2__g*T2__rho)  # derivative causality / constraints: linear system in res1.f, res2.f
     b20__f = res2__f  # source-sensor 'res2': b20.f = res2.f, the flow that keeps b20.e = 0
     b18__f = b20__f  # 1-junction 'j_r2': b18.f = b20.f
     b5__e = p0  # effort source 'environment': b5.e = p0
     V2__b1__e = b4__e - b5__e  # 1-junction 'V2.through' (efforts sum to zero): V2.b1.e = b4.e - b5.e
     V2__open = 1  # signal V2.open = 1
-    V2__b1__f = numpy.sqrt(2)*V2__A*V2__c_d*V2__open*numpy.sqrt(1/V2__rho)*numpy.where(numpy.greater(branch_10, 0), 1, numpy.where(numpy.less(branch_10, 0), -1, numpy.sign(V2__b1__e)))*numpy.sqrt(abs(V2__b1__e))  # R element 'V2.valve': V2.b1.f = sqrt(2)*V2.A*V2.c_d*V2.open*sqrt(1/V2.rho)*sqrt(Abs(V2.b1.e))*sign(V2.b1.e)
+    V2__b1__f = numpy.sqrt(2)*V2__A*V2__c_d*V2__open*numpy.sqrt(1/V2__rho)*numpy.where(numpy.greater(branch_10_, 0), 1, numpy.where(numpy.less(branch_10_, 0), -1, numpy.sign(V2__b1__e)))*numpy.sqrt(abs(V2__b1__e))  # R element 'V2.valve': V2.b1.f = sqrt(2)*V2.A*V2.c_d*V2.open*sqrt(1/V2.rho)*sqrt(Abs(V2.b1.e))*sign(V2.b1.e)
     b4__f = V2__b1__f  # 1-junction 'V2.through': b4.f = V2.b1.f
     T2__b1__f = -b18__f + b3__f - b4__f  # 0-junction 'T2.pressure' (flows sum to zero): T2.b1.f = -b18.f + b3.f - b4.f
     b6__f = Flow*_bgc_vpulse(t, t_start, t_stop)  # modulated flow source 'pump_real': b6.f = Flow*pulse(t, t_start, t_stop)
@@ -744,7 +744,7 @@ def rhs_vectorized(t, x, u, p, modes):
     b8__e = T2r__b1__e  # 0-junction 'T2r.pressure': b8.e = T2r.b1.e
     V1r__b1__e = b7__e - b8__e  # 1-junction 'V1r.through' (efforts sum to zero): V1r.b1.e = b7.e - b8.e
     V1r__open = -blockage*numpy.where(numpy.equal(scenario, 2), _bgc_vpulse(t, t_fault0, t_fault1), 0) + 1  # signal V1r.open = -blockage*Piecewise((pulse(t, t_fault0, t_fault1), Eq(scenario, 2)), (0, True)) + 1
-    V1r__b1__f = numpy.sqrt(2)*V1r__A*V1r__c_d*V1r__open*numpy.sqrt(1/V1r__rho)*numpy.where(numpy.greater(branch_11, 0), 1, numpy.where(numpy.less(branch_11, 0), -1, numpy.sign(V1r__b1__e)))*numpy.sqrt(abs(V1r__b1__e))  # R element 'V1r.valve': V1r.b1.f = sqrt(2)*V1r.A*V1r.c_d*V1r.open*sqrt(1/V1r.rho)*sqrt(Abs(V1r.b1.e))*sign(V1r.b1.e)
+    V1r__b1__f = numpy.sqrt(2)*V1r__A*V1r__c_d*V1r__open*numpy.sqrt(1/V1r__rho)*numpy.where(numpy.greater(branch_11_, 0), 1, numpy.where(numpy.less(branch_11_, 0), -1, numpy.sign(V1r__b1__e)))*numpy.sqrt(abs(V1r__b1__e))  # R element 'V1r.valve': V1r.b1.f = sqrt(2)*V1r.A*V1r.c_d*V1r.open*sqrt(1/V1r.rho)*sqrt(Abs(V1r.b1.e))*sign(V1r.b1.e)
     b7__f = V1r__b1__f  # 1-junction 'V1r.through': b7.f = V1r.b1.f
     T1r__b1__f = -b11__f - b13__f + b6__f - b7__f  # 0-junction 'T1r.pressure' (flows sum to zero): T1r.b1.f = -b11.f - b13.f + b6.f - b7.f
     b8__f = V1r__b1__f  # 1-junction 'V1r.through': b8.f = V1r.b1.f
@@ -754,7 +754,7 @@ def rhs_vectorized(t, x, u, p, modes):
     b10__e = p0  # effort source 'environment_real': b10.e = p0
     V2r__b1__e = -b10__e + b9__e  # 1-junction 'V2r.through' (efforts sum to zero): V2r.b1.e = -b10.e + b9.e
     V2r__open = 1  # signal V2r.open = 1
-    V2r__b1__f = numpy.sqrt(2)*V2r__A*V2r__c_d*V2r__open*numpy.sqrt(1/V2r__rho)*numpy.where(numpy.greater(branch_12, 0), 1, numpy.where(numpy.less(branch_12, 0), -1, numpy.sign(V2r__b1__e)))*numpy.sqrt(abs(V2r__b1__e))  # R element 'V2r.valve': V2r.b1.f = sqrt(2)*V2r.A*V2r.c_d*V2r.open*sqrt(1/V2r.rho)*sqrt(Abs(V2r.b1.e))*sign(V2r.b1.e)
+    V2r__b1__f = numpy.sqrt(2)*V2r__A*V2r__c_d*V2r__open*numpy.sqrt(1/V2r__rho)*numpy.where(numpy.greater(branch_12_, 0), 1, numpy.where(numpy.less(branch_12_, 0), -1, numpy.sign(V2r__b1__e)))*numpy.sqrt(abs(V2r__b1__e))  # R element 'V2r.valve': V2r.b1.f = sqrt(2)*V2r.A*V2r.c_d*V2r.open*sqrt(1/V2r.rho)*sqrt(Abs(V2r.b1.e))*sign(V2r.b1.e)
     b9__f = V2r__b1__f  # 1-junction 'V2r.through': b9.f = V2r.b1.f
     T2r__b1__f = -b12__f - b14__f + b8__f - b9__f  # 0-junction 'T2r.pressure' (flows sum to zero): T2r.b1.f = -b12.f - b14.f + b8.f - b9.f
     out = numpy.empty((4,) + numpy.broadcast_shapes(numpy.shape(t), x.shape[1:]))
@@ -805,23 +805,23 @@ def outputs(t, x, u, p, modes):
     V2r__A = bgc_c[22]  # parameter V2r.A = A_V2
     V2r__c_d = bgc_c[23]  # parameter V2r.c_d = c_d
     V2r__rho = bgc_c[24]  # parameter V2r.rho = rho
-    branch_2 = modes[1]  # held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints
-    branch_4 = modes[3]  # held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints
-    branch_5 = modes[4]  # held side of Abs(V1.b1.e) in R element 'V1.valve'
-    branch_7 = modes[6]  # held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints
-    branch_9 = modes[8]  # held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints
-    branch_11 = modes[10]  # held side of Abs(V1r.b1.e) in R element 'V1r.valve'
+    branch_2_ = modes[1]  # held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints
+    branch_4_ = modes[3]  # held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints
+    branch_5_ = modes[4]  # held side of Abs(V1.b1.e) in R element 'V1.valve'
+    branch_7_ = modes[6]  # held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints
+    branch_9_ = modes[8]  # held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints
+    branch_11_ = modes[10]  # held side of Abs(V1r.b1.e) in R element 'V1r.valve'
     b1__f = Flow*_bgc_pulse(t, t_start, t_stop)  # modulated flow source 'pump': b1.f = Flow*pulse(t, t_start, t_stop)
     T1__b1__e = _bgc_div(T1__g*T1__rho*T1__store__q, T1__A)  # C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A
     b2__e = T1__b1__e  # 0-junction 'T1.pressure': b2.e = T1.b1.e
-    res1__f = -_bgc_div(T1__A*(_bgc_div(T1r__g*T1r__rho*(Flow*_bgc_pulse(t, t_start, t_stop) - Q_l*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 1)) else (0)) - _bgc_sqrt(2)*V1r__A*V1r__c_d*(-blockage*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 2)) else (0)) + 1)*_bgc_sqrt(_bgc_div(1, V1r__rho))*((1) if ((branch_2 > 0)) else (-1) if ((branch_2 < 0)) else (_bgc_sign(-_bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A) + _bgc_div(T1r__g*T1r__rho*T1r__store__q, T1r__A))))*_bgc_sqrt(abs(_bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A) - _bgc_div(T1r__g*T1r__rho*T1r__store__q, T1r__A)))), T1r__A) - _bgc_div(T1__g*T1__rho*(Flow*_bgc_pulse(t, t_start, t_stop) - _bgc_sqrt(2)*V1__A*V1__c_d*_bgc_sqrt(_bgc_div(1, V1__rho))*((1) if ((branch_4 > 0)) else (-1) if ((branch_4 < 0)) else (_bgc_sign(-_bgc_div(T2__g*T2__rho*T2__store__q, T2__A) + _bgc_div(T1__g*T1__rho*T1__store__q, T1__A))))*_bgc_sqrt(abs(_bgc_div(T2__g*T2__rho*T2__store__q, T2__A) - _bgc_div(T1__g*T1__rho*T1__store__q, T1__A)))), T1__A)), T1__g*T1__rho)  # derivative causality / constraints: linear system in res1.f, res2.f
+    res1__f = -_bgc_div(T1__A*(_bgc_div(T1r__g*T1r__rho*(Flow*_bgc_pulse(t, t_start, t_stop) - Q_l*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 1)) else (0)) - _bgc_sqrt(2)*V1r__A*V1r__c_d*(-blockage*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 2)) else (0)) + 1)*_bgc_sqrt(_bgc_div(1, V1r__rho))*((1) if ((branch_2_ > 0)) else (-1) if ((branch_2_ < 0)) else (_bgc_sign(-_bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A) + _bgc_div(T1r__g*T1r__rho*T1r__store__q, T1r__A))))*_bgc_sqrt(abs(_bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A) - _bgc_div(T1r__g*T1r__rho*T1r__store__q, T1r__A)))), T1r__A) - _bgc_div(T1__g*T1__rho*(Flow*_bgc_pulse(t, t_start, t_stop) - _bgc_sqrt(2)*V1__A*V1__c_d*_bgc_sqrt(_bgc_div(1, V1__rho))*((1) if ((branch_4_ > 0)) else (-1) if ((branch_4_ < 0)) else (_bgc_sign(-_bgc_div(T2__g*T2__rho*T2__store__q, T2__A) + _bgc_div(T1__g*T1__rho*T1__store__q, T1__A))))*_bgc_sqrt(abs(_bgc_div(T2__g*T2__rho*T2__store__q, T2__A) - _bgc_div(T1__g*T1__rho*T1__store__q, T1__A)))), T1__A)), T1__g*T1__rho)  # derivative causality / constraints: linear system in res1.f, res2.f
     b17__f = res1__f  # source-sensor 'res1': b17.f = res1.f, the flow that keeps b17.e = 0
     T2__b1__e = _bgc_div(T2__g*T2__rho*T2__store__q, T2__A)  # C element 'T2.store': T2.b1.e = T2.g*T2.rho*T2.store.q/T2.A
     b3__e = T2__b1__e  # 0-junction 'T2.pressure': b3.e = T2.b1.e
     V1__b1__e = b2__e - b3__e  # 1-junction 'V1.through' (efforts sum to zero): V1.b1.e = b2.e - b3.e
     V1__open = 1  # signal V1.open = 1
-    V1__b1__f = _bgc_sqrt(2)*V1__A*V1__c_d*V1__open*_bgc_sqrt(_bgc_div(1, V1__rho))*((1) if ((branch_5 > 0)) else (-1) if ((branch_5 < 0)) else (_bgc_sign(V1__b1__e)))*_bgc_sqrt(abs(V1__b1__e))  # R element 'V1.valve': V1.b1.f = sqrt(2)*V1.A*V1.c_d*V1.open*sqrt(1/V1.rho)*sqrt(Abs(V1.b1.e))*sign(V1.b1.e)
-    res2__f = -_bgc_div(T2__A*(_bgc_div(T2r__g*T2r__rho*(-Q_l*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 3)) else (0)) + _bgc_sqrt(2)*V1r__A*V1r__c_d*(-blockage*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 2)) else (0)) + 1)*_bgc_sqrt(_bgc_div(1, V1r__rho))*((1) if ((branch_2 > 0)) else (-1) if ((branch_2 < 0)) else (_bgc_sign(-_bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A) + _bgc_div(T1r__g*T1r__rho*T1r__store__q, T1r__A))))*_bgc_sqrt(abs(_bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A) - _bgc_div(T1r__g*T1r__rho*T1r__store__q, T1r__A))) - _bgc_sqrt(2)*V2r__A*V2r__c_d*_bgc_sqrt(_bgc_div(1, V2r__rho))*((1) if ((branch_7 > 0)) else (-1) if ((branch_7 < 0)) else (_bgc_sign(-p0 + _bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A))))*_bgc_sqrt(abs(p0 - _bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A)))), T2r__A) - _bgc_div(T2__g*T2__rho*(_bgc_sqrt(2)*V1__A*V1__c_d*_bgc_sqrt(_bgc_div(1, V1__rho))*((1) if ((branch_4 > 0)) else (-1) if ((branch_4 < 0)) else (_bgc_sign(-_bgc_div(T2__g*T2__rho*T2__store__q, T2__A) + _bgc_div(T1__g*T1__rho*T1__store__q, T1__A))))*_bgc_sqrt(abs(_bgc_div(T2__g*T2__rho*T2__store__q, T2__A) - _bgc_div(T1__g*T1__rho*T1__store__q, T1__A))) - _bgc_sqrt(2)*V2__A*V2__c_d*_bgc_sqrt(_bgc_div(1, V2__rho))*((1) if ((branch_9 > 0)) else (-1) if ((branch_9 < 0)) else (_bgc_sign(-p0 + _bgc_div(T2__g*T2__rho*T2__store__q, T2__A))))*_bgc_sqrt(abs(p0 - _bgc_div(T2__g*T2__rho*T2__store__q, T2__A)))), T2__A)), T2__g*T2__rho)  # derivative causality / constraints: linear system in res1.f, res2.f
+    V1__b1__f = _bgc_sqrt(2)*V1__A*V1__c_d*V1__open*_bgc_sqrt(_bgc_div(1, V1__rho))*((1) if ((branch_5_ > 0)) else (-1) if ((branch_5_ < 0)) else (_bgc_sign(V1__b1__e)))*_bgc_sqrt(abs(V1__b1__e))  # R element 'V1.valve': V1.b1.f = sqrt(2)*V1.A*V1.c_d*V1.open*sqrt(1/V1.rho)*sqrt(Abs(V1.b1.e))*sign(V1.b1.e)
+    res2__f = -_bgc_div(T2__A*(_bgc_div(T2r__g*T2r__rho*(-Q_l*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 3)) else (0)) + _bgc_sqrt(2)*V1r__A*V1r__c_d*(-blockage*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 2)) else (0)) + 1)*_bgc_sqrt(_bgc_div(1, V1r__rho))*((1) if ((branch_2_ > 0)) else (-1) if ((branch_2_ < 0)) else (_bgc_sign(-_bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A) + _bgc_div(T1r__g*T1r__rho*T1r__store__q, T1r__A))))*_bgc_sqrt(abs(_bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A) - _bgc_div(T1r__g*T1r__rho*T1r__store__q, T1r__A))) - _bgc_sqrt(2)*V2r__A*V2r__c_d*_bgc_sqrt(_bgc_div(1, V2r__rho))*((1) if ((branch_7_ > 0)) else (-1) if ((branch_7_ < 0)) else (_bgc_sign(-p0 + _bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A))))*_bgc_sqrt(abs(p0 - _bgc_div(T2r__g*T2r__rho*T2r__store__q, T2r__A)))), T2r__A) - _bgc_div(T2__g*T2__rho*(_bgc_sqrt(2)*V1__A*V1__c_d*_bgc_sqrt(_bgc_div(1, V1__rho))*((1) if ((branch_4_ > 0)) else (-1) if ((branch_4_ < 0)) else (_bgc_sign(-_bgc_div(T2__g*T2__rho*T2__store__q, T2__A) + _bgc_div(T1__g*T1__rho*T1__store__q, T1__A))))*_bgc_sqrt(abs(_bgc_div(T2__g*T2__rho*T2__store__q, T2__A) - _bgc_div(T1__g*T1__rho*T1__store__q, T1__A))) - _bgc_sqrt(2)*V2__A*V2__c_d*_bgc_sqrt(_bgc_div(1, V2__rho))*((1) if ((branch_9_ > 0)) else (-1) if ((branch_9_ < 0)) else (_bgc_sign(-p0 + _bgc_div(T2__g*T2__rho*T2__store__q, T2__A))))*_bgc_sqrt(abs(p0 - _bgc_div(T2__g*T2__rho*T2__store__q, T2__A)))), T2__A)), T2__g*T2__rho)  # derivative causality / constraints: linear system in res1.f, res2.f
     b20__f = res2__f  # source-sensor 'res2': b20.f = res2.f, the flow that keeps b20.e = 0
     T1r__b1__e = _bgc_div(T1r__g*T1r__rho*T1r__store__q, T1r__A)  # C element 'T1r.store': T1r.b1.e = T1r.g*T1r.rho*T1r.store.q/T1r.A
     b7__e = T1r__b1__e  # 0-junction 'T1r.pressure': b7.e = T1r.b1.e
@@ -830,7 +830,7 @@ def outputs(t, x, u, p, modes):
     b8__e = T2r__b1__e  # 0-junction 'T2r.pressure': b8.e = T2r.b1.e
     V1r__b1__e = b7__e - b8__e  # 1-junction 'V1r.through' (efforts sum to zero): V1r.b1.e = b7.e - b8.e
     V1r__open = -blockage*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 2)) else (0)) + 1  # signal V1r.open = -blockage*Piecewise((pulse(t, t_fault0, t_fault1), Eq(scenario, 2)), (0, True)) + 1
-    V1r__b1__f = _bgc_sqrt(2)*V1r__A*V1r__c_d*V1r__open*_bgc_sqrt(_bgc_div(1, V1r__rho))*((1) if ((branch_11 > 0)) else (-1) if ((branch_11 < 0)) else (_bgc_sign(V1r__b1__e)))*_bgc_sqrt(abs(V1r__b1__e))  # R element 'V1r.valve': V1r.b1.f = sqrt(2)*V1r.A*V1r.c_d*V1r.open*sqrt(1/V1r.rho)*sqrt(Abs(V1r.b1.e))*sign(V1r.b1.e)
+    V1r__b1__f = _bgc_sqrt(2)*V1r__A*V1r__c_d*V1r__open*_bgc_sqrt(_bgc_div(1, V1r__rho))*((1) if ((branch_11_ > 0)) else (-1) if ((branch_11_ < 0)) else (_bgc_sign(V1r__b1__e)))*_bgc_sqrt(abs(V1r__b1__e))  # R element 'V1r.valve': V1r.b1.f = sqrt(2)*V1r.A*V1r.c_d*V1r.open*sqrt(1/V1r.rho)*sqrt(Abs(V1r.b1.e))*sign(V1r.b1.e)
     b14__e = T2r__b1__e  # 0-junction 'T2r.pressure': b14.e = T2r.b1.e
     T1__p = T1__b1__e  # signal T1.p = T1.store.e
     V1__Q = V1__b1__f  # signal V1.Q = V1.valve.f
@@ -891,23 +891,23 @@ def outputs_vectorized(t, x, u, p, modes):
     V2r__A = bgc_c[22]  # parameter V2r.A = A_V2
     V2r__c_d = bgc_c[23]  # parameter V2r.c_d = c_d
     V2r__rho = bgc_c[24]  # parameter V2r.rho = rho
-    branch_2 = modes[1]  # held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints
-    branch_4 = modes[3]  # held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints
-    branch_5 = modes[4]  # held side of Abs(V1.b1.e) in R element 'V1.valve'
-    branch_7 = modes[6]  # held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints
-    branch_9 = modes[8]  # held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints
-    branch_11 = modes[10]  # held side of Abs(V1r.b1.e) in R element 'V1r.valve'
+    branch_2_ = modes[1]  # held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints
+    branch_4_ = modes[3]  # held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints
+    branch_5_ = modes[4]  # held side of Abs(V1.b1.e) in R element 'V1.valve'
+    branch_7_ = modes[6]  # held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints
+    branch_9_ = modes[8]  # held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints
+    branch_11_ = modes[10]  # held side of Abs(V1r.b1.e) in R element 'V1r.valve'
     b1__f = Flow*_bgc_vpulse(t, t_start, t_stop)  # modulated flow source 'pump': b1.f = Flow*pulse(t, t_start, t_stop)
     T1__b1__e = T1__g*T1__rho*T1__store__q/T1__A  # C element 'T1.store': T1.b1.e = T1.g*T1.rho*T1.store.q/T1.A
     b2__e = T1__b1__e  # 0-junction 'T1.pressure': b2.e = T1.b1.e
-    res1__f = -T1__A*(T1r__g*T1r__rho*(Flow*_bgc_vpulse(t, t_start, t_stop) - Q_l*numpy.where(numpy.equal(scenario, 1), _bgc_vpulse(t, t_fault0, t_fault1), 0) - numpy.sqrt(2)*V1r__A*V1r__c_d*(-blockage*numpy.where(numpy.equal(scenario, 2), _bgc_vpulse(t, t_fault0, t_fault1), 0) + 1)*numpy.sqrt(1/V1r__rho)*numpy.where(numpy.greater(branch_2, 0), 1, numpy.where(numpy.less(branch_2, 0), -1, numpy.sign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A)))*numpy.sqrt(abs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A)))/T1r__A - T1__g*T1__rho*(Flow*_bgc_vpulse(t, t_start, t_stop) - numpy.sqrt(2)*V1__A*V1__c_d*numpy.sqrt(1/V1__rho)*numpy.where(numpy.greater(branch_4, 0), 1, numpy.where(numpy.less(branch_4, 0), -1, numpy.sign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A)))*numpy.sqrt(abs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A)))/T1__A)/(T1__g*T1__rho)  # derivative causality / constraints: linear system in res1.f, res2.f
+    res1__f = -T1__A*(T1r__g*T1r__rho*(Flow*_bgc_vpulse(t, t_start, t_stop) - Q_l*numpy.where(numpy.equal(scenario, 1), _bgc_vpulse(t, t_fault0, t_fault1), 0) - numpy.sqrt(2)*V1r__A*V1r__c_d*(-blockage*numpy.where(numpy.equal(scenario, 2), _bgc_vpulse(t, t_fault0, t_fault1), 0) + 1)*numpy.sqrt(1/V1r__rho)*numpy.where(numpy.greater(branch_2_, 0), 1, numpy.where(numpy.less(branch_2_, 0), -1, numpy.sign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A)))*numpy.sqrt(abs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A)))/T1r__A - T1__g*T1__rho*(Flow*_bgc_vpulse(t, t_start, t_stop) - numpy.sqrt(2)*V1__A*V1__c_d*numpy.sqrt(1/V1__rho)*numpy.where(numpy.greater(branch_4_, 0), 1, numpy.where(numpy.less(branch_4_, 0), -1, numpy.sign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A)))*numpy.sqrt(abs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A)))/T1__A)/(T1__g*T1__rho)  # derivative causality / constraints: linear system in res1.f, res2.f
     b17__f = res1__f  # source-sensor 'res1': b17.f = res1.f, the flow that keeps b17.e = 0
     T2__b1__e = T2__g*T2__rho*T2__store__q/T2__A  # C element 'T2.store': T2.b1.e = T2.g*T2.rho*T2.store.q/T2.A
     b3__e = T2__b1__e  # 0-junction 'T2.pressure': b3.e = T2.b1.e
     V1__b1__e = b2__e - b3__e  # 1-junction 'V1.through' (efforts sum to zero): V1.b1.e = b2.e - b3.e
     V1__open = 1  # signal V1.open = 1
-    V1__b1__f = numpy.sqrt(2)*V1__A*V1__c_d*V1__open*numpy.sqrt(1/V1__rho)*numpy.where(numpy.greater(branch_5, 0), 1, numpy.where(numpy.less(branch_5, 0), -1, numpy.sign(V1__b1__e)))*numpy.sqrt(abs(V1__b1__e))  # R element 'V1.valve': V1.b1.f = sqrt(2)*V1.A*V1.c_d*V1.open*sqrt(1/V1.rho)*sqrt(Abs(V1.b1.e))*sign(V1.b1.e)
-    res2__f = -T2__A*(T2r__g*T2r__rho*(-Q_l*numpy.where(numpy.equal(scenario, 3), _bgc_vpulse(t, t_fault0, t_fault1), 0) + numpy.sqrt(2)*V1r__A*V1r__c_d*(-blockage*numpy.where(numpy.equal(scenario, 2), _bgc_vpulse(t, t_fault0, t_fault1), 0) + 1)*numpy.sqrt(1/V1r__rho)*numpy.where(numpy.greater(branch_2, 0), 1, numpy.where(numpy.less(branch_2, 0), -1, numpy.sign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A)))*numpy.sqrt(abs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A)) - numpy.sqrt(2)*V2r__A*V2r__c_d*numpy.sqrt(1/V2r__rho)*numpy.where(numpy.greater(branch_7, 0), 1, numpy.where(numpy.less(branch_7, 0), -1, numpy.sign(-p0 + T2r__g*T2r__rho*T2r__store__q/T2r__A)))*numpy.sqrt(abs(p0 - T2r__g*T2r__rho*T2r__store__q/T2r__A)))/T2r__A - T2__g*T2__rho*(numpy.sqrt(2)*V1__A*V1__c_d*numpy.sqrt(1/V1__rho)*numpy.where(numpy.greater(branch_4, 0), 1, numpy.where(numpy.less(branch_4, 0), -1, numpy.sign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A)))*numpy.sqrt(abs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A)) - numpy.sqrt(2)*V2__A*V2__c_d*numpy.sqrt(1/V2__rho)*numpy.where(numpy.greater(branch_9, 0), 1, numpy.where(numpy.less(branch_9, 0), -1, numpy.sign(-p0 + T2__g*T2__rho*T2__store__q/T2__A)))*numpy.sqrt(abs(p0 - T2__g*T2__rho*T2__store__q/T2__A)))/T2__A)/(T2__g*T2__rho)  # derivative causality / constraints: linear system in res1.f, res2.f
+    V1__b1__f = numpy.sqrt(2)*V1__A*V1__c_d*V1__open*numpy.sqrt(1/V1__rho)*numpy.where(numpy.greater(branch_5_, 0), 1, numpy.where(numpy.less(branch_5_, 0), -1, numpy.sign(V1__b1__e)))*numpy.sqrt(abs(V1__b1__e))  # R element 'V1.valve': V1.b1.f = sqrt(2)*V1.A*V1.c_d*V1.open*sqrt(1/V1.rho)*sqrt(Abs(V1.b1.e))*sign(V1.b1.e)
+    res2__f = -T2__A*(T2r__g*T2r__rho*(-Q_l*numpy.where(numpy.equal(scenario, 3), _bgc_vpulse(t, t_fault0, t_fault1), 0) + numpy.sqrt(2)*V1r__A*V1r__c_d*(-blockage*numpy.where(numpy.equal(scenario, 2), _bgc_vpulse(t, t_fault0, t_fault1), 0) + 1)*numpy.sqrt(1/V1r__rho)*numpy.where(numpy.greater(branch_2_, 0), 1, numpy.where(numpy.less(branch_2_, 0), -1, numpy.sign(-T2r__g*T2r__rho*T2r__store__q/T2r__A + T1r__g*T1r__rho*T1r__store__q/T1r__A)))*numpy.sqrt(abs(T2r__g*T2r__rho*T2r__store__q/T2r__A - T1r__g*T1r__rho*T1r__store__q/T1r__A)) - numpy.sqrt(2)*V2r__A*V2r__c_d*numpy.sqrt(1/V2r__rho)*numpy.where(numpy.greater(branch_7_, 0), 1, numpy.where(numpy.less(branch_7_, 0), -1, numpy.sign(-p0 + T2r__g*T2r__rho*T2r__store__q/T2r__A)))*numpy.sqrt(abs(p0 - T2r__g*T2r__rho*T2r__store__q/T2r__A)))/T2r__A - T2__g*T2__rho*(numpy.sqrt(2)*V1__A*V1__c_d*numpy.sqrt(1/V1__rho)*numpy.where(numpy.greater(branch_4_, 0), 1, numpy.where(numpy.less(branch_4_, 0), -1, numpy.sign(-T2__g*T2__rho*T2__store__q/T2__A + T1__g*T1__rho*T1__store__q/T1__A)))*numpy.sqrt(abs(T2__g*T2__rho*T2__store__q/T2__A - T1__g*T1__rho*T1__store__q/T1__A)) - numpy.sqrt(2)*V2__A*V2__c_d*numpy.sqrt(1/V2__rho)*numpy.where(numpy.greater(branch_9_, 0), 1, numpy.where(numpy.less(branch_9_, 0), -1, numpy.sign(-p0 + T2__g*T2__rho*T2__store__q/T2__A)))*numpy.sqrt(abs(p0 - T2__g*T2__rho*T2__store__q/T2__A)))/T2__A)/(T2__g*T2__rho)  # derivative causality / constraints: linear system in res1.f, res2.f
     b20__f = res2__f  # source-sensor 'res2': b20.f = res2.f, the flow that keeps b20.e = 0
     T1r__b1__e = T1r__g*T1r__rho*T1r__store__q/T1r__A  # C element 'T1r.store': T1r.b1.e = T1r.g*T1r.rho*T1r.store.q/T1r.A
     b7__e = T1r__b1__e  # 0-junction 'T1r.pressure': b7.e = T1r.b1.e
@@ -916,7 +916,7 @@ def outputs_vectorized(t, x, u, p, modes):
     b8__e = T2r__b1__e  # 0-junction 'T2r.pressure': b8.e = T2r.b1.e
     V1r__b1__e = b7__e - b8__e  # 1-junction 'V1r.through' (efforts sum to zero): V1r.b1.e = b7.e - b8.e
     V1r__open = -blockage*numpy.where(numpy.equal(scenario, 2), _bgc_vpulse(t, t_fault0, t_fault1), 0) + 1  # signal V1r.open = -blockage*Piecewise((pulse(t, t_fault0, t_fault1), Eq(scenario, 2)), (0, True)) + 1
-    V1r__b1__f = numpy.sqrt(2)*V1r__A*V1r__c_d*V1r__open*numpy.sqrt(1/V1r__rho)*numpy.where(numpy.greater(branch_11, 0), 1, numpy.where(numpy.less(branch_11, 0), -1, numpy.sign(V1r__b1__e)))*numpy.sqrt(abs(V1r__b1__e))  # R element 'V1r.valve': V1r.b1.f = sqrt(2)*V1r.A*V1r.c_d*V1r.open*sqrt(1/V1r.rho)*sqrt(Abs(V1r.b1.e))*sign(V1r.b1.e)
+    V1r__b1__f = numpy.sqrt(2)*V1r__A*V1r__c_d*V1r__open*numpy.sqrt(1/V1r__rho)*numpy.where(numpy.greater(branch_11_, 0), 1, numpy.where(numpy.less(branch_11_, 0), -1, numpy.sign(V1r__b1__e)))*numpy.sqrt(abs(V1r__b1__e))  # R element 'V1r.valve': V1r.b1.f = sqrt(2)*V1r.A*V1r.c_d*V1r.open*sqrt(1/V1r.rho)*sqrt(Abs(V1r.b1.e))*sign(V1r.b1.e)
     b14__e = T2r__b1__e  # 0-junction 'T2r.pressure': b14.e = T2r.b1.e
     T1__p = T1__b1__e  # signal T1.p = T1.store.e
     V1__Q = V1__b1__f  # signal V1.Q = V1.valve.f
@@ -971,14 +971,14 @@ def jacobian(t, x, u, p, modes):
     V2r__A = bgc_c[22]  # parameter V2r.A = A_V2
     V2r__c_d = bgc_c[23]  # parameter V2r.c_d = c_d
     V2r__rho = bgc_c[24]  # parameter V2r.rho = rho
-    branch_2 = modes[1]  # held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints
-    branch_4 = modes[3]  # held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints
-    branch_5 = modes[4]  # held side of Abs(V1.b1.e) in R element 'V1.valve'
-    branch_7 = modes[6]  # held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints
-    branch_9 = modes[8]  # held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints
-    branch_10 = modes[9]  # held side of Abs(V2.b1.e) in R element 'V2.valve'
-    branch_11 = modes[10]  # held side of Abs(V1r.b1.e) in R element 'V1r.valve'
-    branch_12 = modes[11]  # held side of Abs(V2r.b1.e) in R element 'V2r.valve'
+    branch_2_ = modes[1]  # held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints
+    branch_4_ = modes[3]  # held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints
+    branch_5_ = modes[4]  # held side of Abs(V1.b1.e) in R element 'V1.valve'
+    branch_7_ = modes[6]  # held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints
+    branch_9_ = modes[8]  # held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints
+    branch_10_ = modes[9]  # held side of Abs(V2.b1.e) in R element 'V2.valve'
+    branch_11_ = modes[10]  # held side of Abs(V1r.b1.e) in R element 'V1r.valve'
+    branch_12_ = modes[11]  # held side of Abs(V2r.b1.e) in R element 'V2r.valve'
     cse_0 = _bgc_div(1, T2__A)
     cse_1 = T2__g*T2__rho*cse_0
     cse_2 = T2__store__q*cse_1
@@ -986,14 +986,14 @@ def jacobian(t, x, u, p, modes):
     cse_4 = T1__g*T1__rho*cse_3
     cse_5 = -T1__store__q*cse_4 + cse_2
     cse_6 = -_bgc_sign(cse_5)
-    cse_7 = ((1) if ((branch_4 > 0)) else (-1) if ((branch_4 < 0)) else (cse_6))
+    cse_7 = ((1) if ((branch_4_ > 0)) else (-1) if ((branch_4_ < 0)) else (cse_6))
     cse_8 = _bgc_sqrt(_bgc_div(1, V1__rho))
     cse_9 = _bgc_div(1, _bgc_sqrt(abs(cse_5)))
     cse_10 = _bgc_sign(cse_5)
     cse_11 = _bgc_sqrt(2)
     cse_12 = (1/2)*cse_11
     cse_13 = V1__A*V1__c_d*cse_10*cse_12*cse_8*cse_9
-    cse_14 = ((1) if ((branch_5 > 0)) else (-1) if ((branch_5 < 0)) else (cse_6))
+    cse_14 = ((1) if ((branch_5_ > 0)) else (-1) if ((branch_5_ < 0)) else (cse_6))
     cse_15 = -1/2*T1__g*T1__rho*V1__A*V1__c_d*cse_10*cse_11*cse_14*cse_3*cse_8*cse_9 + cse_13*cse_4*cse_7
     cse_16 = cse_1*cse_13
     cse_17 = -cse_14*cse_16 + cse_16*cse_7
@@ -1002,7 +1002,7 @@ def jacobian(t, x, u, p, modes):
     cse_20 = _bgc_div(T1r__g*T1r__rho, T1r__A)
     cse_21 = -T1r__store__q*cse_20 + cse_19
     cse_22 = -_bgc_sign(cse_21)
-    cse_23 = ((1) if ((branch_2 > 0)) else (-1) if ((branch_2 < 0)) else (cse_22))
+    cse_23 = ((1) if ((branch_2_ > 0)) else (-1) if ((branch_2_ < 0)) else (cse_22))
     cse_24 = _bgc_div(V1r__A*V1r__c_d*(-blockage*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 2)) else (0)) + 1)*_bgc_sqrt(_bgc_div(1, V1r__rho))*_bgc_sign(cse_21), _bgc_sqrt(abs(cse_21)))
     cse_25 = cse_12*cse_24
     cse_26 = _bgc_div(T1__A, T1__g*T1__rho)
@@ -1019,7 +1019,7 @@ def jacobian(t, x, u, p, modes):
     cse_37 = -cse_19 + p0
     cse_38 = -_bgc_sign(cse_37)
     cse_39 = _bgc_div(V2r__A*V2r__c_d*cse_27*_bgc_sqrt(_bgc_div(1, V2r__rho))*_bgc_sign(cse_37), _bgc_sqrt(abs(cse_37)))
-    cse_40 = ((1) if ((branch_11 > 0)) else (-1) if ((branch_11 < 0)) else (cse_22))
+    cse_40 = ((1) if ((branch_11_ > 0)) else (-1) if ((branch_11_ < 0)) else (cse_22))
     cse_41 = cse_36*cse_40
     cse_42 = cse_28*cse_40
     out = numpy.zeros((4, 4))
@@ -1028,13 +1028,13 @@ def jacobian(t, x, u, p, modes):
     out[0, 2] = _bgc_div(_bgc_pow(T1r__g, 2)*_bgc_pow(T1r__rho, 2)*cse_23*cse_25*cse_26, _bgc_pow(T1r__A, 2))  # d der(T1.store.q) / d T1r.store.q
     out[0, 3] = -cse_20*cse_26*cse_29  # d der(T1.store.q) / d T2r.store.q
     out[1, 0] = cse_15  # d der(T2.store.q) / d T1.store.q
-    out[1, 1] = (1/2)*T2__g*T2__rho*V2__A*V2__c_d*cse_0*cse_11*cse_32*cse_33*cse_34*((1) if ((branch_10 > 0)) else (-1) if ((branch_10 < 0)) else (cse_31)) - V2__A*V2__c_d*cse_1*cse_12*cse_32*cse_33*cse_34*((1) if ((branch_9 > 0)) else (-1) if ((branch_9 < 0)) else (cse_31)) - cse_17  # d der(T2.store.q) / d T2.store.q
+    out[1, 1] = (1/2)*T2__g*T2__rho*V2__A*V2__c_d*cse_0*cse_11*cse_32*cse_33*cse_34*((1) if ((branch_10_ > 0)) else (-1) if ((branch_10_ < 0)) else (cse_31)) - V2__A*V2__c_d*cse_1*cse_12*cse_32*cse_33*cse_34*((1) if ((branch_9_ > 0)) else (-1) if ((branch_9_ < 0)) else (cse_31)) - cse_17  # d der(T2.store.q) / d T2.store.q
     out[1, 2] = -cse_23*cse_35*cse_36  # d der(T2.store.q) / d T1r.store.q
-    out[1, 3] = cse_35*(cse_29 + cse_39*((1) if ((branch_7 > 0)) else (-1) if ((branch_7 < 0)) else (cse_38)))  # d der(T2.store.q) / d T2r.store.q
+    out[1, 3] = cse_35*(cse_29 + cse_39*((1) if ((branch_7_ > 0)) else (-1) if ((branch_7_ < 0)) else (cse_38)))  # d der(T2.store.q) / d T2r.store.q
     out[2, 2] = cse_41  # d der(T1r.store.q) / d T1r.store.q
     out[2, 3] = -cse_42  # d der(T1r.store.q) / d T2r.store.q
     out[3, 2] = -cse_41  # d der(T2r.store.q) / d T1r.store.q
-    out[3, 3] = cse_39*((1) if ((branch_12 > 0)) else (-1) if ((branch_12 < 0)) else (cse_38)) + cse_42  # d der(T2r.store.q) / d T2r.store.q
+    out[3, 3] = cse_39*((1) if ((branch_12_ > 0)) else (-1) if ((branch_12_ < 0)) else (cse_38)) + cse_42  # d der(T2r.store.q) / d T2r.store.q
     return out
 
 
@@ -1080,12 +1080,12 @@ def output_jacobian(t, x, u, p, modes):
     V2r__A = bgc_c[22]  # parameter V2r.A = A_V2
     V2r__c_d = bgc_c[23]  # parameter V2r.c_d = c_d
     V2r__rho = bgc_c[24]  # parameter V2r.rho = rho
-    branch_2 = modes[1]  # held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints
-    branch_4 = modes[3]  # held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints
-    branch_5 = modes[4]  # held side of Abs(V1.b1.e) in R element 'V1.valve'
-    branch_7 = modes[6]  # held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints
-    branch_9 = modes[8]  # held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints
-    branch_11 = modes[10]  # held side of Abs(V1r.b1.e) in R element 'V1r.valve'
+    branch_2_ = modes[1]  # held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints
+    branch_4_ = modes[3]  # held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints
+    branch_5_ = modes[4]  # held side of Abs(V1.b1.e) in R element 'V1.valve'
+    branch_7_ = modes[6]  # held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints
+    branch_9_ = modes[8]  # held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints
+    branch_11_ = modes[10]  # held side of Abs(V1r.b1.e) in R element 'V1r.valve'
     cse_43 = _bgc_div(T1__g*T1__rho, T1__A)
     cse_44 = _bgc_div(T2__g*T2__rho, T2__A)
     cse_45 = _bgc_div(T1r__g*T1r__rho, T1r__A)
@@ -1095,13 +1095,13 @@ def output_jacobian(t, x, u, p, modes):
     cse_49 = -_bgc_sign(cse_48)
     cse_50 = (1/2)*_bgc_sqrt(2)
     cse_51 = _bgc_div(V1__A*V1__c_d*cse_50*_bgc_sqrt(_bgc_div(1, V1__rho))*_bgc_sign(cse_48), _bgc_sqrt(abs(cse_48)))
-    cse_52 = cse_51*((1) if ((branch_4 > 0)) else (-1) if ((branch_4 < 0)) else (cse_49))
+    cse_52 = cse_51*((1) if ((branch_4_ > 0)) else (-1) if ((branch_4_ < 0)) else (cse_49))
     cse_53 = cse_43*cse_52
     cse_54 = cse_44*cse_52
     cse_55 = T2r__store__q*cse_46
     cse_56 = -T1r__store__q*cse_45 + cse_55
     cse_57 = -_bgc_sign(cse_56)
-    cse_58 = ((1) if ((branch_2 > 0)) else (-1) if ((branch_2 < 0)) else (cse_57))
+    cse_58 = ((1) if ((branch_2_ > 0)) else (-1) if ((branch_2_ < 0)) else (cse_57))
     cse_59 = _bgc_div(V1r__A*V1r__c_d*(-blockage*((_bgc_pulse(t, t_fault0, t_fault1)) if ((scenario == 2)) else (0)) + 1)*_bgc_sqrt(_bgc_div(1, V1r__rho))*_bgc_sign(cse_56), _bgc_sqrt(abs(cse_56)))
     cse_60 = cse_50*cse_59
     cse_61 = _bgc_div(T1__A, T1__g*T1__rho)
@@ -1112,8 +1112,8 @@ def output_jacobian(t, x, u, p, modes):
     cse_66 = _bgc_div(T2__A*cse_46, T2__g*T2__rho)
     cse_67 = cse_45*cse_60
     cse_68 = -cse_55 + p0
-    cse_69 = cse_51*((1) if ((branch_5 > 0)) else (-1) if ((branch_5 < 0)) else (cse_49))
-    cse_70 = ((1) if ((branch_11 > 0)) else (-1) if ((branch_11 < 0)) else (cse_57))
+    cse_69 = cse_51*((1) if ((branch_5_ > 0)) else (-1) if ((branch_5_ < 0)) else (cse_49))
+    cse_70 = ((1) if ((branch_11_ > 0)) else (-1) if ((branch_11_ < 0)) else (cse_57))
     out = numpy.zeros((9, 4))
     out[0, 0] = cse_43  # d p1 / d T1.store.q
     out[1, 1] = cse_44  # d p2 / d T2.store.q
@@ -1124,9 +1124,9 @@ def output_jacobian(t, x, u, p, modes):
     out[4, 2] = -_bgc_div(_bgc_pow(T1r__g, 2)*_bgc_pow(T1r__rho, 2)*cse_58*cse_60*cse_61, _bgc_pow(T1r__A, 2))  # d f1 / d T1r.store.q
     out[4, 3] = cse_45*cse_61*cse_64  # d f1 / d T2r.store.q
     out[5, 0] = -cse_53  # d f2 / d T1.store.q
-    out[5, 1] = _bgc_div(V2__A*V2__c_d*cse_44*cse_50*_bgc_sqrt(_bgc_div(1, V2__rho))*((1) if ((branch_9 > 0)) else (-1) if ((branch_9 < 0)) else (-_bgc_sign(cse_65)))*_bgc_sign(cse_65), _bgc_sqrt(abs(cse_65))) + cse_54  # d f2 / d T2.store.q
+    out[5, 1] = _bgc_div(V2__A*V2__c_d*cse_44*cse_50*_bgc_sqrt(_bgc_div(1, V2__rho))*((1) if ((branch_9_ > 0)) else (-1) if ((branch_9_ < 0)) else (-_bgc_sign(cse_65)))*_bgc_sign(cse_65), _bgc_sqrt(abs(cse_65))) + cse_54  # d f2 / d T2.store.q
     out[5, 2] = cse_58*cse_66*cse_67  # d f2 / d T1r.store.q
-    out[5, 3] = -cse_66*(_bgc_div(V2r__A*V2r__c_d*cse_62*_bgc_sqrt(_bgc_div(1, V2r__rho))*((1) if ((branch_7 > 0)) else (-1) if ((branch_7 < 0)) else (-_bgc_sign(cse_68)))*_bgc_sign(cse_68), _bgc_sqrt(abs(cse_68))) + cse_64)  # d f2 / d T2r.store.q
+    out[5, 3] = -cse_66*(_bgc_div(V2r__A*V2r__c_d*cse_62*_bgc_sqrt(_bgc_div(1, V2r__rho))*((1) if ((branch_7_ > 0)) else (-1) if ((branch_7_ < 0)) else (-_bgc_sign(cse_68)))*_bgc_sign(cse_68), _bgc_sqrt(abs(cse_68))) + cse_64)  # d f2 / d T2r.store.q
     out[7, 0] = -cse_43*cse_69  # d QR1 / d T1.store.q
     out[7, 1] = cse_44*cse_69  # d QR1 / d T2.store.q
     out[8, 2] = -cse_67*cse_70  # d tQR1 / d T1r.store.q
@@ -1224,44 +1224,44 @@ def apply_event(event, t, x, u, p, modes):
     If the event's guard does not hold, nothing changes.  Every action is computed from the
     values before the event, as if all happened at once.
     """
-    branch_1 = modes[0]  # held side of Abs(T2r.g*T2r.rho*T2r.store.q/T2r.A - T1r.g*T1r... in derivative causality / constraints
-    branch_2 = modes[1]  # held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints
-    branch_3 = modes[2]  # held side of Abs(T2.g*T2.rho*T2.store.q/T2.A - T1.g*T1.rho*T... in derivative causality / constraints
-    branch_4 = modes[3]  # held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints
-    branch_5 = modes[4]  # held side of Abs(V1.b1.e) in R element 'V1.valve'
-    branch_6 = modes[5]  # held side of Abs(p0 - T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints
-    branch_7 = modes[6]  # held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints
-    branch_8 = modes[7]  # held side of Abs(p0 - T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints
-    branch_9 = modes[8]  # held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints
-    branch_10 = modes[9]  # held side of Abs(V2.b1.e) in R element 'V2.valve'
-    branch_11 = modes[10]  # held side of Abs(V1r.b1.e) in R element 'V1r.valve'
-    branch_12 = modes[11]  # held side of Abs(V2r.b1.e) in R element 'V2r.valve'
+    branch_1_ = modes[0]  # held side of Abs(T2r.g*T2r.rho*T2r.store.q/T2r.A - T1r.g*T1r... in derivative causality / constraints
+    branch_2_ = modes[1]  # held side of sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints
+    branch_3_ = modes[2]  # held side of Abs(T2.g*T2.rho*T2.store.q/T2.A - T1.g*T1.rho*T... in derivative causality / constraints
+    branch_4_ = modes[3]  # held side of sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints
+    branch_5_ = modes[4]  # held side of Abs(V1.b1.e) in R element 'V1.valve'
+    branch_6_ = modes[5]  # held side of Abs(p0 - T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints
+    branch_7_ = modes[6]  # held side of sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints
+    branch_8_ = modes[7]  # held side of Abs(p0 - T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints
+    branch_9_ = modes[8]  # held side of sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints
+    branch_10_ = modes[9]  # held side of Abs(V2.b1.e) in R element 'V2.valve'
+    branch_11_ = modes[10]  # held side of Abs(V1r.b1.e) in R element 'V1r.valve'
+    branch_12_ = modes[11]  # held side of Abs(V2r.b1.e) in R element 'V2r.valve'
     x = numpy.array(x, dtype=float)
     modes = numpy.array(modes, dtype=float)
     if event == 0:  # Abs(T2r.g*T2r.rho*T2r.store.q/T2r.A - T1r.g*T1r... in derivative causality / constraints
-        modes[0] = -branch_1  # branch#1 = -branch#1
+        modes[0] = -branch_1_  # branch[1] = -branch[1]
     elif event == 1:  # sign(-T2r.g*T2r.rho*T2r.store.q/T2r.A + T1r.g*T... in derivative causality / constraints
-        modes[1] = -branch_2  # branch#2 = -branch#2
+        modes[1] = -branch_2_  # branch[2] = -branch[2]
     elif event == 2:  # Abs(T2.g*T2.rho*T2.store.q/T2.A - T1.g*T1.rho*T... in derivative causality / constraints
-        modes[2] = -branch_3  # branch#3 = -branch#3
+        modes[2] = -branch_3_  # branch[3] = -branch[3]
     elif event == 3:  # sign(-T2.g*T2.rho*T2.store.q/T2.A + T1.g*T1.rho... in derivative causality / constraints
-        modes[3] = -branch_4  # branch#4 = -branch#4
+        modes[3] = -branch_4_  # branch[4] = -branch[4]
     elif event == 4:  # Abs(V1.b1.e) in R element 'V1.valve'
-        modes[4] = -branch_5  # branch#5 = -branch#5
+        modes[4] = -branch_5_  # branch[5] = -branch[5]
     elif event == 5:  # Abs(p0 - T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints
-        modes[5] = -branch_6  # branch#6 = -branch#6
+        modes[5] = -branch_6_  # branch[6] = -branch[6]
     elif event == 6:  # sign(-p0 + T2r.g*T2r.rho*T2r.store.q/T2r.A) in derivative causality / constraints
-        modes[6] = -branch_7  # branch#7 = -branch#7
+        modes[6] = -branch_7_  # branch[7] = -branch[7]
     elif event == 7:  # Abs(p0 - T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints
-        modes[7] = -branch_8  # branch#8 = -branch#8
+        modes[7] = -branch_8_  # branch[8] = -branch[8]
     elif event == 8:  # sign(-p0 + T2.g*T2.rho*T2.store.q/T2.A) in derivative causality / constraints
-        modes[8] = -branch_9  # branch#9 = -branch#9
+        modes[8] = -branch_9_  # branch[9] = -branch[9]
     elif event == 9:  # Abs(V2.b1.e) in R element 'V2.valve'
-        modes[9] = -branch_10  # branch#10 = -branch#10
+        modes[9] = -branch_10_  # branch[10] = -branch[10]
     elif event == 10:  # Abs(V1r.b1.e) in R element 'V1r.valve'
-        modes[10] = -branch_11  # branch#11 = -branch#11
+        modes[10] = -branch_11_  # branch[11] = -branch[11]
     elif event == 11:  # Abs(V2r.b1.e) in R element 'V2r.valve'
-        modes[11] = -branch_12  # branch#12 = -branch#12
+        modes[11] = -branch_12_  # branch[12] = -branch[12]
     else:
         raise IndexError(f"event {event} out of range: the model has 12 events")
     return x, modes
