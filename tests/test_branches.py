@@ -176,3 +176,17 @@ def test_a_held_side_says_what_it_holds(coulomb):
     """The mode's description and the event's name: the function and the relation it is in."""
     assert [m.description for m in coulomb.modes] == ["held side of sign(b3.f) in R element 'friction'"]
     assert [m.initial for m in coulomb.modes] == [0.0]  # not held until the run reads it from x0
+
+
+def test_piecewise_comparisons_are_held(tmp_path):
+    """piecewise(x > 0.75, 2, 0) of x = t - 1: its comparison is held, its surface x - 0.75 crosses
+    at t = 1.75, and the integral is 2 (t - 1.75) after (1e-8, as the kinks)."""
+    path = tmp_path / "pieces.bg"
+    path.write_text('model pieces "a held comparison"\n  der(x) = 1\n  init x = -1\n'
+                    '  der(y) = piecewise(x > 0.75, 2, 0)\nend\n', encoding="utf-8")
+    system = bgc.compile_model(str(path))
+    assert [str(e.function) for e in system.events] == ["x - 3/4"]
+    for backend, method in RUNS:
+        run = bgc.simulate(load_backend(system, backend, cache_dir=tmp_path), 3.0, method=method, **TOLERANCES)
+        assert [e.t for e in run.switches] == pytest.approx([1.75], abs=1e-9)
+        assert np.abs(run["y"] - 2 * np.maximum(run.t - 1.75, 0.0)).max() <= 1e-8

@@ -527,3 +527,27 @@ def test_the_archive_holds_what_fmi_asks_for(fmus):
     assert all(v.description for v in parameters) and math.isclose(float(parameters[0].start), 100.0)
     assert '<Unit name="Ohm"/>' in description and "<LogCategories>" in description
     assert len(model.derivatives) == 2 and len(model.outputs) == 4
+
+
+def test_the_event_indicators_include_the_switching_surfaces(fmus):
+    """The quarter vehicle's FMU watches its two events and the friction's switching surface
+    (1 - b)(v1 - v2), held at +-band while within it; at the start (b = 1, at rest, the road rising
+    at u1 / (t1 - t0) = 1 m/s) they are |lambda| - F_H = r_w mu 1 m/s - F_H, v1 - v2 = 0 and the
+    surface 0."""
+    description = fmpy.read_model_description(str(fmus["quarter_vehicle"]))
+    assert description.numberOfEventIndicators == 3
+    unzipped = fmpy.extract(str(fmus["quarter_vehicle"]))
+    fmu = fmpy.fmi2.FMU2Model(guid=description.guid, unzipDirectory=unzipped, instanceName="vehicle",
+                              modelIdentifier=description.modelExchange.modelIdentifier)
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0, stopTime=1.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    fmu.newDiscreteStates()
+    fmu.enterContinuousTimeMode()
+    z = (ctypes.c_double * 3)()
+    fmu.getEventIndicators(z, 3)
+    fmu.terminate()
+    fmu.freeInstance()
+    assert z[0] == pytest.approx(126.0 * 1000.0 / 1100.0 - 500.0, rel=1e-12)
+    assert abs(z[1]) <= 1e-12 and abs(z[2]) <= 1e-12
