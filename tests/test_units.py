@@ -209,6 +209,56 @@ def test_strict_units_warns_about_every_open_quantity_and_bond():
         *(f"the units of bond 'b{k}' are not determined: effort, flow" for k in (1, 2, 3))]
 
 
+@pytest.mark.parametrize("rate", ["1 - x", "exp(x)", "log(x)", "acos(1 + x) + 1", "pwm(T, 0.5) - x"])
+def test_an_equation_model_without_units_is_not_checked_against_the_seconds_of_der(rate):
+    """``der(x) = 1 - x`` differs by 1/s whatever x's unit, and ``der(x) = exp(x)`` makes x a number
+    of seconds; with no unit declared, neither is an error (nor is x reported as seconds)."""
+    report = check(f"model ode\n  param T = 1e-3\n  der(x) = {rate}\n  output y = x\nend\n")
+    assert report.unit("x") is None and report.unit("y") is None
+
+
+def test_strict_units_reports_the_undeclared_mismatch_as_a_warning():
+    warnings = [w.message for w in check("model ode\n  der(x) = 1 - x\nend\n", strict=True).warnings]
+    assert warnings == ["the unit of state 'x' is not determined: declare it with [unit]",
+                        "unit mismatch in der(x), the rate of state 'x': its sides differ by a factor of 1/s, "
+                        "whatever the unit of state 'x' (no unit of it is declared, so this is not an error)"]
+
+
+def test_a_declared_unit_in_the_mismatch_makes_it_an_error_even_where_the_unknowns_cancel():
+    with pytest.raises(BgcError, match=r"its sides differ by a factor of 1/\(m\*s\), whatever the unit of state 'x'"):
+        check("model ode\n  param k = 2 [m]\n  der(x) = x * k\nend\n")
+
+
+_RPM = """
+model flywheel
+  param J = 0.1 [kg*m^2]
+  param L = 10 [mH]
+  param duty = 50 [percent]
+  param M0 = 2
+  Se drive = M0 * duty / 100
+  I rotor = J
+  R friction = 0.01
+  1 shaft
+  bond drive -> shaft
+  bond shaft -> rotor
+  bond shaft -> friction
+  output n = rotor.f * 60 / (2*pi) [rpm]
+  param i0 = 2 [A]
+  signal flux = L * i0
+end
+"""
+
+
+def test_a_scale_that_came_through_a_number_is_not_claimed():
+    """n = f * 60/(2 pi) [rpm] makes f's numbers rad/s, not rpm, and M0 * duty/100 with duty in
+    percent leaves M0 in N*m: a number may convert a scale, so an inferred unit whose scale is not
+    1 and came through one is left open (its dimension still checked); a product of declared
+    units keeps its scale (the flux of 10 mH at 2 A is 20 mH*A)."""
+    report = check(_RPM)
+    assert {b.flows[0] for b in report.bonds} == {None} and report.unit("M0") is None
+    assert report.unit("flux").text == "mH*A" and report.unit("rotor.p").text == "N*m*s"
+
+
 def test_one_declared_voltage_determines_the_circuit():
     report = check(_UNIT_FREE.replace("Se source = 5", "param U = 5 [V]\n  Se source = U"))
     assert {(b.efforts[0].text, b.flows[0].text) for b in report.bonds} == {("V", "A")}
@@ -307,3 +357,21 @@ def test_strict_units_prints_warnings_and_succeeds(tmp_path: Path):
     lines = result.stderr.splitlines()
     assert lines[0] == f"{path}:3:9: warning: the unit of parameter 'R1' is not determined: declare it with [unit]"
     assert lines[-1] == "5 warnings generated."
+
+
+def test_plot_axes_carry_the_units(tmp_path: Path, monkeypatch, capsys):
+    """``bgc simulate --plot``: each panel's axis says its variable's unit (a state's, an output's)."""
+    pytest.importorskip("matplotlib")
+    from matplotlib.figure import Figure
+
+    from bgc import cli
+
+    labels: list[list[str]] = []
+    save = Figure.savefig
+    monkeypatch.setattr(Figure, "savefig", lambda figure, *a, **k: (
+        labels.append([axis.get_ylabel() for axis in figure.axes] + [figure.axes[-1].get_xlabel()]),
+        save(figure, *a, **k))[1])
+    code = cli.main(["simulate", str(ROOT / "models" / "shunt_motor.bg"), "--t-end", "0.1",
+                     "--vars", "omega", "armature_L.p", "--plot", str(tmp_path / "run.png")])
+    assert code == 0, capsys.readouterr().err
+    assert labels == [["omega [rad/s]", "armature_L.p [V*s]", "t [s]"]]

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from fractions import Fraction
 from functools import lru_cache
 from itertools import combinations
@@ -69,6 +69,8 @@ class UnitReport:
     declared: frozenset[str]  # the quantities whose unit the model declares
     bonds: tuple[BondUnits, ...]
     warnings: tuple[Diagnostic, ...] = ()
+    #: bond variables by their port names (``af_phi.f``), for the states equations make of them
+    ports: Mapping[str, Unit] = field(default_factory=dict)
 
     def unit(self, name: str) -> Unit | None:
         return self.quantities.get(name)
@@ -77,9 +79,11 @@ class UnitReport:
         """``system`` with the inferred units on its states, parameters, inputs, constants and outputs.
 
         A unit the model declares stays as written; an inferred one is filled in where bgc left None.
+        A state that is a bond variable (the velocity a source-sensor imposes on storage elements in
+        derivative causality, ``af_phi.f``) has the unit of that variable.
         """
         def text(name: str, current: str | None) -> str | None:
-            unit = self.quantities.get(name)
+            unit = self.quantities.get(name, self.ports.get(name))
             return current if current is not None or unit is None else unit.text
 
         return replace(
@@ -100,7 +104,7 @@ def infer_units(model: ir.Model, strict: bool = False) -> UnitReport:
     vocabulary = _Vocabulary(units.declared)
     errors = [_conflict_diagnostic(c, units, vocabulary) for c in _first_per_owner(solver.conflicts)]
     errors += _power_checks(units, vocabulary)
-    warnings = _warnings(units, vocabulary) if strict else []
+    warnings = _warnings(units, vocabulary) + _implied_warnings(units, vocabulary) if strict else []
     if errors:
         raise BgcError(errors + warnings)
     return _report(model, units, vocabulary, warnings)
@@ -232,10 +236,24 @@ def _conflict_diagnostic(conflict: Conflict, units: ModelUnits, vocabulary: _Voc
         unbalanced = _unbalanced_two_port(site, units, vocabulary)
         if unbalanced is not None:
             return unbalanced
-    message = f"unit mismatch in {site.what}: expected {vocabulary.show(conflict.expected)}, " \
-              f"got {vocabulary.show(conflict.got)}"
+    message = f"unit mismatch in {site.what}: {_mismatch(conflict, units, vocabulary)}"
     notes = [*site.notes, *_origin_notes(units, conflict.variables, site, vocabulary)]
     return Diagnostic(message, site.span, tuple(notes))
+
+
+def _mismatch(conflict: Conflict, units: ModelUnits, vocabulary: _Vocabulary) -> str:
+    """``expected V, got V*s``; or, where the unknowns cancel, by how much the sides differ."""
+    if conflict.expected is not None and conflict.got is not None:
+        return f"expected {vocabulary.show(conflict.expected)}, got {vocabulary.show(conflict.got)}"
+    labels = " and ".join(units.solver.labels[v] for v in conflict.unknown)
+    return f"its sides differ by a factor of {vocabulary.show(conflict.residual)}, whatever the unit of {labels}"
+
+
+def _implied_warnings(units: ModelUnits, vocabulary: _Vocabulary) -> list[Diagnostic]:
+    """With --strict-units: the mismatches between units that nothing declared (only the time's s)."""
+    return [_warning(f"unit mismatch in {c.site.what}: {_mismatch(c, units, vocabulary)} (no unit of it is "
+                     "declared, so this is not an error)", c.site.span)
+            for c in _first_per_owner(units.solver.implied)]
 
 
 def _unbalanced_two_port(site: Site, units: ModelUnits, vocabulary: _Vocabulary) -> Diagnostic | None:
@@ -401,19 +419,22 @@ def _product(factors) -> Unit:
 
 def _report(model: ir.Model, units: ModelUnits, vocabulary: _Vocabulary, warnings) -> UnitReport:
     solver = units.solver
-    quantities = {}
+    quantities, ports = {}, {}
     declared = dict(units.declared)
     for name in sorted(units.names):
-        unit = solver.unit_of(units.names[name])
+        unit = solver.settled_unit(units.names[name])
         if unit is not None and (name in declared or not _is_port_variable(name)):
             quantities[name] = declared[name] if name in declared else vocabulary.word(unit)
+        elif unit is not None:
+            ports[name] = vocabulary.word(unit)
     bonds = []
     for bond in units.bond_variables():
-        efforts = tuple(_word(solver.unit_of(v), vocabulary) for v in bond.efforts)
-        flows = tuple(_word(solver.unit_of(v), vocabulary) for v in bond.flows)
+        efforts = tuple(_word(solver.settled_unit(v), vocabulary) for v in bond.efforts)
+        flows = tuple(_word(solver.settled_unit(v), vocabulary) for v in bond.flows)
         bonds.append(BondUnits(bond.bond.name, efforts, flows,
                                tuple(domain_of(e, f) for e, f in zip(efforts, flows, strict=True))))
-    return UnitReport(model.name, MappingProxyType(quantities), frozenset(declared), tuple(bonds), tuple(warnings))
+    return UnitReport(model.name, MappingProxyType(quantities), frozenset(declared), tuple(bonds), tuple(warnings),
+                      MappingProxyType(ports))
 
 
 _PORT_VARIABLE = re.compile(r"\.[ef](\d+|_\d+)?$")
@@ -435,14 +456,14 @@ def _warnings(units: ModelUnits, vocabulary: _Vocabulary) -> list[Diagnostic]:
     for word, items in (("parameter", m.parameters), ("input", m.inputs), ("signal", m.signals),
                         ("state", m.states), ("output", m.outputs)):
         for item in items:
-            if solver.unit_of(units.names[item.name]) is None:
+            if solver.settled_unit(units.names[item.name]) is None:
                 found.append(_warning(f"the unit of {word} '{item.name}' is not determined: declare it with "
                                       f"[unit]", item.span))
     for bond in units.bond_variables():
         n = len(bond.efforts)
         open_ = [f"{word}{f' {k}' if n > 1 else ''}"
                  for word, variables in (("effort", bond.efforts), ("flow", bond.flows))
-                 for k, v in enumerate(variables, start=1) if solver.unit_of(v) is None]
+                 for k, v in enumerate(variables, start=1) if solver.settled_unit(v) is None]
         if open_:
             found.append(_warning(f"the units of bond '{bond.bond.name}' are not determined: {', '.join(open_)}",
                                   bond.bond.span))

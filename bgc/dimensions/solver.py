@@ -40,13 +40,16 @@ class Form:
     terms: tuple[tuple[int, Fraction], ...] = ()
     free: bool = False
     log: Form | None = None
+    numeric: bool = False  # a number other than 1 multiplies in it (60/(2*pi)): it may convert a scale
 
     def __mul__(self, other: Form) -> Form:
+        numeric = self.numeric or other.numeric
         if not other.terms and not other.const.names and not other.const.dims:
-            return self if not self.free else Form(self.const, self.terms)
+            return Form(self.const, self.terms, numeric=numeric) if self.free or numeric != self.numeric else self
         if not self.terms and not self.const.names and not self.const.dims:
-            return other if not other.free else Form(other.const, other.terms)
-        return Form(self.const * other.const, _merge(self.terms, other.terms))
+            return Form(other.const, other.terms, numeric=numeric) if other.free or numeric != other.numeric \
+                else other
+        return Form(self.const * other.const, _merge(self.terms, other.terms), numeric=numeric)
 
     def __truediv__(self, other: Form) -> Form:
         return self * other ** -1
@@ -55,11 +58,11 @@ class Form:
         k = exponent if isinstance(exponent, int) else Fraction(exponent)
         if k == 1 or self.free:
             return self
-        return Form(self.const ** k, tuple((v, e * k) for v, e in self.terms if e * k))
+        return Form(self.const ** k, tuple((v, e * k) for v, e in self.terms if e * k), numeric=self.numeric)
 
     def plain(self) -> Form:
         """The form without its logarithmic part."""
-        return Form(self.const, self.terms, self.free) if self.log is not None else self
+        return Form(self.const, self.terms, self.free, numeric=self.numeric) if self.log is not None else self
 
 
 FREE = Form(DIMENSIONLESS, (), free=True)
@@ -125,9 +128,11 @@ class Conflict:
     """A requirement whose two sides have different dimensions once every unit in it is known."""
 
     site: Site
-    expected: Unit
-    got: Unit
+    expected: Unit | None  # None where the unknowns cancel: then the sides differ by ``residual``
+    got: Unit | None
     variables: tuple[int, ...]
+    residual: Unit = DIMENSIONLESS  # lhs / rhs
+    unknown: tuple[int, ...] = ()  # the classes (roots) in it that no requirement determines
 
 
 @dataclass(frozen=True)
@@ -151,6 +156,11 @@ class Solver:
         self.links: list[Link] = []
         self._requirements: list[_Requirement] = []
         self.conflicts: list[Conflict] = []
+        self.implied: list[Conflict] = []  # mismatches of nothing the model declares: see ``_check``
+        self.unsettled: set[int] = set()  # roots whose inferred unit such a mismatch makes meaningless
+        #: roots whose unit was solved through a number (or from such a unit): the dimension holds, but
+        #: the number may convert the scale (n = f * 60/(2*pi) in rpm makes f rad/s, not rpm)
+        self.unscaled: set[int] = set()
         self._poisoned: set[int] = set()
         self._derived: dict[int, list[int]] = {}  # root -> roots whose unit was solved from it
         self._parents: dict[int, list[int]] = {}  # root -> roots its unit was solved from
@@ -186,6 +196,17 @@ class Solver:
     # -- values --
     def unit_of(self, v: int) -> Unit | None:
         return self.value.get(self.find(v))
+
+    def settled_unit(self, v: int) -> Unit | None:
+        """The unit of ``v`` as a result: None if a mismatch of undeclared units made it meaningless,
+        or if its scale is not 1 and came through a number (its dimension is known, its scale not)."""
+        root = self.find(v)
+        unit = self.value.get(root)
+        if root in self.unsettled:
+            return None
+        if unit is not None and root in self.unscaled and not unit.same_scale(DIMENSIONLESS):
+            return None
+        return unit
 
     def evaluate(self, form: Form) -> Unit | None:
         """The unit of ``form`` if every variable in it is known."""
@@ -274,12 +295,16 @@ class Solver:
             v = unknown[0]
             value[v] = self._solve_for(r, v)
             self.origin[v] = (r.site, self._variable_in(r, v))
+            if r.lhs.numeric or r.rhs.numeric:
+                self.unscaled.add(v)
             self._known(v, [other for other in r.terms if other != v])
 
     def _known(self, root: int, sources: Iterable[int]) -> None:
         """``root`` has a unit now, solved from ``sources``: requeue its requirements, tell the hooks."""
         sources = list(sources)
         self._parents[root] = sources
+        if any(other in self.unscaled for other in sources):
+            self.unscaled.add(root)
         for other in sources:
             self._derived.setdefault(other, []).append(root)
         for fresh in self._fresh.values():
@@ -324,11 +349,37 @@ class Solver:
         variables = tuple(v for v, _ in r.lhs.terms + r.rhs.terms)
         if self.poisoned(variables):
             return
+        unknown = tuple(dict.fromkeys(root for v in variables if (root := self.find(v)) not in self.value))
+        conflict = Conflict(r.site, self.evaluate(r.lhs), self.evaluate(r.rhs), variables, residual, unknown)
+        if not self._rests_on_a_declaration(variables):
+            self.implied.append(conflict)
+            self.unsettled |= self.poison(variables)
+            return
         self.poison(variables, also=r.lhs.terms[0][0] if r.site.kind in ("value", "parameter") and r.lhs.terms
                     else None)
-        self.conflicts.append(Conflict(r.site, self.evaluate(r.lhs), self.evaluate(r.rhs), variables))
+        self.conflicts.append(conflict)
 
-    def poison(self, variables: Iterable[int], also: int | None = None) -> None:
+    def _rests_on_a_declaration(self, variables: Iterable[int]) -> bool:
+        """Whether a unit the model declares takes part in a mismatch of these variables.
+
+        Without one, the mismatch is between units that only the time's second implies (in
+        ``der(x) = 1 - x`` the sides differ by 1/s whatever x's unit; ``der(x) = exp(x)`` makes x a
+        number of seconds, which exp cannot take): a model that declares no unit is not checked
+        (gradual checking, as Modelica tools treat a quantity without a unit), and ``--strict-units``
+        reports it as a warning."""
+        seen: set[int] = set()
+        stack = [self.find(v) for v in variables]
+        while stack:
+            root = stack.pop()
+            if root in seen:
+                continue
+            seen.add(root)
+            if self._declared(root):
+                return True
+            stack.extend(self._parents.get(root, ()))
+        return False
+
+    def poison(self, variables: Iterable[int], also: int | None = None) -> set[int]:
         """Report no more mismatches of these variables' inferred units: one mistake, one error.
 
         A declared unit is not suspect, so its variable stays checked -- unless it is ``also``, the
@@ -342,12 +393,14 @@ class Solver:
             if root not in ancestors:
                 ancestors.add(root)
                 stack.extend(p for p in self._parents.get(root, ()) if not self._declared(p))
-        stack = list(ancestors)
+        stack, poisoned = list(ancestors), set()
         while stack:  # and everything inferred from those
             root = stack.pop()
             if root not in self._poisoned:
                 self._poisoned.add(root)
+                poisoned.add(root)
                 stack.extend(self._derived.get(root, ()))
+        return poisoned
 
     def parents(self, root: int) -> list[int]:
         """The classes whose units the unit of ``root`` was solved from."""
