@@ -172,18 +172,22 @@ class CModel:
         self._addresses = [ctypes.c_void_p(self._buffers[a.name].ctypes.data) if a.array else None
                            for a in contract.STATE_ARGUMENTS]
         self._results: dict[str, tuple] = {}
+        self._band = None
         self.TIME_EVENTS = self.time_events
         self.PERIODIC_EVENTS = self.periodic_events
 
     # -- whole runs in C --
     def run(self, t_start: float, t_end: float, x0, p, modes, rtol: float, atol: float, grid, inputs,
             row: Callable[[float, list, list, list, list, int], bool],
-            event: Callable[[float, int, bool, list], bool]) -> tuple[int, str, tuple[int, ...]]:
+            event: Callable[[float, int, bool, list], bool], method: str = contract.NATIVE_ALIAS,
+            max_steps: int = 0) -> tuple[int, str, tuple[int, ...]]:
         """Simulate in C (``<model>_runtime.c``): ``row(t, x, u, y, modes, kind)`` (lists of floats) at
         every grid instant (kind 0) and before (1) and after (2) every event instant, ``event(t, k,
         fired, modes)`` for every event whose function crossed; either returns True to stop.  ``inputs`` is
         ``InputSignals.tables()``.  Returns (status: 0, or the runtime's exit code), the runtime's
-        message, and its counts (steps, rejected, aimed, breaks, events, rhs calls)."""
+        message, and its counts (steps, rejected, aimed, breaks, events, rhs calls).  ``method`` is one
+        of ``contract.NATIVE_METHODS`` (or ``native``, the default), ``max_steps`` the step budget (0:
+        none); the implicit method gets the states' band order (``bgc.codegen.banded``)."""
         n_x, n_u, n_y, n_m = (len(self.STATE_NAMES), len(self.INPUT_NAMES), len(self.OUTPUT_NAMES),
                               len(self.MODE_NAMES))
         simulate = self._simulate_function()
@@ -203,8 +207,13 @@ class CModel:
         counts = (ctypes.c_long * 6)()
         x0_, p_, m_, grid_, times_, values_ = (_pointer(a) for a in arrays)
         kinds_, rows_, offsets_ = (_pointer(a) for a in integers)
+        number = contract.native_method(method)
+        band = self._band_order() if contract.NATIVE_METHODS[number].stiff else None
+        order = numpy.ascontiguousarray(band.order if band and band.order else (0,), dtype=numpy.intc)
         status = simulate(float(t_start), float(t_end), x0_, p_, m_, float(rtol), float(atol), grid_, len(arrays[3]),
-                          kinds_, rows_, offsets_, times_, values_, row_fn, event_fn, message, len(message), counts)
+                          kinds_, rows_, offsets_, times_, values_, row_fn, event_fn, message, len(message), counts,
+                          number, int(max_steps), _pointer(order), band.lower if band else 0,
+                          band.upper if band else 0)
         return int(status), message.value.decode("utf-8", "replace"), tuple(counts)
 
     def _simulate_function(self):
@@ -214,8 +223,15 @@ class CModel:
             function.restype = ctypes.c_int
             function.argtypes = (double, double, pointer, pointer, pointer, double, double, pointer, long, pointer,
                                  pointer, pointer, pointer, pointer, _ROW_FN, _EVENT_FN, ctypes.c_char_p, ctypes.c_int,
-                                 pointer)
+                                 pointer, ctypes.c_int, long, pointer, ctypes.c_int, ctypes.c_int)
         return function
+
+    def _band_order(self):
+        """The band order of the states for the implicit method, from ``JACOBIAN_SPARSITY`` (once)."""
+        if self._band is None:
+            from .codegen.banded import band_order
+            self._band = band_order(len(self.STATE_NAMES), self.JACOBIAN_SPARSITY)
+        return self._band
 
     # -- the Python twins of rhs and outputs --
     def rhs_vectorized(self, t, x, *arguments) -> numpy.ndarray:

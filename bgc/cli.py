@@ -8,7 +8,7 @@ import os
 import sys
 from collections.abc import Sequence
 
-from . import __version__
+from . import __version__, contract
 from .diagnostics import BgcError, render_all
 
 EXIT_USER_ERROR = 2
@@ -58,6 +58,9 @@ def _parser() -> argparse.ArgumentParser:
                                "pip install 'bgc[fmi]')")
     compile_.add_argument("--fmi-type", choices=("me", "cs", "both"), default=None,
                           help="with --target fmu: model exchange, co-simulation or both (default: both)")
+    compile_.add_argument("--method", choices=tuple(m.name for m in contract.NATIVE_METHODS), default=None,
+                          help="with --target fmu: the co-simulation's integrator (default: "
+                               f"{contract.NATIVE_METHODS[0].name}; rodas4 for a stiff model)")
     compile_.add_argument("--main", action="store_true",
                           help="also write <model>_main.c, a standalone C simulation driver (adaptive "
                                "Dormand-Prince 5(4) with events, CSV output; build: cc <model>.c "
@@ -79,10 +82,14 @@ def _run_arguments(parser: argparse.ArgumentParser, default_t_end: float | None 
                             help=f"simulated time in seconds (default {default_t_end:g})")
     parser.add_argument("--backend", choices=("python", "c"), default="python",
                         help="generated Python module or compiled C (default: python)")
-    parser.add_argument("--method", default=None, choices=("native", "LSODA", "BDF", "Radau", "RK45", "DOP853"),
-                        help="native: the whole run in C (Dormand-Prince 5(4), the driver's and the FMU's "
-                             "integrator; --backend c); or a scipy integrator stepped from Python (default: "
-                             "native with --backend c, else LSODA)")
+    native = tuple(m.name for m in contract.NATIVE_METHODS)
+    parser.add_argument("--method", default=None,
+                        choices=(contract.NATIVE_ALIAS, *native, "LSODA", "BDF", "Radau", "RK45", "DOP853"),
+                        help=f"{', '.join(native)}: the whole run in C, with the driver's and the FMU's "
+                             f"integrators (dopri5: Dormand-Prince 5(4), explicit; rodas4: Rosenbrock, L-stable, "
+                             f"for stiff models; {contract.NATIVE_ALIAS}: {native[0]}; --backend c); or a scipy "
+                             f"integrator stepped from Python (default: {contract.NATIVE_ALIAS} with --backend c, "
+                             "else LSODA)")
     parser.add_argument("--rtol", type=float, default=1e-8, help="relative tolerance (default 1e-8)")
     parser.add_argument("--atol", type=float, default=1e-10, help="absolute tolerance (default 1e-10)")
     parser.add_argument("--points", type=int, default=1001, help="reported instants (default 1001)")
@@ -112,6 +119,9 @@ def _simulate_arguments(commands) -> None:
                           help="override the initial value of a state (the name an 'init' line sets); repeatable")
     simulate.add_argument("--vars", nargs="+", metavar="NAME", help="variables to print, write and plot")
     simulate.add_argument("--out", metavar="FILE.csv", help="write the run as CSV")
+    simulate.add_argument("--max-steps", type=int, default=None, metavar="N",
+                          help="the native methods' step budget, accepted and rejected steps (default 1000000; "
+                               "0: none)")
     simulate.add_argument("--plot", metavar="FILE.png", help="plot the chosen variables against time")
 
 
@@ -213,6 +223,9 @@ def _compile(args: argparse.Namespace) -> int:
         raise BgcError([Diagnostic("--main writes the C simulation driver: use it with --target c or all", None)])
     if args.fmi_type and args.target != "fmu":
         raise BgcError([Diagnostic("--fmi-type chooses the interfaces of an FMU: use it with --target fmu", None)])
+    if args.method and args.target != "fmu":
+        raise BgcError([Diagnostic("--method chooses the integrator of an FMU's co-simulation: use it with --target "
+                                   "fmu (the C driver takes --method when it runs)", None)])
     if args.target == "fmu":
         return _compile_fmu(args)
     if args.output:
@@ -237,7 +250,7 @@ def _compile_fmu(args: argparse.Namespace) -> int:
     if args.output:
         check_directory(args.output, "-o")
     path, written = export_fmu(compile_file(args.model, args.model_name), Path(args.output or "."),
-                               args.fmi_type or "both")
+                               args.fmi_type or "both", method=args.method or contract.NATIVE_METHODS[0].name)
     print(f"{'wrote' if written else 'unchanged'} {path.as_posix()}")
     return 0
 
@@ -306,7 +319,8 @@ def _simulate(args: argparse.Namespace) -> int:
     try:
         result = simulate(compiled, args.t_end, parameters=parameters, inputs=_input_sources(args.input),
                           initial=_assignments(args.init, "--init"), t_start=args.t_start, method=args.method,
-                          rtol=args.rtol, atol=args.atol, points=args.points, progress=progress)
+                          rtol=args.rtol, atol=args.atol, points=args.points, progress=progress,
+                          **({} if args.max_steps is None else {"max_steps": args.max_steps}))
     except SimulationError as error:  # a failed or interrupted run: keep what it computed, then report
         if progress is not None:
             sys.stderr.write("\n")

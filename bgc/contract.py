@@ -30,7 +30,7 @@ if TYPE_CHECKING:  # the only module of bgc this one uses, for a type: importing
 __all__ = [
     "CONTRACT_VERSION", "BLOCK_STATUS", "Status", "split_status", "Argument", "Function", "FUNCTIONS", "FUNCTION",
     "PYTHON_FUNCTIONS", "C_FUNCTIONS", "METADATA", "ARGUMENT_NAMES", "RESERVED_NAMES", "RESERVED_PREFIXES",
-    "CompiledModel",
+    "CompiledModel", "NativeMethod", "NATIVE_METHODS", "NATIVE_METHOD", "NATIVE_ALIAS", "native_method",
     "sizes", "missing_names", "c_parameter", "c_declaration", "python_signature",
 ]
 
@@ -260,6 +260,39 @@ METADATA: tuple[tuple[str, str], ...] = (
     ("SINGULAR_PIVOT", "LU of a linear block: a pivot at most this times its row's largest entry is singular"),
     ("BLOCK_DESCRIPTIONS", "what each linear or Newton block is (algebraic loop k through ..., a mass matrix)"),
 )
+
+@dataclass(frozen=True)
+class NativeMethod:
+    """One of bgc's own C integrators (``c/integrator.c.j2``): its name (lower-case, unlike scipy's
+    ``LSODA``, ``Radau``, ``BDF``), which is also its number's macro in C (``BGC_METHOD_DOPRI5``),
+    and what it is."""
+
+    name: str
+    summary: str
+    stiff: bool
+
+
+#: the integrators of the C runtime (``bgc.simulate(..., method=...)``, ``bgc simulate --method``),
+#: the standalone driver (``--method``) and the FMU export (``bgc compile --target fmu --method``),
+#: numbered in this order in C; the first is the default
+NATIVE_METHODS: tuple[NativeMethod, ...] = (
+    NativeMethod("dopri5", "Dormand-Prince 5(4), explicit, with its free 4th-order dense output", False),
+    NativeMethod("rodas4", "Rosenbrock RODAS4, L-stable (stiff models), 3rd-order dense output", True),
+)
+NATIVE_METHOD = {m.name: m for m in NATIVE_METHODS}
+#: the name that stands for the default native method
+NATIVE_ALIAS = "native"
+
+
+def native_method(name: str) -> int:
+    """The number of the native method ``name`` (``native``: the default) in C; ValueError if none."""
+    if name == NATIVE_ALIAS:
+        return 0
+    names = [m.name for m in NATIVE_METHODS]
+    if name not in names:
+        raise ValueError(f"unknown native method '{name}'; native methods: {', '.join(names)}")
+    return names.index(name)
+
 
 #: the names of every argument of every function
 ARGUMENT_NAMES = frozenset(a.name for f in FUNCTIONS for a in f.arguments)

@@ -23,6 +23,7 @@ from pathlib import Path
 
 from .build import build_shared_library
 from .codegen.fmi import fmu_sources
+from .contract import NATIVE_METHODS
 from .codegen.names import build_names
 from .diagnostics import BgcError, Diagnostic
 from .ode import OdeSystem
@@ -35,9 +36,10 @@ _TIMESTAMP = (1980, 1, 1, 0, 0, 0)  # the earliest a zip entry can carry
 
 
 def export_fmu(system: OdeSystem, directory: str | Path, fmi_type: str = "both",
-               cache_dir: str | Path | None = None) -> tuple[Path, bool]:
-    """Write ``<directory>/<model>.fmu``; return its path and whether it changed (rewritten only then)."""
-    identifier, data = _build(system, fmi_type, cache_dir)
+               cache_dir: str | Path | None = None, method: str = NATIVE_METHODS[0].name) -> tuple[Path, bool]:
+    """Write ``<directory>/<model>.fmu``; return its path and whether it changed (rewritten only then).
+    ``method`` is the co-simulation's integrator (``bgc.contract.NATIVE_METHODS``: dopri5, rodas4)."""
+    identifier, data = _build(system, fmi_type, cache_dir, method)
     path = Path(directory) / f"{identifier}.fmu"
     if path.is_file() and path.read_bytes() == data:
         return path, False
@@ -49,9 +51,10 @@ def export_fmu(system: OdeSystem, directory: str | Path, fmi_type: str = "both",
     return path, True
 
 
-def fmu_archive(system: OdeSystem, fmi_type: str = "both", cache_dir: str | Path | None = None) -> bytes:
+def fmu_archive(system: OdeSystem, fmi_type: str = "both", cache_dir: str | Path | None = None,
+                method: str = NATIVE_METHODS[0].name) -> bytes:
     """The bytes of the FMU of ``system``: text files rendered, library built, archive validated."""
-    return _build(system, fmi_type, cache_dir)[1]
+    return _build(system, fmi_type, cache_dir, method)[1]
 
 
 def fmi2_headers() -> dict[str, str]:
@@ -79,10 +82,10 @@ def _fmpy_directory() -> Path | None:
     return Path(list(spec.submodule_search_locations)[0])
 
 
-def _build(system: OdeSystem, fmi_type: str, cache_dir) -> tuple[str, bytes]:
+def _build(system: OdeSystem, fmi_type: str, cache_dir, method: str = NATIVE_METHODS[0].name) -> tuple[str, bytes]:
     """The model identifier (the C prefix) and the validated archive."""
     headers = fmi2_headers()
-    files = {name: text.encode("utf-8") for name, text in fmu_sources(system, fmi_type).items()}
+    files = {name: text.encode("utf-8") for name, text in fmu_sources(system, fmi_type, method).items()}
     sources = {Path(name).name: text.decode("utf-8") for name, text in files.items() if name.startswith("sources/")}
     identifier = build_names(system).prefix  # the model's own name, even if it ends like a file bgc adds
     library = build_shared_library({**sources, **headers}, cache_dir, name=identifier).path

@@ -20,10 +20,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import contract
 from .contract import CompiledModel
 from .diagnostics import BgcError, Diagnostic
 from .inputs import InputSignals, InputSource
 from .suggest import unknown
+
+#: the native methods' step budget by default (Hairer's DOPRI5 stops at 100000; a step in C is cheap)
+DEFAULT_MAX_STEPS = 1_000_000
 
 __all__ = ["SimResult", "EventRecord", "simulate", "SimulationError", "instants", "parameter_vector"]
 
@@ -149,7 +153,8 @@ def simulate(model: CompiledModel, t_end: float, *, t_start: float = 0.0,
              parameters: Mapping[str, float] | None = None, inputs: Mapping[str, InputSource] | None = None,
              initial: Mapping[str, float] | None = None, x0: Sequence[float] | None = None,
              method: str | None = None, rtol: float = 1e-8, atol: float = 1e-10, max_step: float = math.inf,
-             points: int = 1001, progress: Callable[[float], None] | None = None) -> SimResult:
+             points: int = 1001, progress: Callable[[float], None] | None = None,
+             max_steps: int = DEFAULT_MAX_STEPS) -> SimResult:
     """Integrate ``model`` (a compiled model, Python or C) from ``t_start`` to ``t_end`` through its events.
 
     ``parameters`` overrides defaults by name.  ``inputs`` drives inputs by name: each a constant,
@@ -158,18 +163,21 @@ def simulate(model: CompiledModel, t_end: float, *, t_start: float = 0.0,
     overrides initial states by name (``x0`` replaces the whole initial state).  ``points``
     evenly spaced instants are reported, plus every event instant (before and after its actions).
 
-    ``method`` ``"native"`` runs the whole simulation in C, in the C backend's runtime (the
-    Dormand-Prince 5(4) integrator of the standalone driver and the FMU), calling back only to
-    report rows; any other is a ``scipy.integrate`` method stepped from Python.  By default a C
-    model runs natively, unless an input is a Python function or ``max_step`` is set (the
-    runtime cannot call the one or honour the other); a Python model uses LSODA."""
+    ``method`` ``"dopri5"`` (Dormand-Prince 5(4), explicit) or ``"rodas4"`` (Rosenbrock RODAS4,
+    L-stable, for stiff models) runs the whole simulation in C, in the C backend's runtime (the
+    integrators of the standalone driver and the FMU, ``bgc.contract.NATIVE_METHODS``), calling
+    back only to report rows; ``"native"`` is the default of them, dopri5; any other is a
+    ``scipy.integrate`` method stepped from Python.  By default a C model runs natively, unless an
+    input is a Python function or ``max_step`` is set (the runtime cannot call the one or honour
+    the other); a Python model uses LSODA.  ``max_steps`` is the native methods' step budget
+    (accepted and rejected steps; 0: none): an explicit method on a stiff model uses it up."""
     _check_model(model)
     p = _parameters(model, parameters)
     x = _initial_state(model, p, x0, initial)
     u = InputSignals(model, inputs, p)
     run = _Run(model, p, u, np.array(model.initial_modes(), dtype=float), t_end,
                np.linspace(t_start, t_end, max(points, 2)),
-               dict(method=method, rtol=rtol, atol=atol, max_step=max_step), progress=progress)
+               dict(method=method, rtol=rtol, atol=atol, max_step=max_step, max_steps=max_steps), progress=progress)
     if not np.all(np.isfinite(x)):
         bad = [n for n, v in zip(model.STATE_NAMES, x, strict=True) if not math.isfinite(v)]
         raise SimulationError(f"simulation failed at t = {t_start:.9g} s: the initial state of {', '.join(bad)} "
@@ -177,10 +185,11 @@ def simulate(model: CompiledModel, t_end: float, *, t_start: float = 0.0,
     tables = u.tables()
     if method is None:
         native = hasattr(model, "run") and tables is not None and max_step == math.inf
-        method = "native" if native else "LSODA"
+        method = contract.NATIVE_ALIAS if native else "LSODA"
     run.options["method"] = method
-    if method == "native":
+    if method == contract.NATIVE_ALIAS or method in contract.NATIVE_METHOD:
         return _native(run, x, tables, t_start, progress)
+    run.options.pop("max_steps")
     known = instants(model.time_events(p), model.periodic_events(p), t_start, t_end) + u.breaks(t_start, t_end)
     breaks = sorted({b for b in known if t_start < b < t_end} | {t_end})
     t = t_start
@@ -211,14 +220,16 @@ def simulate(model: CompiledModel, t_end: float, *, t_start: float = 0.0,
 def _native(run: _Run, x: np.ndarray, tables, t_start: float, progress) -> SimResult:
     """The whole run in the C runtime (``CModel.run``); rows and events come back through callbacks,
     where the chattering and Zeno checks of the Python path run too."""
-    model = run.model
+    model, method = run.model, run.options["method"]
     if not hasattr(model, "run"):
-        raise SimulationError("method 'native' runs in the C backend's runtime: load the model with backend 'c'")
+        raise SimulationError(f"method '{method}' runs in the C backend's runtime: load the model with backend 'c'")
     if tables is None:
-        raise SimulationError("method 'native' cannot drive an input by a Python function: give a constant or a "
+        raise SimulationError(f"method '{method}' cannot drive an input by a Python function: give a constant or a "
                               "table (rows of time, value), or choose a scipy method")
     if run.options["max_step"] != math.inf:
-        raise SimulationError("method 'native' has no max_step: its step is controlled by rtol and atol alone")
+        raise SimulationError(f"method '{method}' has no max_step: its step is controlled by rtol and atol alone")
+    if not (isinstance(run.options["max_steps"], int) and run.options["max_steps"] >= 0):
+        raise SimulationError(f"max_steps must be a whole number >= 0 (0: no budget), got {run.options['max_steps']!r}")
     stopped: list[BaseException] = []
     recent: list[float] = []
     after: list = []  # the row after an event instant, kept only if an event fired there (as _apply does)
@@ -265,7 +276,8 @@ def _native(run: _Run, x: np.ndarray, tables, t_start: float, progress) -> SimRe
 
     # the rows come back as lists, made arrays once at the end
     status, message, _ = model.run(t_start, run.t_end, x, run.p, run.modes, run.options["rtol"], run.options["atol"],
-                                   run.grid, tables, guarded(row), guarded(event))
+                                   run.grid, tables, guarded(row), guarded(event), method=method,
+                                   max_steps=run.options["max_steps"])
     run.modes = np.array(run.modes, dtype=float)
     if stopped:
         error = stopped[0]
@@ -465,7 +477,8 @@ def _solver(run: _Run, rhs, t0: float, x: np.ndarray, t1: float):
     options = dict(run.options)
     method = options.pop("method")
     if method not in _SOLVERS:
-        raise SimulationError(f"unknown integration method '{method}'; methods: {', '.join(_SOLVERS)}")
+        methods = (contract.NATIVE_ALIAS, *contract.NATIVE_METHOD, *_SOLVERS)
+        raise SimulationError(f"unknown integration method '{method}'; methods: {', '.join(methods)}")
     if method in ("BDF", "Radau", "LSODA") and run.model.JACOBIAN_IS_ANALYTIC:
         jacobian = run.model.jacobian
         options["jac"] = lambda t, y: jacobian(t, y, run.u(t), run.p, run.modes)

@@ -20,9 +20,10 @@ from bgc.build import load_backend
 
 ROOT = Path(__file__).resolve().parent.parent
 JUMP = ROOT / "tests" / "models" / "events" / "jump_at_time_event.bg"
-#: (backend, method): the Python module and the C library stepped by scipy, and the C runtime
-RUNS = [("python", "LSODA"), ("c", "LSODA"), ("c", "native")]
-RUN_IDS = ["python", "c", "c-native"]
+#: (backend, method): the Python module and the C library stepped by scipy, and the C runtime with
+#: its explicit default (native: dopri5) and its implicit method (rodas4, events on its own dense output)
+RUNS = [("python", "LSODA"), ("c", "LSODA"), ("c", "native"), ("c", "rodas4")]
+RUN_IDS = ["python", "c", "c-native", "c-rodas4"]
 
 
 def _fired(run) -> list[tuple[float, str]]:
@@ -71,8 +72,13 @@ def test_quarter_vehicle_breaks_away_at_the_end_of_the_road_step(backend, method
     threshold at the step itself; then stick, slip and stick again at the driver's instants
     (4 decimals, as the driver's run reports them)."""
     system = bgc.compile_model(str(ROOT / "models" / "quarter_vehicle.bg"))
+    # rodas4 at atol 1e-11: just after the breakaway the strut's friction F_s sign(v1 - v2) is 0 at the
+    # step's start (v1 = v2) and +-F_s at every stage, and a Rosenbrock method's error estimate of that
+    # jump is O(h F_s): below atol 1e-12 on the chassis momentum (0 at rest) only for steps under the
+    # time resolution.  dopri5's estimate weighs f(t0) by 71/57600 and copes.
+    atol = 1e-11 if method == "rodas4" else 1e-12
     run = bgc.simulate(load_backend(system, backend, cache_dir=tmp_path), 1.0,
-                       parameters={"t0": 0.5, "t1": 0.51, "u1": 0.05}, method=method, rtol=1e-10, atol=1e-12)
+                       parameters={"t0": 0.5, "t1": 0.51, "u1": 0.05}, method=method, rtol=1e-10, atol=atol)
     fired = _fired(run)
     times = [t for t, _ in fired[:4]]
     assert times == pytest.approx([0.5, 0.7187, 0.7252, 0.9123], abs=5e-5)

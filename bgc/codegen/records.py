@@ -10,6 +10,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 
+from .banded import BandOrder
+
 __all__ = [
     "Quantity", "Read", "Line", "Result", "Entry", "AssignStep", "LinearSolve", "NewtonSolve", "Step",
     "Body", "EventInfo", "ActionCode", "EventCode", "Helpers", "FunctionCode", "StatusCode", "Sparsity",
@@ -314,6 +316,8 @@ class DriverContext:
     exit_failure: int  # the model or the integrator failed
     exit_usage: int  # bad command line (also an unknown parameter)
     exit_chatter: int
+    band: BandOrder  # the states' band order for RODAS4 (bgc.codegen.banded)
+    max_steps: int  # the default step budget (--max-steps)
 
 
 @dataclass(frozen=True)
@@ -384,3 +388,5 @@ class FmiContext:
     atol_per_rtol: str  # co-simulation: atol = rtol * this
     chatter_events: int  # more events than this ...
     chatter_window: str  # ... within this fraction of the simulated span is chattering
+    method: str  # the co-simulation's integrator: a name of contract.NATIVE_METHODS
+    band: BandOrder  # the states' band order for RODAS4 (bgc.codegen.banded)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import jinja2
 
+from .. import contract
 from .context import RenderContext
 from .records import DriverContext, FmiContext
 
@@ -23,6 +24,8 @@ ENVIRONMENT = jinja2.Environment(
     keep_trailing_newline=True,
     autoescape=False,
 )
+#: the native integrators, numbered in this order by the C templates (``BGC_METHOD_<NAME>``)
+ENVIRONMENT.globals["native_methods"] = contract.NATIVE_METHODS
 
 #: target -> (template, file-name suffix) pairs; the file is ``<prefix><suffix>``.
 TEMPLATES = {
