@@ -371,8 +371,48 @@ def test_every_model_and_its_driver_run_clean_under_the_sanitizers(name, tmp_pat
         table = tmp_path / "input.csv"
         table.write_text("time,value\n0,0\n0.5,1e-3\n0.75,0\n", encoding="utf-8")
         options += ["--input", f"{inputs[0]}={table}"]
-    result = subprocess.run([str(binary), *options], capture_output=True, text=True, timeout=TIMEOUT,
-                            env=dict(os.environ, ASAN_OPTIONS="detect_leaks=1", UBSAN_OPTIONS="print_stacktrace=1"))
-    assert result.returncode == 0, result.stderr[-3000:]
-    assert "runtime error" not in result.stderr and "AddressSanitizer" not in result.stderr
-    assert result.stdout.count("\n") >= 101  # the header and a row every 0.01 s
+    for method in ("dopri5", "rodas4"):  # both integrators: rodas4's Jacobian, band LU and workspace too
+        result = subprocess.run([str(binary), *options, "--method", method], capture_output=True, text=True,
+                                timeout=TIMEOUT, env=dict(os.environ, ASAN_OPTIONS="detect_leaks=1",
+                                                          UBSAN_OPTIONS="print_stacktrace=1"))
+        assert result.returncode == 0, (method, result.stderr[-3000:])
+        assert "runtime error" not in result.stderr and "AddressSanitizer" not in result.stderr
+        assert result.stdout.count("\n") >= 101  # the header and a row every 0.01 s
+
+
+STIFF_MSD = ROOT / "tests" / "models" / "stiff" / "stiff_msd.bg"
+
+
+@pytest.fixture(scope="module")
+def stiff_driver(tmp_path_factory) -> Path:
+    """The driver of tests/models/stiff/stiff_msd.bg (eigenvalues -1 and -1e6), built strictly."""
+    return _build(tmp_path_factory.mktemp("stiff_msd"), "stiff_msd",
+                  compile_system(compile_file(str(STIFF_MSD)), "c", main=True))
+
+
+def test_the_driver_integrates_a_stiff_model_with_rodas4(stiff_driver):
+    """--method rodas4 within 5e-8 of the closed form at the default rtol 1e-8 (as through bgc.simulate,
+    tests/test_stiff.py), in about 100 steps; dopri5 stops at its budget of 1e6 steps (exit 1)."""
+    from test_stiff import M, closed_form
+
+    names, data, stderr = _simulate(stiff_driver, "--t-end", "5", "--dt", "0.01", "--method", "rodas4", "--stats")
+    q, p = closed_form(data[:, 0])
+    assert np.abs(_column(names, data, "spring.q") - q).max() <= 5e-8
+    assert np.abs(_column(names, data, "mass.p") / M - p / M).max() <= 5e-8
+    steps = int(re.search(r"steps (\d+)", stderr).group(1))
+    assert steps < 500
+    result = _run(stiff_driver, "--t-end", "5")
+    assert result.returncode == 1
+    assert re.fullmatch(r"stiff_msd_main: dopri5 used up its budget of 1000000 steps at t = \S+ with steps of \S+ "
+                        r"s: the model is too stiff for an explicit method .*; method rodas4 is implicit\n",
+                        result.stderr), result.stderr
+    assert _run(stiff_driver, "--t-end", "0.01", "--max-steps", "0").returncode == 0  # no budget
+
+
+def test_the_driver_refuses_an_unknown_method_or_budget(stiff_driver):
+    result = _run(stiff_driver, "--method", "radau5")
+    assert (result.returncode, result.stderr) == (2, "stiff_msd_main: --method needs dopri5 or rodas4, got radau5\n")
+    result = _run(stiff_driver, "--max-steps", "1.5")
+    assert (result.returncode, result.stderr) == (2, "stiff_msd_main: --max-steps must be a whole number >= 0 "
+                                                     "(0: no budget)\n")
+    assert "--method M        the integrator: dopri5 or rodas4 (default dopri5)" in _run(stiff_driver, "--help").stdout
