@@ -459,6 +459,29 @@ def test_cli_refuses_fmi_options_that_do_not_fit(tmp_path, capsys):
     assert "use it with --target fmu" in capsys.readouterr().err
 
 
+def test_cli_exports_a_co_simulation_integrated_by_rodas4(tmp_path, capsys):
+    """--method rodas4 chooses the co-simulation's integrator at export (as 20-sim's FMU export picks
+    its integrator): FMPy's co-simulation of the stiff mass-spring-damper (eigenvalues -1 and -1e6)
+    within 5e-8 of its closed form at rtol 1e-8, as through bgc.simulate (tests/test_stiff.py)."""
+    from test_stiff import M, STIFF, closed_form
+
+    code = cli.main(["compile", str(STIFF / "stiff_msd.bg"), "--target", "fmu", "--method", "rodas4", "-o",
+                     str(tmp_path)])
+    assert code == 0
+    path = tmp_path / "stiff_msd.fmu"
+    assert validate_fmu(str(path)) == []
+    with zipfile.ZipFile(path) as archive:
+        assert "#define BGC_FMU_METHOD BGC_METHOD_RODAS4" in archive.read("sources/stiff_msd_fmi2.c").decode()
+    run = simulate_fmu(str(path), stop_time=5.0, fmi_type="CoSimulation", relative_tolerance=1e-8,
+                       output_interval=0.01, output=["spring.q", "mass.p"])
+    q, p = closed_form(np.asarray(run["time"], dtype=float))
+    assert np.abs(run["spring.q"] - q).max() <= 5e-8
+    assert np.abs(run["mass.p"] / M - p / M).max() <= 5e-8
+    assert cli.main(["compile", str(STIFF / "stiff_msd.bg"), "--target", "c", "--method", "rodas4", "-o",
+                     str(tmp_path)]) == 2
+    assert "--method chooses the integrator of an FMU's co-simulation" in capsys.readouterr().err
+
+
 def test_the_readme_exports_and_runs_an_fmu(tmp_path, capsys, monkeypatch):
     readme = (ROOT / "README.md").read_text(encoding="utf-8").split("## FMI export", 1)[1]
     command = readme.split("```sh\n", 1)[1].split("```", 1)[0].split("#")[0].split()
