@@ -25,6 +25,7 @@ SECTIONS = {
     "peer": "benchmarks.peer",
     "rhs": "benchmarks.rhs_speed",
     "simulation": "benchmarks.end_to_end",
+    "stiff": "benchmarks.stiff",
 }
 
 
