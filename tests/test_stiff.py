@@ -9,8 +9,8 @@ and the states in band order (``bgc.codegen.banded``).  What is checked, and wit
   damped, so the local errors do not accumulate beyond a few tolerances);
 - dopri5 uses up its default budget of 1e6 steps on that model (its step is held at its stability
   limit, 3.3e-6 s, for 5 s), with a message that names the stiffness; rodas4 needs about 100;
-- chains of 60 cells (120 states, a banded LU of bandwidth 2 after reverse Cuthill-McKee) agree
-  with dopri5 to 1e-6 of each variable's largest magnitude (both at rtol 1e-10: their difference is
+- chains of 60 and 150 cells (120 and 300 states, a banded LU of bandwidth 1 in reverse
+  Cuthill-McKee order; the larger with its Jacobian by grouped differences) agree with dopri5 to 1e-6 of each variable's largest magnitude (both at rtol 1e-10: their difference is
   their two global errors, far below that);
 - chapter rows computed from runs (``tools.chapter``), with each row's own tolerance;
 - a singular iteration matrix fails the run with a message; a step that is singular once retries;
@@ -101,20 +101,18 @@ def test_the_python_backend_cannot_run_a_native_method(tmp_path):
         bgc.simulate(python, 1.0, method="rodas4")
 
 
-@pytest.fixture(scope="module")
-def chain60(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("chain")
-    path = folder / "chain_60.bg"
-    path.write_text(chain(60), encoding="utf-8")
-    return load_backend(bgc.compile_model(str(path)), "c", cache_dir=folder)
-
-
-def test_a_long_chain_is_banded_and_rodas4_agrees_with_dopri5(chain60):
-    band = band_order(len(chain60.STATE_NAMES), chain60.JACOBIAN_SPARSITY)
-    assert band.banded and band.lower + band.upper <= 4 and sorted(band.order) == list(range(120))
-    implicit = bgc.simulate(chain60, 20.0, method="rodas4", rtol=1e-10, atol=1e-12, points=201)
-    explicit = bgc.simulate(chain60, 20.0, method="dopri5", rtol=1e-10, atol=1e-12, points=201)
-    for k, name in enumerate(chain60.STATE_NAMES):
+@pytest.mark.parametrize("cells", [60, 150])
+def test_a_long_chain_is_banded_and_rodas4_agrees_with_dopri5(cells, tmp_path):
+    """60 cells: the analytic Jacobian into a band LU; 150 cells (300 states, more than the integrator's
+    BGC_RODAS_GROUPED = 256): the Jacobian by grouped central differences of the rhs, in band storage."""
+    path = tmp_path / f"chain_{cells}.bg"
+    path.write_text(chain(cells), encoding="utf-8")
+    model = load_backend(bgc.compile_model(str(path)), "c", cache_dir=tmp_path)
+    band = band_order(len(model.STATE_NAMES), model.JACOBIAN_SPARSITY)
+    assert band.banded and band.lower + band.upper <= 4 and sorted(band.order) == list(range(2 * cells))
+    implicit = bgc.simulate(model, 20.0, method="rodas4", rtol=1e-10, atol=1e-12, points=201)
+    explicit = bgc.simulate(model, 20.0, method="dopri5", rtol=1e-10, atol=1e-12, points=201)
+    for k, name in enumerate(model.STATE_NAMES):
         scale = np.abs(explicit.x[:, k]).max()
         assert np.abs(implicit.x[:, k] - explicit.x[:, k]).max() <= 1e-6 * scale, name
 
