@@ -72,3 +72,20 @@ def test_the_loops_section_measures_both_families_and_the_torn_block(tmp_path):
     assert all(row["c_torn"] > 0 and row["py_symbolic"] > 0 for row in runtime.data)
     assert "torn / symbolic loop rhs (ladder, C)" in section.headlines
     assert any(key.startswith("scaling exponent (grid)") for key in section.headlines)
+
+
+def test_the_stiff_family_has_the_stiffness_ratio_it_is_named_for(tmp_path):
+    """benchmarks/stiff.py: the damping of the chain gives extreme eigenvalues of its Jacobian 1e6
+    apart (within a factor 1.5: the formula takes the modes' leading terms), and the span is three
+    of the slowest time constants; the agreement gate is relative to each state's largest value."""
+    import numpy
+
+    from benchmarks import stiff
+
+    _, py, module = stiff._models(10, tmp_path)
+    assert module.is_file()
+    *_, stiffness, t_end = stiff._setting(py, {"d": stiff.stiff_damping(10)})
+    assert stiff.STIFFNESS / 1.5 < stiffness < 1.5 * stiff.STIFFNESS
+    assert 1e3 < t_end < 1e4  # 3 / 1.4e-3 s
+    reference = numpy.array([[1.0, 100.0], [2.0, -200.0]])
+    assert stiff._agreement(reference, reference + [[0.0, 2.0], [0.0, 0.0]]) == pytest.approx(0.01)
