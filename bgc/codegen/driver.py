@@ -2,9 +2,10 @@
 
 The driver is one more template of the C target, ``c/main.c.j2``, rendered from the model's C
 ``RenderContext`` and a ``DriverContext`` built here: the driver's defaults, limits, exit codes
-and help text, already printed as C literals.  The integrator itself (Dormand-Prince 5(4) with
-dense output, event location, time events) is fixed C text in the template; nothing in it
-depends on the model beyond the prefix and the size macros of ``<model>.h``.
+and help text, already printed as C literals.  The integrators themselves (Dormand-Prince 5(4)
+and Rosenbrock RODAS4, ``--method``, with dense output, event location, time events) are fixed C
+text in the template; nothing in them depends on the model beyond the prefix, the size macros of
+``<model>.h`` and the states' band order for RODAS4 (``bgc.codegen.banded``), rendered as a table.
 """
 
 from __future__ import annotations
