@@ -26,6 +26,7 @@ SECTIONS = {
     "rhs": "benchmarks.rhs_speed",
     "simulation": "benchmarks.end_to_end",
     "sweep": "benchmarks.sweep_throughput",
+    "stiff": "benchmarks.stiff",
 }
 
 
