@@ -23,8 +23,8 @@ from pathlib import Path
 
 from .build import build_shared_library
 from .codegen.fmi import fmu_sources
-from .contract import NATIVE_METHODS
 from .codegen.names import build_names
+from .contract import NATIVE_METHODS
 from .diagnostics import BgcError, Diagnostic
 from .ode import OdeSystem
 

@@ -171,7 +171,6 @@ def test_model_exchange_of_the_pid_tanks_agrees_when_integrated_by_scipy(fmus, f
     step ended where an event indicator crosses zero and the FMU's event update called there (the
     orifices' sign(dp) is held on its branch, its switching surface dp an event indicator), they
     agree with bgc.simulate to the same 1e-6 as the other models."""
-    from scipy.integrate import solve_ivp
 
     scenario = chapter.TANKS_STEP
     native = scenario("c")
@@ -194,7 +193,8 @@ def test_model_exchange_of_the_pid_tanks_agrees_when_integrated_by_scipy(fmus, f
     assert run["events"] >= 3  # the orifices' surfaces crossed (each tank fills from empty)
     for i, name in enumerate(native.state_names):
         # 1e-6 of the state's largest magnitude, as for the other models
-        assert np.abs(run["x"][:, i] - native[name][: len(run["x"])]).max() <= AGREEMENT * np.abs(native[name]).max(), name
+        difference = np.abs(run["x"][:, i] - native[name][: len(run["x"])]).max()
+        assert difference <= AGREEMENT * np.abs(native[name]).max(), name
 
 
 def _model_exchange_run(fmu, n: int, m: int, times: np.ndarray, t_end: float) -> dict:
@@ -505,7 +505,7 @@ def test_cli_exports_a_co_simulation_integrated_by_rodas4(tmp_path, capsys):
     """--method rodas4 chooses the co-simulation's integrator at export (as 20-sim's FMU export picks
     its integrator): FMPy's co-simulation of the stiff mass-spring-damper (eigenvalues -1 and -1e6)
     within 5e-8 of its closed form at rtol 1e-8, as through bgc.simulate (tests/test_stiff.py)."""
-    from test_stiff import M, STIFF, closed_form
+    from test_stiff import STIFF, M, closed_form
 
     code = cli.main(["compile", str(STIFF / "stiff_msd.bg"), "--target", "fmu", "--method", "rodas4", "-o",
                      str(tmp_path)])

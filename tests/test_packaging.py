@@ -18,5 +18,5 @@ def test_every_subpackage_is_packaged():
     assert config["package-data"]["bgc.library"] == ["*.bg"]
     assert config["package-data"]["bgc"] == ["templates/**/*"]
     assert sorted(p.name for p in (ROOT / "bgc" / "templates").rglob("*.j2")) == [
-        "band.c.j2", "fmi2.c.j2", "inputs.c.j2", "integrator.c.j2", "main.c.j2", "model.c.j2", "model.h.j2", "model.py.j2",
-        "modelDescription.xml.j2", "runtime.c.j2"]
+        "band.c.j2", "fmi2.c.j2", "inputs.c.j2", "integrator.c.j2", "main.c.j2", "model.c.j2", "model.h.j2",
+        "model.py.j2", "modelDescription.xml.j2", "runtime.c.j2"]

@@ -10,8 +10,9 @@ and the states in band order (``bgc.codegen.banded``).  What is checked, and wit
 - dopri5 uses up its default budget of 1e6 steps on that model (its step is held at its stability
   limit, 3.3e-6 s, for 5 s), with a message that names the stiffness; rodas4 needs about 100;
 - chains of 60 and 150 cells (120 and 300 states, a banded LU of bandwidth 1 in reverse
-  Cuthill-McKee order; the larger with its Jacobian by grouped differences) agree with dopri5 to 1e-6 of each variable's largest magnitude (both at rtol 1e-10: their difference is
-  their two global errors, far below that);
+  Cuthill-McKee order; the larger with its Jacobian by grouped differences) agree with dopri5 to
+  1e-6 of each variable's largest magnitude (both at rtol 1e-10: their difference is their two
+  global errors, far below that);
 - chapter rows computed from runs (``tools.chapter``), with each row's own tolerance;
 - a singular iteration matrix fails the run with a message; a step that is singular once retries;
 - the band order: a chain becomes banded, an unknown sparsity stays dense.
@@ -27,12 +28,12 @@ import numpy as np
 import pytest
 
 import bgc
+from benchmarks.families import chain
 from bgc import contract
 from bgc.build import load_backend
 from bgc.codegen.banded import band_order
 from bgc.inputs import InputSignals
 from bgc.simulate import DEFAULT_MAX_STEPS, SimulationError
-from benchmarks.families import chain
 from tools import chapter
 
 ROOT = Path(__file__).resolve().parents[1]

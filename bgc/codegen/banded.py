@@ -13,8 +13,8 @@ is the identity and the LU dense.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Iterable
 
 __all__ = ["BandOrder", "band_order"]
 
