@@ -36,7 +36,7 @@ __all__ = [
 
 #: bumped whenever a function, an argument or a metadata name changes: a loader refuses a module
 #: generated for another version (``CONTRACT_VERSION`` in the module, ``<PREFIX>_CONTRACT_VERSION`` in C)
-CONTRACT_VERSION = 4
+CONTRACT_VERSION = 5
 
 
 #: a failure inside block number k (a linear or Newton block: an algebraic loop, a mass matrix) is
@@ -240,6 +240,7 @@ METADATA: tuple[tuple[str, str], ...] = (
     ("BGC_VERSION", "the version of bgc that generated the module"),
     ("STATE_NAMES", "the states, in the order of x"),
     ("STATE_UNITS", "their units (None: none declared)"),
+    ("DERIVATIVE_UNITS", "the units of their time derivatives, the entries of rhs() (a state's unit per second)"),
     ("STATE_DESCRIPTIONS", "what each state is"),
     ("INPUT_NAMES", "the inputs, in the order of u"),
     ("INPUT_DEFAULTS", "the declared default of each input, as written (an expression of t and the parameters)"),

@@ -16,7 +16,7 @@ import csv
 import math
 import re
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -237,7 +237,7 @@ def simulate(model: CompiledModel, t_end: float, *, t_start: float = 0.0,
             continue
         recent = _recent(recent, t, t_end - t_start)
         _check_chattering(model, event, recent, run.log, t)
-    return _result(run)
+    return _finite_outputs(model, _result(run))
 
 
 def _native(run: _Run, x: np.ndarray, tables, t_start: float, progress) -> SimResult:
@@ -313,7 +313,37 @@ def _native(run: _Run, x: np.ndarray, tables, t_start: float, progress) -> SimRe
         raise error
     if status != 0:
         raise SimulationError(_native_message(model, message), _result(run))
-    return _result(run)
+    return _finite_outputs(model, _result(run))
+
+
+def _finite_outputs(model: CompiledModel, result: SimResult) -> SimResult:
+    """``result``, or a failure at its first row with an output that is not a number.
+
+    The integrator checks the derivatives; an output the derivatives do not read (``omega2 =
+    p2/J2`` with ``J2 = 0``) could otherwise be NaN or infinite in an answer that looks complete."""
+    bad_rows = np.flatnonzero(~np.isfinite(result.y).all(axis=1)) if result.y.size else ()
+    if not len(bad_rows):
+        return result
+    row = int(bad_rows[0])
+    values = result.y[row]
+    bad = [k for k, v in enumerate(values) if not math.isfinite(v)]
+    descriptions = getattr(model, "OUTPUT_DESCRIPTIONS", ())
+    described = "; ".join(f"output {result.output_names[k]} = {float(values[k])!r}"
+                          + (f" ({descriptions[k]})" if k < len(descriptions) and descriptions[k] else "")
+                          for k in bad[:3])
+    more = f" and {len(bad) - 3} more" if len(bad) > 3 else ""
+    state = ", ".join(f"{n} = {v:.6g}" for n, v in zip(result.state_names, result.x[row], strict=True))
+    raise SimulationError(f"simulation failed at t = {result.t[row]:.9g} s: {described}{more}, at the state "
+                          f"{state or '(none)'}; a division by zero or a function outside its domain (sqrt, log, "
+                          "acos of a value it does not take)", _head(result, row))
+
+
+def _head(result: SimResult, rows: int) -> SimResult:
+    """The first ``rows`` rows of ``result``, with the events and switches up to them."""
+    end = result.t[rows] if rows < len(result.t) else math.inf
+    return replace(result, t=result.t[:rows], x=result.x[:rows], y=result.y[:rows], modes=result.modes[:rows],
+                   u=None if result.u is None else result.u[:rows],
+                   events=[e for e in result.events if e.t < end], switches=[e for e in result.switches if e.t < end])
 
 
 def _native_message(model: CompiledModel, message: str) -> str:
@@ -464,10 +494,14 @@ def _segment(run: _Run, t0: float, t1: float, x: np.ndarray, armed: dict[int, fl
         if mode >= 0 and run.modes[mode] != 0 and not math.isnan(run.modes[mode]):
             signs[k] = run.modes[mode]
     if before is not None and len(signs):
-        jumped = [k for k, d in enumerate(model.EVENT_DIRECTIONS) if _crossed(d, before[k], signs[k])]
+        # a switching surface that jumps across zero at t0 (a limit whose input steps) has crossed,
+        # whatever side its branch is still held on
+        actual = _signs(events(t0, x))
+        after = np.where(actual != 0, actual, signs)
+        jumped = [k for k, d in enumerate(model.EVENT_DIRECTIONS) if _crossed(d, before[k], after[k])]
         if jumped:  # the others may still fire at t0, after this one's actions
             rest = np.array(before, dtype=float)
-            rest[jumped[0]] = signs[jumped[0]]
+            rest[jumped[0]] = after[jumped[0]]
             return t0, x, jumped[0], rest
     while solver.status == "running":
         message = solver.step()

@@ -67,7 +67,8 @@ def test_simulation_section_checks_every_model_then_times_it(config):
     section = end_to_end.run(config)
     assert section.name == "simulation"
     (table,) = section.tables
-    assert [row["model"] for row in table.data] == ["shunt_motor", "three_tank", "buck_converter", "quarter_vehicle"]
+    assert [row["model"] for row in table.data] == ["shunt_motor", "three_tank", "buck_converter", "quarter_vehicle",
+                                                    "heat_exchanger"]
     for row in table.data:
         assert row["check_passed"], row
         for name in ("native", "bgc", "driver"):
@@ -75,7 +76,7 @@ def test_simulation_section_checks_every_model_then_times_it(config):
             assert check["passed"] and check["state_difference"] <= end_to_end.AGREEMENT
         assert all(row[f"{name}_seconds"] > 0 for name in ("native", "bgc", "driver", "hand"))
         assert row["native_over_hand"] > 0 and row["bgc_over_hand"] > 0 and row["driver_over_hand"] > 0
-    vehicle = table.data[-1]
+    vehicle = table.data[3]
     assert vehicle["checks"]["bgc"]["event_difference"] <= end_to_end.EVENT_AGREEMENT  # the first breakaway
     assert vehicle["checks"]["native"]["event_difference"] <= end_to_end.EVENT_AGREEMENT
     assert set(section.headlines) == {"simulation bgc native / scipy hand (median over models)",

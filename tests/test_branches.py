@@ -190,3 +190,20 @@ def test_piecewise_comparisons_are_held(tmp_path):
         run = bgc.simulate(load_backend(system, backend, cache_dir=tmp_path), 3.0, method=method, **TOLERANCES)
         assert [e.t for e in run.switches] == pytest.approx([1.75], abs=1e-9)
         assert np.abs(run["y"] - 2 * np.maximum(run.t - 1.75, 0.0)).max() <= 1e-8
+
+
+
+@pytest.mark.parametrize(("backend", "method"), [("python", "RK45"), ("python", "DOP853"), ("c", "LSODA"),
+                                                 ("c", "native"), ("c", "rodas4")])
+def test_a_surface_that_jumps_across_its_bound_at_a_time_event_switches_there(backend, method, tmp_path):
+    """The heat exchanger's set point steps at t = 1000 s, and the PID's output jumps past the valve's
+    saturation bound there: the held side switches at 1000 s exactly, on every path (a scipy run
+    took it where its first step after the time event ended, 1000.005 s, and drifted by 1e-3), and
+    back at 1019.876 s.  1e-9 s: the time resolution at 1000 s; 1e-3 s for the second, located by
+    each integrator's dense output at rtol 1e-8."""
+    model = load_backend(bgc.compile_model(str(ROOT / "models" / "heat_exchanger.bg")), backend, cache_dir=tmp_path)
+    result = bgc.simulate(model, 1100.0, parameters={"controlled": 1.0}, method=method, rtol=1e-8, atol=1e-10,
+                          points=3)
+    assert [e.name.split("(")[0] for e in result.switches] == ["limit", "limit"]
+    assert result.switches[0].t == pytest.approx(1000.0, abs=1e-9)
+    assert result.switches[1].t == pytest.approx(1019.876, abs=1e-3)

@@ -116,3 +116,13 @@ def test_a_domain_error_or_an_overflow_ends_the_run_with_the_state_named(name, o
     assert window[0] <= failed_at <= window[1], message
     assert f"s: der(x) = {value} (declared state der(x)), at the state x = " in message
     assert error.partial is not None and error.partial.t[-1] <= failed_at
+
+
+@pytest.mark.parametrize(("backend", "method"), RUNS, ids=RUN_IDS)
+def test_an_output_that_is_not_a_number_fails_the_run_at_its_first_row(backend, method, tmp_path):
+    """p = 0 throughout, so with J = 0 the derivative -p is finite and omega = 0/0 is NaN from the
+    first row: the answer is a failure naming the output, not a complete-looking table of NaN."""
+    error = _fail("output_nan", backend, method, tmp_path, parameters={"J": 0.0})
+    assert str(error).startswith("simulation failed at t = 0 s: output omega = nan (speed of the mass), at the "
+                                 "state p = 0; ")
+    assert error.partial is not None and len(error.partial.t) == 0

@@ -319,6 +319,16 @@ def test_compiled_states_and_outputs_carry_their_units():
     assert {p.name: p.unit for p in system.parameters}["R_f"] == "Ohm"
 
 
+@pytest.mark.parametrize("backend", ["python", "c"])
+def test_the_compiled_model_gives_the_units_of_its_derivatives(backend, tmp_path):
+    """rhs() returns d(p)/dt of the armature's flux linkage (V*s) and the flywheel's momentum (N*m*s):
+    a voltage and a torque."""
+    from bgc.build import load_backend
+
+    model = load_backend(bgc.compile_model("models/shunt_motor.bg"), backend, cache_dir=tmp_path)
+    assert model.STATE_UNITS == ("V*s", "N*m*s") and model.DERIVATIVE_UNITS == ("V", "N*m")
+
+
 def test_compiling_without_the_unit_check():
     system = bgc.compile_model("tests/peers/bgt_duffing.bg", check_units=False)
     assert [s.unit for s in system.states] == [None, None]

@@ -31,6 +31,7 @@ from ..diagnostics import BgcError, Diagnostic
 from ..functions import helper_definitions
 from ..ir import Trigger
 from ..ode import BRANCH_BAND, BRANCH_ITERATIONS, SINGULAR_PIVOT, Assignment, Event, LinearBlock, NewtonBlock, OdeSystem
+from ..units import derivative_unit
 from .lu import UNROLL_LIMIT, unrolled_solve
 from .names import TIME_NAME, NameTable
 from .parts import Statement, split_body, splittable, tabulated
@@ -235,7 +236,12 @@ class _Builder:
                         value, _comment(_with_unit(description or name, unit), self.c))
 
     def _states(self) -> tuple[Quantity, ...]:
-        return tuple(self._quantity(s.name, i, "X", s.unit, s.description) for i, s in enumerate(self.system.states))
+        return tuple(replace(self._quantity(s.name, i, "X", s.unit, s.description),
+                             derivative_unit_literal=self._unit_literal(derivative_unit(s.unit)))
+                     for i, s in enumerate(self.system.states))
+
+    def _unit_literal(self, unit: str | None) -> str:
+        return self._literal(unit) if unit is not None else self._none()
 
     def _inputs(self) -> tuple[Quantity, ...]:
         return tuple(replace(self._quantity(u.name, i, "U", u.unit, u.description),

@@ -34,6 +34,7 @@ class Quantity:
     value: str  # printed default value (parameters) or initial value (modes); "" otherwise
     comment: str
     definition_literal: str = ""  # constants: their definition as a string literal
+    derivative_unit_literal: str = ""  # states: the unit of their time derivative (or None)
 
 
 @dataclass(frozen=True)

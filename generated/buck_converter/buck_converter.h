@@ -15,7 +15,7 @@
 #define BUCK_CONVERTER_SOURCE_PATH "models/buck_converter.bg"
 #define BUCK_CONVERTER_SOURCE_SHA256 "cd1c34b9a18f8cfe51be66e30129965b212b020dbf5af2870003e9d954e2aa8e"
 #define BUCK_CONVERTER_BGC_VERSION "0.1.0"
-#define BUCK_CONVERTER_CONTRACT_VERSION 4  /* the bgc.contract this model implements */
+#define BUCK_CONVERTER_CONTRACT_VERSION 5  /* the bgc.contract this model implements */
 
 #define BUCK_CONVERTER_N_STATES 2
 #define BUCK_CONVERTER_N_INPUTS 0

@@ -41,6 +41,7 @@ __all__ = [
     "BGC_VERSION",
     "STATE_NAMES",
     "STATE_UNITS",
+    "DERIVATIVE_UNITS",
     "STATE_DESCRIPTIONS",
     "INPUT_NAMES",
     "INPUT_DEFAULTS",
@@ -91,7 +92,7 @@ __all__ = [
     "PERIODIC_EVENTS",
 ]
 
-CONTRACT_VERSION = 4  # the bgc.contract this module implements
+CONTRACT_VERSION = 5  # the bgc.contract this module implements
 MODEL_NAME = 'buck_converter'
 MODEL_DESCRIPTION = 'Borutzky 12.8: buck converter, PWM-switched unique bond graph'
 SOURCE_PATH = 'models/buck_converter.bg'
@@ -105,6 +106,10 @@ STATE_NAMES = (
 STATE_UNITS = (
     'V*s',
     'C',
+)
+DERIVATIVE_UNITS = (
+    'V',
+    'C/s',
 )
 STATE_DESCRIPTIONS = (
     "momentum p of I element 'inductor'",

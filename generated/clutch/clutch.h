@@ -15,7 +15,7 @@
 #define CLUTCH_SOURCE_PATH "models/clutch.bg"
 #define CLUTCH_SOURCE_SHA256 "325f1dbb613514606fb2ca0792ce123fe1851ce855763017d56735cd9d6b658d"
 #define CLUTCH_BGC_VERSION "0.1.0"
-#define CLUTCH_CONTRACT_VERSION 4  /* the bgc.contract this model implements */
+#define CLUTCH_CONTRACT_VERSION 5  /* the bgc.contract this model implements */
 
 #define CLUTCH_N_STATES 2
 #define CLUTCH_N_INPUTS 0

@@ -41,6 +41,7 @@ __all__ = [
     "BGC_VERSION",
     "STATE_NAMES",
     "STATE_UNITS",
+    "DERIVATIVE_UNITS",
     "STATE_DESCRIPTIONS",
     "INPUT_NAMES",
     "INPUT_DEFAULTS",
@@ -91,7 +92,7 @@ __all__ = [
     "PERIODIC_EVENTS",
 ]
 
-CONTRACT_VERSION = 4  # the bgc.contract this module implements
+CONTRACT_VERSION = 5  # the bgc.contract this module implements
 MODEL_NAME = 'clutch'
 MODEL_DESCRIPTION = 'Borutzky 12.6: engagement of a clutch, invariant causality with switched sinks'
 SOURCE_PATH = 'models/clutch.bg'
@@ -105,6 +106,10 @@ STATE_NAMES = (
 STATE_UNITS = (
     'N*m*s',
     'N*m*s',
+)
+DERIVATIVE_UNITS = (
+    'N*m',
+    'N*m',
 )
 STATE_DESCRIPTIONS = (
     "momentum p of I element 'J1_disk'",

@@ -15,7 +15,7 @@
 #define ELECTRONIC_BALANCE_SOURCE_PATH "models/electronic_balance.bg"
 #define ELECTRONIC_BALANCE_SOURCE_SHA256 "e471bd3f1e14ad4ee6ad817013e7cd38e6b8ebb6a9b23ba444b793af424f5f69"
 #define ELECTRONIC_BALANCE_BGC_VERSION "0.1.0"
-#define ELECTRONIC_BALANCE_CONTRACT_VERSION 4  /* the bgc.contract this model implements */
+#define ELECTRONIC_BALANCE_CONTRACT_VERSION 5  /* the bgc.contract this model implements */
 
 #define ELECTRONIC_BALANCE_N_STATES 6
 #define ELECTRONIC_BALANCE_N_INPUTS 0

@@ -41,6 +41,7 @@ __all__ = [
     "BGC_VERSION",
     "STATE_NAMES",
     "STATE_UNITS",
+    "DERIVATIVE_UNITS",
     "STATE_DESCRIPTIONS",
     "INPUT_NAMES",
     "INPUT_DEFAULTS",
@@ -91,7 +92,7 @@ __all__ = [
     "PERIODIC_EVENTS",
 ]
 
-CONTRACT_VERSION = 4  # the bgc.contract this module implements
+CONTRACT_VERSION = 5  # the bgc.contract this module implements
 MODEL_NAME = 'electronic_balance'
 MODEL_DESCRIPTION = 'Borutzky 12.4: electronic balance with displacement compensation (PID)'
 SOURCE_PATH = 'models/electronic_balance.bg'
@@ -113,6 +114,14 @@ STATE_UNITS = (
     'm',
     'm',
     'm',
+)
+DERIVATIVE_UNITS = (
+    'V',
+    'N',
+    'm/s',
+    'm/s',
+    'm/s',
+    'm/s',
 )
 STATE_DESCRIPTIONS = (
     "momentum p of I element 'coil_L'",

@@ -15,7 +15,7 @@
 #define HEAT_EXCHANGER_SOURCE_PATH "models/heat_exchanger.bg"
 #define HEAT_EXCHANGER_SOURCE_SHA256 "ce51cf5aa2267ccd296388aef9435e899300735cb3e2ddf80f0003261b3d1652"
 #define HEAT_EXCHANGER_BGC_VERSION "0.1.0"
-#define HEAT_EXCHANGER_CONTRACT_VERSION 4  /* the bgc.contract this model implements */
+#define HEAT_EXCHANGER_CONTRACT_VERSION 5  /* the bgc.contract this model implements */
 
 #define HEAT_EXCHANGER_N_STATES 5
 #define HEAT_EXCHANGER_N_INPUTS 0

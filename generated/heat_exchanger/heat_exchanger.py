@@ -41,6 +41,7 @@ __all__ = [
     "BGC_VERSION",
     "STATE_NAMES",
     "STATE_UNITS",
+    "DERIVATIVE_UNITS",
     "STATE_DESCRIPTIONS",
     "INPUT_NAMES",
     "INPUT_DEFAULTS",
@@ -91,7 +92,7 @@ __all__ = [
     "PERIODIC_EVENTS",
 ]
 
-CONTRACT_VERSION = 4  # the bgc.contract this module implements
+CONTRACT_VERSION = 5  # the bgc.contract this module implements
 MODEL_NAME = 'heat_exchanger'
 MODEL_DESCRIPTION = 'Borutzky 12.13: counterflow heat exchanger, uncontrolled and PID-controlled'
 SOURCE_PATH = 'models/heat_exchanger.bg'
@@ -111,6 +112,13 @@ STATE_UNITS = (
     'degC',
     'degC',
     'kg/s',
+)
+DERIVATIVE_UNITS = (
+    'J/s',
+    'J/s',
+    'degC/s',
+    'degC/s',
+    'kg/s^2',
 )
 STATE_DESCRIPTIONS = (
     "displacement q of C element 'water.store'",

@@ -15,7 +15,7 @@
 #define HEATED_TANK_SOURCE_PATH "models/heated_tank.bg"
 #define HEATED_TANK_SOURCE_SHA256 "50c2c5f24274989c87f8c4ac00488c845085682fd7c57abfa8affa374bee240c"
 #define HEATED_TANK_BGC_VERSION "0.1.0"
-#define HEATED_TANK_CONTRACT_VERSION 4  /* the bgc.contract this model implements */
+#define HEATED_TANK_CONTRACT_VERSION 5  /* the bgc.contract this model implements */
 
 #define HEATED_TANK_N_STATES 2
 #define HEATED_TANK_N_INPUTS 0

@@ -41,6 +41,7 @@ __all__ = [
     "BGC_VERSION",
     "STATE_NAMES",
     "STATE_UNITS",
+    "DERIVATIVE_UNITS",
     "STATE_DESCRIPTIONS",
     "INPUT_NAMES",
     "INPUT_DEFAULTS",
@@ -91,7 +92,7 @@ __all__ = [
     "PERIODIC_EVENTS",
 ]
 
-CONTRACT_VERSION = 4  # the bgc.contract this module implements
+CONTRACT_VERSION = 5  # the bgc.contract this module implements
 MODEL_NAME = 'heated_tank'
 MODEL_DESCRIPTION = 'Borutzky 12.12: heated stirred tank (pseudo bond graph)'
 SOURCE_PATH = 'models/heated_tank.bg'
@@ -105,6 +106,10 @@ STATE_NAMES = (
 STATE_UNITS = (
     'kg',
     'J',
+)
+DERIVATIVE_UNITS = (
+    'kg/s',
+    'J/s',
 )
 STATE_DESCRIPTIONS = (
     "displacement q of C element 'fluid'",

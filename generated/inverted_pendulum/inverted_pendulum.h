@@ -15,7 +15,7 @@
 #define INVERTED_PENDULUM_SOURCE_PATH "models/inverted_pendulum.bg"
 #define INVERTED_PENDULUM_SOURCE_SHA256 "6ce5c276b5209b38a5b95157313fa737b0d1dbe0d1c3575eb8e04216ab22718f"
 #define INVERTED_PENDULUM_BGC_VERSION "0.1.0"
-#define INVERTED_PENDULUM_CONTRACT_VERSION 4  /* the bgc.contract this model implements */
+#define INVERTED_PENDULUM_CONTRACT_VERSION 5  /* the bgc.contract this model implements */
 
 #define INVERTED_PENDULUM_N_STATES 4
 #define INVERTED_PENDULUM_N_INPUTS 1

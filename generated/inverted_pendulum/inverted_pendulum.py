@@ -41,6 +41,7 @@ __all__ = [
     "BGC_VERSION",
     "STATE_NAMES",
     "STATE_UNITS",
+    "DERIVATIVE_UNITS",
     "STATE_DESCRIPTIONS",
     "INPUT_NAMES",
     "INPUT_DEFAULTS",
@@ -91,7 +92,7 @@ __all__ = [
     "PERIODIC_EVENTS",
 ]
 
-CONTRACT_VERSION = 4  # the bgc.contract this module implements
+CONTRACT_VERSION = 5  # the bgc.contract this module implements
 MODEL_NAME = 'inverted_pendulum'
 MODEL_DESCRIPTION = 'Borutzky 12.1: inverted pendulum on a cart, Lagrange equations by derivative causality'
 SOURCE_PATH = 'models/inverted_pendulum.bg'
@@ -109,6 +110,12 @@ STATE_UNITS = (
     'm',
     'rad/s',
     'm/s',
+)
+DERIVATIVE_UNITS = (
+    'rad/s',
+    'm/s',
+    'rad/s^2',
+    'm/s^2',
 )
 STATE_DESCRIPTIONS = (
     'angle of the rod against the horizontal',

@@ -15,7 +15,7 @@
 #define MANIPULATOR_SOURCE_PATH "models/manipulator.bg"
 #define MANIPULATOR_SOURCE_SHA256 "8048d9e5759b18d8f2883ac9206422d236dc62c8a75821355faf77f77c0271b3"
 #define MANIPULATOR_BGC_VERSION "0.1.0"
-#define MANIPULATOR_CONTRACT_VERSION 4  /* the bgc.contract this model implements */
+#define MANIPULATOR_CONTRACT_VERSION 5  /* the bgc.contract this model implements */
 
 #define MANIPULATOR_N_STATES 4
 #define MANIPULATOR_N_INPUTS 0

@@ -41,6 +41,7 @@ __all__ = [
     "BGC_VERSION",
     "STATE_NAMES",
     "STATE_UNITS",
+    "DERIVATIVE_UNITS",
     "STATE_DESCRIPTIONS",
     "INPUT_NAMES",
     "INPUT_DEFAULTS",
@@ -91,7 +92,7 @@ __all__ = [
     "PERIODIC_EVENTS",
 ]
 
-CONTRACT_VERSION = 4  # the bgc.contract this module implements
+CONTRACT_VERSION = 5  # the bgc.contract this module implements
 MODEL_NAME = 'manipulator'
 MODEL_DESCRIPTION = 'Borutzky 12.9: two degrees of freedom rotary joint manipulator (Lagrange equations)'
 SOURCE_PATH = 'models/manipulator.bg'
@@ -109,6 +110,12 @@ STATE_UNITS = (
     'rad',
     'rad/s',
     'rad/s',
+)
+DERIVATIVE_UNITS = (
+    'rad/s',
+    'rad/s',
+    'rad/s^2',
+    'rad/s^2',
 )
 STATE_DESCRIPTIONS = (
     'joint angle Theta1',

@@ -15,7 +15,7 @@
 #define PIEZO_SEISMOMETER_SOURCE_PATH "models/piezo_seismometer.bg"
 #define PIEZO_SEISMOMETER_SOURCE_SHA256 "4922dee4cfb0c5352c0bab18d2dd23647028dbf630d959014c218e44c61fc522"
 #define PIEZO_SEISMOMETER_BGC_VERSION "0.1.0"
-#define PIEZO_SEISMOMETER_CONTRACT_VERSION 4  /* the bgc.contract this model implements */
+#define PIEZO_SEISMOMETER_CONTRACT_VERSION 5  /* the bgc.contract this model implements */
 
 #define PIEZO_SEISMOMETER_N_STATES 5
 #define PIEZO_SEISMOMETER_N_INPUTS 1

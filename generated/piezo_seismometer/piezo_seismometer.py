@@ -41,6 +41,7 @@ __all__ = [
     "BGC_VERSION",
     "STATE_NAMES",
     "STATE_UNITS",
+    "DERIVATIVE_UNITS",
     "STATE_DESCRIPTIONS",
     "INPUT_NAMES",
     "INPUT_DEFAULTS",
@@ -91,7 +92,7 @@ __all__ = [
     "PERIODIC_EVENTS",
 ]
 
-CONTRACT_VERSION = 4  # the bgc.contract this module implements
+CONTRACT_VERSION = 5  # the bgc.contract this module implements
 MODEL_NAME = 'piezo_seismometer'
 MODEL_DESCRIPTION = 'Borutzky 12.5: piezoelectric seismometer with charge amplifier'
 SOURCE_PATH = 'models/piezo_seismometer.bg'
@@ -111,6 +112,13 @@ STATE_UNITS = (
     'm',
     'C',
     'm/s',
+)
+DERIVATIVE_UNITS = (
+    'N',
+    'm/s',
+    'm/s',
+    'C/s',
+    'm/s^2',
 )
 STATE_DESCRIPTIONS = (
     "momentum p of I element 'mass'",

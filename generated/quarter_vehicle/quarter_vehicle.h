@@ -15,7 +15,7 @@
 #define QUARTER_VEHICLE_SOURCE_PATH "models/quarter_vehicle.bg"
 #define QUARTER_VEHICLE_SOURCE_SHA256 "12c5a3ad5086dbf8c94055308dc804846779125401a876cb799fca8de07c02a1"
 #define QUARTER_VEHICLE_BGC_VERSION "0.1.0"
-#define QUARTER_VEHICLE_CONTRACT_VERSION 4  /* the bgc.contract this model implements */
+#define QUARTER_VEHICLE_CONTRACT_VERSION 5  /* the bgc.contract this model implements */
 
 #define QUARTER_VEHICLE_N_STATES 6
 #define QUARTER_VEHICLE_N_INPUTS 0

@@ -41,6 +41,7 @@ __all__ = [
     "BGC_VERSION",
     "STATE_NAMES",
     "STATE_UNITS",
+    "DERIVATIVE_UNITS",
     "STATE_DESCRIPTIONS",
     "INPUT_NAMES",
     "INPUT_DEFAULTS",
@@ -91,7 +92,7 @@ __all__ = [
     "PERIODIC_EVENTS",
 ]
 
-CONTRACT_VERSION = 4  # the bgc.contract this module implements
+CONTRACT_VERSION = 5  # the bgc.contract this module implements
 MODEL_NAME = 'quarter_vehicle'
 MODEL_DESCRIPTION = 'Borutzky 12.7: quarter vehicle with stick-slip friction in the strut'
 SOURCE_PATH = 'models/quarter_vehicle.bg'
@@ -113,6 +114,14 @@ STATE_UNITS = (
     'N*s',
     'm',
     'm',
+)
+DERIVATIVE_UNITS = (
+    'm/s',
+    'N',
+    'm/s',
+    'N',
+    'm/s',
+    'm/s',
 )
 STATE_DESCRIPTIONS = (
     "displacement q of C element 'tyre_k'",

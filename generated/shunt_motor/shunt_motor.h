@@ -15,7 +15,7 @@
 #define SHUNT_MOTOR_SOURCE_PATH "models/shunt_motor.bg"
 #define SHUNT_MOTOR_SOURCE_SHA256 "027192680b7c5720ca946951d91ed1311fd3a4b651478e10aa508737aa094ceb"
 #define SHUNT_MOTOR_BGC_VERSION "0.1.0"
-#define SHUNT_MOTOR_CONTRACT_VERSION 4  /* the bgc.contract this model implements */
+#define SHUNT_MOTOR_CONTRACT_VERSION 5  /* the bgc.contract this model implements */
 
 #define SHUNT_MOTOR_N_STATES 2
 #define SHUNT_MOTOR_N_INPUTS 0

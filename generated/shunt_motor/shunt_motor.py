@@ -41,6 +41,7 @@ __all__ = [
     "BGC_VERSION",
     "STATE_NAMES",
     "STATE_UNITS",
+    "DERIVATIVE_UNITS",
     "STATE_DESCRIPTIONS",
     "INPUT_NAMES",
     "INPUT_DEFAULTS",
@@ -91,7 +92,7 @@ __all__ = [
     "PERIODIC_EVENTS",
 ]
 
-CONTRACT_VERSION = 4  # the bgc.contract this module implements
+CONTRACT_VERSION = 5  # the bgc.contract this module implements
 MODEL_NAME = 'shunt_motor'
 MODEL_DESCRIPTION = 'Borutzky 12.2: shunt motor, idle run-up and load torque step'
 SOURCE_PATH = 'models/shunt_motor.bg'
@@ -105,6 +106,10 @@ STATE_NAMES = (
 STATE_UNITS = (
     'V*s',
     'N*m*s',
+)
+DERIVATIVE_UNITS = (
+    'V',
+    'N*m',
 )
 STATE_DESCRIPTIONS = (
     "momentum p of I element 'armature_L'",

@@ -15,7 +15,7 @@
 #define THREE_TANK_SOURCE_PATH "models/three_tank.bg"
 #define THREE_TANK_SOURCE_SHA256 "d12d60d3979a5cc45d39b0316409e8463bf0d0d93c3144bed03ba8da8da0080b"
 #define THREE_TANK_BGC_VERSION "0.1.0"
-#define THREE_TANK_CONTRACT_VERSION 4  /* the bgc.contract this model implements */
+#define THREE_TANK_CONTRACT_VERSION 5  /* the bgc.contract this model implements */
 
 #define THREE_TANK_N_STATES 6
 #define THREE_TANK_N_INPUTS 0

@@ -41,6 +41,7 @@ __all__ = [
     "BGC_VERSION",
     "STATE_NAMES",
     "STATE_UNITS",
+    "DERIVATIVE_UNITS",
     "STATE_DESCRIPTIONS",
     "INPUT_NAMES",
     "INPUT_DEFAULTS",
@@ -91,7 +92,7 @@ __all__ = [
     "PERIODIC_EVENTS",
 ]
 
-CONTRACT_VERSION = 4  # the bgc.contract this module implements
+CONTRACT_VERSION = 5  # the bgc.contract this module implements
 MODEL_NAME = 'three_tank'
 MODEL_DESCRIPTION = 'Borutzky 12.10: three tank system, uncontrolled and with PID level control'
 SOURCE_PATH = 'models/three_tank.bg'
@@ -113,6 +114,14 @@ STATE_UNITS = (
     'm',
     'm',
     'm^3/s',
+)
+DERIVATIVE_UNITS = (
+    'm^3/s',
+    'm^3/s',
+    'm^3/s',
+    'm/s',
+    'm/s',
+    'm^3/s^2',
 )
 STATE_DESCRIPTIONS = (
     "displacement q of C element 'T1.store'",

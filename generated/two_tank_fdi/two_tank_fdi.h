@@ -15,7 +15,7 @@
 #define TWO_TANK_FDI_SOURCE_PATH "models/two_tank_fdi.bg"
 #define TWO_TANK_FDI_SOURCE_SHA256 "e296fe2e80e150f624806bbe3fe92c24ac2fe9b1122658e0a5c7758bbc876114"
 #define TWO_TANK_FDI_BGC_VERSION "0.1.0"
-#define TWO_TANK_FDI_CONTRACT_VERSION 4  /* the bgc.contract this model implements */
+#define TWO_TANK_FDI_CONTRACT_VERSION 5  /* the bgc.contract this model implements */
 
 #define TWO_TANK_FDI_N_STATES 4
 #define TWO_TANK_FDI_N_INPUTS 0

@@ -41,6 +41,7 @@ __all__ = [
     "BGC_VERSION",
     "STATE_NAMES",
     "STATE_UNITS",
+    "DERIVATIVE_UNITS",
     "STATE_DESCRIPTIONS",
     "INPUT_NAMES",
     "INPUT_DEFAULTS",
@@ -91,7 +92,7 @@ __all__ = [
     "PERIODIC_EVENTS",
 ]
 
-CONTRACT_VERSION = 4  # the bgc.contract this module implements
+CONTRACT_VERSION = 5  # the bgc.contract this module implements
 MODEL_NAME = 'two_tank_fdi'
 MODEL_DESCRIPTION = 'Borutzky 12.11: two tank system, faulty process coupled to the faultless model by residual sinks'
 SOURCE_PATH = 'models/two_tank_fdi.bg'
@@ -109,6 +110,12 @@ STATE_UNITS = (
     'm^3',
     'm^3',
     'm^3',
+)
+DERIVATIVE_UNITS = (
+    'm^3/s',
+    'm^3/s',
+    'm^3/s',
+    'm^3/s',
 )
 STATE_DESCRIPTIONS = (
     "displacement q of C element 'T1.store'",

@@ -15,7 +15,7 @@
 #define UNBALANCED_ROTOR_SOURCE_PATH "models/unbalanced_rotor.bg"
 #define UNBALANCED_ROTOR_SOURCE_SHA256 "e17a85a94e5c7323077a1f833a0f9bf5dcd8386a29f6b61deb1d0e55e3c6f9ee"
 #define UNBALANCED_ROTOR_BGC_VERSION "0.1.0"
-#define UNBALANCED_ROTOR_CONTRACT_VERSION 4  /* the bgc.contract this model implements */
+#define UNBALANCED_ROTOR_CONTRACT_VERSION 5  /* the bgc.contract this model implements */
 
 #define UNBALANCED_ROTOR_N_STATES 5
 #define UNBALANCED_ROTOR_N_INPUTS 0

@@ -41,6 +41,7 @@ __all__ = [
     "BGC_VERSION",
     "STATE_NAMES",
     "STATE_UNITS",
+    "DERIVATIVE_UNITS",
     "STATE_DESCRIPTIONS",
     "INPUT_NAMES",
     "INPUT_DEFAULTS",
@@ -91,7 +92,7 @@ __all__ = [
     "PERIODIC_EVENTS",
 ]
 
-CONTRACT_VERSION = 4  # the bgc.contract this module implements
+CONTRACT_VERSION = 5  # the bgc.contract this module implements
 MODEL_NAME = 'unbalanced_rotor'
 MODEL_DESCRIPTION = 'Borutzky 12.3: machine with an unbalanced rotor on springs, DC motor drive'
 SOURCE_PATH = 'models/unbalanced_rotor.bg'
@@ -111,6 +112,13 @@ STATE_UNITS = (
     'N*s',
     'm',
     'rad',
+)
+DERIVATIVE_UNITS = (
+    'V',
+    'N*m',
+    'N',
+    'm/s',
+    'rad/s',
 )
 STATE_DESCRIPTIONS = (
     "momentum p of I element 'armature_L'",
