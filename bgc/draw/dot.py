@@ -155,17 +155,71 @@ class _Writer:
                 and b not in self.leaves.get(b.bond.head, [])}
 
     def signal_lines(self) -> list[str]:
-        return [self._signal(s) for s in self.scene.signals]
+        groups = {leaf: anchor for anchor, bonds in self.leaves.items() for b in bonds
+                  for leaf in (b.bond.tail, b.bond.head) if leaf != anchor}
+        ranks = _Ranks(self._ranking_edges(), groups)
+        return [self._signal(s, ranks) for s in self.scene.signals]
 
-    def _signal(self, line: SignalLine) -> str:
+    def _ranking_edges(self) -> list[tuple[str, str]]:
+        """The edges that set the ranks, as drawn (start -> end): bonds between ranks and signals
+        into blocks and integrators.  A bond to a hanging one-port lies within a rank."""
+        hanging = {id(b) for bonds in self.leaves.values() for b in bonds}
+        edges = []
+        for line in self.scene.bonds:
+            if id(line) not in hanging:
+                bond = line.bond
+                edges.append((bond.head, bond.tail) if self._reversed(line) else (bond.tail, bond.head))
+        edges += [(s.source, s.target) for s in self.scene.signals if self.nodes[s.target].role != "element"]
+        return edges
+
+    def _signal(self, line: SignalLine, ranks: _Ranks) -> str:
+        """A dashed arrow.  Signals into blocks and integrators set their rank.  A signal into an
+        element must not move it: where the ranks already put its target after its source (or,
+        for a feedback, before it) the arrow is an edge of weight 0 in that direction, which
+        changes no rank but lets dot route it rank by rank, round the graph rather than through
+        it; elsewhere it does not constrain the layout at all."""
         colour = COLOURS[line.highlight][0] if line.highlight else _SIGNAL_COLOUR
-        into_element = self.nodes[line.target].role == "element"  # only blocks and integrators take a rank
+        start, end, direction, constraint = line.source, line.target, "forward", "true"
+        extra: dict[str, str] = {}
+        if self.nodes[line.target].role == "element":
+            if ranks[line.source] < ranks[line.target]:
+                extra["weight"] = "0"
+            elif ranks[line.target] < ranks[line.source]:
+                start, end, direction = line.target, line.source, "back"
+                extra["weight"] = "0"
+            else:
+                constraint = "false"
+        arrows = {"arrowhead": "normal"} if direction == "forward" else {"arrowhead": "none", "arrowtail": "normal"}
         attributes = {"id": f"signal:{line.source}:{line.target}", "class": _classes("signal", line.highlight),
-                      "style": "dashed", "dir": "forward",
-                      "arrowhead": "normal", "arrowsize": "0.6", "color": colour,
-                      "penwidth": "2" if line.highlight else "0.9", "constraint": "false" if into_element else "true",
+                      "style": "dashed", "dir": direction, **arrows, "arrowsize": "0.6", "color": colour,
+                      "penwidth": "2" if line.highlight else "0.9", "constraint": constraint, **extra,
                       "tooltip": f"signal: {line.source} -> {line.target}"}
-        return f"{_quote(line.source)} -> {_quote(line.target)} [{_attributes(attributes)}];"
+        return f"{_quote(start)} -> {_quote(end)} [{_attributes(attributes)}];"
+
+
+class _Ranks:
+    """An estimate of the ranks dot gives: the longest path to each node from the graph's
+    sources, one rank per ``rank=same`` group, edges that close a cycle left out."""
+
+    def __init__(self, edges: list[tuple[str, str]], groups: dict[str, str]):
+        self.group = groups
+        self.before: dict[str, list[str]] = {}
+        for start, end in edges:
+            a, b = groups.get(start, start), groups.get(end, end)
+            if a != b:
+                self.before.setdefault(b, []).append(a)
+        self.rank: dict[str, int] = {}
+
+    def __getitem__(self, node: str) -> int:
+        return self._rank(self.group.get(node, node), set())
+
+    def _rank(self, node: str, path: set[str]) -> int:
+        if node not in self.rank:
+            path.add(node)
+            earlier = [self._rank(n, path) for n in self.before.get(node, ()) if n not in path]
+            path.discard(node)
+            self.rank[node] = 1 + max(earlier, default=-1)
+        return self.rank[node]
 
 
 def _node(node: Node) -> str:
