@@ -97,7 +97,8 @@ class _Writer:
         for anchor, bonds in self.leaves.items():
             if self.nodes[anchor].cluster == prefix:
                 ids = [anchor] + [b.bond.head if b.bond.tail == anchor else b.bond.tail for b in bonds]
-                lines.append(pad + "{rank=same; " + " ".join(f"{_quote(i)};" for i in ids) + "}")
+                star = f"subgraph {_quote('cluster_star_' + anchor)} {{graph [peripheries=0, label=\"\"]; "
+                lines.append(pad + star + "{rank=same; " + " ".join(f"{_quote(i)};" for i in ids) + "}}")
         lines += [pad + self._bond(b) for b in self.scene.bonds if b.cluster == prefix]
         return lines
 
@@ -132,6 +133,8 @@ class _Writer:
                       "tooltip": f"{bond.name}: {_end(bond.tail, bond.tail_port)} -> {_end(bond.head, bond.head_port)}"}
         if line.highlight:
             attributes["fontcolor"] = COLOURS[line.highlight][0]
+        if any(line in bonds for bonds in self.leaves.values()):  # within a rank: dot would centre it on the line
+            attributes["xlabel"] = attributes.pop("label")
         return f"{_quote(start)} -> {_quote(end)} [{_attributes(attributes)}];"
 
     def _reversed(self, line: BondLine) -> bool:
@@ -182,7 +185,9 @@ class _Writer:
         start, end, direction, constraint = line.source, line.target, "forward", "true"
         extra: dict[str, str] = {}
         if self.nodes[line.target].role == "element":
-            if ranks[line.source] < ranks[line.target]:
+            if line.target in ranks.group:  # a hanging one-port keeps its place by its junction
+                constraint = "false"
+            elif ranks[line.source] < ranks[line.target]:
                 extra["weight"] = "0"
             elif ranks[line.target] < ranks[line.source]:
                 start, end, direction = line.target, line.source, "back"
