@@ -191,7 +191,7 @@ class _Writer:
                 extra["weight"] = "0"
             elif ranks[line.target] < ranks[line.source]:
                 start, end, direction = line.target, line.source, "back"
-                extra["weight"] = "0"
+                extra.update(weight="0", tailport="s", headport="s")  # a feedback runs under the graph
             else:
                 constraint = "false"
         arrows = {"arrowhead": "normal"} if direction == "forward" else {"arrowhead": "none", "arrowtail": "normal"}
