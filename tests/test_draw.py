@@ -70,7 +70,8 @@ def _points(text: str) -> list[tuple[float, float]]:
 
 
 def _edge(group: ET.Element) -> Edge:
-    start, _, end = group.find(f"{SVG}title").text.partition("->")
+    start, _, end = (re.sub(r":(n|ne|e|se|s|sw|w|nw|c)$", "", end)  # the node, not its compass port
+                     for end in group.find(f"{SVG}title").text.partition("->"))
     paths = [p for p in group.iter(f"{SVG}path") if p.get("stroke") not in ("transparent", None)]
     line = _points(paths[0].get("d"))
     shapes = []
@@ -97,7 +98,7 @@ def parse(svg: bytes | str) -> Picture:
             node_fill[ident] = shapes[0].get("fill") if shapes else "none"
         elif "edge" in classes:
             edges[ident] = _edge(group)
-        elif "cluster" in classes:
+        elif "cluster" in classes and group.find(f"{SVG}path") is not None:  # an unframed one draws nothing
             xs, ys = zip(*_points(group.find(f"{SVG}path").get("d")), strict=True)
             clusters[ident] = ((min(xs), min(ys), max(xs), max(ys)), group.find(f"{SVG}text").text)
     texts = tuple(t.text or "" for t in root.iter(f"{SVG}text"))
@@ -314,12 +315,26 @@ def test_flat_drawing_has_no_clusters_and_full_names():
     assert drawn.node_text["element:water.store"][2] == "C : water.store"
 
 
+def signal_ends(edge: Edge) -> tuple[str, str]:
+    """A signal's source and target, read from the end where dot drew its one arrowhead (a
+    feedback is laid out from its target back to its source)."""
+    assert [shape for shape, _ in edge.shapes] == ["vee"], edge
+    return (edge.start, edge.end) if edge.shapes[0][1] == "end" else (edge.end, edge.start)
+
+
+def test_a_feedback_signal_is_drawn_with_its_arrow_at_its_target():
+    drawn = picture("electronic_balance")
+    feedback = drawn.edges["signal:amp_limit:amplifier"]
+    assert (feedback.start, feedback.end) == ("amplifier", "amp_limit")  # laid out against the ranks
+    assert signal_ends(feedback) == ("amp_limit", "amplifier")
+
+
 def test_signal_connections_are_dashed_arrows_between_the_right_nodes():
     motor = picture("shunt_motor")
     assert [i for i, e in motor.edges.items() if "signal" in e.classes] == ["signal:field:motor"]
     assert motor.edges["signal:field:motor"].dashed
     exchanger = picture("heat_exchanger")
-    signals = {(e.start, e.end) for e in exchanger.edges.values() if "signal" in e.classes}
+    signals = {signal_ends(e) for e in exchanger.edges.values() if "signal" in e.classes}
     # the PID chain of Fig. 12.81: oil temperature -> PID -> saturation -> lag -> water valve
     assert {("oil.store", "controller"), ("controller", "valve_limit"), ("valve_limit", "valve_lag"),
             ("valve_lag", "water_valve")} <= signals
@@ -329,7 +344,7 @@ def test_signal_connections_are_dashed_arrows_between_the_right_nodes():
     assert blocks == {"block:controller": "controller", "block:valve_limit": "valve_limit",
                       "block:valve_lag": "valve_lag"}
     pendulum = picture("inverted_pendulum")
-    assert {(e.start, e.end) for e in pendulum.edges.values() if "signal" in e.classes} == {
+    assert {signal_ends(e) for e in pendulum.edges.values() if "signal" in e.classes} == {
         ("j_phi", "phi"), ("phi", "tx"), ("phi", "ty")}  # der(phi) = j_phi.f modulates both MTFs
     assert all(e.dashed for e in pendulum.edges.values() if "signal" in e.classes)
 

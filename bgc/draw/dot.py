@@ -3,12 +3,17 @@
 Layout: the junction structure, the two-ports and the sources form the left-to-right chain (an
 edge's direction is the bond's power direction, so power flows mostly rightwards; a source sits
 on the far side of the junction it feeds); a one-port C, I, R, detector or source-sensor hangs
-above or below its junction (same rank: the first above, the second below, any further ones to
-the right), as in textbook figures.  A bond is an edge with a half arrow (``lvee``) at its head;
-after causality its causal stroke (``tee``) sits at the end that receives the effort: ``teelvee``
-at the head, ``tee`` at the tail.  A multibond is a double line (Graphviz's two-colour edge).
-Signal connections are dashed arrows; those into elements do not constrain the layout.  The text
-is deterministic: everything is emitted in the model's order.
+below or above its junction (same rank, held next to it by an unframed cluster: the first below,
+the second above, any further ones to the right), as in textbook figures.  A bond is an edge
+with a half arrow (``lvee``) at its head; after causality its causal stroke (``tee``) sits at
+the end that receives the effort: ``teelvee`` at the head, ``tee`` at the tail.  A multibond is
+a double line (Graphviz's two-colour edge).  Signal connections are dashed arrows.  Those into
+blocks and integrators rank them; those into elements move no rank: they are edges of weight 0
+along the ranks the bonds set (a feedback is laid out from its target back to its source,
+leaving and entering on the south side, so it runs under the graph), or, into a hanging one-port
+or within one rank, no constraint at all.  Bond numbers on bonds within a rank are external
+labels (``xlabel``), which dot places beside the line rather than on it.  The text is
+deterministic: everything is emitted in the model's order.
 """
 
 from __future__ import annotations
@@ -96,9 +101,7 @@ class _Writer:
         lines += [pad + _node(n) for n in self.scene.nodes if n.cluster == prefix]
         for anchor, bonds in self.leaves.items():
             if self.nodes[anchor].cluster == prefix:
-                ids = [anchor] + [b.bond.head if b.bond.tail == anchor else b.bond.tail for b in bonds]
-                star = f"subgraph {_quote('cluster_star_' + anchor)} {{graph [peripheries=0, label=\"\"]; "
-                lines.append(pad + star + "{rank=same; " + " ".join(f"{_quote(i)};" for i in ids) + "}}")
+                lines.append(pad + _star(anchor, bonds))
         lines += [pad + self._bond(b) for b in self.scene.bonds if b.cluster == prefix]
         return lines
 
@@ -138,8 +141,8 @@ class _Writer:
         return f"{_quote(start)} -> {_quote(end)} [{_attributes(attributes)}];"
 
     def _reversed(self, line: BondLine) -> bool:
-        """Whether the edge runs against the power direction: to hang a one-port above its anchor
-        (in a left-to-right layout an edge within a rank runs downwards), or to put a source on the
+        """Whether the edge runs against the power direction: to hang a one-port on its side of its
+        anchor (within a star, dot puts an edge's head above its tail), or to put a source on the
         right of a junction that the chain already enters from the left."""
         bond = line.bond
         for anchor in (bond.tail, bond.head):
@@ -180,7 +183,8 @@ class _Writer:
         element must not move it: where the ranks already put its target after its source (or,
         for a feedback, before it) the arrow is an edge of weight 0 in that direction, which
         changes no rank but lets dot route it rank by rank, round the graph rather than through
-        it; elsewhere it does not constrain the layout at all."""
+        it.  Into a hanging one-port (whose place its junction sets: a chain of virtual nodes would
+        pull it out of line) or within one rank it does not constrain the layout at all."""
         colour = COLOURS[line.highlight][0] if line.highlight else _SIGNAL_COLOUR
         start, end, direction, constraint = line.source, line.target, "forward", "true"
         extra: dict[str, str] = {}
@@ -216,15 +220,29 @@ class _Ranks:
         self.rank: dict[str, int] = {}
 
     def __getitem__(self, node: str) -> int:
-        return self._rank(self.group.get(node, node), set())
+        start = self.group.get(node, node)
+        on_path, stack = {start}, [(start, iter(self.before.get(start, ())))]
+        while stack:  # depth first, without recursion: a chain may be long
+            current, earlier = stack[-1]
+            step = next((n for n in earlier if n not in self.rank and n not in on_path), None)
+            if step is not None:
+                on_path.add(step)
+                stack.append((step, iter(self.before.get(step, ()))))
+                continue
+            stack.pop()
+            on_path.discard(current)
+            before = [self.rank[n] for n in self.before.get(current, ()) if n in self.rank]
+            self.rank[current] = 1 + max(before, default=-1)
+        return self.rank[start]
 
-    def _rank(self, node: str, path: set[str]) -> int:
-        if node not in self.rank:
-            path.add(node)
-            earlier = [self._rank(n, path) for n in self.before.get(node, ()) if n not in path]
-            path.discard(node)
-            self.rank[node] = 1 + max(earlier, default=-1)
-        return self.rank[node]
+
+def _star(anchor: str, bonds: list[BondLine]) -> str:
+    """A junction and its hanging one-ports: one rank, and an unframed cluster, which keeps them
+    next to each other where a ``rank=same`` group alone lets other nodes in between."""
+    ids = [anchor] + [b.bond.head if b.bond.tail == anchor else b.bond.tail for b in bonds]
+    rank = "{rank=same; " + " ".join(f"{_quote(i)};" for i in ids) + "}"
+    return (f"subgraph {_quote('cluster_star_' + anchor)} {{graph [id={_quote('star:' + anchor)}, "
+            f'peripheries=0, label=""]; {rank}}}')
 
 
 def _node(node: Node) -> str:
