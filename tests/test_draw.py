@@ -322,11 +322,42 @@ def signal_ends(edge: Edge) -> tuple[str, str]:
     return (edge.start, edge.end) if edge.shapes[0][1] == "end" else (edge.end, edge.start)
 
 
-def test_a_feedback_signal_is_drawn_with_its_arrow_at_its_target():
-    drawn = picture("electronic_balance")
-    feedback = drawn.edges["signal:amp_limit:amplifier"]
-    assert (feedback.start, feedback.end) == ("amplifier", "amp_limit")  # laid out against the ranks
-    assert signal_ends(feedback) == ("amp_limit", "amplifier")
+def edge_paths(svg: bytes) -> dict[str, list[tuple[float, float]]]:
+    """Edge id -> the points of its (first) drawn line, in SVG coordinates (y grows downwards)."""
+    paths = {}
+    for group in ET.fromstring(svg).iter(f"{SVG}g"):
+        if "edge" in _classes(group):
+            paths[group.get("id")] = _points(next(group.iter(f"{SVG}path")).get("d"))
+    return paths
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_hanging_one_ports_sit_right_above_or_below_their_junction(name):
+    """Each junction's hanging one-ports (the ``rank=same`` groups of the DOT text) are drawn next
+    to it: their bonds are straight vertical lines of one short length, with nothing in between."""
+    drawing = draw.draw(bgc.load(str(ROOT / "models" / f"{name}.bg")))
+    paths = edge_paths(draw.render(drawing, "svg"))
+    stars = [re.findall(r'"([^"]+)"', group) for group in re.findall(r"\{rank=same; ([^}]*)\}", drawing.dot())]
+    hanging = [b for b in drawing.scene.bonds
+               for anchor, *leaves in stars if {b.bond.tail, b.bond.head} in ({anchor, leaf} for leaf in leaves)]
+    assert len(hanging) == sum(len(star) - 1 for star in stars) > 0
+    for line in hanging:
+        points = paths[f"bond:{line.bond.name}"]
+        assert max(abs(x - points[0][0]) for x, _ in points) < 1, f"{line.bond.name} is not vertical"
+        assert abs(points[-1][1] - points[0][1]) < 40, f"{line.bond.name} is long: something lies in between"
+
+
+@pytest.mark.parametrize("name, feedback", [("electronic_balance", "signal:amp_limit:amplifier"),
+                                            ("three_tank", "signal:pump_lag:pump")])
+def test_a_feedback_signal_runs_under_the_graph_with_its_arrow_at_its_target(name, feedback):
+    path = ROOT / "models" / f"{name}.bg"
+    svg = draw.render(draw.draw(bgc.load(str(path))), "svg")
+    drawn, line = parse(svg), edge_paths(svg)[feedback]
+    edge = drawn.edges[feedback]
+    assert signal_ends(edge) == tuple(feedback.split(":")[1:])  # laid out backwards, the arrow at its target
+    assert (edge.start, edge.end) == tuple(feedback.split(":")[:0:-1])
+    lowest_node = max(y for node, (_, y, _) in drawn.node_text.items() if node.startswith("element:"))
+    assert max(y for _, y in line) > lowest_node  # below every element of the bond graph
 
 
 def test_signal_connections_are_dashed_arrows_between_the_right_nodes():

@@ -241,7 +241,7 @@ def _star(anchor: str, bonds: list[BondLine]) -> str:
     next to each other where a ``rank=same`` group alone lets other nodes in between."""
     ids = [anchor] + [b.bond.head if b.bond.tail == anchor else b.bond.tail for b in bonds]
     rank = "{rank=same; " + " ".join(f"{_quote(i)};" for i in ids) + "}"
-    return (f"subgraph {_quote('cluster_star_' + anchor)} {{graph [id={_quote('star:' + anchor)}, "
+    return (f"subgraph {_quote('cluster_star:' + anchor)} {{graph [id={_quote('star:' + anchor)}, "
             f'peripheries=0, label=""]; {rank}}}')
 
 
