@@ -9,8 +9,8 @@ with a half arrow (``lvee``) at its head; after causality its causal stroke (``t
 the end that receives the effort: ``teelvee`` at the head, ``tee`` at the tail.  A multibond is
 a double line (Graphviz's two-colour edge).  Signal connections are dashed arrows.  Those into
 blocks and integrators rank them; those into elements move no rank: they are edges of weight 0
-along the ranks the bonds set (a feedback is laid out from its target back to its source,
-leaving and entering on the south side, so it runs under the graph), or, into a hanging one-port
+along the ranks the bonds set (a feedback is laid out from its target back to its source and
+enters its target from below, so it runs under the graph), or, into a hanging one-port
 or within one rank, no constraint at all.  Bond numbers on bonds within a rank are external
 labels (``xlabel``), which dot places beside the line rather than on it.  The text is
 deterministic: everything is emitted in the model's order.
@@ -195,7 +195,7 @@ class _Writer:
                 extra["weight"] = "0"
             elif ranks[line.target] < ranks[line.source]:
                 start, end, direction = line.target, line.source, "back"
-                extra.update(weight="0", tailport="s", headport="s")  # a feedback runs under the graph
+                extra.update(weight="0", tailport="s")  # a feedback runs under the graph, into its target from below
             else:
                 constraint = "false"
         arrows = {"arrowhead": "normal"} if direction == "forward" else {"arrowhead": "none", "arrowtail": "normal"}
