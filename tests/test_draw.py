@@ -70,7 +70,8 @@ def _points(text: str) -> list[tuple[float, float]]:
 
 
 def _edge(group: ET.Element) -> Edge:
-    start, _, end = group.find(f"{SVG}title").text.partition("->")
+    start, _, end = (re.sub(r":(n|ne|e|se|s|sw|w|nw|c)$", "", end)  # the node, not its compass port
+                     for end in group.find(f"{SVG}title").text.partition("->"))
     paths = [p for p in group.iter(f"{SVG}path") if p.get("stroke") not in ("transparent", None)]
     line = _points(paths[0].get("d"))
     shapes = []
@@ -97,7 +98,7 @@ def parse(svg: bytes | str) -> Picture:
             node_fill[ident] = shapes[0].get("fill") if shapes else "none"
         elif "edge" in classes:
             edges[ident] = _edge(group)
-        elif "cluster" in classes:
+        elif "cluster" in classes and group.find(f"{SVG}path") is not None:  # an unframed one draws nothing
             xs, ys = zip(*_points(group.find(f"{SVG}path").get("d")), strict=True)
             clusters[ident] = ((min(xs), min(ys), max(xs), max(ys)), group.find(f"{SVG}text").text)
     texts = tuple(t.text or "" for t in root.iter(f"{SVG}text"))
@@ -314,12 +315,57 @@ def test_flat_drawing_has_no_clusters_and_full_names():
     assert drawn.node_text["element:water.store"][2] == "C : water.store"
 
 
+def signal_ends(edge: Edge) -> tuple[str, str]:
+    """A signal's source and target, read from the end where dot drew its one arrowhead (a
+    feedback is laid out from its target back to its source)."""
+    assert [shape for shape, _ in edge.shapes] == ["vee"], edge
+    return (edge.start, edge.end) if edge.shapes[0][1] == "end" else (edge.end, edge.start)
+
+
+def edge_paths(svg: bytes) -> dict[str, list[tuple[float, float]]]:
+    """Edge id -> the points of its (first) drawn line, in SVG coordinates (y grows downwards)."""
+    paths = {}
+    for group in ET.fromstring(svg).iter(f"{SVG}g"):
+        if "edge" in _classes(group):
+            paths[group.get("id")] = _points(next(group.iter(f"{SVG}path")).get("d"))
+    return paths
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_hanging_one_ports_sit_right_above_or_below_their_junction(name):
+    """Each junction's hanging one-ports (the ``rank=same`` groups of the DOT text) are drawn next
+    to it: their bonds are straight vertical lines of one short length, with nothing in between."""
+    drawing = draw.draw(bgc.load(str(ROOT / "models" / f"{name}.bg")))
+    paths = edge_paths(draw.render(drawing, "svg"))
+    stars = [re.findall(r'"([^"]+)"', group) for group in re.findall(r"\{rank=same; ([^}]*)\}", drawing.dot())]
+    hanging = [b for b in drawing.scene.bonds
+               for anchor, *leaves in stars if {b.bond.tail, b.bond.head} in ({anchor, leaf} for leaf in leaves)]
+    assert len(hanging) == sum(len(star) - 1 for star in stars) > 0
+    for line in hanging:
+        points = paths[f"bond:{line.bond.name}"]
+        assert max(abs(x - points[0][0]) for x, _ in points) < 1, f"{line.bond.name} is not vertical"
+        assert abs(points[-1][1] - points[0][1]) < 40, f"{line.bond.name} is long: something lies in between"
+
+
+@pytest.mark.parametrize("name, feedback", [("electronic_balance", "signal:amp_limit:amplifier"),
+                                            ("three_tank", "signal:pump_lag:pump")])
+def test_a_feedback_signal_runs_under_the_graph_with_its_arrow_at_its_target(name, feedback):
+    path = ROOT / "models" / f"{name}.bg"
+    svg = draw.render(draw.draw(bgc.load(str(path))), "svg")
+    drawn, line = parse(svg), edge_paths(svg)[feedback]
+    edge = drawn.edges[feedback]
+    assert signal_ends(edge) == tuple(feedback.split(":")[1:])  # laid out backwards, the arrow at its target
+    assert (edge.start, edge.end) == tuple(feedback.split(":")[:0:-1])
+    lowest_node = max(y for node, (_, y, _) in drawn.node_text.items() if node.startswith("element:"))
+    assert max(y for _, y in line) > lowest_node  # below every element of the bond graph
+
+
 def test_signal_connections_are_dashed_arrows_between_the_right_nodes():
     motor = picture("shunt_motor")
     assert [i for i, e in motor.edges.items() if "signal" in e.classes] == ["signal:field:motor"]
     assert motor.edges["signal:field:motor"].dashed
     exchanger = picture("heat_exchanger")
-    signals = {(e.start, e.end) for e in exchanger.edges.values() if "signal" in e.classes}
+    signals = {signal_ends(e) for e in exchanger.edges.values() if "signal" in e.classes}
     # the PID chain of Fig. 12.81: oil temperature -> PID -> saturation -> lag -> water valve
     assert {("oil.store", "controller"), ("controller", "valve_limit"), ("valve_limit", "valve_lag"),
             ("valve_lag", "water_valve")} <= signals
@@ -329,7 +375,7 @@ def test_signal_connections_are_dashed_arrows_between_the_right_nodes():
     assert blocks == {"block:controller": "controller", "block:valve_limit": "valve_limit",
                       "block:valve_lag": "valve_lag"}
     pendulum = picture("inverted_pendulum")
-    assert {(e.start, e.end) for e in pendulum.edges.values() if "signal" in e.classes} == {
+    assert {signal_ends(e) for e in pendulum.edges.values() if "signal" in e.classes} == {
         ("j_phi", "phi"), ("phi", "tx"), ("phi", "ty")}  # der(phi) = j_phi.f modulates both MTFs
     assert all(e.dashed for e in pendulum.edges.values() if "signal" in e.classes)
 

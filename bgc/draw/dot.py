@@ -3,12 +3,17 @@
 Layout: the junction structure, the two-ports and the sources form the left-to-right chain (an
 edge's direction is the bond's power direction, so power flows mostly rightwards; a source sits
 on the far side of the junction it feeds); a one-port C, I, R, detector or source-sensor hangs
-above or below its junction (same rank: the first above, the second below, any further ones to
-the right), as in textbook figures.  A bond is an edge with a half arrow (``lvee``) at its head;
-after causality its causal stroke (``tee``) sits at the end that receives the effort: ``teelvee``
-at the head, ``tee`` at the tail.  A multibond is a double line (Graphviz's two-colour edge).
-Signal connections are dashed arrows; those into elements do not constrain the layout.  The text
-is deterministic: everything is emitted in the model's order.
+below or above its junction (same rank, held next to it by an unframed cluster: the first below,
+the second above, any further ones to the right), as in textbook figures.  A bond is an edge
+with a half arrow (``lvee``) at its head; after causality its causal stroke (``tee``) sits at
+the end that receives the effort: ``teelvee`` at the head, ``tee`` at the tail.  A multibond is
+a double line (Graphviz's two-colour edge).  Signal connections are dashed arrows.  Those into
+blocks and integrators rank them; those into elements move no rank: they are edges of weight 0
+along the ranks the bonds set (a feedback is laid out from its target back to its source and
+enters its target from below, so it runs under the graph), or, into a hanging one-port
+or within one rank, no constraint at all.  Bond numbers on bonds within a rank are external
+labels (``xlabel``), which dot places beside the line rather than on it.  The text is
+deterministic: everything is emitted in the model's order.
 """
 
 from __future__ import annotations
@@ -96,8 +101,7 @@ class _Writer:
         lines += [pad + _node(n) for n in self.scene.nodes if n.cluster == prefix]
         for anchor, bonds in self.leaves.items():
             if self.nodes[anchor].cluster == prefix:
-                ids = [anchor] + [b.bond.head if b.bond.tail == anchor else b.bond.tail for b in bonds]
-                lines.append(pad + "{rank=same; " + " ".join(f"{_quote(i)};" for i in ids) + "}")
+                lines.append(pad + _star(anchor, bonds))
         lines += [pad + self._bond(b) for b in self.scene.bonds if b.cluster == prefix]
         return lines
 
@@ -132,11 +136,13 @@ class _Writer:
                       "tooltip": f"{bond.name}: {_end(bond.tail, bond.tail_port)} -> {_end(bond.head, bond.head_port)}"}
         if line.highlight:
             attributes["fontcolor"] = COLOURS[line.highlight][0]
+        if any(line in bonds for bonds in self.leaves.values()):  # within a rank: dot would centre it on the line
+            attributes["xlabel"] = attributes.pop("label")
         return f"{_quote(start)} -> {_quote(end)} [{_attributes(attributes)}];"
 
     def _reversed(self, line: BondLine) -> bool:
-        """Whether the edge runs against the power direction: to hang a one-port above its anchor
-        (in a left-to-right layout an edge within a rank runs downwards), or to put a source on the
+        """Whether the edge runs against the power direction: to hang a one-port on its side of its
+        anchor (within a star, dot puts an edge's head above its tail), or to put a source on the
         right of a junction that the chain already enters from the left."""
         bond = line.bond
         for anchor in (bond.tail, bond.head):
@@ -155,17 +161,88 @@ class _Writer:
                 and b not in self.leaves.get(b.bond.head, [])}
 
     def signal_lines(self) -> list[str]:
-        return [self._signal(s) for s in self.scene.signals]
+        groups = {leaf: anchor for anchor, bonds in self.leaves.items() for b in bonds
+                  for leaf in (b.bond.tail, b.bond.head) if leaf != anchor}
+        ranks = _Ranks(self._ranking_edges(), groups)
+        return [self._signal(s, ranks) for s in self.scene.signals]
 
-    def _signal(self, line: SignalLine) -> str:
+    def _ranking_edges(self) -> list[tuple[str, str]]:
+        """The edges that set the ranks, as drawn (start -> end): bonds between ranks and signals
+        into blocks and integrators.  A bond to a hanging one-port lies within a rank."""
+        hanging = {id(b) for bonds in self.leaves.values() for b in bonds}
+        edges = []
+        for line in self.scene.bonds:
+            if id(line) not in hanging:
+                bond = line.bond
+                edges.append((bond.head, bond.tail) if self._reversed(line) else (bond.tail, bond.head))
+        edges += [(s.source, s.target) for s in self.scene.signals if self.nodes[s.target].role != "element"]
+        return edges
+
+    def _signal(self, line: SignalLine, ranks: _Ranks) -> str:
+        """A dashed arrow.  Signals into blocks and integrators set their rank.  A signal into an
+        element must not move it: where the ranks already put its target after its source (or,
+        for a feedback, before it) the arrow is an edge of weight 0 in that direction, which
+        changes no rank but lets dot route it rank by rank, round the graph rather than through
+        it.  Into a hanging one-port (whose place its junction sets: a chain of virtual nodes would
+        pull it out of line) or within one rank it does not constrain the layout at all."""
         colour = COLOURS[line.highlight][0] if line.highlight else _SIGNAL_COLOUR
-        into_element = self.nodes[line.target].role == "element"  # only blocks and integrators take a rank
+        start, end, direction, constraint = line.source, line.target, "forward", "true"
+        extra: dict[str, str] = {}
+        if self.nodes[line.target].role == "element":
+            if line.target in ranks.group:  # a hanging one-port keeps its place by its junction
+                constraint = "false"
+            elif ranks[line.source] < ranks[line.target]:
+                extra["weight"] = "0"
+            elif ranks[line.target] < ranks[line.source]:
+                start, end, direction = line.target, line.source, "back"
+                extra.update(weight="0", tailport="s")  # a feedback runs under the graph, into its target from below
+            else:
+                constraint = "false"
+        arrows = {"arrowhead": "normal"} if direction == "forward" else {"arrowhead": "none", "arrowtail": "normal"}
         attributes = {"id": f"signal:{line.source}:{line.target}", "class": _classes("signal", line.highlight),
-                      "style": "dashed", "dir": "forward",
-                      "arrowhead": "normal", "arrowsize": "0.6", "color": colour,
-                      "penwidth": "2" if line.highlight else "0.9", "constraint": "false" if into_element else "true",
+                      "style": "dashed", "dir": direction, **arrows, "arrowsize": "0.6", "color": colour,
+                      "penwidth": "2" if line.highlight else "0.9", "constraint": constraint, **extra,
                       "tooltip": f"signal: {line.source} -> {line.target}"}
-        return f"{_quote(line.source)} -> {_quote(line.target)} [{_attributes(attributes)}];"
+        return f"{_quote(start)} -> {_quote(end)} [{_attributes(attributes)}];"
+
+
+class _Ranks:
+    """An estimate of the ranks dot gives: the longest path to each node from the graph's
+    sources, one rank per ``rank=same`` group, edges that close a cycle left out."""
+
+    def __init__(self, edges: list[tuple[str, str]], groups: dict[str, str]):
+        self.group = groups
+        self.before: dict[str, list[str]] = {}
+        for start, end in edges:
+            a, b = groups.get(start, start), groups.get(end, end)
+            if a != b:
+                self.before.setdefault(b, []).append(a)
+        self.rank: dict[str, int] = {}
+
+    def __getitem__(self, node: str) -> int:
+        start = self.group.get(node, node)
+        on_path, stack = {start}, [(start, iter(self.before.get(start, ())))]
+        while stack:  # depth first, without recursion: a chain may be long
+            current, earlier = stack[-1]
+            step = next((n for n in earlier if n not in self.rank and n not in on_path), None)
+            if step is not None:
+                on_path.add(step)
+                stack.append((step, iter(self.before.get(step, ()))))
+                continue
+            stack.pop()
+            on_path.discard(current)
+            before = [self.rank[n] for n in self.before.get(current, ()) if n in self.rank]
+            self.rank[current] = 1 + max(before, default=-1)
+        return self.rank[start]
+
+
+def _star(anchor: str, bonds: list[BondLine]) -> str:
+    """A junction and its hanging one-ports: one rank, and an unframed cluster, which keeps them
+    next to each other where a ``rank=same`` group alone lets other nodes in between."""
+    ids = [anchor] + [b.bond.head if b.bond.tail == anchor else b.bond.tail for b in bonds]
+    rank = "{rank=same; " + " ".join(f"{_quote(i)};" for i in ids) + "}"
+    return (f"subgraph {_quote('cluster_star:' + anchor)} {{graph [id={_quote('star:' + anchor)}, "
+            f'peripheries=0, label=""]; {rank}}}')
 
 
 def _node(node: Node) -> str:
