@@ -453,8 +453,7 @@ SIMULATE_PROFILE = (
     "four arrays (numpy.ctypeslib.ndpointer.from_param, ctypes.cast, ascontiguousarray) and looks the function up "
     "by name on every call, about 11 us against 4.6 us for the generated Python rhs and well under 1 us in C. "
     "Passing the arrays as c_void_p addresses, with the function looked up once and the addresses of p and modes "
-    "taken once per segment, measured 2.7 us. The quarter vehicle adds step rejections: sign(v1 - v2) in the "
-    "friction is evaluated at every Runge-Kutta stage, so stages past the zero of v1 - v2 see the friction "
-    "reversed (1394 accepted steps, 889 rejected, 13736 rhs calls against 5844 for the hand-written run, which "
-    "holds the friction direction between events); holding discontinuous functions of the state at their value "
-    "on the segment and letting their zero crossings end it would close that.")
+    "taken once per segment, measured 2.7 us. The quarter vehicle's friction sign(v1 - v2) is held on its branch "
+    "within a step, its zero crossing ending the step (bgc.equations.branches), as the hand-written run holds the "
+    "friction direction between events: before that, stages past the zero saw the friction reversed (889 rejected "
+    "steps of 1394).")
