@@ -38,7 +38,9 @@ REFERENCE_RUN = 10e-3  # s: the overhead target is set against a run of this len
 
 
 def run(config: Config) -> Section:
-    from distributed import Client, LocalCluster
+    from distributed import Client
+
+    from bgc.sweeps.engine import local_cluster
 
     section = Section("sweep", "Parameter studies on Dask (bgc.sweep)")
     table = Table(f"Throughput of {RUNS if not config.quick else QUICK_RUNS} runs (final values kept, {POINTS} "
@@ -50,7 +52,7 @@ def run(config: Config) -> Section:
     try:
         for workers in (1, 2):
             start = time.perf_counter()
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0")
+            cluster = local_cluster(workers)  # as bgc.sweep starts its own
             clusters[workers] = (cluster, Client(cluster))
             starts[workers] = time.perf_counter() - start
         for case in CASES:

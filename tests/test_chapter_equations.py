@@ -38,6 +38,12 @@ def systems():
     return get
 
 
+def unheld(system: ode.OdeSystem) -> dict:
+    """Every held side at 0, where the generated code evaluates the discontinuous function itself:
+    the equations as derived, before ``sign(v)`` and the like were held on their branch."""
+    return {m.symbol: 0 for m in system.modes if m.branch}
+
+
 def substituted(system: ode.OdeSystem) -> dict:
     full: dict = {}
     for item in system.steps:
@@ -45,14 +51,14 @@ def substituted(system: ode.OdeSystem) -> dict:
         if item.kind is not ode.AssignKind.INPUT:
             full[item.target] = item.rhs.xreplace(full)
     constants = {c.target: c.rhs for c in system.constants}
-    return {k: v.xreplace(constants) for k, v in full.items()}
+    return {k: v.xreplace(constants).xreplace(unheld(system)) for k, v in full.items()}
 
 
 def rates(system: ode.OdeSystem) -> dict[str, sympy.Expr]:
     full = substituted(system)
     constants = {c.target: c.rhs for c in system.constants}
-    return {s.name: d.rhs.xreplace(full).xreplace(constants) for s, d in zip(system.states, system.derivatives,
-                                                                               strict=True)}
+    return {s.name: d.rhs.xreplace(full).xreplace(constants).xreplace(unheld(system))
+            for s, d in zip(system.states, system.derivatives, strict=True)}
 
 
 def zero(expr) -> bool:

@@ -26,6 +26,12 @@ def S(name: str) -> sympy.Symbol:
     return symbol(name)
 
 
+def unheld(system: ode.OdeSystem) -> dict:
+    """Every held side at 0, where the generated code evaluates the discontinuous function itself:
+    the equations as derived, before ``sign(v)`` and the like were held on their branch."""
+    return {m.symbol: 0 for m in system.modes if m.branch}
+
+
 def full(system: ode.OdeSystem) -> dict[sympy.Symbol, sympy.Expr]:
     """Every step target in terms of states, parameters, inputs, modes and t."""
     result: dict[sympy.Symbol, sympy.Expr] = {}
@@ -33,12 +39,12 @@ def full(system: ode.OdeSystem) -> dict[sympy.Symbol, sympy.Expr]:
         assert isinstance(s, ode.Assignment)
         if s.kind is not ode.AssignKind.INPUT:
             result[s.target] = s.rhs.xreplace(result)
-    return result
+    return {k: v.xreplace(unheld(system)) for k, v in result.items()}
 
 
 def derivative(system: ode.OdeSystem, state: str) -> sympy.Expr:
     index = [s.name for s in system.states].index(state)
-    return system.derivatives[index].rhs.xreplace(full(system))
+    return system.derivatives[index].rhs.xreplace(full(system)).xreplace(unheld(system))
 
 
 def zero(expr: sympy.Expr) -> bool:

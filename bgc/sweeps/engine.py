@@ -29,8 +29,8 @@ from ..diagnostics import BgcError
 from .quantities import Quantity, Trajectory
 from .syntax import SweepError
 
-__all__ = ["ModelBytes", "Settings", "Outcome", "Progress", "run_batch", "run_study", "batches", "require_dask",
-           "INSTALL_HINT"]
+__all__ = ["ModelBytes", "Settings", "Outcome", "Progress", "run_batch", "run_study", "local_cluster", "batches",
+           "require_dask", "INSTALL_HINT"]
 
 INSTALL_HINT = "pip install 'bgc[sweep]'"
 #: how long to try to reach a --scheduler before saying it is not there
@@ -202,7 +202,7 @@ def run_study(model: ModelBytes, settings: Settings, runs: Sequence[Mapping[str,
     ``workers`` processes (default: this machine's cores), one thread each.  Returns the outcomes by
     run index and whether the study was interrupted (Ctrl-C: what finished is kept)."""
     require_dask()
-    from distributed import Client, LocalCluster
+    from distributed import Client
 
     owned = []
     try:
@@ -210,8 +210,7 @@ def run_study(model: ModelBytes, settings: Settings, runs: Sequence[Mapping[str,
             if scheduler is not None:
                 client = _connect(Client, scheduler)
             else:
-                cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                                       processes=True, dashboard_address=":0")  # its HTTP server on a free port
+                cluster = local_cluster(workers or os.cpu_count() or 1)
                 owned.append(cluster)
                 client = Client(cluster)
             owned.insert(0, client)
@@ -219,6 +218,16 @@ def run_study(model: ModelBytes, settings: Settings, runs: Sequence[Mapping[str,
     finally:
         for resource in owned:
             resource.close()
+
+
+def local_cluster(workers: int):
+    """The LocalCluster of a study on this machine: ``workers`` processes of one thread each, with
+    no dashboard and no sampling profiler (a study's workers only run simulations)."""
+    import dask
+    from distributed import LocalCluster
+
+    with dask.config.set({"distributed.worker.profile.enabled": False}):
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
 
 
 def _connect(client_class, address: str):
