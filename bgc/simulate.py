@@ -332,10 +332,8 @@ def _finite_outputs(model: CompiledModel, result: SimResult) -> SimResult:
                           + (f" ({descriptions[k]})" if k < len(descriptions) and descriptions[k] else "")
                           for k in bad[:3])
     more = f" and {len(bad) - 3} more" if len(bad) > 3 else ""
-    state = ", ".join(f"{n} = {v:.6g}" for n, v in zip(result.state_names, result.x[row], strict=True))
     raise SimulationError(f"simulation failed at t = {result.t[row]:.9g} s: {described}{more}, at the state "
-                          f"{state or '(none)'}; a division by zero or a function outside its domain (sqrt, log, "
-                          "acos of a value it does not take)", _head(result, row))
+                          f"{_state_text(result.state_names, result.x[row])}; {_DOMAIN_HINT}", _head(result, row))
 
 
 def _head(result: SimResult, rows: int) -> SimResult:
@@ -535,9 +533,17 @@ def _non_finite_message(model: CompiledModel, failure: _NonFinite) -> str:
     described = "; ".join(f"der({model.STATE_NAMES[k]}) = {float(failure.values[k])!r} ({_description(model, k)})"
                           for k in bad[:3])
     more = f" and {len(bad) - 3} more" if len(bad) > 3 else ""
-    state = ", ".join(f"{n} = {v:.6g}" for n, v in zip(model.STATE_NAMES, failure.x, strict=True))
-    return (f"simulation failed at t = {failure.t:.9g} s: {described}{more}, at the state {state or '(none)'}; "
-            "a division by zero or a function outside its domain (sqrt, log, acos of a value it does not take)")
+    return (f"simulation failed at t = {failure.t:.9g} s: {described}{more}, at the state "
+            f"{_state_text(model.STATE_NAMES, failure.x)}; {_DOMAIN_HINT}")
+
+
+#: what makes a value that is not a number, in the words of every such failure
+_DOMAIN_HINT = "a division by zero or a function outside its domain (sqrt, log, acos of a value it does not take)"
+
+
+def _state_text(names, x) -> str:
+    """``x = 0, v = 1.5``: the state a failure happened at."""
+    return ", ".join(f"{n} = {v:.6g}" for n, v in zip(names, x, strict=True)) or "(none)"
 
 
 def _description(model: CompiledModel, k: int) -> str:

@@ -232,7 +232,7 @@ class _Builder:
     def _quantity(self, name: str, index: int, letter: str, unit, description: str, value: str = "") -> Quantity:
         ident = self.names[name]
         return Quantity(name, ident, index, f"{self.names.macro_prefix}_{letter}_{ident}", self._literal(name),
-                        self._literal(unit) if unit is not None else self._none(), self._literal(description),
+                        self._unit_literal(unit), self._literal(description),
                         value, _comment(_with_unit(description or name, unit), self.c))
 
     def _states(self) -> tuple[Quantity, ...]:
